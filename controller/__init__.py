@@ -1,0 +1,29 @@
+"""Acceleration-level, bi-criteria, obstacle-avoiding control of a planar redundant arm (pure numpy).
+
+Zhang et al., "Bi-criteria acceleration level obstacle avoidance of redundant manipulator". This package does
+not import MuJoCo; it can be used on its own, outside simulation.
+"""
+
+from controller.controller import Controller, ControlOutput, build_qp
+from controller.errors import ArmSimError, InvalidParameterError, SolverError, SolverNotFoundError
+from controller.geometry import NearestPoints, nearest_points
+from controller.kinematics import ChainState, PlanarChain
+from controller.params import PAPER_LINK_LENGTHS, Params
+from controller.problem import QP, ObstacleState, PathSample
+from controller.solvers import (
+                                SOLVER_KINDS,
+                                NeuralDynamicsSolver,
+                                PseudoInverseSolver,
+                                QPSolver,
+                                Solver,
+                                SolverResult,
+                                installed_qp_solvers,
+                                make_solver,
+)
+
+__all__ = [
+    "PAPER_LINK_LENGTHS", "QP", "SOLVER_KINDS", "ArmSimError", "ChainState", "ControlOutput", "Controller",
+    "InvalidParameterError", "NearestPoints", "NeuralDynamicsSolver", "ObstacleState", "Params", "PathSample",
+    "PlanarChain", "PseudoInverseSolver", "QPSolver", "Solver", "SolverError", "SolverNotFoundError",
+    "SolverResult", "build_qp", "installed_qp_solvers", "make_solver", "nearest_points",
+]

@@ -1,0 +1,96 @@
+"""Controller parameters: one frozen dataclass, the paper's values as defaults, validated in one place."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from controller.errors import InvalidParameterError
+
+#: Link lengths of the paper's planar arm [m] (Table 1; DH a_i, alpha = d = 0).
+PAPER_LINK_LENGTHS = (0.296, 0.296, 0.296, 0.212)
+
+
+@dataclass(frozen=True)
+class Params:
+    """Every number the controller uses. Defaults are the paper's.
+
+    Attributes:
+        dt: control step [s].
+        beta: velocity feedback gain of the tracking row [1/s].
+        gamma: position feedback gain of the tracking row [1/s^2].
+        safety_distance: ``d``, obstacle centre to link centre line [m].
+        k1, k2: gains of the second-order distance barrier [1/s].
+        kappa1, kappa2: gains folding angle and velocity limits into acceleration bounds [1/s^2], [1/s].
+        vartheta: margin kept from the joint angle limits [rad].
+        q_limit, dq_limit, ddq_limit: symmetric joint limits [rad], [rad/s], [rad/s^2].
+        w1: weight of the minimum-acceleration-norm term.
+        w2: weight of the repetitive-motion term (0 gives MAN alone).
+        d1: repetitive-motion gain in ``eta = d1 (q - q(0))`` [1/s^2].
+        eps: time constant of the neural dynamics [s].
+        rnn_substeps: explicit sub-steps of the neural dynamics per control step.
+        angle_damping: damping of the angle-limit bound [1/s]: the upper bound becomes
+            ``kappa1 (q_max - vartheta - q) - angle_damping max(dq, 0)`` (lower bound likewise). The paper's bound
+            (``0``) is an undamped spring once the margin is entered and overshoots the limit itself at speed
+            (seen in three-ring MAN, 0.025 rad past it); ``None`` means critical damping ``2 sqrt(kappa1)``.
+            Away from the limits the bound is inactive either way.
+        avoidance: include the obstacle rows.
+        relax_weight: weight of the tracking slack when the exact QP must relax tracking.
+    """
+
+    dt: float = 1e-3
+    beta: float = 20.0
+    gamma: float = 20.0
+    safety_distance: float = 0.1
+    k1: float = 7.0
+    k2: float = 7.0
+    kappa1: float = 20.0
+    kappa2: float = 20.0
+    vartheta: float = 0.1
+    q_limit: float = 2.0
+    dq_limit: float = 2.0
+    ddq_limit: float = 2.0
+    w1: float = 0.5
+    w2: float = 0.5
+    d1: float = 10.0
+    eps: float = 0.002
+    rnn_substeps: int = 4
+    angle_damping: float | None = None
+    avoidance: bool = True
+    relax_weight: float = 1e6
+
+    def __post_init__(self) -> None:
+        positive = ("dt", "safety_distance", "k1", "k2", "kappa1", "kappa2", "q_limit", "dq_limit",
+                    "ddq_limit", "eps", "relax_weight")
+        non_negative = ("beta", "gamma", "vartheta", "w1", "w2", "d1")
+        for name in positive + non_negative:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise InvalidParameterError(f"parameter {name}={value!r} is not a finite number")
+            if name in positive and value <= 0:
+                raise InvalidParameterError(f"parameter {name}={value!r} must be > 0")
+            if name in non_negative and value < 0:
+                raise InvalidParameterError(f"parameter {name}={value!r} must be >= 0")
+        if self.angle_damping is None:
+            object.__setattr__(self, "angle_damping", 2.0 * math.sqrt(self.kappa1))
+        elif isinstance(self.angle_damping, bool) or not isinstance(self.angle_damping, (int, float)) or not (
+                math.isfinite(self.angle_damping) and self.angle_damping >= 0):
+            raise InvalidParameterError(f"parameter angle_damping={self.angle_damping!r} must be >= 0 or None")
+        if self.w1 + self.w2 <= 0:
+            raise InvalidParameterError(f"parameters w1={self.w1!r}, w2={self.w2!r}: w1 + w2 must be > 0")
+        if self.vartheta >= self.q_limit:
+            raise InvalidParameterError(
+                f"parameter vartheta={self.vartheta!r} must be smaller than q_limit={self.q_limit!r}")
+        if isinstance(self.rnn_substeps, bool) or not isinstance(self.rnn_substeps, int) or self.rnn_substeps < 1:
+            raise InvalidParameterError(f"parameter rnn_substeps={self.rnn_substeps!r} must be an integer >= 1")
+        if not isinstance(self.avoidance, bool):
+            raise InvalidParameterError(f"parameter avoidance={self.avoidance!r} must be True or False")
+
+    def replace(self, **changes) -> Params:
+        """A copy with some fields changed (validated again)."""
+        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise InvalidParameterError(
+                f"unknown parameter(s) {sorted(unknown)}; known: {[f.name for f in dataclasses.fields(self)]}")
+        return dataclasses.replace(self, **changes)

@@ -1,0 +1,120 @@
+"""The exact QP through qpsolvers (OSQP by default), relaxing what must give when the hard QP is infeasible."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from controller.errors import SolverNotFoundError
+from controller.problem import QP
+from controller.solvers.base import Solver, SolverResult, residuals
+
+#: Settings per backend, tight enough for a cross-check against the neural dynamics (OSQP's default is 1e-3).
+TIGHT_SETTINGS = {
+    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "eps_prim_inf": 1e-7, "max_iter": 200000, "polishing": True,
+             "raise_error": False},
+    "daqp": {},
+    "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0},
+    "quadprog": {},
+    "clarabel": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10},
+    "highs": {},
+    "piqp": {"eps_abs": 1e-9, "eps_rel": 0.0},
+}
+
+#: How much heavier an obstacle-row violation weighs than a tracking-row slack, in the last-resort problem.
+OBSTACLE_PRIORITY = 1e3
+
+
+def installed_qp_solvers() -> list[str]:
+    """Names of the qpsolvers backends installed here."""
+    import qpsolvers
+
+    return sorted(qpsolvers.available_solvers)
+
+
+class QPSolver(Solver):
+    """Solves the step's QP exactly with a qpsolvers backend, in order of priority:
+
+    1. the hard QP (tracking equalities, obstacle rows, joint bounds);
+    2. if it is infeasible: tracking relaxed by a slack ``s`` with ``A x - s = b``, cost ``relax_weight |s|^2/2``;
+       obstacle rows and joint bounds hard (status ``"relaxed"``);
+    3. if that is infeasible too: obstacle rows softened by ``t >= 0`` with ``G x - t <= h``, weighted
+       ``OBSTACLE_PRIORITY`` times heavier than the tracking slack; joint bounds stay hard, so this problem is
+       always feasible (status ``"infeasible"``, the violation is reported).
+
+    If the backend itself fails, the command is the braking fallback ``clip(0, lo, hi)`` and the result says
+    ``failed``: never a silent zero.
+
+    Args:
+        backend: qpsolvers name (``osqp``, ``daqp``, ``proxqp``, ``quadprog``, ...).
+        relax_weight: weight of the tracking slack.
+        options: backend settings, merged over :data:`TIGHT_SETTINGS`.
+    """
+
+    def __init__(self, backend: str = "osqp", relax_weight: float = 1e6, **options):
+        installed = installed_qp_solvers()
+        if backend not in installed:
+            raise SolverNotFoundError(
+                f"QP solver {backend!r} is not installed; installed: {', '.join(installed) or 'none'} "
+                f"(install more with e.g. `pip install qpsolvers[{backend}]` or `pip install {backend}`)")
+        self.backend = backend
+        self.name = f"qp:{backend}"
+        self.relax_weight = relax_weight
+        self.options = {**TIGHT_SETTINGS.get(backend, {}), **options}
+
+    def _solve(self, H, c, G, h, A, b, lo, hi):
+        import qpsolvers
+
+        problem = qpsolvers.Problem(H, c, G if G.size else None, h if h.size else None,
+                                    A if A.size else None, b if b.size else None, lo, hi)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # status chatter ("primal infeasible"): the result says it
+                solution = qpsolvers.solve_problem(problem, solver=self.backend, **self.options)
+        except Exception:  # noqa: BLE001 - a backend error must become a recorded failure, not a crash
+            return None
+        if not solution.found or solution.x is None or not np.all(np.isfinite(solution.x)):
+            return None
+        return solution.x
+
+    def solve(self, qp: QP) -> SolverResult:
+        n, m, r = qp.c.size, qp.b.size, qp.h.size
+        x = self._solve(qp.H, qp.c, qp.G, qp.h, qp.A, qp.b, qp.lo, qp.hi)
+        status = "optimal"
+        if x is not None and residuals(qp, x)[0] > 1e-6:
+            x = None  # reported found but does not meet the equalities: treat as infeasible
+        if x is None and m:
+            status = "relaxed"
+            H = np.zeros((n + m, n + m))
+            H[:n, :n] = qp.H
+            H[n:, n:] = self.relax_weight * np.eye(m)
+            c = np.concatenate([qp.c, np.zeros(m)])
+            A = np.hstack([qp.A, -np.eye(m)])
+            G = np.hstack([qp.G, np.zeros((r, m))])
+            lo = np.concatenate([qp.lo, np.full(m, -np.inf)])
+            hi = np.concatenate([qp.hi, np.full(m, np.inf)])
+            z = self._solve(H, c, G, qp.h, A, qp.b, lo, hi)
+            x = None if z is None else z[:n]
+        if x is None and r:
+            status = "infeasible"
+            size = n + m + r
+            H = np.zeros((size, size))
+            H[:n, :n] = qp.H
+            H[n:n + m, n:n + m] = self.relax_weight * np.eye(m)
+            H[n + m:, n + m:] = self.relax_weight * OBSTACLE_PRIORITY * np.eye(r)
+            c = np.concatenate([qp.c, np.zeros(m + r)])
+            A = np.hstack([qp.A, -np.eye(m), np.zeros((m, r))])
+            G = np.hstack([qp.G, np.zeros((r, m)), -np.eye(r)])
+            lo = np.concatenate([qp.lo, np.full(m, -np.inf), np.zeros(r)])
+            hi = np.concatenate([qp.hi, np.full(m + r, np.inf)])
+            z = self._solve(H, c, G, qp.h, A, qp.b, lo, hi)
+            x = None if z is None else z[:n]
+        if x is None:
+            fallback = np.clip(np.zeros(n), qp.lo, qp.hi)
+            tracking, violation = residuals(qp, fallback)
+            return SolverResult(fallback, "failed", tracking, violation, relaxed=True, failed=True)
+        x = np.minimum(np.maximum(x, qp.lo), qp.hi)  # remove the backend's tolerance-sized bound excess
+        tracking, violation = residuals(qp, x)
+        return SolverResult(ddq=x, status=status, tracking_residual=tracking, obstacle_violation=violation,
+                            relaxed=status != "optimal", infeasible=status == "infeasible")

@@ -1,0 +1,12 @@
+"""Benchmark: controller cost per step for each solver and closed-loop real-time factors (prints figures)."""
+
+import argparse
+
+from sim.bench import run_bench
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--duration", type=float, default=15.0, help="simulated seconds per real-time figure")
+    parser.add_argument("--modes", nargs="+", default=["kinematic", "physics"], choices=["kinematic", "physics"])
+    args = parser.parse_args()
+    run_bench(duration=args.duration, modes=tuple(args.modes))

@@ -1,0 +1,1 @@
+"""Simulation around the controller: scenarios, the closed loop, MuJoCo physics, logs, command line."""

@@ -1,0 +1,69 @@
+"""Benchmarks that measure and print (never assert): controller cost per step and real-time factors."""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+
+from controller import Controller, PlanarChain, installed_qp_solvers, make_solver
+from sim.run import controller_params, run_scenario
+from sim.scenarios import RunOptions, get_scenario, obstacle_states
+
+#: (label, solver kind, qpsolvers backend)
+BENCH_SOLVERS = [("rnn", "rnn", "osqp"), ("pinv", "pinv", "osqp")] + [
+    (f"qp:{name}", "qp", name) for name in ("daqp", "osqp", "proxqp", "quadprog", "clarabel")]
+
+
+def _available(kind: str, backend: str) -> bool:
+    return kind != "qp" or backend in installed_qp_solvers()
+
+
+def controller_step_cost(kind: str, backend: str, steps: int = 3000) -> float:
+    """Mean wall time of ``Controller.step`` [s] along a recorded circle-dynamic trajectory."""
+    scenario = get_scenario("circle-dynamic")
+    options = RunOptions(mode="kinematic", solver=kind, qp_solver=backend)
+    params = controller_params(options)
+    reference = run_scenario(scenario, RunOptions(mode="kinematic", duration=steps * params.dt)).log
+    controller = Controller(PlanarChain(scenario.link_lengths), params, make_solver(kind, params, backend),
+                            scenario.q0)
+    inputs = [(reference["q"][k], reference["dq"][k], scenario.path.sample(reference["t"][k]),
+               obstacle_states(scenario.obstacles, reference["t"][k])) for k in range(steps)]
+    for q, dq, target, obstacles in inputs[:50]:  # warm-up (compiled kernels, caches)
+        controller.step(q, dq, target, obstacles)
+    controller.reset()
+    start = time.perf_counter()
+    for q, dq, target, obstacles in inputs:
+        controller.step(q, dq, target, obstacles)
+    return (time.perf_counter() - start) / steps
+
+
+def real_time_factor(scenario_name: str, mode: str, kind: str, backend: str, duration: float) -> float:
+    """Simulated time over wall time of a whole closed-loop run (after a short warm-up run)."""
+    scenario = get_scenario(scenario_name)
+    run_scenario(scenario, RunOptions(mode=mode, solver=kind, qp_solver=backend, duration=0.05))
+    summary = run_scenario(scenario, RunOptions(mode=mode, solver=kind, qp_solver=backend, duration=duration)).summary
+    return summary["duration"] / summary["wall_time"]
+
+
+def run_bench(duration: float = 15.0, modes: tuple[str, ...] = ("kinematic",)) -> list[dict]:
+    """Print and return the benchmark figures."""
+    rows = []
+    warnings.simplefilter("ignore")
+    print(f"controller step cost on circle-dynamic (one core, numpy {np.__version__})")
+    for label, kind, backend in BENCH_SOLVERS:
+        if not _available(kind, backend):
+            continue
+        cost = controller_step_cost(kind, backend)
+        print(f"  {label:14s} {cost * 1e6:8.1f} us/step")
+        rows.append({"what": "step_cost", "solver": label, "us_per_step": cost * 1e6})
+    for mode in modes:
+        print(f"real-time factor, {mode} circle-dynamic, {duration:g} s simulated (closed loop, with logging)")
+        for label, kind, backend in BENCH_SOLVERS:
+            if not _available(kind, backend) or (kind == "qp" and backend not in ("daqp", "osqp")):
+                continue
+            rtf = real_time_factor("circle-dynamic", mode, kind, backend, duration)
+            print(f"  {label:14s} {rtf:8.1f}x real time")
+            rows.append({"what": "real_time_factor", "mode": mode, "solver": label, "factor": rtf})
+    return rows

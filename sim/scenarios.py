@@ -1,0 +1,245 @@
+"""The paper's scenarios and experiments as data: desired paths, obstacle motion laws, initial states, durations."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controller.errors import ArmSimError, InvalidParameterError
+from controller.problem import ObstacleState, PathSample
+
+
+class UnknownScenarioError(ArmSimError):
+    """A scenario or experiment name that does not exist; the message lists the valid ones."""
+
+
+# ----------------------------------------------------------------------------------------------- paths
+
+
+@dataclass(frozen=True)
+class EpicyclePath:
+    """``r(t) = centre + sum_i a_i [cos(f_i t), sin(f_i t)]``: a circle with one term, the three-ring with two.
+
+    Attributes:
+        centre: (2,) [m]. terms: ((amplitude [m], angular frequency [rad/s]), ...). period: [s].
+    """
+
+    centre: tuple[float, float]
+    terms: tuple[tuple[float, float], ...]
+    period: float
+
+    def sample(self, t: float) -> PathSample:
+        """Desired position [m], velocity [m/s] and acceleration [m/s^2] at time ``t`` [s]."""
+        r = np.array(self.centre, dtype=float)
+        dr = np.zeros(2)
+        ddr = np.zeros(2)
+        for amplitude, freq in self.terms:
+            c, s = math.cos(freq * t), math.sin(freq * t)
+            r += amplitude * np.array([c, s])
+            dr += amplitude * freq * np.array([-s, c])
+            ddr -= amplitude * freq * freq * np.array([c, s])
+        return PathSample(r, dr, ddr)
+
+    def positions(self, times: np.ndarray) -> np.ndarray:
+        """(N, 2) desired positions at ``times`` (N,) [m] (for plots and video)."""
+        times = np.asarray(times, dtype=float)
+        out = np.tile(np.asarray(self.centre, dtype=float), (times.size, 1))
+        for amplitude, freq in self.terms:
+            out += amplitude * np.stack([np.cos(freq * times), np.sin(freq * times)], axis=1)
+        return out
+
+
+def circle_path(centre, radius: float, angular_speed: float) -> EpicyclePath:
+    """A circle of ``radius`` [m] around ``centre`` travelled at ``angular_speed`` [rad/s], starting at angle 0."""
+    return EpicyclePath(tuple(centre), ((radius, angular_speed),), 2 * math.pi / abs(angular_speed))
+
+
+# --------------------------------------------------------------------------------------- obstacle motion
+
+
+@dataclass(frozen=True)
+class LinearMotion:
+    """``B(t) = start + velocity t`` (static when the velocity is zero). start [m], velocity [m/s]."""
+
+    start: tuple[float, float]
+    velocity: tuple[float, float] = (0.0, 0.0)
+
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position [m], velocity [m/s], acceleration [m/s^2] at ``t`` [s]."""
+        v = np.array(self.velocity, dtype=float)
+        return np.array(self.start, dtype=float) + v * t, v, np.zeros(2)
+
+
+@dataclass(frozen=True)
+class CircularMotion:
+    """A centre moving on a circle: ``centre + radius [cos(w t + phase), sin(w t + phase)]``."""
+
+    centre: tuple[float, float]
+    radius: float
+    angular_speed: float
+    phase: float = 0.0
+
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position [m], velocity [m/s], acceleration [m/s^2] at ``t`` [s]."""
+        a = self.angular_speed * t + self.phase
+        c, s = math.cos(a), math.sin(a)
+        w = self.angular_speed
+        pos = np.array(self.centre, dtype=float) + self.radius * np.array([c, s])
+        return pos, self.radius * w * np.array([-s, c]), -self.radius * w * w * np.array([c, s])
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A sphere obstacle.
+
+    Attributes:
+        motion: its motion law (``state(t) -> (pos, vel, acc)``).
+        radius: sphere radius in the MuJoCo scene [m]; the controller treats the centre as the paper's point.
+        solid: collides with the links in physics (``False``: a ghost, distance only).
+        name: body name in the scene.
+    """
+
+    motion: LinearMotion | CircularMotion
+    radius: float = 0.04
+    solid: bool = True
+    name: str = "obstacle"
+
+
+def obstacle_states(obstacles, t: float) -> ObstacleState:
+    """Centres, velocities and accelerations of all obstacles at ``t`` [s]."""
+    if not obstacles:
+        return ObstacleState.none()
+    pos, vel, acc = np.empty((len(obstacles), 2)), np.empty((len(obstacles), 2)), np.empty((len(obstacles), 2))
+    for k, obstacle in enumerate(obstacles):
+        pos[k], vel[k], acc[k] = obstacle.motion.state(t)
+    return ObstacleState(pos, vel, acc)
+
+
+# ----------------------------------------------------------------------------------------------- scenarios
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A desired path, obstacles, an initial state and a duration.
+
+    Attributes:
+        name: identifier (``armsim run NAME``). description: one line.
+        path: desired tip path. obstacles: tuple of :class:`Obstacle`.
+        q0: (n,) initial angles [rad]. dq0: (n,) initial velocities [rad/s]. duration: [s].
+    """
+
+    name: str
+    description: str
+    path: EpicyclePath
+    obstacles: tuple[Obstacle, ...]
+    q0: tuple[float, ...]
+    dq0: tuple[float, ...]
+    duration: float
+    link_lengths: tuple[float, ...] = (0.296, 0.296, 0.296, 0.212)
+
+    def with_changes(self, **changes) -> Scenario:
+        """A copy with some fields changed."""
+        import dataclasses
+
+        return dataclasses.replace(self, **changes)
+
+
+_CIRCLE = circle_path((0.6470, 0.3125), 0.1, 0.5)
+_CIRCLE_Q0 = (math.pi / 2, -math.pi / 3, -math.pi / 4, 0.0)
+_THREE_RING = EpicyclePath((0.4888, 0.0040), ((0.05, math.pi / 10), (-0.025, 4 * math.pi / 10)), 20.0)
+
+SCENARIOS: dict[str, Scenario] = {
+    s.name: s
+    for s in (
+        Scenario("circle-static", "circle path, static obstacle at [-0.1, 0.3] m", _CIRCLE,
+                 (Obstacle(LinearMotion((-0.1, 0.3))),), _CIRCLE_Q0, (0.0,) * 4, 25.0),
+        Scenario("circle-dynamic", "circle path, obstacle moving +x at 0.01 m/s from [-0.1, 0.3] m", _CIRCLE,
+                 (Obstacle(LinearMotion((-0.1, 0.3), (0.01, 0.0))),), _CIRCLE_Q0, (0.0,) * 4, 15.0),
+        Scenario("three-ring", "three-ring path, static obstacle at [-0.025, 0.25] m", _THREE_RING,
+                 (Obstacle(LinearMotion((-0.025, 0.25))),), (math.pi / 2.5, -math.pi / 3, -math.pi / 4, -math.pi / 2),
+                 (-0.0210, -0.0101, 0.0032, 0.0092), 20.0),
+    )
+}
+
+
+def get_scenario(name: str) -> Scenario:
+    """The scenario called ``name``; an error listing the valid names otherwise."""
+    try:
+        return SCENARIOS[name]
+    except KeyError:
+        raise UnknownScenarioError(f"unknown scenario {name!r}; valid: {', '.join(SCENARIOS)}") from None
+
+
+# --------------------------------------------------------------------------------------------- experiments
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How to run a scenario (``armsim run`` options).
+
+    Attributes:
+        mode: ``"physics"`` (MuJoCo in the loop) or ``"kinematic"`` (ideal double integrator).
+        avoidance: include the obstacle rows.
+        objective: ``"bicriteria"`` (MAN + RMP) or ``"man"`` (``w2 = 0``).
+        d1: repetitive-motion gain override [1/s^2] (None: the paper's 10).
+        solver: ``"rnn"``, ``"qp"`` or ``"pinv"``.
+        qp_solver: qpsolvers backend for ``solver="qp"``.
+        duration: override of the scenario's duration [s] (None: the scenario's).
+        obstacle_kind: ``None`` (the scenario's), ``"solid"`` or ``"ghost"``.
+    """
+
+    mode: str = "physics"
+    avoidance: bool = True
+    objective: str = "bicriteria"
+    d1: float | None = None
+    solver: str = "rnn"
+    qp_solver: str = "osqp"
+    duration: float | None = None
+    obstacle_kind: str | None = None
+
+    def __post_init__(self) -> None:
+        allowed = {"mode": ("physics", "kinematic"), "objective": ("bicriteria", "man"),
+                   "solver": ("rnn", "qp", "pinv"), "obstacle_kind": (None, "solid", "ghost")}
+        for name, values in allowed.items():
+            if getattr(self, name) not in values:
+                raise InvalidParameterError(f"option {name}={getattr(self, name)!r}; allowed: {values}")
+        if self.duration is not None and not (math.isfinite(self.duration) and self.duration > 0):
+            raise InvalidParameterError(f"option duration={self.duration!r} must be a number of seconds > 0")
+        if self.d1 is not None and not (math.isfinite(self.d1) and self.d1 >= 0):
+            raise InvalidParameterError(f"option d1={self.d1!r} must be >= 0")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of an experiment: a scenario and its options, and a label for tables and figures."""
+
+    label: str
+    scenario: str
+    options: RunOptions = field(default_factory=RunOptions)
+
+
+def _pair(scenario, label_a, label_b, options_a, options_b):
+    return [RunSpec(f"{scenario} {label_a}", scenario, options_a),
+            RunSpec(f"{scenario} {label_b}", scenario, options_b)]
+
+
+def experiments(mode: str = "physics") -> dict[str, list[RunSpec]]:
+    """The paper's experiments (DESIGN section 2) as lists of runs."""
+    two_periods = 2 * _CIRCLE.period + 0.07  # about 25.2 s
+    return {
+        "avoidance": [spec for name in SCENARIOS for spec in _pair(
+            name, "with avoidance", "without avoidance",
+            RunOptions(mode=mode), RunOptions(mode=mode, avoidance=False))],
+        "rmp-vs-man": _pair("circle-static", "bi-criteria", "MAN",
+                            RunOptions(mode=mode, duration=two_periods),
+                            RunOptions(mode=mode, duration=two_periods, objective="man")),
+        "three-ring-rmp": _pair("three-ring", "bi-criteria", "MAN",
+                                RunOptions(mode=mode, duration=40.0, d1=15.0),
+                                RunOptions(mode=mode, duration=40.0, d1=15.0, objective="man")),
+        "pinv-compare": [spec for name in ("circle-static", "three-ring") for spec in _pair(
+            name, "network (MAN)", "pseudo-inverse",
+            RunOptions(mode=mode, avoidance=False, objective="man"),
+            RunOptions(mode=mode, avoidance=False, objective="man", solver="pinv"))],
+    }

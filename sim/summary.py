@@ -1,0 +1,72 @@
+"""Summary figures of a run, computed from its log."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from controller import Params
+
+
+def drift_at_periods(t: np.ndarray, q: np.ndarray, period: float) -> list[dict]:
+    """``|q(kT) - q(0)|`` [rad] at each full period ``kT`` inside the log (interpolated between steps).
+
+    ``drift`` is the largest joint's ``|q_i(kT) - q_i(0)|`` (the paper tabulates joints one by one), ``drift_norm``
+    the 2-norm over joints, ``per_joint`` each joint's signed difference.
+    """
+    out = []
+    if not period or not math.isfinite(period):
+        return out
+    k = 1
+    while k * period <= t[-1] + 1e-9:
+        tk = k * period
+        qk = np.array([np.interp(tk, t, q[:, j]) for j in range(q.shape[1])])
+        delta = qk - q[0]
+        out.append({"period": k, "time": tk, "drift": float(np.abs(delta).max()),
+                    "drift_norm": float(np.linalg.norm(delta)), "per_joint": delta.tolist()})
+        k += 1
+    return out
+
+
+def summarize(log: dict, scenario, options, params: Params, wall_time: float) -> dict:
+    """The ``summary.json`` fields of a run (units in the field docs of the README)."""
+    t = log["t"]
+    err = np.linalg.norm(log["ee"] - log["ee_des"], axis=1)
+    after = t >= 1.0
+    tol = 1e-9
+    limits_broken = ((np.abs(log["q"]) > params.q_limit + tol).any(axis=1)
+                     | (np.abs(log["dq"]) > params.dq_limit + tol).any(axis=1)
+                     | (np.abs(log["ddq"]) > params.ddq_limit + tol).any(axis=1))
+    has_obstacles = np.isfinite(log["min_distance"]).any()
+    i_min = int(np.argmin(log["min_distance"])) if has_obstacles else 0
+    summary = {
+        "scenario": scenario.name,
+        "options": dataclasses.asdict(options),
+        "params": dataclasses.asdict(params),
+        "duration": float(t[-1]),
+        "steps": int(t.size),
+        "max_tracking_error": float(err.max()),
+        "max_tracking_error_after_1s": float(err[after].max()) if after.any() else None,
+        "rms_tracking_error_after_1s": float(np.sqrt(np.mean(err[after] ** 2))) if after.any() else None,
+        "min_distance": float(log["min_distance"][i_min]) if has_obstacles else None,
+        "min_distance_time": float(t[i_min]) if has_obstacles else None,
+        "joint_limit_violations": int(limits_broken.sum()),
+        "max_abs_q": float(np.abs(log["q"]).max()),
+        "max_abs_dq": float(np.abs(log["dq"]).max()),
+        "max_abs_ddq": float(np.abs(log["ddq"]).max()),
+        "relaxed_steps": int(log["tracking_relaxed"].sum()),
+        "infeasible_steps": int(log["infeasible"].sum()),
+        "max_obstacle_violation": float(log["obstacle_violation"].max()),
+        "bounds_crossed_steps": int(log["bounds_crossed"].sum()),
+        "path_period": scenario.path.period,
+        "drift_at_periods": drift_at_periods(t, log["q"], scenario.path.period),
+        "solver_failures": int((log["solver_status"] == 4).sum()),
+        "obstacles": [{"name": o.name, "radius": o.radius,
+                       "kind": options.obstacle_kind or ("solid" if o.solid else "ghost")}
+                      for o in scenario.obstacles],
+        "wall_time": float(wall_time),
+        "real_time_factor": float(t[-1] / wall_time) if wall_time > 0 else None,
+    }
+    return summary

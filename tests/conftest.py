@@ -1,0 +1,37 @@
+"""Shared fixtures: the paper's arm, parameters, and cached kinematic runs (each scenario run once per session)."""
+
+from __future__ import annotations
+
+import functools
+import warnings
+
+import numpy as np
+import pytest
+
+from controller import PAPER_LINK_LENGTHS, Params, PlanarChain
+
+
+@pytest.fixture
+def chain() -> PlanarChain:
+    return PlanarChain(PAPER_LINK_LENGTHS)
+
+
+@pytest.fixture
+def params() -> Params:
+    return Params()
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(12345)
+
+
+@functools.cache
+def cached_run(scenario: str, **options):
+    """Run a scenario once per test session (runs are deterministic)."""
+    from sim.run import run_scenario
+    from sim.scenarios import RunOptions, get_scenario
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return run_scenario(get_scenario(scenario), RunOptions(**options))

@@ -1,0 +1,143 @@
+"""Solvers behind one interface: the network converges to the exact QP, the relaxations keep the priorities."""
+
+import numpy as np
+import pytest
+
+from controller import (
+    QP,
+    NeuralDynamicsSolver,
+    ObstacleState,
+    PathSample,
+    PseudoInverseSolver,
+    QPSolver,
+    SolverNotFoundError,
+    build_qp,
+    installed_qp_solvers,
+    make_solver,
+)
+from controller.solvers.base import residuals
+
+CIRCLE_Q0 = np.array([np.pi / 2, -np.pi / 3, -np.pi / 4, 0.0])
+
+
+def _circle_qp(chain, params, t=0.0, q=CIRCLE_Q0, dq=(0.0,) * 4, obstacle_velocity=(0.0, 0.0)):
+    from sim.scenarios import get_scenario
+
+    path = get_scenario("circle-static").path
+    obstacles = ObstacleState(np.array([[-0.1, 0.3]]), np.array([obstacle_velocity]), np.zeros((1, 2)))
+    qp, near, _ = build_qp(chain.state(q, np.asarray(dq)), CIRCLE_Q0, path.sample(t), obstacles, params)
+    return qp
+
+
+def _feasible_qp(chain, params):
+    """t = 0 of circle-static: feasible, and link 1's obstacle row binds (its end is on the safety boundary)."""
+    return _circle_qp(chain, params)
+
+
+def _infeasible_qp(chain, params):
+    """t = 0 of circle-dynamic: the moving obstacle tightens link 1's row until no ddq meets every row."""
+    return _circle_qp(chain, params, obstacle_velocity=(0.01, 0.0))
+
+
+def test_qp_backends_agree_and_meet_every_row(chain, params):
+    qp = _feasible_qp(chain, params)
+    solutions = {name: QPSolver(name).solve(qp) for name in installed_qp_solvers()}
+    assert "osqp" in solutions
+    for name, result in solutions.items():
+        assert result.status == "optimal", name
+        tracking, violation = residuals(qp, result.ddq)
+        assert tracking < 1e-7 and violation < 1e-7, name
+        np.testing.assert_allclose(result.ddq, solutions["osqp"].ddq, atol=1e-6, err_msg=name)
+    assert np.any(qp.G @ solutions["osqp"].ddq > qp.h - 1e-6), "the test QP should have an active obstacle row"
+
+
+def test_network_converges_to_the_exact_qp_on_a_fixed_problem(chain, params):
+    qp = _feasible_qp(chain, params)
+    exact = QPSolver("osqp").solve(qp).ddq
+    network = NeuralDynamicsSolver(dt=params.dt, eps=params.eps, substeps=params.rnn_substeps)
+    for _ in range(10000):  # 10 s of network time: the slowest mode (rate sigma_min^2 / eps) is slow here
+        result = network.solve(qp)
+    np.testing.assert_allclose(result.ddq, exact, atol=1e-6)
+    assert np.all(network.lam2 >= -1e-12)  # multipliers of the inequality rows stay non-negative
+
+
+def test_printed_lam1_sign_diverges_stable_sign_converges(chain, params):
+    qp = _circle_qp(chain, params.replace(avoidance=False), t=2.0)
+    qp.lo, qp.hi = np.full(4, -1e9), np.full(4, 1e9)  # no box, so the divergence shows as growth
+    exact = np.linalg.pinv(qp.A) @ qp.b
+    stable = NeuralDynamicsSolver(lam1_sign="stable")
+    printed = NeuralDynamicsSolver(lam1_sign="printed")
+    for _ in range(300):
+        good = stable.solve(qp)
+        bad = printed.solve(qp)
+    assert np.linalg.norm(good.ddq - exact) < 1e-6
+    assert bad.failed or np.linalg.norm(printed.lam1) > 1e6
+    assert np.all(np.isfinite(bad.ddq))
+
+
+def test_substeps_do_not_change_the_fixed_point(chain, params):
+    qp = _feasible_qp(chain, params)
+    results = []
+    for substeps in (1, 4, 16):
+        network = NeuralDynamicsSolver(substeps=substeps)
+        for _ in range(10000):
+            out = network.solve(qp)
+        results.append(out.ddq)
+    np.testing.assert_allclose(results[0], results[2], atol=1e-7)
+    np.testing.assert_allclose(results[1], results[2], atol=1e-7)
+
+
+def test_infeasible_start_relaxes_tracking_never_obstacles_or_bounds(chain, params):
+    """At t = 0 of circle-dynamic the hard QP has no solution (DESIGN section 1)."""
+    qp = _infeasible_qp(chain, params)
+    for name in installed_qp_solvers():
+        result = QPSolver(name).solve(qp)
+        assert result.status == "relaxed" and result.relaxed and not result.infeasible, name
+        assert result.tracking_residual > 1e-3
+        assert np.all(result.ddq >= qp.lo - 1e-12) and np.all(result.ddq <= qp.hi + 1e-12)
+        assert result.obstacle_violation < 1e-6, name
+
+
+def test_conflicting_obstacle_rows_minimise_their_violation_within_the_bounds(chain, params):
+    qp = _feasible_qp(chain, params)
+    qp.h = qp.h - 50.0  # demands far beyond what 2 rad/s^2 can give
+    result = QPSolver("osqp").solve(qp)
+    assert result.status == "infeasible" and result.infeasible
+    assert result.obstacle_violation > 0 and np.all(np.isfinite(result.ddq))
+    assert np.all(result.ddq >= qp.lo - 1e-12) and np.all(result.ddq <= qp.hi + 1e-12)
+    # Minimising the violation of the binding rows means pushing link 1's barrier as hard as the bound allows.
+    assert np.isclose(abs(result.ddq[0]), params.ddq_limit, atol=1e-4)
+
+
+def test_pseudo_inverse_is_the_least_norm_tracking_solution(chain, params):
+    qp = _circle_qp(chain, params, t=1.0)
+    result = PseudoInverseSolver().solve(qp)
+    np.testing.assert_allclose(result.ddq, np.linalg.pinv(qp.A) @ qp.b, atol=1e-12)
+    assert result.tracking_residual < 1e-12
+
+
+def test_unknown_or_missing_solvers_are_clear(params):
+    with pytest.raises(SolverNotFoundError, match="installed: .*osqp.*pip install"):
+        QPSolver("no-such-solver")
+    with pytest.raises(SolverNotFoundError, match="valid: rnn, qp, pinv"):
+        make_solver("newton", params)
+
+
+def test_failed_backend_is_recorded_not_silent(monkeypatch, chain, params):
+    import qpsolvers
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("backend crashed")
+
+    monkeypatch.setattr(qpsolvers, "solve_problem", broken)
+    qp = _feasible_qp(chain, params)
+    result = QPSolver("osqp").solve(qp)
+    assert result.failed and result.status == "failed"
+    assert np.all(result.ddq >= qp.lo) and np.all(result.ddq <= qp.hi)
+
+
+def test_qp_dataclass_shapes(chain, params):
+    qp = _circle_qp(chain, params)
+    assert isinstance(qp, QP)
+    assert qp.H.shape == (4, 4) and qp.c.shape == (4,) and qp.lo.shape == qp.hi.shape == (4,)
+    assert PathSample is not None

@@ -1,0 +1,116 @@
+"""The QP's pieces, inspected without solving."""
+
+import numpy as np
+import pytest
+
+from controller import ObstacleState, Params, PathSample, build_qp, nearest_points
+from controller.terms import acceleration_bounds, bicriteria_objective, obstacle_rows, tracking_rows
+
+
+def test_tracking_row_is_the_feedback_law(chain, params, rng):
+    q, dq = rng.uniform(-1, 1, 4), rng.uniform(-1, 1, 4)
+    state = chain.state(q, dq)
+    target = PathSample(np.array([0.6, 0.3]), np.array([0.01, 0.05]), np.array([-0.02, 0.0]))
+    J, b = tracking_rows(state, target, params)
+    expected = (target.ddr - state.ee_jdot_dq() - params.beta * (J @ dq - target.dr)
+                - params.gamma * (state.ee - target.r))
+    np.testing.assert_allclose(b, expected)
+    # With ddq meeting the row, the tip error obeys e'' + beta e' + gamma e = 0.
+    ddq = np.linalg.pinv(J) @ b
+    tip_acc = J @ ddq + state.ee_jdot_dq()
+    err, derr = state.ee - target.r, J @ dq - target.dr
+    np.testing.assert_allclose(tip_acc - target.ddr, -params.beta * derr - params.gamma * err, atol=1e-12)
+
+
+def test_obstacle_row_is_the_second_order_barrier(chain, params, rng):
+    """``mu - J_o ddq = h'' + (k1+k2) h' + k1 k2 h`` for h = |A - B| - d with lam fixed, by finite differences."""
+    for _ in range(10):
+        q, dq, ddq = rng.uniform(-1.5, 1.5, 4), rng.uniform(-1, 1, 4), rng.uniform(-2, 2, 4)
+        B, dB, ddB = rng.uniform(-0.5, 0.5, (2, 2)), rng.uniform(-0.2, 0.2, (2, 2)), rng.uniform(-0.5, 0.5, (2, 2))
+        state = chain.state(q, dq)
+        obstacles = ObstacleState(B, dB, ddB)
+        near = nearest_points(state.points, B)
+        G, h = obstacle_rows(state, near, obstacles, params)
+        assert G.shape == (8, 4) and h.shape == (8,)
+
+        def barrier(t, link, k, lam, q=q, dq=dq, ddq=ddq, B=B, dB=dB, ddB=ddB):
+            qt = q + dq * t + 0.5 * ddq * t * t
+            a = chain.state(qt, dq).material_points(np.array([link]), np.array([lam]))[0]
+            return np.linalg.norm(a - (B[k] + dB[k] * t + 0.5 * ddB[k] * t * t)) - params.safety_distance
+
+        step = 1e-4
+        for link in range(4):
+            for k in range(2):
+                lam = near.lam[link, k]
+                f = [barrier(s * step, link, k, lam) for s in (-1, 0, 1)]
+                d1 = (f[2] - f[0]) / (2 * step)
+                d2 = (f[2] - 2 * f[1] + f[0]) / step**2
+                row = link * 2 + k
+                lhs = h[row] - G[row] @ ddq
+                rhs = d2 + (params.k1 + params.k2) * d1 + params.k1 * params.k2 * f[1]
+                assert abs(lhs - rhs) < 1e-4 * max(1.0, abs(rhs)), (link, k, lhs, rhs)
+
+
+def test_bounds_fold_angle_velocity_and_acceleration_limits(params):
+    p = params.replace(angle_damping=0.0)  # the paper's form
+    q = np.array([0.0, 1.85, -1.85, 0.0])
+    dq = np.array([0.0, 0.0, 0.0, 1.95])
+    lo, hi, crossed = acceleration_bounds(q, dq, p)
+    assert not crossed
+    np.testing.assert_allclose(hi, [2.0, p.kappa1 * (2 - 0.1 - 1.85), 2.0, p.kappa2 * (2 - 1.95)])
+    np.testing.assert_allclose(lo, [-2.0, -2.0, p.kappa1 * (-2 + 0.1 + 1.85), -2.0])
+
+
+def test_angle_damping_only_acts_when_moving_towards_a_limit(params):
+    q = np.array([1.8, 1.8, -1.8, 0.0])
+    dq = np.array([0.5, -0.5, -0.5, 0.5])
+    lo, hi, _ = acceleration_bounds(q, dq, params)
+    paper_lo, paper_hi, _ = acceleration_bounds(q, dq, params.replace(angle_damping=0.0))
+    assert hi[0] < paper_hi[0] and hi[1] == paper_hi[1]
+    assert lo[2] > paper_lo[2] and lo[3] == paper_lo[3]
+
+
+def test_crossed_bounds_are_resolved_within_the_acceleration_limits(params, rng):
+    for _ in range(200):
+        q, dq = rng.uniform(-2.5, 2.5, 4), rng.uniform(-3, 3, 4)
+        lo, hi, _ = acceleration_bounds(q, dq, params)
+        assert np.all(lo <= hi)
+        assert np.all(lo >= -params.ddq_limit) and np.all(hi <= params.ddq_limit)
+    # A joint past its upper velocity limit below its lower angle margin: the bounds cross; slowing down wins.
+    lo, hi, crossed = acceleration_bounds(np.array([-1.99, 0, 0, 0]), np.array([2.2, 0, 0, 0]), params)
+    assert crossed and lo[0] == hi[0] == -params.ddq_limit
+
+
+def test_bicriteria_objective_and_man(params):
+    q_home = np.array([0.1, 0.2, 0.3, 0.4])
+    q = q_home + np.array([0.01, -0.02, 0.0, 0.03])
+    H, c = bicriteria_objective(q, q_home, params)
+    np.testing.assert_allclose(H, np.eye(4))
+    np.testing.assert_allclose(c, params.w2 * params.d1 * (q - q_home))
+    H, c = bicriteria_objective(q, q_home, params.replace(w2=0.0))
+    np.testing.assert_allclose(H, params.w1 * np.eye(4))
+    assert np.all(c == 0)
+
+
+def test_build_qp_assembles_every_link_and_every_obstacle(chain, params):
+    state = chain.state(np.array([np.pi / 2, -np.pi / 3, -np.pi / 4, 0.0]), np.zeros(4))
+    obstacles = ObstacleState(np.array([[-0.1, 0.3], [0.5, 0.1], [0.2, 0.6]]), np.zeros((3, 2)), np.zeros((3, 2)))
+    target = PathSample(state.ee.copy(), np.zeros(2), np.zeros(2))
+    qp, near, _ = build_qp(state, state.q, target, obstacles, params)
+    assert qp.A.shape == (2, 4) and qp.G.shape == (12, 4) and qp.h.shape == (12,)
+    assert near.distance.shape == (4, 3)
+    qp_off, near_off, _ = build_qp(state, state.q, target, obstacles, params.replace(avoidance=False))
+    assert qp_off.G.shape == (0, 4)
+    np.testing.assert_allclose(near_off.distance, near.distance)
+
+
+@pytest.mark.parametrize("field,value", [("dt", 0.0), ("safety_distance", -0.1), ("w1", float("nan")),
+                                         ("rnn_substeps", 0), ("d1", -1.0), ("eps", "fast")])
+def test_invalid_parameters_name_the_field_and_value(field, value):
+    with pytest.raises(ValueError, match=f"{field}={value!r}"):
+        Params(**{field: value})
+
+
+def test_unknown_parameter_is_refused(params):
+    with pytest.raises(ValueError, match="unknown parameter"):
+        params.replace(gain=3.0)
