@@ -11,19 +11,20 @@ from controller.kinematics import ChainState, PlanarChain
 from controller.params import PAPER_LINK_LENGTHS, Params
 from controller.problem import QP, ObstacleState, PathSample
 from controller.solvers import (
-                                SOLVER_KINDS,
-                                NeuralDynamicsSolver,
-                                PseudoInverseSolver,
-                                QPSolver,
-                                Solver,
-                                SolverResult,
-                                installed_qp_solvers,
-                                make_solver,
+    SOLVER_KINDS,
+    DAQPSolver,
+    NeuralDynamicsSolver,
+    PseudoInverseSolver,
+    QPSolver,
+    Solver,
+    SolverResult,
+    installed_qp_solvers,
+    make_solver,
 )
 
 __all__ = [
     "PAPER_LINK_LENGTHS", "QP", "SOLVER_KINDS", "ArmSimError", "ChainState", "ControlOutput", "Controller",
-    "InvalidParameterError", "NearestPoints", "NeuralDynamicsSolver", "ObstacleState", "Params", "PathSample",
-    "PlanarChain", "PseudoInverseSolver", "QPSolver", "Solver", "SolverError", "SolverNotFoundError",
+    "DAQPSolver", "InvalidParameterError", "NearestPoints", "NeuralDynamicsSolver", "ObstacleState", "Params",
+    "PathSample", "PlanarChain", "PseudoInverseSolver", "QPSolver", "Solver", "SolverError", "SolverNotFoundError",
     "SolverResult", "build_qp", "installed_qp_solvers", "make_solver", "nearest_points",
 ]

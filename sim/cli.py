@@ -52,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--duration", type=_positive_float, help="run length [s] (default: the scenario's)")
     run.add_argument("--obstacles", choices=("solid", "ghost"), dest="obstacle_kind",
                      help="make every obstacle solid (collides) or ghost (distance only); default: the scenario's")
+    run.add_argument("--model", help="MJCF scene to load (default: models/four_link_arm/scene.xml)")
     run.add_argument("--force", action="store_true", help="write into a non-empty --out (overwrites our files)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -86,22 +87,23 @@ def cmd_list() -> int:
 
 
 def cmd_run(args) -> int:
+    from controller import make_solver
     from sim.output import prepare_out_dir, save_run
-    from sim.run import run_scenario
+    from sim.run import controller_params, make_plant, run_scenario
     from sim.scenarios import RunOptions, get_scenario
 
     scenario = get_scenario(args.scenario)
     options = RunOptions(mode=args.mode, avoidance=not args.no_avoidance, objective=args.objective, d1=args.d1,
                          solver=args.solver, qp_solver=args.qp_solver, duration=args.duration,
                          obstacle_kind=args.obstacle_kind)
-    if args.solver == "qp":
-        from controller.solvers import QPSolver
-
-        QPSolver(args.qp_solver)  # fail on a missing backend before anything is written
+    # Everything that can be refused is checked before anything is written.
+    params = controller_params(options)
+    make_solver(options.solver, params, options.qp_solver)
+    plant = make_plant(scenario, options, params, args.model)
     out = prepare_out_dir(args.out, force=args.force)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # backend chatter (OSQP status lines, sparse conversions)
-        result = run_scenario(scenario, options, progress=not args.quiet)
+        result = run_scenario(scenario, options, plant=plant, progress=not args.quiet)
     for message in result.summary.get("initial_intrusion", []):
         print(f"warning: {message}", file=sys.stderr)
     save_run(result, out)

@@ -9,16 +9,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller import ArmSimError, Controller, Params, PlanarChain, make_solver
-from sim.scenarios import RunOptions, Scenario, obstacle_states
+from controller import Controller, Params, PlanarChain, make_solver
+from controller.problem import ObstacleState, PathSample
+from sim.scenarios import RunOptions, Scenario, obstacle_states, obstacle_trajectories
 from sim.summary import summarize
 
 #: Solver status names, in the order their codes are logged (``solver_status`` column).
 STATUS_CODES = ("optimal", "relaxed", "infeasible", "settling", "failed")
 
 
+def integrate_reference(q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact double integration of a constant acceleration ``ddq`` over ``dt`` [s]."""
+    return q + dq * dt + 0.5 * ddq * (dt * dt), dq + ddq * dt
+
+
 class KinematicPlant:
-    """The ideal double integrator the paper simulates: ``ddq`` is applied exactly for one step."""
+    """The ideal double integrator the paper simulates, without MuJoCo (for the controller alone and benchmarks).
+
+    ``--mode kinematic`` runs the same integrator inside :class:`~sim.physics.MujocoPlant`, so that MuJoCo holds
+    the state and checks the geometry.
+    """
 
     def __init__(self, dt: float):
         self.dt = dt
@@ -34,13 +44,15 @@ class KinematicPlant:
         pass
 
     def apply(self, ddq: np.ndarray) -> None:
-        self.q = self.q + self.dq * self.dt + 0.5 * ddq * self.dt**2
-        self.dq = self.dq + ddq * self.dt
+        self.q, self.dq = integrate_reference(self.q, self.dq, ddq, self.dt)
 
     def extra_columns(self, n_steps: int, n_links: int, n_obst: int) -> dict[str, np.ndarray]:
         return {}
 
-    def record(self, log: dict, k: int, near) -> None:
+    def record(self, log: dict, k: int) -> None:
+        pass
+
+    def finish(self, log: dict) -> None:
         pass
 
     def close_summary(self) -> dict:
@@ -90,15 +102,16 @@ class RunResult:
 
 
 def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None = None, plant=None,
-                 progress: bool = False) -> RunResult:
+                 progress: bool = False, scene_path=None) -> RunResult:
     """Run ``scenario`` closed loop with ``options``; returns the log and the summary.
 
     Args:
         scenario: what to run.
         options: how (mode, avoidance, objective, solver, duration).
         params: controller parameters before the options change them (default: the paper's).
-        plant: the simulated arm; default chosen by ``options.mode``.
+        plant: the simulated arm; default: the MuJoCo plant in ``options.mode``.
         progress: show a progress bar on stderr.
+        scene_path: MJCF scene for the default plant (default: ``models/four_link_arm/scene.xml``).
     """
     params = controller_params(options, params)
     duration = options.duration if options.duration is not None else scenario.duration
@@ -107,7 +120,7 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
     n, n_links, n_obst = chain.n, chain.n, len(scenario.obstacles)
     controller = Controller(chain, params, make_solver(options.solver, params, options.qp_solver), scenario.q0)
     if plant is None:
-        plant = make_plant(scenario, options, params)
+        plant = make_plant(scenario, options, params, scene_path)
     plant.reset(scenario.q0, scenario.dq0, scenario.obstacles)
 
     log = _log_columns(n_steps, n, n_links, n_obst)
@@ -121,39 +134,42 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
         from tqdm import tqdm
 
         bar = tqdm(total=n_steps, unit="step", unit_scale=True, desc=scenario.name, leave=False)
-    wall_start = time.perf_counter()
+    times = np.arange(n_steps) * params.dt
+    path_r, path_dr, path_ddr = scenario.path.trajectory(times)  # (N, 2) each
+    obst_pos, obst_vel, obst_acc = obstacle_trajectories(scenario.obstacles, times)  # (N, K, 2) each
+    log["t"][:] = times
+    log["ee_des"][:] = path_r
+    log["obstacle_pos"][:] = obst_pos
+    # Per-step columns, bound once (the loop is the hot path).
+    col_q, col_dq, col_ddq, col_ee = log["q"], log["dq"], log["ddq"], log["ee"]
+    col_relaxed, col_residual, col_infeasible = log["tracking_relaxed"], log["tracking_residual"], log["infeasible"]
+    col_violation, col_status, col_crossed = log["obstacle_violation"], log["solver_status"], log["bounds_crossed"]
+    col_active, col_point, col_dist = log["active_rows"], log["link_nearest_point"], log["link_distance"]
     status_index = {name: i for i, name in enumerate(STATUS_CODES)}
+
+    wall_start = time.perf_counter()
     for k in range(n_steps):
-        t = k * params.dt
-        q, dq = plant.measure()
-        obstacles = obstacle_states(scenario.obstacles, t)
+        obstacles = ObstacleState(obst_pos[k], obst_vel[k], obst_acc[k])
         plant.move_obstacles(obstacles.pos)
-        target = scenario.path.sample(t)
-        out = controller.step(q, dq, target, obstacles)
+        q, dq = plant.measure()
+        out = controller.step(q, dq, PathSample(path_r[k], path_dr[k], path_ddr[k]), obstacles)
         result = out.result
 
-        log["t"][k] = t
-        log["q"][k] = q
-        log["dq"][k] = dq
-        log["ddq"][k] = out.ddq
-        log["ee"][k] = out.ee
-        log["ee_des"][k] = target.r
-        log["tracking_relaxed"][k] = result.relaxed
-        log["tracking_residual"][k] = result.tracking_residual
-        log["infeasible"][k] = result.infeasible
-        log["obstacle_violation"][k] = result.obstacle_violation
-        log["solver_status"][k] = status_index[result.status]
-        log["bounds_crossed"][k] = out.bounds_crossed
-        log["active_rows"][k] = int(out.active_rows.sum())
+        col_q[k] = q
+        col_dq[k] = dq
+        col_ddq[k] = out.ddq
+        col_ee[k] = out.ee
+        col_relaxed[k] = result.relaxed
+        col_residual[k] = result.tracking_residual
+        col_infeasible[k] = result.infeasible
+        col_violation[k] = result.obstacle_violation
+        col_status[k] = status_index[result.status]
+        col_crossed[k] = out.bounds_crossed
+        col_active[k] = out.active_rows.sum()
         if n_obst:
-            near = out.near
-            log["link_nearest_point"][k] = near.point
-            log["link_distance"][k] = near.distance
-            log["obstacle_pos"][k] = obstacles.pos
-            flat = int(np.argmin(near.distance))
-            log["min_distance"][k] = near.distance.flat[flat]
-            log["nearest_point"][k] = near.point.reshape(-1, 2)[flat]
-            plant.record(log, k, near)
+            col_point[k] = out.near.point
+            col_dist[k] = out.near.distance
+        plant.record(log, k)
         if k + 1 < n_steps:
             plant.apply(out.ddq)
         if bar is not None and (k % 500 == 0 or k + 1 == n_steps):
@@ -161,6 +177,12 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
     wall_time = time.perf_counter() - wall_start
     if bar is not None:
         bar.close()
+    plant.finish(log)
+    if n_obst:
+        flat = log["link_distance"].reshape(n_steps, -1)
+        best = np.argmin(flat, axis=1)
+        log["min_distance"][:] = flat[np.arange(n_steps), best]
+        log["nearest_point"][:] = log["link_nearest_point"].reshape(n_steps, -1, 2)[np.arange(n_steps), best]
 
     summary = summarize(log, scenario, options, params, wall_time)
     summary["initial_intrusion"] = start_warnings
@@ -168,17 +190,13 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
     return RunResult(log=log, summary=summary)
 
 
-def make_plant(scenario: Scenario, options: RunOptions, params: Params):
-    """The plant for ``options.mode``."""
-    if options.mode == "kinematic":
-        return KinematicPlant(params.dt)
-    try:
-        from sim.physics import PhysicsPlant
-    except ModuleNotFoundError as exc:
-        if exc.name != "sim.physics":
-            raise
-        raise ArmSimError("--mode physics arrives with the MuJoCo issue; use --mode kinematic for now") from None
-    return PhysicsPlant(scenario, options, params)
+def make_plant(scenario: Scenario, options: RunOptions, params: Params, scene_path=None):
+    """The MuJoCo plant for ``options.mode`` (``physics`` or ``kinematic``) on the scene at ``scene_path``."""
+    from sim.model import DEFAULT_SCENE
+    from sim.physics import MujocoPlant
+
+    return MujocoPlant(scenario, mode=options.mode, dt=params.dt, safety_distance=params.safety_distance,
+                       obstacle_kind=options.obstacle_kind, scene_path=scene_path or DEFAULT_SCENE)
 
 
 def _initial_intrusion(scenario: Scenario, chain: PlanarChain, params: Params) -> list[str]:

@@ -30,25 +30,23 @@ class EpicyclePath:
     terms: tuple[tuple[float, float], ...]
     period: float
 
+    def trajectory(self, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Desired positions [m], velocities [m/s], accelerations [m/s^2], each (N, 2), at ``times`` (N,) [s]."""
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        r = np.tile(np.asarray(self.centre, dtype=float), (times.size, 1))
+        dr = np.zeros_like(r)
+        ddr = np.zeros_like(r)
+        for amplitude, freq in self.terms:
+            unit = np.stack([np.cos(freq * times), np.sin(freq * times)], axis=1)  # (N, 2)
+            r += amplitude * unit
+            dr += amplitude * freq * np.stack([-unit[:, 1], unit[:, 0]], axis=1)
+            ddr -= amplitude * freq * freq * unit
+        return r, dr, ddr
+
     def sample(self, t: float) -> PathSample:
         """Desired position [m], velocity [m/s] and acceleration [m/s^2] at time ``t`` [s]."""
-        r = np.array(self.centre, dtype=float)
-        dr = np.zeros(2)
-        ddr = np.zeros(2)
-        for amplitude, freq in self.terms:
-            c, s = math.cos(freq * t), math.sin(freq * t)
-            r += amplitude * np.array([c, s])
-            dr += amplitude * freq * np.array([-s, c])
-            ddr -= amplitude * freq * freq * np.array([c, s])
-        return PathSample(r, dr, ddr)
-
-    def positions(self, times: np.ndarray) -> np.ndarray:
-        """(N, 2) desired positions at ``times`` (N,) [m] (for plots and video)."""
-        times = np.asarray(times, dtype=float)
-        out = np.tile(np.asarray(self.centre, dtype=float), (times.size, 1))
-        for amplitude, freq in self.terms:
-            out += amplitude * np.stack([np.cos(freq * times), np.sin(freq * times)], axis=1)
-        return out
+        r, dr, ddr = self.trajectory([t])
+        return PathSample(r[0], dr[0], ddr[0])
 
 
 def circle_path(centre, radius: float, angular_speed: float) -> EpicyclePath:
@@ -66,10 +64,16 @@ class LinearMotion:
     start: tuple[float, float]
     velocity: tuple[float, float] = (0.0, 0.0)
 
+    def trajectory(self, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions [m], velocities [m/s], accelerations [m/s^2], each (N, 2), at ``times`` (N,) [s]."""
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        v = np.array(self.velocity, dtype=float)
+        pos = np.asarray(self.start, dtype=float) + times[:, None] * v
+        return pos, np.tile(v, (times.size, 1)), np.zeros((times.size, 2))
+
     def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Position [m], velocity [m/s], acceleration [m/s^2] at ``t`` [s]."""
-        v = np.array(self.velocity, dtype=float)
-        return np.array(self.start, dtype=float) + v * t, v, np.zeros(2)
+        return tuple(x[0] for x in self.trajectory([t]))
 
 
 @dataclass(frozen=True)
@@ -81,13 +85,17 @@ class CircularMotion:
     angular_speed: float
     phase: float = 0.0
 
+    def trajectory(self, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions [m], velocities [m/s], accelerations [m/s^2], each (N, 2), at ``times`` (N,) [s]."""
+        angle = self.angular_speed * np.atleast_1d(np.asarray(times, dtype=float)) + self.phase
+        unit = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+        w, radius = self.angular_speed, self.radius
+        pos = np.asarray(self.centre, dtype=float) + radius * unit
+        return pos, radius * w * np.stack([-unit[:, 1], unit[:, 0]], axis=1), -radius * w * w * unit
+
     def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Position [m], velocity [m/s], acceleration [m/s^2] at ``t`` [s]."""
-        a = self.angular_speed * t + self.phase
-        c, s = math.cos(a), math.sin(a)
-        w = self.angular_speed
-        pos = np.array(self.centre, dtype=float) + self.radius * np.array([c, s])
-        return pos, self.radius * w * np.array([-s, c]), -self.radius * w * w * np.array([c, s])
+        return tuple(x[0] for x in self.trajectory([t]))
 
 
 @dataclass(frozen=True)
@@ -102,19 +110,24 @@ class Obstacle:
     """
 
     motion: LinearMotion | CircularMotion
-    radius: float = 0.04
+    radius: float = 0.06
     solid: bool = True
     name: str = "obstacle"
 
 
+def obstacle_trajectories(obstacles, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centres [m], velocities [m/s] and accelerations [m/s^2] of all obstacles, each (N, K, 2), at ``times``."""
+    times = np.atleast_1d(np.asarray(times, dtype=float))
+    out = np.zeros((3, times.size, len(obstacles), 2))
+    for k, obstacle in enumerate(obstacles):
+        out[:, :, k, :] = obstacle.motion.trajectory(times)
+    return out[0], out[1], out[2]
+
+
 def obstacle_states(obstacles, t: float) -> ObstacleState:
     """Centres, velocities and accelerations of all obstacles at ``t`` [s]."""
-    if not obstacles:
-        return ObstacleState.none()
-    pos, vel, acc = np.empty((len(obstacles), 2)), np.empty((len(obstacles), 2)), np.empty((len(obstacles), 2))
-    for k, obstacle in enumerate(obstacles):
-        pos[k], vel[k], acc[k] = obstacle.motion.state(t)
-    return ObstacleState(pos, vel, acc)
+    pos, vel, acc = obstacle_trajectories(obstacles, [t])
+    return ObstacleState(pos[0], vel[0], acc[0])
 
 
 # ----------------------------------------------------------------------------------------------- scenarios

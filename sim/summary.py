@@ -66,7 +66,25 @@ def summarize(log: dict, scenario, options, params: Params, wall_time: float) ->
         "obstacles": [{"name": o.name, "radius": o.radius,
                        "kind": options.obstacle_kind or ("solid" if o.solid else "ghost")}
                       for o in scenario.obstacles],
+        **_mujoco_fields(log),
         "wall_time": float(wall_time),
         "real_time_factor": float(t[-1] / wall_time) if wall_time > 0 else None,
     }
     return summary
+
+
+def _mujoco_fields(log: dict) -> dict:
+    """Cross-check and contact figures, when the run had MuJoCo in it."""
+    if "mj_distance" not in log:
+        return {}
+    fields = {
+        "contact_steps": int((log["contacts"] > 0).sum()),
+        "max_joint_tracking_error": float(log["joint_tracking_error"].max()),
+    }
+    if log["mj_distance"].size:
+        fields["max_distance_disagreement"] = float(np.abs(log["mj_distance"] - log["link_distance"]).max())
+        fields["max_nearest_point_disagreement"] = float(
+            np.linalg.norm(log["mj_nearest_point"] - log["link_nearest_point"], axis=-1).max())
+    else:
+        fields["max_distance_disagreement"] = fields["max_nearest_point_disagreement"] = 0.0
+    return fields

@@ -91,3 +91,22 @@ def test_unwritable_out_is_refused(tmp_path):
 def test_invalid_options_are_refused(tmp_path, args, fragment):
     result = _armsim("run", "three-ring", "--mode", "kinematic", "--out", str(tmp_path / "x"), *args)
     assert result.returncode != 0 and fragment in result.stderr and "Traceback" not in result.stderr
+
+
+def test_physics_is_the_default_mode_and_logs_mujoco_columns(tmp_path):
+    out = tmp_path / "phys"
+    assert main(["run", "circle-dynamic", "--duration", "1.0", "--out", str(out), "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["options"]["mode"] == "physics"
+    for field in ("max_distance_disagreement", "contact_steps", "mujoco_warnings", "max_joint_tracking_error"):
+        assert field in summary
+    with np.load(out / "log.npz") as log:
+        assert log["mj_distance"].shape == log["link_distance"].shape
+        assert log["contacts"].shape == log["joint_tracking_error"].shape == (1001,)
+
+
+def test_bad_model_path_is_one_line_and_writes_nothing(tmp_path):
+    out = tmp_path / "x"
+    _one_line_error(_armsim("run", "circle-dynamic", "--model", str(tmp_path / "none.xml"), "--out", str(out)),
+                    "does not exist")
+    assert not out.exists()

@@ -5,6 +5,7 @@ import pytest
 
 from controller import (
     QP,
+    DAQPSolver,
     NeuralDynamicsSolver,
     ObstacleState,
     PathSample,
@@ -42,6 +43,7 @@ def _infeasible_qp(chain, params):
 def test_qp_backends_agree_and_meet_every_row(chain, params):
     qp = _feasible_qp(chain, params)
     solutions = {name: QPSolver(name).solve(qp) for name in installed_qp_solvers()}
+    solutions["daqp-direct"] = DAQPSolver().solve(qp)
     assert "osqp" in solutions
     for name, result in solutions.items():
         assert result.status == "optimal", name
@@ -90,8 +92,8 @@ def test_substeps_do_not_change_the_fixed_point(chain, params):
 def test_infeasible_start_relaxes_tracking_never_obstacles_or_bounds(chain, params):
     """At t = 0 of circle-dynamic the hard QP has no solution (DESIGN section 1)."""
     qp = _infeasible_qp(chain, params)
-    for name in installed_qp_solvers():
-        result = QPSolver(name).solve(qp)
+    for name, solver in [(n, QPSolver(n)) for n in installed_qp_solvers()] + [("daqp-direct", DAQPSolver())]:
+        result = solver.solve(qp)
         assert result.status == "relaxed" and result.relaxed and not result.infeasible, name
         assert result.tracking_residual > 1e-3
         assert np.all(result.ddq >= qp.lo - 1e-12) and np.all(result.ddq <= qp.hi + 1e-12)
@@ -103,6 +105,7 @@ def test_conflicting_obstacle_rows_minimise_their_violation_within_the_bounds(ch
     qp.h = qp.h - 50.0  # demands far beyond what 2 rad/s^2 can give
     result = QPSolver("osqp").solve(qp)
     assert result.status == "infeasible" and result.infeasible
+    np.testing.assert_allclose(DAQPSolver().solve(qp).ddq, result.ddq, atol=1e-5)
     assert result.obstacle_violation > 0 and np.all(np.isfinite(result.ddq))
     assert np.all(result.ddq >= qp.lo - 1e-12) and np.all(result.ddq <= qp.hi + 1e-12)
     # Minimising the violation of the binding rows means pushing link 1's barrier as hard as the bound allows.

@@ -7,7 +7,7 @@ from controller.params import Params
 from controller.solvers.base import Solver, SolverResult, residuals
 from controller.solvers.neural_dynamics import NeuralDynamicsSolver
 from controller.solvers.pseudo_inverse import PseudoInverseSolver
-from controller.solvers.qpsolvers_ import QPSolver, installed_qp_solvers
+from controller.solvers.qpsolvers_ import DAQPSolver, QPSolver, installed_qp_solvers
 
 #: Solver kinds accepted by :func:`make_solver` (``--solver`` on the command line).
 SOLVER_KINDS = ("rnn", "qp", "pinv")
@@ -18,11 +18,13 @@ def make_solver(kind: str, params: Params, qp_solver: str = "osqp") -> Solver:
     if kind == "rnn":
         return NeuralDynamicsSolver(dt=params.dt, eps=params.eps, substeps=params.rnn_substeps)
     if kind == "qp":
+        if qp_solver == "daqp" and "daqp" in installed_qp_solvers():
+            return DAQPSolver(relax_weight=params.relax_weight)
         return QPSolver(qp_solver, relax_weight=params.relax_weight)
     if kind == "pinv":
         return PseudoInverseSolver()
     raise SolverNotFoundError(f"unknown solver {kind!r}; valid: {', '.join(SOLVER_KINDS)}")
 
 
-__all__ = ["SOLVER_KINDS", "NeuralDynamicsSolver", "PseudoInverseSolver", "QPSolver", "Solver", "SolverResult",
-           "installed_qp_solvers", "make_solver", "residuals"]
+__all__ = ["SOLVER_KINDS", "DAQPSolver", "NeuralDynamicsSolver", "PseudoInverseSolver", "QPSolver", "Solver",
+           "SolverResult", "installed_qp_solvers", "make_solver", "residuals"]

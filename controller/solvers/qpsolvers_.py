@@ -64,6 +64,7 @@ class QPSolver(Solver):
         self.options = {**TIGHT_SETTINGS.get(backend, {}), **options}
 
     def _solve(self, H, c, G, h, A, b, lo, hi):
+        """One QP through the backend: the solution, or None when it found none (infeasible or failed)."""
         import qpsolvers
 
         problem = qpsolvers.Problem(H, c, G if G.size else None, h if h.size else None,
@@ -118,3 +119,28 @@ class QPSolver(Solver):
         tracking, violation = residuals(qp, x)
         return SolverResult(ddq=x, status=status, tracking_residual=tracking, obstacle_violation=violation,
                             relaxed=status != "optimal", infeasible=status == "infeasible")
+
+
+class DAQPSolver(QPSolver):
+    """:class:`QPSolver` with DAQP called directly (same problem, same relaxations), without qpsolvers' per-call
+    conversions: the benchmark's fast exact path. ``make_solver("qp", params, "daqp")`` uses it."""
+
+    def __init__(self, relax_weight: float = 1e6, **options):
+        super().__init__("daqp", relax_weight=relax_weight, **options)
+
+    def _solve(self, H, c, G, h, A, b, lo, hi):
+        import daqp
+
+        n_box, n_ineq, n_eq = lo.size, h.size, b.size
+        upper = np.concatenate([np.minimum(hi, 1e30), h, b])
+        lower = np.concatenate([np.maximum(lo, -1e30), np.full(n_ineq, -1e30), b])
+        sense = np.zeros(n_box + n_ineq + n_eq, dtype=np.intc)
+        sense[n_box + n_ineq:] = 5  # equality rows
+        rows = np.vstack([G, A]) if n_ineq else A
+        try:
+            x, _, exitflag, _ = daqp.solve(H, c, np.ascontiguousarray(rows), upper, lower, sense, **self.options)
+        except Exception:  # noqa: BLE001 - a backend error must become a recorded failure, not a crash
+            return None
+        if exitflag <= 0 or not np.all(np.isfinite(x)):
+            return None
+        return x

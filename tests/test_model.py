@@ -1,0 +1,133 @@
+"""The MJCF model: compiles and steps cleanly, and MuJoCo agrees with our kinematics and geometry."""
+
+import glob
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from controller import InvalidParameterError, nearest_points
+from sim.model import DEFAULT_SCENE, ModelError, load_scene
+from sim.physics import MujocoPlant, centre_line_from_surface
+from sim.scenarios import LinearMotion, Obstacle, get_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENES = sorted(glob.glob(str(ROOT / "models" / "**" / "scene*.xml"), recursive=True))
+
+
+def test_there_is_a_scene():
+    assert SCENES
+
+
+@pytest.mark.parametrize("path", SCENES)
+def test_every_scene_compiles_and_steps_without_warnings(path, rng):
+    scene = load_scene([Obstacle(LinearMotion((0.3, 0.4))), Obstacle(LinearMotion((-0.2, 0.2)), solid=False)], path)
+    model = scene.model
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home"))
+    low, high = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
+    for step in range(int(round(1.0 / model.opt.timestep))):
+        if step % 50 == 0:
+            data.ctrl[:] = rng.uniform(low, high)
+        mujoco.mj_step(model, data)
+    assert sum(w.number for w in data.warning) == 0
+    assert np.all(np.isfinite(data.qpos)) and np.all(np.abs(data.qpos[scene.joint_qpos]) <= 2.0 + 1e-3)
+
+
+def _random_state(plant, rng):
+    q, dq = rng.uniform(-2, 2, 4), rng.uniform(-2, 2, 4)
+    plant.data.qpos[plant.scene.joint_qpos] = q
+    plant.data.qvel[plant.scene.joint_dof] = dq
+    mujoco.mj_forward(plant.model, plant.data)
+    return q, dq
+
+
+@pytest.fixture
+def plant():
+    return MujocoPlant(get_scenario("circle-dynamic"), mode="kinematic")
+
+
+def test_joint_and_tip_positions_match_the_sites(plant, chain, rng):
+    for _ in range(20):
+        q, dq = _random_state(plant, rng)
+        state = chain.state(q, dq)
+        sites = plant.data.site_xpos[np.append(plant.scene.joint_sites, plant.scene.ee_site)]
+        np.testing.assert_allclose(state.points, sites[:, :2], atol=1e-12)
+        assert np.allclose(sites[:, 2], plant.scene.plane_z)
+
+
+def test_point_jacobian_and_jdot_match_mj_jac_and_mj_jacdot(plant, chain, rng):
+    model, data, scene = plant.model, plant.data, plant.scene
+    for _ in range(20):
+        q, dq = _random_state(plant, rng)
+        state = chain.state(q, dq)
+        link, lam = int(rng.integers(0, 4)), float(rng.uniform(0, 1))
+        point = np.append(state.material_points(np.array([link]), np.array([lam]))[0], scene.plane_z)
+        body = model.geom_bodyid[scene.link_geoms[link]]
+        jacp, jacp_dot = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+        mujoco.mj_jac(model, data, jacp, None, point, body)
+        mujoco.mj_jacDot(model, data, jacp_dot, None, point, body)
+        ours = state.point_jacobian([link], [lam])[0]
+        np.testing.assert_allclose(ours, jacp[:2, scene.joint_dof], atol=1e-12)
+        assert np.allclose(jacp[2], 0.0)
+        # mj_jacDot is dJ/dt of the point fixed in the body: our Jdot_dq at the same material point.
+        np.testing.assert_allclose(state.point_jdot_dq([link], [lam])[0], jacp_dot[:2, scene.joint_dof] @ dq,
+                                   atol=1e-10)
+
+
+def test_mj_geom_distance_agrees_with_our_nearest_points(rng):
+    obstacles = [Obstacle(LinearMotion(tuple(rng.uniform(-0.8, 0.8, 2)))) for _ in range(3)]
+    scenario = get_scenario("circle-static").with_changes(obstacles=tuple(obstacles))
+    plant = MujocoPlant(scenario, mode="kinematic")
+    from controller import PlanarChain
+
+    chain = PlanarChain(scenario.link_lengths)
+    fromto = np.zeros((4, 3, 6))
+    surface = np.zeros((4, 3))
+    worst = 0.0
+    for _ in range(50):
+        q, dq = _random_state(plant, rng)
+        centres = plant.data.mocap_pos[plant.scene.obstacle_mocap, :2]
+        for i, g in enumerate(plant.scene.link_geoms):
+            for k, o in enumerate(plant.scene.obstacle_geoms):
+                surface[i, k] = mujoco.mj_geomDistance(plant.model, plant.data, int(g), int(o), 10.0, fromto[i, k])
+        distance, point = centre_line_from_surface(surface, fromto, plant.scene.link_radius,
+                                                   plant.scene.obstacle_radius)
+        near = nearest_points(chain.state(q, dq).points, centres)
+        worst = max(worst, np.abs(distance - near.distance).max())
+        np.testing.assert_allclose(point, near.point, atol=1e-6)
+    assert worst <= 1e-6
+
+
+def test_missing_or_broken_model_is_one_clear_error(tmp_path):
+    with pytest.raises(ModelError, match="does not exist"):
+        load_scene([], tmp_path / "nope.xml")
+    broken = tmp_path / "broken.xml"
+    broken.write_text("<mujoco><worldbody><geom type='sphere'/></worldbody>")
+    with pytest.raises(ModelError, match="does not load"):
+        load_scene([], broken)
+
+
+def test_model_lacking_what_the_loop_needs_names_it(tmp_path):
+    text = (ROOT / "models" / "four_link_arm" / "four_link_arm.xml").read_text()
+    text = text.replace('<jointvel name="joint4_vel" joint="joint4"/>', "")
+    text = text.replace('<site name="ee" pos="0.212 0 0" rgba="0.9 0.2 0.2 1" group="2"/>', "")
+    (tmp_path / "arm.xml").write_text(text)
+    (tmp_path / "scene.xml").write_text('<mujoco><include file="arm.xml"/></mujoco>')
+    with pytest.raises(ModelError, match="sensor 'joint4_vel'") as info:
+        load_scene([], tmp_path / "scene.xml")
+    assert "site 'ee'" in str(info.value)
+
+
+@pytest.mark.parametrize("radius,fragment", [(0.0, "must be > 0"), (-0.01, "must be > 0"),
+                                             (0.08, r"0.025 m \+ obstacle radius 0.08 m")])
+def test_bad_obstacle_radius_names_the_numbers(radius, fragment):
+    with pytest.raises(InvalidParameterError, match=fragment):
+        load_scene([Obstacle(LinearMotion((0.3, 0.3)), radius=radius)], DEFAULT_SCENE)
+
+
+def test_solid_and_ghost_obstacles(rng):
+    scene = load_scene([Obstacle(LinearMotion((0.3, 0.3))), Obstacle(LinearMotion((0.5, 0.1)), solid=False)])
+    assert scene.obstacle_solid.tolist() == [True, False]
+    assert load_scene([Obstacle(LinearMotion((0.3, 0.3)))], obstacle_kind="ghost").obstacle_solid.tolist() == [False]
