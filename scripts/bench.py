@@ -8,5 +8,6 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--duration", type=float, default=15.0, help="simulated seconds per real-time figure")
     parser.add_argument("--modes", nargs="+", default=["kinematic", "physics"], choices=["kinematic", "physics"])
+    parser.add_argument("--no-video", action="store_true", help="skip the rendering figure")
     args = parser.parse_args()
-    run_bench(duration=args.duration, modes=tuple(args.modes))
+    run_bench(duration=args.duration, modes=tuple(args.modes), video=not args.no_video)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 import warnings
 
@@ -47,7 +48,33 @@ def real_time_factor(scenario_name: str, mode: str, kind: str, backend: str, dur
     return summary["duration"] / summary["wall_time"]
 
 
-def run_bench(duration: float = 15.0, modes: tuple[str, ...] = ("kinematic",)) -> list[dict]:
+def render_cost(duration: float = 5.0, width: int = 640, height: int = 480, fps: float = 30.0) -> dict:
+    """Rendering plus encoding cost per frame [ms] of a circle-dynamic log, and the GL render alone."""
+    import tempfile
+    from pathlib import Path
+
+    from sim.model import load_scene
+    from sim.render import FrameRenderer, check_gl_environment, frame_indices, obstacles_from_summary, render_log
+
+    check_gl_environment()
+    result = run_scenario(get_scenario("circle-dynamic"), RunOptions(mode="kinematic", duration=duration))
+    log, summary = result.log, result.summary
+    with tempfile.TemporaryDirectory() as tmp:
+        render_log(log, summary, Path(tmp) / "warm.mp4", fps=fps, width=width, height=height)  # warm-up
+        info = render_log(log, summary, Path(tmp) / "bench.mp4", fps=fps, width=width, height=height)
+    renderer = FrameRenderer(load_scene(obstacles_from_summary(summary, log)), width, height, log["ee_des"])
+    rows = frame_indices(log["t"], fps)
+    start = time.perf_counter()
+    for row in rows:
+        renderer.data.qpos[renderer.scene.joint_qpos] = log["q"][row]
+        renderer.renderer.update_scene(renderer.data, camera=renderer.camera, scene_option=renderer.option)
+        renderer.renderer.render()
+    gl = (time.perf_counter() - start) / rows.size
+    renderer.close()
+    return {"frames": info["frames"], "ms_per_frame": info["ms_per_frame"], "gl_ms_per_frame": gl * 1e3}
+
+
+def run_bench(duration: float = 15.0, modes: tuple[str, ...] = ("kinematic",), video: bool = False) -> list[dict]:
     """Print and return the benchmark figures."""
     rows = []
     warnings.simplefilter("ignore")
@@ -66,4 +93,10 @@ def run_bench(duration: float = 15.0, modes: tuple[str, ...] = ("kinematic",)) -
             rtf = real_time_factor("circle-dynamic", mode, kind, backend, duration)
             print(f"  {label:14s} {rtf:8.1f}x real time")
             rows.append({"what": "real_time_factor", "mode": mode, "solver": label, "factor": rtf})
+    if video:
+        cost = render_cost()
+        print(f"video at 640x480, 30 fps ({cost['frames']} frames, off-screen {os.environ['MUJOCO_GL']})")
+        print(f"  render + draw + encode {cost['ms_per_frame']:8.2f} ms/frame")
+        print(f"  of which GL render     {cost['gl_ms_per_frame']:8.2f} ms/frame")
+        rows.append({"what": "video", **cost})
     return rows

@@ -30,6 +30,20 @@ def _non_negative_float(text: str) -> float:
     return value
 
 
+def _size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not WIDTHxHEIGHT, e.g. 640x480") from None
+    return width, height
+
+
+def _add_video_options(parser, required: bool) -> None:
+    parser.add_argument("--video", required=required, help="MP4 to write (off-screen, MUJOCO_GL=egl by default)")
+    parser.add_argument("--fps", type=_positive_float, default=30.0, help="video frame rate (default 30)")
+    parser.add_argument("--size", type=_size, default=(640, 480), help="video size WIDTHxHEIGHT (default 640x480)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="armsim", description="Bi-criteria acceleration-level obstacle avoidance of a redundant planar arm.")
@@ -55,9 +69,39 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--model", help="MJCF scene to load (default: models/four_link_arm/scene.xml)")
     run.add_argument("--force", action="store_true", help="write into a non-empty --out (overwrites our files)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_video_options(run, required=False)
+
+    render = sub.add_parser("render", help="replay a finished run's log through the model into an MP4")
+    render.add_argument("run_dir", help="a run folder written by `armsim run`")
+    render.add_argument("--model", help="MJCF scene (default: models/four_link_arm/scene.xml)")
+    render.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_video_options(render, required=True)
+
+    compare = sub.add_parser("compare", help="video: the run with avoidance, and without it as a translucent ghost")
+    compare.add_argument("scenario", help="scenario name (see `armsim list`)")
+    compare.add_argument("--mode", choices=("physics", "kinematic"), default="physics")
+    compare.add_argument("--solver", choices=("rnn", "qp", "pinv"), default="rnn")
+    compare.add_argument("--qp-solver", default="osqp")
+    compare.add_argument("--duration", type=_positive_float, help="run length [s] (default: the scenario's)")
+    compare.add_argument("--obstacles", choices=("solid", "ghost"), dest="obstacle_kind")
+    compare.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_video_options(compare, required=True)
+
+    reproduce = sub.add_parser("reproduce", help="every experiment of the paper: videos, figures, report")
+    reproduce.add_argument("--out", required=True, help="folder to write (new or empty, or use --force)")
+    reproduce.add_argument("--mode", choices=("physics", "kinematic"), default="physics")
+    reproduce.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel runs (default: cores)")
+    reproduce.add_argument("--videos", choices=("avoidance", "all", "none"), default="avoidance",
+                           help="which runs get a video (default: the avoidance experiment's, plus compare videos)")
+    reproduce.add_argument("--fps", type=_positive_float, default=30.0)
+    reproduce.add_argument("--size", type=_size, default=(640, 480))
+    reproduce.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    reproduce.add_argument("--quiet", action="store_true", help="no progress bar")
 
     bench = sub.add_parser("bench", help="print per-step cost of each solver and real-time factors")
     bench.add_argument("--duration", type=_positive_float, default=15.0, help="simulated seconds per figure")
+    bench.add_argument("--modes", nargs="+", default=["kinematic", "physics"], choices=["kinematic", "physics"])
+    bench.add_argument("--no-video", action="store_true", help="skip the rendering figure")
     return parser
 
 
@@ -97,6 +141,10 @@ def cmd_run(args) -> int:
                          solver=args.solver, qp_solver=args.qp_solver, duration=args.duration,
                          obstacle_kind=args.obstacle_kind)
     # Everything that can be refused is checked before anything is written.
+    if args.video:
+        from sim.render import check_video_request
+
+        check_video_request(args.video, args.fps, *args.size)
     params = controller_params(options)
     make_solver(options.solver, params, options.qp_solver)
     plant = make_plant(scenario, options, params, args.model)
@@ -108,26 +156,84 @@ def cmd_run(args) -> int:
         print(f"warning: {message}", file=sys.stderr)
     save_run(result, out)
     print(f"{scenario.name} ({options.mode}, {options.solver}): {describe_summary(result.summary)} -> {out}")
+    if args.video:
+        from sim.render import render_log
+
+        info = render_log(result.log, result.summary, args.video, fps=args.fps, width=args.size[0],
+                          height=args.size[1], scene_path=args.model, progress=not args.quiet)
+        print(f"video: {info['frames']} frames at {info['fps']:g} fps, {info['ms_per_frame']:.1f} ms/frame "
+              f"-> {args.video}")
+    return 0
+
+
+def cmd_render(args) -> int:
+    from sim.output import load_log, load_summary
+    from sim.render import check_video_request, render_log
+
+    check_video_request(args.video, args.fps, *args.size)
+    log, summary = load_log(args.run_dir), load_summary(args.run_dir)
+    info = render_log(log, summary, args.video, fps=args.fps, width=args.size[0], height=args.size[1],
+                      scene_path=args.model, progress=not args.quiet)
+    print(f"video: {info['frames']} frames at {info['fps']:g} fps, {info['ms_per_frame']:.1f} ms/frame "
+          f"-> {args.video}")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from sim.render import check_video_request, render_log
+    from sim.run import run_scenario
+    from sim.scenarios import RunOptions, get_scenario
+
+    scenario = get_scenario(args.scenario)
+    check_video_request(args.video, args.fps, *args.size)
+    common = {"mode": args.mode, "solver": args.solver, "qp_solver": args.qp_solver, "duration": args.duration,
+              "obstacle_kind": args.obstacle_kind}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        real = run_scenario(scenario, RunOptions(**common), progress=not args.quiet)
+        shadow = run_scenario(scenario, RunOptions(avoidance=False, **common), progress=not args.quiet)
+    print(f"with avoidance:    {describe_summary(real.summary)}")
+    print(f"without avoidance: {describe_summary(shadow.summary)}")
+    info = render_log(real.log, real.summary, args.video, fps=args.fps, width=args.size[0], height=args.size[1],
+                      ghost_log=shadow.log, progress=not args.quiet)
+    print(f"video: {info['frames']} frames, {info['ms_per_frame']:.1f} ms/frame -> {args.video}")
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    from sim.output import prepare_out_dir
+    from sim.reproduce import reproduce
+
+    if args.workers < 1:
+        raise ArmSimError(f"--workers {args.workers} must be >= 1")
+    out = prepare_out_dir(args.out, force=args.force)
+    report = reproduce(out, mode=args.mode, workers=args.workers, videos=args.videos, fps=args.fps,
+                       width=args.size[0], height=args.size[1], progress=not args.quiet)
+    print(f"reproduce: {len(report['runs'])} runs in {report['total_seconds']:.1f} s -> {out / 'report.html'}")
     return 0
 
 
 def cmd_bench(args) -> int:
     from sim.bench import run_bench
 
-    run_bench(duration=args.duration)
+    run_bench(duration=args.duration, modes=tuple(args.modes), video=not args.no_video)
     return 0
 
 
+COMMANDS = {"run": cmd_run, "render": cmd_render, "compare": cmd_compare, "reproduce": cmd_reproduce,
+            "bench": cmd_bench}
+
+
 def main(argv=None) -> int:
-    os.environ.setdefault("MUJOCO_GL", "egl")
     args = build_parser().parse_args(argv)
     try:
         if args.command == "list":
             return cmd_list()
-        if args.command == "run":
-            return cmd_run(args)
-        if args.command == "bench":
-            return cmd_bench(args)
+        # MuJoCo reads MUJOCO_GL when it is imported and refuses unknown values: check it first (default egl).
+        from sim.render import check_gl_environment
+
+        check_gl_environment()
+        return COMMANDS[args.command](args)
     except ArmSimError as exc:
         print(f"armsim: error: {exc}", file=sys.stderr)
         return 2

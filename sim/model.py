@@ -30,7 +30,7 @@ _OBJ = {"joint": mujoco.mjtObj.mjOBJ_JOINT, "geom": mujoco.mjtObj.mjOBJ_GEOM, "s
 #: Colours of solid and ghost obstacles, and of the translucent safety disc drawn around each centre.
 SOLID_RGBA = (0.85, 0.25, 0.2, 1.0)
 GHOST_RGBA = (0.85, 0.25, 0.2, 0.35)
-DISC_RGBA = (0.95, 0.6, 0.2, 0.18)
+DISC_RGBA = (1.0, 0.55, 0.1, 0.3)
 
 
 class ModelError(ArmSimError):

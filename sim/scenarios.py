@@ -241,10 +241,12 @@ def _pair(scenario, label_a, label_b, options_a, options_b):
 def experiments(mode: str = "physics") -> dict[str, list[RunSpec]]:
     """The paper's experiments (DESIGN section 2) as lists of runs."""
     two_periods = 2 * _CIRCLE.period + 0.07  # about 25.2 s
+    # Without avoidance the obstacle is a ghost, the paper's point obstacle: the arm passes through it, and the
+    # table shows the paper's near-collision distances (a solid sphere would push the arm off instead).
     return {
         "avoidance": [spec for name in SCENARIOS for spec in _pair(
             name, "with avoidance", "without avoidance",
-            RunOptions(mode=mode), RunOptions(mode=mode, avoidance=False))],
+            RunOptions(mode=mode), RunOptions(mode=mode, avoidance=False, obstacle_kind="ghost"))],
         "rmp-vs-man": _pair("circle-static", "bi-criteria", "MAN",
                             RunOptions(mode=mode, duration=two_periods),
                             RunOptions(mode=mode, duration=two_periods, objective="man")),

@@ -43,6 +43,7 @@ def summarize(log: dict, scenario, options, params: Params, wall_time: float) ->
     i_min = int(np.argmin(log["min_distance"])) if has_obstacles else 0
     summary = {
         "scenario": scenario.name,
+        "link_lengths": list(scenario.link_lengths),
         "options": dataclasses.asdict(options),
         "params": dataclasses.asdict(params),
         "duration": float(t[-1]),

@@ -20,6 +20,6 @@
   <worldbody>
     <light pos="0.3 0.2 3" dir="0 0 -1" directional="true" castshadow="false"/>
     <geom name="floor" type="plane" size="2 2 0.05" material="grid" contype="0" conaffinity="0"/>
-    <camera name="top" pos="0.3 0.2 2.1" xyaxes="1 0 0 0 1 0" fovy="45"/>
+    <camera name="top" pos="0.3 0.25 1.6" xyaxes="1 0 0 0 1 0" fovy="45"/>
   </worldbody>
 </mujoco>

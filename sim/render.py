@@ -1,0 +1,280 @@
+"""Off-screen rendering of runs to MP4: the arm, obstacles, safety discs, desired and traced tip paths, a caption.
+
+Frames are rendered from a run's log (the same function serves ``armsim run --video`` and ``armsim render``, so
+both give the same frames), at video rate, not every control step.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from controller.errors import ArmSimError
+
+#: Values of MUJOCO_GL this project can render with (MuJoCo refuses any other value at import).
+GL_BACKENDS = ("egl", "osmesa", "glx", "glfw")
+_INSTALL_HINT = ("off-screen rendering needs Mesa's EGL (Debian: apt install libegl1 libgl1-mesa-dri) with "
+                 "MUJOCO_GL=egl, or OSMesa (apt install libosmesa6) with MUJOCO_GL=osmesa")
+
+
+class RenderError(ArmSimError):
+    """Off-screen rendering is not available, or a video cannot be written."""
+
+
+def check_gl_environment() -> str:
+    """Default ``MUJOCO_GL`` to ``egl`` and refuse a value MuJoCo cannot use, before MuJoCo is imported."""
+    value = os.environ.setdefault("MUJOCO_GL", "egl").strip().lower()
+    if value not in GL_BACKENDS:
+        raise RenderError(f"MUJOCO_GL={os.environ['MUJOCO_GL']!r} is not a rendering backend "
+                          f"(allowed: {', '.join(GL_BACKENDS)}); {_INSTALL_HINT}")
+    return value
+
+
+def make_renderer(model, width: int, height: int):
+    """A ``mujoco.Renderer``; falls back from EGL to OSMesa; one clear error if neither loads."""
+    import mujoco
+
+    model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
+    model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
+    # Fast settings for software GL (llvmpipe): no multisampling, no shadows, coarser tessellation.
+    model.vis.quality.offsamples = 0
+    model.vis.quality.shadowsize = 0
+    model.vis.quality.numslices = 12
+    model.vis.quality.numstacks = 8
+    try:
+        return mujoco.Renderer(model, height=height, width=width)
+    except Exception as first:  # noqa: BLE001 - any GL failure becomes the fallback or one clear error
+        first_error = str(first).strip().splitlines()[0] if str(first).strip() else type(first).__name__
+    try:
+        from mujoco import osmesa
+        from mujoco.rendering.classic import gl_context
+
+        gl_context.GLContext = osmesa.GLContext
+        return mujoco.Renderer(model, height=height, width=width)
+    except Exception:  # noqa: BLE001
+        raise RenderError(f"cannot render off-screen (MUJOCO_GL={os.environ.get('MUJOCO_GL')}: {first_error}; "
+                          f"OSMesa fallback failed too); {_INSTALL_HINT}") from None
+
+
+def _polyline(points: np.ndarray, max_segments: int) -> np.ndarray:
+    """At most ``max_segments + 1`` points of a path, evenly picked (first and last kept)."""
+    if len(points) <= max_segments + 1:
+        return points
+    index = np.unique(np.linspace(0, len(points) - 1, max_segments + 1).round().astype(int))
+    return points[index]
+
+
+class FrameRenderer:
+    """Renders frames of one scene.
+
+    Args:
+        scene: the compiled scene (obstacles as mocap bodies).
+        width, height: frame size [px].
+        desired_path: (M, 2) the desired tip path to draw [m].
+        link_lengths: link lengths of the arm [m] (for the ghost arm of ``compare``).
+    """
+
+    GHOST_RGBA = np.array([0.3, 0.3, 0.35, 0.3], dtype=np.float32)
+    FLOOR_RGBA = np.array([0.93, 0.93, 0.9, 1.0], dtype=np.float32)
+
+    def __init__(self, scene, width: int, height: int, desired_path: np.ndarray, link_lengths=None):
+        import mujoco
+
+        self.mujoco = mujoco
+        self.scene = scene
+        self.model = scene.model
+        self.data = mujoco.MjData(self.model)
+        self.renderer = make_renderer(self.model, width, height)
+        self.camera = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, "top")
+        if self.camera < 0:
+            self.camera = -1
+        self.option = mujoco.MjvOption()
+        self.option.geomgroup[3] = 1  # collision capsules are the links' visible shape
+        # A textured floor costs llvmpipe about 2.5 ms a frame; a plain one half of that.
+        floor = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        if floor >= 0:
+            self.model.geom_matid[floor] = -1
+            self.model.geom_rgba[floor] = self.FLOOR_RGBA
+        for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION,
+                     mujoco.mjtRndFlag.mjRND_SKYBOX, mujoco.mjtRndFlag.mjRND_FOG, mujoco.mjtRndFlag.mjRND_HAZE):
+            self.renderer.scene.flags[flag] = 0
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)  # camera pose, so that project() works before any frame
+        self.desired = _polyline(np.asarray(desired_path), 200)
+        self.link_lengths = None if link_lengths is None else np.asarray(link_lengths, dtype=float)
+        self.width, self.height = width, height
+
+    def close(self) -> None:
+        self.renderer.close()
+
+    def _add_ghost_arm(self, q: np.ndarray) -> None:
+        from controller import PlanarChain
+
+        mujoco, scn = self.mujoco, self.renderer.scene
+        points = PlanarChain(self.link_lengths).state(q, np.zeros_like(q)).points
+        z = self.scene.plane_z
+        radius = float(self.scene.link_radius.max())
+        eye = np.eye(3).ravel()
+        for a, b in zip(points[:-1], points[1:], strict=True):
+            if scn.ngeom >= scn.maxgeom:
+                return
+            geom = scn.geoms[scn.ngeom]
+            mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), eye, self.GHOST_RGBA)
+            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, radius, np.array([a[0], a[1], z]),
+                                 np.array([b[0], b[1], z]))
+            scn.ngeom += 1
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """(M, 2) pixel coordinates of points in the arm's plane, through the camera's pinhole."""
+        data = self.data
+        if self.camera < 0:  # free camera: no fixed projection to draw paths with
+            return np.zeros((0, 2))
+        rotation = data.cam_xmat[self.camera].reshape(3, 3)  # columns: camera x, y, z axes in the world
+        world = np.column_stack([points, np.full(len(points), self.scene.plane_z)])
+        local = (world - data.cam_xpos[self.camera]) @ rotation  # (M, 3) in the camera frame
+        focal = 0.5 * self.height / np.tan(np.radians(self.model.cam_fovy[self.camera]) / 2)
+        depth = -local[:, 2]
+        return np.column_stack([0.5 * self.width + focal * local[:, 0] / depth,
+                                0.5 * self.height - focal * local[:, 1] / depth])
+
+    def frame(self, q: np.ndarray, obstacle_pos: np.ndarray, trace: np.ndarray, caption: str,
+              ghost_q: np.ndarray | None = None) -> np.ndarray:
+        """One (height, width, 3) uint8 frame."""
+        from PIL import Image, ImageDraw
+
+        mujoco, data, scene = self.mujoco, self.data, self.scene
+        data.qpos[scene.joint_qpos] = q
+        if len(obstacle_pos):
+            data.mocap_pos[scene.obstacle_mocap, :2] = obstacle_pos
+            data.mocap_pos[scene.obstacle_mocap, 2] = scene.plane_z
+        mujoco.mj_kinematics(self.model, data)
+        mujoco.mj_camlight(self.model, data)  # camera and light poses (not part of mj_kinematics)
+        self.renderer.update_scene(data, camera=self.camera, scene_option=self.option)
+        if ghost_q is not None and self.link_lengths is not None:
+            self._add_ghost_arm(ghost_q)
+        image = self.renderer.render()
+        # The desired path and the traced tip path are drawn on the image, in the camera's projection.
+        canvas = Image.fromarray(image)
+        draw = ImageDraw.Draw(canvas)
+        draw.line(self.project(self.desired).ravel().tolist(), fill=(30, 150, 60), width=2)
+        if len(trace) > 1:
+            draw.line(self.project(_polyline(trace, 300)).ravel().tolist(), fill=(215, 30, 150), width=2)
+        _draw_caption(draw, caption, max(12, self.height // 30))
+        return np.asarray(canvas)
+
+
+def _draw_caption(draw, text: str, size: int) -> None:
+    """A one-line caption on a white box in the top-left corner."""
+    font = _font(size)
+    box = draw.textbbox((8, 6), text, font=font)
+    draw.rectangle((box[0] - 4, box[1] - 3, box[2] + 4, box[3] + 3), fill=(255, 255, 255))
+    draw.text((8, 6), text, fill=(20, 20, 20), font=font)
+
+
+_FONTS: dict[int, object] = {}
+
+
+def _font(size: int):
+    from PIL import ImageFont
+
+    if size not in _FONTS:
+        try:
+            _FONTS[size] = ImageFont.load_default(size=size)
+        except TypeError:  # Pillow < 10.1 has one bitmap size
+            _FONTS[size] = ImageFont.load_default()
+    return _FONTS[size]
+
+
+def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
+    """Log rows of the video frames: one every ``1/fps`` s from t = 0 to the end (duration x fps + 1 frames)."""
+    dt = float(t[1] - t[0]) if t.size > 1 else 1.0
+    n_frames = int(np.floor((t[-1] - t[0]) * fps + 1e-9)) + 1
+    return np.minimum(np.round(np.arange(n_frames) / fps / dt).astype(int), t.size - 1)
+
+
+def obstacles_from_summary(summary: dict, log: dict):
+    """Scene obstacles of a run, rebuilt from its summary (radius, kind) and log (positions)."""
+    from sim.scenarios import LinearMotion, Obstacle
+
+    start = log["obstacle_pos"][0] if log["obstacle_pos"].size else np.zeros((0, 2))
+    return tuple(Obstacle(LinearMotion(tuple(start[k])), radius=spec["radius"], solid=spec["kind"] == "solid",
+                          name=spec["name"])
+                 for k, spec in enumerate(summary["obstacles"]))
+
+
+def check_video_request(video_path, fps: float, width: int, height: int) -> Path:
+    """Refuse a bad video request before any work: path, rate, size, and that off-screen GL works here."""
+    if not (fps > 0 and width >= 16 and height >= 16):
+        raise RenderError(f"video fps={fps!r}, size {width}x{height}: fps must be > 0 and the size at least 16x16")
+    if width % 16 or height % 16:
+        raise RenderError(f"video size {width}x{height}: width and height must be multiples of 16 (H.264)")
+    video_path = Path(video_path)
+    if video_path.suffix.lower() != ".mp4":
+        raise RenderError(f"--video {str(video_path)!r} must end in .mp4")
+    if not video_path.parent.is_dir():
+        raise RenderError(f"--video {str(video_path)!r}: folder {str(video_path.parent)!r} does not exist")
+    check_gl_environment()
+    import mujoco
+
+    probe = make_renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 16, 16)
+    probe.close()
+    return video_path
+
+
+def render_log(log: dict, summary: dict, video_path, fps: float = 30.0, width: int = 640, height: int = 480,
+               ghost_log: dict | None = None, scene_path=None, progress: bool = False) -> dict:
+    """Render a run's log to an MP4 at ``video_path``; with ``ghost_log``, that run's arm as a translucent ghost.
+
+    Written under a temporary name and renamed when complete: a failure leaves no partial MP4.
+
+    Returns:
+        ``{"frames", "fps", "width", "height", "render_seconds", "ms_per_frame"}``.
+    """
+    import time
+
+    import imageio.v2 as imageio
+
+    from sim.model import DEFAULT_SCENE, load_scene
+
+    video_path = check_video_request(video_path, fps, width, height)
+    params = summary.get("params", {})
+    scene = load_scene(obstacles_from_summary(summary, log), scene_path or DEFAULT_SCENE,
+                       params.get("safety_distance", 0.1))
+    renderer = FrameRenderer(scene, width, height, log["ee_des"], link_lengths=summary.get("link_lengths"))
+    rows = frame_indices(log["t"], fps)
+    tmp = video_path.with_name(video_path.name + ".part.mp4")
+    start = time.perf_counter()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=rows.size, unit="frame", desc=f"video {video_path.name}", leave=False)
+    try:
+        with imageio.get_writer(tmp, fps=fps, codec="libx264", quality=None, macro_block_size=16,
+                                ffmpeg_params=["-preset", "ultrafast", "-crf", "23", "-pix_fmt", "yuv420p"],
+                                ffmpeg_log_level="error") as writer:
+            trace_step = max(1, int(round(0.01 / max(float(log["t"][1] - log["t"][0]), 1e-9)))) \
+                if log["t"].size > 1 else 1
+            for row in rows:
+                distance = log["min_distance"][row]
+                caption = f"t = {log['t'][row]:5.2f} s   min distance = " + (
+                    f"{distance * 1000:6.1f} mm" if np.isfinite(distance) else "n/a")
+                ghost_q = ghost_log["q"][min(row, ghost_log["q"].shape[0] - 1)] if ghost_log is not None else None
+                image = renderer.frame(log["q"][row], log["obstacle_pos"][row], log["ee"][: row + 1: trace_step],
+                                       caption, ghost_q=ghost_q)
+                writer.append_data(image)
+                if bar is not None:
+                    bar.update(1)
+        tmp.replace(video_path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    finally:
+        renderer.close()
+        if bar is not None:
+            bar.close()
+    seconds = time.perf_counter() - start
+    return {"frames": int(rows.size), "fps": fps, "width": width, "height": height, "render_seconds": seconds,
+            "ms_per_frame": 1000 * seconds / max(rows.size, 1)}

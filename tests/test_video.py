@@ -1,0 +1,152 @@
+"""Off-screen video: MP4s that decode, at the asked rate and size, showing the scene move; replay equals the run."""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from sim.cli import main
+
+DURATION, FPS, WIDTH, HEIGHT = 4.0, 8.0, 480, 368
+
+
+def _frames(path) -> np.ndarray:
+    import imageio.v2 as imageio
+
+    with imageio.get_reader(path) as reader:
+        return np.stack([np.asarray(frame) for frame in reader])
+
+
+@pytest.fixture(scope="module")
+def video_run(tmp_path_factory):
+    """circle-dynamic (kinematic, 4 s) written with ``--video``, then replayed from its log with ``armsim render``."""
+    root = tmp_path_factory.mktemp("video")
+    run_dir = root / "run"
+    size = f"{WIDTH}x{HEIGHT}"
+    assert main(["run", "circle-dynamic", "--mode", "kinematic", "--duration", str(DURATION), "--out",
+                 str(run_dir), "--quiet", "--video", str(root / "run.mp4"), "--fps", str(FPS), "--size", size]) == 0
+    assert main(["render", str(run_dir), "--video", str(root / "render.mp4"), "--fps", str(FPS), "--size", size,
+                 "--quiet"]) == 0
+    return root, run_dir
+
+
+def test_video_decodes_with_the_asked_frame_count_and_size(video_run):
+    root, _ = video_run
+    frames = _frames(root / "run.mp4")
+    assert abs(frames.shape[0] - DURATION * FPS) <= 1
+    assert frames.shape[1:] == (HEIGHT, WIDTH, 3)
+    assert not list(root.glob("*.part*")), "temporary video left behind"
+
+
+def test_frames_are_not_blank_or_uniform(video_run):
+    frames = _frames(video_run[0] / "run.mp4")
+    for frame in frames[[0, len(frames) // 2, -1]]:
+        assert frame.std() > 10
+        colours = np.unique(frame.reshape(-1, 3) // 8, axis=0)
+        assert len(colours) > 50
+
+
+def test_moving_obstacle_changes_its_pixels_between_first_and_last_frame(video_run):
+    from sim.model import load_scene
+    from sim.output import load_log, load_summary
+    from sim.render import FrameRenderer, obstacles_from_summary
+
+    _, run_dir = video_run
+    log, summary = load_log(run_dir), load_summary(run_dir)
+    frames = _frames(video_run[0] / "run.mp4").astype(float)
+    first, last = frames[0], frames[-1]
+
+    renderer = FrameRenderer(load_scene(obstacles_from_summary(summary, log)), WIDTH, HEIGHT, log["ee_des"])
+    radius = summary["obstacles"][0]["radius"]
+    start, end = log["obstacle_pos"][0, 0], log["obstacle_pos"][-1, 0]
+    assert np.linalg.norm(end - start) > 0.03  # the obstacle moved 4 cm
+    (c0, c1, edge) = renderer.project(np.array([start, end, start + [radius, 0.0]]))
+    renderer.close()
+    r_px = np.linalg.norm(edge - c0)
+    assert r_px > 5
+
+    v, u = np.mgrid[0:HEIGHT, 0:WIDTH]
+    pixel = np.stack([u + 0.5, v + 0.5], axis=-1)
+    inside0 = np.linalg.norm(pixel - c0, axis=-1) < 0.8 * r_px
+    inside1 = np.linalg.norm(pixel - c1, axis=-1) < 0.8 * r_px
+    change = np.abs(last - first).sum(axis=-1)
+    trailing, leading = inside0 & ~inside1, inside1 & ~inside0
+    assert trailing.sum() > 20 and leading.sum() > 20
+    # Where the sphere was and where it went, the picture changed; a far corner of the floor did not.
+    assert change[trailing].mean() > 30 and change[leading].mean() > 30
+    assert change[-40:, -40:].mean() < 3
+
+
+def test_render_of_the_saved_log_gives_the_frames_of_the_run(video_run):
+    root, _ = video_run
+    during, replay = _frames(root / "run.mp4"), _frames(root / "render.mp4")
+    assert during.shape == replay.shape
+    assert np.array_equal(during, replay)
+
+
+def test_bad_gl_backend_is_one_clear_line_and_no_mp4(tmp_path):
+    video = tmp_path / "v.mp4"
+    env = {**os.environ, "MUJOCO_GL": "bogus"}
+    result = subprocess.run([sys.executable, "-m", "sim.cli", "run", "circle-dynamic", "--mode", "kinematic",
+                             "--duration", "0.2", "--out", str(tmp_path / "run"), "--video", str(video)],
+                            capture_output=True, text=True, env=env, timeout=300)
+    assert result.returncode != 0
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.stderr
+    assert "MUJOCO_GL" in lines[0] and "egl" in lines[0] and "apt install" in lines[0]
+    assert not video.exists() and not list(tmp_path.glob("*.mp4*"))
+    assert not (tmp_path / "run").exists()  # refused before any work
+
+
+@pytest.mark.parametrize(("args", "fragment"), [
+    (["--size", "641x480"], "multiples of 16"),
+    (["--fps", "0"], "fps"),
+])
+def test_bad_video_options_are_refused(tmp_path, capsys, args, fragment):
+    try:
+        code = main(["run", "circle-dynamic", "--mode", "kinematic", "--duration", "0.2", "--out",
+                     str(tmp_path / "r"), "--video", str(tmp_path / "v.mp4"), *args])
+    except SystemExit as exc:  # argparse refuses a malformed value itself
+        code = exc.code
+    assert code != 0 and not (tmp_path / "r").exists()
+    assert fragment in capsys.readouterr().err
+
+
+def test_video_path_must_be_an_mp4_in_an_existing_folder(tmp_path, capsys):
+    for path, fragment in ((tmp_path / "v.avi", ".mp4"), (tmp_path / "missing" / "v.mp4", "does not exist")):
+        assert main(["run", "circle-dynamic", "--mode", "kinematic", "--duration", "0.2", "--out",
+                     str(tmp_path / "r"), "--video", str(path)]) != 0
+        assert fragment in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_compare_video_draws_the_run_without_avoidance_as_a_ghost(tmp_path):
+    from controller import PlanarChain
+    from sim.model import load_scene
+    from sim.render import FrameRenderer, obstacles_from_summary, render_log
+    from tests.conftest import cached_run
+
+    real = cached_run("circle-dynamic", mode="kinematic")
+    shadow = cached_run("circle-dynamic", mode="kinematic", avoidance=False)
+    render_log(real.log, real.summary, tmp_path / "real.mp4", fps=1.0, width=WIDTH, height=HEIGHT)
+    render_log(real.log, real.summary, tmp_path / "compare.mp4", fps=1.0, width=WIDTH, height=HEIGHT,
+               ghost_log=shadow.log)
+    alone, both = _frames(tmp_path / "real.mp4").astype(float), _frames(tmp_path / "compare.mp4").astype(float)
+    assert alone.shape == both.shape
+    # At the last frame the two arms differ most; the ghost's link 2 shows where the real arm is not.
+    row = -1
+    links = PlanarChain(real.summary["link_lengths"])
+    ghost_points = links.state(shadow.log["q"][row], np.zeros(4)).points
+    real_points = links.state(real.log["q"][row], np.zeros(4)).points
+    middle = 0.5 * (ghost_points[1] + ghost_points[2])
+    assert np.min(np.linalg.norm(real_points - middle, axis=1)) > 0.05
+    renderer = FrameRenderer(load_scene(obstacles_from_summary(real.summary, real.log)), WIDTH, HEIGHT,
+                             real.log["ee_des"])
+    (u, v), = renderer.project(middle[None])
+    renderer.close()
+    u, v = int(u), int(v)
+    patch = (slice(v - 2, v + 3), slice(u - 2, u + 3))
+    assert np.abs(both[-1][patch] - alone[-1][patch]).sum(axis=-1).mean() > 15
+    assert np.array_equal(alone[0][-40:, -40:], both[0][-40:, -40:])
