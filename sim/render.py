@@ -213,8 +213,9 @@ def check_video_request(video_path, fps: float, width: int, height: int) -> Path
     video_path = Path(video_path)
     if video_path.suffix.lower() != ".mp4":
         raise RenderError(f"--video {str(video_path)!r} must end in .mp4")
-    if not video_path.parent.is_dir():
-        raise RenderError(f"--video {str(video_path)!r}: folder {str(video_path.parent)!r} does not exist")
+    existing = next(p for p in (video_path.absolute(), *video_path.absolute().parents) if p.exists())
+    if not existing.is_dir() or not os.access(existing, os.W_OK):
+        raise RenderError(f"--video {str(video_path)!r}: {str(existing)!r} is not a writable folder")
     check_gl_environment()
     import mujoco
 
@@ -244,6 +245,7 @@ def render_log(log: dict, summary: dict, video_path, fps: float = 30.0, width: i
                        params.get("safety_distance", 0.1))
     renderer = FrameRenderer(scene, width, height, log["ee_des"], link_lengths=summary.get("link_lengths"))
     rows = frame_indices(log["t"], fps)
+    video_path.parent.mkdir(parents=True, exist_ok=True)
     tmp = video_path.with_name(video_path.name + ".part.mp4")
     start = time.perf_counter()
     bar = None
