@@ -36,6 +36,11 @@ class Params:
             (seen in three-ring MAN, 0.025 rad past it); ``None`` means critical damping ``2 sqrt(kappa1)``.
             Away from the limits the bound is inactive either way.
         avoidance: include the obstacle rows.
+        barrier: ``"exact"`` (the default): the row bounds the second derivative of the true distance to the
+            link, whose nearest point slides along it; ``"paper"``: of the distance to the material point at the
+            nearest point, held fixed (DESIGN eq. 10). The two differ by ``(v.u + w D n.u_perp)^2 / D`` when the
+            nearest point is inside the link; the paper's form over-estimates ``D''`` there, and fast relative
+            motion along the link lets the distance dip below ``d`` (seen: 3 mm at 0.04 m/s).
         relax_weight: weight of the tracking slack when the exact QP must relax tracking.
     """
 
@@ -58,6 +63,7 @@ class Params:
     rnn_substeps: int = 4
     angle_damping: float | None = None
     avoidance: bool = True
+    barrier: str = "exact"
     relax_weight: float = 1e6
 
     def __post_init__(self) -> None:
@@ -84,6 +90,8 @@ class Params:
                 f"parameter vartheta={self.vartheta!r} must be smaller than q_limit={self.q_limit!r}")
         if isinstance(self.rnn_substeps, bool) or not isinstance(self.rnn_substeps, int) or self.rnn_substeps < 1:
             raise InvalidParameterError(f"parameter rnn_substeps={self.rnn_substeps!r} must be an integer >= 1")
+        if self.barrier not in ("exact", "paper"):
+            raise InvalidParameterError(f"parameter barrier={self.barrier!r}; allowed: 'exact', 'paper'")
         if not isinstance(self.avoidance, bool):
             raise InvalidParameterError(f"parameter avoidance={self.avoidance!r} must be True or False")
 

@@ -98,6 +98,27 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument("--force", action="store_true", help="write into a non-empty --out")
     reproduce.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    stress = sub.add_parser("stress", help="random dynamic-obstacle episodes in parallel: CSV, summary, figures")
+    stress.add_argument("--episodes", type=int, required=True, help="number of random episodes")
+    stress.add_argument("--seed", type=int, default=0, help="sweep seed (same seed, same episodes; default 0)")
+    stress.add_argument("--workers", type=int, help="parallel episodes (default: all cores)")
+    stress.add_argument("--out", required=True, help="sweep folder (new or empty; or --resume / --force)")
+    stress.add_argument("--solver", choices=("rnn", "qp", "pinv"), default="rnn")
+    stress.add_argument("--qp-solver", default="daqp", help="qpsolvers backend for --solver qp (default daqp)")
+    stress.add_argument("--mode", choices=("physics", "kinematic"), default="physics")
+    stress.add_argument("--backend", default="local", help="local (process pool) or ray")
+    stress.add_argument("--address", help="Ray cluster address HOST:PORT (default: start a local Ray)")
+    stress.add_argument("--baseline", action="store_true", help="also run every episode without the obstacle rows")
+    stress.add_argument("--videos", type=int, default=3, help="re-run the K lowest-clearance episodes with video")
+    stress.add_argument("--resume", action="store_true", help="finish an interrupted sweep in --out")
+    stress.add_argument("--force", action="store_true", help="start over in a non-empty --out")
+    stress.add_argument("--duration", type=_positive_float, default=15.0, help="episode length [s] (default 15)")
+    stress.add_argument("--obstacles", type=int, nargs=2, metavar=("MIN", "MAX"), default=(1, 5),
+                        help="obstacle count range (default 1 5)")
+    stress.add_argument("--speed", type=float, nargs=2, metavar=("MIN", "MAX"), default=(0.01, 0.2),
+                        help="obstacle speed range [m/s] (default 0.01 0.2)")
+    stress.add_argument("--quiet", action="store_true", help="no progress bar")
+
     bench = sub.add_parser("bench", help="print per-step cost of each solver and real-time factors")
     bench.add_argument("--duration", type=_positive_float, default=15.0, help="simulated seconds per figure")
     bench.add_argument("--modes", nargs="+", default=["kinematic", "physics"], choices=["kinematic", "physics"])
@@ -220,8 +241,48 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_stress(args) -> int:
+    from sim.stress import StressConfig, StressInterruptedError, SweepOptions, stress
+
+    if args.resume and args.force:
+        raise ArmSimError("--resume and --force exclude each other")
+    if args.solver == "qp":
+        from controller import Params, make_solver
+
+        make_solver("qp", Params(), args.qp_solver)  # an unknown backend is refused before any work
+    config = StressConfig(duration=args.duration, obstacles=tuple(args.obstacles), speed=tuple(args.speed))
+    options = SweepOptions(episodes=args.episodes, seed=args.seed, workers=args.workers, solver=args.solver,
+                           qp_solver=args.qp_solver, mode=args.mode, backend=args.backend, address=args.address,
+                           baseline=args.baseline, videos=args.videos, config=config)
+    if options.videos:
+        from sim.render import check_gl_environment
+
+        check_gl_environment()
+    try:
+        summary = stress(args.out, options, resume=args.resume, force=args.force, progress=not args.quiet)
+    except StressInterruptedError as exc:
+        print(f"armsim: {exc}", file=sys.stderr)
+        return 130
+    print(describe_sweep(summary, args.out))
+    return 0
+
+
+def describe_sweep(summary: dict, out) -> str:
+    lines = [f"stress: {summary['rows']} rows ({summary['errors']} errors, {summary['nonfinite_episodes']} with "
+             f"NaN) -> {out}"]
+    for key in ("with_avoidance", "without_avoidance"):
+        if key in summary:
+            s = summary[key]
+            lines.append(f"  {key.replace('_', ' ')}: {s['collisions']}/{s['episodes']} collisions, "
+                         f"{s['intrusions_over_2mm']} intrusions > 2 mm, min clearance {s['min_clearance']:.4f} m")
+    if summary.get("episode_steps_per_second_per_core"):
+        lines.append(f"  {summary['episodes_run_now']} episodes in {summary['sweep_seconds']:.1f} s: "
+                     f"{summary['episode_steps_per_second_per_core']:.0f} episode-steps/s per core")
+    return "\n".join(lines)
+
+
 COMMANDS = {"run": cmd_run, "render": cmd_render, "compare": cmd_compare, "reproduce": cmd_reproduce,
-            "bench": cmd_bench}
+            "stress": cmd_stress, "bench": cmd_bench}
 
 
 def main(argv=None) -> int:

@@ -99,6 +99,56 @@ class CircularMotion:
 
 
 @dataclass(frozen=True)
+class WaypointMotion:
+    """A smooth path through waypoints: a cubic Hermite spline with Catmull-Rom tangents, reaching ``points[i]``
+    at ``times[i]``; past the last waypoint it goes on in a straight line with its final velocity.
+
+    Attributes:
+        points: ((x, y), ...) [m], at least two. times: increasing, ``times[0] = 0`` [s].
+    """
+
+    points: tuple[tuple[float, float], ...]
+    times: tuple[float, ...]
+
+    def __post_init__(self):
+        if len(self.points) < 2 or len(self.points) != len(self.times) or np.any(np.diff(self.times) <= 0):
+            raise InvalidParameterError(f"WaypointMotion needs >= 2 points with increasing times; got "
+                                        f"{len(self.points)} points, times {self.times}")
+
+    def _tangents(self) -> np.ndarray:
+        p, t = np.asarray(self.points, dtype=float), np.asarray(self.times, dtype=float)
+        m = np.empty_like(p)
+        m[0] = (p[1] - p[0]) / (t[1] - t[0])
+        m[-1] = (p[-1] - p[-2]) / (t[-1] - t[-2])
+        m[1:-1] = (p[2:] - p[:-2]) / (t[2:] - t[:-2])[:, None]
+        return m
+
+    def trajectory(self, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions [m], velocities [m/s], accelerations [m/s^2], each (N, 2), at ``times`` (N,) [s]."""
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        p, knots, m = np.asarray(self.points, dtype=float), np.asarray(self.times, dtype=float), self._tangents()
+        seg = np.clip(np.searchsorted(knots, times, side="right") - 1, 0, len(knots) - 2)
+        h = (knots[seg + 1] - knots[seg])[:, None]
+        s = np.clip((times - knots[seg])[:, None] / h, 0.0, 1.0)
+        p0, p1, m0, m1 = p[seg], p[seg + 1], m[seg] * h, m[seg + 1] * h
+        pos = (2 * s**3 - 3 * s**2 + 1) * p0 + (s**3 - 2 * s**2 + s) * m0 + (-2 * s**3 + 3 * s**2) * p1 \
+            + (s**3 - s**2) * m1
+        vel = ((6 * s**2 - 6 * s) * p0 + (3 * s**2 - 4 * s + 1) * m0 + (-6 * s**2 + 6 * s) * p1
+               + (3 * s**2 - 2 * s) * m1) / h
+        acc = ((12 * s - 6) * p0 + (6 * s - 4) * m0 + (-12 * s + 6) * p1 + (6 * s - 2) * m1) / h**2
+        past = times > knots[-1]
+        if past.any():  # straight on with the final velocity
+            pos[past] = p[-1] + (times[past] - knots[-1])[:, None] * m[-1]
+            vel[past] = m[-1]
+            acc[past] = 0.0
+        return pos, vel, acc
+
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position [m], velocity [m/s], acceleration [m/s^2] at ``t`` [s]."""
+        return tuple(x[0] for x in self.trajectory([t]))
+
+
+@dataclass(frozen=True)
 class Obstacle:
     """A sphere obstacle.
 
@@ -109,7 +159,7 @@ class Obstacle:
         name: body name in the scene.
     """
 
-    motion: LinearMotion | CircularMotion
+    motion: LinearMotion | CircularMotion | WaypointMotion
     radius: float = 0.06
     solid: bool = True
     name: str = "obstacle"

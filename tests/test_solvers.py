@@ -68,7 +68,7 @@ def test_printed_lam1_sign_diverges_stable_sign_converges(chain, params):
     qp.lo, qp.hi = np.full(4, -1e9), np.full(4, 1e9)  # no box, so the divergence shows as growth
     exact = np.linalg.pinv(qp.A) @ qp.b
     stable = NeuralDynamicsSolver(lam1_sign="stable")
-    printed = NeuralDynamicsSolver(lam1_sign="printed")
+    printed = NeuralDynamicsSolver(lam1_sign="printed", tracking_bound=np.inf)  # unbounded, as the paper's
     for _ in range(300):
         good = stable.solve(qp)
         bad = printed.solve(qp)

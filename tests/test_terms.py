@@ -22,8 +22,9 @@ def test_tracking_row_is_the_feedback_law(chain, params, rng):
     np.testing.assert_allclose(tip_acc - target.ddr, -params.beta * derr - params.gamma * err, atol=1e-12)
 
 
-def test_obstacle_row_is_the_second_order_barrier(chain, params, rng):
+def test_paper_obstacle_row_is_the_barrier_of_the_fixed_material_point(chain, rng):
     """``mu - J_o ddq = h'' + (k1+k2) h' + k1 k2 h`` for h = |A - B| - d with lam fixed, by finite differences."""
+    params = Params(barrier="paper")
     for _ in range(10):
         q, dq, ddq = rng.uniform(-1.5, 1.5, 4), rng.uniform(-1, 1, 4), rng.uniform(-2, 2, 4)
         B, dB, ddB = rng.uniform(-0.5, 0.5, (2, 2)), rng.uniform(-0.2, 0.2, (2, 2)), rng.uniform(-0.5, 0.5, (2, 2))
@@ -114,3 +115,36 @@ def test_invalid_parameters_name_the_field_and_value(field, value):
 def test_unknown_parameter_is_refused(params):
     with pytest.raises(ValueError, match="unknown parameter"):
         params.replace(gain=3.0)
+
+
+def test_exact_obstacle_row_is_the_barrier_of_the_true_distance_to_the_link(chain, params, rng):
+    """Default rows: the same identity for h = min over the link of |A - B| - d (the nearest point slides)."""
+    from controller.geometry import nearest_points as nearest
+
+    checked_inside = 0
+    for _ in range(20):
+        q, dq, ddq = rng.uniform(-1.5, 1.5, 4), rng.uniform(-1, 1, 4), rng.uniform(-2, 2, 4)
+        B, dB, ddB = rng.uniform(-0.5, 0.5, (2, 2)), rng.uniform(-0.2, 0.2, (2, 2)), rng.uniform(-0.5, 0.5, (2, 2))
+        state = chain.state(q, dq)
+        near = nearest(state.points, B)
+        G, h = obstacle_rows(state, near, ObstacleState(B, dB, ddB), params)
+
+        def barrier(t, link, k, q=q, dq=dq, ddq=ddq, B=B, dB=dB, ddB=ddB):
+            points = chain.state(q + dq * t + 0.5 * ddq * t * t, dq).points
+            centre = (B + dB * t + 0.5 * ddB * t * t)[k:k + 1]
+            return nearest(points, centre).distance[link, 0] - params.safety_distance
+
+        step = 1e-4
+        for link in range(4):
+            for k in range(2):
+                if not 1e-3 < near.lam[link, k] < 1 - 1e-3:
+                    continue  # at a joint the nearest point is a fixed material point (the other test)
+                checked_inside += 1
+                f = [barrier(s * step, link, k) for s in (-1, 0, 1)]
+                d1 = (f[2] - f[0]) / (2 * step)
+                d2 = (f[2] - 2 * f[1] + f[0]) / step**2
+                row = link * 2 + k
+                lhs = h[row] - G[row] @ ddq
+                rhs = d2 + (params.k1 + params.k2) * d1 + params.k1 * params.k2 * f[1]
+                assert abs(lhs - rhs) < 1e-3 * max(1.0, abs(rhs)), (link, k, lhs, rhs)
+    assert checked_inside >= 10

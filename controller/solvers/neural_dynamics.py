@@ -16,8 +16,17 @@ class NeuralDynamicsSolver(Solver):
     """State ``(x, lam1, lam2)``, carried over from one control step to the next:
 
     - ``eps dx/dt    = -x + P_box((-c + A^T lam1 - G^T lam2) / s)``  (``H = s I``; ``P_box`` clips to [lo, hi])
-    - ``eps dlam1/dt = b - A x``  (stable sign; the paper prints ``A x - b``, which diverges)
-    - ``eps dlam2/dt = max(G x - h + lam2, 0) - lam2``
+    - ``eps dlam1/dt = b - A x``, ``lam1`` kept in ``[-tracking_bound, tracking_bound]`` (stable sign; the paper
+      prints ``A x - b``, which diverges)
+    - ``eps dlam2/dt = priority (max(G x - h + lam2, 0) - lam2)``
+
+    Safety first (see ``docs/safety.md``): the joint bounds hold by construction (``P_box``). The box on ``lam1``
+    makes tracking an exact penalty: while its multipliers stay inside (every feasible run of the paper's
+    scenarios stays below ~30 of the default 50) the equilibrium is the QP's KKT point; when tracking and the
+    obstacle rows conflict, ``lam1`` saturates while ``lam2`` grows until the obstacle rows hold, or, if they
+    cannot hold within the bounds, keeps pushing ``x`` towards the bound corner of least violation. ``priority``
+    (default 8, at most one projection step per sub-step) makes the obstacle multipliers faster than the
+    tracking ones, so a row that starts to be violated is caught within a few sub-steps.
 
     Each control step of length ``dt`` is integrated in ``substeps`` sub-steps with the QP held fixed: ``x``
     relaxes exactly towards its target (``x <- u + (x - u) exp(-h / eps)``), then the multipliers take an Euler
@@ -29,12 +38,15 @@ class NeuralDynamicsSolver(Solver):
         substeps: sub-steps per control step.
         relaxed_tolerance: a tracking residual above this counts as relaxed tracking [m/s^2].
         lam1_sign: ``"stable"`` (``b - A x``) or ``"printed"`` (the paper's ``A x - b``, kept to show it diverges).
+        tracking_bound: box on the tracking multipliers (``inf``: the paper's unbounded network).
+        obstacle_priority: rate of the obstacle multipliers relative to ``1/eps`` (1: the paper's).
     """
 
     name = "rnn"
 
     def __init__(self, dt: float = 1e-3, eps: float = 0.002, substeps: int = 4,
-                 relaxed_tolerance: float = 5e-2, lam1_sign: str = "stable"):
+                 relaxed_tolerance: float = 5e-2, lam1_sign: str = "stable", tracking_bound: float = 50.0,
+                 obstacle_priority: float = 8.0):
         if lam1_sign not in ("stable", "printed"):
             raise InvalidParameterError(f"lam1_sign={lam1_sign!r}; allowed: 'stable', 'printed'")
         if not (dt > 0 and eps > 0 and int(substeps) == substeps and substeps >= 1):
@@ -43,8 +55,14 @@ class NeuralDynamicsSolver(Solver):
         self.eps = eps
         self.substeps = int(substeps)
         self.relaxed_tolerance = relaxed_tolerance
+        if not (tracking_bound > 0 and obstacle_priority > 0):
+            raise InvalidParameterError(f"tracking_bound={tracking_bound!r} and obstacle_priority="
+                                        f"{obstacle_priority!r} must be > 0")
         self.sign = 1.0 if lam1_sign == "stable" else -1.0
+        self.tracking_bound = float(tracking_bound)
         self._gain = dt / self.substeps / eps  # sub-step length over eps
+        # The obstacle multipliers' Euler step is at most a full projection step (stable at any sub-step length).
+        self.obstacle_priority = min(float(obstacle_priority), 1.0 / self._gain)
         self._decay = math.exp(-self._gain)
         self.reset()
 
@@ -65,7 +83,7 @@ class NeuralDynamicsSolver(Solver):
         scale = 1.0 / qp.H[0, 0]
         lo, hi = qp.lo, qp.hi
         _integrate(self.x, self.lam1, self.lam2, -qp.c * scale, qp.A, qp.b, qp.G, qp.h, lo, hi, scale,
-                   self._gain, self._decay, self.sign, self.substeps)
+                   self._gain, self._decay, self.sign, self.substeps, self.tracking_bound, self.obstacle_priority)
         x = self.x
         if not np.all(np.isfinite(x)):
             # Only the printed (diverging) sign gets here; report it rather than hand back NaN.
@@ -76,12 +94,17 @@ class NeuralDynamicsSolver(Solver):
         ddq = np.minimum(np.maximum(x, lo), hi)  # the network's output, inside this step's physical bounds
         tracking, violation = residuals(qp, ddq)
         relaxed = tracking > self.relaxed_tolerance
-        return SolverResult(ddq=ddq, status="settling" if relaxed else "optimal",
-                            tracking_residual=tracking, obstacle_violation=violation, relaxed=relaxed)
+        # The network cannot tell infeasible rows from rows it has not yet met: a violation above tolerance is
+        # reported as infeasible (the exact check is :func:`~controller.solvers.minimum_obstacle_violation`).
+        infeasible = violation > self.relaxed_tolerance
+        status = "infeasible" if infeasible else "settling" if relaxed else "optimal"
+        return SolverResult(ddq=ddq, status=status, tracking_residual=tracking, obstacle_violation=violation,
+                            relaxed=relaxed, infeasible=infeasible)
 
 
 @njit(cache=True)
-def _integrate(x, lam1, lam2, neg_c, A, b, G, h, lo, hi, scale, gain, decay, sign, substeps):  # pragma: no cover
+def _integrate(x, lam1, lam2, neg_c, A, b, G, h, lo, hi, scale, gain, decay, sign, substeps, bound,
+               priority):  # pragma: no cover - compiled
     """Advance the network state (x, lam1, lam2) in place by ``substeps`` sub-steps of ``gain = step / eps``."""
     n, m, r = x.size, b.size, h.size
     for _ in range(substeps):
@@ -97,9 +120,9 @@ def _integrate(x, lam1, lam2, neg_c, A, b, G, h, lo, hi, scale, gain, decay, sig
             error = b[j]
             for i in range(n):
                 error -= A[j, i] * x[i]
-            lam1[j] += sign * gain * error
+            lam1[j] = min(max(lam1[j] + sign * gain * error, -bound), bound)
         for j in range(r):
             slack = lam2[j] - h[j]
             for i in range(n):
                 slack += G[j, i] * x[i]
-            lam2[j] += gain * (max(slack, 0.0) - lam2[j])
+            lam2[j] += gain * priority * (max(slack, 0.0) - lam2[j])

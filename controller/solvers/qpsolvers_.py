@@ -6,7 +6,7 @@ import warnings
 
 import numpy as np
 
-from controller.errors import SolverNotFoundError
+from controller.errors import SolverError, SolverNotFoundError
 from controller.problem import QP
 from controller.solvers.base import Solver, SolverResult, residuals
 
@@ -144,3 +144,24 @@ class DAQPSolver(QPSolver):
         if exitflag <= 0 or not np.all(np.isfinite(x)):
             return None
         return x
+
+
+def minimum_obstacle_violation(qp: QP) -> float:
+    """The smallest largest obstacle-row violation [m/s^2] any acceleration within the joint bounds can reach.
+
+    0 when the obstacle rows and the bounds are jointly feasible (tracking ignored). Solved as
+    ``min |t|^2 / 2 + 1e-9 |x|^2 / 2`` subject to ``G x - t <= h``, ``t >= 0``, ``lo <= x <= hi``.
+    """
+    n, r = qp.c.size, qp.h.size
+    if r == 0:
+        return 0.0
+    solver = DAQPSolver() if "daqp" in installed_qp_solvers() else QPSolver("osqp")
+    H = np.diag(np.concatenate([np.full(n, 1e-9), np.ones(r)]))
+    G = np.hstack([qp.G, -np.eye(r)])
+    lo = np.concatenate([qp.lo, np.zeros(r)])
+    hi = np.concatenate([qp.hi, np.full(r, np.inf)])
+    z = solver._solve(H, np.zeros(n + r), G, qp.h, np.zeros((0, n + r)), np.zeros(0), lo, hi)
+    if z is None:
+        raise SolverError("the minimum-violation problem failed (it is always feasible: a backend error)")
+    x = np.minimum(np.maximum(z[:n], qp.lo), qp.hi)
+    return residuals(qp, x)[1]

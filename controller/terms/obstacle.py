@@ -19,8 +19,11 @@ def obstacle_rows(state: ChainState, near: NearestPoints, obstacles: ObstacleSta
     fixed), ``n`` the unit vector from the obstacle centre B to that point, and
     ``mu = -(k1 + k2) (J_o dq + n.dB) + k1 k2 (D - d) - Jodot_dq - n.ddB``.
     ``Jodot_dq = -(ndot . v + n . JAdot_dq)`` with ``v = J_A dq - dB`` the relative velocity and
-    ``ndot = (I - n n^T) v / D``. (DESIGN writes ``ndot . (J_A dq)``; the exact second derivative of D has
-    ``ndot . v``. The two agree for a static obstacle; the exact one is kept for moving ones.)
+    ``ndot = (I - n n^T) v / D``. With ``params.barrier == "exact"`` and the nearest point inside the link, ``mu``
+    also loses ``(v.u + w D n.u_perp)^2 / D`` (u the link direction, w its angular velocity): the second derivative
+    of the true distance to the link, whose nearest point slides, not of a fixed material point (docs/safety.md).
+    (DESIGN writes ``ndot . (J_A dq)``; the exact second derivative of D has ``ndot . v``. The two agree for a
+    static obstacle; the exact one is kept for moving ones.)
 
     Args:
         state: kinematics at the measured ``(q, dq)``.
@@ -31,12 +34,14 @@ def obstacle_rows(state: ChainState, near: NearestPoints, obstacles: ObstacleSta
     Returns:
         (G, h): G (L*K, n), h (L*K,); row ``l*K + k`` is link l against obstacle k.
     """
-    return _barrier_rows(state.points, state.centripetal, state.dq, near.lam, near.normal, near.distance,
-                         obstacles.vel, obstacles.acc, params.safety_distance, params.k1, params.k2)
+    return _barrier_rows(state.points, state.centripetal, state.direction, state.omega, state.dq, near.lam,
+                         near.normal, near.distance, obstacles.vel, obstacles.acc, params.safety_distance, params.k1,
+                         params.k2, params.barrier == "exact")
 
 
 @njit(cache=True)
-def _barrier_rows(points, centripetal, dq, lam, normal, distance, obst_vel, obst_acc, safety, k1, k2):
+def _barrier_rows(points, centripetal, direction, omega, dq, lam, normal, distance, obst_vel, obst_acc, safety, k1,
+                  k2, sliding):
     # pragma: no cover - compiled
     n_links, n_obst = distance.shape
     n = dq.size
@@ -61,4 +66,10 @@ def _barrier_rows(points, centripetal, dq, lam, normal, distance, obst_vel, obst
             jo_dot_dq = -(ndot_x * vx + ndot_y * vy + nx * jdot_dq[0] + ny * jdot_dq[1])
             h[row] = ((k1 + k2) * along + k1 * k2 * (distance[link, k] - safety) - jo_dot_dq
                       - (nx * obst_acc[k, 0] + ny * obst_acc[k, 1]))
+            if sliding and 0.0 < lam[link, k] < 1.0:
+                # The nearest point slides along the link: D'' of the true distance is smaller than the material
+                # point's by (f_tlam)^2 / f_lamlam = (v.u + w D n.u_perp)^2 / D.
+                ux, uy = direction[link, 0], direction[link, 1]
+                rate = vx * ux + vy * uy + omega[link] * dist * (-nx * uy + ny * ux)
+                h[row] -= rate * rate / dist
     return G, h
