@@ -196,16 +196,16 @@ def make_episode(seed: int, index: int, config: StressConfig = StressConfig()) -
     count = int(rng.integers(config.obstacles[0], config.obstacles[1] + 1))
     times = np.arange(0.0, config.duration + 1e-9, 0.01)
     arm0 = chain.state(np.asarray(q0), np.zeros(chain.n)).points
-    path_points = path.trajectory(times)[0]
     obstacles, kinds, speeds, fastest = [], [], [], 0.0
     for k in range(count):
         for _ in range(500):
             kind = str(rng.choice(config.motions))
             speed = float(rng.uniform(*config.speed))
-            t_cross = float(rng.uniform(0.15, 0.85) * config.duration)
+            # Short episodes still draw obstacles that come from outside d (they may not arrive in time).
+            t_cross = float(rng.uniform(0.15, 0.85) * max(config.duration, 4.0))
             # Cross where the arm will be: near the desired tip position then, or a point of the arm at rest.
             if rng.random() < 0.5:
-                crossing = path_points[int(round(t_cross / 0.01))] + rng.normal(0.0, 0.03, 2)
+                crossing = path.trajectory([t_cross])[0][0] + rng.normal(0.0, 0.03, 2)
             else:
                 link = int(rng.integers(1, chain.n))
                 crossing = arm0[link] + rng.uniform(0, 1) * (arm0[link + 1] - arm0[link])
@@ -311,7 +311,12 @@ def _rows_infeasible_at(scenario: Scenario, log: dict, k: int, params: Params) -
 
 def run_episode(task: EpisodeTask) -> dict:
     """Run one episode; its CSV row (a crash inside becomes the row's ``error``, never a lost sweep)."""
-    episode = make_episode(task.seed, task.index, task.config)
+    try:
+        episode = make_episode(task.seed, task.index, task.config)
+    except ArmSimError as exc:  # recorded, the sweep goes on
+        row = {"episode": task.index, "seed": task.seed, "avoidance": task.avoidance, "solver": task.solver,
+               "mode": task.mode, "duration": task.config.duration, "error": str(exc), "wall_time": 0.0}
+        return {name: row.get(name, "") for name in COLUMNS}
     row = {"episode": task.index, "seed": task.seed, "path": episode.path, "n_obstacles": len(episode.motions),
            "motions": ";".join(episode.motions), "speeds": ";".join(f"{s:.6f}" for s in episode.speeds),
            "max_speed": round(episode.max_speed, 6)}
@@ -494,8 +499,6 @@ def _import_ray():
 def _ray_results(tasks: list[EpisodeTask], workers: int, address: str | None):
     """Yield rows as episodes finish on a Ray cluster (``address``) or a local Ray started here."""
     ray = _import_ray()
-    if address:
-        _check_ray_address(address)
     started_here = not ray.is_initialized()
     if started_here:
         kwargs = {"address": address, "log_to_driver": False, "include_dashboard": False}
@@ -594,8 +597,10 @@ def stress(out_dir, options: SweepOptions, resume: bool = False, force: bool = F
 
     out = Path(out_dir)
     workers = options.workers or os.cpu_count() or 1
-    if options.backend == "ray":
-        _import_ray()  # before any file is written
+    if options.backend == "ray":  # refused before any file is written
+        _import_ray()
+        if options.address:
+            _check_ray_address(options.address)
     done = _prepare(out, options, resume, force)
     done_keys = {row_key(row) for row in done}
     todo = [task for task in options.tasks() if task.key not in done_keys]
