@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 
@@ -74,7 +75,26 @@ def render_cost(duration: float = 5.0, width: int = 640, height: int = 480, fps:
     return {"frames": info["frames"], "ms_per_frame": info["ms_per_frame"], "gl_ms_per_frame": gl * 1e3}
 
 
-def run_bench(duration: float = 15.0, modes: tuple[str, ...] = ("kinematic",), video: bool = False) -> list[dict]:
+def stress_throughput(episodes: int = 40, duration: float = 15.0, workers: int | None = None,
+                      solver: str = "rnn") -> dict:
+    """A real stress sweep (default episodes, physics) in a temporary folder: its throughput."""
+    import tempfile
+
+    from sim.stress import StressConfig, SweepOptions, stress
+
+    workers = workers or os.cpu_count() or 1
+    with tempfile.TemporaryDirectory() as tmp:
+        summary = stress(Path(tmp) / "sweep", SweepOptions(episodes=episodes, seed=0, workers=workers, solver=solver,
+                                                           videos=0, config=StressConfig(duration=duration)),
+                         progress=False)
+    rate = summary["episode_steps_per_second_per_core"]
+    return {"episodes": episodes, "duration": duration, "workers": workers, "seconds": summary["sweep_seconds"],
+            "steps_per_second_per_core": rate,
+            "projected_200x15s_seconds": 200 * (int(round(15.0 / 1e-3)) + 1) / (rate * workers)}
+
+
+def run_bench(duration: float = 15.0, modes: tuple[str, ...] = ("kinematic",), video: bool = False,
+              stress_episodes: int = 0) -> list[dict]:
     """Print and return the benchmark figures."""
     rows = []
     warnings.simplefilter("ignore")
@@ -99,4 +119,11 @@ def run_bench(duration: float = 15.0, modes: tuple[str, ...] = ("kinematic",), v
         print(f"  render + draw + encode {cost['ms_per_frame']:8.2f} ms/frame")
         print(f"  of which GL render     {cost['gl_ms_per_frame']:8.2f} ms/frame")
         rows.append({"what": "video", **cost})
+    if stress_episodes:
+        figures = stress_throughput(stress_episodes)
+        print(f"stress sweep, {figures['episodes']} episodes of {figures['duration']:g} s, physics, rnn, "
+              f"{figures['workers']} workers: {figures['seconds']:.1f} s")
+        print(f"  {figures['steps_per_second_per_core']:8.0f} episode-steps/s per core; 200 fifteen-second "
+              f"episodes: {figures['projected_200x15s_seconds']:.0f} s at this rate")
+        rows.append({"what": "stress", **figures})
     return rows

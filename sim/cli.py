@@ -123,6 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--duration", type=_positive_float, default=15.0, help="simulated seconds per figure")
     bench.add_argument("--modes", nargs="+", default=["kinematic", "physics"], choices=["kinematic", "physics"])
     bench.add_argument("--no-video", action="store_true", help="skip the rendering figure")
+    bench.add_argument("--stress-episodes", type=int, default=40, help="episodes of the stress figure (0: skip)")
     return parser
 
 
@@ -237,7 +238,8 @@ def cmd_reproduce(args) -> int:
 def cmd_bench(args) -> int:
     from sim.bench import run_bench
 
-    run_bench(duration=args.duration, modes=tuple(args.modes), video=not args.no_video)
+    run_bench(duration=args.duration, modes=tuple(args.modes), video=not args.no_video,
+              stress_episodes=args.stress_episodes)
     return 0
 
 
