@@ -5,34 +5,64 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from controller.errors import InvalidParameterError
-from controller.geometry import NearestPoints, nearest_points
-from controller.kinematics import ChainState, PlanarChain
+from controller.geometry import NearestPoints, _nearest_points
+from controller.kinematics import ChainState, PlanarChain, point_jacobian_into
 from controller.params import Params
 from controller.problem import QP, ObstacleState, PathSample
 from controller.solvers.base import Solver, SolverResult
-from controller.terms import acceleration_bounds, bicriteria_objective, obstacle_rows, tracking_rows
+from controller.terms.bicriteria import _identity
+from controller.terms.joint_bounds import _bounds
+from controller.terms.obstacle import _barrier_rows
+from controller.terms.tracking import _feedback
 
 
 def build_qp(state: ChainState, q_home: np.ndarray, target: PathSample, obstacles: ObstacleState,
              params: Params) -> tuple[QP, NearestPoints, bool]:
     """Assemble the step's QP from its terms, without solving it.
 
+    The terms are the functions of :mod:`controller.terms` (each usable on its own); this calls their compiled
+    kernels in one go (:func:`_assemble`), which is what the 1 ms loop needs.
+
     Returns:
         (qp, near, bounds_crossed): the QP; nearest points of every link to every obstacle (computed even with
         avoidance off, for the log); whether a joint's bounds crossed and were resolved (see
         :func:`~controller.terms.acceleration_bounds`).
     """
-    H, c = bicriteria_objective(state.q, q_home, params)
-    A, b = tracking_rows(state, target, params)
-    lo, hi, crossed = acceleration_bounds(state.q, state.dq, params)
-    near = nearest_points(state.points, obstacles.pos)
-    if params.avoidance and obstacles.pos.shape[0]:
-        G, h = obstacle_rows(state, near, obstacles, params)
+    p = params
+    avoid = p.avoidance and obstacles.pos.shape[0] > 0
+    (c, A, b, G, h, lo, hi, crossed, lam, point, distance, normal) = _assemble(
+        state.points, state.direction, state.omega, state.centripetal, state.q, state.dq, q_home,
+        target.r, target.dr, target.ddr, np.ascontiguousarray(obstacles.pos, dtype=float).reshape(-1, 2),
+        np.ascontiguousarray(obstacles.vel, dtype=float).reshape(-1, 2),
+        np.ascontiguousarray(obstacles.acc, dtype=float).reshape(-1, 2), avoid, p.w2, p.d1, p.beta, p.gamma,
+        p.q_limit, p.dq_limit, p.ddq_limit, p.kappa1, p.kappa2, p.vartheta, p.angle_damping, p.safety_distance,
+        p.k1, p.k2, p.barrier == "exact")
+    H = (p.w1 + p.w2) * _identity(state.q.size)
+    near = NearestPoints(lam=lam, point=point, distance=distance, normal=normal)
+    return QP(H=H, c=c, A=A, b=b, G=G, h=h, lo=lo, hi=hi), near, bool(crossed)
+
+
+@njit(cache=True)
+def _assemble(points, direction, omega, centripetal, q, dq, q_home, r, dr, ddr, pos, vel, acc, avoid, w2, d1, beta,
+              gamma, q_limit, dq_limit, ddq_limit, kappa1, kappa2, vartheta, damping, safety, k1, k2,
+              sliding):  # pragma: no cover - compiled
+    """Every term's kernel, in one compiled call: objective, tracking rows, bounds, nearest points, barriers."""
+    n = q.size
+    c = w2 * d1 * (q - q_home)
+    A = np.empty((2, n))
+    point_jacobian_into(points, n - 1, 1.0, A)
+    b = _feedback(A, dq, points[n], centripetal, r, dr, ddr, beta, gamma)
+    lo, hi, crossed = _bounds(q, dq, q_limit, dq_limit, ddq_limit, kappa1, kappa2, vartheta, damping)
+    lam, point, distance, normal = _nearest_points(points, pos)
+    if avoid:
+        G, h = _barrier_rows(points, centripetal, direction, omega, dq, lam, normal, distance, vel, acc, safety,
+                             k1, k2, sliding)
     else:
-        G, h = np.zeros((0, state.q.size)), np.zeros(0)
-    return QP(H=H, c=c, A=A, b=b, G=G, h=h, lo=lo, hi=hi), near, crossed
+        G, h = np.zeros((0, n)), np.zeros(0)
+    return c, A, b, G, h, lo, hi, crossed, lam, point, distance, normal
 
 
 @dataclass(frozen=True)

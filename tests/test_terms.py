@@ -105,6 +105,24 @@ def test_build_qp_assembles_every_link_and_every_obstacle(chain, params):
     np.testing.assert_allclose(near_off.distance, near.distance)
 
 
+def test_build_qp_is_exactly_its_terms(chain, params, rng):
+    for _ in range(5):
+        q, dq = rng.uniform(-1.5, 1.5, 4), rng.uniform(-1, 1, 4)
+        state, home = chain.state(q, dq), rng.uniform(-1, 1, 4)
+        obstacles = ObstacleState(rng.uniform(-0.5, 0.8, (3, 2)), rng.uniform(-0.2, 0.2, (3, 2)),
+                                  rng.uniform(-0.5, 0.5, (3, 2)))
+        target = PathSample(rng.uniform(0.3, 0.7, 2), rng.uniform(-0.1, 0.1, 2), rng.uniform(-0.1, 0.1, 2))
+        qp, near, _ = build_qp(state, home, target, obstacles, params)
+        H, c = bicriteria_objective(q, home, params)
+        A, b = tracking_rows(state, target, params)
+        lo, hi, _ = acceleration_bounds(q, dq, params)
+        pieces = nearest_points(state.points, obstacles.pos)
+        G, h = obstacle_rows(state, pieces, obstacles, params)
+        for built, piece in ((qp.H, H), (qp.c, c), (qp.A, A), (qp.b, b), (qp.lo, lo), (qp.hi, hi), (qp.G, G),
+                             (qp.h, h), (near.point, pieces.point), (near.distance, pieces.distance)):
+            np.testing.assert_array_equal(built, piece)
+
+
 @pytest.mark.parametrize("field,value", [("dt", 0.0), ("safety_distance", -0.1), ("w1", float("nan")),
                                          ("rnn_substeps", 0), ("d1", -1.0), ("eps", "fast")])
 def test_invalid_parameters_name_the_field_and_value(field, value):
