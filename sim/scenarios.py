@@ -303,8 +303,9 @@ def experiments(mode: str = "physics") -> dict[str, list[RunSpec]]:
         "three-ring-rmp": _pair("three-ring", "bi-criteria", "MAN",
                                 RunOptions(mode=mode, duration=40.0, d1=15.0),
                                 RunOptions(mode=mode, duration=40.0, d1=15.0, objective="man")),
+        # No obstacle rows here, so the obstacle is a ghost: the comparison is of the solvers, not of a collision.
         "pinv-compare": [spec for name in ("circle-static", "three-ring") for spec in _pair(
             name, "network (MAN)", "pseudo-inverse",
-            RunOptions(mode=mode, avoidance=False, objective="man"),
-            RunOptions(mode=mode, avoidance=False, objective="man", solver="pinv"))],
+            RunOptions(mode=mode, avoidance=False, objective="man", obstacle_kind="ghost"),
+            RunOptions(mode=mode, avoidance=False, objective="man", solver="pinv", obstacle_kind="ghost"))],
     }
