@@ -628,7 +628,10 @@ def stress(out_dir, options: SweepOptions, resume: bool = False, force: bool = F
     write_sorted(out / "episodes.csv", rows)
     rows = read_rows(out / "episodes.csv")
     summary = summarize_sweep(rows, options, sweep_seconds, workers, ran=len(todo))
-    summary["figures"] = sweep_figures(rows, out / "figures", options.config.safety_distance)
+    from sim.model import load_scene
+
+    contact = float(load_scene().link_radius.max()) + options.config.radius
+    summary["figures"] = sweep_figures(rows, out / "figures", options.config.safety_distance, contact)
     summary["videos"] = worst_videos(rows, options, out / "videos", progress=progress)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
@@ -695,7 +698,7 @@ def summarize_sweep(rows: list[dict], options: SweepOptions, seconds: float, wor
     return summary
 
 
-def sweep_figures(rows: list[dict], fig_dir: Path, d: float) -> dict[str, str]:
+def sweep_figures(rows: list[dict], fig_dir: Path, d: float, contact: float | None = None) -> dict[str, str]:
     """Clearance histogram; collision and intrusion rates against fastest speed and obstacle count (with and
     without avoidance); tracking error against speed. Returns name -> path relative to the sweep folder."""
     from sim.figures import _pyplot, _save
@@ -712,7 +715,8 @@ def sweep_figures(rows: list[dict], fig_dir: Path, d: float) -> dict[str, str]:
     for label, arm in arms:
         ax.hist([_num(r, "min_clearance") for r in arm], bins=40, alpha=0.6, label=label)
     ax.axvline(d, color="tab:red", ls="--", label=f"d = {d} m")
-    ax.axvline(0.085, color="k", ls=":", label="contact (link + sphere radius)")
+    if contact is not None:
+        ax.axvline(contact, color="k", ls=":", label=f"contact: link + sphere radius = {contact:g} m")
     ax.set_xlabel("minimum clearance, centre line [m]")
     ax.set_ylabel("episodes")
     ax.legend(fontsize=8)
