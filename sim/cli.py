@@ -213,7 +213,9 @@ def cmd_compare(args) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         real = run_scenario(scenario, RunOptions(**common), progress=not args.quiet)
-        shadow = run_scenario(scenario, RunOptions(avoidance=False, **common), progress=not args.quiet)
+        # The shadow passes through the obstacle as the paper's virtual shadow does (a ghost) unless told otherwise.
+        shadow_options = RunOptions(avoidance=False, **{**common, "obstacle_kind": args.obstacle_kind or "ghost"})
+        shadow = run_scenario(scenario, shadow_options, progress=not args.quiet)
     print(f"with avoidance:    {describe_summary(real.summary)}")
     print(f"without avoidance: {describe_summary(shadow.summary)}")
     info = render_log(real.log, real.summary, args.video, fps=args.fps, width=args.size[0], height=args.size[1],
