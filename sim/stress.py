@@ -577,7 +577,13 @@ def _prepare(out: Path, options: SweepOptions, resume: bool, force: bool) -> lis
         if changed:
             raise StressError(f"--resume: the sweep in {str(out)!r} was run with other {', '.join(changed)}; "
                               f"resume it with the same options or use a new --out")
-        return read_rows(out / "episodes.csv")
+        csv_path = out / "episodes.csv"
+        if csv_path.exists():  # a line cut short by a kill: drop it, so that appended rows start on a new line
+            data = csv_path.read_bytes()
+            if data and not data.endswith(b"\n"):
+                with csv_path.open("r+b") as handle:
+                    handle.truncate(data.rfind(b"\n") + 1)
+        return read_rows(csv_path)
     prepare_out_dir(out, force=force)
     if force:
         for name in ("episodes.csv", "summary.json"):
@@ -603,8 +609,9 @@ def stress(out_dir, options: SweepOptions, resume: bool = False, force: bool = F
             _check_ray_address(options.address)
     done = _prepare(out, options, resume, force)
     done_keys = {row_key(row) for row in done}
+    wanted = {task.key for task in options.tasks()}
     todo = [task for task in options.tasks() if task.key not in done_keys]
-    rows = [row for row in done if row_key(row) in {task.key for task in options.tasks()}]
+    rows = [row for row in done if row_key(row) in wanted]
     total = len(options.tasks())
     start = time.perf_counter()
     writer = RowWriter(out / "episodes.csv")

@@ -355,3 +355,16 @@ def test_episode_row_has_every_column_in_order():
     row = run_episode(EpisodeTask(3, 0, StressConfig(duration=0.3)))
     assert list(row) == list(COLUMNS)
     assert row["error"] == "" and row["wall_time"] > 0 and row["seed"] == 3
+
+
+def test_resume_drops_a_row_cut_short_and_redoes_only_that_episode(tmp_path):
+    config = StressConfig(duration=0.3)
+    reference, out = tmp_path / "reference", tmp_path / "cut"
+    stress(reference, SweepOptions(episodes=3, seed=2, workers=1, videos=0, config=config), progress=False)
+    stress(out, SweepOptions(episodes=3, seed=2, workers=1, videos=0, config=config), progress=False)
+    lines = (out / "episodes.csv").read_text().splitlines(keepends=True)
+    (out / "episodes.csv").write_text("".join(lines[:3]) + lines[3][:25])  # killed while writing the last row
+    summary = stress(out, SweepOptions(episodes=3, seed=2, workers=1, videos=0, config=config), resume=True,
+                     progress=False)
+    assert summary["episodes_run_now"] == 1
+    assert _deterministic(read_rows(out / "episodes.csv")) == _deterministic(read_rows(reference / "episodes.csv"))
