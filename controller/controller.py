@@ -13,7 +13,7 @@ from controller.kinematics import ChainState, PlanarChain, point_jacobian_into
 from controller.params import Params
 from controller.problem import QP, ObstacleState, PathSample
 from controller.solvers.base import Solver, SolverResult
-from controller.terms.bicriteria import _identity
+from controller.terms.bicriteria import bicriteria_objective
 from controller.terms.joint_bounds import _bounds
 from controller.terms.obstacle import _barrier_rows
 from controller.terms.tracking import _feedback
@@ -33,25 +33,24 @@ def build_qp(state: ChainState, q_home: np.ndarray, target: PathSample, obstacle
     """
     p = params
     avoid = p.avoidance and obstacles.pos.shape[0] > 0
-    (c, A, b, G, h, lo, hi, crossed, lam, point, distance, normal) = _assemble(
-        state.points, state.direction, state.omega, state.centripetal, state.q, state.dq, q_home,
-        target.r, target.dr, target.ddr, np.ascontiguousarray(obstacles.pos, dtype=float).reshape(-1, 2),
+    H, c = bicriteria_objective(state.q, q_home, params)
+    (A, b, G, h, lo, hi, crossed, lam, point, distance, normal) = _assemble(
+        state.points, state.direction, state.omega, state.centripetal, state.q, state.dq, target.r, target.dr,
+        target.ddr, np.ascontiguousarray(obstacles.pos, dtype=float).reshape(-1, 2),
         np.ascontiguousarray(obstacles.vel, dtype=float).reshape(-1, 2),
-        np.ascontiguousarray(obstacles.acc, dtype=float).reshape(-1, 2), avoid, p.w2, p.d1, p.beta, p.gamma,
+        np.ascontiguousarray(obstacles.acc, dtype=float).reshape(-1, 2), avoid, p.beta, p.gamma,
         p.q_limit, p.dq_limit, p.ddq_limit, p.kappa1, p.kappa2, p.vartheta, p.angle_damping, p.safety_distance,
         p.k1, p.k2, p.barrier == "exact")
-    H = (p.w1 + p.w2) * _identity(state.q.size)
     near = NearestPoints(lam=lam, point=point, distance=distance, normal=normal)
     return QP(H=H, c=c, A=A, b=b, G=G, h=h, lo=lo, hi=hi), near, bool(crossed)
 
 
 @njit(cache=True)
-def _assemble(points, direction, omega, centripetal, q, dq, q_home, r, dr, ddr, pos, vel, acc, avoid, w2, d1, beta,
-              gamma, q_limit, dq_limit, ddq_limit, kappa1, kappa2, vartheta, damping, safety, k1, k2,
+def _assemble(points, direction, omega, centripetal, q, dq, r, dr, ddr, pos, vel, acc, avoid, beta, gamma, q_limit,
+              dq_limit, ddq_limit, kappa1, kappa2, vartheta, damping, safety, k1, k2,
               sliding):  # pragma: no cover - compiled
-    """Every term's kernel, in one compiled call: objective, tracking rows, bounds, nearest points, barriers."""
+    """The compiled terms' kernels in one call: tracking rows, bounds, nearest points, barriers."""
     n = q.size
-    c = w2 * d1 * (q - q_home)
     A = np.empty((2, n))
     point_jacobian_into(points, n - 1, 1.0, A)
     b = _feedback(A, dq, points[n], centripetal, r, dr, ddr, beta, gamma)
@@ -62,7 +61,7 @@ def _assemble(points, direction, omega, centripetal, q, dq, q_home, r, dr, ddr, 
                              k1, k2, sliding)
     else:
         G, h = np.zeros((0, n)), np.zeros(0)
-    return c, A, b, G, h, lo, hi, crossed, lam, point, distance, normal
+    return A, b, G, h, lo, hi, crossed, lam, point, distance, normal
 
 
 @dataclass(frozen=True)

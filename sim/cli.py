@@ -179,30 +179,31 @@ def cmd_run(args) -> int:
     save_run(result, out)
     print(f"{scenario.name} ({options.mode}, {options.solver}): {describe_summary(result.summary)} -> {out}")
     if args.video:
-        from sim.render import render_log
-
-        info = render_log(result.log, result.summary, args.video, fps=args.fps, width=args.size[0],
-                          height=args.size[1], scene_path=args.model, progress=not args.quiet)
-        print(f"video: {info['frames']} frames at {info['fps']:g} fps, {info['ms_per_frame']:.1f} ms/frame "
-              f"-> {args.video}")
+        _write_video(args, result.log, result.summary, scene_path=args.model)
     return 0
+
+
+def _write_video(args, log: dict, summary: dict, **extra) -> None:
+    """Render a log to ``args.video`` at ``args.fps`` and ``args.size``, and say so in one line."""
+    from sim.render import render_log
+
+    info = render_log(log, summary, args.video, fps=args.fps, width=args.size[0], height=args.size[1],
+                      progress=not args.quiet, **extra)
+    print(f"video: {info['frames']} frames at {info['fps']:g} fps, {info['ms_per_frame']:.1f} ms/frame "
+          f"-> {args.video}")
 
 
 def cmd_render(args) -> int:
     from sim.output import load_log, load_summary
-    from sim.render import check_video_request, render_log
+    from sim.render import check_video_request
 
     check_video_request(args.video, args.fps, *args.size)
-    log, summary = load_log(args.run_dir), load_summary(args.run_dir)
-    info = render_log(log, summary, args.video, fps=args.fps, width=args.size[0], height=args.size[1],
-                      scene_path=args.model, progress=not args.quiet)
-    print(f"video: {info['frames']} frames at {info['fps']:g} fps, {info['ms_per_frame']:.1f} ms/frame "
-          f"-> {args.video}")
+    _write_video(args, load_log(args.run_dir), load_summary(args.run_dir), scene_path=args.model)
     return 0
 
 
 def cmd_compare(args) -> int:
-    from sim.render import check_video_request, render_log
+    from sim.render import check_video_request
     from sim.run import run_scenario
     from sim.scenarios import RunOptions, get_scenario
 
@@ -218,9 +219,7 @@ def cmd_compare(args) -> int:
         shadow = run_scenario(scenario, shadow_options, progress=not args.quiet)
     print(f"with avoidance:    {describe_summary(real.summary)}")
     print(f"without avoidance: {describe_summary(shadow.summary)}")
-    info = render_log(real.log, real.summary, args.video, fps=args.fps, width=args.size[0], height=args.size[1],
-                      ghost_log=shadow.log, progress=not args.quiet)
-    print(f"video: {info['frames']} frames, {info['ms_per_frame']:.1f} ms/frame -> {args.video}")
+    _write_video(args, real.log, real.summary, ghost_log=shadow.log)
     return 0
 
 

@@ -204,8 +204,9 @@ def obstacles_from_summary(summary: dict, log: dict):
                  for k, spec in enumerate(summary["obstacles"]))
 
 
-def check_video_request(video_path, fps: float, width: int, height: int) -> Path:
-    """Refuse a bad video request before any work: path, rate, size, and that off-screen GL works here."""
+def check_video_request(video_path, fps: float, width: int, height: int, probe_gl: bool = True) -> Path:
+    """Refuse a bad video request before any work: path, rate, size, and (``probe_gl``) that off-screen GL works
+    here."""
     if not (fps > 0 and width >= 16 and height >= 16):
         raise RenderError(f"video fps={fps!r}, size {width}x{height}: fps must be > 0 and the size at least 16x16")
     if width % 16 or height % 16:
@@ -217,10 +218,11 @@ def check_video_request(video_path, fps: float, width: int, height: int) -> Path
     if not existing.is_dir() or not os.access(existing, os.W_OK):
         raise RenderError(f"--video {str(video_path)!r}: {str(existing)!r} is not a writable folder")
     check_gl_environment()
-    import mujoco
+    if probe_gl:
+        import mujoco
 
-    probe = make_renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 16, 16)
-    probe.close()
+        probe = make_renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 16, 16)
+        probe.close()
     return video_path
 
 
@@ -239,7 +241,8 @@ def render_log(log: dict, summary: dict, video_path, fps: float = 30.0, width: i
 
     from sim.model import DEFAULT_SCENE, load_scene
 
-    video_path = check_video_request(video_path, fps, width, height)
+    # GL is not probed here: the renderer below fails with the same clear error.
+    video_path = check_video_request(video_path, fps, width, height, probe_gl=False)
     params = summary.get("params", {})
     scene = load_scene(obstacles_from_summary(summary, log), scene_path or DEFAULT_SCENE,
                        params.get("safety_distance", 0.1))

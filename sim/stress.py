@@ -294,7 +294,6 @@ def collision_cause(log: dict, k: int, params: Params, avoidance: bool, rows_inf
 def _rows_infeasible_at(scenario: Scenario, log: dict, k: int, params: Params) -> bool:
     """Whether, at step ``k``, the obstacle rows and the joint bounds admit no common acceleration."""
     from controller import build_qp
-    from controller.problem import ObstacleState
     from controller.solvers.qpsolvers_ import minimum_obstacle_violation
     from sim.scenarios import obstacle_states
 
@@ -303,9 +302,8 @@ def _rows_infeasible_at(scenario: Scenario, log: dict, k: int, params: Params) -
     chain = PlanarChain(scenario.link_lengths)
     t = float(log["t"][k])
     state = chain.state(log["q"][k], log["dq"][k])
-    obstacles = obstacle_states(scenario.obstacles, t)
     qp, _, _ = build_qp(state, np.asarray(scenario.q0), scenario.path.sample(t),
-                        ObstacleState(obstacles.pos, obstacles.vel, obstacles.acc), params)
+                        obstacle_states(scenario.obstacles, t), params)
     return minimum_obstacle_violation(qp) > 1e-6
 
 
@@ -339,7 +337,8 @@ def scenario_row(scenario: Scenario, options: RunOptions, safety_distance: float
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             result = run_scenario(scenario, options, params=base, plant=plant)
-        row.update(episode_metrics(scenario, result.log, params, plant.scene.link_radius, options.avoidance))
+        row.update(episode_metrics(scenario, result.log, result.summary, params, plant.scene.link_radius,
+                                   options.avoidance))
         row["error"] = ""
     except ArmSimError as exc:  # a recorded failure of this episode; the sweep goes on
         row["error"] = str(exc).replace("\n", " ")
@@ -347,43 +346,39 @@ def scenario_row(scenario: Scenario, options: RunOptions, safety_distance: float
     return {name: row.get(name, "") for name in COLUMNS}
 
 
-def episode_metrics(scenario: Scenario, log: dict, params: Params, link_radius, avoidance: bool) -> dict:
-    """The metric columns of one finished episode (see the README for their units)."""
+def episode_metrics(scenario: Scenario, log: dict, summary: dict, params: Params, link_radius,
+                    avoidance: bool) -> dict:
+    """The metric columns of one finished episode from its log and run summary (units: see the README)."""
     t = log["t"]
     d = params.safety_distance
     radii = np.array([o.radius for o in scenario.obstacles])
     surface = log["link_distance"] - np.asarray(link_radius)[None, :, None] - radii[None, None, :]
     err = np.linalg.norm(log["ee"] - log["ee_des"], axis=1)
     contacts = log["contacts"] > 0
-    i_min = int(np.argmin(log["min_distance"]))
     first = int(np.argmax(contacts)) if contacts.any() else None
     cause = ""
     if first is not None:
         cause = collision_cause(log, first, params, avoidance,
                                 _rows_infeasible_at(scenario, log, first, params))
-    tol = 1e-9
-    limits_broken = ((np.abs(log["q"]) > params.q_limit + tol).any(axis=1)
-                     | (np.abs(log["dq"]) > params.dq_limit + tol).any(axis=1)
-                     | (np.abs(log["ddq"]) > params.ddq_limit + tol).any(axis=1))
     finite = all(np.all(np.isfinite(log[key])) for key in ("q", "dq", "ddq", "ee"))
     return {
-        "min_clearance": round(float(log["min_distance"][i_min]), 9),
+        "min_clearance": round(summary["min_distance"], 9),
         "min_surface_clearance": round(float(surface.min()), 9),
-        "min_clearance_time": round(float(t[i_min]), 3),
-        "collision": bool(contacts.any()),
-        "contact_steps": int(contacts.sum()),
+        "min_clearance_time": round(summary["min_distance_time"], 3),
+        "collision": summary["contact_steps"] > 0,
+        "contact_steps": summary["contact_steps"],
         "first_contact_time": "" if first is None else round(float(t[first]), 3),
         "collision_cause": cause,
-        "intrusion": round(max(0.0, d - float(log["min_distance"][i_min])), 9),
+        "intrusion": round(max(0.0, d - summary["min_distance"]), 9),
         "intrusion_steps": int((log["min_distance"] < d - 1e-9).sum()),
-        "max_tracking_error": round(float(err.max()), 9),
+        "max_tracking_error": round(summary["max_tracking_error"], 9),
         "rms_tracking_error": round(float(np.sqrt(np.mean(err**2))), 9),
-        "relaxed_steps": int(log["tracking_relaxed"].sum()),
-        "infeasible_steps": int(log["infeasible"].sum()),
-        "max_obstacle_violation": round(float(log["obstacle_violation"].max()), 9),
-        "solver_failures": int((log["solver_status"] == 4).sum()),
-        "joint_limit_margin": round(float(params.q_limit - np.abs(log["q"]).max()), 9),
-        "joint_limit_violations": int(limits_broken.sum()),
+        "relaxed_steps": summary["relaxed_steps"],
+        "infeasible_steps": summary["infeasible_steps"],
+        "max_obstacle_violation": round(summary["max_obstacle_violation"], 9),
+        "solver_failures": summary["solver_failures"],
+        "joint_limit_margin": round(params.q_limit - summary["max_abs_q"], 9),
+        "joint_limit_violations": summary["joint_limit_violations"],
         "nonfinite": not finite,
     }
 

@@ -22,6 +22,14 @@ def test_tracking_row_is_the_feedback_law(chain, params, rng):
     np.testing.assert_allclose(tip_acc - target.ddr, -params.beta * derr - params.gamma * err, atol=1e-12)
 
 
+def _barrier_identity(barrier, G_row, h_row, ddq, params, step=1e-4):
+    """Both sides of ``mu - J_o ddq = h'' + (k1+k2) h' + k1 k2 h``, with ``h(t)`` differentiated numerically."""
+    f = [barrier(s * step) for s in (-1, 0, 1)]
+    d1 = (f[2] - f[0]) / (2 * step)
+    d2 = (f[2] - 2 * f[1] + f[0]) / step**2
+    return h_row - G_row @ ddq, d2 + (params.k1 + params.k2) * d1 + params.k1 * params.k2 * f[1]
+
+
 def test_paper_obstacle_row_is_the_barrier_of_the_fixed_material_point(chain, rng):
     """``mu - J_o ddq = h'' + (k1+k2) h' + k1 k2 h`` for h = |A - B| - d with lam fixed, by finite differences."""
     params = Params(barrier="paper")
@@ -39,16 +47,11 @@ def test_paper_obstacle_row_is_the_barrier_of_the_fixed_material_point(chain, rn
             a = chain.state(qt, dq).material_points(np.array([link]), np.array([lam]))[0]
             return np.linalg.norm(a - (B[k] + dB[k] * t + 0.5 * ddB[k] * t * t)) - params.safety_distance
 
-        step = 1e-4
         for link in range(4):
             for k in range(2):
                 lam = near.lam[link, k]
-                f = [barrier(s * step, link, k, lam) for s in (-1, 0, 1)]
-                d1 = (f[2] - f[0]) / (2 * step)
-                d2 = (f[2] - 2 * f[1] + f[0]) / step**2
-                row = link * 2 + k
-                lhs = h[row] - G[row] @ ddq
-                rhs = d2 + (params.k1 + params.k2) * d1 + params.k1 * params.k2 * f[1]
+                lhs, rhs = _barrier_identity(lambda t, link=link, k=k, lam=lam: barrier(t, link, k, lam),
+                                             G[link * 2 + k], h[link * 2 + k], ddq, params)
                 assert abs(lhs - rhs) < 1e-4 * max(1.0, abs(rhs)), (link, k, lhs, rhs)
 
 
@@ -152,17 +155,12 @@ def test_exact_obstacle_row_is_the_barrier_of_the_true_distance_to_the_link(chai
             centre = (B + dB * t + 0.5 * ddB * t * t)[k:k + 1]
             return nearest(points, centre).distance[link, 0] - params.safety_distance
 
-        step = 1e-4
         for link in range(4):
             for k in range(2):
                 if not 1e-3 < near.lam[link, k] < 1 - 1e-3:
                     continue  # at a joint the nearest point is a fixed material point (the other test)
                 checked_inside += 1
-                f = [barrier(s * step, link, k) for s in (-1, 0, 1)]
-                d1 = (f[2] - f[0]) / (2 * step)
-                d2 = (f[2] - 2 * f[1] + f[0]) / step**2
-                row = link * 2 + k
-                lhs = h[row] - G[row] @ ddq
-                rhs = d2 + (params.k1 + params.k2) * d1 + params.k1 * params.k2 * f[1]
+                lhs, rhs = _barrier_identity(lambda t, link=link, k=k: barrier(t, link, k), G[link * 2 + k],
+                                             h[link * 2 + k], ddq, params)
                 assert abs(lhs - rhs) < 1e-3 * max(1.0, abs(rhs)), (link, k, lhs, rhs)
     assert checked_inside >= 10
