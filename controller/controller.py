@@ -5,18 +5,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from controller.errors import InvalidParameterError
-from controller.geometry import NearestPoints, _nearest_points
-from controller.kinematics import ChainState, PlanarChain, point_jacobian_into
+from controller.geometry import NearestPoints
+from controller.kinematics import ChainState, PlanarChain
 from controller.params import Params
 from controller.problem import QP, ObstacleState, PathSample
 from controller.solvers.base import Solver, SolverResult
-from controller.terms.bicriteria import bicriteria_objective
-from controller.terms.joint_bounds import _bounds
-from controller.terms.obstacle import _barrier_rows
-from controller.terms.tracking import _feedback
+from controller.workspace import StepWorkspace, build_step, parameter_vector
 
 
 def build_qp(state: ChainState, q_home: np.ndarray, target: PathSample, obstacles: ObstacleState,
@@ -24,44 +20,27 @@ def build_qp(state: ChainState, q_home: np.ndarray, target: PathSample, obstacle
     """Assemble the step's QP from its terms, without solving it.
 
     The terms are the functions of :mod:`controller.terms` (each usable on its own); this calls their compiled
-    kernels in one go (:func:`_assemble`), which is what the 1 ms loop needs.
+    kernels in one go (:func:`~controller.workspace.build_step`), which is what the 1 ms loop needs.
 
     Returns:
         (qp, near, bounds_crossed): the QP; nearest points of every link to every obstacle (computed even with
         avoidance off, for the log); whether a joint's bounds crossed and were resolved (see
         :func:`~controller.terms.acceleration_bounds`).
     """
-    p = params
-    avoid = p.avoidance and obstacles.pos.shape[0] > 0
-    H, c = bicriteria_objective(state.q, q_home, params)
-    (A, b, G, h, lo, hi, crossed, lam, point, distance, normal) = _assemble(
-        state.points, state.direction, state.omega, state.centripetal, state.q, state.dq, target.r, target.dr,
-        target.ddr, np.ascontiguousarray(obstacles.pos, dtype=float).reshape(-1, 2),
-        np.ascontiguousarray(obstacles.vel, dtype=float).reshape(-1, 2),
-        np.ascontiguousarray(obstacles.acc, dtype=float).reshape(-1, 2), avoid, p.beta, p.gamma,
-        p.q_limit, p.dq_limit, p.ddq_limit, p.kappa1, p.kappa2, p.vartheta, p.angle_damping, p.safety_distance,
-        p.k1, p.k2, p.barrier == "exact")
-    near = NearestPoints(lam=lam, point=point, distance=distance, normal=normal)
-    return QP(H=H, c=c, A=A, b=b, G=G, h=h, lo=lo, hi=hi), near, bool(crossed)
+    pos = np.ascontiguousarray(obstacles.pos, dtype=float).reshape(-1, 2)
+    ws = StepWorkspace(state.chain.n, pos.shape[0], params.avoidance)
+    crossed = build_step(ws, state.q, state.dq, state.chain.link_lengths, np.asarray(q_home, dtype=float),
+                         *_sample(target), pos, *_motion(obstacles), parameter_vector(params),
+                         params.barrier == "exact")
+    return ws.qp, ws.near(), crossed
 
 
-@njit(cache=True)
-def _assemble(points, direction, omega, centripetal, q, dq, r, dr, ddr, pos, vel, acc, avoid, beta, gamma, q_limit,
-              dq_limit, ddq_limit, kappa1, kappa2, vartheta, damping, safety, k1, k2,
-              sliding):  # pragma: no cover - compiled
-    """The compiled terms' kernels in one call: tracking rows, bounds, nearest points, barriers."""
-    n = q.size
-    A = np.empty((2, n))
-    point_jacobian_into(points, n - 1, 1.0, A)
-    b = _feedback(A, dq, points[n], centripetal, r, dr, ddr, beta, gamma)
-    lo, hi, crossed = _bounds(q, dq, q_limit, dq_limit, ddq_limit, kappa1, kappa2, vartheta, damping)
-    lam, point, distance, normal = _nearest_points(points, pos)
-    if avoid:
-        G, h = _barrier_rows(points, centripetal, direction, omega, dq, lam, normal, distance, vel, acc, safety,
-                             k1, k2, sliding)
-    else:
-        G, h = np.zeros((0, n)), np.zeros(0)
-    return A, b, G, h, lo, hi, crossed, lam, point, distance, normal
+def _sample(target: PathSample) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return tuple(np.ascontiguousarray(v, dtype=float) for v in (target.r, target.dr, target.ddr))
+
+
+def _motion(obstacles: ObstacleState) -> tuple[np.ndarray, np.ndarray]:
+    return tuple(np.ascontiguousarray(v, dtype=float).reshape(-1, 2) for v in (obstacles.vel, obstacles.acc))
 
 
 @dataclass(frozen=True)
@@ -104,16 +83,48 @@ class Controller:
         self.q_home = np.asarray(q_home, dtype=float)
         if self.q_home.shape != (chain.n,):
             raise InvalidParameterError(f"q_home must have shape ({chain.n},); got {self.q_home.shape}")
+        self._pvec = parameter_vector(params)
+        self._sliding = params.barrier == "exact"
 
     def reset(self) -> None:
         """Start a new run (clears the solver's carried state)."""
         self.solver.reset()
 
+    def workspace(self, n_obstacles: int) -> StepWorkspace:
+        """Buffers for :meth:`step_into` with ``n_obstacles`` obstacles."""
+        return StepWorkspace(self.chain.n, n_obstacles, self.params.avoidance)
+
+    def step_into(self, ws: StepWorkspace, q, dq, r, dr, ddr, pos, vel, acc) -> bool:
+        """One control step in place: the QP built into ``ws``, the command in ``ws.x``, the verdict in
+        ``ws.result``. The loop's fast path; :meth:`step` is the same step returning new objects.
+
+        Args:
+            ws: from :meth:`workspace`.
+            q, dq: (n,) measured joint angles [rad] and velocities [rad/s], float arrays.
+            r, dr, ddr: (2,) desired tip position [m], velocity [m/s], acceleration [m/s^2].
+            pos, vel, acc: (K, 2) obstacle centres [m], velocities [m/s], accelerations [m/s^2].
+
+        Returns:
+            Whether a joint's acceleration bounds crossed and were resolved.
+        """
+        crossed = build_step(ws, q, dq, self.chain.link_lengths, self.q_home, r, dr, ddr, pos, vel, acc, self._pvec,
+                             self._sliding)
+        self.solver.solve_into(ws)
+        return crossed
+
     def step(self, q, dq, target: PathSample, obstacles: ObstacleState) -> ControlOutput:
         """The command for measured ``q`` [rad], ``dq`` [rad/s] (n,), the path sample and the obstacles."""
-        state = self.chain.state(q, dq)
-        qp, near, crossed = build_qp(state, self.q_home, target, obstacles, self.params)
-        result = self.solver.solve(qp)
-        active = (qp.G @ result.ddq >= qp.h - 1e-6) if qp.h.size else np.zeros(0, dtype=bool)
-        return ControlOutput(ddq=result.ddq, result=result, near=near, qp=qp, active_rows=active,
-                             bounds_crossed=crossed, ee=state.ee.copy())
+        q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
+        if q.shape != (self.chain.n,) or dq.shape != (self.chain.n,):
+            raise InvalidParameterError(f"q and dq must have shape ({self.chain.n},); got {q.shape} and {dq.shape}")
+        pos = np.ascontiguousarray(obstacles.pos, dtype=float).reshape(-1, 2)
+        ws = self.workspace(pos.shape[0])
+        crossed = self.step_into(ws, q, dq, *_sample(target), pos, *_motion(obstacles))
+        flags = ws.result
+        result = SolverResult(ddq=ws.x, status=ws.status(), tracking_residual=float(flags[4]),
+                              obstacle_violation=float(flags[5]), relaxed=bool(flags[1]), infeasible=bool(flags[2]),
+                              failed=bool(flags[3]))
+        qp = ws.qp
+        active = (qp.G @ ws.x >= qp.h - 1e-6) if qp.h.size else np.zeros(0, dtype=bool)
+        return ControlOutput(ddq=ws.x, result=result, near=ws.near(), qp=qp, active_rows=active,
+                             bounds_crossed=crossed, ee=ws.ee)

@@ -5,8 +5,11 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from controller.errors import ArmSimError
+from sim import mjc
+from sim.mjc import FUNCTIONS, addresses
 from sim.model import DEFAULT_SCENE, Scene, load_scene
 from sim.run import integrate_reference
 
@@ -50,8 +53,9 @@ class MujocoPlant:
         self.substeps = int(round(substeps))
         self._check_link_lengths(scenario.link_lengths)
         self.n_obstacles = len(scenario.obstacles)
-        self._pairs = [(i, k, int(g), int(o)) for i, g in enumerate(self.scene.link_geoms)
-                       for k, o in enumerate(self.scene.obstacle_geoms)]
+        # (link geom, obstacle geom) of every link and obstacle, link-major as the log's (L, K) columns.
+        self._pairs = np.array([(g, o) for g in self.scene.link_geoms for o in self.scene.obstacle_geoms],
+                               dtype=np.int32).reshape(-1, 2)
         self._solid_geoms = set(self.scene.obstacle_geoms[self.scene.obstacle_solid].tolist())
         self._link_geoms = set(self.scene.link_geoms.tolist())
 
@@ -68,57 +72,49 @@ class MujocoPlant:
     def reset(self, q0, dq0, obstacles) -> None:
         """Start at ``q0`` [rad], ``dq0`` [rad/s]; the reference starts there too."""
         mujoco.mj_resetData(self.model, self.data)
-        self.data.qpos[self.scene.joint_qpos] = q0
-        self.data.qvel[self.scene.joint_dof] = dq0
+        scene, data = self.scene, self.data
+        data.qpos[scene.joint_qpos] = q0
+        data.qvel[scene.joint_dof] = dq0
         self.q_ref = np.array(q0, dtype=float)
         self.dq_ref = np.array(dq0, dtype=float)
         self._set_ctrl(self.q_ref, self.dq_ref)
-        self.data.mocap_pos[:, 2] = self.scene.plane_z
+        data.mocap_pos[:, 2] = scene.plane_z
         self.reference_clamp_steps = 0
+        # The loop's calls work on MuJoCo's arrays through these views (its buffers never move) and indices.
+        self._qpos, self._qvel, self._ctrl = data.qpos, data.qvel, data.ctrl
+        self._sensors, self._mocap = data.sensordata, data.mocap_pos
+        self._index = {name: np.asarray(getattr(scene, name), dtype=np.int64) for name in (
+            "joint_qpos", "joint_dof", "pos_sensor", "vel_sensor", "pos_actuator", "vel_actuator", "obstacle_mocap")}
+        self._plan = np.zeros((self.substeps, 2, self.q_ref.size))  # servo commands of each physics sub-step
+        self._address = addresses(self.model, data)
 
-    def move_obstacles(self, positions: np.ndarray) -> None:
-        """Place every obstacle centre for this step and bring MuJoCo's geometry (and sensors) up to date."""
-        if self.n_obstacles:
-            self.data.mocap_pos[self.scene.obstacle_mocap, :2] = positions
+    def sense(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Place every obstacle centre (K, 2) [m] for this step, bring MuJoCo's geometry, contacts and sensors up
+        to date, and return the measured joint angles [rad] and velocities [rad/s] (the sensors in physics mode)."""
+        index = self._index
+        model, data = self._address
         if self.mode == "physics":
-            mujoco.mj_step1(self.model, self.data)  # positions, velocities, collisions, sensors of this state
-        else:
-            mujoco.mj_kinematics(self.model, self.data)
-            mujoco.mj_collision(self.model, self.data)
+            return _sense(FUNCTIONS, model, data, True, self._mocap, index["obstacle_mocap"], positions, self._sensors,
+                          index["pos_sensor"], self._sensors, index["vel_sensor"])
+        return _sense(FUNCTIONS, model, data, False, self._mocap, index["obstacle_mocap"], positions, self._qpos,
+                      index["joint_qpos"], self._qvel, index["joint_dof"])
 
-    def measure(self) -> tuple[np.ndarray, np.ndarray]:
-        """Measured joint angles [rad] and velocities [rad/s] (the sensors in physics mode)."""
-        if self.mode == "physics":
-            sensors = self.data.sensordata
-            self._measured = (sensors[self.scene.pos_sensor].copy(), sensors[self.scene.vel_sensor].copy())
-            return self._measured[0].copy(), self._measured[1].copy()
-        return self.data.qpos[self.scene.joint_qpos].copy(), self.data.qvel[self.scene.joint_dof].copy()
-
-    def apply(self, ddq: np.ndarray) -> None:
-        """Advance one control step under the commanded ``ddq`` [rad/s^2]."""
+    def apply(self, ddq: np.ndarray, q: np.ndarray, dq: np.ndarray) -> None:
+        """Advance one control step under the commanded ``ddq`` [rad/s^2], from this step's measured ``q, dq``."""
+        index = self._index
         if self.mode == "kinematic":
-            q, dq = integrate_reference(self.data.qpos[self.scene.joint_qpos], self.data.qvel[self.scene.joint_dof],
-                                        ddq, self.dt)
-            self.data.qpos[self.scene.joint_qpos] = q
-            self.data.qvel[self.scene.joint_dof] = dq
+            _advance_joints(self._qpos, self._qvel, index["joint_qpos"], index["joint_dof"], ddq, self.dt,
+                            self.q_ref, self.dq_ref)
             self.data.time += self.dt
-            self.q_ref, self.dq_ref = q, dq
             return
-        h = self.model.opt.timestep
-        q, dq = self._measured
+        model, data = self._address
         window_q, window_dq = self.reference_window
-        q_start = np.minimum(np.maximum(self.q_ref, q - window_q), q + window_q)
-        dq_start = np.minimum(np.maximum(self.dq_ref, dq - window_dq), dq + window_dq)
-        if not (np.array_equal(q_start, self.q_ref) and np.array_equal(dq_start, self.dq_ref)):
-            self.reference_clamp_steps += 1
-        for j in range(self.substeps):
-            # The servos aim at the reference at the end of this physics sub-step.
-            self._set_ctrl(*integrate_reference(q_start, dq_start, ddq, (j + 1) * h))
-            if j == 0:
-                mujoco.mj_step2(self.model, self.data)
-            else:
-                mujoco.mj_step(self.model, self.data)
-        self.q_ref, self.dq_ref = integrate_reference(q_start, dq_start, ddq, self.dt)
+        self.reference_clamp_steps += _servo_step(FUNCTIONS, model, data, self.q_ref, self.dq_ref, q, dq, ddq, window_q,
+                                                  window_dq, self.model.opt.timestep, self.dt, self._plan,
+                                                  self._ctrl, index["pos_actuator"], index["vel_actuator"])
+        for j in range(1, self.substeps):
+            self._set_ctrl(self._plan[j, 0], self._plan[j, 1])
+            mujoco.mj_step(self.model, self.data)
 
     def _set_ctrl(self, q_ref: np.ndarray, dq_ref: np.ndarray) -> None:
         self.data.ctrl[self.scene.pos_actuator] = q_ref
@@ -129,21 +125,24 @@ class MujocoPlant:
     def extra_columns(self, n_steps: int, n_links: int, n_obst: int) -> dict[str, np.ndarray]:
         self._raw_surface = np.zeros((n_steps, n_links, n_obst))  # mj_geomDistance, surface to surface [m]
         self._raw_fromto = np.zeros((n_steps, n_links, n_obst, 6))  # its nearest surface points
-        return {
+        columns = {
             "mj_distance": np.zeros((n_steps, n_links, n_obst)),
             "mj_nearest_point": np.zeros((n_steps, n_links, n_obst, 2)),
             "contacts": np.zeros(n_steps, dtype=np.int16),
             "joint_tracking_error": np.zeros(n_steps),
-            "q_ref": np.zeros((n_steps, 4)),
+            "q_ref": np.zeros((n_steps, self.q_ref.size)),
         }
+        self._col_q_ref, self._col_contacts = columns["q_ref"], columns["contacts"]
+        return columns
 
     def record(self, log: dict, k: int) -> None:
         """Step ``k``: MuJoCo's distance queries, arm-obstacle contacts, the reference and the servo error."""
-        log["q_ref"][k] = self.q_ref
-        log["contacts"][k] = self.arm_obstacle_contacts()
-        model, data, surface, fromto = self.model, self.data, self._raw_surface[k], self._raw_fromto[k]
-        for i, j, link_geom, obst_geom in self._pairs:
-            surface[i, j] = mujoco.mj_geomDistance(model, data, link_geom, obst_geom, 10.0, fromto[i, j])
+        self._col_q_ref[k] = self.q_ref
+        if self.data.ncon:
+            self._col_contacts[k] = self.arm_obstacle_contacts()
+        model, data = self._address
+        _distances(FUNCTIONS, model, data, self._pairs, self._raw_surface[k].reshape(-1),
+                   self._raw_fromto[k].reshape(-1, 6))
 
     def finish(self, log: dict) -> None:
         """Turn the recorded distance queries into the centre-line convention, and the servo error."""
@@ -169,6 +168,70 @@ class MujocoPlant:
         return {"mujoco_warnings": int(sum(w.number for w in self.data.warning)),
                 "reference_clamp_steps": self.reference_clamp_steps,
                 "physics_timestep": self.model.opt.timestep, "physics_substeps": self.substeps}
+
+
+@njit(cache=True)
+def _sense(functions, model, data, physics, mocap_pos, mocap, positions, angles, angle_index, rates,
+           rate_index):  # pragma: no cover - compiled
+    """Obstacle centres (K, 2) into the mocap bodies ``mocap`` (x and y; z stays on the plane); then MuJoCo's
+    first half-step (physics) or its kinematics and collision detection; returns new arrays
+    ``(angles[angle_index], rates[rate_index])``."""
+    for k in range(mocap.size):
+        mocap_pos[mocap[k], 0] = positions[k, 0]
+        mocap_pos[mocap[k], 1] = positions[k, 1]
+    if physics:
+        mjc.call(functions[mjc.STEP1], model, data)  # positions, velocities, collisions, sensors
+    else:
+        mjc.call(functions[mjc.KINEMATICS], model, data)
+        mjc.call(functions[mjc.COLLISION], model, data)
+    return angles[angle_index], rates[rate_index]
+
+
+@njit(cache=True)
+def _distances(functions, model, data, pairs, surface, fromto):  # pragma: no cover - compiled
+    """``mj_geomDistance`` of every (link, obstacle) geom pair: surface to surface [m] and its ``fromto``."""
+    for p in range(pairs.shape[0]):
+        surface[p] = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, pairs[p, 0], pairs[p, 1], 10.0,
+                                       fromto[p].ctypes.data)
+
+
+@njit(cache=True)
+def _advance_joints(qpos, qvel, qpos_index, dof_index, ddq, dt, q_out, dq_out):  # pragma: no cover - compiled
+    """Kinematic mode: the joints double-integrate ``ddq`` over ``dt`` in place; the new state into the outs."""
+    q, dq = integrate_reference(qpos[qpos_index], qvel[dof_index], ddq, dt)
+    for i in range(q.size):
+        qpos[qpos_index[i]] = q[i]
+        qvel[dof_index[i]] = dq[i]
+        q_out[i] = q[i]
+        dq_out[i] = dq[i]
+
+
+@njit(cache=True)
+def _servo_step(functions, model, data, q_ref, dq_ref, q, dq, ddq, window_q, window_dq, h, dt, plan, ctrl, pos_actuator,
+                vel_actuator):  # pragma: no cover - compiled
+    """Physics mode, one control step of the joint reference, in place, then MuJoCo's second half-step.
+
+    The reference is first kept within the window of the measurement (anti-windup), then integrates ``ddq``;
+    ``plan[j]`` is its value at the end of physics sub-step ``j`` (length ``h``); ``plan[0]`` goes into the servos'
+    ``ctrl`` before ``mj_step2``; ``q_ref, dq_ref`` end at the end of the step. Returns 1 if the window acted.
+    """
+    clamped = 0
+    for i in range(q.size):
+        start_q = min(max(q_ref[i], q[i] - window_q), q[i] + window_q)
+        start_dq = min(max(dq_ref[i], dq[i] - window_dq), dq[i] + window_dq)
+        if start_q != q_ref[i] or start_dq != dq_ref[i]:
+            clamped = 1
+        q_ref[i], dq_ref[i] = start_q, start_dq
+    for j in range(plan.shape[0]):
+        plan[j, 0], plan[j, 1] = integrate_reference(q_ref, dq_ref, ddq, (j + 1) * h)
+    for i in range(q.size):
+        ctrl[pos_actuator[i]] = plan[0, 0, i]
+        ctrl[vel_actuator[i]] = plan[0, 1, i]
+    end_q, end_dq = integrate_reference(q_ref, dq_ref, ddq, dt)
+    q_ref[:] = end_q
+    dq_ref[:] = end_dq
+    mjc.call(functions[mjc.STEP2], model, data)
+    return clamped
 
 
 def centre_line_from_surface(surface: np.ndarray, fromto: np.ndarray, link_radius: np.ndarray,

@@ -8,19 +8,17 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from controller import Controller, Params, PlanarChain, make_solver
-from controller.problem import ObstacleState, PathSample
 from sim.scenarios import RunOptions, Scenario, obstacle_states, obstacle_trajectories
 from sim.summary import summarize
 
-#: Solver status names, in the order their codes are logged (``solver_status`` column).
-STATUS_CODES = ("optimal", "relaxed", "infeasible", "settling", "failed")
 
-
+@njit(cache=True)
 def integrate_reference(q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact double integration of a constant acceleration ``ddq`` over ``dt`` [s]."""
-    return q + dq * dt + 0.5 * ddq * (dt * dt), dq + ddq * dt
+    return q + dq * dt + 0.5 * ddq * (dt * dt), dq + ddq * dt  # pragma: no cover - compiled
 
 
 class KinematicPlant:
@@ -140,43 +138,25 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
     log["t"][:] = times
     log["ee_des"][:] = path_r
     log["obstacle_pos"][:] = obst_pos
-    # Per-step columns, bound once (the loop is the hot path).
-    col_q, col_dq, col_ddq, col_ee = log["q"], log["dq"], log["ddq"], log["ee"]
-    col_relaxed, col_residual, col_infeasible = log["tracking_relaxed"], log["tracking_residual"], log["infeasible"]
-    col_violation, col_status, col_crossed = log["obstacle_violation"], log["solver_status"], log["bounds_crossed"]
-    col_active, col_point, col_dist = log["active_rows"], log["link_nearest_point"], log["link_distance"]
-    status_index = {name: i for i, name in enumerate(STATUS_CODES)}
+    # Each step writes one row of a float trace (the hot path); the trace becomes the log's columns after it.
+    trace = np.zeros((n_steps, sum(_row_size(log[name]) for name in TRACE_COLUMNS)))
+    ws = controller.workspace(n_obst)
 
     wall_start = time.perf_counter()
     for k in range(n_steps):
-        obstacles = ObstacleState(obst_pos[k], obst_vel[k], obst_acc[k])
-        plant.move_obstacles(obstacles.pos)
-        q, dq = plant.measure()
-        out = controller.step(q, dq, PathSample(path_r[k], path_dr[k], path_ddr[k]), obstacles)
-        result = out.result
-
-        col_q[k] = q
-        col_dq[k] = dq
-        col_ddq[k] = out.ddq
-        col_ee[k] = out.ee
-        col_relaxed[k] = result.relaxed
-        col_residual[k] = result.tracking_residual
-        col_infeasible[k] = result.infeasible
-        col_violation[k] = result.obstacle_violation
-        col_status[k] = status_index[result.status]
-        col_crossed[k] = out.bounds_crossed
-        col_active[k] = out.active_rows.sum()
-        if n_obst:
-            col_point[k] = out.near.point
-            col_dist[k] = out.near.distance
+        pos = obst_pos[k]
+        q, dq = plant.sense(pos)
+        crossed = controller.step_into(ws, q, dq, path_r[k], path_dr[k], path_ddr[k], pos, obst_vel[k], obst_acc[k])
+        _record_step(trace[k], q, dq, ws.x, ws.ee, ws.result, crossed, ws.G, ws.h, ws.point, ws.distance)
         plant.record(log, k)
         if k + 1 < n_steps:
-            plant.apply(out.ddq)
+            plant.apply(ws.x, q, dq)
         if bar is not None and (k % 500 == 0 or k + 1 == n_steps):
             bar.update(k + 1 - bar.n)
     wall_time = time.perf_counter() - wall_start
     if bar is not None:
         bar.close()
+    _unpack_trace(trace, log)
     plant.finish(log)
     if n_obst:
         flat = log["link_distance"].reshape(n_steps, -1)
@@ -188,6 +168,54 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
     summary["initial_intrusion"] = start_warnings
     summary.update(plant.close_summary())
     return RunResult(log=log, summary=summary)
+
+
+#: The log columns each control step writes, in the order of its trace row (see :func:`_record_step`).
+TRACE_COLUMNS = ("q", "dq", "ddq", "ee", "solver_status", "tracking_relaxed", "infeasible", "tracking_residual",
+                 "obstacle_violation", "bounds_crossed", "active_rows", "link_nearest_point", "link_distance")
+
+
+def _row_size(column: np.ndarray) -> int:
+    return int(np.prod(column.shape[1:], dtype=int))
+
+
+@njit(cache=True)
+def _record_step(row, q, dq, ddq, ee, result, crossed, G, h, point, distance):  # pragma: no cover - compiled
+    """Write one control step into its trace row, in the order of :data:`TRACE_COLUMNS`."""
+    n = q.size
+    row[0:n] = q
+    row[n:2 * n] = dq
+    row[2 * n:3 * n] = ddq
+    row[3 * n:3 * n + 2] = ee
+    at = 3 * n + 2
+    row[at] = result[0]  # status code
+    row[at + 1] = result[1]  # relaxed
+    row[at + 2] = result[2]  # infeasible
+    row[at + 3] = result[4]  # tracking residual
+    row[at + 4] = result[5]  # obstacle violation
+    row[at + 5] = crossed
+    active = 0
+    for j in range(h.size):
+        value = 0.0
+        for i in range(n):
+            value += G[j, i] * ddq[i]
+        if value >= h[j] - 1e-6:
+            active += 1
+    row[at + 6] = active
+    at += 7
+    row[at:at + point.size] = point.ravel()
+    row[at + point.size:at + point.size + distance.size] = distance.ravel()
+
+
+def _unpack_trace(trace: np.ndarray, log: dict) -> None:
+    """The trace's fields into the log's columns (each in its own shape and dtype)."""
+    at = 0
+    for name in TRACE_COLUMNS:
+        column = log[name]
+        width = _row_size(column)
+        values = trace[:, at:at + width].reshape(column.shape)
+        column[...] = values if column.dtype.kind == "f" else np.rint(values).astype(column.dtype)
+        at += width
 
 
 def make_plant(scenario: Scenario, options: RunOptions, params: Params, scene_path=None):

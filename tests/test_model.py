@@ -131,3 +131,46 @@ def test_solid_and_ghost_obstacles(rng):
     scene = load_scene([Obstacle(LinearMotion((0.3, 0.3))), Obstacle(LinearMotion((0.5, 0.1)), solid=False)])
     assert scene.obstacle_solid.tolist() == [True, False]
     assert load_scene([Obstacle(LinearMotion((0.3, 0.3)))], obstacle_kind="ghost").obstacle_solid.tolist() == [False]
+
+
+def test_compiled_mujoco_calls_match_the_bindings(rng):
+    """The loop calls MuJoCo's C functions from compiled kernels (sim.mjc): same results as the Python bindings."""
+    obstacles = [Obstacle(LinearMotion(tuple(rng.uniform(-0.8, 0.8, 2)))) for _ in range(2)]
+    scenario = get_scenario("circle-static").with_changes(obstacles=tuple(obstacles))
+    for mode in ("kinematic", "physics"):
+        plant, twin = MujocoPlant(scenario, mode=mode), MujocoPlant(scenario, mode=mode)
+        plant.reset(scenario.q0, scenario.dq0, scenario.obstacles)
+        twin.reset(scenario.q0, scenario.dq0, scenario.obstacles)
+        log = plant.extra_columns(30, 4, 2)
+        for k in range(30):
+            centres = rng.uniform(-0.8, 0.8, (2, 2))
+            q, dq = plant.sense(centres)
+            twin.data.mocap_pos[twin.scene.obstacle_mocap, :2] = centres
+            if mode == "physics":
+                mujoco.mj_step1(twin.model, twin.data)
+                expected = (twin.data.sensordata[twin.scene.pos_sensor], twin.data.sensordata[twin.scene.vel_sensor])
+            else:
+                mujoco.mj_kinematics(twin.model, twin.data)
+                mujoco.mj_collision(twin.model, twin.data)
+                expected = (twin.data.qpos[twin.scene.joint_qpos], twin.data.qvel[twin.scene.joint_dof])
+            np.testing.assert_array_equal(q, expected[0])
+            np.testing.assert_array_equal(dq, expected[1])
+            np.testing.assert_array_equal(plant.data.geom_xpos, twin.data.geom_xpos)
+            plant.record(log, k)
+            fromto = np.zeros(6)
+            for i, g in enumerate(twin.scene.link_geoms):
+                for j, o in enumerate(twin.scene.obstacle_geoms):
+                    surface = mujoco.mj_geomDistance(twin.model, twin.data, int(g), int(o), 10.0, fromto)
+                    assert plant._raw_surface[k, i, j] == surface
+                    np.testing.assert_array_equal(plant._raw_fromto[k, i, j], fromto)
+            ddq = rng.uniform(-2, 2, 4)
+            plant.apply(ddq, q, dq)
+            if mode == "physics":  # the twin through the bindings: same servo command, then the second half-step
+                twin.data.ctrl[twin.scene.pos_actuator] = plant.data.ctrl[plant.scene.pos_actuator]
+                twin.data.ctrl[twin.scene.vel_actuator] = plant.data.ctrl[plant.scene.vel_actuator]
+                mujoco.mj_step2(twin.model, twin.data)
+            else:
+                twin.data.qpos[:] = plant.data.qpos
+                twin.data.qvel[:] = plant.data.qvel
+            np.testing.assert_array_equal(plant.data.qpos, twin.data.qpos)
+            np.testing.assert_array_equal(plant.data.qvel, twin.data.qvel)

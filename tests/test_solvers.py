@@ -144,3 +144,34 @@ def test_qp_dataclass_shapes(chain, params):
     assert isinstance(qp, QP)
     assert qp.H.shape == (4, 4) and qp.c.shape == (4,) and qp.lo.shape == qp.hi.shape == (4,)
     assert PathSample is not None
+
+
+def test_native_daqp_call_matches_the_wrapper_along_a_run(chain, params):
+    """The loop calls DAQP's C entry point (daqp_native) on the workspace: same answers as DAQP's Python wrapper,
+    at every step of a circle-dynamic run, including the first milliseconds where the hard QP is infeasible."""
+    pytest.importorskip("daqp")
+    from controller import Controller
+    from controller.solvers.daqp_native import native_daqp
+    from sim.run import run_scenario
+    from sim.scenarios import RunOptions, get_scenario, obstacle_states
+
+    scenario = get_scenario("circle-dynamic")
+    log = run_scenario(scenario, RunOptions(mode="kinematic", solver="qp", qp_solver="daqp", duration=0.5)).log
+    native, wrapper = DAQPSolver(), DAQPSolver()
+    controller = Controller(chain, params, native, scenario.q0)
+    ws = controller.workspace(1)
+    assert native_daqp(ws) is not None, "DAQP's C entry point failed its self-check: the fast path is lost"
+    relaxed = 0
+    for k in range(0, log["t"].size, 5):
+        t = log["t"][k]
+        sample = scenario.path.sample(t)
+        obstacles = obstacle_states(scenario.obstacles, t)
+        controller.step_into(ws, log["q"][k], log["dq"][k], sample.r, sample.dr, sample.ddr, obstacles.pos,
+                             obstacles.vel, obstacles.acc)
+        assert native._native is not None
+        expected = wrapper.solve(ws.qp)
+        assert ws.status() == expected.status
+        relaxed += expected.status != "optimal"
+        np.testing.assert_allclose(ws.x, expected.ddq, atol=1e-9, rtol=0)
+        np.testing.assert_allclose(ws.x, log["ddq"][k], atol=1e-12, rtol=0)  # the run took the same path
+    assert relaxed > 0, "the run's first steps should exercise the relaxation"

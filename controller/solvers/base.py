@@ -9,6 +9,7 @@ import numpy as np
 from numba import njit
 
 from controller.problem import QP
+from controller.workspace import StepWorkspace
 
 
 @dataclass(frozen=True)
@@ -60,6 +61,14 @@ def _residuals(A, b, G, h, x):  # pragma: no cover - compiled
     return tracking, violation
 
 
+@njit(cache=True)
+def clip_and_score(x, lo, hi, A, b, G, h, out):  # pragma: no cover - compiled
+    """``out = clip(x, lo, hi)``; returns its ``(|A out - b|_inf, max(G out - h, 0))``."""
+    for i in range(x.size):
+        out[i] = min(max(x[i], lo[i]), hi[i])
+    return _residuals(A, b, G, h, out)
+
+
 class Solver(ABC):
     """Solves one control step's QP. Stateful solvers (the neural dynamics) carry their state over."""
 
@@ -69,6 +78,15 @@ class Solver(ABC):
     @abstractmethod
     def solve(self, qp: QP) -> SolverResult:
         """The joint accelerations for this control step."""
+
+    def solve_into(self, ws: StepWorkspace) -> None:
+        """Solve the QP built in ``ws`` and write the answer into ``ws.x`` and ``ws.result``.
+
+        This is what the controller calls every step. The default goes through :meth:`solve`; solvers with a
+        compiled path (the network, DAQP) work on the workspace's arrays directly, with the same result.
+        """
+        r = self.solve(ws.qp)
+        ws.store(r.ddq, r.status, r.tracking_residual, r.obstacle_violation, r.relaxed, r.infeasible, r.failed)
 
     def reset(self) -> None:  # noqa: B027 - stateless solvers have nothing to forget
         """Forget any state carried between steps (new run)."""

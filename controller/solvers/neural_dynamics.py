@@ -9,7 +9,8 @@ from numba import njit
 
 from controller.errors import InvalidParameterError
 from controller.problem import QP
-from controller.solvers.base import Solver, SolverResult, residuals
+from controller.solvers.base import Solver, SolverResult, clip_and_score, residuals
+from controller.workspace import STATUS_CODES, StepWorkspace
 
 
 class NeuralDynamicsSolver(Solver):
@@ -79,27 +80,57 @@ class NeuralDynamicsSolver(Solver):
             self.lam2 = np.zeros(r)
 
     def solve(self, qp: QP) -> SolverResult:
+        ddq, result = np.empty(qp.c.size), np.empty(6)
+        if not self._advance(qp, ddq, result):
+            return self._diverged(qp)
+        return SolverResult(ddq=ddq, status=STATUS_CODES[int(result[0])], tracking_residual=result[4],
+                            obstacle_violation=result[5], relaxed=bool(result[1]), infeasible=bool(result[2]))
+
+    def solve_into(self, ws: StepWorkspace) -> None:
+        if not self._advance(ws.qp, ws.x, ws.result):
+            r = self._diverged(ws.qp)
+            ws.store(r.ddq, r.status, r.tracking_residual, r.obstacle_violation, r.relaxed, r.infeasible, r.failed)
+
+    def _advance(self, qp: QP, ddq: np.ndarray, result: np.ndarray) -> bool:
+        """One control step of the network; its output into ``ddq`` and its verdict into ``result``."""
         self._ensure_state(qp)
-        scale = 1.0 / qp.H[0, 0]
-        lo, hi = qp.lo, qp.hi
-        _integrate(self.x, self.lam1, self.lam2, -qp.c * scale, qp.A, qp.b, qp.G, qp.h, lo, hi, scale,
-                   self._gain, self._decay, self.sign, self.substeps, self.tracking_bound, self.obstacle_priority)
-        x = self.x
-        if not np.all(np.isfinite(x)):
-            # Only the printed (diverging) sign gets here; report it rather than hand back NaN.
-            self.reset()
-            fallback = np.clip(np.zeros_like(qp.c), lo, hi)
-            tracking, violation = residuals(qp, fallback)
-            return SolverResult(fallback, "failed", tracking, violation, failed=True)
-        ddq = np.minimum(np.maximum(x, lo), hi)  # the network's output, inside this step's physical bounds
-        tracking, violation = residuals(qp, ddq)
-        relaxed = tracking > self.relaxed_tolerance
-        # The network cannot tell infeasible rows from rows it has not yet met: a violation above tolerance is
-        # reported as infeasible (the exact check is :func:`~controller.solvers.minimum_obstacle_violation`).
-        infeasible = violation > self.relaxed_tolerance
-        status = "infeasible" if infeasible else "settling" if relaxed else "optimal"
-        return SolverResult(ddq=ddq, status=status, tracking_residual=tracking, obstacle_violation=violation,
-                            relaxed=relaxed, infeasible=infeasible)
+        return _network_step(self.x, self.lam1, self.lam2, qp.H[0, 0], qp.c, qp.A, qp.b, qp.G, qp.h, qp.lo, qp.hi,
+                             self._gain, self._decay, self.sign, self.substeps, self.tracking_bound,
+                             self.obstacle_priority, self.relaxed_tolerance, ddq, result)
+
+    def _diverged(self, qp: QP) -> SolverResult:
+        # Only the printed (diverging) sign gets here; report it rather than hand back NaN.
+        self.reset()
+        fallback = np.clip(np.zeros_like(qp.c), qp.lo, qp.hi)
+        tracking, violation = residuals(qp, fallback)
+        return SolverResult(fallback, "failed", tracking, violation, failed=True)
+
+
+@njit(cache=True)
+def _network_step(x, lam1, lam2, h00, c, A, b, G, h, lo, hi, gain, decay, sign, substeps, bound, priority,
+                  tolerance, ddq, result):  # pragma: no cover - compiled
+    """Integrate the network over one control step; write its output (inside the bounds) and verdict.
+
+    Returns False if the state is no longer finite (the printed sign diverging); ``ddq``, ``result`` are then
+    not written.
+    """
+    scale = 1.0 / h00
+    _integrate(x, lam1, lam2, -c * scale, A, b, G, h, lo, hi, scale, gain, decay, sign, substeps, bound, priority)
+    for i in range(x.size):
+        if not np.isfinite(x[i]):
+            return False
+    tracking, violation = clip_and_score(x, lo, hi, A, b, G, h, ddq)
+    relaxed = tracking > tolerance
+    # The network cannot tell infeasible rows from rows it has not yet met: a violation above tolerance is
+    # reported as infeasible (the exact check is :func:`~controller.solvers.minimum_obstacle_violation`).
+    infeasible = violation > tolerance
+    result[0] = 2 if infeasible else 3 if relaxed else 0  # STATUS_CODES: infeasible, settling, optimal
+    result[1] = relaxed
+    result[2] = infeasible
+    result[3] = 0.0
+    result[4] = tracking
+    result[5] = violation
+    return True
 
 
 @njit(cache=True)

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
 
 from controller.errors import SolverError, SolverNotFoundError
 from controller.problem import QP
-from controller.solvers.base import Solver, SolverResult, residuals
+from controller.solvers.base import Solver, SolverResult, clip_and_score, residuals
+from controller.solvers.daqp_native import native_daqp
+from controller.workspace import StepWorkspace, stack_constraints
 
 #: Settings per backend, tight enough for a cross-check against the neural dynamics (OSQP's default is 1e-3).
 TIGHT_SETTINGS = {
@@ -21,6 +24,9 @@ TIGHT_SETTINGS = {
     "highs": {},
     "piqp": {"eps_abs": 1e-9, "eps_rel": 0.0},
 }
+
+#: A hard QP's answer whose tracking residual is above this [m/s^2] does not count as solved.
+EQUALITY_TOLERANCE = 1e-6
 
 #: How much heavier an obstacle-row violation weighs than a tracking-row slack, in the last-resort problem.
 OBSTACLE_PRIORITY = 1e3
@@ -83,7 +89,7 @@ class QPSolver(Solver):
         n, m, r = qp.c.size, qp.b.size, qp.h.size
         x = self._solve(qp.H, qp.c, qp.G, qp.h, qp.A, qp.b, qp.lo, qp.hi)
         status = "optimal"
-        if x is not None and residuals(qp, x)[0] > 1e-6:
+        if x is not None and residuals(qp, x)[0] > EQUALITY_TOLERANCE:
             x = None  # reported found but does not meet the equalities: treat as infeasible
         if x is None and m:
             status = "relaxed"
@@ -115,8 +121,9 @@ class QPSolver(Solver):
             fallback = np.clip(np.zeros(n), qp.lo, qp.hi)
             tracking, violation = residuals(qp, fallback)
             return SolverResult(fallback, "failed", tracking, violation, relaxed=True, failed=True)
-        x = np.minimum(np.maximum(x, qp.lo), qp.hi)  # remove the backend's tolerance-sized bound excess
-        tracking, violation = residuals(qp, x)
+        # Clipping removes the backend's tolerance-sized bound excess.
+        x = np.array(x, dtype=float)
+        tracking, violation = clip_and_score(x, qp.lo, qp.hi, qp.A, qp.b, qp.G, qp.h, x)
         return SolverResult(ddq=x, status=status, tracking_residual=tracking, obstacle_violation=violation,
                             relaxed=status != "optimal", infeasible=status == "infeasible")
 
@@ -127,23 +134,47 @@ class DAQPSolver(QPSolver):
 
     def __init__(self, relax_weight: float = 1e6, **options):
         super().__init__("daqp", relax_weight=relax_weight, **options)
+        self.reset()
 
     def _solve(self, H, c, G, h, A, b, lo, hi):
+        n, r, m = lo.size, h.size, b.size
+        rows, upper, lower = np.empty((r + m, n)), np.empty(n + r + m), np.empty(n + r + m)
+        stack_constraints(G, h, A, b, lo, hi, rows, upper, lower)
+        sense = np.zeros(n + r + m, dtype=np.intc)
+        sense[n + r:] = 5  # equality rows
+        return self._daqp(H, c, rows, upper, lower, sense)
+
+    def _daqp(self, H, c, rows, upper, lower, sense):
+        """DAQP on the stacked form: the solution, or None when it found none."""
         import daqp
 
-        n_box, n_ineq, n_eq = lo.size, h.size, b.size
-        upper = np.concatenate([np.minimum(hi, 1e30), h, b])
-        lower = np.concatenate([np.maximum(lo, -1e30), np.full(n_ineq, -1e30), b])
-        sense = np.zeros(n_box + n_ineq + n_eq, dtype=np.intc)
-        sense[n_box + n_ineq:] = 5  # equality rows
-        rows = np.vstack([G, A]) if n_ineq else A
         try:
-            x, _, exitflag, _ = daqp.solve(H, c, np.ascontiguousarray(rows), upper, lower, sense, **self.options)
+            x, _, exitflag, _ = daqp.solve(H, c, rows, upper, lower, sense, **self.options)
         except Exception:  # noqa: BLE001 - a backend error must become a recorded failure, not a crash
             return None
-        if exitflag <= 0 or not np.all(np.isfinite(x)):
+        if exitflag <= 0 or not math.isfinite(x.dot(x)):
             return None
         return x
+
+    def reset(self) -> None:
+        self._bound = self._native = None  # DAQP's C entry point bound to the loop's workspace (daqp_native)
+
+    def solve_into(self, ws: StepWorkspace) -> None:
+        # The hard QP straight from the workspace's stacked form, through DAQP's C entry point when it passed its
+        # self-check (else the wrapper); the relaxations (rare) through solve().
+        if self._bound is not ws:
+            self._bound, self._native = ws, native_daqp(ws)
+        if self._native is not None:
+            if self._native.solve(EQUALITY_TOLERANCE):
+                return
+        else:
+            x = self._daqp(ws.H, ws.c, ws.rows, ws.upper, ws.lower, ws.sense)
+            if x is not None:
+                tracking, violation = clip_and_score(x, ws.lo, ws.hi, ws.A, ws.b, ws.G, ws.h, ws.x)
+                if tracking <= EQUALITY_TOLERANCE:
+                    ws.result[:] = (0, 0, 0, 0, tracking, violation)  # optimal
+                    return
+        super().solve_into(ws)
 
 
 def minimum_obstacle_violation(qp: QP) -> float:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from controller.params import Params
 
@@ -13,17 +14,18 @@ def bicriteria_objective(q: np.ndarray, q_home: np.ndarray, params: Params) -> t
     Returns:
         (H, c): Hessian (n, n) ``(w1 + w2) I`` and linear term (n,) ``w2 eta`` of ``1/2 x^T H x + c^T x``.
     """
-    eta = params.d1 * (q - q_home)
-    return (params.w1 + params.w2) * _identity(q.size), params.w2 * eta
+    n = q.size
+    H, c = np.empty((n, n)), np.empty(n)
+    _objective(np.asarray(q, dtype=float), np.asarray(q_home, dtype=float), params.w1, params.w2, params.d1, H, c)
+    return H, c
 
 
-_IDENTITIES: dict[int, np.ndarray] = {}
-
-
-def _identity(n: int) -> np.ndarray:
-    """A shared read-only (n, n) identity (the Hessian's shape never changes within a run)."""
-    eye = _IDENTITIES.get(n)
-    if eye is None:
-        eye = _IDENTITIES[n] = np.eye(n)
-        eye.setflags(write=False)
-    return eye
+@njit(cache=True)
+def _objective(q, q_home, w1, w2, d1, H, c):  # pragma: no cover - compiled
+    """Write ``H = (w1 + w2) I`` and ``c = w2 d1 (q - q_home)`` in place."""
+    n = q.size
+    for i in range(n):
+        for j in range(n):
+            H[i, j] = 0.0
+        H[i, i] = w1 + w2
+        c[i] = w2 * d1 * (q[i] - q_home[i])

@@ -1,0 +1,137 @@
+"""DAQP's C entry point ``daqp_quadprog``, called from compiled code on a step workspace's arrays.
+
+DAQP's Python wrapper costs several times what the solve itself does for the loop's 4-variable QP. The wrapper's
+own extension module exports the C API, so the loop calls ``daqp_quadprog(result, problem, NULL)`` (default
+settings) directly, with the problem's pointers set once to the workspace's arrays. The structs follow DAQP's
+``types.h`` and ``api.h`` (0.5 to 0.11): only their leading fields are set, the rest is zero. Because a binary
+layout cannot be checked at import, :func:`native_daqp` first solves a few QPs both ways and uses the native call
+only if every answer matches the wrapper's; otherwise the solver stays on the wrapper.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+
+import numpy as np
+from numba import njit
+
+from controller.native import address, call_int3
+from controller.solvers.base import clip_and_score
+from controller.workspace import StepWorkspace
+
+
+class _Problem(ctypes.Structure):
+    _fields_ = [("n", ctypes.c_int), ("m", ctypes.c_int), ("ms", ctypes.c_int), ("H", ctypes.c_void_p),
+                ("f", ctypes.c_void_p), ("A", ctypes.c_void_p), ("bupper", ctypes.c_void_p),
+                ("blower", ctypes.c_void_p), ("sense", ctypes.c_void_p), ("break_points", ctypes.c_void_p),
+                ("nh", ctypes.c_int), ("problem_type", ctypes.c_int), ("_reserved", ctypes.c_byte * 256)]
+
+
+class _Result(ctypes.Structure):
+    _fields_ = [("x", ctypes.c_void_p), ("lam", ctypes.c_void_p), ("fval", ctypes.c_double),
+                ("soft_slack", ctypes.c_double), ("exitflag", ctypes.c_int), ("iter", ctypes.c_int),
+                ("nodes", ctypes.c_int), ("solve_time", ctypes.c_double), ("setup_time", ctypes.c_double),
+                ("_reserved", ctypes.c_byte * 256)]
+
+
+_EXITFLAG_OFFSET = _Result.exitflag.offset
+
+
+class NativeDAQP:
+    """``daqp_quadprog`` bound to one workspace's arrays (kept alive as long as this object)."""
+
+    def __init__(self, function: int, ws: StepWorkspace):
+        self.function, self.ws = function, ws
+        n, m = ws.lo.size, ws.upper.size
+        self.x = np.zeros(n)
+        self.lam = np.zeros(m)
+        self.sense = ws.sense.copy()  # DAQP may keep its working set in it; the pristine flags are ws.sense
+        self._result_memory = np.zeros(ctypes.sizeof(_Result), dtype=np.uint8)
+        result = _Result.from_buffer(self._result_memory)
+        result.x, result.lam = self.x.ctypes.data, self.lam.ctypes.data
+        self._exitflag = self._result_memory[_EXITFLAG_OFFSET:_EXITFLAG_OFFSET + 4].view(np.int32)
+        self._problem = _Problem(n=n, m=m, ms=n, H=ws.H.ctypes.data, f=ws.c.ctypes.data, A=ws.rows.ctypes.data,
+                                 bupper=ws.upper.ctypes.data, blower=ws.lower.ctypes.data,
+                                 sense=self.sense.ctypes.data, break_points=None, nh=0, problem_type=0)
+        self._addresses = (ctypes.addressof(result), ctypes.addressof(self._problem))
+
+    def solve(self, tolerance: float) -> bool:
+        """Solve the workspace's hard QP; on success write ``ws.x`` and ``ws.result`` (optimal) and return True.
+
+        False when DAQP found no solution, or one that misses the tracking equalities by more than ``tolerance``.
+        """
+        ws = self.ws
+        return _solve(self.function, *self._addresses, self._exitflag, ws.sense, self.sense, self.x, ws.lo, ws.hi,
+                      ws.A, ws.b, ws.G, ws.h, ws.x, ws.result, tolerance)
+
+    def raw(self) -> np.ndarray | None:
+        """Solve and return DAQP's unclipped answer, or None (for the self-check)."""
+        self.sense[:] = self.ws.sense
+        call_native(self.function, *self._addresses)
+        return self.x.copy() if self._exitflag[0] > 0 else None
+
+
+@njit(cache=True)
+def call_native(function, result, problem):  # pragma: no cover - compiled
+    return call_int3(function, result, problem, 0)
+
+
+@njit(cache=True)
+def _solve(function, result_address, problem_address, exitflag, pristine_sense, sense, x, lo, hi, A, b, G, h, out,
+           result, tolerance):  # pragma: no cover - compiled
+    sense[:] = pristine_sense
+    call_int3(function, result_address, problem_address, 0)
+    if exitflag[0] <= 0:
+        return False
+    for i in range(x.size):
+        if not np.isfinite(x[i]):
+            return False
+    tracking, violation = clip_and_score(x, lo, hi, A, b, G, h, out)
+    if not tracking <= tolerance:
+        return False
+    result[0] = 0.0  # optimal
+    result[1] = result[2] = result[3] = 0.0
+    result[4] = tracking
+    result[5] = violation
+    return True
+
+
+_FUNCTION: int | None = None
+_CHECKED: bool | None = None
+
+
+def native_daqp(ws: StepWorkspace) -> NativeDAQP | None:
+    """A native DAQP bound to ``ws``, or None if DAQP's C entry point is missing or fails the self-check."""
+    global _FUNCTION, _CHECKED
+    if _CHECKED is None:
+        _CHECKED = False
+        try:
+            import daqp
+
+            _FUNCTION = address(ctypes.CDLL(daqp.__file__), "daqp_quadprog")
+            _CHECKED = _agrees_with_wrapper(daqp, _FUNCTION)
+        except (ImportError, OSError, AttributeError):
+            _CHECKED = False
+    return NativeDAQP(_FUNCTION, ws) if _CHECKED else None
+
+
+def _agrees_with_wrapper(daqp, function: int) -> bool:
+    """Random feasible and infeasible QPs of the loop's shape: the native call must give the wrapper's answers."""
+    rng = np.random.default_rng(7)
+    for trial in range(40):
+        ws = StepWorkspace(4, 1 + trial % 3, True)
+        n, r = ws.lo.size, ws.h.size
+        ws.H[:] = np.eye(n) * rng.uniform(0.5, 2.0)
+        ws.c[:] = rng.normal(size=n)
+        ws.rows[:] = rng.normal(size=ws.rows.shape)
+        ws.upper[:n], ws.lower[:n] = rng.uniform(0.5, 3.0, n), -rng.uniform(0.5, 3.0, n)
+        ws.upper[n:n + r], ws.lower[n:n + r] = rng.normal(size=r), -1e30
+        ws.upper[n + r:] = ws.lower[n + r:] = rng.normal(size=2) * (0.3 if trial % 4 else 30.0)
+        expected, _, flag, _ = daqp.solve(ws.H, ws.c, ws.rows, ws.upper, ws.lower, ws.sense.copy())
+        got = NativeDAQP(function, ws).raw()
+        if (flag > 0) != (got is not None):
+            return False
+        if got is not None and not (np.allclose(got, expected, atol=1e-12, rtol=0) and math.isfinite(got.sum())):
+            return False
+    return True

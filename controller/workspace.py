@@ -1,0 +1,153 @@
+"""Preallocated buffers of one control step, and the compiled kernel that builds the step's QP in them.
+
+The 1 ms loop calls the controller 15,000 times per run. Building the QP into arrays that already exist, in one
+compiled call, is what keeps a step at a few microseconds; :class:`~controller.Controller` uses it for every
+step, and the solvers read and write the same buffers (:meth:`~controller.solvers.Solver.solve_into`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from controller.geometry import NearestPoints, _nearest_points
+from controller.kinematics import _forward, point_jacobian_into
+from controller.params import Params
+from controller.problem import QP
+from controller.terms.bicriteria import _objective
+from controller.terms.joint_bounds import _bounds
+from controller.terms.obstacle import _barrier_rows
+from controller.terms.tracking import _feedback
+
+#: Solver status names, in the order of their codes (``StepWorkspace.result[0]``, the log's ``solver_status``).
+STATUS_CODES = ("optimal", "relaxed", "infeasible", "settling", "failed")
+
+#: Fields of ``StepWorkspace.result``, in order.
+RESULT_FIELDS = ("status", "relaxed", "infeasible", "failed", "tracking_residual", "obstacle_violation")
+
+#: A bound DAQP treats as infinite.
+INFINITE_BOUND = 1e30
+
+
+def parameter_vector(params: Params) -> np.ndarray:
+    """The parameters the compiled kernel reads, in the order :func:`_build_step` unpacks them."""
+    p = params
+    return np.array([p.beta, p.gamma, p.q_limit, p.dq_limit, p.ddq_limit, p.kappa1, p.kappa2, p.vartheta,
+                     p.angle_damping,
+                     p.safety_distance, p.k1, p.k2, p.w1, p.w2, p.d1], dtype=float)
+
+
+class StepWorkspace:
+    """Every array one control step reads or writes, allocated once for ``n`` joints and ``n_obstacles``.
+
+    Attributes:
+        qp: the step's :class:`~controller.problem.QP`, whose arrays are views of this workspace (``G``, ``h`` have
+            one row per link per obstacle with avoidance on, none with it off).
+        rows, upper, lower, sense: the same constraints stacked as ``lower <= [x; G x; A x] <= upper`` (bounds
+            first, then obstacle rows, then the tracking equalities, whose ``sense`` is 5), DAQP's form.
+        x: (n,) the solver's joint accelerations [rad/s^2].
+        result: (6,) the solver's verdict, :data:`RESULT_FIELDS` (status code of :data:`STATUS_CODES`, flags as
+            0/1, residuals [m/s^2]).
+        ee: (2,) tip position [m]; lam, point, distance, normal: the nearest points (see
+            :class:`~controller.geometry.NearestPoints`).
+    """
+
+    def __init__(self, n: int, n_obstacles: int, avoidance: bool):
+        m, r = 2, (n * n_obstacles if avoidance and n_obstacles else 0)
+        self.n, self.n_obstacles, self.avoid = n, n_obstacles, r > 0
+        self.H = np.zeros((n, n))
+        self.c = np.zeros(n)
+        self.A = np.zeros((m, n))
+        self.b = np.zeros(m)
+        self.G = np.zeros((r, n))
+        self.h = np.zeros(r)
+        self.lo = np.zeros(n)
+        self.hi = np.zeros(n)
+        self.rows = np.zeros((r + m, n))
+        self.upper = np.zeros(n + r + m)
+        self.lower = np.zeros(n + r + m)
+        self.sense = np.zeros(n + r + m, dtype=np.intc)
+        self.sense[n + r:] = 5  # the tracking rows are equalities
+        self.x = np.zeros(n)
+        self.result = np.zeros(len(RESULT_FIELDS))
+        self.ee = np.zeros(2)
+        self.lam = np.zeros((n, n_obstacles))
+        self.point = np.zeros((n, n_obstacles, 2))
+        self.distance = np.zeros((n, n_obstacles))
+        self.normal = np.zeros((n, n_obstacles, 2))
+        self.qp = QP(H=self.H, c=self.c, A=self.A, b=self.b, G=self.G, h=self.h, lo=self.lo, hi=self.hi)
+
+    def near(self) -> NearestPoints:
+        """A copy of this step's nearest points."""
+        return NearestPoints(lam=self.lam.copy(), point=self.point.copy(), distance=self.distance.copy(),
+                             normal=self.normal.copy())
+
+    def store(self, ddq, status: str, tracking_residual: float, obstacle_violation: float, relaxed: bool,
+              infeasible: bool, failed: bool) -> None:
+        """Write a solver's answer into :attr:`x` and :attr:`result`."""
+        self.x[:] = ddq
+        self.result[:] = (STATUS_CODES.index(status), relaxed, infeasible, failed, tracking_residual,
+                          obstacle_violation)
+
+    def status(self) -> str:
+        """The solver status name of :attr:`result`."""
+        return STATUS_CODES[int(self.result[0])]
+
+
+def build_step(ws: StepWorkspace, q, dq, lengths, q_home, r, dr, ddr, pos, vel, acc, pvec: np.ndarray,
+               sliding: bool) -> bool:
+    """Build the step's QP into ``ws`` from the measured ``q, dq``, the path sample and the obstacles' motion.
+
+    Returns whether a joint's acceleration bounds crossed and were resolved.
+    """
+    return _build_step(q, dq, lengths, q_home, r, dr, ddr, pos, vel, acc, ws.avoid, pvec, sliding, ws.H, ws.c,
+                       ws.A, ws.b, ws.G, ws.h, ws.lo, ws.hi, ws.rows, ws.upper, ws.lower, ws.ee, ws.lam, ws.point,
+                       ws.distance, ws.normal)
+
+
+@njit(cache=True)
+def _build_step(q, dq, lengths, q_home, r, dr, ddr, pos, vel, acc, avoid, pvec, sliding, H, c, A, b, G, h, lo,
+                hi, rows, upper, lower, ee, lam_out, point_out, distance_out, normal_out):  # pragma: no cover
+    """The compiled terms in one call, written in place: kinematics, tracking rows, bounds, nearest points,
+    barriers, objective, and the stacked form."""
+    n = q.size
+    beta, gamma, q_limit, dq_limit, ddq_limit = pvec[0], pvec[1], pvec[2], pvec[3], pvec[4]
+    kappa1, kappa2, vartheta, damping, safety = pvec[5], pvec[6], pvec[7], pvec[8], pvec[9]
+    k1, k2, w1, w2, d1 = pvec[10], pvec[11], pvec[12], pvec[13], pvec[14]
+    direction, _, points, omega, centripetal = _forward(q, dq, lengths)
+    ee[0], ee[1] = points[n, 0], points[n, 1]
+    point_jacobian_into(points, n - 1, 1.0, A)
+    b[:] = _feedback(A, dq, points[n], centripetal, r, dr, ddr, beta, gamma)
+    low, high, crossed = _bounds(q, dq, q_limit, dq_limit, ddq_limit, kappa1, kappa2, vartheta, damping)
+    lo[:] = low
+    hi[:] = high
+    lam, point, distance, normal = _nearest_points(points, pos)
+    lam_out[:] = lam
+    point_out[:] = point
+    distance_out[:] = distance
+    normal_out[:] = normal
+    if avoid:
+        rows_G, rows_h = _barrier_rows(points, centripetal, direction, omega, dq, lam, normal, distance, vel, acc,
+                                       safety, k1, k2, sliding)
+        G[:] = rows_G
+        h[:] = rows_h
+    _objective(q, q_home, w1, w2, d1, H, c)
+    stack_constraints(G, h, A, b, lo, hi, rows, upper, lower)
+    return crossed
+
+
+@njit(cache=True)
+def stack_constraints(G, h, A, b, lo, hi, rows, upper, lower):  # pragma: no cover - compiled
+    """``lower <= [x; G x; A x] <= upper`` with ``rows = [G; A]``: DAQP's form of the QP's constraints."""
+    n, r, m = lo.size, h.size, b.size
+    for i in range(n):
+        lower[i] = max(lo[i], -INFINITE_BOUND)
+        upper[i] = min(hi[i], INFINITE_BOUND)
+    for j in range(r):
+        rows[j] = G[j]
+        lower[n + j] = -INFINITE_BOUND
+        upper[n + j] = min(h[j], INFINITE_BOUND)
+    for j in range(m):
+        rows[r + j] = A[j]
+        lower[n + r + j] = b[j]
+        upper[n + r + j] = b[j]

@@ -1,0 +1,68 @@
+"""MuJoCo's C functions, callable from compiled (numba) code.
+
+The 1 ms loop calls MuJoCo a handful of times per step. Through the Python bindings each call costs far more than
+the work it does, so the loop's compiled kernels call the same shared library the bindings use, on the raw
+``mjModel*`` and ``mjData*`` of the bindings' objects (``model._address``, ``data._address``). Only functions whose
+C signatures have been stable across MuJoCo 3 and 4 are used. ``tests/test_model.py`` checks the kernels against
+the bindings.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
+
+from controller.errors import ArmSimError
+from controller.native import POINTER, address, call_void2
+
+
+def _library_path() -> Path:
+    folder = Path(mujoco.__file__).parent
+    for pattern in ("libmujoco.so*", "libmujoco*.dylib", "mujoco.dll"):
+        found = sorted(folder.glob(pattern))
+        if found:
+            return found[-1]
+    raise ArmSimError(f"MuJoCo's shared library was not found next to its Python package in {folder}")
+
+
+_LIB = ctypes.CDLL(str(_library_path()))
+
+#: Indices into :data:`FUNCTIONS`.
+STEP1, STEP2, KINEMATICS, COLLISION, GEOM_DISTANCE = range(5)
+
+#: Addresses of ``mj_step1``, ``mj_step2``, ``mj_kinematics``, ``mj_collision`` (each ``void f(const mjModel*,
+#: mjData*)``) and ``mj_geomDistance`` (``mjtNum f(const mjModel*, const mjData*, int geom1, int geom2, mjtNum
+#: distmax, mjtNum fromto[6])``) in this process. The kernels take them as an argument (never as compile-time
+#: constants), so that their compiled code can be cached across processes.
+FUNCTIONS = np.array([address(_LIB, name) for name in (
+    "mj_step1", "mj_step2", "mj_kinematics", "mj_collision", "mj_geomDistance")], dtype=np.int64)
+
+
+def addresses(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int]:
+    """The raw ``mjModel*`` and ``mjData*`` of the bindings' objects, for the kernels."""
+    return model._address, data._address
+
+
+#: In compiled code: ``call(FUNCTIONS[STEP1], model, data)`` and the like.
+call = call_void2
+
+
+@intrinsic
+def geom_distance(typingctx, function, model, data, geom1, geom2, distmax, fromto):  # pragma: no cover
+    """In compiled code: ``mj_geomDistance(model, data, geom1, geom2, distmax, fromto)``, ``fromto`` the address
+    of 6 doubles; returns the surface distance [m]."""
+    def codegen(context, builder, signature, args):
+        kind = ir.FunctionType(ir.DoubleType(), [POINTER, POINTER, ir.IntType(32), ir.IntType(32),
+                                                 ir.DoubleType(), POINTER])
+        target = builder.inttoptr(args[0], kind.as_pointer())
+        return builder.call(target, [builder.inttoptr(args[1], POINTER), builder.inttoptr(args[2], POINTER),
+                                     args[3], args[4], args[5], builder.inttoptr(args[6], POINTER)])
+
+    return types.float64(types.int64, types.int64, types.int64, types.int32, types.int32, types.float64,
+                         types.int64), codegen
