@@ -23,21 +23,27 @@ def _available(kind: str, backend: str) -> bool:
 
 
 def controller_step_cost(kind: str, backend: str, steps: int = 3000) -> float:
-    """Mean wall time of ``Controller.step`` [s] along a recorded circle-dynamic trajectory."""
+    """Mean wall time [s] of the loop's controller step (``Controller.step_into``: build the QP in place, solve)
+    along a recorded circle-dynamic trajectory."""
     scenario = get_scenario("circle-dynamic")
     options = RunOptions(mode="kinematic", solver=kind, qp_solver=backend)
     params = controller_params(options)
     reference = run_scenario(scenario, RunOptions(mode="kinematic", duration=steps * params.dt)).log
     controller = Controller(PlanarChain(scenario.link_lengths), params, make_solver(kind, params, backend),
                             scenario.q0)
-    inputs = [(reference["q"][k], reference["dq"][k], scenario.path.sample(reference["t"][k]),
-               obstacle_states(scenario.obstacles, reference["t"][k])) for k in range(steps)]
-    for q, dq, target, obstacles in inputs[:50]:  # warm-up (compiled kernels, caches)
-        controller.step(q, dq, target, obstacles)
+    ws = controller.workspace(len(scenario.obstacles))
+    inputs = []
+    for k in range(steps):
+        t = reference["t"][k]
+        target, obstacles = scenario.path.sample(t), obstacle_states(scenario.obstacles, t)
+        inputs.append((reference["q"][k], reference["dq"][k], target.r, target.dr, target.ddr, obstacles.pos,
+                       obstacles.vel, obstacles.acc))
+    for step in inputs[:50]:  # warm-up (compiled kernels, caches)
+        controller.step_into(ws, *step)
     controller.reset()
     start = time.perf_counter()
-    for q, dq, target, obstacles in inputs:
-        controller.step(q, dq, target, obstacles)
+    for step in inputs:
+        controller.step_into(ws, *step)
     return (time.perf_counter() - start) / steps
 
 

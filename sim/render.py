@@ -76,8 +76,11 @@ class FrameRenderer:
         link_lengths: link lengths of the arm [m] (for the ghost arm of ``compare``).
     """
 
-    GHOST_RGBA = np.array([0.3, 0.3, 0.35, 0.3], dtype=np.float32)
-    FLOOR_RGBA = np.array([0.93, 0.93, 0.9, 1.0], dtype=np.float32)
+    GHOST_RGBA = np.array([0.8, 0.8, 0.85, 0.35], dtype=np.float32)
+    DESIRED_RGB = (70, 210, 100)
+    TRACE_RGB = (235, 60, 170)
+    #: A geom group the frames never show (the floor is moved there, see below).
+    HIDDEN_GROUP = 5
 
     def __init__(self, scene, width: int, height: int, desired_path: np.ndarray, link_lengths=None):
         import mujoco
@@ -92,19 +95,25 @@ class FrameRenderer:
             self.camera = -1
         self.option = mujoco.MjvOption()
         self.option.geomgroup[3] = 1  # collision capsules are the links' visible shape
-        # A textured floor costs llvmpipe about 2.5 ms a frame; a plain one half of that.
+        # Under software GL (llvmpipe) the floor, a lit plane over every pixel, costs more than the rest of the
+        # frame together (about 3 of 5 ms at 640x480): the frames show the arm on the plain dark background.
         floor = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
         if floor >= 0:
-            self.model.geom_matid[floor] = -1
-            self.model.geom_rgba[floor] = self.FLOOR_RGBA
+            self.model.geom_group[floor] = self.HIDDEN_GROUP
+        self.option.geomgroup[self.HIDDEN_GROUP] = 0
         for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION,
                      mujoco.mjtRndFlag.mjRND_SKYBOX, mujoco.mjtRndFlag.mjRND_FOG, mujoco.mjtRndFlag.mjRND_HAZE):
             self.renderer.scene.flags[flag] = 0
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)  # camera pose, so that project() works before any frame
-        self.desired = _polyline(np.asarray(desired_path), 200)
         self.link_lengths = None if link_lengths is None else np.asarray(link_lengths, dtype=float)
         self.width, self.height = width, height
+        # The paths are stamped onto each frame as precomputed pixel sets: the desired path once, the traced tip
+        # path growing by the segments each new frame adds.
+        self.desired = _polyline(np.asarray(desired_path), 400)
+        self._desired_pixels = self._stroke(self.project(self.desired))
+        self._trace_pixels = self._stroke(np.zeros((0, 2)))
+        self._trace_points = 0
 
     def close(self) -> None:
         self.renderer.close()
@@ -139,11 +148,34 @@ class FrameRenderer:
         return np.column_stack([0.5 * self.width + focal * local[:, 0] / depth,
                                 0.5 * self.height - focal * local[:, 1] / depth])
 
-    def frame(self, q: np.ndarray, obstacle_pos: np.ndarray, trace: np.ndarray, caption: str,
-              ghost_q: np.ndarray | None = None) -> np.ndarray:
-        """One (height, width, 3) uint8 frame."""
+    def _stroke(self, pixels: np.ndarray, width: int = 2) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, columns) of the frame's pixels on a polyline through ``pixels`` (M, 2), ``width`` px wide."""
         from PIL import Image, ImageDraw
 
+        if len(pixels) < 2:
+            return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
+        corner = np.floor(pixels.min(axis=0)).astype(int) - width
+        size = np.ceil(pixels.max(axis=0)).astype(int) + width - corner + 1
+        mask = Image.new("L", (int(size[0]), int(size[1])))
+        ImageDraw.Draw(mask).line((pixels - corner).ravel().tolist(), fill=255, width=width)
+        rows, columns = np.nonzero(np.asarray(mask))
+        rows, columns = rows + corner[1], columns + corner[0]
+        inside = (rows >= 0) & (rows < self.height) & (columns >= 0) & (columns < self.width)
+        return rows[inside], columns[inside]
+
+    def _extend_trace(self, trace: np.ndarray) -> None:
+        """Add the segments of ``trace`` not stamped yet (a shorter trace starts over)."""
+        if len(trace) < self._trace_points:
+            self._trace_pixels, self._trace_points = self._stroke(np.zeros((0, 2))), 0
+        if len(trace) > max(self._trace_points, 1):
+            rows, columns = self._stroke(self.project(trace[max(self._trace_points - 1, 0):]))
+            self._trace_pixels = (np.concatenate([self._trace_pixels[0], rows]),
+                                  np.concatenate([self._trace_pixels[1], columns]))
+            self._trace_points = len(trace)
+
+    def frame(self, q: np.ndarray, obstacle_pos: np.ndarray, trace: np.ndarray, caption: str,
+              ghost_q: np.ndarray | None = None) -> np.ndarray:
+        """One (height, width, 3) uint8 frame; ``trace`` is the tip path so far (successive frames extend it)."""
         mujoco, data, scene = self.mujoco, self.data, self.scene
         data.qpos[scene.joint_qpos] = q
         if len(obstacle_pos):
@@ -155,22 +187,25 @@ class FrameRenderer:
         if ghost_q is not None and self.link_lengths is not None:
             self._add_ghost_arm(ghost_q)
         image = self.renderer.render()
-        # The desired path and the traced tip path are drawn on the image, in the camera's projection.
-        canvas = Image.fromarray(image)
-        draw = ImageDraw.Draw(canvas)
-        draw.line(self.project(self.desired).ravel().tolist(), fill=(30, 150, 60), width=2)
-        if len(trace) > 1:
-            draw.line(self.project(_polyline(trace, 300)).ravel().tolist(), fill=(215, 30, 150), width=2)
-        _draw_caption(draw, caption, max(12, self.height // 30))
-        return np.asarray(canvas)
+        # The desired path and the traced tip path over the picture, in the camera's projection; the caption.
+        image[self._desired_pixels] = self.DESIRED_RGB
+        self._extend_trace(trace)
+        image[self._trace_pixels] = self.TRACE_RGB
+        _stamp_caption(image, caption, max(12, self.height // 30))
+        return image
 
 
-def _draw_caption(draw, text: str, size: int) -> None:
-    """A one-line caption on a white box in the top-left corner."""
+def _stamp_caption(image: np.ndarray, text: str, size: int) -> None:
+    """A one-line caption on a white box in the top-left corner, drawn on a small patch and copied in."""
+    from PIL import Image, ImageDraw
+
     font = _font(size)
-    box = draw.textbbox((8, 6), text, font=font)
-    draw.rectangle((box[0] - 4, box[1] - 3, box[2] + 4, box[3] + 3), fill=(255, 255, 255))
-    draw.text((8, 6), text, fill=(20, 20, 20), font=font)
+    box = ImageDraw.Draw(Image.new("L", (1, 1))).textbbox((8, 6), text, font=font)
+    height, width = min(box[3] + 4, image.shape[0]), min(box[2] + 5, image.shape[1])
+    patch = Image.new("RGB", (width, height), (255, 255, 255))
+    ImageDraw.Draw(patch).text((8, 6), text, fill=(20, 20, 20), font=font)
+    top, left = max(box[1] - 3, 0), max(box[0] - 4, 0)
+    image[top:height, left:width] = np.asarray(patch)[top:height, left:width]
 
 
 _FONTS: dict[int, object] = {}
@@ -226,6 +261,42 @@ def check_video_request(video_path, fps: float, width: int, height: int, probe_g
     return video_path
 
 
+class _Background:
+    """Calls ``function(item)`` for each item in a worker thread, in order, while the caller goes on (the pipe to
+    ffmpeg releases the GIL). The first error is raised in the caller, at the next call or on leaving."""
+
+    def __init__(self, function, depth: int = 2):
+        import queue
+        import threading
+
+        self._function, self._error = function, None
+        self._queue = queue.Queue(maxsize=depth)
+        self._thread = threading.Thread(target=self._work, name="video-writer", daemon=True)
+        self._thread.start()
+
+    def _work(self) -> None:
+        while (item := self._queue.get()) is not None:
+            if self._error is None:
+                try:
+                    self._function(item)
+                except BaseException as error:  # noqa: BLE001 - handed to the caller
+                    self._error = error
+
+    def __call__(self, item) -> None:
+        if self._error is not None:
+            raise self._error
+        self._queue.put(item)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._queue.put(None)
+        self._thread.join()
+        if self._error is not None and exc[0] is None:
+            raise self._error
+
+
 def render_log(log: dict, summary: dict, video_path, fps: float = 30.0, width: int = 640, height: int = 480,
                ghost_log: dict | None = None, scene_path=None, progress: bool = False) -> dict:
     """Render a run's log to an MP4 at ``video_path``; with ``ghost_log``, that run's arm as a translucent ghost.
@@ -259,7 +330,7 @@ def render_log(log: dict, summary: dict, video_path, fps: float = 30.0, width: i
     try:
         with imageio.get_writer(tmp, fps=fps, codec="libx264", quality=None, macro_block_size=16,
                                 ffmpeg_params=["-preset", "ultrafast", "-crf", "23", "-pix_fmt", "yuv420p"],
-                                ffmpeg_log_level="error") as writer:
+                                ffmpeg_log_level="error") as writer, _Background(writer.append_data) as append:
             trace_step = max(1, int(round(0.01 / max(float(log["t"][1] - log["t"][0]), 1e-9)))) \
                 if log["t"].size > 1 else 1
             for row in rows:
@@ -269,7 +340,7 @@ def render_log(log: dict, summary: dict, video_path, fps: float = 30.0, width: i
                 ghost_q = ghost_log["q"][min(row, ghost_log["q"].shape[0] - 1)] if ghost_log is not None else None
                 image = renderer.frame(log["q"][row], log["obstacle_pos"][row], log["ee"][: row + 1: trace_step],
                                        caption, ghost_q=ghost_q)
-                writer.append_data(image)
+                append(image)  # encoded while the next frame renders
                 if bar is not None:
                     bar.update(1)
         tmp.replace(video_path)

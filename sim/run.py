@@ -22,10 +22,11 @@ def integrate_reference(q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, dt: floa
 
 
 class KinematicPlant:
-    """The ideal double integrator the paper simulates, without MuJoCo (for the controller alone and benchmarks).
+    """The ideal double integrator the paper simulates, without MuJoCo: the smallest plant ``run_scenario`` takes
+    (``plant=``), and the interface every plant implements.
 
     ``--mode kinematic`` runs the same integrator inside :class:`~sim.physics.MujocoPlant`, so that MuJoCo holds
-    the state and checks the geometry.
+    the state and checks the geometry (a test checks that both give the same run).
     """
 
     def __init__(self, dt: float):
@@ -35,13 +36,12 @@ class KinematicPlant:
         self.q = np.array(q0, dtype=float)
         self.dq = np.array(dq0, dtype=float)
 
-    def measure(self) -> tuple[np.ndarray, np.ndarray]:
+    def sense(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Obstacle centres (K, 2) [m] of this step in; the measured joint angles and velocities out."""
         return self.q.copy(), self.dq.copy()
 
-    def move_obstacles(self, positions: np.ndarray) -> None:
-        pass
-
-    def apply(self, ddq: np.ndarray) -> None:
+    def apply(self, ddq: np.ndarray, q: np.ndarray, dq: np.ndarray) -> None:
+        """Advance one control step under ``ddq`` [rad/s^2], from this step's measured ``q, dq``."""
         self.q, self.dq = integrate_reference(self.q, self.dq, ddq, self.dt)
 
     def extra_columns(self, n_steps: int, n_links: int, n_obst: int) -> dict[str, np.ndarray]:

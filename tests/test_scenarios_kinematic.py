@@ -149,3 +149,18 @@ def test_obstacle_inside_the_safety_distance_at_start_warns_and_is_pushed_out():
     assert log["min_distance"][0] < 0.07
     assert log["min_distance"][-1] > log["min_distance"][0] + 0.02  # pushed out, no crash
     assert np.all(np.isfinite(log["ddq"])) and s["joint_limit_violations"] == 0
+
+
+@pytest.mark.parametrize("solver", ["rnn", "qp"])
+def test_numpy_plant_and_mujoco_kinematic_mode_give_the_same_run(solver):
+    """MuJoCo holding the state (``--mode kinematic``) changes nothing: the numpy double integrator gives the same
+    log, bit for bit."""
+    from sim.run import KinematicPlant, run_scenario
+
+    scenario = get_scenario("circle-dynamic")
+    options = RunOptions(mode="kinematic", solver=solver, qp_solver="daqp", duration=1.0)
+    alone = run_scenario(scenario, options, plant=KinematicPlant(1e-3)).log
+    held = run_scenario(scenario, options).log
+    for name in ("q", "dq", "ddq", "link_distance", "solver_status", "active_rows"):
+        np.testing.assert_array_equal(alone[name], held[name], err_msg=name)
+    assert held["active_rows"].max() >= 1 and held["tracking_relaxed"].any()  # the columns carry real content
