@@ -67,13 +67,15 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--obstacles", choices=("solid", "ghost"), dest="obstacle_kind",
                      help="make every obstacle solid (collides) or ghost (distance only); default: the scenario's")
     run.add_argument("--model", help="MJCF scene to load (default: models/four_link_arm/scene.xml)")
-    run.add_argument("--force", action="store_true", help="write into a non-empty --out (overwrites our files)")
+    run.add_argument("--force", action="store_true",
+                     help="write into a non-empty --out (overwrites our files), and over an existing --video")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_video_options(run, required=False)
 
     render = sub.add_parser("render", help="replay a finished run's log through the model into an MP4")
     render.add_argument("run_dir", help="a run folder written by `armsim run`")
     render.add_argument("--model", help="MJCF scene (default: models/four_link_arm/scene.xml)")
+    render.add_argument("--force", action="store_true", help="overwrite an existing --video")
     render.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_video_options(render, required=True)
 
@@ -84,6 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--qp-solver", default="osqp")
     compare.add_argument("--duration", type=_positive_float, help="run length [s] (default: the scenario's)")
     compare.add_argument("--obstacles", choices=("solid", "ghost"), dest="obstacle_kind")
+    compare.add_argument("--force", action="store_true", help="overwrite an existing --video")
     compare.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_video_options(compare, required=True)
 
@@ -166,7 +169,7 @@ def cmd_run(args) -> int:
     if args.video:
         from sim.render import check_video_request
 
-        check_video_request(args.video, args.fps, *args.size)
+        check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
     params = controller_params(options)
     make_solver(options.solver, params, options.qp_solver)
     plant = make_plant(scenario, options, params, args.model)
@@ -197,7 +200,7 @@ def cmd_render(args) -> int:
     from sim.output import load_log, load_summary
     from sim.render import check_video_request
 
-    check_video_request(args.video, args.fps, *args.size)
+    check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
     _write_video(args, load_log(args.run_dir), load_summary(args.run_dir), scene_path=args.model)
     return 0
 
@@ -208,7 +211,7 @@ def cmd_compare(args) -> int:
     from sim.scenarios import RunOptions, get_scenario
 
     scenario = get_scenario(args.scenario)
-    check_video_request(args.video, args.fps, *args.size)
+    check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
     common = {"mode": args.mode, "solver": args.solver, "qp_solver": args.qp_solver, "duration": args.duration,
               "obstacle_kind": args.obstacle_kind}
     with warnings.catch_warnings():

@@ -239,9 +239,10 @@ def obstacles_from_summary(summary: dict, log: dict):
                  for k, spec in enumerate(summary["obstacles"]))
 
 
-def check_video_request(video_path, fps: float, width: int, height: int, probe_gl: bool = True) -> Path:
-    """Refuse a bad video request before any work: path, rate, size, and (``probe_gl``) that off-screen GL works
-    here."""
+def check_video_request(video_path, fps: float, width: int, height: int, probe_gl: bool = True,
+                        overwrite: bool = False) -> Path:
+    """Refuse a bad video request before any work: path (an existing file only with ``overwrite``), rate, size,
+    and (``probe_gl``) that off-screen GL works here."""
     if not (fps > 0 and width >= 16 and height >= 16):
         raise RenderError(f"video fps={fps!r}, size {width}x{height}: fps must be > 0 and the size at least 16x16")
     if width % 16 or height % 16:
@@ -249,7 +250,11 @@ def check_video_request(video_path, fps: float, width: int, height: int, probe_g
     video_path = Path(video_path)
     if video_path.suffix.lower() != ".mp4":
         raise RenderError(f"--video {str(video_path)!r} must end in .mp4")
-    existing = next(p for p in (video_path.absolute(), *video_path.absolute().parents) if p.exists())
+    if video_path.is_dir():
+        raise RenderError(f"--video {str(video_path)!r} is a folder; give the MP4's file name")
+    if video_path.exists() and not overwrite:
+        raise RenderError(f"--video {str(video_path)!r} already exists; pass --force to overwrite it")
+    existing = next(p for p in video_path.absolute().parents if p.exists())
     if not existing.is_dir() or not os.access(existing, os.W_OK):
         raise RenderError(f"--video {str(video_path)!r}: {str(existing)!r} is not a writable folder")
     check_gl_environment()
@@ -301,7 +306,8 @@ def render_log(log: dict, summary: dict, video_path, fps: float = 30.0, width: i
                ghost_log: dict | None = None, scene_path=None, progress: bool = False) -> dict:
     """Render a run's log to an MP4 at ``video_path``; with ``ghost_log``, that run's arm as a translucent ghost.
 
-    Written under a temporary name and renamed when complete: a failure leaves no partial MP4.
+    Written under a temporary name and renamed when complete (replacing a file already there; the command line
+    refuses that without ``--force``): a failure leaves no partial MP4.
 
     Returns:
         ``{"frames", "fps", "width", "height", "render_seconds", "ms_per_frame"}``.
@@ -313,7 +319,7 @@ def render_log(log: dict, summary: dict, video_path, fps: float = 30.0, width: i
     from sim.model import DEFAULT_SCENE, load_scene
 
     # GL is not probed here: the renderer below fails with the same clear error.
-    video_path = check_video_request(video_path, fps, width, height, probe_gl=False)
+    video_path = check_video_request(video_path, fps, width, height, probe_gl=False, overwrite=True)
     params = summary.get("params", {})
     scene = load_scene(obstacles_from_summary(summary, log), scene_path or DEFAULT_SCENE,
                        params.get("safety_distance", 0.1))

@@ -151,3 +151,17 @@ def test_compare_video_draws_the_run_without_avoidance_as_a_ghost(tmp_path):
     patch = (slice(v - 2, v + 3), slice(u - 2, u + 3))
     assert np.abs(both[-1][patch] - alone[-1][patch]).sum(axis=-1).mean() > 15
     assert np.array_equal(alone[0][-40:, -40:], both[0][-40:, -40:])
+
+
+def test_existing_video_is_refused_without_force_and_replaced_with_it(video_run, capsys):
+    root, run_dir = video_run
+    target = root / "again.mp4"
+    target.write_bytes(b"a user's file")
+    args = ["render", str(run_dir), "--video", str(target), "--fps", "2", "--size", "160x128", "--quiet"]
+    assert main(args) != 0
+    assert "already exists" in capsys.readouterr().err and target.read_bytes() == b"a user's file"
+    assert main([*args, "--force"]) == 0
+    assert _frames(target).shape[1:] == (128, 160, 3)
+    (root / "folder.mp4").mkdir()
+    assert main(["render", str(run_dir), "--video", str(root / "folder.mp4"), "--force", "--quiet"]) != 0
+    assert "is a folder" in capsys.readouterr().err
