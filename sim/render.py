@@ -19,6 +19,10 @@ _INSTALL_HINT = ("off-screen rendering needs Mesa's EGL (Debian: apt install lib
                  "MUJOCO_GL=egl, or OSMesa (apt install libosmesa6) with MUJOCO_GL=osmesa")
 
 
+#: ffmpeg's H.264 settings: the fastest preset, constant quality, the pixel format every player reads.
+ENCODER_OPTIONS = ["-preset", "ultrafast", "-crf", "23", "-pix_fmt", "yuv420p"]
+
+
 class RenderError(ArmSimError):
     """Off-screen rendering is not available, or a video cannot be written."""
 
@@ -26,6 +30,9 @@ class RenderError(ArmSimError):
 def check_gl_environment() -> str:
     """Default ``MUJOCO_GL`` to ``egl`` and refuse a value MuJoCo cannot use, before MuJoCo is imported."""
     value = os.environ.setdefault("MUJOCO_GL", "egl").strip().lower()
+    # Mesa's software rasterizer (llvmpipe) in the calling thread: its worker threads would compete with the
+    # encoder (ffmpeg) for this project's two cores, and cost more than they gain on these small frames.
+    os.environ.setdefault("LP_NUM_THREADS", "0")
     if value not in GL_BACKENDS:
         raise RenderError(f"MUJOCO_GL={os.environ['MUJOCO_GL']!r} is not a rendering backend "
                           f"(allowed: {', '.join(GL_BACKENDS)}); {_INSTALL_HINT}")
@@ -114,6 +121,7 @@ class FrameRenderer:
         self._desired_pixels = self._stroke(self.project(self.desired))
         self._trace_pixels = self._stroke(np.zeros((0, 2)))
         self._trace_points = 0
+        self._caption = _Caption(max(12, self.height // 30))
 
     def close(self) -> None:
         self.renderer.close()
@@ -191,21 +199,46 @@ class FrameRenderer:
         image[self._desired_pixels] = self.DESIRED_RGB
         self._extend_trace(trace)
         image[self._trace_pixels] = self.TRACE_RGB
-        _stamp_caption(image, caption, max(12, self.height // 30))
+        self._caption.stamp(image, caption)
         return image
 
 
-def _stamp_caption(image: np.ndarray, text: str, size: int) -> None:
-    """A one-line caption on a white box in the top-left corner, drawn on a small patch and copied in."""
-    from PIL import Image, ImageDraw
+class _Caption:
+    """One-line captions, dark on a white box in the top-left corner, set from cached glyphs: laying text out with
+    FreeType for every frame costs about half a millisecond, a tenth of the whole frame."""
 
-    font = _font(size)
-    box = ImageDraw.Draw(Image.new("L", (1, 1))).textbbox((8, 6), text, font=font)
-    height, width = min(box[3] + 4, image.shape[0]), min(box[2] + 5, image.shape[1])
-    patch = Image.new("RGB", (width, height), (255, 255, 255))
-    ImageDraw.Draw(patch).text((8, 6), text, fill=(20, 20, 20), font=font)
-    top, left = max(box[1] - 3, 0), max(box[0] - 4, 0)
-    image[top:height, left:width] = np.asarray(patch)[top:height, left:width]
+    MARGIN = (8, 6)  # text origin in the frame [px]
+
+    def __init__(self, size: int):
+        self.font = _font(size)
+        ascent, descent = self.font.getmetrics()
+        self.line = ascent + descent
+        self.glyphs: dict[str, tuple[np.ndarray, float]] = {}
+
+    def _glyph(self, char: str) -> tuple[np.ndarray, float]:
+        from PIL import Image, ImageDraw
+
+        if char not in self.glyphs:
+            advance = float(self.font.getlength(char))
+            canvas = Image.new("L", (int(np.ceil(advance)) + 2 * self.line // 3 + 1, self.line))
+            ImageDraw.Draw(canvas).text((0, 0), char, fill=235, font=self.font)
+            self.glyphs[char] = (np.asarray(canvas), advance)
+        return self.glyphs[char]
+
+    def stamp(self, image: np.ndarray, text: str) -> None:
+        x0, y0 = self.MARGIN
+        glyphs = [self._glyph(char) for char in text]
+        width = int(np.ceil(sum(advance for _, advance in glyphs)))
+        bottom, right = min(y0 + self.line + 3, image.shape[0]), min(x0 + width + 4, image.shape[1])
+        ink = np.zeros((bottom - y0 + 3, right - x0 + 4 + 2 * self.line), dtype=np.uint8)
+        pen = 4.0
+        for mask, advance in glyphs:
+            left = int(round(pen))
+            region = ink[3:3 + mask.shape[0], left:left + mask.shape[1]]
+            np.maximum(region, mask[: region.shape[0], : region.shape[1]], out=region)
+            pen += advance
+        top = y0 - 3
+        image[top:bottom, x0 - 4:right] = (255 - ink[: bottom - top, : right - x0 + 4])[..., None]
 
 
 _FONTS: dict[int, object] = {}
@@ -335,8 +368,8 @@ def render_log(log: dict, summary: dict, video_path, fps: float = 30.0, width: i
         bar = tqdm(total=rows.size, unit="frame", desc=f"video {video_path.name}", leave=False)
     try:
         with imageio.get_writer(tmp, fps=fps, codec="libx264", quality=None, macro_block_size=16,
-                                ffmpeg_params=["-preset", "ultrafast", "-crf", "23", "-pix_fmt", "yuv420p"],
-                                ffmpeg_log_level="error") as writer, _Background(writer.append_data) as append:
+                                ffmpeg_params=ENCODER_OPTIONS, ffmpeg_log_level="error") as writer, \
+                _Background(writer.append_data) as append:
             trace_step = max(1, int(round(0.01 / max(float(log["t"][1] - log["t"][0]), 1e-9)))) \
                 if log["t"].size > 1 else 1
             for row in rows:
