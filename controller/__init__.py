@@ -21,10 +21,11 @@ from controller.solvers import (
     installed_qp_solvers,
     make_solver,
 )
+from controller.workspace import StepWorkspace
 
 __all__ = [
     "PAPER_LINK_LENGTHS", "QP", "SOLVER_KINDS", "ArmSimError", "ChainState", "ControlOutput", "Controller",
     "DAQPSolver", "InvalidParameterError", "NearestPoints", "NeuralDynamicsSolver", "ObstacleState", "Params",
     "PathSample", "PlanarChain", "PseudoInverseSolver", "QPSolver", "Solver", "SolverError", "SolverNotFoundError",
-    "SolverResult", "build_qp", "installed_qp_solvers", "make_solver", "nearest_points",
+    "SolverResult", "StepWorkspace", "build_qp", "installed_qp_solvers", "make_solver", "nearest_points",
 ]

@@ -4,7 +4,8 @@ The 1 ms loop calls MuJoCo a handful of times per step. Through the Python bindi
 the work it does, so the loop's compiled kernels call the same shared library the bindings use, on the raw
 ``mjModel*`` and ``mjData*`` of the bindings' objects (``model._address``, ``data._address``). Only functions whose
 C signatures have been stable across MuJoCo 3 and 4 are used. ``tests/test_model.py`` checks the kernels against
-the bindings.
+the bindings. One difference: a MuJoCo *error* (not a warning; none of these functions raises one on a valid model
+and data) inside a kernel cannot become a Python exception, and ends the process.
 """
 
 from __future__ import annotations
