@@ -47,12 +47,17 @@ def controller_step_cost(kind: str, backend: str, steps: int = 3000) -> float:
     return (time.perf_counter() - start) / steps
 
 
-def real_time_factor(scenario_name: str, mode: str, kind: str, backend: str, duration: float) -> float:
-    """Simulated time over wall time of a whole closed-loop run (after a short warm-up run)."""
+def real_time_factor(scenario_name: str, mode: str, kind: str, backend: str, duration: float,
+                     repeats: int = 1) -> list[float]:
+    """Simulated time over wall time of whole closed-loop runs (after a short warm-up run), ``repeats`` times."""
     scenario = get_scenario(scenario_name)
     run_scenario(scenario, RunOptions(mode=mode, solver=kind, qp_solver=backend, duration=0.05))
-    summary = run_scenario(scenario, RunOptions(mode=mode, solver=kind, qp_solver=backend, duration=duration)).summary
-    return summary["duration"] / summary["wall_time"]
+    factors = []
+    for _ in range(repeats):
+        summary = run_scenario(scenario, RunOptions(mode=mode, solver=kind, qp_solver=backend,
+                                                    duration=duration)).summary
+        factors.append(summary["duration"] / summary["wall_time"])
+    return factors
 
 
 def render_cost(duration: float = 5.0, width: int = 640, height: int = 480, fps: float = 30.0) -> dict:
@@ -116,9 +121,13 @@ def run_bench(duration: float = 15.0, modes: tuple[str, ...] = ("kinematic",), v
         for label, kind, backend in BENCH_SOLVERS:
             if not _available(kind, backend) or (kind == "qp" and backend not in ("daqp", "osqp")):
                 continue
-            rtf = real_time_factor("circle-dynamic", mode, kind, backend, duration)
-            print(f"  {label:14s} {rtf:8.1f}x real time")
-            rows.append({"what": "real_time_factor", "mode": mode, "solver": label, "factor": rtf})
+            # Three runs each (one for OSQP, slow): this machine's timings vary by a quarter from run to run.
+            factors = real_time_factor("circle-dynamic", mode, kind, backend, duration,
+                                       repeats=1 if backend == "osqp" and kind == "qp" else 3)
+            rtf = float(np.median(factors))
+            print(f"  {label:14s} {rtf:8.1f}x real time (median; runs {min(factors):.1f} to {max(factors):.1f})")
+            rows.append({"what": "real_time_factor", "mode": mode, "solver": label, "factor": rtf,
+                         "runs": factors})
     if video:
         cost = render_cost()
         print(f"video at 640x480, 30 fps ({cost['frames']} frames, off-screen {os.environ['MUJOCO_GL']})")
