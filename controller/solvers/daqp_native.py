@@ -3,9 +3,11 @@
 DAQP's Python wrapper costs several times what the solve itself does for the loop's 4-variable QP. The wrapper's
 own extension module exports the C API, so the loop calls ``daqp_quadprog(result, problem, NULL)`` (default
 settings) directly, with the problem's pointers set once to the workspace's arrays. The structs follow DAQP's
-``types.h`` and ``api.h`` (0.5 to 0.11): only their leading fields are set, the rest is zero. Because a binary
-layout cannot be checked at import, :func:`native_daqp` first solves a few QPs both ways and uses the native call
-only if every answer matches the wrapper's; otherwise the solver stays on the wrapper.
+``types.h`` and ``api.h``: only their leading fields are set, the rest is zero. A binary layout cannot be checked
+at import, and a wrong one could crash rather than fail, so the native call is used only with the DAQP releases
+whose layout has been tested here (:data:`TESTED_RELEASES`), and only after it has solved a few QPs exactly as the
+wrapper does; otherwise the solver stays on the wrapper. To admit a new release, add it and run
+``tests/test_solvers.py``.
 """
 
 from __future__ import annotations
@@ -97,6 +99,9 @@ def _solve(function, result_address, problem_address, exitflag, pristine_sense, 
     return True
 
 
+#: DAQP releases (major.minor) whose C structs this module's layout has been tested against.
+TESTED_RELEASES = ("0.11",)
+
 _FUNCTION: int | None = None
 _CHECKED: bool | None = None
 
@@ -107,10 +112,13 @@ def native_daqp(ws: StepWorkspace) -> NativeDAQP | None:
     if _CHECKED is None:
         _CHECKED = False
         try:
+            from importlib.metadata import version
+
             import daqp
 
-            _FUNCTION = address(ctypes.CDLL(daqp.__file__), "daqp_quadprog")
-            _CHECKED = _agrees_with_wrapper(daqp, _FUNCTION)
+            if ".".join(version("daqp").split(".")[:2]) in TESTED_RELEASES:
+                _FUNCTION = address(ctypes.CDLL(daqp.__file__), "daqp_quadprog")
+                _CHECKED = _agrees_with_wrapper(daqp, _FUNCTION)
         except (ImportError, OSError, AttributeError):
             _CHECKED = False
     return NativeDAQP(_FUNCTION, ws) if _CHECKED else None
