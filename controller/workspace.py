@@ -33,8 +33,7 @@ def parameter_vector(params: Params) -> np.ndarray:
     """The parameters the compiled kernel reads, in the order :func:`_build_step` unpacks them."""
     p = params
     return np.array([p.beta, p.gamma, p.q_limit, p.dq_limit, p.ddq_limit, p.kappa1, p.kappa2, p.vartheta,
-                     p.angle_damping,
-                     p.safety_distance, p.k1, p.k2, p.w1, p.w2, p.d1], dtype=float)
+                     p.angle_damping, p.safety_distance, p.k1, p.k2, p.w1, p.w2, p.d1], dtype=float)
 
 
 class StepWorkspace:

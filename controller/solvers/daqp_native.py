@@ -76,12 +76,14 @@ class NativeDAQP:
 
 @njit(cache=True)
 def call_native(function, result, problem):  # pragma: no cover - compiled
+    """``daqp_quadprog(result, problem, NULL)``: DAQP's default settings."""
     return call_int3(function, result, problem, 0)
 
 
 @njit(cache=True)
 def _solve(function, result_address, problem_address, exitflag, pristine_sense, sense, x, lo, hi, A, b, G, h, out,
            result, tolerance):  # pragma: no cover - compiled
+    """``daqp_quadprog`` from the pristine constraint flags; then the answer clipped and scored into ``out``."""
     sense[:] = pristine_sense
     call_int3(function, result_address, problem_address, 0)
     if exitflag[0] <= 0:
