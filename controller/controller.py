@@ -12,7 +12,7 @@ from controller.kinematics import ChainState, PlanarChain
 from controller.params import Params
 from controller.problem import QP, ObstacleState, PathSample
 from controller.solvers.base import Solver, SolverResult
-from controller.workspace import StepWorkspace, build_step, parameter_vector
+from controller.workspace import ACTIVE_TOLERANCE, StepWorkspace, build_step, parameter_vector
 
 
 def build_qp(state: ChainState, q_home: np.ndarray, target: PathSample, obstacles: ObstacleState,
@@ -120,11 +120,8 @@ class Controller:
         pos = np.ascontiguousarray(obstacles.pos, dtype=float).reshape(-1, 2)
         ws = self.workspace(pos.shape[0])
         crossed = self.step_into(ws, q, dq, *_sample(target), pos, *_motion(obstacles))
-        flags = ws.result
-        result = SolverResult(ddq=ws.x, status=ws.status(), tracking_residual=float(flags[4]),
-                              obstacle_violation=float(flags[5]), relaxed=bool(flags[1]), infeasible=bool(flags[2]),
-                              failed=bool(flags[3]))
+        result = SolverResult.from_flags(ws.x, ws.result)
         qp = ws.qp
-        active = (qp.G @ ws.x >= qp.h - 1e-6) if qp.h.size else np.zeros(0, dtype=bool)
+        active = (qp.G @ ws.x >= qp.h - ACTIVE_TOLERANCE) if qp.h.size else np.zeros(0, dtype=bool)
         return ControlOutput(ddq=ws.x, result=result, near=ws.near(), qp=qp, active_rows=active,
                              bounds_crossed=crossed, ee=ws.ee)

@@ -25,6 +25,9 @@ STATUS_CODES = ("optimal", "relaxed", "infeasible", "settling", "failed")
 #: Fields of ``StepWorkspace.result``, in order.
 RESULT_FIELDS = ("status", "relaxed", "infeasible", "failed", "tracking_residual", "obstacle_violation")
 
+#: An obstacle row holds with equality (is active) within this [m/s^2].
+ACTIVE_TOLERANCE = 1e-6
+
 #: A bound DAQP treats as infinite.
 INFINITE_BOUND = 1e30
 
@@ -81,12 +84,10 @@ class StepWorkspace:
         return NearestPoints(lam=self.lam.copy(), point=self.point.copy(), distance=self.distance.copy(),
                              normal=self.normal.copy())
 
-    def store(self, ddq, status: str, tracking_residual: float, obstacle_violation: float, relaxed: bool,
-              infeasible: bool, failed: bool) -> None:
-        """Write a solver's answer into :attr:`x` and :attr:`result`."""
-        self.x[:] = ddq
-        self.result[:] = (STATUS_CODES.index(status), relaxed, infeasible, failed, tracking_residual,
-                          obstacle_violation)
+    def store(self, result) -> None:
+        """Write a solver's :class:`~controller.solvers.SolverResult` into :attr:`x` and :attr:`result`."""
+        self.x[:] = result.ddq
+        self.result[:] = result.flags()
 
     def status(self) -> str:
         """The solver status name of :attr:`result`."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -62,9 +63,6 @@ def real_time_factor(scenario_name: str, mode: str, kind: str, backend: str, dur
 
 def render_cost(duration: float = 5.0, width: int = 640, height: int = 480, fps: float = 30.0) -> dict:
     """Rendering plus encoding cost per frame [ms] of a circle-dynamic log, and the GL render alone."""
-    import tempfile
-    from pathlib import Path
-
     from sim.model import load_scene
     from sim.render import FrameRenderer, check_gl_environment, frame_indices, obstacles_from_summary, render_log
 
@@ -78,9 +76,7 @@ def render_cost(duration: float = 5.0, width: int = 640, height: int = 480, fps:
     rows = frame_indices(log["t"], fps)
     start = time.perf_counter()
     for row in rows:
-        renderer.data.qpos[renderer.scene.joint_qpos] = log["q"][row]
-        renderer.renderer.update_scene(renderer.data, camera=renderer.camera, scene_option=renderer.option)
-        renderer.renderer.render()
+        renderer.picture(log["q"][row], log["obstacle_pos"][row])
     gl = (time.perf_counter() - start) / rows.size
     renderer.close()
     return {"frames": info["frames"], "ms_per_frame": info["ms_per_frame"], "gl_ms_per_frame": gl * 1e3}
@@ -89,8 +85,6 @@ def render_cost(duration: float = 5.0, width: int = 640, height: int = 480, fps:
 def stress_throughput(episodes: int = 40, duration: float = 15.0, workers: int | None = None,
                       solver: str = "rnn") -> dict:
     """A real stress sweep (default episodes, physics) in a temporary folder: its throughput."""
-    import tempfile
-
     from sim.stress import StressConfig, SweepOptions, stress
 
     workers = workers or os.cpu_count() or 1

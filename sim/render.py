@@ -181,9 +181,8 @@ class FrameRenderer:
                                   np.concatenate([self._trace_pixels[1], columns]))
             self._trace_points = len(trace)
 
-    def frame(self, q: np.ndarray, obstacle_pos: np.ndarray, trace: np.ndarray, caption: str,
-              ghost_q: np.ndarray | None = None) -> np.ndarray:
-        """One (height, width, 3) uint8 frame; ``trace`` is the tip path so far (successive frames extend it)."""
+    def picture(self, q: np.ndarray, obstacle_pos: np.ndarray, ghost_q: np.ndarray | None = None) -> np.ndarray:
+        """The scene rendered by GL at ``q`` with the obstacles at ``obstacle_pos``: (height, width, 3) uint8."""
         mujoco, data, scene = self.mujoco, self.data, self.scene
         data.qpos[scene.joint_qpos] = q
         if len(obstacle_pos):
@@ -194,7 +193,12 @@ class FrameRenderer:
         self.renderer.update_scene(data, camera=self.camera, scene_option=self.option)
         if ghost_q is not None and self.link_lengths is not None:
             self._add_ghost_arm(ghost_q)
-        image = self.renderer.render()
+        return self.renderer.render()
+
+    def frame(self, q: np.ndarray, obstacle_pos: np.ndarray, trace: np.ndarray, caption: str,
+              ghost_q: np.ndarray | None = None) -> np.ndarray:
+        """One (height, width, 3) uint8 frame; ``trace`` is the tip path so far (successive frames extend it)."""
+        image = self.picture(q, obstacle_pos, ghost_q)
         # The desired path and the traced tip path over the picture, in the camera's projection; the caption.
         image[self._desired_pixels] = self.DESIRED_RGB
         self._extend_trace(trace)

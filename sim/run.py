@@ -11,6 +11,7 @@ import numpy as np
 from numba import njit
 
 from controller import Controller, Params, PlanarChain, make_solver
+from controller.workspace import ACTIVE_TOLERANCE
 from sim.scenarios import RunOptions, Scenario, obstacle_states, obstacle_trajectories
 from sim.summary import summarize
 
@@ -147,7 +148,8 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
         pos = obst_pos[k]
         q, dq = plant.sense(pos)
         crossed = controller.step_into(ws, q, dq, path_r[k], path_dr[k], path_ddr[k], pos, obst_vel[k], obst_acc[k])
-        _record_step(trace[k], q, dq, ws.x, ws.ee, ws.result, crossed, ws.G, ws.h, ws.point, ws.distance)
+        _record_step(trace[k], q, dq, ws.x, ws.ee, ws.result, crossed, ws.G, ws.h, ws.point, ws.distance,
+                     ACTIVE_TOLERANCE)
         plant.record(log, k)
         if k + 1 < n_steps:
             plant.apply(ws.x, q, dq)
@@ -180,7 +182,8 @@ def _row_size(column: np.ndarray) -> int:
 
 
 @njit(cache=True)
-def _record_step(row, q, dq, ddq, ee, result, crossed, G, h, point, distance):  # pragma: no cover - compiled
+def _record_step(row, q, dq, ddq, ee, result, crossed, G, h, point, distance,
+                 active_tolerance):  # pragma: no cover - compiled
     """Write one control step into its trace row, in the order of :data:`TRACE_COLUMNS`."""
     n = q.size
     row[0:n] = q
@@ -199,7 +202,7 @@ def _record_step(row, q, dq, ddq, ee, result, crossed, G, h, point, distance):  
         value = 0.0
         for i in range(n):
             value += G[j, i] * ddq[i]
-        if value >= h[j] - 1e-6:
+        if value >= h[j] - active_tolerance:
             active += 1
     row[at + 6] = active
     at += 7

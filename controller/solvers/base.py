@@ -9,7 +9,7 @@ import numpy as np
 from numba import njit
 
 from controller.problem import QP
-from controller.workspace import StepWorkspace
+from controller.workspace import STATUS_CODES, StepWorkspace
 
 
 @dataclass(frozen=True)
@@ -37,6 +37,18 @@ class SolverResult:
     relaxed: bool = False
     infeasible: bool = False
     failed: bool = False
+
+    @classmethod
+    def from_flags(cls, ddq: np.ndarray, flags: np.ndarray) -> SolverResult:
+        """The result a compiled path wrote as ``ddq`` and ``flags`` (:data:`~controller.workspace.RESULT_FIELDS`)."""
+        return cls(ddq=ddq, status=STATUS_CODES[int(flags[0])], tracking_residual=float(flags[4]),
+                   obstacle_violation=float(flags[5]), relaxed=bool(flags[1]), infeasible=bool(flags[2]),
+                   failed=bool(flags[3]))
+
+    def flags(self) -> tuple:
+        """This result as :data:`~controller.workspace.RESULT_FIELDS` (the inverse of :meth:`from_flags`)."""
+        return (STATUS_CODES.index(self.status), self.relaxed, self.infeasible, self.failed, self.tracking_residual,
+                self.obstacle_violation)
 
 
 def residuals(qp: QP, x: np.ndarray) -> tuple[float, float]:
@@ -85,8 +97,7 @@ class Solver(ABC):
         This is what the controller calls every step. The default goes through :meth:`solve`; solvers with a
         compiled path (the network, DAQP) work on the workspace's arrays directly, with the same result.
         """
-        r = self.solve(ws.qp)
-        ws.store(r.ddq, r.status, r.tracking_residual, r.obstacle_violation, r.relaxed, r.infeasible, r.failed)
+        ws.store(self.solve(ws.qp))
 
     def reset(self) -> None:  # noqa: B027 - stateless solvers have nothing to forget
         """Forget any state carried between steps (new run)."""

@@ -10,7 +10,7 @@ from numba import njit
 from controller.errors import InvalidParameterError
 from controller.problem import QP
 from controller.solvers.base import Solver, SolverResult, clip_and_score, residuals
-from controller.workspace import STATUS_CODES, StepWorkspace
+from controller.workspace import StepWorkspace
 
 
 class NeuralDynamicsSolver(Solver):
@@ -83,13 +83,11 @@ class NeuralDynamicsSolver(Solver):
         ddq, result = np.empty(qp.c.size), np.empty(6)
         if not self._advance(qp, ddq, result):
             return self._diverged(qp)
-        return SolverResult(ddq=ddq, status=STATUS_CODES[int(result[0])], tracking_residual=result[4],
-                            obstacle_violation=result[5], relaxed=bool(result[1]), infeasible=bool(result[2]))
+        return SolverResult.from_flags(ddq, result)
 
     def solve_into(self, ws: StepWorkspace) -> None:
         if not self._advance(ws.qp, ws.x, ws.result):
-            r = self._diverged(ws.qp)
-            ws.store(r.ddq, r.status, r.tracking_residual, r.obstacle_violation, r.relaxed, r.infeasible, r.failed)
+            ws.store(self._diverged(ws.qp))
 
     def _advance(self, qp: QP, ddq: np.ndarray, result: np.ndarray) -> bool:
         """One control step of the network; its output into ``ddq`` and its verdict into ``result``."""

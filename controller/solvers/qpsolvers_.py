@@ -160,21 +160,12 @@ class DAQPSolver(QPSolver):
         self._bound = self._native = None  # DAQP's C entry point bound to the loop's workspace (daqp_native)
 
     def solve_into(self, ws: StepWorkspace) -> None:
-        # The hard QP straight from the workspace's stacked form, through DAQP's C entry point when it passed its
-        # self-check (else the wrapper); the relaxations (rare) through solve().
+        # The hard QP straight from the workspace's stacked form through DAQP's C entry point, when it passed its
+        # self-check; otherwise, and for the relaxations (rare), through solve().
         if self._bound is not ws:
             self._bound, self._native = ws, native_daqp(ws)
-        if self._native is not None:
-            if self._native.solve(EQUALITY_TOLERANCE):
-                return
-        else:
-            x = self._daqp(ws.H, ws.c, ws.rows, ws.upper, ws.lower, ws.sense)
-            if x is not None:
-                tracking, violation = clip_and_score(x, ws.lo, ws.hi, ws.A, ws.b, ws.G, ws.h, ws.x)
-                if tracking <= EQUALITY_TOLERANCE:
-                    ws.result[:] = (0, 0, 0, 0, tracking, violation)  # optimal
-                    return
-        super().solve_into(ws)
+        if self._native is None or not self._native.solve(EQUALITY_TOLERANCE):
+            super().solve_into(ws)
 
 
 def minimum_obstacle_violation(qp: QP) -> float:
