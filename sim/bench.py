@@ -61,8 +61,10 @@ def real_time_factor(scenario_name: str, mode: str, kind: str, backend: str, dur
     return factors
 
 
-def render_cost(duration: float = 5.0, width: int = 640, height: int = 480, fps: float = 30.0) -> dict:
-    """Rendering plus encoding cost per frame [ms] of a circle-dynamic log, and the GL render alone."""
+def render_cost(duration: float = 15.0, width: int = 640, height: int = 480, fps: float = 30.0,
+                repeats: int = 3) -> dict:
+    """Rendering plus encoding cost per frame [ms] of the paper's circle-dynamic run (15 s, the README's video),
+    each of ``repeats`` videos timed whole (ffmpeg's start and finish included), and the GL render alone."""
     from sim.model import load_scene
     from sim.render import FrameRenderer, check_gl_environment, frame_indices, obstacles_from_summary, render_log
 
@@ -71,15 +73,18 @@ def render_cost(duration: float = 5.0, width: int = 640, height: int = 480, fps:
     log, summary = result.log, result.summary
     with tempfile.TemporaryDirectory() as tmp:
         render_log(log, summary, Path(tmp) / "warm.mp4", fps=fps, width=width, height=height)  # warm-up
-        info = render_log(log, summary, Path(tmp) / "bench.mp4", fps=fps, width=width, height=height)
+        runs = [render_log(log, summary, Path(tmp) / "bench.mp4", fps=fps, width=width, height=height)
+                for _ in range(repeats)]
     renderer = FrameRenderer(load_scene(obstacles_from_summary(summary, log)), width, height, log["ee_des"])
     rows = frame_indices(log["t"], fps)
     start = time.perf_counter()
     for row in rows:
-        renderer.picture(log["q"][row], log["obstacle_pos"][row])
+        renderer.draw(log["q"][row], log["obstacle_pos"][row])
     gl = (time.perf_counter() - start) / rows.size
     renderer.close()
-    return {"frames": info["frames"], "ms_per_frame": info["ms_per_frame"], "gl_ms_per_frame": gl * 1e3}
+    costs = [run["ms_per_frame"] for run in runs]
+    return {"frames": runs[0]["frames"], "ms_per_frame": float(np.median(costs)), "runs_ms_per_frame": costs,
+            "gl_ms_per_frame": gl * 1e3}
 
 
 def stress_throughput(episodes: int = 40, duration: float = 15.0, workers: int | None = None,
@@ -125,7 +130,9 @@ def run_bench(duration: float = 15.0, modes: tuple[str, ...] = ("kinematic",), v
     if video:
         cost = render_cost()
         print(f"video at 640x480, 30 fps ({cost['frames']} frames, off-screen {os.environ['MUJOCO_GL']})")
-        print(f"  render + draw + encode {cost['ms_per_frame']:8.2f} ms/frame")
+        runs = cost["runs_ms_per_frame"]
+        print(f"  render + draw + encode {cost['ms_per_frame']:8.2f} ms/frame (median; runs {min(runs):.2f} to "
+              f"{max(runs):.2f})")
         print(f"  of which GL render     {cost['gl_ms_per_frame']:8.2f} ms/frame")
         rows.append({"what": "video", **cost})
     if stress_episodes:

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from controller.errors import ArmSimError
+from sim.pixels import OPAQUE, pack_rgb, rgb_to_rgba, rgba_to_rgb, rgba_to_yuv420, stroke_into
 
 #: Values of MUJOCO_GL this project can render with (MuJoCo refuses any other value at import).
 GL_BACKENDS = ("egl", "osmesa", "glx", "glfw")
@@ -19,8 +20,9 @@ _INSTALL_HINT = ("off-screen rendering needs Mesa's EGL (Debian: apt install lib
                  "MUJOCO_GL=egl, or OSMesa (apt install libosmesa6) with MUJOCO_GL=osmesa")
 
 
-#: ffmpeg's H.264 settings: the fastest preset, constant quality, the pixel format every player reads.
-ENCODER_OPTIONS = ["-preset", "ultrafast", "-crf", "23", "-pix_fmt", "yuv420p"]
+#: ffmpeg's H.264 settings: the fastest preset, constant quality. Frames go in as YUV 4:2:0 (converted by
+#: sim.pixels), the pixel format every player reads, and come out in it unconverted.
+ENCODER_OPTIONS = ["-preset", "ultrafast", "-crf", "23"]
 
 
 class RenderError(ArmSimError):
@@ -43,8 +45,9 @@ def make_renderer(model, width: int, height: int):
     """A ``mujoco.Renderer``; falls back from EGL to OSMesa; one clear error if neither loads."""
     import mujoco
 
-    model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
-    model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
+    # The off-screen buffer exactly the frame's size: GL clears the whole buffer every frame, and under software GL
+    # a larger one (the scene asks 1280x960 for interactive use) costs in proportion, about 1 ms at 4x the pixels.
+    model.vis.global_.offwidth, model.vis.global_.offheight = width, height
     # Fast settings for software GL (llvmpipe): no multisampling, no shadows, coarser tessellation.
     model.vis.quality.offsamples = 0
     model.vis.quality.shadowsize = 0
@@ -115,12 +118,18 @@ class FrameRenderer:
         mujoco.mj_camlight(self.model, self.data)  # camera pose, so that project() works before any frame
         self.link_lengths = None if link_lengths is None else np.asarray(link_lengths, dtype=float)
         self.width, self.height = width, height
+        #: The frame being composed: GL's RGBA words, bottom row first (see sim.pixels).
+        self.pixels = np.zeros((height, width), dtype=np.uint32)
+        self._read_back = self._direct_read_back()
         # The paths are stamped onto each frame as precomputed pixel sets: the desired path once, the traced tip
         # path growing by the segments each new frame adds.
         self.desired = _polyline(np.asarray(desired_path), 400)
-        self._desired_pixels = self._stroke(self.project(self.desired))
-        self._trace_pixels = self._stroke(np.zeros((0, 2)))
-        self._trace_points = 0
+        seen = np.zeros((height, width), dtype=np.bool_)
+        self._desired_pixels = self._stroke(self.project(self.desired), seen)
+        self._trace_seen = np.zeros_like(seen)
+        self._trace_pixels = np.empty(height * width, dtype=np.int64)
+        self._trace_count = self._trace_points = 0
+        self._desired_word, self._trace_word = pack_rgb(self.DESIRED_RGB), pack_rgb(self.TRACE_RGB)
         self._caption = _Caption(max(12, self.height // 30))
 
     def close(self) -> None:
@@ -143,6 +152,41 @@ class FrameRenderer:
                                  np.array([b[0], b[1], z]))
             scn.ngeom += 1
 
+    def _direct_read_back(self):
+        """Render and read back as RGBA through the renderer's own MuJoCo context, or None.
+
+        ``mujoco.Renderer.render`` reads RGB, which Mesa converts pixel by pixel, and flips the rows in a copy: about
+        0.3 ms a frame at 640x480 where reading RGBA as GL stores it takes 0.07. The direct path uses the renderer's
+        context, viewport and scene as they are in MuJoCo 3.2 to 4.0, and is kept only if its picture equals
+        ``render()``'s, bit for bit, on this machine; otherwise every frame goes through ``render()``.
+        """
+        mujoco, renderer, pixels = self.mujoco, self.renderer, self.pixels
+        try:
+            import ctypes
+
+            from OpenGL.raw.GL.VERSION.GL_1_0 import GL_RGBA, GL_UNSIGNED_BYTE, glReadPixels
+
+            rect, context, gl_context = renderer._rect, renderer._mjr_context, renderer._gl_context
+            scene = renderer.scene
+        except Exception:  # noqa: BLE001 - another MuJoCo or no PyOpenGL: the public path
+            return None
+        # The unwrapped GL call, into the buffer's memory (PyOpenGL's array wrapper mishandles a uint32 array).
+        address = pixels.ctypes.data_as(ctypes.c_void_p)
+
+        def read_back() -> None:
+            if gl_context is not None:
+                gl_context.make_current()
+            mujoco.mjr_render(rect, scene, context)
+            glReadPixels(0, 0, self.width, self.height, GL_RGBA, GL_UNSIGNED_BYTE, address)
+
+        self.renderer.update_scene(self.data, camera=self.camera, scene_option=self.option)
+        try:
+            read_back()
+            direct = rgba_to_rgb(pixels)
+        except Exception:  # noqa: BLE001
+            return None
+        return read_back if np.array_equal(direct, self.renderer.render()) else None
+
     def project(self, points: np.ndarray) -> np.ndarray:
         """(M, 2) pixel coordinates of points in the arm's plane, through the camera's pinhole."""
         data = self.data
@@ -156,33 +200,24 @@ class FrameRenderer:
         return np.column_stack([0.5 * self.width + focal * local[:, 0] / depth,
                                 0.5 * self.height - focal * local[:, 1] / depth])
 
-    def _stroke(self, pixels: np.ndarray, width: int = 2) -> tuple[np.ndarray, np.ndarray]:
-        """(rows, columns) of the frame's pixels on a polyline through ``pixels`` (M, 2), ``width`` px wide."""
-        from PIL import Image, ImageDraw
-
-        if len(pixels) < 2:
-            return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
-        corner = np.floor(pixels.min(axis=0)).astype(int) - width
-        size = np.ceil(pixels.max(axis=0)).astype(int) + width - corner + 1
-        mask = Image.new("L", (int(size[0]), int(size[1])))
-        ImageDraw.Draw(mask).line((pixels - corner).ravel().tolist(), fill=255, width=width)
-        rows, columns = np.nonzero(np.asarray(mask))
-        rows, columns = rows + corner[1], columns + corner[0]
-        inside = (rows >= 0) & (rows < self.height) & (columns >= 0) & (columns < self.width)
-        return rows[inside], columns[inside]
+    def _stroke(self, pixels: np.ndarray, seen: np.ndarray) -> np.ndarray:
+        """Indices into the flattened frame of a 2 px polyline through ``pixels`` (M, 2), not in ``seen`` yet."""
+        out = np.empty(self.height * self.width, dtype=np.int64)
+        count = stroke_into(np.ascontiguousarray(pixels, dtype=float), 2, seen, out, 0)
+        return out[:count].copy()
 
     def _extend_trace(self, trace: np.ndarray) -> None:
         """Add the segments of ``trace`` not stamped yet (a shorter trace starts over)."""
         if len(trace) < self._trace_points:
-            self._trace_pixels, self._trace_points = self._stroke(np.zeros((0, 2))), 0
+            self._trace_seen[:] = False
+            self._trace_count = self._trace_points = 0
         if len(trace) > max(self._trace_points, 1):
-            rows, columns = self._stroke(self.project(trace[max(self._trace_points - 1, 0):]))
-            self._trace_pixels = (np.concatenate([self._trace_pixels[0], rows]),
-                                  np.concatenate([self._trace_pixels[1], columns]))
+            self._trace_count = stroke_into(self.project(trace[max(self._trace_points - 1, 0):]), 2,
+                                            self._trace_seen, self._trace_pixels, self._trace_count)
             self._trace_points = len(trace)
 
-    def picture(self, q: np.ndarray, obstacle_pos: np.ndarray, ghost_q: np.ndarray | None = None) -> np.ndarray:
-        """The scene rendered by GL at ``q`` with the obstacles at ``obstacle_pos``: (height, width, 3) uint8."""
+    def draw(self, q: np.ndarray, obstacle_pos: np.ndarray, ghost_q: np.ndarray | None = None) -> None:
+        """Render the scene by GL at ``q``, the obstacles at ``obstacle_pos``, into :attr:`pixels`."""
         mujoco, data, scene = self.mujoco, self.data, self.scene
         data.qpos[scene.joint_qpos] = q
         if len(obstacle_pos):
@@ -193,18 +228,42 @@ class FrameRenderer:
         self.renderer.update_scene(data, camera=self.camera, scene_option=self.option)
         if ghost_q is not None and self.link_lengths is not None:
             self._add_ghost_arm(ghost_q)
-        return self.renderer.render()
+        if self._read_back is not None:
+            self._read_back()
+        else:
+            rgb_to_rgba(self.renderer.render(), self.pixels)
+
+    def picture(self, q: np.ndarray, obstacle_pos: np.ndarray, ghost_q: np.ndarray | None = None) -> np.ndarray:
+        """The scene rendered by GL (no paths, no caption): (height, width, 3) uint8 RGB."""
+        self.draw(q, obstacle_pos, ghost_q)
+        return rgba_to_rgb(self.pixels)
+
+    def compose(self, q: np.ndarray, obstacle_pos: np.ndarray, trace: np.ndarray, caption: str,
+                ghost_q: np.ndarray | None = None) -> np.ndarray:
+        """One frame into :attr:`pixels` (returned): the picture, the desired path and the traced tip path in the
+        camera's projection, the caption. ``trace`` is the tip path so far (successive frames extend it)."""
+        self.draw(q, obstacle_pos, ghost_q)
+        flat = self.pixels.reshape(-1)
+        flat[self._desired_pixels] = self._desired_word
+        self._extend_trace(trace)
+        flat[self._trace_pixels[:self._trace_count]] = self._trace_word
+        top, left, gray = self._caption.box(caption, self.height, self.width)
+        # The caption's rows, bottom row first like the buffer.
+        self.pixels[self.height - top - gray.shape[0]:self.height - top, left:left + gray.shape[1]] = \
+            gray[::-1].astype(np.uint32) * np.uint32(0x010101) | OPAQUE
+        return self.pixels
 
     def frame(self, q: np.ndarray, obstacle_pos: np.ndarray, trace: np.ndarray, caption: str,
               ghost_q: np.ndarray | None = None) -> np.ndarray:
-        """One (height, width, 3) uint8 frame; ``trace`` is the tip path so far (successive frames extend it)."""
-        image = self.picture(q, obstacle_pos, ghost_q)
-        # The desired path and the traced tip path over the picture, in the camera's projection; the caption.
-        image[self._desired_pixels] = self.DESIRED_RGB
-        self._extend_trace(trace)
-        image[self._trace_pixels] = self.TRACE_RGB
-        self._caption.stamp(image, caption)
-        return image
+        """One frame as a new (height, width, 3) uint8 RGB image (see :meth:`compose`)."""
+        return rgba_to_rgb(self.compose(q, obstacle_pos, trace, caption, ghost_q))
+
+    def frame_yuv420(self, q: np.ndarray, obstacle_pos: np.ndarray, trace: np.ndarray, caption: str,
+                     ghost_q: np.ndarray | None = None) -> np.ndarray:
+        """One frame as a new planar YUV 4:2:0 buffer, the encoder's input (see :meth:`compose`)."""
+        out = np.empty(self.height * self.width * 3 // 2, dtype=np.uint8)
+        rgba_to_yuv420(self.compose(q, obstacle_pos, trace, caption, ghost_q), out)
+        return out
 
 
 class _Caption:
@@ -229,11 +288,13 @@ class _Caption:
             self.glyphs[char] = (np.asarray(canvas), advance)
         return self.glyphs[char]
 
-    def stamp(self, image: np.ndarray, text: str) -> None:
+    def box(self, text: str, height: int, width: int) -> tuple[int, int, np.ndarray]:
+        """The caption's box in a ``height`` x ``width`` frame: its top row, left column, and gray levels (rows top
+        first)."""
         x0, y0 = self.MARGIN
         glyphs = [self._glyph(char) for char in text]
-        width = int(np.ceil(sum(advance for _, advance in glyphs)))
-        bottom, right = min(y0 + self.line + 3, image.shape[0]), min(x0 + width + 4, image.shape[1])
+        extent = int(np.ceil(sum(advance for _, advance in glyphs)))
+        bottom, right = min(y0 + self.line + 3, height), min(x0 + extent + 4, width)
         ink = np.zeros((bottom - y0 + 3, right - x0 + 4 + 2 * self.line), dtype=np.uint8)
         pen = 4.0
         for mask, advance in glyphs:
@@ -242,7 +303,7 @@ class _Caption:
             np.maximum(region, mask[: region.shape[0], : region.shape[1]], out=region)
             pen += advance
         top = y0 - 3
-        image[top:bottom, x0 - 4:right] = (255 - ink[: bottom - top, : right - x0 + 4])[..., None]
+        return top, x0 - 4, 255 - ink[: bottom - top, : right - x0 + 4]
 
 
 _FONTS: dict[int, object] = {}
@@ -264,6 +325,19 @@ def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
     dt = float(t[1] - t[0]) if t.size > 1 else 1.0
     n_frames = int(np.floor((t[-1] - t[0]) * fps + 1e-9)) + 1
     return np.minimum(np.round(np.arange(n_frames) / fps / dt).astype(int), t.size - 1)
+
+
+def frame_caption(log: dict, row: int) -> str:
+    """The caption of the frame at log row ``row``: time and current minimum distance."""
+    distance = log["min_distance"][row]
+    return f"t = {log['t'][row]:5.2f} s   min distance = " + (
+        f"{distance * 1000:6.1f} mm" if np.isfinite(distance) else "n/a")
+
+
+def frame_trace(log: dict, row: int) -> np.ndarray:
+    """The traced tip path drawn in the frame at log row ``row``: the tip every 10 ms up to then."""
+    step = max(1, int(round(0.01 / max(float(log["t"][1] - log["t"][0]), 1e-9)))) if log["t"].size > 1 else 1
+    return log["ee"][: row + 1: step]
 
 
 def obstacles_from_summary(summary: dict, log: dict):
@@ -339,6 +413,27 @@ class _Background:
             raise self._error
 
 
+class _Encoder:
+    """ffmpeg, through imageio-ffmpeg's binary and pipe, encoding planar YUV 4:2:0 frames to H.264 in an MP4."""
+
+    def __init__(self, path: Path, width: int, height: int, fps: float):
+        import imageio_ffmpeg
+
+        self._frames = imageio_ffmpeg.write_frames(
+            str(path), (width, height), pix_fmt_in="yuv420p", pix_fmt_out="yuv420p", fps=fps, codec="libx264",
+            quality=None, macro_block_size=16, ffmpeg_log_level="error", output_params=ENCODER_OPTIONS)
+        self._frames.send(None)  # starts ffmpeg
+
+    def __call__(self, frame: np.ndarray) -> None:
+        self._frames.send(frame)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._frames.close()  # ffmpeg finishes the file and exits
+
+
 def render_log(log: dict, summary: dict, video_path, fps: float = 30.0, width: int = 640, height: int = 480,
                ghost_log: dict | None = None, scene_path=None, progress: bool = False) -> dict:
     """Render a run's log to an MP4 at ``video_path``; with ``ghost_log``, that run's arm as a translucent ghost.
@@ -350,8 +445,6 @@ def render_log(log: dict, summary: dict, video_path, fps: float = 30.0, width: i
         ``{"frames", "fps", "width", "height", "render_seconds", "ms_per_frame"}``.
     """
     import time
-
-    import imageio.v2 as imageio
 
     from sim.model import DEFAULT_SCENE, load_scene
 
@@ -371,19 +464,13 @@ def render_log(log: dict, summary: dict, video_path, fps: float = 30.0, width: i
 
         bar = tqdm(total=rows.size, unit="frame", desc=f"video {video_path.name}", leave=False)
     try:
-        with imageio.get_writer(tmp, fps=fps, codec="libx264", quality=None, macro_block_size=16,
-                                ffmpeg_params=ENCODER_OPTIONS, ffmpeg_log_level="error") as writer, \
-                _Background(writer.append_data) as append:
-            trace_step = max(1, int(round(0.01 / max(float(log["t"][1] - log["t"][0]), 1e-9)))) \
-                if log["t"].size > 1 else 1
+        with _Encoder(tmp, width, height, fps) as encoder, _Background(encoder) as append:
             for row in rows:
-                distance = log["min_distance"][row]
-                caption = f"t = {log['t'][row]:5.2f} s   min distance = " + (
-                    f"{distance * 1000:6.1f} mm" if np.isfinite(distance) else "n/a")
                 ghost_q = ghost_log["q"][min(row, ghost_log["q"].shape[0] - 1)] if ghost_log is not None else None
-                image = renderer.frame(log["q"][row], log["obstacle_pos"][row], log["ee"][: row + 1: trace_step],
-                                       caption, ghost_q=ghost_q)
-                append(image)  # encoded while the next frame renders
+                # Encoded by ffmpeg, on the other core, while the next frame renders.
+                append(renderer.frame_yuv420(log["q"][row], log["obstacle_pos"][row],
+                                             frame_trace(log, row), frame_caption(log, row),
+                                             ghost_q=ghost_q))
                 if bar is not None:
                     bar.update(1)
         tmp.replace(video_path)

@@ -86,6 +86,53 @@ def test_render_of_the_saved_log_gives_the_frames_of_the_run(video_run):
     assert np.array_equal(during, replay)
 
 
+def test_encoded_frames_match_the_composed_pictures(video_run):
+    """The YUV conversion and the encoder keep the picture: decoded frames equal the renderer's RGB frames to
+    within H.264's loss (a swapped plane, range or row order would be off by tens of levels)."""
+    from sim.model import load_scene
+    from sim.output import load_log, load_summary
+    from sim.render import FrameRenderer, frame_caption, frame_indices, frame_trace, obstacles_from_summary
+
+    root, run_dir = video_run
+    log, summary = load_log(run_dir), load_summary(run_dir)
+    decoded = _frames(root / "run.mp4").astype(float)
+    renderer = FrameRenderer(load_scene(obstacles_from_summary(summary, log)), WIDTH, HEIGHT, log["ee_des"])
+    rows = frame_indices(log["t"], FPS)
+    for k in (0, len(rows) - 1):
+        row = rows[k]
+        rgb = renderer.frame(log["q"][row], log["obstacle_pos"][row], frame_trace(log, row), frame_caption(log, row))
+        error = np.abs(decoded[k] - rgb)
+        assert error.mean() < 1.5 and np.percentile(error, 99) < 25
+        # Per channel and per half of the picture: colour and orientation, not only overall level.
+        for half in (slice(0, HEIGHT // 2), slice(HEIGHT // 2, HEIGHT)):
+            assert np.allclose(decoded[k][half].mean(axis=(0, 1)), rgb[half].mean(axis=(0, 1)), atol=1.5)
+    renderer.close()
+
+
+def test_direct_read_back_is_used_and_equals_the_renderers_picture(video_run):
+    """The frames are read from GL as RGBA through MuJoCo's context; that picture is mujoco.Renderer's, bit for bit,
+    in poses along the run, with the ghost arm too."""
+    from sim.model import load_scene
+    from sim.output import load_log, load_summary
+    from sim.pixels import rgba_to_rgb
+    from sim.render import FrameRenderer, obstacles_from_summary
+
+    _, run_dir = video_run
+    log, summary = load_log(run_dir), load_summary(run_dir)
+    renderer = FrameRenderer(load_scene(obstacles_from_summary(summary, log)), WIDTH, HEIGHT, log["ee_des"],
+                             link_lengths=summary["link_lengths"])
+    assert renderer._read_back is not None, "direct read-back refused under MUJOCO_GL=" + os.environ["MUJOCO_GL"]
+    for row in np.linspace(0, log["t"].size - 1, 5).astype(int):
+        ghost = log["q"][0] if row % 2 else None
+        direct = renderer.picture(log["q"][row], log["obstacle_pos"][row], ghost)
+        assert direct.std() > 10
+        renderer.draw(log["q"][row], log["obstacle_pos"][row], ghost)
+        public = renderer.renderer.render()  # the scene draw() just built, through mujoco.Renderer
+        assert np.array_equal(direct, public)
+        assert np.array_equal(rgba_to_rgb(renderer.pixels), public)
+    renderer.close()
+
+
 def test_bad_gl_backend_is_one_clear_line_and_no_mp4(tmp_path):
     video = tmp_path / "v.mp4"
     env = {**os.environ, "MUJOCO_GL": "bogus"}
