@@ -38,6 +38,11 @@ def check_gl_environment() -> str:
     if value not in GL_BACKENDS:
         raise RenderError(f"MUJOCO_GL={os.environ['MUJOCO_GL']!r} is not a rendering backend "
                           f"(allowed: {', '.join(GL_BACKENDS)}); {_INSTALL_HINT}")
+    try:
+        import mujoco  # noqa: F401 - MuJoCo loads the GL backend MUJOCO_GL names at import (OSMesa's, say)
+    except Exception as error:  # noqa: BLE001 - a missing GL library surfaces as any error of PyOpenGL's
+        detail = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        raise RenderError(f"MuJoCo cannot load MUJOCO_GL={value} ({detail}); {_INSTALL_HINT}") from None
     return value
 
 

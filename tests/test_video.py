@@ -147,6 +147,25 @@ def test_bad_gl_backend_is_one_clear_line_and_no_mp4(tmp_path):
     assert not (tmp_path / "run").exists()  # refused before any work
 
 
+def test_osmesa_renders_or_says_what_to_install(tmp_path):
+    """MUJOCO_GL=osmesa: where OSMesa is installed the video is written through it; where it is not (this project's
+    CI machine), MuJoCo's import fails, and that is one clear line, not a traceback."""
+    import ctypes.util
+
+    video = tmp_path / "v.mp4"
+    env = {**os.environ, "MUJOCO_GL": "osmesa"}
+    result = subprocess.run([sys.executable, "-m", "sim.cli", "run", "circle-dynamic", "--mode", "kinematic",
+                             "--duration", "0.2", "--out", str(tmp_path / "run"), "--video", str(video), "--fps", "10",
+                             "--quiet"], capture_output=True, text=True, env=env, timeout=300)
+    if ctypes.util.find_library("OSMesa"):
+        assert result.returncode == 0, result.stderr
+        assert _frames(video).shape[0] == 3
+    else:
+        assert result.returncode == 2 and "Traceback" not in result.stderr
+        assert len(result.stderr.strip().splitlines()) == 1 and "apt install libosmesa6" in result.stderr
+        assert not video.exists() and not (tmp_path / "run").exists()
+
+
 @pytest.mark.parametrize(("args", "fragment"), [
     (["--size", "641x480"], "multiples of 16"),
     (["--fps", "0"], "fps"),
