@@ -162,8 +162,9 @@ class FrameRenderer:
 
         ``mujoco.Renderer.render`` reads RGB, which Mesa converts pixel by pixel, and flips the rows in a copy: about
         0.3 ms a frame at 640x480 where reading RGBA as GL stores it takes 0.07. The direct path uses the renderer's
-        context, viewport and scene as they are in MuJoCo 3.2 to 4.0, and is kept only if its picture equals
-        ``render()``'s, bit for bit, on this machine; otherwise every frame goes through ``render()``.
+        context and viewport, attributes of ``mujoco.Renderer`` that are not public API (as in MuJoCo 4.0, tested
+        here), and is kept only if its picture equals ``render()``'s, bit for bit, on this machine; otherwise every
+        frame goes through ``render()``.
         """
         mujoco, renderer, pixels = self.mujoco, self.renderer, self.pixels
         try:
