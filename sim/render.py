@@ -274,7 +274,7 @@ class FrameRenderer:
 
 class _Caption:
     """One-line captions, dark on a white box in the top-left corner, set from cached glyphs: laying text out with
-    FreeType for every frame costs about half a millisecond, a tenth of the whole frame."""
+    FreeType for every frame costs about half a millisecond, a sixth of the whole frame."""
 
     MARGIN = (8, 6)  # text origin in the frame [px]
 
