@@ -4,13 +4,13 @@ Zhang et al., "Bi-criteria acceleration level obstacle avoidance of redundant ma
 not import MuJoCo; it can be used on its own, outside simulation.
 """
 
-from controller.controller import Controller, ControlOutput, build_qp
-from controller.errors import ArmSimError, InvalidParameterError, SolverError, SolverNotFoundError
-from controller.geometry import NearestPoints, nearest_points
-from controller.kinematics import ChainState, PlanarChain
-from controller.params import PAPER_LINK_LENGTHS, Params
-from controller.problem import QP, ObstacleState, PathSample
-from controller.solvers import (
+from armsim.controller.controller import Controller, ControlOutput, build_qp
+from armsim.controller.errors import ArmSimError, InvalidParameterError, SolverError, SolverNotFoundError
+from armsim.controller.geometry import NearestPoints, nearest_points
+from armsim.controller.kinematics import ChainState, PlanarChain
+from armsim.controller.params import PAPER_LINK_LENGTHS, Params
+from armsim.controller.problem import QP, ObstacleState, PathSample
+from armsim.controller.solvers import (
     SOLVER_KINDS,
     DAQPSolver,
     NeuralDynamicsSolver,
@@ -21,7 +21,7 @@ from controller.solvers import (
     installed_qp_solvers,
     make_solver,
 )
-from controller.workspace import StepWorkspace
+from armsim.controller.workspace import StepWorkspace
 
 __all__ = [
     "PAPER_LINK_LENGTHS", "QP", "SOLVER_KINDS", "ArmSimError", "ChainState", "ControlOutput", "Controller",

@@ -6,13 +6,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.errors import InvalidParameterError
-from controller.geometry import NearestPoints
-from controller.kinematics import ChainState, PlanarChain
-from controller.params import Params
-from controller.problem import QP, ObstacleState, PathSample
-from controller.solvers.base import Solver, SolverResult
-from controller.workspace import ACTIVE_TOLERANCE, StepWorkspace, build_step, parameter_vector
+from armsim.controller.errors import InvalidParameterError
+from armsim.controller.geometry import NearestPoints
+from armsim.controller.kinematics import ChainState, PlanarChain
+from armsim.controller.params import Params
+from armsim.controller.problem import QP, ObstacleState, PathSample
+from armsim.controller.solvers.base import Solver, SolverResult
+from armsim.controller.workspace import ACTIVE_TOLERANCE, StepWorkspace, build_step, parameter_vector
 
 
 def build_qp(state: ChainState, q_home: np.ndarray, target: PathSample, obstacles: ObstacleState,

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from controller.errors import InvalidParameterError
+from armsim.controller.errors import InvalidParameterError
 
 
 class PlanarChain:

@@ -6,7 +6,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from controller.errors import InvalidParameterError
+from armsim.controller.errors import InvalidParameterError
 
 #: Link lengths of the paper's planar arm [m] (Table 1; DH a_i, alpha = d = 0).
 PAPER_LINK_LENGTHS = (0.296, 0.296, 0.296, 0.212)

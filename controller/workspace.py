@@ -10,14 +10,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from controller.geometry import NearestPoints, _nearest_points
-from controller.kinematics import _forward, point_jacobian_into
-from controller.params import Params
-from controller.problem import QP
-from controller.terms.bicriteria import _objective
-from controller.terms.joint_bounds import _bounds
-from controller.terms.obstacle import _barrier_rows
-from controller.terms.tracking import _feedback
+from armsim.controller.geometry import NearestPoints, _nearest_points
+from armsim.controller.kinematics import _forward, point_jacobian_into
+from armsim.controller.params import Params
+from armsim.controller.problem import QP
+from armsim.controller.terms.bicriteria import _objective
+from armsim.controller.terms.joint_bounds import _bounds
+from armsim.controller.terms.obstacle import _barrier_rows
+from armsim.controller.terms.tracking import _feedback
 
 #: Solver status names, in the order of their codes (``StepWorkspace.result[0]``, the log's ``solver_status``).
 STATUS_CODES = ("optimal", "relaxed", "infeasible", "settling", "failed")

@@ -2,7 +2,7 @@
 
 import argparse
 
-from sim.bench import run_bench
+from armsim.sim.bench import run_bench
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__)

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from controller import Controller, PlanarChain, installed_qp_solvers, make_solver
-from sim.run import controller_params, run_scenario
-from sim.scenarios import RunOptions, get_scenario, obstacle_states
+from armsim.controller import Controller, PlanarChain, installed_qp_solvers, make_solver
+from armsim.sim.run import controller_params, run_scenario
+from armsim.sim.scenarios import RunOptions, get_scenario, obstacle_states
 
 #: (label, solver kind, qpsolvers backend)
 BENCH_SOLVERS = [("rnn", "rnn", "osqp"), ("pinv", "pinv", "osqp")] + [
@@ -65,8 +65,8 @@ def render_cost(duration: float = 15.0, width: int = 640, height: int = 480, fps
                 repeats: int = 3) -> dict:
     """Rendering plus encoding cost per frame [ms] of the paper's circle-dynamic run (15 s, the README's video),
     each of ``repeats`` videos timed whole (ffmpeg's start and finish included), and the GL render alone."""
-    from sim.model import load_scene
-    from sim.render import FrameRenderer, check_gl_environment, frame_indices, obstacles_from_summary, render_log
+    from armsim.sim.model import load_scene
+    from armsim.sim.render import FrameRenderer, check_gl_environment, frame_indices, obstacles_from_summary, render_log
 
     check_gl_environment()
     result = run_scenario(get_scenario("circle-dynamic"), RunOptions(mode="kinematic", duration=duration))
@@ -90,7 +90,7 @@ def render_cost(duration: float = 15.0, width: int = 640, height: int = 480, fps
 def stress_throughput(episodes: int = 40, duration: float = 15.0, workers: int | None = None,
                       solver: str = "rnn") -> dict:
     """A real stress sweep (default episodes, physics) in a temporary folder: its throughput."""
-    from sim.stress import StressConfig, SweepOptions, stress
+    from armsim.sim.stress import StressConfig, SweepOptions, stress
 
     workers = workers or os.cpu_count() or 1
     with tempfile.TemporaryDirectory() as tmp:

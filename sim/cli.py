@@ -7,7 +7,7 @@ import os
 import sys
 import warnings
 
-from controller.errors import ArmSimError
+from armsim.controller.errors import ArmSimError
 
 
 def _positive_float(text: str) -> float:
@@ -144,7 +144,7 @@ def describe_summary(s: dict) -> str:
 
 
 def cmd_list() -> int:
-    from sim.scenarios import SCENARIOS, experiments
+    from armsim.sim.scenarios import SCENARIOS, experiments
 
     print("scenarios:")
     for scenario in SCENARIOS.values():
@@ -156,10 +156,10 @@ def cmd_list() -> int:
 
 
 def cmd_run(args) -> int:
-    from controller import make_solver
-    from sim.output import prepare_out_dir, save_run
-    from sim.run import controller_params, make_plant, run_scenario
-    from sim.scenarios import RunOptions, get_scenario
+    from armsim.controller import make_solver
+    from armsim.sim.output import prepare_out_dir, save_run
+    from armsim.sim.run import controller_params, make_plant, run_scenario
+    from armsim.sim.scenarios import RunOptions, get_scenario
 
     scenario = get_scenario(args.scenario)
     options = RunOptions(mode=args.mode, avoidance=not args.no_avoidance, objective=args.objective, d1=args.d1,
@@ -167,7 +167,7 @@ def cmd_run(args) -> int:
                          obstacle_kind=args.obstacle_kind)
     # Everything that can be refused is checked before anything is written.
     if args.video:
-        from sim.render import check_video_request
+        from armsim.sim.render import check_video_request
 
         check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
     params = controller_params(options)
@@ -188,7 +188,7 @@ def cmd_run(args) -> int:
 
 def _write_video(args, log: dict, summary: dict, **extra) -> None:
     """Render a log to ``args.video`` at ``args.fps`` and ``args.size``, and say so in one line."""
-    from sim.render import render_log
+    from armsim.sim.render import render_log
 
     info = render_log(log, summary, args.video, fps=args.fps, width=args.size[0], height=args.size[1],
                       progress=not args.quiet, **extra)
@@ -197,8 +197,8 @@ def _write_video(args, log: dict, summary: dict, **extra) -> None:
 
 
 def cmd_render(args) -> int:
-    from sim.output import load_log, load_summary
-    from sim.render import check_video_request
+    from armsim.sim.output import load_log, load_summary
+    from armsim.sim.render import check_video_request
 
     check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
     _write_video(args, load_log(args.run_dir), load_summary(args.run_dir), scene_path=args.model)
@@ -206,9 +206,9 @@ def cmd_render(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from sim.render import check_video_request
-    from sim.run import run_scenario
-    from sim.scenarios import RunOptions, get_scenario
+    from armsim.sim.render import check_video_request
+    from armsim.sim.run import run_scenario
+    from armsim.sim.scenarios import RunOptions, get_scenario
 
     scenario = get_scenario(args.scenario)
     check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
@@ -227,8 +227,8 @@ def cmd_compare(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from sim.output import prepare_out_dir
-    from sim.reproduce import reproduce
+    from armsim.sim.output import prepare_out_dir
+    from armsim.sim.reproduce import reproduce
 
     if args.workers < 1:
         raise ArmSimError(f"--workers {args.workers} must be >= 1")
@@ -240,7 +240,7 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from sim.bench import run_bench
+    from armsim.sim.bench import run_bench
 
     run_bench(duration=args.duration, modes=tuple(args.modes), video=not args.no_video,
               stress_episodes=args.stress_episodes)
@@ -248,12 +248,12 @@ def cmd_bench(args) -> int:
 
 
 def cmd_stress(args) -> int:
-    from sim.stress import StressConfig, StressInterruptedError, SweepOptions, stress
+    from armsim.sim.stress import StressConfig, StressInterruptedError, SweepOptions, stress
 
     if args.resume and args.force:
         raise ArmSimError("--resume and --force exclude each other")
     if args.solver == "qp":
-        from controller import Params, make_solver
+        from armsim.controller import Params, make_solver
 
         make_solver("qp", Params(), args.qp_solver)  # an unknown backend is refused before any work
     config = StressConfig(duration=args.duration, obstacles=tuple(args.obstacles), speed=tuple(args.speed))
@@ -261,7 +261,7 @@ def cmd_stress(args) -> int:
                            qp_solver=args.qp_solver, mode=args.mode, backend=args.backend, address=args.address,
                            baseline=args.baseline, videos=args.videos, config=config)
     if options.videos:
-        from sim.render import check_gl_environment
+        from armsim.sim.render import check_gl_environment
 
         check_gl_environment()
     try:
@@ -297,7 +297,7 @@ def main(argv=None) -> int:
         if args.command == "list":
             return cmd_list()
         # MuJoCo reads MUJOCO_GL when it is imported and refuses unknown values: check it first (default egl).
-        from sim.render import check_gl_environment
+        from armsim.sim.render import check_gl_environment
 
         check_gl_environment()
         return COMMANDS[args.command](args)

@@ -19,8 +19,8 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from controller.errors import ArmSimError
-from controller.native import POINTER, address, call_void2
+from armsim.controller.errors import ArmSimError
+from armsim.controller.native import POINTER, address, call_void2
 
 
 def _library_path() -> Path:

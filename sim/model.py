@@ -8,7 +8,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from controller.errors import ArmSimError, InvalidParameterError
+from armsim.controller.errors import ArmSimError, InvalidParameterError
 
 #: The paper's arm in its scene (floor, light, top-down camera).
 DEFAULT_SCENE = Path(__file__).resolve().parent.parent / "models" / "four_link_arm" / "scene.xml"

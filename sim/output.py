@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.errors import ArmSimError
+from armsim.controller.errors import ArmSimError
 
 
 class OutputDirError(ArmSimError):

@@ -7,11 +7,11 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from controller.errors import ArmSimError
-from sim import mjc
-from sim.mjc import FUNCTIONS, addresses
-from sim.model import DEFAULT_SCENE, Scene, load_scene
-from sim.run import integrate_reference
+from armsim.controller.errors import ArmSimError
+from armsim.sim import mjc
+from armsim.sim.mjc import FUNCTIONS, addresses
+from armsim.sim.model import DEFAULT_SCENE, Scene, load_scene
+from armsim.sim.run import integrate_reference
 
 
 class MujocoPlant:

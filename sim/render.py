@@ -11,8 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.errors import ArmSimError
-from sim.pixels import OPAQUE, pack_rgb, rgb_to_rgba, rgba_to_rgb, rgba_to_yuv420, stroke_into
+from armsim.controller.errors import ArmSimError
+import armsim.sim
+from armsim.sim import DEFAULT_GL
+from armsim.sim.pixels import OPAQUE, pack_rgb, rgb_to_rgba, rgba_to_rgb, rgba_to_yuv420, stroke_into
 
 #: Values of MUJOCO_GL this project can render with (MuJoCo refuses any other value at import).
 GL_BACKENDS = ("egl", "osmesa", "glx", "glfw")
@@ -30,11 +32,9 @@ class RenderError(ArmSimError):
 
 
 def check_gl_environment() -> str:
-    """Default ``MUJOCO_GL`` to ``egl`` and refuse a value MuJoCo cannot use, before MuJoCo is imported."""
-    value = os.environ.setdefault("MUJOCO_GL", "egl").strip().lower()
-    # Mesa's software rasterizer (llvmpipe) in the calling thread: its worker threads would compete with the
-    # encoder (ffmpeg) for this project's two cores, and cost more than they gain on these small frames.
-    os.environ.setdefault("LP_NUM_THREADS", "0")
+    """Refuse a ``MUJOCO_GL`` that MuJoCo cannot use (its default, ``egl``, is set by importing ``armsim.sim``),
+    in one clear line, before MuJoCo is imported."""
+    value = os.environ.setdefault("MUJOCO_GL", DEFAULT_GL).strip().lower()  # set on import of armsim.sim
     if value not in GL_BACKENDS:
         raise RenderError(f"MUJOCO_GL={os.environ['MUJOCO_GL']!r} is not a rendering backend "
                           f"(allowed: {', '.join(GL_BACKENDS)}); {_INSTALL_HINT}")
@@ -43,11 +43,15 @@ def check_gl_environment() -> str:
     except Exception as error:  # noqa: BLE001 - a missing GL library surfaces as any error of PyOpenGL's
         detail = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
         raise RenderError(f"MuJoCo cannot load MUJOCO_GL={value} ({detail}); {_INSTALL_HINT}") from None
+    if armsim.sim.GL_CHOSEN_TOO_LATE:
+        raise RenderError("MuJoCo was imported before armsim.sim with MUJOCO_GL unset, so it chose GLFW, which needs a "
+                          "display; import armsim.sim before mujoco, or set MUJOCO_GL=egl")
     return value
 
 
 def make_renderer(model, width: int, height: int):
     """A ``mujoco.Renderer``; falls back from EGL to OSMesa; one clear error if neither loads."""
+    check_gl_environment()
     import mujoco
 
     # The off-screen buffer exactly the frame's size: GL clears the whole buffer every frame, and under software GL
@@ -141,7 +145,7 @@ class FrameRenderer:
         self.renderer.close()
 
     def _add_ghost_arm(self, q: np.ndarray) -> None:
-        from controller import PlanarChain
+        from armsim.controller import PlanarChain
 
         mujoco, scn = self.mujoco, self.renderer.scene
         points = PlanarChain(self.link_lengths).state(q, np.zeros_like(q)).points
@@ -348,7 +352,7 @@ def frame_trace(log: dict, row: int) -> np.ndarray:
 
 def obstacles_from_summary(summary: dict, log: dict):
     """Scene obstacles of a run, rebuilt from its summary (radius, kind) and log (positions)."""
-    from sim.scenarios import LinearMotion, Obstacle
+    from armsim.sim.scenarios import LinearMotion, Obstacle
 
     start = log["obstacle_pos"][0] if log["obstacle_pos"].size else np.zeros((0, 2))
     return tuple(Obstacle(LinearMotion(tuple(start[k])), radius=spec["radius"], solid=spec["kind"] == "solid",
@@ -452,7 +456,7 @@ def render_log(log: dict, summary: dict, video_path, fps: float = 30.0, width: i
     """
     import time
 
-    from sim.model import DEFAULT_SCENE, load_scene
+    from armsim.sim.model import DEFAULT_SCENE, load_scene
 
     # GL is not probed here: the renderer below fails with the same clear error.
     video_path = check_video_request(video_path, fps, width, height, probe_gl=False, overwrite=True)

@@ -5,15 +5,13 @@ from __future__ import annotations
 import base64
 import html
 import json
-import multiprocessing
 import time
 import warnings
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
 
-from sim.scenarios import RunOptions, experiments, get_scenario
+from armsim.sim.scenarios import RunOptions, experiments, get_scenario
 
 #: The paper's table times [s]: circle-dynamic, and three-ring.
 CIRCLE_DYNAMIC_TIMES = (1.0, 3.0, 6.0, 9.0, 12.0, 15.0)
@@ -35,10 +33,10 @@ def run_slug(scenario: str, options: RunOptions) -> str:
 
 def _run_task(scenario_name: str, options: RunOptions, run_dir: str, video: dict | None) -> dict:
     """Worker: one run to its folder (log, summary, figures, optional video)."""
-    from sim.figures import run_figures
-    from sim.output import save_run
-    from sim.render import render_log
-    from sim.run import run_scenario
+    from armsim.sim.figures import run_figures
+    from armsim.sim.output import save_run
+    from armsim.sim.render import render_log
+    from armsim.sim.run import run_scenario
 
     start = time.perf_counter()
     out = Path(run_dir)
@@ -56,8 +54,8 @@ def _run_task(scenario_name: str, options: RunOptions, run_dir: str, video: dict
 
 def _compare_task(scenario_name: str, with_dir: str, without_dir: str, video_path: str, video: dict) -> dict:
     """Worker: the "real vs virtual shadow" video of one scenario from two finished runs."""
-    from sim.output import load_log, load_summary
-    from sim.render import render_log
+    from armsim.sim.output import load_log, load_summary
+    from armsim.sim.render import render_log
 
     start = time.perf_counter()
     info = render_log(load_log(with_dir), load_summary(with_dir), video_path, ghost_log=load_log(without_dir),
@@ -80,9 +78,10 @@ def reproduce(out_dir, mode: str = "physics", workers: int = 2, videos: str = "a
     """Run every experiment into ``out_dir``; write ``report.md`` and ``report.html``. Returns the report data."""
     from tqdm import tqdm
 
-    from sim.figures import pair_figure
-    from sim.output import load_log
-    from sim.render import check_video_request
+    from armsim.sim.figures import pair_figure
+    from armsim.sim.output import load_log
+    from armsim.sim.render import check_video_request
+    from armsim.sim.workers import completed, process_pool, stop_pool
 
     if videos not in VIDEO_CHOICES:
         raise ValueError(f"videos={videos!r}; allowed: {VIDEO_CHOICES}")
@@ -104,11 +103,11 @@ def reproduce(out_dir, mode: str = "physics", workers: int = 2, videos: str = "a
                desc="reproduce", disable=not progress)
     # Longest runs first, so the two workers finish together.
     order = sorted(unique, key=lambda slug: -(unique[slug][1].duration or get_scenario(unique[slug][0]).duration))
-    # Spawned, not forked: a forked child inherits this process's EGL state (the probe above) and can hang in it.
-    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=multiprocessing.get_context("spawn")) as pool:
+    pool = process_pool(workers)
+    try:
         futures = {pool.submit(_run_task, unique[slug][0], unique[slug][1], str(out / "runs" / slug),
                                video if slug in with_video else None): slug for slug in order}
-        for future in as_completed(futures):
+        for future in completed(pool, futures):
             slug = futures[future]
             results[slug] = future.result()
             bar.update(1)
@@ -122,12 +121,14 @@ def reproduce(out_dir, mode: str = "physics", workers: int = 2, videos: str = "a
                 path = out / f"compare_{with_spec.scenario}.mp4"
                 pending[pool.submit(_compare_task, with_spec.scenario, results[with_slug]["dir"],
                                     results[without_slug]["dir"], str(path), video)] = path
-            for future in as_completed(pending):
+            for future in completed(pool, pending):
                 info = future.result()
                 compares[info["scenario"]] = {"path": pending[future].name, **info}
                 bar.update(1)
                 bar.write(f"  compare video {info['scenario']:46s} {info['seconds']:6.1f} s")
-    bar.close()
+    finally:
+        stop_pool(pool)
+        bar.close()
 
     def log_of(spec):
         return load_log(results[run_slug(spec.scenario, spec.options)]["dir"])

@@ -10,10 +10,10 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from controller import Controller, Params, PlanarChain, make_solver
-from controller.workspace import ACTIVE_TOLERANCE
-from sim.scenarios import RunOptions, Scenario, obstacle_states, obstacle_trajectories
-from sim.summary import summarize
+from armsim.controller import Controller, Params, PlanarChain, make_solver
+from armsim.controller.workspace import ACTIVE_TOLERANCE
+from armsim.sim.scenarios import RunOptions, Scenario, obstacle_states, obstacle_trajectories
+from armsim.sim.summary import summarize
 
 
 @njit(cache=True)
@@ -223,8 +223,8 @@ def _unpack_trace(trace: np.ndarray, log: dict) -> None:
 
 def make_plant(scenario: Scenario, options: RunOptions, params: Params, scene_path=None):
     """The MuJoCo plant for ``options.mode`` (``physics`` or ``kinematic``) on the scene at ``scene_path``."""
-    from sim.model import DEFAULT_SCENE
-    from sim.physics import MujocoPlant
+    from armsim.sim.model import DEFAULT_SCENE
+    from armsim.sim.physics import MujocoPlant
 
     return MujocoPlant(scenario, mode=options.mode, dt=params.dt, safety_distance=params.safety_distance,
                        obstacle_kind=options.obstacle_kind, scene_path=scene_path or DEFAULT_SCENE)
@@ -232,7 +232,7 @@ def make_plant(scenario: Scenario, options: RunOptions, params: Params, scene_pa
 
 def _initial_intrusion(scenario: Scenario, chain: PlanarChain, params: Params) -> list[str]:
     """Warnings for obstacles already inside the safety distance at t = 0."""
-    from controller.geometry import nearest_points
+    from armsim.controller.geometry import nearest_points
 
     if not scenario.obstacles:
         return []

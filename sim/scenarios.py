@@ -7,8 +7,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controller.errors import ArmSimError, InvalidParameterError
-from controller.problem import ObstacleState, PathSample
+from armsim.controller.errors import ArmSimError, InvalidParameterError
+from armsim.controller.problem import ObstacleState, PathSample
 
 
 class UnknownScenarioError(ArmSimError):

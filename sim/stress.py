@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from controller import Params, PlanarChain, nearest_points
-from controller.errors import ArmSimError, InvalidParameterError
-from sim.scenarios import (
+from armsim.controller import Params, PlanarChain, nearest_points
+from armsim.controller.errors import ArmSimError, InvalidParameterError
+from armsim.sim.scenarios import (
     SCENARIOS,
     CircularMotion,
     LinearMotion,
@@ -269,7 +269,7 @@ def collision_cause(log: dict, k: int, params: Params, avoidance: bool, rows_inf
     ``no_avoidance``: the obstacle rows were off. The flags logged by the solver count over the last
     :data:`CAUSE_WINDOW` seconds before contact.
     """
-    from controller.terms import acceleration_bounds
+    from armsim.controller.terms import acceleration_bounds
 
     window = slice(max(0, k - int(round(CAUSE_WINDOW / params.dt))), k + 1)
     causes = []
@@ -293,9 +293,9 @@ def collision_cause(log: dict, k: int, params: Params, avoidance: bool, rows_inf
 
 def _rows_infeasible_at(scenario: Scenario, log: dict, k: int, params: Params) -> bool:
     """Whether, at step ``k``, the obstacle rows and the joint bounds admit no common acceleration."""
-    from controller import build_qp
-    from controller.solvers.qpsolvers_ import minimum_obstacle_violation
-    from sim.scenarios import obstacle_states
+    from armsim.controller import build_qp
+    from armsim.controller.solvers.qpsolvers_ import minimum_obstacle_violation
+    from armsim.sim.scenarios import obstacle_states
 
     if not params.avoidance:
         return False
@@ -325,7 +325,7 @@ def run_episode(task: EpisodeTask) -> dict:
 
 def scenario_row(scenario: Scenario, options: RunOptions, safety_distance: float = 0.1) -> dict:
     """Run any scenario as a stress episode: the metric columns of its CSV row (an error is recorded, not raised)."""
-    from sim.run import controller_params, make_plant, run_scenario
+    from armsim.sim.run import controller_params, make_plant, run_scenario
 
     row = {"avoidance": options.avoidance, "solver": options.solver, "mode": options.mode,
            "duration": scenario.duration, "n_obstacles": len(scenario.obstacles)}
@@ -447,22 +447,20 @@ def write_sorted(path: Path, rows: list[dict]) -> None:
 # ------------------------------------------------------------------------------------------------ the sweep
 
 def _local_results(tasks: list[EpisodeTask], workers: int):
-    """Yield rows as episodes finish, from a pool of spawned processes."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    """Yield rows as episodes finish, from a pool of spawned processes that end with this one.
 
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+    On an interrupt, what has not started is dropped and what runs is stopped (its rows are not needed; resume
+    redoes it).
+    """
+    from armsim.sim.workers import completed, process_pool, stop_pool
+
+    pool = process_pool(workers)
     try:
         futures = [pool.submit(run_episode, task) for task in tasks]
-        for future in as_completed(futures):
+        for future in completed(pool, futures):
             yield future.result()
     finally:
-        # On an interrupt: drop what has not started, stop what runs (its rows are not needed; resume redoes it).
-        processes = list((getattr(pool, "_processes", None) or {}).values())
-        pool.shutdown(wait=False, cancel_futures=True)
-        for process in processes:
-            if process.is_alive():
-                process.terminate()
+        stop_pool(pool)
 
 
 def _check_ray_address(address: str) -> None:
@@ -560,7 +558,7 @@ class SweepOptions:
 
 def _prepare(out: Path, options: SweepOptions, resume: bool, force: bool) -> list[dict]:
     """Check or create the sweep folder; the rows already there (``resume``)."""
-    from sim.output import prepare_out_dir
+    from armsim.sim.output import prepare_out_dir
 
     manifest_path = out / "stress.json"
     if resume:
@@ -630,7 +628,7 @@ def stress(out_dir, options: SweepOptions, resume: bool = False, force: bool = F
     write_sorted(out / "episodes.csv", rows)
     rows = read_rows(out / "episodes.csv")
     summary = summarize_sweep(rows, options, sweep_seconds, workers, ran=len(todo))
-    from sim.model import load_scene
+    from armsim.sim.model import load_scene
 
     contact = float(load_scene().link_radius.max()) + options.config.radius
     summary["figures"] = sweep_figures(rows, out / "figures", options.config.safety_distance, contact)
@@ -703,7 +701,7 @@ def summarize_sweep(rows: list[dict], options: SweepOptions, seconds: float, wor
 def sweep_figures(rows: list[dict], fig_dir: Path, d: float, contact: float | None = None) -> dict[str, str]:
     """Clearance histogram; collision and intrusion rates against fastest speed and obstacle count (with and
     without avoidance); tracking error against speed. Returns name -> path relative to the sweep folder."""
-    from sim.figures import _pyplot, _save
+    from armsim.sim.figures import _pyplot, _save
 
     plt = _pyplot()
     fig_dir.mkdir(parents=True, exist_ok=True)
@@ -762,9 +760,9 @@ def sweep_figures(rows: list[dict], fig_dir: Path, d: float, contact: float | No
 
 def worst_videos(rows: list[dict], options: SweepOptions, video_dir: Path, progress: bool = False) -> list[dict]:
     """Re-run the K episodes with the lowest clearance (with avoidance) and render them; their logs are kept."""
-    from sim.output import save_run
-    from sim.render import check_gl_environment, render_log
-    from sim.run import run_scenario
+    from armsim.sim.output import save_run
+    from armsim.sim.render import check_gl_environment, render_log
+    from armsim.sim.run import run_scenario
 
     candidates = [r for r in rows if not r["error"] and _flag(r, "avoidance")]
     worst = sorted(candidates, key=lambda r: (_num(r, "min_clearance"), int(r["episode"])))[: options.videos]

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from controller import Params
+from armsim.controller import Params
 
 
 def drift_at_periods(t: np.ndarray, q: np.ndarray, period: float) -> list[dict]:

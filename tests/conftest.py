@@ -8,7 +8,8 @@ import warnings
 import numpy as np
 import pytest
 
-from controller import PAPER_LINK_LENGTHS, Params, PlanarChain
+import armsim.sim  # noqa: F401 - first: sets the off-screen GL default before any test module imports MuJoCo
+from armsim.controller import PAPER_LINK_LENGTHS, Params, PlanarChain
 
 
 @pytest.fixture
@@ -29,8 +30,8 @@ def rng() -> np.random.Generator:
 @functools.cache
 def cached_run(scenario: str, **options):
     """Run a scenario once per test session (runs are deterministic)."""
-    from sim.run import run_scenario
-    from sim.scenarios import RunOptions, get_scenario
+    from armsim.sim.run import run_scenario
+    from armsim.sim.scenarios import RunOptions, get_scenario
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

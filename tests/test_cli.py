@@ -7,11 +7,11 @@ import sys
 import numpy as np
 import pytest
 
-from sim.cli import main
+from armsim.sim.cli import main
 
 
 def _armsim(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "sim.cli", *args], capture_output=True, text=True, cwd=cwd,
+    return subprocess.run([sys.executable, "-m", "armsim.sim.cli", *args], capture_output=True, text=True, cwd=cwd,
                           timeout=600)
 
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from controller import nearest_points
+from armsim.controller import nearest_points
 
 
 def _brute_force(p1, p2, centre, samples=200001):

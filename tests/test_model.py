@@ -7,10 +7,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from controller import InvalidParameterError, nearest_points
-from sim.model import DEFAULT_SCENE, ModelError, load_scene
-from sim.physics import MujocoPlant, centre_line_from_surface
-from sim.scenarios import LinearMotion, Obstacle, get_scenario
+from armsim.controller import InvalidParameterError, nearest_points
+from armsim.sim.model import DEFAULT_SCENE, ModelError, load_scene
+from armsim.sim.physics import MujocoPlant, centre_line_from_surface
+from armsim.sim.scenarios import LinearMotion, Obstacle, get_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = sorted(glob.glob(str(ROOT / "models" / "**" / "scene*.xml"), recursive=True))
@@ -80,7 +80,7 @@ def test_mj_geom_distance_agrees_with_our_nearest_points(rng):
     obstacles = [Obstacle(LinearMotion(tuple(rng.uniform(-0.8, 0.8, 2)))) for _ in range(3)]
     scenario = get_scenario("circle-static").with_changes(obstacles=tuple(obstacles))
     plant = MujocoPlant(scenario, mode="kinematic")
-    from controller import PlanarChain
+    from armsim.controller import PlanarChain
 
     chain = PlanarChain(scenario.link_lengths)
     fromto = np.zeros((4, 3, 6))

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from sim.pixels import pack_rgb, rgb_to_rgba, rgba_to_rgb, rgba_to_yuv420, stroke_into
+from armsim.sim.pixels import pack_rgb, rgb_to_rgba, rgba_to_rgb, rgba_to_yuv420, stroke_into
 
 
 def _gl_buffer(rgb: np.ndarray) -> np.ndarray:

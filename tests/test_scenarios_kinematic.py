@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from controller import NeuralDynamicsSolver, QPSolver, Solver
-from sim.scenarios import SCENARIOS, RunOptions, UnknownScenarioError, experiments, get_scenario
+from armsim.controller import NeuralDynamicsSolver, QPSolver, Solver
+from armsim.sim.scenarios import SCENARIOS, RunOptions, UnknownScenarioError, experiments, get_scenario
 from tests.conftest import cached_run
 
 AVOIDING = {"circle-static": 0.098, "circle-dynamic": 0.098, "three-ring": 0.098}
@@ -82,16 +82,16 @@ class _Shadow(Solver):
 
 
 def _shadow_run(objective, eps, substeps, duration=3.0):
-    import sim.run
+    import armsim.sim.run
 
     shadow = _Shadow(eps, substeps)
-    original = sim.run.make_solver
-    sim.run.make_solver = lambda *args, **kwargs: shadow
+    original = armsim.sim.run.make_solver
+    armsim.sim.run.make_solver = lambda *args, **kwargs: shadow
     try:
-        sim.run.run_scenario(get_scenario("circle-static"),
+        armsim.sim.run.run_scenario(get_scenario("circle-static"),
                              RunOptions(mode="kinematic", avoidance=False, objective=objective, duration=duration))
     finally:
-        sim.run.make_solver = original
+        armsim.sim.run.make_solver = original
     return np.array(shadow.difference)
 
 
@@ -137,8 +137,8 @@ def test_unknown_scenario_lists_valid_names():
 
 
 def test_obstacle_inside_the_safety_distance_at_start_warns_and_is_pushed_out():
-    from sim.run import run_scenario
-    from sim.scenarios import LinearMotion, Obstacle
+    from armsim.sim.run import run_scenario
+    from armsim.sim.scenarios import LinearMotion, Obstacle
 
     base = get_scenario("circle-static")
     scenario = base.with_changes(name="too-close", obstacles=(Obstacle(LinearMotion((-0.06, 0.3))),))
@@ -155,7 +155,7 @@ def test_obstacle_inside_the_safety_distance_at_start_warns_and_is_pushed_out():
 def test_numpy_plant_and_mujoco_kinematic_mode_give_the_same_run(solver):
     """MuJoCo holding the state (``--mode kinematic``) changes nothing: the numpy double integrator gives the same
     log, bit for bit."""
-    from sim.run import KinematicPlant, run_scenario
+    from armsim.sim.run import KinematicPlant, run_scenario
 
     scenario = get_scenario("circle-dynamic")
     options = RunOptions(mode="kinematic", solver=solver, qp_solver="daqp", duration=1.0)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from controller import (
+from armsim.controller import (
     QP,
     DAQPSolver,
     NeuralDynamicsSolver,
@@ -16,13 +16,13 @@ from controller import (
     installed_qp_solvers,
     make_solver,
 )
-from controller.solvers.base import residuals
+from armsim.controller.solvers.base import residuals
 
 CIRCLE_Q0 = np.array([np.pi / 2, -np.pi / 3, -np.pi / 4, 0.0])
 
 
 def _circle_qp(chain, params, t=0.0, q=CIRCLE_Q0, dq=(0.0,) * 4, obstacle_velocity=(0.0, 0.0)):
-    from sim.scenarios import get_scenario
+    from armsim.sim.scenarios import get_scenario
 
     path = get_scenario("circle-static").path
     obstacles = ObstacleState(np.array([[-0.1, 0.3]]), np.array([obstacle_velocity]), np.zeros((1, 2)))
@@ -150,10 +150,10 @@ def test_native_daqp_call_matches_the_wrapper_along_a_run(chain, params):
     """The loop calls DAQP's C entry point (daqp_native) on the workspace: same answers as DAQP's Python wrapper,
     at every step of a circle-dynamic run, including the first milliseconds where the hard QP is infeasible."""
     pytest.importorskip("daqp")
-    from controller import Controller
-    from controller.solvers.daqp_native import native_daqp
-    from sim.run import run_scenario
-    from sim.scenarios import RunOptions, get_scenario, obstacle_states
+    from armsim.controller import Controller
+    from armsim.controller.solvers.daqp_native import native_daqp
+    from armsim.sim.run import run_scenario
+    from armsim.sim.scenarios import RunOptions, get_scenario, obstacle_states
 
     scenario = get_scenario("circle-dynamic")
     log = run_scenario(scenario, RunOptions(mode="kinematic", solver="qp", qp_solver="daqp", duration=0.5)).log

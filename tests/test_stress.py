@@ -10,11 +10,11 @@ import time
 import numpy as np
 import pytest
 
-from controller import PAPER_LINK_LENGTHS, ObstacleState, Params, PathSample, PlanarChain, build_qp, make_solver
-from controller.solvers.qpsolvers_ import minimum_obstacle_violation
-from sim.cli import main
-from sim.scenarios import SCENARIOS, Obstacle, RunOptions, WaypointMotion
-from sim.stress import (
+from armsim.controller import PAPER_LINK_LENGTHS, ObstacleState, Params, PathSample, PlanarChain, build_qp, make_solver
+from armsim.controller.solvers.qpsolvers_ import minimum_obstacle_violation
+from armsim.sim.cli import main
+from armsim.sim.scenarios import SCENARIOS, Obstacle, RunOptions, WaypointMotion
+from armsim.sim.stress import (
     COLUMNS,
     NONDETERMINISTIC,
     EpisodeTask,
@@ -72,7 +72,7 @@ def test_same_seed_same_episodes_and_every_episode_respects_the_config():
             assert obstacle.solid
             pos = obstacle.motion.trajectory(times)[0]
             assert np.linalg.norm(pos, axis=1).min() >= config.min_base_distance
-            from controller import nearest_points
+            from armsim.controller import nearest_points
 
             assert nearest_points(state.points, pos[:1]).distance.min() >= config.safety_distance + 0.02
         kinds.update(episode.motions)
@@ -84,7 +84,7 @@ def test_same_seed_same_episodes_and_every_episode_respects_the_config():
 @pytest.mark.parametrize("field,value", [("obstacles", (0, 2)), ("speed", (0.1, 0.05)), ("motions", ("zigzag",)),
                                          ("duration", -1.0)])
 def test_bad_stress_config_is_refused(field, value):
-    from controller.errors import InvalidParameterError
+    from armsim.controller.errors import InvalidParameterError
 
     with pytest.raises(InvalidParameterError, match=field):
         StressConfig(**{field: value})
@@ -129,7 +129,7 @@ def _blocked_path_scenario():
 @pytest.mark.slow
 @pytest.mark.parametrize("solver", ["rnn", "qp"])
 def test_blocked_path_relaxes_tracking_keeps_safety_and_recovers(solver):
-    from sim.run import run_scenario
+    from armsim.sim.run import run_scenario
 
     scenario = _blocked_path_scenario()
     result = run_scenario(scenario, RunOptions(solver=solver, qp_solver="daqp"))
@@ -152,7 +152,7 @@ def test_obstacle_too_fast_to_flee_is_a_recorded_collision(solver):
     points = chain.state(np.array(base.q0), np.zeros(4)).points
     target = 0.5 * (points[1] + points[2])
     along = (points[2] - points[1]) / np.linalg.norm(points[2] - points[1])
-    from sim.scenarios import LinearMotion
+    from armsim.sim.scenarios import LinearMotion
 
     speed = -2.0 * np.array([-along[1], along[0]])  # 2 m/s (200x the paper's) at link 2, arriving at t = 0.3 s
     motion = LinearMotion(tuple(target - 0.3 * speed), tuple(speed))
@@ -251,7 +251,7 @@ def test_same_seed_same_rows_across_runs_and_backends(tmp_path):
 
 
 def _start_sweep(out, *extra):
-    args = [sys.executable, "-m", "sim.cli", "stress", "--episodes", "8", "--seed", "4", "--workers", "1",
+    args = [sys.executable, "-m", "armsim.sim.cli", "stress", "--episodes", "8", "--seed", "4", "--workers", "1",
             "--duration", "2", "--videos", "0", "--quiet", "--out", str(out), *extra]
     return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)

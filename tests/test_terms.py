@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from controller import ObstacleState, Params, PathSample, build_qp, nearest_points
-from controller.terms import acceleration_bounds, bicriteria_objective, obstacle_rows, tracking_rows
+from armsim.controller import ObstacleState, Params, PathSample, build_qp, nearest_points
+from armsim.controller.terms import acceleration_bounds, bicriteria_objective, obstacle_rows, tracking_rows
 
 
 def test_tracking_row_is_the_feedback_law(chain, params, rng):
@@ -140,7 +140,7 @@ def test_unknown_parameter_is_refused(params):
 
 def test_exact_obstacle_row_is_the_barrier_of_the_true_distance_to_the_link(chain, params, rng):
     """Default rows: the same identity for h = min over the link of |A - B| - d (the nearest point slides)."""
-    from controller.geometry import nearest_points as nearest
+    from armsim.controller.geometry import nearest_points as nearest
 
     checked_inside = 0
     for _ in range(20):

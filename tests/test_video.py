@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from sim.cli import main
+from armsim.sim.cli import main
 
 DURATION, FPS, WIDTH, HEIGHT = 4.0, 8.0, 480, 368
 
@@ -49,9 +49,9 @@ def test_frames_are_not_blank_or_uniform(video_run):
 
 
 def test_moving_obstacle_changes_its_pixels_between_first_and_last_frame(video_run):
-    from sim.model import load_scene
-    from sim.output import load_log, load_summary
-    from sim.render import FrameRenderer, obstacles_from_summary
+    from armsim.sim.model import load_scene
+    from armsim.sim.output import load_log, load_summary
+    from armsim.sim.render import FrameRenderer, obstacles_from_summary
 
     _, run_dir = video_run
     log, summary = load_log(run_dir), load_summary(run_dir)
@@ -89,9 +89,9 @@ def test_render_of_the_saved_log_gives_the_frames_of_the_run(video_run):
 def test_encoded_frames_match_the_composed_pictures(video_run):
     """The YUV conversion and the encoder keep the picture: decoded frames equal the renderer's RGB frames to
     within H.264's loss (a swapped plane, range or row order would be off by tens of levels)."""
-    from sim.model import load_scene
-    from sim.output import load_log, load_summary
-    from sim.render import FrameRenderer, frame_caption, frame_indices, frame_trace, obstacles_from_summary
+    from armsim.sim.model import load_scene
+    from armsim.sim.output import load_log, load_summary
+    from armsim.sim.render import FrameRenderer, frame_caption, frame_indices, frame_trace, obstacles_from_summary
 
     root, run_dir = video_run
     log, summary = load_log(run_dir), load_summary(run_dir)
@@ -112,10 +112,10 @@ def test_encoded_frames_match_the_composed_pictures(video_run):
 def test_direct_read_back_is_used_and_equals_the_renderers_picture(video_run):
     """The frames are read from GL as RGBA through MuJoCo's context; that picture is mujoco.Renderer's, bit for bit,
     in poses along the run, with the ghost arm too."""
-    from sim.model import load_scene
-    from sim.output import load_log, load_summary
-    from sim.pixels import rgba_to_rgb
-    from sim.render import FrameRenderer, obstacles_from_summary
+    from armsim.sim.model import load_scene
+    from armsim.sim.output import load_log, load_summary
+    from armsim.sim.pixels import rgba_to_rgb
+    from armsim.sim.render import FrameRenderer, obstacles_from_summary
 
     _, run_dir = video_run
     log, summary = load_log(run_dir), load_summary(run_dir)
@@ -136,7 +136,7 @@ def test_direct_read_back_is_used_and_equals_the_renderers_picture(video_run):
 def test_bad_gl_backend_is_one_clear_line_and_no_mp4(tmp_path):
     video = tmp_path / "v.mp4"
     env = {**os.environ, "MUJOCO_GL": "bogus"}
-    result = subprocess.run([sys.executable, "-m", "sim.cli", "run", "circle-dynamic", "--mode", "kinematic",
+    result = subprocess.run([sys.executable, "-m", "armsim.sim.cli", "run", "circle-dynamic", "--mode", "kinematic",
                              "--duration", "0.2", "--out", str(tmp_path / "run"), "--video", str(video)],
                             capture_output=True, text=True, env=env, timeout=300)
     assert result.returncode != 0
@@ -154,7 +154,7 @@ def test_osmesa_renders_or_says_what_to_install(tmp_path):
 
     video = tmp_path / "v.mp4"
     env = {**os.environ, "MUJOCO_GL": "osmesa"}
-    result = subprocess.run([sys.executable, "-m", "sim.cli", "run", "circle-dynamic", "--mode", "kinematic",
+    result = subprocess.run([sys.executable, "-m", "armsim.sim.cli", "run", "circle-dynamic", "--mode", "kinematic",
                              "--duration", "0.2", "--out", str(tmp_path / "run"), "--video", str(video), "--fps", "10",
                              "--quiet"], capture_output=True, text=True, env=env, timeout=300)
     if ctypes.util.find_library("OSMesa"):
@@ -190,9 +190,9 @@ def test_video_path_must_be_an_mp4_in_a_writable_folder(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_compare_video_draws_the_run_without_avoidance_as_a_ghost(tmp_path):
-    from controller import PlanarChain
-    from sim.model import load_scene
-    from sim.render import FrameRenderer, obstacles_from_summary, render_log
+    from armsim.controller import PlanarChain
+    from armsim.sim.model import load_scene
+    from armsim.sim.render import FrameRenderer, obstacles_from_summary, render_log
     from tests.conftest import cached_run
 
     real = cached_run("circle-dynamic", mode="kinematic")

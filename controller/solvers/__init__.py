@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from controller.errors import SolverNotFoundError
-from controller.params import Params
-from controller.solvers.base import Solver, SolverResult, residuals
-from controller.solvers.neural_dynamics import NeuralDynamicsSolver
-from controller.solvers.pseudo_inverse import PseudoInverseSolver
-from controller.solvers.qpsolvers_ import DAQPSolver, QPSolver, installed_qp_solvers
+from armsim.controller.errors import SolverNotFoundError
+from armsim.controller.params import Params
+from armsim.controller.solvers.base import Solver, SolverResult, residuals
+from armsim.controller.solvers.neural_dynamics import NeuralDynamicsSolver
+from armsim.controller.solvers.pseudo_inverse import PseudoInverseSolver
+from armsim.controller.solvers.qpsolvers_ import DAQPSolver, QPSolver, installed_qp_solvers
 
 #: Solver kinds accepted by :func:`make_solver` (``--solver`` on the command line).
 SOLVER_KINDS = ("rnn", "qp", "pinv")

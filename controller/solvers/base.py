@@ -8,8 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from controller.problem import QP
-from controller.workspace import STATUS_CODES, StepWorkspace
+from armsim.controller.problem import QP
+from armsim.controller.workspace import STATUS_CODES, StepWorkspace
 
 
 @dataclass(frozen=True)

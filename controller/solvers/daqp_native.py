@@ -18,9 +18,9 @@ import math
 import numpy as np
 from numba import njit
 
-from controller.native import address, call_int3
-from controller.solvers.base import clip_and_score
-from controller.workspace import StepWorkspace
+from armsim.controller.native import address, call_int3
+from armsim.controller.solvers.base import clip_and_score
+from armsim.controller.workspace import StepWorkspace
 
 
 class _Problem(ctypes.Structure):

@@ -7,10 +7,10 @@ import math
 import numpy as np
 from numba import njit
 
-from controller.errors import InvalidParameterError
-from controller.problem import QP
-from controller.solvers.base import Solver, SolverResult, clip_and_score, residuals
-from controller.workspace import StepWorkspace
+from armsim.controller.errors import InvalidParameterError
+from armsim.controller.problem import QP
+from armsim.controller.solvers.base import Solver, SolverResult, clip_and_score, residuals
+from armsim.controller.workspace import StepWorkspace
 
 
 class NeuralDynamicsSolver(Solver):

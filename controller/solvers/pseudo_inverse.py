@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from controller.problem import QP
-from controller.solvers.base import Solver, SolverResult, residuals
+from armsim.controller.problem import QP
+from armsim.controller.solvers.base import Solver, SolverResult, residuals
 
 
 class PseudoInverseSolver(Solver):

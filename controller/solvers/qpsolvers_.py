@@ -7,11 +7,11 @@ import warnings
 
 import numpy as np
 
-from controller.errors import SolverError, SolverNotFoundError
-from controller.problem import QP
-from controller.solvers.base import Solver, SolverResult, clip_and_score, residuals
-from controller.solvers.daqp_native import native_daqp
-from controller.workspace import StepWorkspace, stack_constraints
+from armsim.controller.errors import SolverError, SolverNotFoundError
+from armsim.controller.problem import QP
+from armsim.controller.solvers.base import Solver, SolverResult, clip_and_score, residuals
+from armsim.controller.solvers.daqp_native import native_daqp
+from armsim.controller.workspace import StepWorkspace, stack_constraints
 
 #: Settings per backend, tight enough for a cross-check against the neural dynamics (OSQP's default is 1e-3).
 TIGHT_SETTINGS = {

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from controller.params import Params
+from armsim.controller.params import Params
 
 
 def bicriteria_objective(q: np.ndarray, q_home: np.ndarray, params: Params) -> tuple[np.ndarray, np.ndarray]:

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from controller.kinematics import ChainState
-from controller.params import Params
-from controller.problem import PathSample
+from armsim.controller.kinematics import ChainState
+from armsim.controller.params import Params
+from armsim.controller.problem import PathSample
 
 
 def tracking_rows(state: ChainState, target: PathSample, params: Params) -> tuple[np.ndarray, np.ndarray]:

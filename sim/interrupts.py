@@ -1,0 +1,42 @@
+"""SIGTERM handled like Ctrl-C: both end a command through the same clean-up paths.
+
+A ``kill PID`` (SIGTERM) used to end the process at once, leaving partial files (``NAME.mp4.part.mp4``). With
+:func:`terminate_like_interrupt` installed, SIGTERM raises :class:`Terminated`, a ``KeyboardInterrupt``, so every
+``except KeyboardInterrupt`` / ``finally`` that cleans up after Ctrl-C cleans up after SIGTERM too; the command line
+then exits with 143 (128 + SIGTERM) instead of 130 (128 + SIGINT).
+"""
+
+from __future__ import annotations
+
+import signal
+
+#: Exit statuses of a command ended by a signal, the shell's convention (128 + signal number).
+EXIT_INTERRUPTED = 128 + signal.SIGINT
+EXIT_TERMINATED = 128 + signal.SIGTERM
+
+
+class Terminated(KeyboardInterrupt):
+    """Raised in the main thread when the process receives SIGTERM."""
+
+
+_received = {"sigterm": False}
+
+
+def _raise_terminated(signum, frame) -> None:
+    _received["sigterm"] = True
+    raise Terminated(f"terminated (signal {signum})")
+
+
+def terminate_like_interrupt() -> None:
+    """Make SIGTERM raise :class:`Terminated` in the main thread (call from the main thread)."""
+    signal.signal(signal.SIGTERM, _raise_terminated)
+
+
+def was_terminated() -> bool:
+    """Whether SIGTERM has been received (an interrupt that arrives as another exception still tells its cause)."""
+    return _received["sigterm"]
+
+
+def exit_status(error: BaseException | None = None) -> int:
+    """130 for Ctrl-C, 143 for SIGTERM."""
+    return EXIT_TERMINATED if isinstance(error, Terminated) or was_terminated() else EXIT_INTERRUPTED
