@@ -6,8 +6,39 @@ import argparse
 import os
 import sys
 import warnings
+from pathlib import Path
 
 from armsim.controller.errors import ArmSimError
+from armsim.controller.solvers import DEFAULT_QP_SOLVER, SOLVER_KINDS, TRACKING_ONLY_SOLVERS
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, with a usage error in one line (and where to find help) instead of the whole usage first."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+
+_QP_SOLVER_HELP = (f"qpsolvers backend for --solver qp (default {DEFAULT_QP_SOLVER}, the fastest installed; "
+                   "osqp is the cross-check)")
+
+
+def _add_solver_options(parser) -> None:
+    parser.add_argument("--solver", choices=SOLVER_KINDS, default="rnn",
+                        help="rnn: neural dynamics (default); rnn-paper: the paper's own network; qp: exact QP via "
+                             "qpsolvers; pinv: pseudo-inverse (tracking only: no obstacle rows, no joint bounds)")
+    parser.add_argument("--qp-solver", help=_QP_SOLVER_HELP)
+
+
+def _check_solver_options(args) -> None:
+    """--qp-solver only with --solver qp; an unknown or missing backend is refused before any work."""
+    if args.qp_solver is not None and args.solver != "qp":
+        raise ArmSimError(f"--qp-solver {args.qp_solver} has no effect with --solver {args.solver}; "
+                          "it names the backend of --solver qp")
+    if args.solver == "qp":
+        from armsim.controller import Params, make_solver
+
+        make_solver("qp", Params(), args.qp_solver)
 
 
 def _positive_float(text: str) -> float:
@@ -40,12 +71,13 @@ def _size(text: str) -> tuple[int, int]:
 
 def _add_video_options(parser, required: bool) -> None:
     parser.add_argument("--video", required=required, help="MP4 to write (off-screen, MUJOCO_GL=egl by default)")
-    parser.add_argument("--fps", type=_positive_float, default=30.0, help="video frame rate (default 30)")
+    parser.add_argument("--fps", type=_positive_float, default=30.0,
+                        help="video frame rate (default 30, at most 1000: the log's rate)")
     parser.add_argument("--size", type=_size, default=(640, 480), help="video size WIDTHxHEIGHT (default 640x480)")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="armsim", description="Bi-criteria acceleration-level obstacle avoidance of a redundant planar arm.")
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -60,9 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--objective", choices=("bicriteria", "man"), default="bicriteria",
                      help="bicriteria (MAN + repetitive motion, default) or man (minimum acceleration norm)")
     run.add_argument("--d1", type=_non_negative_float, help="repetitive-motion gain [1/s^2] (default 10)")
-    run.add_argument("--solver", choices=("rnn", "qp", "pinv"), default="rnn",
-                     help="rnn: neural dynamics (default); qp: exact QP via qpsolvers; pinv: pseudo-inverse")
-    run.add_argument("--qp-solver", default="osqp", help="qpsolvers backend for --solver qp (default osqp)")
+    _add_solver_options(run)
     run.add_argument("--duration", type=_positive_float, help="run length [s] (default: the scenario's)")
     run.add_argument("--obstacles", choices=("solid", "ghost"), dest="obstacle_kind",
                      help="make every obstacle solid (collides) or ghost (distance only); default: the scenario's")
@@ -82,8 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare = sub.add_parser("compare", help="video: the run with avoidance, and without it as a translucent ghost")
     compare.add_argument("scenario", help="scenario name (see `armsim list`)")
     compare.add_argument("--mode", choices=("physics", "kinematic"), default="physics")
-    compare.add_argument("--solver", choices=("rnn", "qp", "pinv"), default="rnn")
-    compare.add_argument("--qp-solver", default="osqp")
+    _add_solver_options(compare)
     compare.add_argument("--duration", type=_positive_float, help="run length [s] (default: the scenario's)")
     compare.add_argument("--obstacles", choices=("solid", "ghost"), dest="obstacle_kind")
     compare.add_argument("--force", action="store_true", help="overwrite an existing --video")
@@ -106,8 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
     stress.add_argument("--seed", type=int, default=0, help="sweep seed (same seed, same episodes; default 0)")
     stress.add_argument("--workers", type=int, help="parallel episodes (default: all cores)")
     stress.add_argument("--out", required=True, help="sweep folder (new or empty; or --resume / --force)")
-    stress.add_argument("--solver", choices=("rnn", "qp", "pinv"), default="rnn")
-    stress.add_argument("--qp-solver", default="daqp", help="qpsolvers backend for --solver qp (default daqp)")
+    _add_solver_options(stress)
     stress.add_argument("--mode", choices=("physics", "kinematic"), default="physics")
     stress.add_argument("--backend", default="local", help="local (process pool) or ray")
     stress.add_argument("--address", help="Ray cluster address HOST:PORT (default: start a local Ray)")
@@ -155,16 +183,41 @@ def cmd_list() -> int:
     return 0
 
 
+def _run_options(args, **changes):
+    from armsim.sim.scenarios import RunOptions
+
+    fields = {"mode": args.mode, "solver": args.solver, "duration": args.duration, "obstacle_kind": args.obstacle_kind}
+    if args.qp_solver is not None:
+        fields["qp_solver"] = args.qp_solver
+    return RunOptions(**{**fields, **changes})
+
+
+def _check_run(scenario, options, plant=None) -> None:
+    """Refuse, before any work, a run whose log cannot fit in memory here."""
+    from armsim.controller import PlanarChain
+    from armsim.sim.run import check_run_memory, controller_params
+
+    params = controller_params(options)
+    n = PlanarChain(scenario.link_lengths).n
+    duration = options.duration if options.duration is not None else scenario.duration
+    check_run_memory(duration, params.dt, n, n, len(scenario.obstacles), plant)
+
+
+def _note_tracking_only(args) -> None:
+    if args.solver in TRACKING_ONLY_SOLVERS:
+        print(f"note: --solver {args.solver} solves the tracking rows alone: no obstacle rows, no joint bounds "
+              "(the summary says so)", file=sys.stderr)
+
+
 def cmd_run(args) -> int:
     from armsim.controller import make_solver
-    from armsim.sim.output import prepare_out_dir, save_run
+    from armsim.sim.output import new_out_dir, save_run
     from armsim.sim.run import controller_params, make_plant, run_scenario
-    from armsim.sim.scenarios import RunOptions, get_scenario
+    from armsim.sim.scenarios import get_scenario
 
     scenario = get_scenario(args.scenario)
-    options = RunOptions(mode=args.mode, avoidance=not args.no_avoidance, objective=args.objective, d1=args.d1,
-                         solver=args.solver, qp_solver=args.qp_solver, duration=args.duration,
-                         obstacle_kind=args.obstacle_kind)
+    _check_solver_options(args)
+    options = _run_options(args, avoidance=not args.no_avoidance, objective=args.objective, d1=args.d1)
     # Everything that can be refused is checked before anything is written.
     if args.video:
         from armsim.sim.render import check_video_request
@@ -173,13 +226,15 @@ def cmd_run(args) -> int:
     params = controller_params(options)
     make_solver(options.solver, params, options.qp_solver)
     plant = make_plant(scenario, options, params, args.model)
-    out = prepare_out_dir(args.out, force=args.force)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # backend chatter (OSQP status lines, sparse conversions)
-        result = run_scenario(scenario, options, plant=plant, progress=not args.quiet)
+    _check_run(scenario, options, plant)
+    _note_tracking_only(args)
+    with new_out_dir(args.out, force=args.force) as out:  # removed again if the run fails or is interrupted
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # backend chatter (OSQP status lines, sparse conversions)
+            result = run_scenario(scenario, options, plant=plant, progress=not args.quiet)
+        save_run(result, out)
     for message in result.summary.get("initial_intrusion", []):
         print(f"warning: {message}", file=sys.stderr)
-    save_run(result, out)
     print(f"{scenario.name} ({options.mode}, {options.solver}): {describe_summary(result.summary)} -> {out}")
     if args.video:
         _write_video(args, result.log, result.summary, scene_path=args.model)
@@ -200,25 +255,31 @@ def cmd_render(args) -> int:
     from armsim.sim.output import load_log, load_summary
     from armsim.sim.render import check_video_request
 
+    log, summary = load_log(args.run_dir), load_summary(args.run_dir)  # a damaged run folder is refused first
+    if log["obstacle_pos"].ndim != 3 or log["obstacle_pos"].shape[1] != len(summary["obstacles"]):
+        raise ArmSimError(f"{args.run_dir!r}: log.npz and summary.json disagree on the obstacles "
+                          "(not from the same run)")
     check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
-    _write_video(args, load_log(args.run_dir), load_summary(args.run_dir), scene_path=args.model)
+    _write_video(args, log, summary, scene_path=args.model)
     return 0
 
 
 def cmd_compare(args) -> int:
     from armsim.sim.render import check_video_request
     from armsim.sim.run import run_scenario
-    from armsim.sim.scenarios import RunOptions, get_scenario
+    from armsim.sim.scenarios import get_scenario
 
     scenario = get_scenario(args.scenario)
+    _check_solver_options(args)
+    real_options = _run_options(args)
+    # The shadow passes through the obstacle as the paper's virtual shadow does (a ghost) unless told otherwise.
+    shadow_options = _run_options(args, avoidance=False, obstacle_kind=args.obstacle_kind or "ghost")
     check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
-    common = {"mode": args.mode, "solver": args.solver, "qp_solver": args.qp_solver, "duration": args.duration,
-              "obstacle_kind": args.obstacle_kind}
+    _check_run(scenario, real_options)
+    _note_tracking_only(args)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        real = run_scenario(scenario, RunOptions(**common), progress=not args.quiet)
-        # The shadow passes through the obstacle as the paper's virtual shadow does (a ghost) unless told otherwise.
-        shadow_options = RunOptions(avoidance=False, **{**common, "obstacle_kind": args.obstacle_kind or "ghost"})
+        real = run_scenario(scenario, real_options, progress=not args.quiet)
         shadow = run_scenario(scenario, shadow_options, progress=not args.quiet)
     print(f"with avoidance:    {describe_summary(real.summary)}")
     print(f"without avoidance: {describe_summary(shadow.summary)}")
@@ -227,15 +288,21 @@ def cmd_compare(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from armsim.sim.output import prepare_out_dir
+    from armsim.sim.output import new_out_dir
     from armsim.sim.reproduce import reproduce
 
     if args.workers < 1:
         raise ArmSimError(f"--workers {args.workers} must be >= 1")
-    out = prepare_out_dir(args.out, force=args.force)
-    report = reproduce(out, mode=args.mode, workers=args.workers, videos=args.videos, fps=args.fps,
-                       width=args.size[0], height=args.size[1], progress=not args.quiet)
-    print(f"reproduce: {len(report['runs'])} runs in {report['total_seconds']:.1f} s -> {out / 'report.html'}")
+    if args.videos != "none":
+        from armsim.sim.render import check_video_request
+
+        check_video_request(Path(args.out) / "probe.mp4", args.fps, *args.size)
+    # Interrupted, the runs that finished are kept; the folder is removed only if nothing finished.
+    with new_out_dir(args.out, force=args.force, keep_finished=True) as out:
+        report = reproduce(out, mode=args.mode, workers=args.workers, videos=args.videos, fps=args.fps,
+                           width=args.size[0], height=args.size[1], progress=not args.quiet)
+    print(f"reproduce: {report['run_count']} runs and {report['compare_count']} compare videos in "
+          f"{report['total_seconds']:.1f} s -> {out / 'report.html'}")
     return 0
 
 
@@ -252,14 +319,20 @@ def cmd_stress(args) -> int:
 
     if args.resume and args.force:
         raise ArmSimError("--resume and --force exclude each other")
-    if args.solver == "qp":
-        from armsim.controller import Params, make_solver
-
-        make_solver("qp", Params(), args.qp_solver)  # an unknown backend is refused before any work
+    _check_solver_options(args)
+    if args.baseline and args.solver in TRACKING_ONLY_SOLVERS:
+        raise ArmSimError(f"--baseline with --solver {args.solver}: its runs have no obstacle rows already")
     config = StressConfig(duration=args.duration, obstacles=tuple(args.obstacles), speed=tuple(args.speed))
     options = SweepOptions(episodes=args.episodes, seed=args.seed, workers=args.workers, solver=args.solver,
-                           qp_solver=args.qp_solver, mode=args.mode, backend=args.backend, address=args.address,
-                           baseline=args.baseline, videos=args.videos, config=config)
+                           qp_solver=args.qp_solver or DEFAULT_QP_SOLVER, mode=args.mode, backend=args.backend,
+                           address=args.address, baseline=args.baseline, videos=args.videos, config=config)
+    from armsim.controller import PlanarChain
+    from armsim.controller.params import PAPER_LINK_LENGTHS
+    from armsim.sim.run import check_run_memory
+
+    n = PlanarChain(PAPER_LINK_LENGTHS).n
+    check_run_memory(config.duration, 1e-3, n, n, config.obstacles[1],
+                     runs_at_once=args.workers or os.cpu_count() or 1)
     if options.videos:
         from armsim.sim.render import check_gl_environment
 
@@ -267,8 +340,10 @@ def cmd_stress(args) -> int:
     try:
         summary = stress(args.out, options, resume=args.resume, force=args.force, progress=not args.quiet)
     except StressInterruptedError as exc:
+        from armsim.sim.interrupts import exit_status
+
         print(f"armsim: {exc}", file=sys.stderr)
-        return 130
+        return exit_status()
     print(describe_sweep(summary, args.out))
     return 0
 
@@ -292,7 +367,10 @@ COMMANDS = {"run": cmd_run, "render": cmd_render, "compare": cmd_compare, "repro
 
 
 def main(argv=None) -> int:
+    from armsim.sim.interrupts import exit_status, terminate_like_interrupt
+
     args = build_parser().parse_args(argv)
+    terminate_like_interrupt()  # SIGTERM ends a command as Ctrl-C does: finished work kept, no partial file
     try:
         if args.command == "list":
             return cmd_list()
@@ -304,10 +382,10 @@ def main(argv=None) -> int:
     except ArmSimError as exc:
         print(f"armsim: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("armsim: interrupted", file=sys.stderr)
-        return 130
-    return 1
+    except KeyboardInterrupt as exc:
+        status = exit_status(exc)
+        print(f"armsim: {'terminated' if status != 130 else 'interrupted'}", file=sys.stderr)
+        return status
 
 
 if __name__ == "__main__":

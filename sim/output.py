@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
+import zipfile
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -34,14 +37,44 @@ def prepare_out_dir(path, force: bool = False, keep: tuple[str, ...] = ()) -> Pa
     return out
 
 
+@contextmanager
+def new_out_dir(path, force: bool = False, keep_finished: bool = False):
+    """:func:`prepare_out_dir` for the block's work. If the block fails or is interrupted, a folder this call
+    created is removed again: whole, or with ``keep_finished`` only if nothing was finished in it (the block
+    removes its own unfinished parts). A failed or killed command leaves no empty or half-written folder."""
+    existed = Path(path).exists()
+    out = prepare_out_dir(path, force=force)
+    try:
+        yield out
+    except BaseException:
+        if not existed:
+            if not keep_finished:
+                shutil.rmtree(out, ignore_errors=True)
+            elif out.is_dir() and not any(out.iterdir()):
+                out.rmdir()
+        raise
+
+
+def _write_atomically(path: Path, write) -> None:
+    """``write(tmp)`` under a temporary name next to ``path``, then rename; no temporary file is left on failure."""
+    tmp = path.with_name(path.name + ".tmp" + path.suffix)
+    try:
+        write(tmp)
+        tmp.replace(path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 def save_run(result, out: Path) -> None:
     """Write ``log.npz`` and ``summary.json`` into ``out`` (atomically: a temporary name, then a rename)."""
-    tmp = out / "log.tmp.npz"
-    np.savez_compressed(tmp, **result.log)
-    tmp.replace(out / "log.npz")
-    tmp_json = out / "summary.json.tmp"
-    tmp_json.write_text(json.dumps(result.summary, indent=2) + "\n")
-    tmp_json.replace(out / "summary.json")
+    _write_atomically(out / "log.npz", lambda tmp: np.savez_compressed(tmp, **result.log))
+    _write_atomically(out / "summary.json",
+                      lambda tmp: tmp.write_text(json.dumps(result.summary, indent=2) + "\n"))
+
+
+#: Log columns a replay needs (``armsim render``).
+LOG_REQUIRED = ("t", "q", "ee", "ee_des", "min_distance", "obstacle_pos")
 
 
 def load_log(run_dir) -> dict[str, np.ndarray]:
@@ -49,8 +82,16 @@ def load_log(run_dir) -> dict[str, np.ndarray]:
     path = Path(run_dir) / "log.npz"
     if not path.is_file():
         raise ArmSimError(f"{str(run_dir)!r} holds no log.npz (is it a run folder written by `armsim run`?)")
-    with np.load(path) as data:
-        return {k: data[k] for k in data.files}
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            log = {k: data[k] for k in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zipfile.LargeZipFile) as exc:
+        raise ArmSimError(f"{str(path)!r} is not a readable run log (damaged or cut short: {type(exc).__name__}); "
+                          "run the scenario again") from None
+    missing = [name for name in LOG_REQUIRED if name not in log]
+    if missing:
+        raise ArmSimError(f"{str(path)!r} lacks the columns {', '.join(missing)} (not a log of `armsim run`)")
+    return log
 
 
 def load_summary(run_dir) -> dict:
@@ -58,4 +99,11 @@ def load_summary(run_dir) -> dict:
     path = Path(run_dir) / "summary.json"
     if not path.is_file():
         raise ArmSimError(f"{str(run_dir)!r} holds no summary.json")
-    return json.loads(path.read_text())
+    try:
+        summary = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        where = f" (line {exc.lineno}, column {exc.colno})" if isinstance(exc, json.JSONDecodeError) else ""
+        raise ArmSimError(f"{str(path)!r} is not valid JSON{where}; run the scenario again") from None
+    if not isinstance(summary, dict) or not isinstance(summary.get("obstacles"), list):
+        raise ArmSimError(f"{str(path)!r} is not a run summary written by `armsim run`")
+    return summary

@@ -122,6 +122,12 @@ class MujocoPlant:
 
     # ---------------------------------------------------------------------------------------------- logging
 
+    @staticmethod
+    def column_bytes_per_step(n: int, n_links: int, n_obst: int) -> int:
+        """Memory of one row of :meth:`extra_columns` and its raw buffers [bytes]."""
+        pairs = n_links * n_obst
+        return 8 * (pairs * (1 + 6 + 1 + 2) + 1 + n) + 2
+
     def extra_columns(self, n_steps: int, n_links: int, n_obst: int) -> dict[str, np.ndarray]:
         self._raw_surface = np.zeros((n_steps, n_links, n_obst))  # mj_geomDistance, surface to surface [m]
         self._raw_fromto = np.zeros((n_steps, n_links, n_obst, 6))  # its nearest surface points

@@ -360,14 +360,72 @@ def obstacles_from_summary(summary: dict, log: dict):
                  for k, spec in enumerate(summary["obstacles"]))
 
 
-def check_video_request(video_path, fps: float, width: int, height: int, probe_gl: bool = True,
-                        overwrite: bool = False) -> Path:
-    """Refuse a bad video request before any work: path (an existing file only with ``overwrite``), rate, size,
-    and (``probe_gl``) that off-screen GL works here."""
-    if not (fps > 0 and width >= 16 and height >= 16):
-        raise RenderError(f"video fps={fps!r}, size {width}x{height}: fps must be > 0 and the size at least 16x16")
+#: The highest video frame rate [frames/s]: the log has one row per 1 ms control step, so a faster video would only
+#: repeat rows (and a long run at 100,000 fps is millions of identical frames).
+MAX_FPS = 1000.0
+#: H.264's largest frame (level 6.2, the highest): 139,264 macroblocks of 16x16 px (8192x4320 is 138,240), and no
+#: side longer than sqrt(8 x 139,264) = 1,055 macroblocks (16,880 px).
+H264_MAX_MACROBLOCKS = 139_264
+H264_MAX_SIDE = 1_055 * 16
+
+
+def check_video_size(width: int, height: int) -> None:
+    """Refuse a frame size H.264 cannot carry (before any GL is asked)."""
+    if width < 16 or height < 16:
+        raise RenderError(f"video size {width}x{height}: at least 16x16")
     if width % 16 or height % 16:
         raise RenderError(f"video size {width}x{height}: width and height must be multiples of 16 (H.264)")
+    blocks = (width // 16) * (height // 16)
+    if width > H264_MAX_SIDE or height > H264_MAX_SIDE or blocks > H264_MAX_MACROBLOCKS:
+        raise RenderError(f"video size {width}x{height} ({blocks:,} macroblocks): H.264 carries at most "
+                          f"{H264_MAX_MACROBLOCKS:,} macroblocks of 16x16 px a frame (e.g. 8192x4320), no side over "
+                          f"{H264_MAX_SIDE} px")
+
+
+def gl_max_size(renderer) -> int | None:
+    """The largest off-screen buffer side [px] of the renderer's GL, or None where it cannot be asked."""
+    try:
+        from OpenGL.GL import GL_MAX_RENDERBUFFER_SIZE, GL_MAX_VIEWPORT_DIMS, glGetIntegerv
+
+        if renderer._gl_context is not None:  # not public API of mujoco.Renderer (MuJoCo 4.0): guarded
+            renderer._gl_context.make_current()
+        return int(min(int(glGetIntegerv(GL_MAX_RENDERBUFFER_SIZE)), *np.ravel(glGetIntegerv(GL_MAX_VIEWPORT_DIMS))))
+    except Exception:  # noqa: BLE001 - another MuJoCo or GL: the renderer itself is the check
+        return None
+
+
+def check_writable_folder(folder: Path, what: str) -> None:
+    """Check that files can be written in ``folder``, creating it the way a run would, and leave nothing behind:
+    the folders this check created are removed again."""
+    folder = Path(folder)
+    created = []
+    try:
+        for parent in reversed([folder, *folder.parents]):
+            if not parent.exists():
+                parent.mkdir()
+                created.append(parent)
+        probe = folder / f".armsim-write-check-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise RenderError(f"{what}: folder {str(folder)!r} cannot be written ({exc.strerror or exc})") from None
+    finally:
+        for path in reversed(created):
+            try:
+                path.rmdir()
+            except OSError:
+                pass
+
+
+def check_video_request(video_path, fps: float, width: int, height: int, probe_gl: bool = True,
+                        overwrite: bool = False) -> Path:
+    """Refuse a bad video request before any work: path (an existing file only with ``overwrite``; its folder
+    writable), rate, size (H.264's limits, and with ``probe_gl`` this GL's), and (``probe_gl``) that off-screen GL
+    works here."""
+    if not (0 < fps <= MAX_FPS):
+        raise RenderError(f"video fps={fps!r}: must be > 0 and at most {MAX_FPS:g} (the log has one row per 1 ms "
+                          "control step; a faster video would only repeat rows)")
+    check_video_size(width, height)
     video_path = Path(video_path)
     if video_path.suffix.lower() != ".mp4":
         raise RenderError(f"--video {str(video_path)!r} must end in .mp4")
@@ -375,15 +433,19 @@ def check_video_request(video_path, fps: float, width: int, height: int, probe_g
         raise RenderError(f"--video {str(video_path)!r} is a folder; give the MP4's file name")
     if video_path.exists() and not overwrite:
         raise RenderError(f"--video {str(video_path)!r} already exists; pass --force to overwrite it")
-    existing = next(p for p in video_path.absolute().parents if p.exists())
-    if not existing.is_dir() or not os.access(existing, os.W_OK):
-        raise RenderError(f"--video {str(video_path)!r}: {str(existing)!r} is not a writable folder")
+    check_writable_folder(video_path.absolute().parent, f"--video {str(video_path)!r}")
     check_gl_environment()
     if probe_gl:
         import mujoco
 
         probe = make_renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 16, 16)
-        probe.close()
+        try:
+            limit = gl_max_size(probe)
+        finally:
+            probe.close()
+        if limit is not None and max(width, height) > limit:
+            raise RenderError(f"video size {width}x{height}: this GL ({os.environ.get('MUJOCO_GL')}) renders "
+                              f"off-screen buffers of at most {limit}x{limit} px")
     return video_path
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import base64
 import html
 import json
+import shutil
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -126,6 +128,19 @@ def reproduce(out_dir, mode: str = "physics", workers: int = 2, videos: str = "a
                 compares[info["scenario"]] = {"path": pending[future].name, **info}
                 bar.update(1)
                 bar.write(f"  compare video {info['scenario']:46s} {info['seconds']:6.1f} s")
+    except BaseException:
+        # Interrupted or failed: finished runs are kept; what was not finished is removed (a worker cleans up on
+        # SIGTERM; this also covers one that had to be killed).
+        stop_pool(pool)
+        for slug in set(unique) - set(results):
+            shutil.rmtree(out / "runs" / slug, ignore_errors=True)
+        for part in out.glob("*.part.mp4"):
+            part.unlink(missing_ok=True)
+        if (out / "runs").is_dir() and not any((out / "runs").iterdir()):
+            (out / "runs").rmdir()
+        if results:
+            print(f"reproduce: stopped; {len(results)} finished runs kept in {out / 'runs'}", file=sys.stderr)
+        raise
     finally:
         stop_pool(pool)
         bar.close()
@@ -167,6 +182,8 @@ def reproduce(out_dir, mode: str = "physics", workers: int = 2, videos: str = "a
         "videos": {slug: f"runs/{slug}/video.mp4" for slug in with_video},
         "compare_videos": {name: info["path"] for name, info in compares.items()},
         "figures": {name: str(path.relative_to(out)) for name, path in figures.items()},
+        "run_count": len(unique),
+        "compare_count": len(compares),
         "total_seconds": time.perf_counter() - total_start,
     }
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import time
 import warnings
 from dataclasses import dataclass
@@ -11,6 +12,7 @@ import numpy as np
 from numba import njit
 
 from armsim.controller import Controller, Params, PlanarChain, make_solver
+from armsim.controller.errors import ArmSimError
 from armsim.controller.workspace import ACTIVE_TOLERANCE
 from armsim.sim.scenarios import RunOptions, Scenario, obstacle_states, obstacle_trajectories
 from armsim.sim.summary import summarize
@@ -47,6 +49,10 @@ class KinematicPlant:
 
     def extra_columns(self, n_steps: int, n_links: int, n_obst: int) -> dict[str, np.ndarray]:
         return {}
+
+    @staticmethod
+    def column_bytes_per_step(n: int, n_links: int, n_obst: int) -> int:
+        return 0
 
     def record(self, log: dict, k: int) -> None:
         pass
@@ -92,6 +98,58 @@ def _log_columns(n_steps: int, n: int, n_links: int, n_obst: int) -> dict[str, n
     }
 
 
+class RunTooLongError(ArmSimError):
+    """A run whose log would not fit in this machine's memory."""
+
+
+#: Share of the memory available now that one run's log may take (the rest: saving it, the summary, the OS).
+MEMORY_SHARE = 0.5
+
+
+def available_memory() -> int | None:
+    """Memory available to new allocations now [bytes] (Linux ``MemAvailable``), or None where unknown."""
+    try:
+        with open("/proc/meminfo") as handle:
+            for line in handle:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def log_bytes_per_step(n: int, n_links: int, n_obst: int, plant=None) -> int:
+    """Memory one control step of a run takes [bytes]: its log row, its trace row, the precomputed path and
+    obstacle trajectories, and the plant's own columns; doubled, since the summary and saving work on copies."""
+    columns = _log_columns(1, n, n_links, n_obst)
+    row = sum(column.nbytes for column in columns.values())
+    if plant is not None and hasattr(plant, "column_bytes_per_step"):
+        row += plant.column_bytes_per_step(n, n_links, n_obst)
+    trace = 8 * sum(_row_size(columns[name]) for name in TRACE_COLUMNS)
+    trajectories = 8 * (1 + 3 * 2 + 3 * n_obst * 2)
+    return 2 * (row + trace + trajectories)
+
+
+def check_run_memory(duration: float, dt: float, n: int, n_links: int, n_obst: int, plant=None,
+                     runs_at_once: int = 1, what: str = "--duration") -> None:
+    """Refuse a run whose log cannot fit in memory, in one line that says how long a run can be here."""
+    if not math.isfinite(duration):
+        raise RunTooLongError(f"{what} {duration:g}: a run's length must be a finite number of seconds")
+    per_step = log_bytes_per_step(n, n_links, n_obst, plant) * runs_at_once
+    available = available_memory()
+    needed = (duration / dt + 1) * per_step
+    if available is not None and needed > MEMORY_SHARE * available:
+        gib = 2.0 ** 30
+        at_once = f" for each of {runs_at_once} runs at once" if runs_at_once > 1 else ""
+        raise RunTooLongError(
+            f"{what} {duration:g} s: the log takes {per_step / dt / 2**20:.2f} MiB per simulated second{at_once} "
+            f"({needed / gib:,.1f} GiB in all), and this machine has {available / gib:.1f} GiB available: at most "
+            f"{MEMORY_SHARE * available / per_step * dt:,.0f} s here")
+
+
 @dataclass
 class RunResult:
     """A finished run: its log (column name -> array, one row per control step) and its summary."""
@@ -120,6 +178,7 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
     controller = Controller(chain, params, make_solver(options.solver, params, options.qp_solver), scenario.q0)
     if plant is None:
         plant = make_plant(scenario, options, params, scene_path)
+    check_run_memory(duration, params.dt, n, n_links, n_obst, plant)
     plant.reset(scenario.q0, scenario.dq0, scenario.obstacles)
 
     log = _log_columns(n_steps, n, n_links, n_obst)
@@ -143,8 +202,18 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
     trace = np.zeros((n_steps, sum(_row_size(log[name]) for name in TRACE_COLUMNS)))
     ws = controller.workspace(n_obst)
 
-    wall_start = time.perf_counter()
+    # The first step compiles the kernels (numba, cached on disk after the first run after an install) or loads
+    # them: its time is reported on its own (compile_time), not in wall_time or real_time_factor.
+    first_start = time.perf_counter()
+    notice = _compile_notice(bar) if progress else None
+    wall_start = first_start
     for k in range(n_steps):
+        if k == 1:
+            wall_start = time.perf_counter()
+            if notice is not None:
+                notice.cancel()
+                if bar is not None:
+                    bar.set_description_str(scenario.name)
         pos = obst_pos[k]
         q, dq = plant.sense(pos)
         crossed = controller.step_into(ws, q, dq, path_r[k], path_dr[k], path_ddr[k], pos, obst_vel[k], obst_acc[k])
@@ -156,6 +225,9 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
         if bar is not None and (k % 500 == 0 or k + 1 == n_steps):
             bar.update(k + 1 - bar.n)
     wall_time = time.perf_counter() - wall_start
+    compile_time = wall_start - first_start
+    if notice is not None:
+        notice.cancel()
     if bar is not None:
         bar.close()
     _unpack_trace(trace, log)
@@ -166,10 +238,32 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
         log["min_distance"][:] = flat[np.arange(n_steps), best]
         log["nearest_point"][:] = log["link_nearest_point"].reshape(n_steps, -1, 2)[np.arange(n_steps), best]
 
-    summary = summarize(log, scenario, options, params, wall_time)
+    summary = summarize(log, scenario, options, params, wall_time, compile_time)
     summary["initial_intrusion"] = start_warnings
     summary.update(plant.close_summary())
     return RunResult(log=log, summary=summary)
+
+
+#: After this long in the first control step [s], say that the kernels are being compiled.
+COMPILE_NOTICE_SECONDS = 1.0
+
+
+def _compile_notice(bar):
+    """A timer that, if the first step is still running after :data:`COMPILE_NOTICE_SECONDS`, says why."""
+    import sys
+    import threading
+
+    def say() -> None:
+        message = "compiling kernels (first run after an install only; cached on disk after it) ..."
+        if bar is not None:
+            bar.set_description_str(message)
+        else:
+            print(message, file=sys.stderr, flush=True)
+
+    timer = threading.Timer(COMPILE_NOTICE_SECONDS, say)
+    timer.daemon = True
+    timer.start()
+    return timer
 
 
 #: The log columns each control step writes, in the order of its trace row (see :func:`_record_step`).

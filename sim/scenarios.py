@@ -9,6 +9,7 @@ import numpy as np
 
 from armsim.controller.errors import ArmSimError, InvalidParameterError
 from armsim.controller.problem import ObstacleState, PathSample
+from armsim.controller.solvers import DEFAULT_QP_SOLVER, SOLVER_KINDS, TRACKING_ONLY_SOLVERS
 
 
 class UnknownScenarioError(ArmSimError):
@@ -247,8 +248,9 @@ class RunOptions:
         avoidance: include the obstacle rows.
         objective: ``"bicriteria"`` (MAN + RMP) or ``"man"`` (``w2 = 0``).
         d1: repetitive-motion gain override [1/s^2] (None: the paper's 10).
-        solver: ``"rnn"``, ``"qp"`` or ``"pinv"``.
-        qp_solver: qpsolvers backend for ``solver="qp"``.
+        solver: one of :data:`~armsim.controller.solvers.SOLVER_KINDS`. A tracking-only solver (``pinv``) keeps no
+            obstacle rows: ``avoidance`` is then False, so that the options say what the run does.
+        qp_solver: qpsolvers backend for ``solver="qp"`` (default: the project's default exact solver).
         duration: override of the scenario's duration [s] (None: the scenario's).
         obstacle_kind: ``None`` (the scenario's), ``"solid"`` or ``"ghost"``.
     """
@@ -258,13 +260,13 @@ class RunOptions:
     objective: str = "bicriteria"
     d1: float | None = None
     solver: str = "rnn"
-    qp_solver: str = "osqp"
+    qp_solver: str = DEFAULT_QP_SOLVER
     duration: float | None = None
     obstacle_kind: str | None = None
 
     def __post_init__(self) -> None:
         allowed = {"mode": ("physics", "kinematic"), "objective": ("bicriteria", "man"),
-                   "solver": ("rnn", "qp", "pinv"), "obstacle_kind": (None, "solid", "ghost")}
+                   "solver": SOLVER_KINDS, "obstacle_kind": (None, "solid", "ghost")}
         for name, values in allowed.items():
             if getattr(self, name) not in values:
                 raise InvalidParameterError(f"option {name}={getattr(self, name)!r}; allowed: {values}")
@@ -272,6 +274,8 @@ class RunOptions:
             raise InvalidParameterError(f"option duration={self.duration!r} must be a number of seconds > 0")
         if self.d1 is not None and not (math.isfinite(self.d1) and self.d1 >= 0):
             raise InvalidParameterError(f"option d1={self.d1!r} must be >= 0")
+        if self.solver in TRACKING_ONLY_SOLVERS:
+            object.__setattr__(self, "avoidance", False)
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ import numpy as np
 
 from armsim.controller import Params, PlanarChain, nearest_points
 from armsim.controller.errors import ArmSimError, InvalidParameterError
+from armsim.controller.solvers import DEFAULT_QP_SOLVER
 from armsim.sim.scenarios import (
     SCENARIOS,
     CircularMotion,
@@ -251,7 +252,7 @@ class EpisodeTask:
     index: int
     config: StressConfig
     solver: str = "rnn"
-    qp_solver: str = "daqp"
+    qp_solver: str = DEFAULT_QP_SOLVER
     avoidance: bool = True
     mode: str = "physics"
 
@@ -525,7 +526,7 @@ class SweepOptions:
     seed: int = 0
     workers: int | None = None
     solver: str = "rnn"
-    qp_solver: str = "daqp"
+    qp_solver: str = DEFAULT_QP_SOLVER
     mode: str = "physics"
     backend: str = "local"
     address: str | None = None

@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from armsim.controller import Params
+from armsim.controller.solvers import TRACKING_ONLY_SOLVERS
 
 
 def drift_at_periods(t: np.ndarray, q: np.ndarray, period: float) -> list[dict]:
@@ -30,7 +31,7 @@ def drift_at_periods(t: np.ndarray, q: np.ndarray, period: float) -> list[dict]:
     return out
 
 
-def summarize(log: dict, scenario, options, params: Params, wall_time: float) -> dict:
+def summarize(log: dict, scenario, options, params: Params, wall_time: float, compile_time: float = 0.0) -> dict:
     """The ``summary.json`` fields of a run (units in the field docs of the README)."""
     t = log["t"]
     err = np.linalg.norm(log["ee"] - log["ee_des"], axis=1)
@@ -45,6 +46,9 @@ def summarize(log: dict, scenario, options, params: Params, wall_time: float) ->
         "scenario": scenario.name,
         "link_lengths": list(scenario.link_lengths),
         "options": dataclasses.asdict(options),
+        # What the run enforced (a tracking-only solver keeps neither the obstacle rows nor the joint bounds).
+        "obstacle_rows": bool(params.avoidance),
+        "joint_bounds": options.solver not in TRACKING_ONLY_SOLVERS,
         "params": dataclasses.asdict(params),
         "duration": float(t[-1]),
         "steps": int(t.size),
@@ -70,6 +74,7 @@ def summarize(log: dict, scenario, options, params: Params, wall_time: float) ->
         **_mujoco_fields(log),
         "wall_time": float(wall_time),
         "real_time_factor": float(t[-1] / wall_time) if wall_time > 0 else None,
+        "compile_time": float(compile_time),
     }
     return summary
 
