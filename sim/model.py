@@ -7,7 +7,6 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-
 from armsim.controller.errors import ArmSimError, InvalidParameterError
 
 #: The paper's arm in its scene (floor, light, top-down camera).
@@ -72,7 +71,8 @@ class Scene:
 
 def _spec_from_file(path: Path) -> mujoco.MjSpec:
     if path.is_dir():
-        raise ModelError(f"model {str(path)!r} is a folder; give the scene's MJCF file (e.g. {str(path / 'scene.xml')!r})")
+        raise ModelError(f"model {str(path)!r} is a folder; give the scene's MJCF file "
+                         f"(e.g. {str(path / 'scene.xml')!r})")
     if not path.is_file():
         raise ModelError(f"model {str(path)!r} does not exist")
     try:

@@ -10,7 +10,6 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
-
 from armsim.controller.errors import ArmSimError
 
 

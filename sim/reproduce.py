@@ -12,13 +12,51 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-
 from armsim.sim.scenarios import RunOptions, experiments, get_scenario
 
 #: The paper's table times [s]: circle-dynamic, and three-ring.
 CIRCLE_DYNAMIC_TIMES = (1.0, 3.0, 6.0, 9.0, 12.0, 15.0)
 THREE_RING_TIMES = (4.0, 8.0, 20.0)
 VIDEO_CHOICES = ("avoidance", "all", "none")
+
+
+#: The paper's Table 2, circle-dynamic: the nearest point on the arm [m] and its distance to the obstacle [m] at
+#: t = 1, 3, 6, 9, 12, 15 s, with and without the obstacle rows (published values, for comparison).
+PAPER_TABLE_2 = {
+    "with avoidance": [(1.0, (0.0089, 0.2959), 0.0990), (3.0, (0.0285, 0.2903), 0.0990),
+                       (6.0, (0.0570, 0.2803), 0.0990), (9.0, (0.0845, 0.2704), 0.0991),
+                       (12.0, (0.1112, 0.2612), 0.0991), (15.0, (0.1450, 0.2722), 0.0989)],
+    "without avoidance": [(1.0, (-0.0107, 0.2958), 0.0794), (3.0, (-0.0616, 0.2910), 0.0123),
+                          (6.0, (-0.0677, 0.3215), 0.0351), (9.0, (-0.0210, 0.3151), 0.0187),
+                          (12.0, (0.0178, 0.3039), 0.0045), (15.0, (0.0136, 0.3417), 0.0554)],
+}
+
+
+def paper_comparison(rows: dict[str, list[dict]]) -> dict:
+    """Our circle-dynamic table rows (``rows_at``) beside the paper's Table 2: per row the paper's point and distance,
+    ours, the distance between the two points and the difference of the distances [m]; and the largest of each."""
+    out = {}
+    for label, paper_rows in PAPER_TABLE_2.items():
+        table = []
+        for (t, point, distance), ours in zip(paper_rows, rows[label], strict=True):
+            table.append({"t": t, "paper_point": list(point), "paper_distance": distance,
+                          "point": [ours["x"], ours["y"]], "distance": ours["distance"],
+                          "point_deviation": float(np.hypot(ours["x"] - point[0], ours["y"] - point[1])),
+                          "distance_deviation": float(ours["distance"] - distance)})
+        out[label] = {"rows": table,
+                      "max_point_deviation": max(r["point_deviation"] for r in table),
+                      "max_distance_deviation": max(abs(r["distance_deviation"]) for r in table)}
+    return out
+
+
+def reproduce_plan(mode: str, videos: str) -> tuple[dict[str, tuple[str, RunOptions]], int]:
+    """The distinct runs of every experiment (slug -> (scenario, options)) and the number of compare videos."""
+    unique: dict[str, tuple[str, RunOptions]] = {}
+    table = experiments(mode)
+    for specs in table.values():
+        for spec in specs:
+            unique.setdefault(run_slug(spec.scenario, spec.options), (spec.scenario, spec.options))
+    return unique, (len(table["avoidance"]) // 2 if videos != "none" else 0)
 
 
 def run_slug(scenario: str, options: RunOptions) -> str:
@@ -78,12 +116,11 @@ def rows_at(log: dict, times) -> list[dict]:
 def reproduce(out_dir, mode: str = "physics", workers: int = 2, videos: str = "avoidance", fps: float = 30.0,
               width: int = 640, height: int = 480, progress: bool = True) -> dict:
     """Run every experiment into ``out_dir``; write ``report.md`` and ``report.html``. Returns the report data."""
-    from tqdm import tqdm
-
     from armsim.sim.figures import pair_figure
     from armsim.sim.output import load_log
     from armsim.sim.render import check_video_request
     from armsim.sim.workers import completed, process_pool, stop_pool
+    from tqdm import tqdm
 
     if videos not in VIDEO_CHOICES:
         raise ValueError(f"videos={videos!r}; allowed: {VIDEO_CHOICES}")
@@ -93,16 +130,13 @@ def reproduce(out_dir, mode: str = "physics", workers: int = 2, videos: str = "a
         check_video_request(out / "probe.mp4", fps, width, height)
     total_start = time.perf_counter()
     table = experiments(mode)
-    unique: dict[str, tuple[str, RunOptions]] = {}
-    for specs in table.values():
-        for spec in specs:
-            unique.setdefault(run_slug(spec.scenario, spec.options), (spec.scenario, spec.options))
+    unique, compare_count = reproduce_plan(mode, videos)
     with_video = {run_slug(s.scenario, s.options) for s in table["avoidance"]} if videos == "avoidance" else (
         set(unique) if videos == "all" else set())
 
     results: dict[str, dict] = {}
-    bar = tqdm(total=len(unique) + (len(table["avoidance"]) // 2 if videos != "none" else 0), unit="run",
-               desc="reproduce", disable=not progress)
+    bar = tqdm(total=len(unique) + compare_count, unit="run", desc="reproduce (runs and compare videos)",
+               disable=not progress)
     # Longest runs first, so the two workers finish together.
     order = sorted(unique, key=lambda slug: -(unique[slug][1].duration or get_scenario(unique[slug][0]).duration))
     pool = process_pool(workers)
@@ -142,7 +176,7 @@ def reproduce(out_dir, mode: str = "physics", workers: int = 2, videos: str = "a
             print(f"reproduce: stopped; {len(results)} finished runs kept in {out / 'runs'}", file=sys.stderr)
         raise
     finally:
-        stop_pool(pool)
+        pool.shutdown()  # after stop_pool (interrupted) nothing is left to wait for
         bar.close()
 
     def log_of(spec):
@@ -175,6 +209,9 @@ def reproduce(out_dir, mode: str = "physics", workers: int = 2, videos: str = "a
                         "seconds": results[slug]["seconds"]} for slug in order},
         "circle_dynamic": {label: rows_at(log_of(avoid[f"circle-dynamic {label}"]), CIRCLE_DYNAMIC_TIMES)
                            for label in ("with avoidance", "without avoidance")},
+        "circle_dynamic_paper_network": {
+            label: rows_at(log_of(spec), CIRCLE_DYNAMIC_TIMES)
+            for label, spec in zip(("with avoidance", "without avoidance"), table["paper-network"], strict=True)},
         "three_ring": {label: rows_at(log_of(avoid[f"three-ring {label}"]), THREE_RING_TIMES)
                        for label in ("with avoidance", "without avoidance")},
         "drift": {s.label: results[run_slug(s.scenario, s.options)]["summary"]["drift_at_periods"]
@@ -186,6 +223,8 @@ def reproduce(out_dir, mode: str = "physics", workers: int = 2, videos: str = "a
         "compare_count": len(compares),
         "total_seconds": time.perf_counter() - total_start,
     }
+    report["paper_table_2"] = {"default network": paper_comparison(report["circle_dynamic"]),
+                               "paper's network": paper_comparison(report["circle_dynamic_paper_network"])}
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
     (out / "report.md").write_text(markdown_report(report))
     (out / "report.html").write_text(html_report(report, out))
@@ -203,7 +242,9 @@ def _fmt(value, spec=".4f") -> str:
 
 def _markdown_sections(report: dict) -> list[tuple[str, list[str]]]:
     """(heading, Markdown lines) of the report's tables."""
-    sections = []
+    sections = [("circle-dynamic against the paper's Table 2 (nearest point on the arm [m], its distance [m]; "
+                 "deviation: distance between the points, and ours minus the paper's distance [m])",
+                 paper_table_lines(report["paper_table_2"]))]
     for key, title in (("circle_dynamic", "circle-dynamic: nearest point of the arm and its distance to the obstacle"),
                        ("three_ring", "three-ring: nearest point of the arm and its distance to the obstacle")):
         lines = ["| t [s] | with avoidance: point [m] | distance [m] | without: point [m] | distance [m] |",
@@ -229,6 +270,22 @@ def _markdown_sections(report: dict) -> list[tuple[str, list[str]]]:
                      f"{row['seconds']:.1f} |")
     sections.append(("Every run", lines))
     return sections
+
+
+def paper_table_lines(comparison: dict) -> list[str]:
+    """Markdown rows: the paper's Table 2 beside ours, for each network, with each row's deviation and the largest."""
+    lines = ["| network | t [s] | arm | paper: point | distance | ours: point | distance | point dev. | "
+             "distance dev. |", "|---|---|---|---|---|---|---|---|---|"]
+    for network, tables in comparison.items():
+        for label, table in tables.items():
+            for r in table["rows"]:
+                lines.append(f"| {network} | {r['t']:g} | {label} | ({r['paper_point'][0]:.4f}, "
+                             f"{r['paper_point'][1]:.4f}) | {r['paper_distance']:.4f} | ({r['point'][0]:.4f}, "
+                             f"{r['point'][1]:.4f}) | {r['distance']:.4f} | {r['point_deviation']:.4f} | "
+                             f"{r['distance_deviation']:+.4f} |")
+            lines.append(f"| {network} | largest | {label} | | | | | {table['max_point_deviation']:.4f} | "
+                         f"{table['max_distance_deviation']:.4f} |")
+    return lines
 
 
 def markdown_report(report: dict) -> str:

@@ -6,7 +6,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-
 from armsim.controller.errors import ArmSimError, InvalidParameterError
 from armsim.controller.problem import ObstacleState, PathSample
 from armsim.controller.solvers import DEFAULT_QP_SOLVER, SOLVER_KINDS, TRACKING_ONLY_SOLVERS
@@ -307,6 +306,12 @@ def experiments(mode: str = "physics") -> dict[str, list[RunSpec]]:
         "three-ring-rmp": _pair("three-ring", "bi-criteria", "MAN",
                                 RunOptions(mode=mode, duration=40.0, d1=15.0),
                                 RunOptions(mode=mode, duration=40.0, d1=15.0, objective="man")),
+        # The paper's own network (unbounded tracking multipliers, one rate for all multipliers, finely integrated)
+        # on the paper's table scenario, beside the default network of the avoidance experiment.
+        "paper-network": _pair("circle-dynamic", "with avoidance, paper's network",
+                               "without avoidance, paper's network",
+                               RunOptions(mode=mode, solver="rnn-paper"),
+                               RunOptions(mode=mode, solver="rnn-paper", avoidance=False, obstacle_kind="ghost")),
         # No obstacle rows here, so the obstacle is a ghost: the comparison is of the solvers, not of a collision.
         "pinv-compare": [spec for name in ("circle-static", "three-ring") for spec in _pair(
             name, "network (MAN)", "pseudo-inverse",

@@ -20,7 +20,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
 from armsim.controller import Params, PlanarChain, nearest_points
 from armsim.controller.errors import ArmSimError, InvalidParameterError
 from armsim.controller.solvers import DEFAULT_QP_SOLVER
@@ -453,15 +452,12 @@ def _local_results(tasks: list[EpisodeTask], workers: int):
     On an interrupt, what has not started is dropped and what runs is stopped (its rows are not needed; resume
     redoes it).
     """
-    from armsim.sim.workers import completed, process_pool, stop_pool
+    from armsim.sim.workers import completed, process_pool
 
-    pool = process_pool(workers)
-    try:
+    with process_pool(workers) as pool:
         futures = [pool.submit(run_episode, task) for task in tasks]
         for future in completed(pool, futures):
             yield future.result()
-    finally:
-        stop_pool(pool)
 
 
 def _check_ray_address(address: str) -> None:

@@ -6,7 +6,6 @@ import dataclasses
 import math
 
 import numpy as np
-
 from armsim.controller import Params
 from armsim.controller.solvers import TRACKING_ONLY_SOLVERS
 

@@ -45,19 +45,45 @@ def _die_with_parent(parent_pid: int) -> None:
         os._exit(1)
 
 
-def _init_worker(parent_pid: int) -> None:
-    from armsim.sim.interrupts import terminate_like_interrupt
+_busy = {"task": False}
 
+
+def _on_sigterm(signum, frame) -> None:
+    """In a worker: SIGTERM during a task raises (the task cleans up what it was writing); when idle, just exit."""
+    if _busy["task"]:
+        from armsim.sim.interrupts import Terminated
+
+        raise Terminated(f"terminated (signal {signum})")
+    os._exit(128 + signum)
+
+
+def _init_worker(parent_pid: int) -> None:
     _die_with_parent(parent_pid)
-    terminate_like_interrupt()
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the parent, which stops the pool
+
+
+def _call(function, args):
+    _busy["task"] = True
+    try:
+        return function(*args)
+    finally:
+        _busy["task"] = False
+
+
+class _Pool(ProcessPoolExecutor):
+    def submit(self, function, /, *args, **kwargs):
+        if kwargs:
+            raise TypeError("keyword arguments are not passed to pool tasks")
+        return super().submit(_call, function, args)
 
 
 def process_pool(workers: int) -> ProcessPoolExecutor:
     """A pool of ``workers`` spawned processes that end with this process."""
     import multiprocessing
 
-    return ProcessPoolExecutor(max_workers=max(1, int(workers)), mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_init_worker, initargs=(os.getpid(),))
+    return _Pool(max_workers=max(1, int(workers)), mp_context=multiprocessing.get_context("spawn"),
+                 initializer=_init_worker, initargs=(os.getpid(),))
 
 
 def stop_pool(pool: ProcessPoolExecutor) -> None:
@@ -79,8 +105,7 @@ def completed(pool: ProcessPoolExecutor, futures):
     """Yield each future's result as it finishes; on an interrupt or error, stop the pool (see :func:`stop_pool`)."""
     finished = False
     try:
-        for future in as_completed(futures):
-            yield future
+        yield from as_completed(futures)
         finished = True
     finally:
         if not finished:

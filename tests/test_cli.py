@@ -6,7 +6,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from armsim.sim.cli import main
 
 
@@ -16,7 +15,8 @@ def _armsim(*args, cwd=None):
 
 
 def test_controller_does_not_import_mujoco():
-    code = "import sys, controller, controller.solvers, controller.terms; print('mujoco' in sys.modules)"
+    code = ("import sys, armsim.controller, armsim.controller.solvers, armsim.controller.terms; "
+            "print('mujoco' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from armsim.controller import (
     QP,
     DAQPSolver,

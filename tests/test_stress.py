@@ -9,7 +9,6 @@ import time
 
 import numpy as np
 import pytest
-
 from armsim.controller import PAPER_LINK_LENGTHS, ObstacleState, Params, PathSample, PlanarChain, build_qp, make_solver
 from armsim.controller.solvers.qpsolvers_ import minimum_obstacle_violation
 from armsim.sim.cli import main
@@ -268,7 +267,7 @@ def _wait_for_rows(path, count, process, timeout=240):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("how", ["kill", "ctrl-c"])
+@pytest.mark.parametrize("how", ["kill", "ctrl-c", "sigterm"])
 def test_interrupted_sweep_keeps_its_rows_and_resume_finishes_it(tmp_path, how):
     reference = tmp_path / "reference"
     stress(reference, SweepOptions(episodes=8, seed=4, workers=1, videos=0, config=StressConfig(duration=2.0)),
@@ -276,12 +275,15 @@ def test_interrupted_sweep_keeps_its_rows_and_resume_finishes_it(tmp_path, how):
     out = tmp_path / "interrupted"
     process = _start_sweep(out)
     _wait_for_rows(out / "episodes.csv", 2, process)
-    os.killpg(process.pid, signal.SIGKILL if how == "kill" else signal.SIGINT)
+    if how == "sigterm":
+        os.kill(process.pid, signal.SIGTERM)  # the parent only, as `kill PID` does
+    else:
+        os.killpg(process.pid, signal.SIGKILL if how == "kill" else signal.SIGINT)
     _, stderr = process.communicate(timeout=60)
     kept = read_rows(out / "episodes.csv")
     assert 2 <= len(kept) < 8
-    if how == "ctrl-c":
-        assert process.returncode == 130
+    if how in ("ctrl-c", "sigterm"):
+        assert process.returncode == (130 if how == "ctrl-c" else 143)
         assert "interrupted" in stderr and "--resume" in stderr and "Traceback" not in stderr
     resumed = _start_sweep(out, "--resume")
     _, stderr = resumed.communicate(timeout=300)

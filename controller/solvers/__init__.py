@@ -45,5 +45,6 @@ def make_solver(kind: str, params: Params, qp_solver: str | None = None) -> Solv
     raise SolverNotFoundError(f"unknown solver {kind!r}; valid: {', '.join(SOLVER_KINDS)}")
 
 
-__all__ = ["DEFAULT_QP_SOLVER", "PAPER_NETWORK_SUBSTEPS", "SOLVER_KINDS", "TRACKING_ONLY_SOLVERS", "DAQPSolver", "NeuralDynamicsSolver", "PseudoInverseSolver", "QPSolver", "Solver",
-           "SolverResult", "installed_qp_solvers", "make_solver", "residuals"]
+__all__ = ["DEFAULT_QP_SOLVER", "PAPER_NETWORK_SUBSTEPS", "SOLVER_KINDS", "TRACKING_ONLY_SOLVERS", "DAQPSolver",
+           "NeuralDynamicsSolver", "PseudoInverseSolver", "QPSolver", "Solver", "SolverResult",
+           "installed_qp_solvers", "make_solver", "residuals"]

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-
 from armsim.controller.problem import QP
 from armsim.controller.solvers.base import Solver, SolverResult, residuals
 

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
-
 from armsim.controller.params import Params
+from numba import njit
 
 
 def bicriteria_objective(q: np.ndarray, q_home: np.ndarray, params: Params) -> tuple[np.ndarray, np.ndarray]:

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
-
 from armsim.controller.params import Params
+from numba import njit
 
 
 def acceleration_bounds(q: np.ndarray, dq: np.ndarray, params: Params) -> tuple[np.ndarray, np.ndarray, bool]:
