@@ -1,15 +1,9 @@
-"""Benchmark: controller cost per step for each solver and closed-loop real-time factors (prints figures)."""
+"""Benchmark: a thin wrapper for `armsim bench` (same options, e.g. --duration 10): per-step cost of each solver,
+closed-loop real-time factors, video and stress throughput (prints figures)."""
 
-import argparse
+import sys
 
-from armsim.sim.bench import run_bench
+from armsim.sim.cli import main
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--duration", type=float, default=15.0, help="simulated seconds per real-time figure")
-    parser.add_argument("--modes", nargs="+", default=["kinematic", "physics"], choices=["kinematic", "physics"])
-    parser.add_argument("--no-video", action="store_true", help="skip the rendering figure")
-    parser.add_argument("--stress-episodes", type=int, default=40, help="episodes of the stress figure (0: skip)")
-    args = parser.parse_args()
-    run_bench(duration=args.duration, modes=tuple(args.modes), video=not args.no_video,
-              stress_episodes=args.stress_episodes)
+    sys.exit(main(["bench", *sys.argv[1:]]))

@@ -126,9 +126,11 @@ def test_pseudo_inverse_ignores_joint_limits_the_network_keeps_them():
 
 def test_experiments_cover_the_paper():
     table = experiments("kinematic")
-    assert set(table) == {"avoidance", "rmp-vs-man", "three-ring-rmp", "pinv-compare"}
+    assert set(table) == {"avoidance", "rmp-vs-man", "three-ring-rmp", "pinv-compare", "paper-network"}
     assert len(table["avoidance"]) == 2 * len(SCENARIOS)
     assert {spec.options.d1 for spec in table["three-ring-rmp"]} == {15.0}
+    assert [(s.scenario, s.options.solver, s.options.avoidance) for s in table["paper-network"]] == [
+        ("circle-dynamic", "rnn-paper", True), ("circle-dynamic", "rnn-paper", False)]
 
 
 def test_unknown_scenario_lists_valid_names():

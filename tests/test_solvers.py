@@ -121,7 +121,7 @@ def test_pseudo_inverse_is_the_least_norm_tracking_solution(chain, params):
 def test_unknown_or_missing_solvers_are_clear(params):
     with pytest.raises(SolverNotFoundError, match="installed: .*osqp.*pip install"):
         QPSolver("no-such-solver")
-    with pytest.raises(SolverNotFoundError, match="valid: rnn, qp, pinv"):
+    with pytest.raises(SolverNotFoundError, match="valid: rnn, rnn-paper, qp, pinv"):
         make_solver("newton", params)
 
 

@@ -181,7 +181,7 @@ def test_bad_video_options_are_refused(tmp_path, capsys, args, fragment):
 
 def test_video_path_must_be_an_mp4_in_a_writable_folder(tmp_path, capsys):
     (tmp_path / "file").write_text("not a folder")
-    for path, fragment in ((tmp_path / "v.avi", ".mp4"), (tmp_path / "file" / "v.mp4", "not a writable folder")):
+    for path, fragment in ((tmp_path / "v.avi", ".mp4"), (tmp_path / "file" / "v.mp4", "cannot be written")):
         assert main(["run", "circle-dynamic", "--mode", "kinematic", "--duration", "0.2", "--out",
                      str(tmp_path / "r"), "--video", str(path)]) != 0
         assert fragment in capsys.readouterr().err
