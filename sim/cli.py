@@ -367,7 +367,7 @@ COMMANDS = {"run": cmd_run, "render": cmd_render, "compare": cmd_compare, "repro
 
 
 def main(argv=None) -> int:
-    from armsim.sim.interrupts import exit_status, terminate_like_interrupt
+    from armsim.sim.interrupts import exit_status, terminate_like_interrupt, was_terminated
 
     args = build_parser().parse_args(argv)
     terminate_like_interrupt()  # SIGTERM ends a command as Ctrl-C does: finished work kept, no partial file
@@ -386,6 +386,13 @@ def main(argv=None) -> int:
         status = exit_status(exc)
         print(f"armsim: {'terminated' if status != 130 else 'interrupted'}", file=sys.stderr)
         return status
+    except Exception:
+        # SIGTERM that arrived inside a C callback (numba, MuJoCo) surfaces as another exception (SystemError);
+        # the clean-up paths ran all the same.
+        if was_terminated():
+            print("armsim: terminated", file=sys.stderr)
+            return exit_status()
+        raise
 
 
 if __name__ == "__main__":

@@ -211,8 +211,9 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
             wall_start = time.perf_counter()
             if notice is not None:
                 notice.cancel()
-                if bar is not None:
-                    bar.set_description_str(scenario.name)
+            if bar is not None:  # the rate and ETA from here on, not from the compile
+                bar.set_description_str(scenario.name)
+                bar.reset(total=n_steps)
         pos = obst_pos[k]
         q, dq = plant.sense(pos)
         crossed = controller.step_into(ws, q, dq, path_r[k], path_dr[k], path_ddr[k], pos, obst_vel[k], obst_acc[k])

@@ -23,6 +23,7 @@ import numpy as np
 from armsim.controller import Params, PlanarChain, nearest_points
 from armsim.controller.errors import ArmSimError, InvalidParameterError
 from armsim.controller.solvers import DEFAULT_QP_SOLVER
+from armsim.sim.interrupts import was_terminated
 from armsim.sim.scenarios import (
     SCENARIOS,
     CircularMotion,
@@ -614,7 +615,9 @@ def stress(out_dir, options: SweepOptions, resume: bool = False, force: bool = F
             writer.write(row)
             rows.append(row)
             bar.update(1)
-    except KeyboardInterrupt:
+    except BaseException as exc:
+        if not (isinstance(exc, KeyboardInterrupt) or was_terminated()):  # SIGTERM may surface as another error
+            raise
         raise StressInterruptedError(f"interrupted: {len(rows)} of {total} episodes kept in "
                                 f"{out / 'episodes.csv'}; run again with --resume to finish") from None
     finally:

@@ -281,15 +281,19 @@ def test_sigterm_during_video_keeps_the_finished_run_and_leaves_no_partial_mp4(t
 
 
 @pytest.mark.slow
-def test_sigterm_during_the_run_leaves_no_folder(tmp_path):
+@pytest.mark.parametrize("delay", [0.0, 0.05, 0.2, 0.5])
+def test_sigterm_during_the_run_leaves_no_folder(tmp_path, delay):
+    """At several moments of the run (loading kernels, the first steps, the loop): exit 143, one line, no folder.
+    (A SIGTERM inside numba's or MuJoCo's C callbacks surfaces as a SystemError, not as the interrupt.)"""
     out = tmp_path / "run"
     process = subprocess.Popen([sys.executable, "-m", "armsim.sim.cli", "run", "circle-static", "--out", str(out)],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_headless_env())
     _wait_for(out.exists, process)
-    time.sleep(0.5)
+    time.sleep(delay)
     process.send_signal(signal.SIGTERM)
     _, stderr = process.communicate(timeout=60)
     assert process.returncode == 143, stderr
+    assert "Traceback" not in stderr and stderr.rstrip().endswith("armsim: terminated")
     assert not out.exists()
 
 
