@@ -326,12 +326,12 @@ def cmd_stress(args) -> int:
     options = SweepOptions(episodes=args.episodes, seed=args.seed, workers=args.workers, solver=args.solver,
                            qp_solver=args.qp_solver or DEFAULT_QP_SOLVER, mode=args.mode, backend=args.backend,
                            address=args.address, baseline=args.baseline, videos=args.videos, config=config)
-    from armsim.controller import PlanarChain
+    from armsim.controller import Params, PlanarChain
     from armsim.controller.params import PAPER_LINK_LENGTHS
     from armsim.sim.run import check_run_memory
 
-    n = PlanarChain(PAPER_LINK_LENGTHS).n
-    check_run_memory(config.duration, 1e-3, n, n, config.obstacles[1],
+    n = PlanarChain(PAPER_LINK_LENGTHS).n  # the stress episodes' arm; each worker runs one episode at a time
+    check_run_memory(config.duration, Params().dt, n, n, config.obstacles[1],
                      runs_at_once=args.workers or os.cpu_count() or 1)
     if options.videos:
         from armsim.sim.render import check_gl_environment

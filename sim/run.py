@@ -142,7 +142,7 @@ def check_run_memory(duration: float, dt: float, n: int, n_links: int, n_obst: i
     needed = (duration / dt + 1) * per_step
     if available is not None and needed > MEMORY_SHARE * available:
         gib = 2.0 ** 30
-        at_once = f" for each of {runs_at_once} runs at once" if runs_at_once > 1 else ""
+        at_once = f" for {runs_at_once} runs at once" if runs_at_once > 1 else ""
         raise RunTooLongError(
             f"{what} {duration:g} s: the log takes {per_step / dt / 2**20:.2f} MiB per simulated second{at_once} "
             f"({needed / gib:,.1f} GiB in all), and this machine has {available / gib:.1f} GiB available: at most "
