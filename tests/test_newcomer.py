@@ -379,3 +379,23 @@ def test_readme_states_reproduces_run_count():
     runs, compares = reproduce_plan("physics", "avoidance")
     readme = (ROOT / "README.md").read_text()
     assert f"{len(runs)} runs" in readme and f"{compares} compare videos" in readme
+
+
+@pytest.mark.slow
+def test_sigterm_during_reproduce_keeps_finished_runs_and_removes_the_rest(tmp_path):
+    out = tmp_path / "rep"
+    process = subprocess.Popen([sys.executable, "-m", "armsim.sim.cli", "reproduce", "--out", str(out), "--mode",
+                                "kinematic", "--videos", "none", "--workers", "2", "--quiet"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_headless_env())
+    # A run counts as finished once the parent has its result: wait until several are written, then a little.
+    _wait_for(lambda: len(list((out / "runs").glob("*/summary.json"))) >= 4 if (out / "runs").exists() else False,
+              process)
+    time.sleep(0.3)
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 143, stderr
+    assert "Traceback" not in stderr and stderr.rstrip().endswith("armsim: terminated")
+    runs = sorted((out / "runs").iterdir())
+    assert runs and all((run / "summary.json").is_file() and (run / "log.npz").is_file() for run in runs)
+    assert not list(out.rglob("*.tmp*")) and not list(out.rglob("*.part.mp4"))
+    assert not (out / "report.md").exists()  # the report is not written from part of the runs
