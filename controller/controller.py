@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from armsim.controller.errors import InvalidParameterError
 from armsim.controller.geometry import NearestPoints
 from armsim.controller.kinematics import ChainState, PlanarChain

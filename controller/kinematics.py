@@ -8,8 +8,9 @@ point on it is named by ``lam`` in [0, 1]: ``A = P_i + lam (P_{i+1} - P_i)``.
 from __future__ import annotations
 
 import numpy as np
-from armsim.controller.errors import InvalidParameterError
 from numba import njit
+
+from armsim.controller.errors import InvalidParameterError
 
 
 class PlanarChain:

@@ -8,6 +8,8 @@ step, and the solvers read and write the same buffers (:meth:`~controller.solver
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
+
 from armsim.controller.geometry import NearestPoints, _nearest_points
 from armsim.controller.kinematics import _forward, point_jacobian_into
 from armsim.controller.params import Params
@@ -16,7 +18,6 @@ from armsim.controller.terms.bicriteria import _objective
 from armsim.controller.terms.joint_bounds import _bounds
 from armsim.controller.terms.obstacle import _barrier_rows
 from armsim.controller.terms.tracking import _feedback
-from numba import njit
 
 #: Solver status names, in the order of their codes (``StepWorkspace.result[0]``, the log's ``solver_status``).
 STATUS_CODES = ("optimal", "relaxed", "infeasible", "settling", "failed")

@@ -9,6 +9,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+
 from armsim.controller import Controller, PlanarChain, installed_qp_solvers, make_solver
 from armsim.sim.run import controller_params, run_scenario
 from armsim.sim.scenarios import RunOptions, get_scenario, obstacle_states

@@ -15,11 +15,12 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-from armsim.controller.errors import ArmSimError
-from armsim.controller.native import POINTER, address, call_void2
 from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
+
+from armsim.controller.errors import ArmSimError
+from armsim.controller.native import POINTER, address, call_void2
 
 
 def _library_path() -> Path:

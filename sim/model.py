@@ -7,6 +7,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+
 from armsim.controller.errors import ArmSimError, InvalidParameterError
 
 #: The paper's arm in its scene (floor, light, top-down camera).

@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+from numba import njit
+
 from armsim.controller.errors import ArmSimError
 from armsim.sim import mjc
 from armsim.sim.mjc import FUNCTIONS, addresses
 from armsim.sim.model import DEFAULT_SCENE, Scene, load_scene
 from armsim.sim.run import integrate_reference
-from numba import njit
 
 
 class MujocoPlant:

@@ -9,8 +9,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import armsim.sim
 import numpy as np
+
+import armsim.sim
 from armsim.controller.errors import ArmSimError
 from armsim.sim import DEFAULT_GL
 from armsim.sim.pixels import OPAQUE, pack_rgb, rgb_to_rgba, rgba_to_rgb, rgba_to_yuv420, stroke_into

@@ -12,6 +12,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+
 from armsim.sim.scenarios import RunOptions, experiments, get_scenario
 
 #: The paper's table times [s]: circle-dynamic, and three-ring.
@@ -116,11 +117,12 @@ def rows_at(log: dict, times) -> list[dict]:
 def reproduce(out_dir, mode: str = "physics", workers: int = 2, videos: str = "avoidance", fps: float = 30.0,
               width: int = 640, height: int = 480, progress: bool = True) -> dict:
     """Run every experiment into ``out_dir``; write ``report.md`` and ``report.html``. Returns the report data."""
+    from tqdm import tqdm
+
     from armsim.sim.figures import pair_figure
     from armsim.sim.output import load_log
     from armsim.sim.render import check_video_request
     from armsim.sim.workers import completed, process_pool, stop_pool
-    from tqdm import tqdm
 
     if videos not in VIDEO_CHOICES:
         raise ValueError(f"videos={videos!r}; allowed: {VIDEO_CHOICES}")

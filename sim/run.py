@@ -9,12 +9,13 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
+
 from armsim.controller import Controller, Params, PlanarChain, make_solver
 from armsim.controller.errors import ArmSimError
 from armsim.controller.workspace import ACTIVE_TOLERANCE
 from armsim.sim.scenarios import RunOptions, Scenario, obstacle_states, obstacle_trajectories
 from armsim.sim.summary import summarize
-from numba import njit
 
 
 @njit(cache=True)

@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from armsim.controller.errors import ArmSimError, InvalidParameterError
 from armsim.controller.problem import ObstacleState, PathSample
 from armsim.controller.solvers import DEFAULT_QP_SOLVER, SOLVER_KINDS, TRACKING_ONLY_SOLVERS

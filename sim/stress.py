@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
 from armsim.controller import Params, PlanarChain, nearest_points
 from armsim.controller.errors import ArmSimError, InvalidParameterError
 from armsim.controller.solvers import DEFAULT_QP_SOLVER

@@ -6,6 +6,7 @@ import dataclasses
 import math
 
 import numpy as np
+
 from armsim.controller import Params
 from armsim.controller.solvers import TRACKING_ONLY_SOLVERS
 

@@ -5,9 +5,10 @@ from __future__ import annotations
 import functools
 import warnings
 
-import armsim.sim  # noqa: F401 - first: sets the off-screen GL default before any test module imports MuJoCo
 import numpy as np
 import pytest
+
+import armsim.sim  # noqa: F401 - first: sets the off-screen GL default before any test module imports MuJoCo
 from armsim.controller import PAPER_LINK_LENGTHS, Params, PlanarChain
 
 

@@ -1,6 +1,7 @@
 """Nearest points of links to obstacle centres: exact in all three cases, vectorised."""
 
 import numpy as np
+
 from armsim.controller import nearest_points
 
 

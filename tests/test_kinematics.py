@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from armsim.controller import InvalidParameterError, PlanarChain
 
 

@@ -6,6 +6,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+
 from armsim.controller import InvalidParameterError, nearest_points
 from armsim.sim.model import DEFAULT_SCENE, ModelError, load_scene
 from armsim.sim.physics import MujocoPlant, centre_line_from_surface

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from armsim.controller.solvers import DEFAULT_QP_SOLVER
 from armsim.sim.cli import build_parser, main
 
@@ -161,6 +162,7 @@ def test_frame_sizes_beyond_this_gl_are_refused_with_its_limit(tmp_path, monkeyp
 
 def test_the_real_gl_limit_is_read():
     import mujoco
+
     from armsim.sim.render import gl_max_size, make_renderer
 
     renderer = make_renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 16, 16)

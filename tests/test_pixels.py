@@ -1,6 +1,7 @@
 """Frame pixels: GL's RGBA buffer to the encoder's YUV 4:2:0 (BT.601, flipped), RGB round trips, path strokes."""
 
 import numpy as np
+
 from armsim.sim.pixels import pack_rgb, rgb_to_rgba, rgba_to_rgb, rgba_to_yuv420, stroke_into
 
 

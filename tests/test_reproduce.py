@@ -4,10 +4,11 @@ import json
 
 import numpy as np
 import pytest
+from PIL import Image
+
 from armsim.sim.output import load_log, load_summary
 from armsim.sim.reproduce import CIRCLE_DYNAMIC_TIMES, THREE_RING_TIMES, reproduce, run_slug
 from armsim.sim.scenarios import experiments
-from PIL import Image
 
 pytestmark = pytest.mark.slow
 

@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 import pytest
+
 from armsim.controller import PAPER_LINK_LENGTHS, ObstacleState, Params, PathSample, PlanarChain, build_qp, make_solver
 from armsim.controller.solvers.qpsolvers_ import minimum_obstacle_violation
 from armsim.sim.cli import main

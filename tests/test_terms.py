@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from armsim.controller import ObstacleState, Params, PathSample, build_qp, nearest_points
 from armsim.controller.terms import acceleration_bounds, bicriteria_objective, obstacle_rows, tracking_rows
 

@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 import pytest
+
 from armsim.sim.cli import main
 
 DURATION, FPS, WIDTH, HEIGHT = 4.0, 8.0, 480, 368
@@ -192,7 +193,6 @@ def test_compare_video_draws_the_run_without_avoidance_as_a_ghost(tmp_path):
     from armsim.controller import PlanarChain
     from armsim.sim.model import load_scene
     from armsim.sim.render import FrameRenderer, obstacles_from_summary, render_log
-
     from tests.conftest import cached_run
 
     real = cached_run("circle-dynamic", mode="kinematic")

@@ -6,9 +6,10 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
+
 from armsim.controller.problem import QP
 from armsim.controller.workspace import STATUS_CODES, StepWorkspace
-from numba import njit
 
 
 @dataclass(frozen=True)

@@ -16,10 +16,11 @@ import ctypes
 import math
 
 import numpy as np
+from numba import njit
+
 from armsim.controller.native import address, call_int3
 from armsim.controller.solvers.base import clip_and_score
 from armsim.controller.workspace import StepWorkspace
-from numba import njit
 
 
 class _Problem(ctypes.Structure):

@@ -5,11 +5,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
+
 from armsim.controller.errors import InvalidParameterError
 from armsim.controller.problem import QP
 from armsim.controller.solvers.base import Solver, SolverResult, clip_and_score, residuals
 from armsim.controller.workspace import StepWorkspace
-from numba import njit
 
 
 class NeuralDynamicsSolver(Solver):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+
 from armsim.controller.problem import QP
 from armsim.controller.solvers.base import Solver, SolverResult, residuals
 

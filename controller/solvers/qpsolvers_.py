@@ -6,6 +6,7 @@ import math
 import warnings
 
 import numpy as np
+
 from armsim.controller.errors import SolverError, SolverNotFoundError
 from armsim.controller.problem import QP
 from armsim.controller.solvers.base import Solver, SolverResult, clip_and_score, residuals

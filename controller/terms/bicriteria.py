@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-from armsim.controller.params import Params
 from numba import njit
+
+from armsim.controller.params import Params
 
 
 def bicriteria_objective(q: np.ndarray, q_home: np.ndarray, params: Params) -> tuple[np.ndarray, np.ndarray]:

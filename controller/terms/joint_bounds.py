@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-from armsim.controller.params import Params
 from numba import njit
+
+from armsim.controller.params import Params
 
 
 def acceleration_bounds(q: np.ndarray, dq: np.ndarray, params: Params) -> tuple[np.ndarray, np.ndarray, bool]:

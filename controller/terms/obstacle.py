@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
+
 from armsim.controller.geometry import NearestPoints
 from armsim.controller.kinematics import ChainState, point_jacobian_into, point_jdot_dq
 from armsim.controller.params import Params
 from armsim.controller.problem import ObstacleState
-from numba import njit
 
 
 def obstacle_rows(state: ChainState, near: NearestPoints, obstacles: ObstacleState,

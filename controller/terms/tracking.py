@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
+
 from armsim.controller.kinematics import ChainState
 from armsim.controller.params import Params
 from armsim.controller.problem import PathSample
-from numba import njit
 
 
 def tracking_rows(state: ChainState, target: PathSample, params: Params) -> tuple[np.ndarray, np.ndarray]:
