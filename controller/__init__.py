@@ -4,11 +4,15 @@ Zhang et al., "Bi-criteria acceleration level obstacle avoidance of redundant ma
 not import MuJoCo; it can be used on its own, outside simulation.
 """
 
+from armsim.controller import kernel_cache as _kernel_cache
+
+_kernel_cache.configure()  # before any kernel is defined (see armsim.controller.kernel_cache)
+
 from armsim.controller.controller import Controller, ControlOutput, build_qp
 from armsim.controller.errors import ArmSimError, InvalidParameterError, SolverError, SolverNotFoundError
 from armsim.controller.geometry import NearestPoints, nearest_points
 from armsim.controller.kinematics import ChainState, PlanarChain
-from armsim.controller.params import PAPER_LINK_LENGTHS, Params
+from armsim.controller.params import CONTROLLERS, DEFAULT_CONTROLLER, PAPER_LINK_LENGTHS, Params
 from armsim.controller.problem import QP, ObstacleState, PathSample
 from armsim.controller.solvers import (
     SOLVER_KINDS,
@@ -24,8 +28,9 @@ from armsim.controller.solvers import (
 from armsim.controller.workspace import StepWorkspace
 
 __all__ = [
-    "PAPER_LINK_LENGTHS", "QP", "SOLVER_KINDS", "ArmSimError", "ChainState", "ControlOutput", "Controller",
-    "DAQPSolver", "InvalidParameterError", "NearestPoints", "NeuralDynamicsSolver", "ObstacleState", "Params",
-    "PathSample", "PlanarChain", "PseudoInverseSolver", "QPSolver", "Solver", "SolverError", "SolverNotFoundError",
-    "SolverResult", "StepWorkspace", "build_qp", "installed_qp_solvers", "make_solver", "nearest_points",
+    "CONTROLLERS", "DEFAULT_CONTROLLER", "PAPER_LINK_LENGTHS", "QP", "SOLVER_KINDS", "ArmSimError", "ChainState",
+    "ControlOutput", "Controller", "DAQPSolver", "InvalidParameterError", "NearestPoints", "NeuralDynamicsSolver",
+    "ObstacleState", "Params", "PathSample", "PlanarChain", "PseudoInverseSolver", "QPSolver", "Solver",
+    "SolverError", "SolverNotFoundError", "SolverResult", "StepWorkspace", "build_qp", "installed_qp_solvers",
+    "make_solver", "nearest_points",
 ]

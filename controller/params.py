@@ -8,6 +8,16 @@ from dataclasses import dataclass
 
 from armsim.controller.errors import InvalidParameterError
 
+#: How joint angle limits become acceleration bounds (``Params.joint_limits``).
+JOINT_LIMIT_MODES = ("viable", "paper")
+
+#: The controllers (``--controller``): each is a set of parameter changes on top of :class:`Params`, independent of
+#: the QP solver. ``paper``: the paper's fold of the joint limits (the first version's controller, whose runs
+#: reproduce the paper's tables); ``reactive``: the one-step QP with joint limits that hold (a discrete-time
+#: viability bound).
+CONTROLLERS: dict[str, dict] = {"paper": {"joint_limits": "paper"}, "reactive": {"joint_limits": "viable"}}
+DEFAULT_CONTROLLER = "reactive"
+
 #: Link lengths of the paper's planar arm [m] (Table 1; DH a_i, alpha = d = 0).
 PAPER_LINK_LENGTHS = (0.296, 0.296, 0.296, 0.212)
 
@@ -42,6 +52,10 @@ class Params:
             nearest point is inside the link; the paper's form over-estimates ``D''`` there, and fast relative
             motion along the link lets the distance dip below ``d`` (seen: 3 mm at 0.04 m/s).
         relax_weight: weight of the tracking slack when the exact QP must relax tracking.
+        joint_limits: ``"viable"`` (the default): the angle bound keeps each joint able to stop before
+            ``q_limit - vartheta`` with the acceleration it has, after this control step (a discrete-time
+            viability bound, :func:`~controller.terms.joint_bounds.braking_bound`); ``"paper"``: the paper's fold
+            ``kappa1 (q_max - vartheta - q)`` (with ``angle_damping``), which lets a fast joint coast past its limit.
     """
 
     dt: float = 1e-3
@@ -65,6 +79,7 @@ class Params:
     avoidance: bool = True
     barrier: str = "exact"
     relax_weight: float = 1e6
+    joint_limits: str = "viable"
 
     def __post_init__(self) -> None:
         positive = ("dt", "safety_distance", "k1", "k2", "kappa1", "kappa2", "q_limit", "dq_limit",
@@ -92,8 +107,17 @@ class Params:
             raise InvalidParameterError(f"parameter rnn_substeps={self.rnn_substeps!r} must be an integer >= 1")
         if self.barrier not in ("exact", "paper"):
             raise InvalidParameterError(f"parameter barrier={self.barrier!r}; allowed: 'exact', 'paper'")
+        if self.joint_limits not in JOINT_LIMIT_MODES:
+            raise InvalidParameterError(f"parameter joint_limits={self.joint_limits!r}; allowed: "
+                                        f"{', '.join(map(repr, JOINT_LIMIT_MODES))}")
         if not isinstance(self.avoidance, bool):
             raise InvalidParameterError(f"parameter avoidance={self.avoidance!r} must be True or False")
+
+    def for_controller(self, name: str) -> Params:
+        """A copy with the parameter changes of controller ``name`` (see :data:`CONTROLLERS`)."""
+        if name not in CONTROLLERS:
+            raise InvalidParameterError(f"unknown controller {name!r}; valid: {', '.join(CONTROLLERS)}")
+        return self.replace(**CONTROLLERS[name])
 
     def replace(self, **changes) -> Params:
         """A copy with some fields changed (validated again)."""

@@ -36,7 +36,8 @@ def parameter_vector(params: Params) -> np.ndarray:
     """The parameters the compiled kernel reads, in the order :func:`_build_step` unpacks them."""
     p = params
     return np.array([p.beta, p.gamma, p.q_limit, p.dq_limit, p.ddq_limit, p.kappa1, p.kappa2, p.vartheta,
-                     p.angle_damping, p.safety_distance, p.k1, p.k2, p.w1, p.w2, p.d1], dtype=float)
+                     p.angle_damping, p.safety_distance, p.k1, p.k2, p.w1, p.w2, p.d1,
+                     float(p.joint_limits == "viable"), p.dt], dtype=float)
 
 
 class StepWorkspace:
@@ -114,11 +115,12 @@ def _build_step(q, dq, lengths, q_home, r, dr, ddr, pos, vel, acc, avoid, pvec, 
     beta, gamma, q_limit, dq_limit, ddq_limit = pvec[0], pvec[1], pvec[2], pvec[3], pvec[4]
     kappa1, kappa2, vartheta, damping, safety = pvec[5], pvec[6], pvec[7], pvec[8], pvec[9]
     k1, k2, w1, w2, d1 = pvec[10], pvec[11], pvec[12], pvec[13], pvec[14]
+    viable, dt = pvec[15] > 0.5, pvec[16]
     direction, _, points, omega, centripetal = _forward(q, dq, lengths)
     ee[0], ee[1] = points[n, 0], points[n, 1]
     point_jacobian_into(points, n - 1, 1.0, A)
     b[:] = _feedback(A, dq, points[n], centripetal, r, dr, ddr, beta, gamma)
-    low, high, crossed = _bounds(q, dq, q_limit, dq_limit, ddq_limit, kappa1, kappa2, vartheta, damping)
+    low, high, crossed = _bounds(q, dq, q_limit, dq_limit, ddq_limit, kappa1, kappa2, vartheta, damping, viable, dt)
     lo[:] = low
     hi[:] = high
     lam, point, distance, normal = _nearest_points(points, pos)

@@ -18,3 +18,7 @@ _os.environ.setdefault("MUJOCO_GL", DEFAULT_GL)
 # Mesa's software rasterizer (llvmpipe) in the calling thread: its worker threads would compete with the video
 # encoder (ffmpeg) for this project's two cores, and cost more than they gain on these small frames.
 _os.environ.setdefault("LP_NUM_THREADS", "0")
+
+# The compiled kernels' cache, one folder per source version (armsim.controller.kernel_cache), set before any
+# module of this package defines a kernel.
+import armsim.controller  # noqa: E402, F401

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from armsim.controller import Controller, PlanarChain, installed_qp_solvers, make_solver
+from armsim.controller.params import DEFAULT_CONTROLLER
 from armsim.sim.run import controller_params, run_scenario
 from armsim.sim.scenarios import RunOptions, get_scenario, obstacle_states
 
@@ -23,13 +24,14 @@ def _available(kind: str, backend: str) -> bool:
     return kind != "qp" or backend in installed_qp_solvers()
 
 
-def controller_step_cost(kind: str, backend: str, steps: int = 3000) -> float:
+def controller_step_cost(kind: str, backend: str, steps: int = 3000, controller: str = DEFAULT_CONTROLLER) -> float:
     """Mean wall time [s] of the loop's controller step (``Controller.step_into``: build the QP in place, solve)
     along a recorded circle-dynamic trajectory."""
     scenario = get_scenario("circle-dynamic")
-    options = RunOptions(mode="kinematic", solver=kind, qp_solver=backend)
+    options = RunOptions(mode="kinematic", solver=kind, qp_solver=backend, controller=controller)
     params = controller_params(options)
-    reference = run_scenario(scenario, RunOptions(mode="kinematic", duration=steps * params.dt)).log
+    reference = run_scenario(scenario, RunOptions(mode="kinematic", duration=steps * params.dt,
+                                                  controller=controller)).log
     controller = Controller(PlanarChain(scenario.link_lengths), params, make_solver(kind, params, backend),
                             scenario.q0)
     ws = controller.workspace(len(scenario.obstacles))
@@ -49,14 +51,14 @@ def controller_step_cost(kind: str, backend: str, steps: int = 3000) -> float:
 
 
 def real_time_factor(scenario_name: str, mode: str, kind: str, backend: str, duration: float,
-                     repeats: int = 1) -> list[float]:
+                     repeats: int = 1, controller: str = DEFAULT_CONTROLLER) -> list[float]:
     """Simulated time over wall time of whole closed-loop runs (after a short warm-up run), ``repeats`` times."""
     scenario = get_scenario(scenario_name)
-    run_scenario(scenario, RunOptions(mode=mode, solver=kind, qp_solver=backend, duration=0.05))
+    common = {"mode": mode, "solver": kind, "qp_solver": backend, "controller": controller}
+    run_scenario(scenario, RunOptions(duration=0.05, **common))
     factors = []
     for _ in range(repeats):
-        summary = run_scenario(scenario, RunOptions(mode=mode, solver=kind, qp_solver=backend,
-                                                    duration=duration)).summary
+        summary = run_scenario(scenario, RunOptions(duration=duration, **common)).summary
         factors.append(summary["duration"] / summary["wall_time"])
     return factors
 
@@ -88,14 +90,15 @@ def render_cost(duration: float = 15.0, width: int = 640, height: int = 480, fps
 
 
 def stress_throughput(episodes: int = 40, duration: float = 15.0, workers: int | None = None,
-                      solver: str = "rnn") -> dict:
+                      solver: str = "rnn", controller: str = DEFAULT_CONTROLLER) -> dict:
     """A real stress sweep (default episodes, physics) in a temporary folder: its throughput."""
     from armsim.sim.stress import StressConfig, SweepOptions, stress
 
     workers = workers or os.cpu_count() or 1
     with tempfile.TemporaryDirectory() as tmp:
         summary = stress(Path(tmp) / "sweep", SweepOptions(episodes=episodes, seed=0, workers=workers, solver=solver,
-                                                           videos=0, config=StressConfig(duration=duration)),
+                                                           controller=controller, videos=0,
+                                                           config=StressConfig(duration=duration)),
                          progress=False)
     rate = summary["episode_steps_per_second_per_core"]
     return {"episodes": episodes, "duration": duration, "workers": workers, "seconds": summary["sweep_seconds"],
@@ -104,15 +107,15 @@ def stress_throughput(episodes: int = 40, duration: float = 15.0, workers: int |
 
 
 def run_bench(duration: float = 15.0, modes: tuple[str, ...] = ("kinematic",), video: bool = False,
-              stress_episodes: int = 0) -> list[dict]:
-    """Print and return the benchmark figures."""
+              stress_episodes: int = 0, controller: str = DEFAULT_CONTROLLER) -> list[dict]:
+    """Print and return the benchmark figures (of ``controller``; the video figure does not depend on it)."""
     rows = []
     warnings.simplefilter("ignore")
-    print(f"controller step cost on circle-dynamic (one core, numpy {np.__version__})")
+    print(f"controller {controller!r}: step cost on circle-dynamic (one core, numpy {np.__version__})")
     for label, kind, backend in BENCH_SOLVERS:
         if not _available(kind, backend):
             continue
-        cost = controller_step_cost(kind, backend)
+        cost = controller_step_cost(kind, backend, controller=controller)
         print(f"  {label:14s} {cost * 1e6:8.1f} us/step")
         rows.append({"what": "step_cost", "solver": label, "us_per_step": cost * 1e6})
     for mode in modes:
@@ -122,7 +125,7 @@ def run_bench(duration: float = 15.0, modes: tuple[str, ...] = ("kinematic",), v
                 continue
             # Three runs each (one for OSQP, slow): this machine's timings vary by a quarter from run to run.
             factors = real_time_factor("circle-dynamic", mode, kind, backend, duration,
-                                       repeats=1 if backend == "osqp" and kind == "qp" else 3)
+                                       repeats=1 if backend == "osqp" and kind == "qp" else 3, controller=controller)
             rtf = float(np.median(factors))
             print(f"  {label:14s} {rtf:8.1f}x real time (median; runs {min(factors):.1f} to {max(factors):.1f})")
             rows.append({"what": "real_time_factor", "mode": mode, "solver": label, "factor": rtf,
@@ -136,8 +139,8 @@ def run_bench(duration: float = 15.0, modes: tuple[str, ...] = ("kinematic",), v
         print(f"  of which GL render     {cost['gl_ms_per_frame']:8.2f} ms/frame")
         rows.append({"what": "video", **cost})
     if stress_episodes:
-        figures = stress_throughput(stress_episodes)
-        print(f"stress sweep, {figures['episodes']} episodes of {figures['duration']:g} s, physics, rnn, "
+        figures = stress_throughput(stress_episodes, controller=controller)
+        print(f"stress sweep, {figures['episodes']} episodes of {figures['duration']:g} s, physics, rnn, {controller}, "
               f"{figures['workers']} workers: {figures['seconds']:.1f} s")
         print(f"  {figures['steps_per_second_per_core']:8.0f} episode-steps/s per core; 200 fifteen-second "
               f"episodes: {figures['projected_200x15s_seconds']:.0f} s at this rate")

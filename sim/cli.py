@@ -9,6 +9,7 @@ import warnings
 from pathlib import Path
 
 from armsim.controller.errors import ArmSimError
+from armsim.controller.params import CONTROLLERS, DEFAULT_CONTROLLER
 from armsim.controller.solvers import DEFAULT_QP_SOLVER, SOLVER_KINDS, TRACKING_ONLY_SOLVERS
 
 
@@ -24,6 +25,9 @@ _QP_SOLVER_HELP = (f"qpsolvers backend for --solver qp (default {DEFAULT_QP_SOLV
 
 
 def _add_solver_options(parser) -> None:
+    parser.add_argument("--controller", choices=tuple(CONTROLLERS), default=DEFAULT_CONTROLLER,
+                        help=f"paper: the paper's fold of the joint limits (reproduces its tables); reactive: joint "
+                             f"limits that hold (default {DEFAULT_CONTROLLER})")
     parser.add_argument("--solver", choices=SOLVER_KINDS, default="rnn",
                         help="rnn: neural dynamics (default); rnn-paper: the paper's own network; qp: exact QP via "
                              "qpsolvers; pinv: pseudo-inverse (tracking only: no obstacle rows, no joint bounds)")
@@ -155,6 +159,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--modes", nargs="+", default=["kinematic", "physics"], choices=["kinematic", "physics"])
     bench.add_argument("--no-video", action="store_true", help="skip the rendering figure")
     bench.add_argument("--stress-episodes", type=int, default=40, help="episodes of the stress figure (0: skip)")
+    bench.add_argument("--controller", choices=tuple(CONTROLLERS), default=DEFAULT_CONTROLLER,
+                       help=f"the controller whose figures are printed (default {DEFAULT_CONTROLLER})")
     return parser
 
 
@@ -186,7 +192,8 @@ def cmd_list() -> int:
 def _run_options(args, **changes):
     from armsim.sim.scenarios import RunOptions
 
-    fields = {"mode": args.mode, "solver": args.solver, "duration": args.duration, "obstacle_kind": args.obstacle_kind}
+    fields = {"mode": args.mode, "solver": args.solver, "duration": args.duration, "obstacle_kind": args.obstacle_kind,
+              "controller": args.controller}
     if args.qp_solver is not None:
         fields["qp_solver"] = args.qp_solver
     return RunOptions(**{**fields, **changes})
@@ -310,7 +317,7 @@ def cmd_bench(args) -> int:
     from armsim.sim.bench import run_bench
 
     run_bench(duration=args.duration, modes=tuple(args.modes), video=not args.no_video,
-              stress_episodes=args.stress_episodes)
+              stress_episodes=args.stress_episodes, controller=args.controller)
     return 0
 
 
@@ -324,7 +331,8 @@ def cmd_stress(args) -> int:
         raise ArmSimError(f"--baseline with --solver {args.solver}: its runs have no obstacle rows already")
     config = StressConfig(duration=args.duration, obstacles=tuple(args.obstacles), speed=tuple(args.speed))
     options = SweepOptions(episodes=args.episodes, seed=args.seed, workers=args.workers, solver=args.solver,
-                           qp_solver=args.qp_solver or DEFAULT_QP_SOLVER, mode=args.mode, backend=args.backend,
+                           qp_solver=args.qp_solver or DEFAULT_QP_SOLVER, mode=args.mode,
+                           controller=args.controller, backend=args.backend,
                            address=args.address, baseline=args.baseline, videos=args.videos, config=config)
     from armsim.controller import Params, PlanarChain
     from armsim.controller.params import PAPER_LINK_LENGTHS

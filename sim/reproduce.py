@@ -69,6 +69,8 @@ def run_slug(scenario: str, options: RunOptions) -> str:
         parts.append(f"{options.duration:g}s")
     if options.obstacle_kind:
         parts.append(options.obstacle_kind)
+    if options.controller != "paper":  # the paper's experiments run the paper's controller
+        parts.append(options.controller)
     return "_".join(parts)
 
 

@@ -66,7 +66,7 @@ class KinematicPlant:
 
 def controller_params(options: RunOptions, base: Params | None = None) -> Params:
     """The controller parameters a run uses: the paper's, changed by the run's options."""
-    params = base or Params()
+    params = (base or Params()).for_controller(options.controller)
     changes = {"avoidance": options.avoidance}
     if options.objective == "man":
         changes["w2"] = 0.0
@@ -202,7 +202,7 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
     trace = np.zeros((n_steps, sum(_row_size(log[name]) for name in TRACE_COLUMNS)))
     ws = controller.workspace(n_obst)
 
-    # The first step compiles the kernels (numba, cached on disk after the first run after an install) or loads
+    # The first step compiles the kernels (numba, cached on disk once per source version) or loads
     # them: its time is reported on its own (compile_time), not in wall_time or real_time_factor.
     first_start = time.perf_counter()
     notice = _compile_notice(bar) if progress else None
@@ -255,7 +255,7 @@ def _compile_notice(bar):
     import threading
 
     def say() -> None:
-        message = "compiling kernels (first run after an install only; cached on disk after it) ..."
+        message = "compiling kernels (once per version of the code; cached on disk after it) ..."
         if bar is not None:
             bar.set_description_str(message)
         else:

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from armsim.controller.errors import ArmSimError, InvalidParameterError
+from armsim.controller.params import CONTROLLERS, DEFAULT_CONTROLLER
 from armsim.controller.problem import ObstacleState, PathSample
 from armsim.controller.solvers import DEFAULT_QP_SOLVER, SOLVER_KINDS, TRACKING_ONLY_SOLVERS
 
@@ -253,6 +254,7 @@ class RunOptions:
         qp_solver: qpsolvers backend for ``solver="qp"`` (default: the project's default exact solver).
         duration: override of the scenario's duration [s] (None: the scenario's).
         obstacle_kind: ``None`` (the scenario's), ``"solid"`` or ``"ghost"``.
+        controller: one of :data:`~armsim.controller.params.CONTROLLERS` (``--controller``).
     """
 
     mode: str = "physics"
@@ -263,10 +265,12 @@ class RunOptions:
     qp_solver: str = DEFAULT_QP_SOLVER
     duration: float | None = None
     obstacle_kind: str | None = None
+    controller: str = DEFAULT_CONTROLLER
 
     def __post_init__(self) -> None:
         allowed = {"mode": ("physics", "kinematic"), "objective": ("bicriteria", "man"),
-                   "solver": SOLVER_KINDS, "obstacle_kind": (None, "solid", "ghost")}
+                   "solver": SOLVER_KINDS, "obstacle_kind": (None, "solid", "ghost"),
+                   "controller": tuple(CONTROLLERS)}
         for name, values in allowed.items():
             if getattr(self, name) not in values:
                 raise InvalidParameterError(f"option {name}={getattr(self, name)!r}; allowed: {values}")
@@ -293,29 +297,33 @@ def _pair(scenario, label_a, label_b, options_a, options_b):
 
 
 def experiments(mode: str = "physics") -> dict[str, list[RunSpec]]:
-    """The paper's experiments (DESIGN section 2) as lists of runs."""
+    """The paper's experiments (DESIGN section 2) as lists of runs, with the paper's controller (its fold of the
+    joint limits), so that they reproduce its tables."""
     two_periods = 2 * _CIRCLE.period + 0.07  # about 25.2 s
     # Without avoidance the obstacle is a ghost, the paper's point obstacle: the arm passes through it, and the
     # table shows the paper's near-collision distances (a solid sphere would push the arm off instead).
     return {
         "avoidance": [spec for name in SCENARIOS for spec in _pair(
             name, "with avoidance", "without avoidance",
-            RunOptions(mode=mode), RunOptions(mode=mode, avoidance=False, obstacle_kind="ghost"))],
+            RunOptions(mode=mode, controller="paper"),
+            RunOptions(mode=mode, controller="paper", avoidance=False, obstacle_kind="ghost"))],
         "rmp-vs-man": _pair("circle-static", "bi-criteria", "MAN",
-                            RunOptions(mode=mode, duration=two_periods),
-                            RunOptions(mode=mode, duration=two_periods, objective="man")),
+                            RunOptions(mode=mode, controller="paper", duration=two_periods),
+                            RunOptions(mode=mode, controller="paper", duration=two_periods, objective="man")),
         "three-ring-rmp": _pair("three-ring", "bi-criteria", "MAN",
-                                RunOptions(mode=mode, duration=40.0, d1=15.0),
-                                RunOptions(mode=mode, duration=40.0, d1=15.0, objective="man")),
+                                RunOptions(mode=mode, controller="paper", duration=40.0, d1=15.0),
+                                RunOptions(mode=mode, controller="paper", duration=40.0, d1=15.0, objective="man")),
         # The paper's own network (unbounded tracking multipliers, one rate for all multipliers, finely integrated)
         # on the paper's table scenario, beside the default network of the avoidance experiment.
         "paper-network": _pair("circle-dynamic", "with avoidance, paper's network",
                                "without avoidance, paper's network",
-                               RunOptions(mode=mode, solver="rnn-paper"),
-                               RunOptions(mode=mode, solver="rnn-paper", avoidance=False, obstacle_kind="ghost")),
+                               RunOptions(mode=mode, controller="paper", solver="rnn-paper"),
+                               RunOptions(mode=mode, controller="paper", solver="rnn-paper", avoidance=False,
+                                          obstacle_kind="ghost")),
         # No obstacle rows here, so the obstacle is a ghost: the comparison is of the solvers, not of a collision.
         "pinv-compare": [spec for name in ("circle-static", "three-ring") for spec in _pair(
             name, "network (MAN)", "pseudo-inverse",
-            RunOptions(mode=mode, avoidance=False, objective="man", obstacle_kind="ghost"),
-            RunOptions(mode=mode, avoidance=False, objective="man", solver="pinv", obstacle_kind="ghost"))],
+            RunOptions(mode=mode, controller="paper", avoidance=False, objective="man", obstacle_kind="ghost"),
+            RunOptions(mode=mode, controller="paper", avoidance=False, objective="man", solver="pinv",
+                       obstacle_kind="ghost"))],
     }

@@ -23,6 +23,7 @@ import numpy as np
 
 from armsim.controller import Params, PlanarChain, nearest_points
 from armsim.controller.errors import ArmSimError, InvalidParameterError
+from armsim.controller.params import CONTROLLERS, DEFAULT_CONTROLLER
 from armsim.controller.solvers import DEFAULT_QP_SOLVER
 from armsim.sim.interrupts import was_terminated
 from armsim.sim.scenarios import (
@@ -233,8 +234,8 @@ def make_episode(seed: int, index: int, config: StressConfig = StressConfig()) -
 
 #: The columns of ``episodes.csv``, in order.
 COLUMNS = (
-    "episode", "seed", "avoidance", "solver", "mode", "duration", "path", "n_obstacles", "motions", "speeds",
-    "max_speed", "min_clearance", "min_surface_clearance", "min_clearance_time", "collision", "contact_steps",
+    "episode", "seed", "avoidance", "solver", "controller", "mode", "duration", "path", "n_obstacles", "motions",
+    "speeds", "max_speed", "min_clearance", "min_surface_clearance", "min_clearance_time", "collision", "contact_steps",
     "first_contact_time", "collision_cause", "intrusion", "intrusion_steps", "max_tracking_error",
     "rms_tracking_error", "relaxed_steps", "infeasible_steps", "max_obstacle_violation", "solver_failures",
     "joint_limit_margin", "joint_limit_violations", "nonfinite", "error", "wall_time",
@@ -256,6 +257,7 @@ class EpisodeTask:
     qp_solver: str = DEFAULT_QP_SOLVER
     avoidance: bool = True
     mode: str = "physics"
+    controller: str = DEFAULT_CONTROLLER
 
     @property
     def key(self) -> tuple[int, bool]:
@@ -320,7 +322,8 @@ def run_episode(task: EpisodeTask) -> dict:
     row = {"episode": task.index, "seed": task.seed, "path": episode.path, "n_obstacles": len(episode.motions),
            "motions": ";".join(episode.motions), "speeds": ";".join(f"{s:.6f}" for s in episode.speeds),
            "max_speed": round(episode.max_speed, 6)}
-    options = RunOptions(mode=task.mode, avoidance=task.avoidance, solver=task.solver, qp_solver=task.qp_solver)
+    options = RunOptions(mode=task.mode, avoidance=task.avoidance, solver=task.solver, qp_solver=task.qp_solver,
+                         controller=task.controller)
     merged = {**scenario_row(episode.scenario, options, task.config.safety_distance), **row}
     return {name: merged[name] for name in COLUMNS}
 
@@ -329,7 +332,8 @@ def scenario_row(scenario: Scenario, options: RunOptions, safety_distance: float
     """Run any scenario as a stress episode: the metric columns of its CSV row (an error is recorded, not raised)."""
     from armsim.sim.run import controller_params, make_plant, run_scenario
 
-    row = {"avoidance": options.avoidance, "solver": options.solver, "mode": options.mode,
+    row = {"avoidance": options.avoidance, "solver": options.solver, "controller": options.controller,
+           "mode": options.mode,
            "duration": scenario.duration, "n_obstacles": len(scenario.obstacles)}
     start = time.perf_counter()
     try:
@@ -526,6 +530,7 @@ class SweepOptions:
     solver: str = "rnn"
     qp_solver: str = DEFAULT_QP_SOLVER
     mode: str = "physics"
+    controller: str = DEFAULT_CONTROLLER
     backend: str = "local"
     address: str | None = None
     baseline: bool = False
@@ -543,16 +548,18 @@ class SweepOptions:
             raise StressError(f"--videos {self.videos} must be >= 0")
         if self.address and self.backend != "ray":
             raise StressError("--address is for --backend ray")
+        if self.controller not in CONTROLLERS:
+            raise StressError(f"--controller {self.controller!r}; allowed: {', '.join(CONTROLLERS)}")
 
     def manifest(self) -> dict:
         """What makes a sweep's rows what they are (a resumed sweep must match it)."""
         return {"seed": self.seed, "solver": self.solver, "qp_solver": self.qp_solver, "mode": self.mode,
-                "baseline": self.baseline, "config": dataclasses.asdict(self.config)}
+                "controller": self.controller, "baseline": self.baseline, "config": dataclasses.asdict(self.config)}
 
     def tasks(self) -> list[EpisodeTask]:
         arms = (True, False) if self.baseline else (True,)
-        return [EpisodeTask(self.seed, i, self.config, self.solver, self.qp_solver, avoidance, self.mode)
-                for i in range(self.episodes) for avoidance in arms]
+        return [EpisodeTask(self.seed, i, self.config, self.solver, self.qp_solver, avoidance, self.mode,
+                            self.controller) for i in range(self.episodes) for avoidance in arms]
 
 
 def _prepare(out: Path, options: SweepOptions, resume: bool, force: bool) -> list[dict]:
@@ -774,7 +781,8 @@ def worst_videos(rows: list[dict], options: SweepOptions, video_dir: Path, progr
     for row in worst:
         index = int(row["episode"])
         episode = make_episode(options.seed, index, options.config)
-        run_options = RunOptions(mode=options.mode, solver=options.solver, qp_solver=options.qp_solver)
+        run_options = RunOptions(mode=options.mode, solver=options.solver, qp_solver=options.qp_solver,
+                                 controller=options.controller)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             result = run_scenario(episode.scenario, run_options,

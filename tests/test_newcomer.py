@@ -401,3 +401,30 @@ def test_sigterm_during_reproduce_keeps_finished_runs_and_removes_the_rest(tmp_p
     assert runs and all((run / "summary.json").is_file() and (run / "log.npz").is_file() for run in runs)
     assert not list(out.rglob("*.tmp*")) and not list(out.rglob("*.part.mp4"))
     assert not (out / "report.md").exists()  # the report is not written from part of the runs
+
+
+def test_kernels_are_cached_per_source_version(tmp_path, monkeypatch):
+    """A fresh cache folder named by the source's hash gets the compiled kernels; any change to any source file
+    (a callee in another file included) names another folder."""
+    env = _headless_env(XDG_CACHE_HOME=str(tmp_path / "cache"))
+    env.pop("NUMBA_CACHE_DIR", None)
+    env.pop("ARMSIM_KERNEL_CACHE", None)
+    code = ("import os\nfrom armsim.controller import Params, make_solver\n"
+            "from armsim.sim.run import run_scenario\nfrom armsim.sim.scenarios import RunOptions, get_scenario\n"
+            "run_scenario(get_scenario('circle-dynamic'), RunOptions(mode='kinematic', duration=0.01),"
+            " plant=__import__('armsim.sim.run', fromlist=['KinematicPlant']).KinematicPlant(1e-3))\n"
+            "print(os.environ['NUMBA_CACHE_DIR'])\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    assert result.returncode == 0, result.stderr
+    from armsim.controller import kernel_cache
+
+    folder = Path(result.stdout.strip())
+    assert folder == tmp_path / "cache" / "armsim" / f"numba-{kernel_cache.source_hash()}"
+    assert len(list(folder.rglob("*.nbi"))) >= 5
+    copy = tmp_path / "src" / "controller"
+    copy.mkdir(parents=True)
+    (copy / "a.py").write_text("x = 1\n")
+    monkeypatch.setattr(kernel_cache, "_PACKAGES", (copy,))
+    before = kernel_cache.source_hash()
+    (copy / "a.py").write_text("x = 2\n")
+    assert kernel_cache.source_hash() != before

@@ -21,8 +21,9 @@ def test_with_avoidance_the_safety_distance_and_tracking_hold(name):
 
 @pytest.mark.parametrize("name", list(SCENARIOS))
 def test_without_avoidance_the_arm_intrudes(name):
-    s = cached_run(name, mode="kinematic", avoidance=False).summary
-    with_rows = cached_run(name, mode="kinematic").summary
+    """The paper's avoidance experiment, with the paper's controller (as `reproduce` runs it)."""
+    s = cached_run(name, mode="kinematic", avoidance=False, controller="paper").summary
+    with_rows = cached_run(name, mode="kinematic", controller="paper").summary
     assert s["min_distance"] < 0.08 < with_rows["min_distance"]
     assert s["max_tracking_error"] <= 3e-3
     assert s["joint_limit_violations"] == 0

@@ -56,7 +56,7 @@ def test_paper_obstacle_row_is_the_barrier_of_the_fixed_material_point(chain, rn
 
 
 def test_bounds_fold_angle_velocity_and_acceleration_limits(params):
-    p = params.replace(angle_damping=0.0)  # the paper's form
+    p = params.for_controller("paper").replace(angle_damping=0.0)  # the paper's form
     q = np.array([0.0, 1.85, -1.85, 0.0])
     dq = np.array([0.0, 0.0, 0.0, 1.95])
     lo, hi, crossed = acceleration_bounds(q, dq, p)
@@ -66,6 +66,7 @@ def test_bounds_fold_angle_velocity_and_acceleration_limits(params):
 
 
 def test_angle_damping_only_acts_when_moving_towards_a_limit(params):
+    params = params.for_controller("paper")  # the damping term belongs to the paper's fold
     q = np.array([1.8, 1.8, -1.8, 0.0])
     dq = np.array([0.5, -0.5, -0.5, 0.5])
     lo, hi, _ = acceleration_bounds(q, dq, params)
