@@ -1,0 +1,80 @@
+"""episodes.csv: its columns, and rows appended and synced as episodes finish, read back, sorted."""
+
+from __future__ import annotations
+
+import csv
+import os
+from pathlib import Path
+
+from armsim.sim.stress.errors import StressError
+
+#: The columns of ``episodes.csv``, in order.
+COLUMNS = (
+    "episode", "seed", "avoidance", "solver", "controller", "mode", "duration", "path", "n_obstacles", "motions",
+    "speeds", "max_speed", "min_clearance", "min_surface_clearance", "min_clearance_time", "collision", "contact_steps",
+    "first_contact_time", "collision_cause", "intrusion", "intrusion_steps", "max_tracking_error",
+    "rms_tracking_error", "relaxed_steps", "infeasible_steps", "max_obstacle_violation", "solver_failures",
+    "joint_limit_margin", "joint_limit_violations", "nonfinite", "error", "wall_time",
+)
+#: Columns that are not deterministic (left out when sweeps are compared).
+NONDETERMINISTIC = ("wall_time",)
+
+
+
+def _row_text(row: dict) -> dict:
+    return {name: ("true" if row[name] is True else "false" if row[name] is False else row[name])
+            for name in COLUMNS}
+
+
+def read_rows(path: Path) -> list[dict]:
+    """Complete rows of an ``episodes.csv`` as strings (a line cut short by a kill is dropped)."""
+    if not path.exists():
+        return []
+    with path.open(newline="") as handle:
+        text = handle.read()
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]  # a partial last line
+    reader = csv.DictReader(text.splitlines())
+    if reader.fieldnames is not None and tuple(reader.fieldnames) != COLUMNS:
+        raise StressError(f"{path} has other columns than this version writes; use a new --out")
+    return [row for row in reader if None not in row and None not in row.values()]
+
+
+def row_key(row: dict) -> tuple[int, bool]:
+    avoidance = row["avoidance"]
+    return int(row["episode"]), avoidance if isinstance(avoidance, bool) else avoidance == "true"
+
+
+class RowWriter:
+    """Appends rows to ``episodes.csv`` as episodes finish, each flushed and synced to disk."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        new = not path.exists() or path.stat().st_size == 0
+        self.handle = path.open("a", newline="")
+        self.writer = csv.DictWriter(self.handle, fieldnames=COLUMNS, lineterminator="\n")
+        if new:
+            self.writer.writeheader()
+            self._sync()
+
+    def _sync(self) -> None:
+        self.handle.flush()
+        os.fsync(self.handle.fileno())
+
+    def write(self, row: dict) -> None:
+        self.writer.writerow(_row_text(row))
+        self._sync()
+
+    def close(self) -> None:
+        self.handle.close()
+
+
+def write_sorted(path: Path, rows: list[dict]) -> None:
+    """Rewrite ``episodes.csv`` in episode order (atomically)."""
+    tmp = path.with_name(path.name + ".tmp")
+    with tmp.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=COLUMNS, lineterminator="\n")
+        writer.writeheader()
+        for row in sorted(rows, key=lambda r: (row_key(r)[0], not row_key(r)[1])):
+            writer.writerow(_row_text(row))
+    tmp.replace(path)
