@@ -364,6 +364,13 @@ def describe_sweep(summary: dict, out) -> str:
             s = summary[key]
             lines.append(f"  {key.replace('_', ' ')}: {s['collisions']}/{s['episodes']} collisions, "
                          f"{s['intrusions_over_2mm']} intrusions > 2 mm, min clearance {s['min_clearance']:.4f} m")
+            strata = "; ".join(f"{name} {r['collisions']}/{r['episodes']}" for name, r in s["by_stratum"].items())
+            causes = ", ".join(f"{cause} {count}" for cause, count in
+                               sorted(s["collision_causes"].items(), key=lambda item: -item[1]))
+            lines.append(f"    by stratum: {strata}; before first contact: min clearance "
+                         f"{s['pre_contact_min_clearance']:.4f} m, {s['pre_contact_limit_crossings']} limit crossings")
+            if causes:
+                lines.append(f"    causes: {causes}")
     if summary.get("episode_steps_per_second_per_core"):
         lines.append(f"  {summary['episodes_run_now']} episodes in {summary['sweep_seconds']:.1f} s: "
                      f"{summary['episode_steps_per_second_per_core']:.0f} episode-steps/s per core")

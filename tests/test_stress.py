@@ -27,6 +27,7 @@ from armsim.sim.stress import (
     stress,
 )
 
+CAUSES = ("no_avoidance", "cornered_at_joint_limit", "trapped", "outrun", "solver_lag", "unexplained")
 SAFE_CONFIG = StressConfig(duration=6.0, obstacles=(1, 1), speed=(0.005, 0.05), min_base_distance=0.15)
 
 
@@ -162,7 +163,10 @@ def test_obstacle_too_fast_to_flee_is_a_recorded_collision(solver):
     assert row["collision"] is True and row["contact_steps"] > 0
     assert 0.25 < row["first_contact_time"] < 0.35
     assert row["min_clearance"] < 0.085  # link radius + sphere radius: they touched
-    assert "rows_infeasible" in row["collision_cause"]
+    assert "rows_infeasible" in row["collision_conditions"]
+    assert row["collision_cause"] == "outrun"  # infeasible while still far: too fast to brake
+    assert 0.25 < row["infeasible_since"] <= row["first_contact_time"] + 1e-9 and row["joints_at_limit"] == ""
+    assert row["pre_contact_min_clearance"] >= row["min_clearance"]
     assert row["infeasible_steps"] > 0 and row["max_obstacle_violation"] > 0
 
 
@@ -202,10 +206,17 @@ def test_many_fast_obstacles_no_crash_no_nan_and_every_collision_explained(crowd
     for row in rows:
         assert set(row) == set(COLUMNS)
         assert row["error"] == "" and row["nonfinite"] == "false"
+        nominal = int(row["n_obstacles"]) <= 2 and float(row["max_speed"]) <= 0.1
+        assert row["stratum"] == ("nominal" if nominal else "hard")
+        assert float(row["pre_contact_min_clearance"]) >= float(row["min_clearance"])
         if row["collision"] == "true":
-            assert row["collision_cause"] and row["first_contact_time"] != ""
+            assert row["collision_cause"] in CAUSES and row["first_contact_time"] != ""
+            assert float(row["infeasible_since"]) <= float(row["first_contact_time"]) + 1e-9
+            assert (row["collision_cause"] == "cornered_at_joint_limit") == (
+                row["avoidance"] == "true" and row["joints_at_limit"] != "")
         else:
-            assert row["collision_cause"] == ""
+            assert row["collision_cause"] == "" and float(row["pre_contact_min_clearance"]) == float(
+                row["min_clearance"])
     with_rows = [r for r in rows if r["avoidance"] == "true"]
     without = [r for r in rows if r["avoidance"] == "false"]
     assert all("no_avoidance" in r["collision_cause"] for r in without if r["collision"] == "true")
@@ -213,6 +224,8 @@ def test_many_fast_obstacles_no_crash_no_nan_and_every_collision_explained(crowd
     assert hits[0] < hits[1]  # avoidance prevents collisions
     assert summary["with_avoidance"]["collisions"] == hits[0] and summary["without_avoidance"]["collisions"] == hits[1]
     for arm in ("with_avoidance", "without_avoidance"):
+        assert sum(v["episodes"] for v in summary[arm]["by_stratum"].values()) == 12
+        assert sum(summary[arm]["collision_causes"].values()) == summary[arm]["collisions"]
         assert sum(v["episodes"] for v in summary[arm]["by_max_speed"].values()) == 12
         assert sum(v["episodes"] for v in summary[arm]["by_obstacle_count"].values()) == 12
 

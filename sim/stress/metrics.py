@@ -9,39 +9,109 @@ from armsim.sim.scenarios import Scenario
 
 #: How far back from the first contact the cause looks [s].
 CAUSE_WINDOW = 0.02
+#: An obstacle row violated by more than this [m/s^2] by the solver's command, while it could hold, is the
+#: solver lagging (the network's threshold for "infeasible" output, see the log's ``infeasible``).
+SOLVER_LAG_TOLERANCE = 0.05
+#: A link within this of the safety distance [m] rides the boundary (``trapped`` vs ``outrun``).
+BOUNDARY_BAND = 0.002
+#: The nominal stratum of a sweep: at most this many obstacles, none faster than this [m/s].
+NOMINAL_OBSTACLES = 2
+NOMINAL_SPEED = 0.1
 
 
+def stratum(n_obstacles: int, max_speed: float) -> str:
+    """``nominal`` (at most :data:`NOMINAL_OBSTACLES` obstacles, at most :data:`NOMINAL_SPEED`) or ``hard``."""
+    return "nominal" if n_obstacles <= NOMINAL_OBSTACLES and max_speed <= NOMINAL_SPEED + 1e-9 else "hard"
+
+
+
+
+def _saturated(log: dict, rows: range, params: Params) -> np.ndarray:
+    """Per step of ``rows``: whether some joint's commanded acceleration sat at its bound."""
+    from armsim.controller.terms import acceleration_bounds
+
+    flags = np.zeros(len(rows), dtype=bool)
+    for i, j in enumerate(rows):
+        lo, hi, _ = acceleration_bounds(log["q"][j], log["dq"][j], params)
+        flags[i] = bool(np.any((log["ddq"][j] <= lo + 1e-6) | (log["ddq"][j] >= hi - 1e-6)))
+    return flags
+
+
+def _run_length(flags: np.ndarray) -> int:
+    """How many steps at the end of ``flags`` are all True."""
+    false = np.flatnonzero(~flags)
+    return int(flags.size - 1 - false[-1]) if false.size else int(flags.size)
+
+
+#: How far back from the first contact the "since when" columns look [s] (they saturate there).
+HISTORY_WINDOW = 3.0
+
+
+def first_contact(log: dict, k: int, params: Params, avoidance: bool, rows_infeasible: bool) -> dict:
+    """What held at the first contact, step ``k``, and since when: the columns a reader acts on.
+
+    ``joints_at_limit``: the joints (1-based) within ``vartheta`` of their angle limit; ``infeasible_since``,
+    ``relaxed_since``, ``saturated_since``: how long [s] before contact, without a break, the obstacle rows had no
+    solution within the bounds (as the solver flagged it; at the contact step itself checked exactly), tracking
+    was relaxed, and a joint's acceleration sat at its bound (looking back at most :data:`HISTORY_WINDOW`).
+    ``collision_conditions``: the conditions that held in the last :data:`CAUSE_WINDOW` s (``+``-joined);
+    ``collision_cause``: one reason, first that applies:
+
+    - ``no_avoidance``: the obstacle rows were off;
+    - ``cornered_at_joint_limit``: a joint was at its limit: the path herded the arm into a corner with no way
+      out within the limits (a look-ahead may avoid it);
+    - ``trapped``: the rows became infeasible (and stayed so until contact) while a link rode the safety boundary
+      (within :data:`BOUNDARY_BAND` of ``d``): the one-step QP held it there until no escape was left;
+    - ``outrun``: the rows became infeasible with the arm still clear of the boundary: the obstacle closed faster
+      than the acceleration bounds could brake;
+    - ``solver_lag``: the rows were feasible at contact, but the solver's command did not keep them (the
+      network's multipliers trailing);
+    - ``unexplained``: none of these (a contact of the capsule away from the centre-line nearest point, say).
+    """
+    dt = params.dt
+    window = slice(max(0, k - int(round(CAUSE_WINDOW / dt))), k + 1)
+    history = range(max(0, k - int(round(HISTORY_WINDOW / dt))), k + 1)
+    at_limit = np.abs(log["q"][k]) >= params.q_limit - params.vartheta - 1e-9
+    infeasible = log["infeasible"][history.start:k + 1].astype(bool).copy()
+    infeasible[-1] = rows_infeasible
+    saturated = _saturated(log, history, params)
+    runs = {"infeasible_since": _run_length(infeasible),
+            "relaxed_since": _run_length(log["tracking_relaxed"][history.start:k + 1].astype(bool)),
+            "saturated_since": _run_length(saturated)}
+    since = {key: max(run - 1, 0) * dt for key, run in runs.items()}  # from the run's first step to the contact
+    conditions = []
+    if not avoidance:
+        conditions.append("no_avoidance")
+    if np.any(np.abs(log["q"][window]) >= params.q_limit - params.vartheta):
+        conditions.append("joint_limit")
+    if saturated[-(window.stop - window.start):].any():
+        conditions.append("accel_saturated")
+    if rows_infeasible or np.any(log["infeasible"][window]):
+        conditions.append("rows_infeasible")
+    if np.any(log["tracking_relaxed"][window]):
+        conditions.append("tracking_relaxed")
+    if not avoidance:
+        cause = "no_avoidance"
+    elif at_limit.any():
+        cause = "cornered_at_joint_limit"
+    elif rows_infeasible:
+        # Where was the arm when the escape disappeared? Riding the safety boundary: trapped there; farther out:
+        # the obstacle closed faster than the bounds could brake.
+        onset = k - runs["infeasible_since"] + 1
+        riding = log["min_distance"][onset] <= params.safety_distance + BOUNDARY_BAND
+        cause = "trapped" if riding else "outrun"
+    elif np.any(log["obstacle_violation"][window] > SOLVER_LAG_TOLERANCE):
+        cause = "solver_lag"
+    else:
+        cause = "unexplained"
+    return {"collision_cause": cause, "collision_conditions": "+".join(conditions) or "none",
+            "joints_at_limit": ";".join(str(i + 1) for i in np.flatnonzero(at_limit)),
+            **{key: round(value, 3) for key, value in since.items()}}
 
 
 def collision_cause(log: dict, k: int, params: Params, avoidance: bool, rows_infeasible: bool) -> str:
-    """Why the arm touched an obstacle at step ``k``: the conditions that held then (``+``-joined), or ``none``.
-
-    ``joint_limit``: a joint inside the margin ``vartheta`` of its position limit; ``accel_saturated``: a joint's
-    commanded acceleration at its folded bound; ``rows_infeasible``: no acceleration within the joint bounds meets
-    every obstacle row (checked exactly at that step, whatever the solver); ``tracking_relaxed``: tracking gave way;
-    ``no_avoidance``: the obstacle rows were off. The flags logged by the solver count over the last
-    :data:`CAUSE_WINDOW` seconds before contact.
-    """
-    from armsim.controller.terms import acceleration_bounds
-
-    window = slice(max(0, k - int(round(CAUSE_WINDOW / params.dt))), k + 1)
-    causes = []
-    if not avoidance:
-        causes.append("no_avoidance")
-    if np.any(np.abs(log["q"][window]) >= params.q_limit - params.vartheta):
-        causes.append("joint_limit")
-    saturated = False
-    for j in range(window.start, window.stop):
-        lo, hi, _ = acceleration_bounds(log["q"][j], log["dq"][j], params)
-        ddq = log["ddq"][j]
-        saturated |= bool(np.any((ddq <= lo + 1e-6) | (ddq >= hi - 1e-6)))
-    if saturated:
-        causes.append("accel_saturated")
-    if rows_infeasible or np.any(log["infeasible"][window]):
-        causes.append("rows_infeasible")
-    if np.any(log["tracking_relaxed"][window]):
-        causes.append("tracking_relaxed")
-    return "+".join(causes) or "none"
+    """The reason for the contact at step ``k`` (see :func:`first_contact`)."""
+    return first_contact(log, k, params, avoidance, rows_infeasible)["collision_cause"]
 
 
 def _rows_infeasible_at(scenario: Scenario, log: dict, k: int, params: Params) -> bool:
@@ -72,19 +142,27 @@ def episode_metrics(scenario: Scenario, log: dict, summary: dict, params: Params
     err = np.linalg.norm(log["ee"] - log["ee_des"], axis=1)
     contacts = log["contacts"] > 0
     first = int(np.argmax(contacts)) if contacts.any() else None
-    cause = ""
+    contact = {"collision_cause": "", "collision_conditions": "", "joints_at_limit": "", "infeasible_since": "",
+               "relaxed_since": "", "saturated_since": ""}
     if first is not None:
-        cause = collision_cause(log, first, params, avoidance,
-                                _rows_infeasible_at(scenario, log, first, params))
+        contact = first_contact(log, first, params, avoidance, _rows_infeasible_at(scenario, log, first, params))
+    # Up to the first contact (the whole episode without one): what the controller did, before an infinite-mass
+    # mocap sphere starts to drive the arm.
+    before = slice(0, first + 1 if first is not None else t.size)
+    pre_distance = log["min_distance"][before]
+    pre_q = np.abs(log["q"][before]).max()
     finite = all(np.all(np.isfinite(log[key])) for key in ("q", "dq", "ddq", "ee"))
     return {
+        **contact,
+        "pre_contact_min_clearance": round(float(pre_distance.min()), 9),
+        "pre_contact_intrusion": round(max(0.0, d - float(pre_distance.min())), 9),
+        "pre_contact_joint_limit_margin": round(params.q_limit - float(pre_q), 9),
         "min_clearance": round(summary["min_distance"], 9),
         "min_surface_clearance": round(float(surface.min()), 9),
         "min_clearance_time": round(summary["min_distance_time"], 3),
         "collision": summary["contact_steps"] > 0,
         "contact_steps": summary["contact_steps"],
         "first_contact_time": "" if first is None else round(float(t[first]), 3),
-        "collision_cause": cause,
         "intrusion": round(max(0.0, d - summary["min_distance"]), 9),
         "intrusion_steps": int((log["min_distance"] < d - 1e-9).sum()),
         "max_tracking_error": round(summary["max_tracking_error"], 9),

@@ -38,6 +38,13 @@ def _rates(rows: list[dict]) -> dict:
             "intrusions_over_2mm": intrusions, "intrusion_rate": intrusions / n if n else None}
 
 
+def _spread(values: list[float]) -> dict:
+    """How many of ``values`` are positive, and their median and largest (the "since when" columns [s])."""
+    positive = np.array([v for v in values if v > 0])
+    return {"episodes": int(positive.size), "median_s": float(np.median(positive)) if positive.size else None,
+            "max_s": float(positive.max()) if positive.size else None}
+
+
 def summarize_sweep(rows: list[dict], options: SweepOptions, seconds: float, workers: int, ran: int) -> dict:
     """The sweep's ``summary.json``: rates overall, by fastest speed and by obstacle count, with and without
     avoidance; failures; throughput."""
@@ -60,10 +67,21 @@ def summarize_sweep(rows: list[dict], options: SweepOptions, seconds: float, wor
             if _flag(r, "collision"):
                 causes[r["collision_cause"]] = causes.get(r["collision_cause"], 0) + 1
         clearance = np.array([_num(r, "min_clearance") for r in arm])
+        collided = [r for r in arm if _flag(r, "collision")]
+        pre = np.array([_num(r, "pre_contact_min_clearance") for r in arm])
         summary["with_avoidance" if avoidance else "without_avoidance"] = {
             **_rates(arm), "by_max_speed": by_speed,
             "by_obstacle_count": {str(c): _rates([r for r in arm if int(r["n_obstacles"]) == c]) for c in counts},
+            "by_stratum": {name: _rates(chosen) for name in ("nominal", "hard")
+                           if (chosen := [r for r in arm if r.get("stratum") == name])},
             "collision_causes": causes,
+            # Up to the first contact: what the controller did before the obstacle drove the arm.
+            "pre_contact_min_clearance": float(np.nanmin(pre)) if pre.size else None,
+            "pre_contact_intrusions_over_2mm": int(sum(_num(r, "pre_contact_intrusion") > 0.002 for r in arm)),
+            "pre_contact_limit_crossings": int(sum(_num(r, "pre_contact_joint_limit_margin") < 0 for r in arm)),
+            "collisions_with_a_joint_at_its_limit": int(sum(bool(r["joints_at_limit"]) for r in collided)),
+            "infeasible_before_contact": _spread([_num(r, "infeasible_since") for r in collided]),
+            "saturated_before_contact": _spread([_num(r, "saturated_since") for r in collided]),
             "min_clearance": float(clearance.min()), "median_min_clearance": float(np.median(clearance)),
             "max_tracking_error_median": float(np.median([_num(r, "max_tracking_error") for r in arm])),
             "relaxed_steps": int(sum(int(r["relaxed_steps"]) for r in arm)),

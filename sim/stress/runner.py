@@ -12,7 +12,7 @@ from armsim.controller.params import DEFAULT_CONTROLLER
 from armsim.controller.solvers import DEFAULT_QP_SOLVER
 from armsim.sim.scenarios import RunOptions, Scenario
 from armsim.sim.stress.episodes import StressConfig, make_episode
-from armsim.sim.stress.metrics import episode_metrics
+from armsim.sim.stress.metrics import episode_metrics, stratum
 from armsim.sim.stress.store import COLUMNS
 
 
@@ -46,7 +46,8 @@ def run_episode(task: EpisodeTask) -> dict:
         return {name: row.get(name, "") for name in COLUMNS}
     row = {"episode": task.index, "seed": task.seed, "path": episode.path, "n_obstacles": len(episode.motions),
            "motions": ";".join(episode.motions), "speeds": ";".join(f"{s:.6f}" for s in episode.speeds),
-           "max_speed": round(episode.max_speed, 6)}
+           "max_speed": round(episode.max_speed, 6),
+           "stratum": stratum(len(episode.motions), episode.max_speed)}
     options = RunOptions(mode=task.mode, avoidance=task.avoidance, solver=task.solver, qp_solver=task.qp_solver,
                          controller=task.controller)
     merged = {**scenario_row(episode.scenario, options, task.config.safety_distance), **row}

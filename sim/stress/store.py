@@ -15,6 +15,9 @@ COLUMNS = (
     "first_contact_time", "collision_cause", "intrusion", "intrusion_steps", "max_tracking_error",
     "rms_tracking_error", "relaxed_steps", "infeasible_steps", "max_obstacle_violation", "solver_failures",
     "joint_limit_margin", "joint_limit_violations", "nonfinite", "error", "wall_time",
+    # Up to the first contact, and what held there (see armsim.sim.stress.metrics.first_contact).
+    "collision_conditions", "joints_at_limit", "infeasible_since", "relaxed_since", "saturated_since",
+    "pre_contact_min_clearance", "pre_contact_intrusion", "pre_contact_joint_limit_margin", "stratum",
 )
 #: Columns that are not deterministic (left out when sweeps are compared).
 NONDETERMINISTIC = ("wall_time",)
