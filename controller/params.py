@@ -10,12 +10,16 @@ from armsim.controller.errors import InvalidParameterError
 
 #: How joint angle limits become acceleration bounds (``Params.joint_limits``).
 JOINT_LIMIT_MODES = ("viable", "paper")
+#: How the obstacle rows are built (``Params.obstacle_rows``).
+OBSTACLE_ROW_MODES = ("brakeable", "second_order")
 
 #: The controllers (``--controller``): each is a set of parameter changes on top of :class:`Params`, independent of
-#: the QP solver. ``paper``: the paper's fold of the joint limits (the first version's controller, whose runs
-#: reproduce the paper's tables); ``reactive``: the one-step QP with joint limits that hold (a discrete-time
-#: viability bound).
-CONTROLLERS: dict[str, dict] = {"paper": {"joint_limits": "paper"}, "reactive": {"joint_limits": "viable"}}
+#: the QP solver. ``paper``: the paper's fold of the joint limits and its barrier rows (the first version's
+#: controller, whose runs reproduce the paper's tables); ``reactive``: the one-step QP with joint limits that
+#: hold (a discrete-time viability bound) and rows that brake early for a fast approach, with the deceleration the
+#: bounds allow.
+CONTROLLERS: dict[str, dict] = {"paper": {"joint_limits": "paper", "obstacle_rows": "second_order"},
+                                "reactive": {"joint_limits": "viable", "obstacle_rows": "brakeable"}}
 DEFAULT_CONTROLLER = "reactive"
 
 #: Link lengths of the paper's planar arm [m] (Table 1; DH a_i, alpha = d = 0).
@@ -56,6 +60,11 @@ class Params:
             ``q_limit - vartheta`` with the acceleration it has, after this control step (a discrete-time
             viability bound, :func:`~controller.terms.joint_bounds.braking_bound`); ``"paper"``: the paper's fold
             ``kappa1 (q_max - vartheta - q)`` (with ``angle_damping``), which lets a fast joint coast past its limit.
+        obstacle_rows: ``"brakeable"`` (the default): each row also brakes early enough for a fast approach, with
+            the deceleration the bounds allow (:func:`~controller.terms.obstacle.brake_early`);
+            ``"second_order"``: the paper's barrier row alone.
+        braking_gain: decay rate the braking barrier ``h - h'^2 / (2 A)`` may not exceed [1/s].
+        braking_band: the braking barrier acts once cancelling the approach needs more than this [m].
     """
 
     dt: float = 1e-3
@@ -80,10 +89,13 @@ class Params:
     barrier: str = "exact"
     relax_weight: float = 1e6
     joint_limits: str = "viable"
+    obstacle_rows: str = "brakeable"
+    braking_gain: float = 7.0
+    braking_band: float = 1e-3
 
     def __post_init__(self) -> None:
         positive = ("dt", "safety_distance", "k1", "k2", "kappa1", "kappa2", "q_limit", "dq_limit",
-                    "ddq_limit", "eps", "relax_weight")
+                    "ddq_limit", "eps", "relax_weight", "braking_gain", "braking_band")
         non_negative = ("beta", "gamma", "vartheta", "w1", "w2", "d1")
         for name in positive + non_negative:
             value = getattr(self, name)
@@ -110,6 +122,9 @@ class Params:
         if self.joint_limits not in JOINT_LIMIT_MODES:
             raise InvalidParameterError(f"parameter joint_limits={self.joint_limits!r}; allowed: "
                                         f"{', '.join(map(repr, JOINT_LIMIT_MODES))}")
+        if self.obstacle_rows not in OBSTACLE_ROW_MODES:
+            raise InvalidParameterError(f"parameter obstacle_rows={self.obstacle_rows!r}; allowed: "
+                                        f"{', '.join(map(repr, OBSTACLE_ROW_MODES))}")
         if not isinstance(self.avoidance, bool):
             raise InvalidParameterError(f"parameter avoidance={self.avoidance!r} must be True or False")
 

@@ -16,7 +16,7 @@ from armsim.controller.params import Params
 from armsim.controller.problem import QP
 from armsim.controller.terms.bicriteria import _objective
 from armsim.controller.terms.joint_bounds import _bounds
-from armsim.controller.terms.obstacle import _barrier_rows
+from armsim.controller.terms.obstacle import _barrier_rows, brake_early
 from armsim.controller.terms.tracking import _feedback
 
 #: Solver status names, in the order of their codes (``StepWorkspace.result[0]``, the log's ``solver_status``).
@@ -37,7 +37,8 @@ def parameter_vector(params: Params) -> np.ndarray:
     p = params
     return np.array([p.beta, p.gamma, p.q_limit, p.dq_limit, p.ddq_limit, p.kappa1, p.kappa2, p.vartheta,
                      p.angle_damping, p.safety_distance, p.k1, p.k2, p.w1, p.w2, p.d1,
-                     float(p.joint_limits == "viable"), p.dt], dtype=float)
+                     float(p.joint_limits == "viable"), p.dt, float(p.obstacle_rows == "brakeable"),
+                     p.braking_gain, p.braking_band], dtype=float)
 
 
 class StepWorkspace:
@@ -116,6 +117,7 @@ def _build_step(q, dq, lengths, q_home, r, dr, ddr, pos, vel, acc, avoid, pvec, 
     kappa1, kappa2, vartheta, damping, safety = pvec[5], pvec[6], pvec[7], pvec[8], pvec[9]
     k1, k2, w1, w2, d1 = pvec[10], pvec[11], pvec[12], pvec[13], pvec[14]
     viable, dt = pvec[15] > 0.5, pvec[16]
+    brakeable, braking_gain, braking_band = pvec[17] > 0.5, pvec[18], pvec[19]
     direction, _, points, omega, centripetal = _forward(q, dq, lengths)
     ee[0], ee[1] = points[n, 0], points[n, 1]
     point_jacobian_into(points, n - 1, 1.0, A)
@@ -129,8 +131,11 @@ def _build_step(q, dq, lengths, q_home, r, dr, ddr, pos, vel, acc, avoid, pvec, 
     distance_out[:] = distance
     normal_out[:] = normal
     if avoid:
-        rows_G, rows_h = _barrier_rows(points, centripetal, direction, omega, dq, lam, normal, distance, vel, acc,
-                                       safety, k1, k2, sliding)
+        rows_G, rows_h, rate = _barrier_rows(points, centripetal, direction, omega, dq, lam, normal, distance, vel,
+                                             acc, safety, k1, k2, sliding)
+        if brakeable:
+            brake_early(rows_G, rows_h, rate, (distance - safety).ravel(), lo, hi, k1, k2, braking_gain,
+                               braking_band)
         G[:] = rows_G
         h[:] = rows_h
     _objective(q, q_home, w1, w2, d1, H, c)

@@ -8,6 +8,7 @@ import numpy as np
 from numba import njit
 
 from armsim.controller.errors import ArmSimError
+from armsim.controller.params import Params
 from armsim.sim import mjc
 from armsim.sim.mjc import FUNCTIONS, addresses
 from armsim.sim.model import DEFAULT_SCENE, Scene, load_scene
@@ -34,13 +35,19 @@ class MujocoPlant:
         obstacle_kind: ``None``, ``"solid"`` or ``"ghost"`` (see :func:`~sim.model.load_scene`).
         scene_path: MJCF scene.
         reference_window: (angle [rad], velocity [rad/s]) the reference may lead the measurement by.
+        joint_limits: (angle [rad], velocity [rad/s]) limits the servo reference is clipped to (default: the
+            paper's, ``Params``).
     """
 
     def __init__(self, scenario, mode: str = "physics", dt: float = 1e-3, safety_distance: float = 0.1,
-                 obstacle_kind: str | None = None, scene_path=DEFAULT_SCENE, reference_window=(0.02, 0.5)):
+                 obstacle_kind: str | None = None, scene_path=DEFAULT_SCENE, reference_window=(0.02, 0.5),
+                 joint_limits=None):
         if mode not in ("physics", "kinematic"):
             raise ArmSimError(f"mode {mode!r}; allowed: 'physics', 'kinematic'")
         self.mode = mode
+        if joint_limits is None:
+            joint_limits = (Params().q_limit, Params().dq_limit)
+        self.joint_limits = tuple(float(v) for v in joint_limits)  # (q_limit [rad], dq_limit [rad/s]) of the servos
         self.dt = dt
         self.reference_window = reference_window
         self.scene: Scene = load_scene(scenario.obstacles, scene_path, safety_distance, obstacle_kind)
@@ -111,7 +118,8 @@ class MujocoPlant:
         window_q, window_dq = self.reference_window
         self.reference_clamp_steps += _servo_step(FUNCTIONS, model, data, self.q_ref, self.dq_ref, q, dq, ddq, window_q,
                                                   window_dq, self.model.opt.timestep, self.dt, self._plan,
-                                                  self._ctrl, index["pos_actuator"], index["vel_actuator"])
+                                                  self._ctrl, index["pos_actuator"], index["vel_actuator"],
+                                                  *self.joint_limits)
         for j in range(1, self.substeps):
             self._set_ctrl(self._plan[j, 0], self._plan[j, 1])
             mujoco.mj_step(self.model, self.data)
@@ -126,7 +134,7 @@ class MujocoPlant:
     def column_bytes_per_step(n: int, n_links: int, n_obst: int) -> int:
         """Memory of one row of :meth:`extra_columns` and its raw buffers [bytes]."""
         pairs = n_links * n_obst
-        return 8 * (pairs * (1 + 6 + 1 + 2) + 1 + n) + 2
+        return 8 * (pairs * (1 + 6 + 1 + 2) + 1 + 2 * n) + 2
 
     def extra_columns(self, n_steps: int, n_links: int, n_obst: int) -> dict[str, np.ndarray]:
         self._raw_surface = np.zeros((n_steps, n_links, n_obst))  # mj_geomDistance, surface to surface [m]
@@ -137,13 +145,16 @@ class MujocoPlant:
             "contacts": np.zeros(n_steps, dtype=np.int16),
             "joint_tracking_error": np.zeros(n_steps),
             "q_ref": np.zeros((n_steps, self.q_ref.size)),
+            "dq_ref": np.zeros((n_steps, self.q_ref.size)),
         }
-        self._col_q_ref, self._col_contacts = columns["q_ref"], columns["contacts"]
+        self._col_q_ref, self._col_dq_ref = columns["q_ref"], columns["dq_ref"]
+        self._col_contacts = columns["contacts"]
         return columns
 
     def record(self, log: dict, k: int) -> None:
         """Step ``k``: MuJoCo's distance queries, arm-obstacle contacts, the reference and the servo error."""
         self._col_q_ref[k] = self.q_ref
+        self._col_dq_ref[k] = self.dq_ref
         if self.data.ncon:
             self._col_contacts[k] = self.arm_obstacle_contacts()
         model, data = self._address
@@ -214,12 +225,15 @@ def _advance_joints(qpos, qvel, qpos_index, dof_index, ddq, dt, q_out, dq_out): 
 
 @njit(cache=True)
 def _servo_step(functions, model, data, q_ref, dq_ref, q, dq, ddq, window_q, window_dq, h, dt, plan, ctrl, pos_actuator,
-                vel_actuator):  # pragma: no cover - compiled
+                vel_actuator, q_limit, dq_limit):  # pragma: no cover - compiled
     """Physics mode, one control step of the joint reference, in place, then MuJoCo's second half-step.
 
     The reference is first kept within the window of the measurement (anti-windup), then integrates ``ddq``;
     ``plan[j]`` is its value at the end of physics sub-step ``j`` (length ``h``); ``plan[0]`` goes into the servos'
     ``ctrl`` before ``mj_step2``; ``q_ref, dq_ref`` end at the end of the step. Returns 1 if the window acted.
+    The servos are never commanded past the joint limits ``q_limit`` [rad], ``dq_limit`` [rad/s]: the reference is
+    clipped to them (the controller's bounds keep it inside already; the window, following a joint that a contact
+    drives, or the servo's lag, could otherwise carry it out).
     """
     clamped = 0
     for i in range(q.size):
@@ -227,15 +241,20 @@ def _servo_step(functions, model, data, q_ref, dq_ref, q, dq, ddq, window_q, win
         start_dq = min(max(dq_ref[i], dq[i] - window_dq), dq[i] + window_dq)
         if start_q != q_ref[i] or start_dq != dq_ref[i]:
             clamped = 1
-        q_ref[i], dq_ref[i] = start_q, start_dq
+        q_ref[i] = min(max(start_q, -q_limit), q_limit)
+        dq_ref[i] = min(max(start_dq, -dq_limit), dq_limit)
     for j in range(plan.shape[0]):
         plan[j, 0], plan[j, 1] = integrate_reference(q_ref, dq_ref, ddq, (j + 1) * h)
+        for i in range(q.size):
+            plan[j, 0, i] = min(max(plan[j, 0, i], -q_limit), q_limit)
+            plan[j, 1, i] = min(max(plan[j, 1, i], -dq_limit), dq_limit)
     for i in range(q.size):
         ctrl[pos_actuator[i]] = plan[0, 0, i]
         ctrl[vel_actuator[i]] = plan[0, 1, i]
     end_q, end_dq = integrate_reference(q_ref, dq_ref, ddq, dt)
-    q_ref[:] = end_q
-    dq_ref[:] = end_dq
+    for i in range(q.size):
+        q_ref[i] = min(max(end_q[i], -q_limit), q_limit)
+        dq_ref[i] = min(max(end_dq[i], -dq_limit), dq_limit)
     mjc.call(functions[mjc.STEP2], model, data)
     return clamped
 

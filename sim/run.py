@@ -322,7 +322,8 @@ def make_plant(scenario: Scenario, options: RunOptions, params: Params, scene_pa
     from armsim.sim.physics import MujocoPlant
 
     return MujocoPlant(scenario, mode=options.mode, dt=params.dt, safety_distance=params.safety_distance,
-                       obstacle_kind=options.obstacle_kind, scene_path=scene_path or DEFAULT_SCENE)
+                       obstacle_kind=options.obstacle_kind, scene_path=scene_path or DEFAULT_SCENE,
+                       joint_limits=(params.q_limit, params.dq_limit))
 
 
 def _initial_intrusion(scenario: Scenario, chain: PlanarChain, params: Params) -> list[str]:

@@ -37,9 +37,17 @@ def summarize(log: dict, scenario, options, params: Params, wall_time: float, co
     err = np.linalg.norm(log["ee"] - log["ee_des"], axis=1)
     after = t >= 1.0
     tol = 1e-9
-    limits_broken = ((np.abs(log["q"]) > params.q_limit + tol).any(axis=1)
-                     | (np.abs(log["dq"]) > params.dq_limit + tol).any(axis=1)
+    # Under physics the measured joints trail the controller's reference by the servo error: a step counts as past
+    # a limit when the measured angle or velocity is past it by more than the servo's error at that step (the
+    # reference itself, the controller's command, is checked strictly). Kinematic runs have no servo: strict.
+    servo_q = np.abs(log["q"] - log["q_ref"]) if "q_ref" in log else 0.0
+    servo_dq = np.abs(log["dq"] - log["dq_ref"]) if "dq_ref" in log else 0.0
+    limits_broken = ((np.abs(log["q"]) > params.q_limit + tol + servo_q).any(axis=1)
+                     | (np.abs(log["dq"]) > params.dq_limit + tol + servo_dq).any(axis=1)
                      | (np.abs(log["ddq"]) > params.ddq_limit + tol).any(axis=1))
+    if "q_ref" in log:
+        limits_broken |= ((np.abs(log["q_ref"]) > params.q_limit + tol).any(axis=1)
+                          | (np.abs(log["dq_ref"]) > params.dq_limit + tol).any(axis=1))
     has_obstacles = np.isfinite(log["min_distance"]).any()
     i_min = int(np.argmin(log["min_distance"])) if has_obstacles else 0
     summary = {
@@ -61,6 +69,7 @@ def summarize(log: dict, scenario, options, params: Params, wall_time: float, co
         "max_abs_q": float(np.abs(log["q"]).max()),
         "max_abs_dq": float(np.abs(log["dq"]).max()),
         "max_abs_ddq": float(np.abs(log["ddq"]).max()),
+        "max_joint_velocity_error": float(np.max(servo_dq)),
         "relaxed_steps": int(log["tracking_relaxed"].sum()),
         "infeasible_steps": int(log["infeasible"].sum()),
         "max_obstacle_violation": float(log["obstacle_violation"].max()),

@@ -102,7 +102,8 @@ def test_the_episode_that_crossed_a_limit_keeps_it_with_the_reactive_controller(
         warnings.simplefilter("ignore")
         summary = run_scenario(limit_herding_episode, RunOptions(mode=mode, solver=solver,
                                                                  obstacle_kind=kind)).summary
-    assert summary["joint_limit_violations"] == 0
+    assert summary["joint_limit_violations"] == 0  # measured: within the servo error of the limits (physics)
+    assert summary["max_abs_dq"] <= params.dq_limit + summary["max_joint_velocity_error"] + 1e-9
     if kind == "solid":
         assert summary["max_abs_q"] <= params.q_limit
     else:
@@ -139,3 +140,64 @@ def test_unknown_controller_and_joint_limit_mode_are_refused():
         Params().for_controller("mpc")
     with pytest.raises(InvalidParameterError, match="joint_limits"):
         Params(joint_limits="soft")
+
+
+# ------------------------------------------------------------------------------------------ rows the bounds keep
+
+def _random_step(rng, chain, params):
+    from armsim.controller import ObstacleState, PathSample, build_qp
+
+    q = rng.uniform(-1.9, 1.9, 4)
+    dq = rng.uniform(-2, 2, 4)
+    state = chain.state(q, dq)
+    link = rng.integers(0, 4)
+    a, b = state.points[link], state.points[link + 1]
+    normal = np.array([-(b - a)[1], (b - a)[0]]) / np.linalg.norm(b - a)
+    centre = a + rng.uniform(0.2, 0.8) * (b - a) + rng.uniform(0.08, 0.3) * normal
+    velocity = -rng.uniform(0.0, 2.0) * normal + rng.normal(0, 0.2, 2)
+    obstacles = ObstacleState(centre[None], velocity[None], rng.normal(0, 0.5, (1, 2)))
+    qp, near, _ = build_qp(state, q, PathSample(state.ee, np.zeros(2), np.zeros(2)), obstacles, params)
+    return qp, near
+
+
+def test_brakeable_rows_only_tighten_and_start_braking_earlier_for_a_fast_approach():
+    """Over 2000 seeded random states and approaching obstacles (up to 2 m/s): a reactive row is never looser than
+    the paper's, and where the approach is fast and the braking barrier binds it is tighter; its extra demand never
+    exceeds what the acceleration box can deliver."""
+    from armsim.controller import PAPER_LINK_LENGTHS, PlanarChain
+
+    chain = PlanarChain(PAPER_LINK_LENGTHS)
+    rng = np.random.default_rng(5)
+    tighter = 0
+    second_order = Params().replace(obstacle_rows="second_order")
+    for _ in range(2000):
+        seed = int(rng.integers(1 << 32))
+        brakeable, _ = _random_step(np.random.default_rng(seed), chain, Params())
+        paper_rows, _ = _random_step(np.random.default_rng(seed), chain, second_order)
+        np.testing.assert_array_equal(brakeable.G, paper_rows.G)
+        assert np.all(brakeable.h <= paper_rows.h + 1e-12)
+        changed = brakeable.h < paper_rows.h - 1e-9
+        least = np.minimum(brakeable.G * brakeable.lo, brakeable.G * brakeable.hi).sum(axis=1)
+        assert np.all(brakeable.h[changed] >= least[changed] - 1e-9)  # at most full braking
+        tighter += int(changed.any())
+    assert tighter > 100
+
+
+def test_braking_row_starts_braking_far_out_for_a_fast_approach_and_leaves_a_slow_one():
+    """A fast approach still far out (1 m/s at 0.3 m: the second-order row is satisfiable) gets a tighter row,
+    never past full braking; a slow approach keeps the barrier row as it was."""
+    from armsim.controller.terms.obstacle import brake_early
+
+    G = np.array([[1.0, -0.5]])
+    lo, hi = np.array([-2.0, -2.0]), np.array([2.0, 2.0])
+    least = -3.0  # min over the box of G x
+    k1 = k2 = 7.0
+    for rate, gap, tighter in [(-1.0, 0.3, True), (-0.01, 0.2, False)]:
+        drift = 0.5
+        h = np.array([(k1 + k2) * rate + k1 * k2 * gap + drift])
+        original = h.copy()
+        brake_early(G, h, np.array([rate]), np.array([gap]), lo, hi, k1, k2, 7.0, 1e-3)
+        if tighter:
+            assert least <= h[0] < original[0] - 0.1
+        else:
+            assert h[0] == original[0]

@@ -94,8 +94,9 @@ def test_bad_stress_config_is_refused(field, value):
 # ------------------------------------------------------------------------------------------------ safety first
 
 def _squeeze_qp():
-    """Link 2 with an obstacle 0.1 m away closing at 1 m/s: no ddq within the bounds meets its row."""
-    chain, params = PlanarChain(PAPER_LINK_LENGTHS), Params()
+    """Link 2 with an obstacle 0.1 m away closing at 1 m/s: no ddq within the bounds meets its row (the paper's
+    rows: the reactive controller's rows never ask more than the bounds give, tests/test_joint_limits.py)."""
+    chain, params = PlanarChain(PAPER_LINK_LENGTHS), Params().for_controller("paper")
     q = np.array(SCENARIOS["circle-static"].q0)
     state = chain.state(q, np.zeros(4))
     direction = (state.points[2] - state.points[1]) / np.linalg.norm(state.points[2] - state.points[1])

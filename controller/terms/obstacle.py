@@ -13,7 +13,8 @@ from armsim.controller.problem import ObstacleState
 
 def obstacle_rows(state: ChainState, near: NearestPoints, obstacles: ObstacleState,
                   params: Params) -> tuple[np.ndarray, np.ndarray]:
-    """Rows ``J_o ddq <= mu``: the barrier ``h = D - d`` with ``h'' + (k1 + k2) h' + k1 k2 h >= 0``.
+    """Rows ``J_o ddq <= mu``: the barrier ``h = D - d`` with ``h'' + (k1 + k2) h' + k1 k2 h >= 0`` (and, with
+    ``params.obstacle_rows == "brakeable"``, the early braking of :func:`brake_early`).
 
     ``J_o = -n^T J_A`` with ``J_A`` the Jacobian of the link's material point at the nearest ``lam`` (held
     fixed), ``n`` the unit vector from the obstacle centre B to that point, and
@@ -34,9 +35,16 @@ def obstacle_rows(state: ChainState, near: NearestPoints, obstacles: ObstacleSta
     Returns:
         (G, h): G (L*K, n), h (L*K,); row ``l*K + k`` is link l against obstacle k.
     """
-    return _barrier_rows(state.points, state.centripetal, state.direction, state.omega, state.dq, near.lam,
-                         near.normal, near.distance, obstacles.vel, obstacles.acc, params.safety_distance, params.k1,
-                         params.k2, params.barrier == "exact")
+    G, h, rate = _barrier_rows(state.points, state.centripetal, state.direction, state.omega, state.dq, near.lam,
+                               near.normal, near.distance, obstacles.vel, obstacles.acc, params.safety_distance,
+                               params.k1, params.k2, params.barrier == "exact")
+    if params.obstacle_rows == "brakeable":  # with the step's acceleration bounds, as the builder does
+        from armsim.controller.terms.joint_bounds import acceleration_bounds
+
+        lo, hi, _ = acceleration_bounds(state.q, state.dq, params)
+        brake_early(G, h, rate, (near.distance - params.safety_distance).ravel(), lo, hi, params.k1, params.k2,
+                    params.braking_gain, params.braking_band)
+    return G, h
 
 
 @njit(cache=True)
@@ -47,6 +55,7 @@ def _barrier_rows(points, centripetal, direction, omega, dq, lam, normal, distan
     n = dq.size
     G = np.empty((n_links * n_obst, n))
     h = np.empty(n_links * n_obst)
+    rate = np.empty(n_links * n_obst)  # h' of each row [m/s]
     jac = np.empty((2, n))
     for link in range(n_links):
         for k in range(n_obst):
@@ -60,6 +69,7 @@ def _barrier_rows(points, centripetal, direction, omega, dq, lam, normal, distan
                 vx += jac[0, j] * dq[j]
                 vy += jac[1, j] * dq[j]
             along = nx * vx + ny * vy  # h' = n . v
+            rate[row] = along
             dist = max(distance[link, k], 1e-9)
             ndot_x = (vx - nx * along) / dist
             ndot_y = (vy - ny * along) / dist
@@ -70,6 +80,40 @@ def _barrier_rows(points, centripetal, direction, omega, dq, lam, normal, distan
                 # The nearest point slides along the link: D'' of the true distance is smaller than the material
                 # point's by (f_tlam)^2 / f_lamlam = (v.u + w D n.u_perp)^2 / D.
                 ux, uy = direction[link, 0], direction[link, 1]
-                rate = vx * ux + vy * uy + omega[link] * dist * (-nx * uy + ny * ux)
-                h[row] -= rate * rate / dist
-    return G, h
+                slide = vx * ux + vy * uy + omega[link] * dist * (-nx * uy + ny * ux)
+                h[row] -= slide * slide / dist
+    return G, h, rate
+
+
+@njit(cache=True)
+def brake_early(G, h, rate, gap, lo, hi, k1, k2, braking_gain, braking_band):  # pragma: no cover - compiled
+    """Rows that start braking early enough for a fast approach, with the deceleration the bounds allow (in place).
+
+    With ``h'' = -G_j ddq + c_j`` (``c_j`` the row's drift), the box ``lo <= ddq <= hi`` allows at most
+    ``A = c_j - min_box G_j ddq``; the box includes the joint angle limits' braking bounds, so a joint near its
+    limit lowers ``A``. When closing (``h' < 0``) and cancelling the approach at ``A`` needs more than
+    ``braking_band`` [m], ``s = h'^2 / (2 A)``, the braking barrier ``h_b = h - s`` may decay no faster than
+    ``braking_gain`` [1/s]: ``h_b' >= -braking_gain h_b``, i.e. (``A`` held) ``h'' >= A (1 + braking_gain h_b / h')``,
+    capped at full braking ``A``, which it asks exactly when ``h_b`` reaches 0. The row keeps the larger of that and
+    the second-order barrier's demand ``-(k1 + k2) h' - k1 k2 h``: braking starts earlier, and where the
+    second-order row already asks more than the box gives it is left as it is (capping it there let the network's
+    obstacle multipliers relax and cost clearance: docs/safety.md).
+
+    Args:
+        G: (r, n) rows; h: (r,) right sides, changed in place; rate: (r,) ``h'`` [m/s]; gap: (r,) ``h = D - d`` [m];
+        lo, hi: (n,) acceleration bounds [rad/s^2]; k1, k2: the barrier's gains [1/s].
+    """
+    for j in range(h.size):
+        if rate[j] >= 0.0:
+            continue
+        least = 0.0
+        for i in range(lo.size):
+            least += min(G[j, i] * lo[i], G[j, i] * hi[i])
+        drift = h[j] - (k1 + k2) * rate[j] - k1 * k2 * gap[j]
+        best = drift - least  # the largest h'' the box allows
+        if best <= 0.0:
+            continue
+        stop = rate[j] * rate[j] / (2.0 * best)
+        if stop > braking_band:
+            braking = min(best * (1.0 + braking_gain * (gap[j] - stop) / rate[j]), best)
+            h[j] = min(h[j], drift - braking)
