@@ -32,7 +32,7 @@ def _barrier_identity(barrier, G_row, h_row, ddq, params, step=1e-4):
 
 def test_paper_obstacle_row_is_the_barrier_of_the_fixed_material_point(chain, rng):
     """``mu - J_o ddq = h'' + (k1+k2) h' + k1 k2 h`` for h = |A - B| - d with lam fixed, by finite differences."""
-    params = Params(barrier="paper")
+    params = Params(barrier="paper", obstacle_rows="second_order")  # the barrier row alone
     for _ in range(10):
         q, dq, ddq = rng.uniform(-1.5, 1.5, 4), rng.uniform(-1, 1, 4), rng.uniform(-2, 2, 4)
         B, dB, ddB = rng.uniform(-0.5, 0.5, (2, 2)), rng.uniform(-0.2, 0.2, (2, 2)), rng.uniform(-0.5, 0.5, (2, 2))
@@ -141,6 +141,7 @@ def test_unknown_parameter_is_refused(params):
 
 def test_exact_obstacle_row_is_the_barrier_of_the_true_distance_to_the_link(chain, params, rng):
     """Default rows: the same identity for h = min over the link of |A - B| - d (the nearest point slides)."""
+    params = params.replace(obstacle_rows="second_order")  # the barrier row alone (the braking row: test_joint_limits)
     from armsim.controller.geometry import nearest_points as nearest
 
     checked_inside = 0
