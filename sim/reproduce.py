@@ -220,6 +220,8 @@ def reproduce(out_dir, mode: str = "physics", workers: int = 2, videos: str = "a
                        for label in ("with avoidance", "without avoidance")},
         "drift": {s.label: results[run_slug(s.scenario, s.options)]["summary"]["drift_at_periods"]
                   for experiment in ("rmp-vs-man", "three-ring-rmp") for s in table[experiment]},
+        "controllers": [{"label": s.label, **{k: results[run_slug(s.scenario, s.options)]["summary"][k]
+                                              for k in _CONTROLLER_COLUMNS}} for s in table["controllers"]],
         "videos": {slug: f"runs/{slug}/video.mp4" for slug in with_video},
         "compare_videos": {name: info["path"] for name, info in compares.items()},
         "figures": {name: str(path.relative_to(out)) for name, path in figures.items()},
@@ -234,6 +236,10 @@ def reproduce(out_dir, mode: str = "physics", workers: int = 2, videos: str = "a
     (out / "report.html").write_text(html_report(report, out))
     return report
 
+
+#: What the paper's and the reactive controller are compared on (the report's controllers table).
+_CONTROLLER_COLUMNS = ("min_distance", "max_tracking_error_after_1s", "max_abs_q", "max_abs_dq",
+                       "joint_limit_violations", "relaxed_steps")
 
 _SUMMARY_COLUMNS = ("max_tracking_error", "max_tracking_error_after_1s", "min_distance", "min_distance_time",
                     "joint_limit_violations", "relaxed_steps", "contact_steps", "max_distance_disagreement",
@@ -262,6 +268,14 @@ def _markdown_sections(report: dict) -> list[tuple[str, list[str]]]:
         for p in periods:
             lines.append(f"| {label} | {p['period']} | {p['time']:.3f} | {p['drift']:.5f} | {p['drift_norm']:.5f} |")
     sections.append(("Drift |q(kT) - q(0)| at each period", lines))
+    lines = ["| run | min distance [m] | max tracking error after 1 s [m] | max abs q [rad] | max abs dq [rad/s] | "
+             "steps past a limit | relaxed steps |", "|---|---|---|---|---|---|---|"]
+    for row in report["controllers"]:
+        lines.append(f"| {row['label']} | {_fmt(row['min_distance'])} | "
+                     f"{_fmt(row['max_tracking_error_after_1s'], '.2e')} | {row['max_abs_q']:.4f} | "
+                     f"{row['max_abs_dq']:.4f} | {row['joint_limit_violations']} | {row['relaxed_steps']} |")
+    sections.append(("Where the default (reactive) controller differs from the paper's (the tables above are the "
+                     "paper's)", lines))
     lines = ["| run | max tracking error [m] | after 1 s [m] | min distance [m] | at t [s] | joint-limit violations "
              "| relaxed steps | contact steps | MuJoCo disagreement [m] | real time x | wall [s] |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]

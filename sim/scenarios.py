@@ -320,6 +320,14 @@ def experiments(mode: str = "physics") -> dict[str, list[RunSpec]]:
                                RunOptions(mode=mode, controller="paper", solver="rnn-paper"),
                                RunOptions(mode=mode, controller="paper", solver="rnn-paper", avoidance=False,
                                           obstacle_kind="ghost")),
+        # Where the default controller (reactive) differs from the paper's: every scenario with avoidance, and the
+        # three-ring MAN run whose joint drives through its margin, each run with both controllers.
+        "controllers": [spec for name, extra in [*((name, {}) for name in SCENARIOS),
+                                                 ("three-ring", {"duration": 40.0, "d1": 15.0, "objective": "man"})]
+                        for spec in _pair(name, "paper's controller" + (" (MAN, 40 s)" if extra else ""),
+                                          "reactive controller" + (" (MAN, 40 s)" if extra else ""),
+                                          RunOptions(mode=mode, controller="paper", **extra),
+                                          RunOptions(mode=mode, controller="reactive", **extra))],
         # No obstacle rows here, so the obstacle is a ghost: the comparison is of the solvers, not of a collision.
         "pinv-compare": [spec for name in ("circle-static", "three-ring") for spec in _pair(
             name, "network (MAN)", "pseudo-inverse",

@@ -95,3 +95,30 @@ def test_drift_table_is_the_summaries(reproduced):
                 assert max(drifts) < 0.01
             else:
                 assert min(drifts) > 0.1
+
+
+def test_report_sets_the_papers_table_2_beside_ours_for_both_networks(reproduced):
+    from armsim.sim.reproduce import PAPER_TABLE_2
+
+    _, report = reproduced
+    for network in ("default network", "paper's network"):
+        for label, paper_rows in PAPER_TABLE_2.items():
+            table = report["paper_table_2"][network][label]
+            assert [r["t"] for r in table["rows"]] == [t for t, _, _ in paper_rows]
+            for row, (t, point, distance) in zip(table["rows"], paper_rows, strict=True):
+                assert row["paper_point"] == list(point) and row["paper_distance"] == distance
+                assert row["point_deviation"] == pytest.approx(np.hypot(*np.subtract(row["point"], point)))
+            assert table["max_point_deviation"] == max(r["point_deviation"] for r in table["rows"])
+            # The reproduction: within a few millimetres of the paper, row by row.
+            assert table["max_point_deviation"] < 0.005 and table["max_distance_deviation"] < 0.005
+
+
+def test_report_says_where_the_default_controller_differs_from_the_papers(reproduced):
+    out, report = reproduced
+    rows = {row["label"]: row for row in report["controllers"]}
+    assert len(rows) == 8
+    for label, row in rows.items():
+        assert row["joint_limit_violations"] == 0 and row["min_distance"] >= 0.098, label
+    markdown = (out / "report.md").read_text()
+    assert "Where the default (reactive) controller differs from the paper's" in markdown
+    assert "against the paper's Table 2" in markdown
