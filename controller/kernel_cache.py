@@ -13,7 +13,11 @@ import hashlib
 import os
 import shutil
 import sys
+import time
 from pathlib import Path
+
+#: A cache folder of another source version is removed once unused for this long [s].
+STALE_SECONDS = 7 * 24 * 3600
 
 _PACKAGES = (Path(__file__).resolve().parent, Path(__file__).resolve().parent.parent / "sim")
 
@@ -43,9 +47,11 @@ def configure() -> str | None:
     try:
         if not folder.is_dir():
             folder.mkdir(parents=True, exist_ok=True)
-            for stale in root.glob("numba-*"):  # other versions' kernels
-                if stale != folder:
+            # Other versions' kernels, unused for a week (another checkout may be running its own right now).
+            for stale in root.glob("numba-*"):
+                if stale != folder and time.time() - stale.stat().st_mtime > STALE_SECONDS:
                     shutil.rmtree(stale, ignore_errors=True)
+        os.utime(folder)  # in use
     except OSError:
         return None
     os.environ["NUMBA_CACHE_DIR"] = str(folder)
