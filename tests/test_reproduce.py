@@ -105,7 +105,7 @@ def test_report_sets_the_papers_table_2_beside_ours_for_both_networks(reproduced
         for label, paper_rows in PAPER_TABLE_2.items():
             table = report["paper_table_2"][network][label]
             assert [r["t"] for r in table["rows"]] == [t for t, _, _ in paper_rows]
-            for row, (t, point, distance) in zip(table["rows"], paper_rows, strict=True):
+            for row, (_t, point, distance) in zip(table["rows"], paper_rows, strict=True):
                 assert row["paper_point"] == list(point) and row["paper_distance"] == distance
                 assert row["point_deviation"] == pytest.approx(np.hypot(*np.subtract(row["point"], point)))
             assert table["max_point_deviation"] == max(r["point_deviation"] for r in table["rows"])
