@@ -127,7 +127,10 @@ def test_pseudo_inverse_ignores_joint_limits_the_network_keeps_them():
 
 def test_experiments_cover_the_paper():
     table = experiments("kinematic")
-    assert set(table) == {"avoidance", "rmp-vs-man", "three-ring-rmp", "pinv-compare", "paper-network"}
+    assert set(table) == {"avoidance", "rmp-vs-man", "three-ring-rmp", "pinv-compare", "paper-network", "controllers"}
+    assert [s.options.controller for s in table["controllers"]] == ["paper", "reactive"] * (len(SCENARIOS) + 1)
+    assert all(s.options.controller == "paper" for name, specs in table.items() if name != "controllers"
+               for s in specs)  # the paper's tables come from the paper's controller
     assert len(table["avoidance"]) == 2 * len(SCENARIOS)
     assert {spec.options.d1 for spec in table["three-ring-rmp"]} == {15.0}
     assert [(s.scenario, s.options.solver, s.options.avoidance) for s in table["paper-network"]] == [
