@@ -6,7 +6,6 @@ import argparse
 import os
 import sys
 import warnings
-from pathlib import Path
 
 from armsim.controller.errors import ArmSimError
 from armsim.controller.params import CONTROLLERS, DEFAULT_CONTROLLER
@@ -300,11 +299,8 @@ def cmd_reproduce(args) -> int:
 
     if args.workers < 1:
         raise ArmSimError(f"--workers {args.workers} must be >= 1")
-    if args.videos != "none":
-        from armsim.sim.render import check_video_request
-
-        check_video_request(Path(args.out) / "probe.mp4", args.fps, *args.size)
-    # Interrupted, the runs that finished are kept; the folder is removed only if nothing finished.
+    # Interrupted or refused (reproduce checks the video request first), the runs that finished are kept; the
+    # folder is removed if nothing finished.
     with new_out_dir(args.out, force=args.force, keep_finished=True) as out:
         report = reproduce(out, mode=args.mode, workers=args.workers, videos=args.videos, fps=args.fps,
                            width=args.size[0], height=args.size[1], progress=not args.quiet)
