@@ -135,7 +135,7 @@ def _build_step(q, dq, lengths, q_home, r, dr, ddr, pos, vel, acc, avoid, pvec, 
                                              acc, safety, k1, k2, sliding)
         if brakeable:
             brake_early(rows_G, rows_h, rate, (distance - safety).ravel(), lo, hi, k1, k2, braking_gain,
-                               braking_band)
+                        braking_band)
         G[:] = rows_G
         h[:] = rows_h
     _objective(q, q_home, w1, w2, d1, H, c)

@@ -198,17 +198,6 @@ def _run_options(args, **changes):
     return RunOptions(**{**fields, **changes})
 
 
-def _check_run(scenario, options, plant=None) -> None:
-    """Refuse, before any work, a run whose log cannot fit in memory here."""
-    from armsim.controller import PlanarChain
-    from armsim.sim.run import check_run_memory, controller_params
-
-    params = controller_params(options)
-    n = PlanarChain(scenario.link_lengths).n
-    duration = options.duration if options.duration is not None else scenario.duration
-    check_run_memory(duration, params.dt, n, n, len(scenario.obstacles), plant)
-
-
 def _note_tracking_only(args) -> None:
     if args.solver in TRACKING_ONLY_SOLVERS:
         print(f"note: --solver {args.solver} solves the tracking rows alone: no obstacle rows, no joint bounds "
@@ -232,7 +221,6 @@ def cmd_run(args) -> int:
     params = controller_params(options)
     make_solver(options.solver, params, options.qp_solver)
     plant = make_plant(scenario, options, params, args.model)
-    _check_run(scenario, options, plant)
     _note_tracking_only(args)
     with new_out_dir(args.out, force=args.force) as out:  # removed again if the run fails or is interrupted
         with warnings.catch_warnings():
@@ -281,7 +269,6 @@ def cmd_compare(args) -> int:
     # The shadow passes through the obstacle as the paper's virtual shadow does (a ghost) unless told otherwise.
     shadow_options = _run_options(args, avoidance=False, obstacle_kind=args.obstacle_kind or "ghost")
     check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
-    _check_run(scenario, real_options)
     _note_tracking_only(args)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
