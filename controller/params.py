@@ -17,9 +17,11 @@ OBSTACLE_ROW_MODES = ("brakeable", "second_order")
 #: the QP solver. ``paper``: the paper's fold of the joint limits and its barrier rows (the first version's
 #: controller, whose runs reproduce the paper's tables); ``reactive``: the one-step QP with joint limits that
 #: hold (a discrete-time viability bound) and rows that brake early for a fast approach, with the deceleration the
-#: bounds allow.
+#: bounds allow; ``predictive``: the reactive QP following a plan over a horizon of a second
+#: (:mod:`armsim.controller.predictive`).
 CONTROLLERS: dict[str, dict] = {"paper": {"joint_limits": "paper", "obstacle_rows": "second_order"},
-                                "reactive": {"joint_limits": "viable", "obstacle_rows": "brakeable"}}
+                                "reactive": {"joint_limits": "viable", "obstacle_rows": "brakeable"},
+                                "predictive": {"joint_limits": "viable", "obstacle_rows": "brakeable"}}
 DEFAULT_CONTROLLER = "reactive"
 
 #: Link lengths of the paper's planar arm [m] (Table 1; DH a_i, alpha = d = 0).

@@ -151,6 +151,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="obstacle count range (default 1 5)")
     stress.add_argument("--speed", type=float, nargs=2, metavar=("MIN", "MAX"), default=(0.01, 0.2),
                         help="obstacle speed range [m/s] (default 0.01 0.2)")
+    stress.add_argument("--certify", action="store_true",
+                        help="class every collision episode: unavoidable (reachability bound), avoidable (a planner "
+                             "that knows the obstacles' future, replayed in physics with 0 contacts; kept in "
+                             "certificates/), or undetermined")
     stress.add_argument("--quiet", action="store_true", help="no progress bar")
 
     bench = sub.add_parser("bench", help="print per-step cost of each solver and real-time factors")
@@ -316,7 +320,8 @@ def cmd_stress(args) -> int:
     options = SweepOptions(episodes=args.episodes, seed=args.seed, workers=args.workers, solver=args.solver,
                            qp_solver=args.qp_solver or DEFAULT_QP_SOLVER, mode=args.mode,
                            controller=args.controller, backend=args.backend,
-                           address=args.address, baseline=args.baseline, videos=args.videos, config=config)
+                           address=args.address, baseline=args.baseline, videos=args.videos, certify=args.certify,
+                           config=config)
     from armsim.controller import Params, PlanarChain
     from armsim.controller.params import PAPER_LINK_LENGTHS
     from armsim.sim.run import check_run_memory
@@ -354,6 +359,13 @@ def describe_sweep(summary: dict, out) -> str:
                          f"{s['pre_contact_min_clearance']:.4f} m, {s['pre_contact_limit_crossings']} limit crossings")
             if causes:
                 lines.append(f"    causes: {causes}")
+    cert = summary.get("certification")
+    if cert:
+        rate = cert["collision_rate_in_avoidable_episodes"]
+        classes = ", ".join(f"{name} {count}" for name, count in cert["collision_episodes"].items())
+        lines.append(f"  collisions in avoidable episodes: {cert['collisions_in_avoidable_episodes']} of "
+                     f"{cert['avoidable_episodes']}" + (f" ({100 * rate:.1f}%)" if rate is not None else "")
+                     + f"; collision episodes: {classes}")
     if summary.get("episode_steps_per_second_per_core"):
         lines.append(f"  {summary['episodes_run_now']} episodes in {summary['sweep_seconds']:.1f} s: "
                      f"{summary['episode_steps_per_second_per_core']:.0f} episode-steps/s per core")

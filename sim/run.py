@@ -11,8 +11,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from armsim.controller import Controller, Params, PlanarChain, make_solver
+from armsim.controller import Params, PlanarChain, make_solver
 from armsim.controller.errors import ArmSimError
+from armsim.controller.predictive import make_controller
 from armsim.controller.workspace import ACTIVE_TOLERANCE
 from armsim.sim.scenarios import RunOptions, Scenario, obstacle_states, obstacle_trajectories
 from armsim.sim.summary import summarize
@@ -159,7 +160,7 @@ class RunResult:
 
 
 def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None = None, plant=None,
-                 progress: bool = False, scene_path=None) -> RunResult:
+                 progress: bool = False, scene_path=None, predictor=None, settings=None) -> RunResult:
     """Run ``scenario`` closed loop with ``options``; returns the log and the summary.
 
     Args:
@@ -169,13 +170,18 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
         plant: the simulated arm; default: the MuJoCo plant in ``options.mode``.
         progress: show a progress bar on stderr.
         scene_path: MJCF scene for the default plant (default: ``models/four_link_arm/scene.xml``).
+        predictor: how the predictive controller predicts the obstacles (default: extrapolation from their state
+            now; the certifier passes their true future).
+        settings: the predictive controller's horizon settings (default: ``HorizonSettings()``).
     """
     params = controller_params(options, params)
     duration = options.duration if options.duration is not None else scenario.duration
     n_steps = int(round(duration / params.dt)) + 1
     chain = PlanarChain(scenario.link_lengths)
     n, n_links, n_obst = chain.n, chain.n, len(scenario.obstacles)
-    controller = Controller(chain, params, make_solver(options.solver, params, options.qp_solver), scenario.q0)
+    controller = make_controller(options.controller, chain, params,
+                                 make_solver(options.solver, params, options.qp_solver), scenario.q0, scenario.path,
+                                 predictor=predictor, settings=settings)
     if plant is None:
         plant = make_plant(scenario, options, params, scene_path)
     check_run_memory(duration, params.dt, n, n_links, n_obst, plant)
@@ -241,6 +247,8 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
 
     summary = summarize(log, scenario, options, params, wall_time, compile_time)
     summary["initial_intrusion"] = start_warnings
+    if hasattr(controller, "diagnostics"):
+        summary["controller_diagnostics"] = controller.diagnostics()
     summary.update(plant.close_summary())
     return RunResult(log=log, summary=summary)
 

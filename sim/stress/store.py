@@ -18,6 +18,8 @@ COLUMNS = (
     # Up to the first contact, and what held there (see armsim.sim.stress.metrics.first_contact).
     "collision_conditions", "joints_at_limit", "infeasible_since", "relaxed_since", "saturated_since",
     "pre_contact_min_clearance", "pre_contact_intrusion", "pre_contact_joint_limit_margin", "stratum",
+    # With --certify (armsim.sim.stress.certify): unavoidable, avoidable or undetermined, and its evidence.
+    "certificate", "certificate_detail",
 )
 #: Columns that are not deterministic (left out when sweeps are compared).
 NONDETERMINISTIC = ("wall_time",)

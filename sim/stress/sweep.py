@@ -35,6 +35,7 @@ class SweepOptions:
     address: str | None = None
     baseline: bool = False
     videos: int = 3
+    certify: bool = False
     config: StressConfig = field(default_factory=StressConfig)
 
     def __post_init__(self):
@@ -135,11 +136,30 @@ def stress(out_dir, options: SweepOptions, resume: bool = False, force: bool = F
     sweep_seconds = time.perf_counter() - start
     write_sorted(out / "episodes.csv", rows)
     rows = read_rows(out / "episodes.csv")
+    if options.certify:
+        from armsim.sim.stress.certify import certify_rows
+
+        try:
+            rows = certify_rows(rows, out, options.seed, options.config, options.solver, options.qp_solver, workers,
+                                progress=progress)
+        except BaseException as exc:
+            if not (isinstance(exc, KeyboardInterrupt) or was_terminated()):
+                raise
+            raise StressInterruptedError(f"interrupted while certifying: the certificates so far are kept in "
+                                         f"{out / 'certificates.json'}; run again with --resume --certify") from None
+        write_sorted(out / "episodes.csv", rows)
     summary = summarize_sweep(rows, options, sweep_seconds, workers, ran=len(todo))
     from armsim.sim.model import load_scene
 
     contact = float(load_scene().link_radius.max()) + options.config.radius
     summary["figures"] = sweep_figures(rows, out / "figures", options.config.safety_distance, contact)
+    if options.certify:
+        from armsim.sim.stress.certify import certification_figure, certification_summary
+
+        summary["certification"] = certification_summary(rows)
+        figure = certification_figure(rows, out / "figures" / "certification.png")
+        if figure:
+            summary["figures"]["certification"] = str(Path(figure).relative_to(out))
     summary["videos"] = worst_videos(rows, options, out / "videos", progress=progress)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary

@@ -1,0 +1,439 @@
+"""The predictive controller: a plan over a horizon of about a second, re-solved every few control steps and
+followed by the one-step QP at 1 kHz.
+
+One step of the paper's QP cannot see a trap coming: it holds a link at ``D = d`` while tracking drives the joints
+into their limits, and then no motion is left. The plan looks ahead. Every ``replan_steps`` control steps it solves
+one QP over ``N`` intervals of piecewise-constant joint accelerations (a real-time iteration of sequential QP: the
+kinematics are linearised about the previous plan, shifted):
+
+- the joints' angle and velocity limits at every knot, their acceleration limits on every interval;
+- every link at least ``d`` plus a margin from every obstacle at every knot, with the obstacles' positions
+  predicted by a :class:`Predictor` (by default extrapolated from their position, velocity and acceleration now,
+  never their future path); the margin is a share of how far the obstacle is predicted to move;
+- the distance rows are soft (DAQP's soft constraints, each with its own violation, weighed far above the rest),
+  so that a plan always exists; the joint rows are hard;
+- the cost: the tip on the path (weighted), joints kept out of a band near their limits while a moving obstacle is
+  near, the pose drawn to ``q_home`` (repetitive motion), small accelerations, and a small joint velocity at the
+  horizon's end.
+
+Tracking is a cost in the plan, not a constraint: when the distances over the horizon need it, the plan gives up
+the path, and the 1 kHz loop follows the plan's tip (blended in over ``blend_time``) until the plan's tip is back
+on the path. In between, the path is tracked exactly, as by the reactive controller, and the plan sets the arm's
+redundant motion: the 1 kHz QP minimises ``|ddq - ddq_plan|^2`` with ``ddq_plan`` the plan's acceleration plus a
+PD term towards the plan's joint trajectory. Its joint bounds and obstacle rows are the reactive controller's, so
+every guarantee of that controller holds here too.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from armsim.controller.controller import Controller
+from armsim.controller.errors import InvalidParameterError
+from armsim.controller.geometry import _nearest_points
+from armsim.controller.kinematics import PlanarChain, _forward, point_jacobian_into
+from armsim.controller.params import Params
+from armsim.controller.solvers.base import Solver
+from armsim.controller.workspace import INFINITE_BOUND, StepWorkspace, build_step
+
+
+@dataclass(frozen=True)
+class HorizonSettings:
+    """The plan's parameters.
+
+    Attributes:
+        horizon: how far the plan looks ahead [s].
+        intervals: number of intervals of constant joint acceleration over the horizon.
+        replan_steps: control steps between two plans.
+        margin: clearance planned over ``d`` at every knot [m] (besides the prediction's own margin).
+        spread: an extrapolated obstacle may be off by this share of the distance it is predicted to move: each
+            knot's clearance grows by it (a static obstacle's prediction has no margin; an exact predictor none).
+        detection: distance rows only where a link is closer than ``d + detection`` to an obstacle [m].
+        band: joints beyond ``|q| > band`` are pushed back towards it [rad].
+        tracking_weight: weight of the tip's distance from the path, per knot [1/m^2].
+        band_weight: weight of a joint's excursion past ``band`` [1/rad^2].
+        posture_weight: weight of ``q - q_home`` [1/rad^2].
+        acceleration_weight: weight of the accelerations [s^4/rad^2].
+        terminal_weight: weight of the joint velocity at the horizon's end [s^2/rad^2].
+        comfort, comfort_scale: a second, much weaker soft row per distance asks for ``comfort`` [m] more than
+            ``d + margin``: where the arm has room, it keeps away before it must (a 1 cm shortfall there costs about
+            as much as 1 cm of tracking error, with ``comfort_scale`` [1/m]).
+        softness, distance_scale: the distance rows are DAQP's soft constraints, each row scaled by
+            ``distance_scale`` [1/m], so that a violation ``v`` [m] of one costs ``(distance_scale v)^2 / (2 softness)``
+            (a millimetre as much as 3 cm of tracking error). Each row has its own violation: one shared slack
+            let a single impossible row far ahead loosen every other row by as much, and a heavy slack weight
+            made DAQP's Hessian so ill-conditioned that it cycled for thousands of iterations.
+        follow_stiffness: stiffness of the 1 kHz loop's pull towards the plan's joint trajectory [1/s^2]
+            (critically damped).
+        give_up: the 1 kHz loop follows the plan's tip once the plan leaves the path by more than this within the
+            next ``give_up_window`` [m].
+        give_up_window: see ``give_up`` [s].
+        blend_time: time to blend between the path and the plan's tip [s].
+        first_iterations: linearisation passes of the first plan (later plans: one each).
+    """
+
+    horizon: float = 2.0
+    intervals: int = 10
+    replan_steps: int = 40
+    margin: float = 0.0
+    spread: float = 0.3
+    detection: float = 0.3
+    band: float = 1.2
+    tracking_weight: float = 1e4
+    band_weight: float = 1000.0
+    posture_weight: float = 0.1
+    acceleration_weight: float = 1e-2
+    terminal_weight: float = 0.1
+    softness: float = 1e-6
+    comfort: float = 0.0
+    comfort_scale: float = 0.15
+    distance_scale: float = 30.0
+    follow_stiffness: float = 100.0
+    give_up: float = 0.004
+    give_up_window: float = 0.3
+    blend_time: float = 0.1
+    first_iterations: int = 3
+
+    def __post_init__(self) -> None:
+        for name in ("horizon", "margin", "spread", "detection", "band", "tracking_weight", "band_weight",
+                     "posture_weight", "acceleration_weight", "terminal_weight", "softness", "distance_scale",
+                     "comfort", "comfort_scale", "follow_stiffness", "give_up", "give_up_window", "blend_time"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or (
+                    value < 0 or (value == 0 and name in ("horizon", "blend_time", "softness"))):
+                raise InvalidParameterError(f"horizon setting {name}={value!r} must be a finite number >= 0 "
+                                            f"({'> 0' if name in ('horizon', 'blend_time', 'softness') else ''})")
+        for name in ("intervals", "replan_steps", "first_iterations"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise InvalidParameterError(f"horizon setting {name}={value!r} must be an integer >= 1")
+
+
+class Predictor:
+    """Predicts the obstacles' centres over the horizon from what the controller knows now.
+
+    The default extrapolates each centre with its velocity and acceleration now:
+    ``B(t + s) = B + s dB + s^2 ddB / 2``. A subclass may know more (the certifier's planner knows the true future).
+    """
+
+    #: Whether this predictor knows the obstacles' future (then the plan keeps no margin for its error).
+    exact: bool = False
+
+    def predict(self, t: float, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray,
+                ahead: np.ndarray) -> np.ndarray:
+        """(N, K, 2) centres [m] at times ``t + ahead`` (N,) [s], from centres (K, 2) [m], velocities [m/s] and
+        accelerations [m/s^2] at ``t``."""
+        s = ahead[:, None, None]
+        return pos[None] + s * vel[None] + 0.5 * s * s * acc[None]
+
+
+class PathLike:
+    """What the predictive controller needs of a path: ``trajectory(times) -> (r, dr, ddr)``, each (N, 2)."""
+
+    def trajectory(self, times):  # pragma: no cover - a protocol
+        raise NotImplementedError
+
+
+@dataclass
+class Plan:
+    """One plan: from ``start`` [s] at the measured ``q, dq``, accelerations ``acc`` (N, n) on intervals of ``tau``.
+
+    Attributes:
+        tip_error: (N,) the plan's tip distance from the path at each knot [m] (linearised).
+        slack: the plan's slack [m]: 0 when every distance over the horizon keeps its clearance.
+        constrained: a distance row shapes the plan (then leaving the path is for safety, and the 1 kHz loop
+            follows; otherwise the plan's tip error is only its coarser view of the path).
+        ok: the QP was solved.
+    """
+
+    start: float
+    q: np.ndarray
+    dq: np.ndarray
+    acc: np.ndarray
+    tau: float
+    tip_error: np.ndarray
+    slack: float
+    ok: bool
+    constrained: bool = False
+
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The plan's joint angles, velocities and accelerations at ``t`` [s] (exact for its piecewise-constant
+        accelerations; past its horizon it holds the last velocity)."""
+        return _plan_state(self.q, self.dq, self.acc, self.tau, t - self.start)
+
+
+@njit(cache=True)
+def _plan_state(q, dq, acc, tau, s):  # pragma: no cover - compiled
+    q = q.copy()
+    dq = dq.copy()
+    n_int = acc.shape[0]
+    for i in range(n_int):
+        step = min(s, tau)
+        if step <= 0.0:
+            return q, dq, acc[i].copy()
+        q += dq * step + 0.5 * acc[i] * step * step
+        dq += acc[i] * step
+        s -= step
+        if s <= 0.0 and step < tau:
+            return q, dq, acc[i].copy()
+    q += dq * max(s, 0.0)
+    return q, dq, np.zeros_like(q)
+
+
+@njit(cache=True)
+def _linearize(qbar, lengths, centres, ee, jac_ee, dist, grad):  # pragma: no cover - compiled
+    """At each knot's joint angles ``qbar`` (N, n): the tip (N, 2), its Jacobian (N, 2, n), every link's distance to
+    every predicted centre ``centres`` (N, K, 2), and its gradient in q (N, L, K, n), ``n^T J_A`` at the nearest
+    point (the nearest point's motion along the link does not change D to first order)."""
+    N, n = qbar.shape
+    K = centres.shape[1]
+    jac = np.empty((2, n))
+    zero = np.zeros(n)
+    for k in range(N):
+        _, _, points, _, _ = _forward(qbar[k], zero, lengths)
+        ee[k, 0], ee[k, 1] = points[n, 0], points[n, 1]
+        point_jacobian_into(points, n - 1, 1.0, jac_ee[k])
+        lam, _, distance, normal = _nearest_points(points, centres[k])
+        for link in range(n):
+            for o in range(K):
+                dist[k, link, o] = distance[link, o]
+                point_jacobian_into(points, link, lam[link, o], jac)
+                for j in range(n):
+                    grad[k, link, o, j] = normal[link, o, 0] * jac[0, j] + normal[link, o, 1] * jac[1, j]
+
+
+class HorizonPlanner:
+    """Builds and solves the plan's QP (see the module's description) with DAQP.
+
+    Args:
+        chain: the arm. params: the controller's limits and safety distance. settings: the plan's parameters.
+        path: the desired tip path. q_home: (n,) the pose repetitive motion returns to [rad].
+    """
+
+    def __init__(self, chain: PlanarChain, params: Params, settings: HorizonSettings, path, q_home):
+        import daqp
+
+        self._daqp = daqp
+        self.chain, self.params, self.settings, self.path = chain, params, settings, path
+        self.q_home = np.asarray(q_home, dtype=float)
+        n, N = chain.n, settings.intervals
+        self.n, self.N = n, N
+        self.tau = settings.horizon / N
+        self.ahead = self.tau * np.arange(1, N + 1)
+        knot, interval = np.meshgrid(np.arange(1, N + 1), np.arange(N), indexing="ij")
+        # q_k = q + t_k dq + sum_{j<k} tau^2 (k - j - 1/2) a_j; dq_k = dq + sum_{j<k} tau a_j
+        s_bar = np.where(interval < knot, self.tau ** 2 * (knot - interval - 0.5), 0.0)
+        v_bar = np.where(interval < knot, self.tau, 0.0)
+        self.S = np.kron(s_bar, np.eye(n))  # (N n, N n)
+        self.V = np.kron(v_bar, np.eye(n))
+        self.nv = N * n  # the accelerations
+        self._joint_rows = np.vstack([self.S, self.V])
+        self.previous: Plan | None = None
+
+    def reset(self) -> None:
+        self.previous = None
+
+    def _guess(self, t: float) -> np.ndarray:
+        """(N, n) accelerations to linearise about: the previous plan's, shifted to ``t`` (zero past it)."""
+        guess = np.zeros((self.N, self.n))
+        prev = self.previous
+        if prev is None or not prev.ok:
+            return guess
+        for i in range(self.N):
+            index = int((t - prev.start + (i + 0.5) * self.tau) // prev.tau)
+            if 0 <= index < prev.acc.shape[0]:
+                guess[i] = prev.acc[index]
+        return guess
+
+    def plan(self, t: float, q: np.ndarray, dq: np.ndarray, centres: np.ndarray, exact: bool,
+             now: np.ndarray | None = None) -> Plan:
+        """The plan from the measured ``q, dq`` at ``t`` [s], with the obstacles' centres (N, K, 2) predicted at
+        the knots ``t + ahead``; ``now`` (K, 2) their centres at ``t`` (for the prediction's margin; needed unless
+        ``exact``)."""
+        travel = np.zeros(centres.shape[:2]) if now is None else np.linalg.norm(centres - now[None], axis=-1)  # (N, K)
+        spread = np.zeros_like(travel) if exact else self.settings.spread * travel
+        self._moving = travel.max(axis=0) > 1e-3 if travel.size else np.zeros(centres.shape[1], dtype=bool)
+        iterations = self.settings.first_iterations if self.previous is None else 1
+        guess = self._guess(t)
+        plan = None
+        for _ in range(iterations):
+            plan = self._solve(t, q, dq, centres, spread, guess)
+            if plan.ok:
+                guess = plan.acc
+        self.previous = plan
+        return plan
+
+    def _solve(self, t, q, dq, centres, spread, guess) -> Plan:
+        s, p = self.settings, self.params
+        n, N, nv = self.n, self.N, self.nv
+        K = centres.shape[1]
+        free = q[None, :] + self.ahead[:, None] * dq[None, :]  # (N, n) with no acceleration
+        qbar = free + (self.S @ guess.ravel()).reshape(N, n)
+        ee = np.empty((N, 2))
+        jac = np.empty((N, 2, n))
+        dist = np.empty((N, n, K))
+        grad = np.empty((N, n, K, n))
+        _linearize(qbar, self.chain.link_lengths, np.ascontiguousarray(centres), ee, jac, dist, grad)
+        S3 = self.S.reshape(N, n, N * n)
+        r_des = self.path.trajectory(t + self.ahead)[0]
+
+        # The cost, as weighted residuals M x + m over the accelerations x.
+        blocks = []
+        tip = np.einsum("kan,knm->kam", jac, S3).reshape(2 * N, N * n)
+        tip_offset = (ee - r_des - np.einsum("kan,kn->ka", jac, qbar - free)).ravel()
+        blocks.append((s.tracking_weight, tip, tip_offset))
+        blocks.append((s.posture_weight, self.S, (free - self.q_home[None, :]).ravel()))
+        blocks.append((s.acceleration_weight, np.eye(N * n), np.zeros(N * n)))
+        blocks.append((s.terminal_weight, self.V[-n:], dq.copy()))
+        # Joints are pushed out of the band near their limits only while a moving obstacle is near: it is so that
+        # the arm keeps a way out, which a static obstacle does not close; and a path may well need a joint there.
+        near = dist < p.safety_distance + s.detection if K else np.zeros((N, n, 0), dtype=bool)
+        moving = getattr(self, "_moving", np.ones(K, dtype=bool))
+        beyond = (np.abs(qbar.ravel()) > s.band) & bool(near[:, :, moving].any())
+        if beyond.any():
+            edge = np.sign(qbar.ravel()[beyond]) * s.band
+            blocks.append((s.band_weight, self.S[beyond], free.ravel()[beyond] - edge))
+        H = np.zeros((nv, nv))
+        f = np.zeros(nv)
+        for weight, M, m in blocks:
+            H += weight * (M.T @ M)
+            f += weight * (M.T @ m)
+
+        # The constraints: angles and velocities at the knots (hard: braking at the acceleration limit keeps them,
+        # from any state the 1 kHz bounds allow; the angle limit is halfway into the 1 kHz loop's margin, so that a
+        # coarse knot never makes them infeasible), then the distances, DAQP's soft constraints.
+        limit = p.q_limit - 0.5 * p.vartheta
+        rows = [self._joint_rows]
+        lower = [-limit - free.ravel(), -p.dq_limit - np.tile(dq, N)]
+        upper = [limit - free.ravel(), p.dq_limit - np.tile(dq, N)]
+        n_rows = 0
+        if K:
+            margin = s.margin + spread  # (N, K)
+            if near.any():
+                k_idx, link_idx, o_idx = np.nonzero(near)
+                g = grad[k_idx, link_idx, o_idx]  # (R, n)
+                G = np.einsum("rn,rnm->rm", g, S3[k_idx])
+                n_rows = G.shape[0]
+                bound = (p.safety_distance + margin[k_idx, o_idx] - dist[k_idx, link_idx, o_idx]
+                         + np.einsum("rn,rn->r", g, (qbar - free)[k_idx]))
+                rows.append(s.distance_scale * G)
+                lower.append(s.distance_scale * bound)
+                upper.append(np.full(G.shape[0], INFINITE_BOUND))
+                if s.comfort > 0:
+                    rows.append(s.comfort_scale * G)
+                    lower.append(s.comfort_scale * (bound + s.comfort))
+                    upper.append(np.full(G.shape[0], INFINITE_BOUND))
+        A = np.ascontiguousarray(np.vstack(rows))
+        bupper = np.concatenate([np.full(nv, p.ddq_limit), *upper])
+        blower = np.concatenate([np.full(nv, -p.ddq_limit), *lower])
+        sense = np.zeros(bupper.size, dtype=np.intc)
+        joint_rows = 2 * N * n
+        sense[nv + joint_rows:] = 8  # soft
+        x, _, flag, _ = self._daqp.solve(H, f, A, bupper, blower, sense, rho_soft=s.softness)
+        if flag <= 0 or not np.all(np.isfinite(x)):
+            acc = np.clip(guess, -p.ddq_limit, p.ddq_limit)
+            return Plan(t, q.copy(), dq.copy(), acc, self.tau, np.full(N, np.inf), float("inf"), False)
+        acc = x.reshape(N, n)
+        tip_error = np.linalg.norm((tip @ x + tip_offset).reshape(N, 2), axis=1)
+        slack, active = 0.0, False
+        if A.shape[0] > joint_rows:
+            hard = slice(joint_rows, joint_rows + n_rows)
+            gap = (blower[nv:][hard] - A[hard] @ x) / s.distance_scale  # > 0: violated [m]
+            slack, active = max(0.0, float(gap.max())), bool(gap.max() > -1e-5)
+        constrained = active
+        return Plan(t, q.copy(), dq.copy(), acc, self.tau, tip_error, slack, True, constrained)
+
+
+class PredictiveController(Controller):
+    """The one-step QP at 1 kHz, following a plan over a horizon (see the module's description).
+
+    Args:
+        chain, params, solver, q_home: as :class:`~controller.Controller`.
+        path: the desired tip path, ``trajectory(times) -> (r, dr, ddr)`` (the plan looks ahead along it).
+        settings: the plan's parameters.
+        predictor: how the obstacles' centres are predicted (default: extrapolated from their state now).
+    """
+
+    def __init__(self, chain: PlanarChain, params: Params, solver: Solver, q_home, path,
+                 settings: HorizonSettings | None = None, predictor: Predictor | None = None):
+        super().__init__(chain, params, solver, q_home)
+        self.settings = settings or HorizonSettings()
+        self.predictor = predictor or Predictor()
+        self.planner = HorizonPlanner(chain, params, self.settings, path, q_home)
+        self.path = path
+        stiffness = self.settings.follow_stiffness
+        self._gains = (stiffness, 2.0 * math.sqrt(stiffness))
+        self.reset()
+
+    def reset(self) -> None:
+        super().reset()
+        self.planner.reset()
+        self.steps = 0
+        self.blend = 0.0  # 0: the 1 kHz loop tracks the path; 1: it follows the plan's tip
+        self.plan: Plan | None = None
+        self.plans = 0
+        self.plans_failed = 0
+        self.plans_slack = 0
+        self.gave_up_steps = 0
+
+    def step_into(self, ws: StepWorkspace, q, dq, r, dr, ddr, pos, vel, acc) -> bool:
+        t = self.steps * self.params.dt
+        s = self.settings
+        if self.steps % s.replan_steps == 0:
+            centres = self.predictor.predict(t, pos, vel, acc, self.planner.ahead)
+            now = np.asarray(pos, dtype=float).reshape(-1, 2)
+            self.plan = self.planner.plan(t, q, dq, centres, self.predictor.exact, now)
+            self.plans += 1
+            self.plans_failed += not self.plan.ok
+            self.plans_slack += self.plan.ok and self.plan.slack > 1e-4
+        plan = self.plan
+        q_p, dq_p, a_p = plan.state(t)
+        window = max(1, int(round(s.give_up_window / plan.tau)))
+        leaving = plan.ok and plan.constrained and float(plan.tip_error[:window].max()) > s.give_up
+        back = plan.ok and float(plan.tip_error.max()) < 0.5 * s.give_up
+        rate = self.params.dt / s.blend_time
+        self.blend = min(1.0, self.blend + rate) if leaving else (max(0.0, self.blend - rate) if back
+                                                                  else self.blend)
+        if self.blend > 0.0:
+            self.gave_up_steps += 1
+            state = self.chain.state(q_p, dq_p)
+            jac = state.ee_jacobian()
+            w = self.blend
+            r = (1 - w) * r + w * state.ee
+            dr = (1 - w) * dr + w * (jac @ dq_p)
+            ddr = (1 - w) * ddr + w * (jac @ a_p + state.ee_jdot_dq())
+        crossed = build_step(ws, q, dq, self.chain.link_lengths, self.q_home, r, dr, ddr, pos, vel, acc, self._pvec,
+                             self._sliding)
+        kp, kd = self._gains
+        ws.c[:] = -ws.H[0, 0] * (a_p + kp * (q_p - q) + kd * (dq_p - dq))
+        self.solver.solve_into(ws)
+        self.steps += 1
+        return crossed
+
+    def diagnostics(self) -> dict:
+        """Counts for the run's summary: plans made, failed, needing slack; steps following the plan's tip."""
+        return {"plans": self.plans, "plans_failed": self.plans_failed, "plans_needing_slack": self.plans_slack,
+                "tracking_given_up_steps": self.gave_up_steps}
+
+
+#: Controllers that plan over a horizon (they need the path, and may take a predictor).
+PREDICTIVE_CONTROLLERS = ("predictive",)
+
+
+def make_controller(name: str, chain: PlanarChain, params: Params, solver: Solver, q_home, path=None,
+                    predictor: Predictor | None = None, settings: HorizonSettings | None = None) -> Controller:
+    """The controller called ``name`` (``--controller``; see :data:`~controller.params.CONTROLLERS`), with
+    ``params`` already changed for it (:meth:`~controller.params.Params.for_controller`)."""
+    from armsim.controller.params import CONTROLLERS
+
+    if name not in CONTROLLERS:
+        raise InvalidParameterError(f"unknown controller {name!r}; valid: {', '.join(CONTROLLERS)}")
+    if name in PREDICTIVE_CONTROLLERS:
+        if path is None:
+            raise InvalidParameterError(f"controller {name!r} needs the desired path")
+        return PredictiveController(chain, params, solver, q_home, path, settings=settings, predictor=predictor)
+    return Controller(chain, params, solver, q_home)

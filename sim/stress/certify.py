@@ -1,0 +1,337 @@
+"""The certifier: each collision episode of a sweep gets a class, with its evidence.
+
+- *unavoidable*: a reachability bound proves that, at some instant, every pose of the first link (or of the
+  first two) that the joint limits let the arm reach from its start touches an obstacle. The bound is an outer
+  one: each joint is a double integrator with ``|ddq| <= ddq_max``, ``|dq| <= dq_max``, ``|q| <= q_max`` (the
+  hard limits, not the controllers' margins), and its reachable angles at time t lie in the interval that full
+  acceleration towards each side would sweep. The first links' poses depend on their own joints only, so a pose
+  outside the box of those intervals is unreachable. The box is checked on a grid, each grid point with the
+  margin of a Lipschitz bound (a link's points move at most ``sum of lengths x angle change``), so the proof
+  holds for the whole box, not the grid points alone.
+- *avoidable*: an offline planner that knows the obstacles' true future (the predictive controller with an exact
+  predictor and a safety distance just above contact, tried with a few settings) found a motion within the
+  limits, and its run in MuJoCo physics had zero contacts and no joint past its limit by more than the servo
+  error. That run is the certificate: it is kept as a run folder (``log.npz``, ``summary.json``), which
+  ``armsim render`` turns into a video.
+- *undetermined*: neither.
+
+An episode the controller itself ran without contact and within the limits is avoidable by its own run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from armsim.controller import Params
+from armsim.controller.predictive import HorizonSettings, Predictor
+from armsim.sim.scenarios import RunOptions, Scenario, obstacle_trajectories
+from armsim.sim.stress.episodes import StressConfig, make_episode
+
+CLASSES = ("unavoidable", "avoidable", "undetermined")
+
+#: The planner's safety distance is the contact distance (link radius + sphere radius) plus this [m].
+PLANNER_CLEARANCE = 0.007
+
+#: Settings the certifier's planner tries, in order, until one run has zero contacts. Each is a valid witness on
+#: its own; trying several only finds more of them (measured on seed 0: docs/safety.md).
+PLANNER_SETTINGS: tuple[dict, ...] = (
+    {"tracking_weight": 10.0},
+    {"tracking_weight": 10.0, "horizon": 3.0, "intervals": 15},
+    {"tracking_weight": 1.0, "posture_weight": 0.0},
+    {"tracking_weight": 10.0, "band": 1.0, "band_weight": 10000.0},
+)
+
+#: Time step of the reachability check [s] and grid steps of its joint angles [rad].
+REACH_DT = 0.01
+REACH_GRID_1 = 0.002
+REACH_GRID_2 = 0.01
+#: The two-link check runs only while the box of reachable angles has at most this many grid points.
+REACH_MAX_POINTS = 250_000
+#: Random poses tried first at each instant: one that is clear refutes the instant at once.
+REACH_PROBES = 64
+
+
+class TrueFuture(Predictor):
+    """The obstacles' true future, read from their motion laws: only the certifier's planner may know it."""
+
+    exact = True
+
+    def __init__(self, obstacles):
+        self.obstacles = obstacles
+
+    def predict(self, t, pos, vel, acc, ahead):
+        return obstacle_trajectories(self.obstacles, t + np.asarray(ahead))[0]
+
+
+# ------------------------------------------------------------------------------------------- reachability
+
+
+def reachable_interval(q0: float, dq0: float, t: float, q_max: float, dq_max: float,
+                       ddq_max: float) -> tuple[float, float]:
+    """An outer bound of the angles [rad] a joint can be at after ``t`` [s] from ``q0`` [rad], ``dq0`` [rad/s].
+
+    Full acceleration towards a side until the velocity limit, then coasting, sweeps the farthest angle on that
+    side; clipped to the angle limits.
+    """
+    def farthest(v0: float) -> float:
+        v0 = min(v0, dq_max)
+        rise = max(0.0, (dq_max - v0) / ddq_max)
+        if t <= rise:
+            return v0 * t + 0.5 * ddq_max * t * t
+        return v0 * rise + 0.5 * ddq_max * rise * rise + dq_max * (t - rise)
+
+    return max(-q_max, q0 - farthest(-dq0)), min(q_max, q0 + farthest(dq0))
+
+
+def _segment_distance(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Distance from points ``p`` (..., 2) to segments ``a -> b`` (..., 2), broadcast."""
+    ab = b - a
+    t = np.clip(np.sum((p - a) * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), 1e-18), 0.0, 1.0)
+    return np.linalg.norm(a + t[..., None] * ab - p, axis=-1)
+
+
+@dataclass(frozen=True)
+class ReachProof:
+    """A proof of unavoidability: at ``time`` [s] every reachable pose of links ``1..links`` is in contact."""
+
+    time: float
+    links: int
+
+    def text(self) -> str:
+        which = "link 1" if self.links == 1 else f"links 1-{self.links}"
+        return f"reachability: at t = {self.time:.2f} s every pose of {which} within the limits touches an obstacle"
+
+
+def reachability_proof(scenario: Scenario, params: Params, contact: float,
+                       until: float | None = None) -> ReachProof | None:
+    """A proof that every motion within the limits collides (see the module's description), or None.
+
+    Args:
+        contact: centre-line distance below which a link touches an obstacle (link radius + sphere radius) [m].
+        until: look up to this time [s] (default: the episode's end).
+    """
+    lengths = np.asarray(scenario.link_lengths, dtype=float)
+    q0, dq0 = np.asarray(scenario.q0, dtype=float), np.asarray(scenario.dq0, dtype=float)
+    end = scenario.duration if until is None else min(until, scenario.duration)
+    times = np.arange(0.0, end + 1e-9, REACH_DT)
+    centres = obstacle_trajectories(scenario.obstacles, times)[0]  # (T, K, 2)
+    limits = (params.q_limit, params.dq_limit, params.ddq_limit)
+    rng = np.random.default_rng(0)
+    probe = rng.uniform(size=(REACH_PROBES, 2))
+    for k, t in enumerate(times):
+        box = [reachable_interval(q0[j], dq0[j], t, *limits) for j in range(2)]
+        p = centres[k]  # (K, 2)
+        # A quick refutation first: one reachable pose of links 1-2 clear of every obstacle ends this instant.
+        a = box[0][0] + probe[:, 0] * (box[0][1] - box[0][0])
+        b = box[1][0] + probe[:, 1] * (box[1][1] - box[1][0])
+        elbow = lengths[0] * np.stack([np.cos(a), np.sin(a)], axis=-1)
+        wrist = elbow + lengths[1] * np.stack([np.cos(a + b), np.sin(a + b)], axis=-1)
+        clear1 = _segment_distance(np.zeros(2), elbow[:, None, :], p[None]).min(axis=1) >= contact
+        clear2 = _segment_distance(elbow[:, None, :], wrist[:, None, :], p[None]).min(axis=1) >= contact
+        if np.any(clear1 & clear2):
+            continue
+        # Link 1 alone: the segment from the base turned to every angle of the first interval.
+        grid = np.linspace(box[0][0], box[0][1], max(2, int(math.ceil((box[0][1] - box[0][0]) / REACH_GRID_1)) + 1))
+        step = grid[1] - grid[0] if grid.size > 1 else 0.0
+        tip = lengths[0] * np.stack([np.cos(grid), np.sin(grid)], axis=-1)  # (G, 2)
+        d1 = _segment_distance(np.zeros(2), tip[:, None, :], p[None, :, :]).min(axis=1)  # (G,)
+        if np.all(d1 < contact - lengths[0] * step / 2):
+            return ReachProof(float(t), 1)
+        # Links 1 and 2: the box of both intervals.
+        g2 = np.linspace(box[1][0], box[1][1], max(2, int(math.ceil((box[1][1] - box[1][0]) / REACH_GRID_2)) + 1))
+        g1 = np.linspace(box[0][0], box[0][1], max(2, int(math.ceil((box[0][1] - box[0][0]) / REACH_GRID_2)) + 1))
+        if g1.size * g2.size > REACH_MAX_POINTS:
+            continue
+        h1, h2 = g1[1] - g1[0], g2[1] - g2[0]
+        a, b = np.meshgrid(g1, g2, indexing="ij")
+        elbow = lengths[0] * np.stack([np.cos(a), np.sin(a)], axis=-1)  # (G1, G2, 2)
+        wrist = elbow + lengths[1] * np.stack([np.cos(a + b), np.sin(a + b)], axis=-1)
+        first = _segment_distance(np.zeros(2), elbow[..., None, :], p).min(axis=-1)
+        second = _segment_distance(elbow[..., None, :], wrist[..., None, :], p).min(axis=-1)
+        margin = ((lengths[0] + lengths[1]) * h1 + lengths[1] * h2) / 2
+        if np.all(np.minimum(first, second) < contact - margin):
+            return ReachProof(float(t), 2)
+    return None
+
+
+# ------------------------------------------------------------------------------------------------ planner
+
+
+@dataclass(frozen=True)
+class CertifyTask:
+    """One collision episode to certify (small and picklable: the episode is rebuilt from it)."""
+
+    seed: int
+    index: int
+    config: StressConfig
+    solver: str
+    qp_solver: str
+    mode: str
+    folder: str
+    first_contact: float | None = None
+
+
+def planner_witness(scenario: Scenario, contact: float, options: RunOptions, folder: Path | None = None,
+                    settings: tuple[dict, ...] = PLANNER_SETTINGS) -> tuple[bool, str]:
+    """Run the offline planner (knowing the obstacles' future) with each of ``settings`` until one run in
+    physics has zero contacts and keeps the joint limits; its run folder goes to ``folder``.
+
+    Returns:
+        (found, detail): whether a witness was found, and what it showed (or the best try).
+    """
+    from armsim.sim.output import save_run
+    from armsim.sim.run import run_scenario
+
+    base = Params(safety_distance=contact + PLANNER_CLEARANCE)
+    best = None
+    for number, changes in enumerate(settings, 1):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            result = run_scenario(scenario, options, params=base, predictor=TrueFuture(scenario.obstacles),
+                                  settings=HorizonSettings(**changes))
+        s = result.summary
+        ok = s["contact_steps"] == 0 and s["joint_limit_violations"] == 0
+        detail = (f"planner try {number} ({json.dumps(changes, sort_keys=True)}): {s['contact_steps']} contact "
+                  f"steps, min clearance {s['min_distance']:.4f} m, max |q| {s['max_abs_q']:.3f} rad")
+        if ok:
+            if folder is not None:
+                folder.mkdir(parents=True, exist_ok=True)
+                result.summary["certificate"] = {"class": "avoidable", "detail": detail, "settings": changes,
+                                                 "safety_distance": base.safety_distance}
+                save_run(result, folder)
+            return True, detail
+        if best is None or s["contact_steps"] < best[0]:
+            best = (s["contact_steps"], detail)
+    return False, best[1] if best else "no planner settings"
+
+
+def certify_episode(task: CertifyTask) -> dict:
+    """The class of one collision episode and its evidence: ``{"episode", "certificate", "certificate_detail"}``."""
+    from armsim.sim.model import load_scene
+
+    episode = make_episode(task.seed, task.index, task.config)
+    contact = float(load_scene().link_radius.max()) + task.config.radius
+    params = Params(safety_distance=task.config.safety_distance)
+    proof = reachability_proof(episode.scenario, params, contact)
+    if proof is not None:
+        return {"episode": task.index, "certificate": "unavoidable", "certificate_detail": proof.text()}
+    # The class is the episode's, whatever ran it: the planner always uses the exact QP.
+    options = RunOptions(mode="physics", solver="qp", controller="predictive")
+    found, detail = planner_witness(episode.scenario, contact, options, Path(task.folder))
+    return {"episode": task.index, "certificate": "avoidable" if found else "undetermined",
+            "certificate_detail": detail}
+
+
+# ------------------------------------------------------------------------------------------- in the sweep
+
+#: Certificates of a sweep's collision episodes, kept so that a rerun or a resume does not redo them.
+CERTIFICATES_FILE = "certificates.json"
+
+
+def _flag(row: dict, key: str) -> bool:
+    return row[key] in (True, "true")
+
+
+def own_run_certificate(row: dict) -> tuple[str, str] | None:
+    """A collision-free episode that kept the joint limits is avoidable by the controller's own run."""
+    if row["error"] or not _flag(row, "avoidance") or _flag(row, "collision"):
+        return None
+    if int(row["joint_limit_violations"] or 0) > 0:
+        return "undetermined", "own run: no contact, but a joint past its limit"
+    return "avoidable", "own run: 0 contact steps in physics, joint limits kept"
+
+
+def certify_rows(rows: list[dict], out: Path, seed: int, config: StressConfig, solver: str, qp_solver: str,
+                 workers: int, progress: bool = True) -> list[dict]:
+    """Give every row with avoidance its class (``certificate``, ``certificate_detail``); the collision episodes
+    are certified in parallel, each once (``certificates.json`` in the sweep folder keeps them)."""
+    from tqdm import tqdm
+
+    from armsim.sim.workers import completed, process_pool
+
+    store = out / CERTIFICATES_FILE
+    known = json.loads(store.read_text()) if store.exists() else {}
+    todo = []
+    for row in rows:
+        own = own_run_certificate(row)
+        if own is not None:
+            row["certificate"], row["certificate_detail"] = own
+        elif not row["error"] and _flag(row, "avoidance"):
+            key = str(int(row["episode"]))
+            if key in known:
+                row["certificate"], row["certificate_detail"] = known[key]
+            else:
+                first = row["first_contact_time"]
+                todo.append(CertifyTask(seed, int(row["episode"]), config, solver, qp_solver, "physics",
+                                        str(out / "certificates" / f"episode_{int(row['episode']):05d}"),
+                                        float(first) if first not in ("", None) else None))
+    if todo:
+        bar = tqdm(total=len(todo), unit="episode", desc="certify", disable=not progress)
+        try:
+            with process_pool(min(workers, len(todo))) as pool:
+                futures = [pool.submit(certify_episode, task) for task in todo]
+                for future in completed(pool, futures):
+                    result = future.result()
+                    known[str(result["episode"])] = (result["certificate"], result["certificate_detail"])
+                    _write_json(store, known)
+                    bar.update(1)
+        finally:
+            bar.close()
+        for row in rows:
+            key = str(int(row["episode"]))
+            if not row.get("certificate") and key in known and _flag(row, "avoidance"):
+                row["certificate"], row["certificate_detail"] = known[key]
+    return rows
+
+
+def _write_json(path: Path, value) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(value, indent=1, sort_keys=True) + "\n")
+    tmp.replace(path)
+
+
+def certification_summary(rows: list[dict]) -> dict | None:
+    """The sweep's headline: collisions in the episodes the certifier calls avoidable; and every class."""
+    arm = [r for r in rows if not r["error"] and _flag(r, "avoidance") and r.get("certificate")]
+    if not arm:
+        return None
+    collided = [r for r in arm if _flag(r, "collision")]
+    avoidable = [r for r in arm if r["certificate"] == "avoidable"]
+    hit = [r for r in avoidable if _flag(r, "collision")]
+    return {
+        "collision_episodes": {name: sum(r["certificate"] == name for r in collided) for name in CLASSES},
+        "avoidable_episodes": len(avoidable),
+        "avoidable_by_own_run": sum(not _flag(r, "collision") for r in avoidable),
+        "collisions_in_avoidable_episodes": len(hit),
+        "collision_rate_in_avoidable_episodes": len(hit) / len(avoidable) if avoidable else None,
+        "unavoidable_episodes": sum(r["certificate"] == "unavoidable" for r in arm),
+    }
+
+
+def certification_figure(rows: list[dict], path: Path) -> str | None:
+    """Bars: the collision episodes by class, beside the collision-free ones."""
+    from armsim.sim.figures import _pyplot, _save
+
+    summary = certification_summary(rows)
+    if summary is None:
+        return None
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 3.2))
+    labels = ["no collision\n(own run)", "collision:\navoidable", "collision:\nundetermined", "collision:\nunavoidable"]
+    counts = [summary["avoidable_by_own_run"], summary["collision_episodes"]["avoidable"],
+              summary["collision_episodes"]["undetermined"], summary["collision_episodes"]["unavoidable"]]
+    ax.bar(labels, counts, color=["tab:green", "tab:red", "tab:gray", "k"])
+    for x, c in enumerate(counts):
+        ax.text(x, c, str(c), ha="center", va="bottom")
+    rate = summary["collision_rate_in_avoidable_episodes"]
+    ax.set_title(f"collisions in avoidable episodes: {summary['collisions_in_avoidable_episodes']} of "
+                 f"{summary['avoidable_episodes']}" + (f" ({100 * rate:.1f}%)" if rate is not None else ""),
+                 fontsize=9)
+    ax.set_ylabel("episodes")
+    return _save(fig, path)
