@@ -58,6 +58,9 @@ class HorizonSettings:
         band_weight: weight of a joint's excursion past ``band`` [1/rad^2].
         posture_weight: weight of ``q - q_home`` [1/rad^2].
         acceleration_weight: weight of the accelerations [s^4/rad^2].
+        proximal_weight: weight of the change of the accelerations from the plan linearised about [s^4/rad^2]:
+            a trust region, without which successive linearisations can alternate between two plans, each
+            keeping the linearised distances and breaking the true ones.
         terminal_weight: weight of the joint velocity at the horizon's end [s^2/rad^2].
         comfort, comfort_scale: a second, much weaker soft row per distance asks for ``comfort`` [m] more than
             ``d + margin``: where the arm has room, it keeps away before it must (a 1 cm shortfall there costs about
@@ -73,7 +76,8 @@ class HorizonSettings:
             next ``give_up_window`` [m].
         give_up_window: see ``give_up`` [s].
         blend_time: time to blend between the path and the plan's tip [s].
-        first_iterations: linearisation passes of the first plan (later plans: one each).
+        first_iterations: linearisation passes of the first plan.
+        iterations: linearisation passes of every later plan.
     """
 
     horizon: float = 2.0
@@ -87,6 +91,7 @@ class HorizonSettings:
     band_weight: float = 1000.0
     posture_weight: float = 0.1
     acceleration_weight: float = 1e-2
+    proximal_weight: float = 0.1
     terminal_weight: float = 0.1
     softness: float = 1e-6
     comfort: float = 0.0
@@ -97,17 +102,19 @@ class HorizonSettings:
     give_up_window: float = 0.3
     blend_time: float = 0.1
     first_iterations: int = 3
+    iterations: int = 1
 
     def __post_init__(self) -> None:
         for name in ("horizon", "margin", "spread", "detection", "band", "tracking_weight", "band_weight",
-                     "posture_weight", "acceleration_weight", "terminal_weight", "softness", "distance_scale",
-                     "comfort", "comfort_scale", "follow_stiffness", "give_up", "give_up_window", "blend_time"):
+                     "posture_weight", "acceleration_weight", "proximal_weight", "terminal_weight", "softness",
+                     "distance_scale", "comfort", "comfort_scale", "follow_stiffness", "give_up", "give_up_window",
+                     "blend_time"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or (
                     value < 0 or (value == 0 and name in ("horizon", "blend_time", "softness"))):
                 raise InvalidParameterError(f"horizon setting {name}={value!r} must be a finite number >= 0 "
                                             f"({'> 0' if name in ('horizon', 'blend_time', 'softness') else ''})")
-        for name in ("intervals", "replan_steps", "first_iterations"):
+        for name in ("intervals", "replan_steps", "first_iterations", "iterations"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise InvalidParameterError(f"horizon setting {name}={value!r} must be an integer >= 1")
@@ -257,7 +264,7 @@ class HorizonPlanner:
         travel = np.zeros(centres.shape[:2]) if now is None else np.linalg.norm(centres - now[None], axis=-1)  # (N, K)
         spread = np.zeros_like(travel) if exact else self.settings.spread * travel
         self._moving = travel.max(axis=0) > 1e-3 if travel.size else np.zeros(centres.shape[1], dtype=bool)
-        iterations = self.settings.first_iterations if self.previous is None else 1
+        iterations = self.settings.first_iterations if self.previous is None else self.settings.iterations
         guess = self._guess(t)
         plan = None
         for _ in range(iterations):
@@ -288,6 +295,7 @@ class HorizonPlanner:
         blocks.append((s.tracking_weight, tip, tip_offset))
         blocks.append((s.posture_weight, self.S, (free - self.q_home[None, :]).ravel()))
         blocks.append((s.acceleration_weight, np.eye(N * n), np.zeros(N * n)))
+        blocks.append((s.proximal_weight, np.eye(N * n), -guess.ravel()))
         blocks.append((s.terminal_weight, self.V[-n:], dq.copy()))
         # Joints are pushed out of the band near their limits only while a moving obstacle is near: it is so that
         # the arm keeps a way out, which a static obstacle does not close; and a path may well need a joint there.

@@ -1,0 +1,109 @@
+"""The predictive controller: it keeps the distances and the joint limits in MuJoCo physics, tracks the path where
+nothing moving needs otherwise, gives the path up to let an obstacle through and comes back; its plan keeps the
+joint limits and the distances it predicts."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from armsim.controller import Params, PlanarChain
+from armsim.controller.errors import InvalidParameterError
+from armsim.controller.geometry import nearest_points
+from armsim.controller.predictive import HorizonPlanner, HorizonSettings, Predictor, make_controller
+from armsim.controller.solvers import make_solver
+from armsim.sim.run import run_scenario
+from armsim.sim.scenarios import LinearMotion, Obstacle, RunOptions, get_scenario
+
+
+def _run(scenario, solver="qp", **options):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return run_scenario(scenario, RunOptions(controller="predictive", solver=solver, **options))
+
+
+@pytest.mark.parametrize("solver", ["rnn", "qp"])
+def test_predictive_keeps_distance_and_limits_in_physics_on_the_papers_moving_obstacle(solver):
+    result = _run(get_scenario("circle-dynamic"), solver)
+    s = result.summary
+    assert s["contact_steps"] == 0
+    assert s["min_distance"] >= 0.1 - 5e-4, s["min_distance"]
+    assert s["joint_limit_violations"] == 0
+    assert np.abs(result.log["q"]).max() <= Params().q_limit
+    assert s["max_tracking_error"] < 0.02  # it leaves the path a little while the obstacle closes in
+    d = s["controller_diagnostics"]
+    assert d["plans"] == 376 and d["plans_failed"] == 0  # one plan every 40 steps, every one solved
+
+
+def test_predictive_tracks_exactly_where_no_moving_obstacle_asks_otherwise():
+    s = _run(get_scenario("three-ring"), "rnn").summary
+    assert s["max_tracking_error"] < 1e-3
+    assert s["controller_diagnostics"]["tracking_given_up_steps"] == 0
+    assert s["min_distance"] >= 0.1 - 5e-4 and s["contact_steps"] == 0
+
+
+def test_predictive_gives_up_the_path_to_let_an_obstacle_through_then_returns():
+    """A sphere crosses the circle at 0.1 m/s: the arm leaves the path by centimetres, keeps more than d, and is
+    back on the path once the sphere has passed."""
+    base = get_scenario("circle-dynamic")
+    scenario = base.with_changes(obstacles=(Obstacle(LinearMotion((0.35, 0.3125), (0.1, 0.0))),), duration=12.0)
+    result = _run(scenario)
+    log, s = result.log, result.summary
+    error = np.linalg.norm(log["ee"] - log["ee_des"], axis=1)
+    assert s["contact_steps"] == 0 and s["joint_limit_violations"] == 0
+    assert s["min_distance"] >= 0.1, s["min_distance"]
+    assert error.max() > 0.01  # it gave the path up ...
+    assert error[-3000:].max() < 1e-3  # ... and came back
+    assert s["controller_diagnostics"]["tracking_given_up_steps"] > 0
+
+
+def test_plan_keeps_joint_limits_and_the_distances_it_predicts():
+    """A joint at full speed towards its limit and a sphere near a link: every knot of the plan is inside the
+    angle and velocity limits (hard rows), and over the first knots, where the linearisation holds, every link
+    keeps ``d`` less the plan's own reported slack from the sphere (the true distance, not the linearised one)."""
+    params = Params()
+    scenario = get_scenario("circle-static")
+    chain = PlanarChain(scenario.link_lengths)
+    planner = HorizonPlanner(chain, params, HorizonSettings(), scenario.path, scenario.q0)
+    q = np.array([1.75, -1.0, -0.8, 0.0])
+    dq = np.array([0.5, 0.0, 0.0, 0.0])  # can still stop before 1.9 rad at 2 rad/s^2
+    sphere = np.array([[0.2, 0.66]])  # above link 3, where the turning base carries it
+    centres = np.repeat(sphere[None], planner.N, axis=0)
+    assert nearest_points(chain.state(q, dq).points, sphere).distance.min() > params.safety_distance
+    for _ in range(4):  # a few real-time iterations from the same state
+        plan = planner.plan(0.0, q, dq, centres, exact=True, now=sphere)
+    assert plan.ok and plan.slack < 0.01
+    angles, rates = [], []
+    for k in range(1, planner.N + 1):
+        qk, dqk, _ = plan.state(k * planner.tau)
+        angles.append(qk)
+        rates.append(dqk)
+        if k <= 3:
+            distance = nearest_points(chain.state(qk, dqk).points, sphere).distance.min()
+            assert distance >= params.safety_distance - plan.slack - 2e-3, (k, distance)
+    assert np.abs(angles).max() <= params.q_limit - 0.5 * params.vartheta + 1e-9
+    assert np.abs(rates).max() <= params.dq_limit + 1e-9
+    assert np.abs(plan.acc).max() <= params.ddq_limit + 1e-9
+
+
+def test_the_default_predictor_extrapolates_from_the_present_only():
+    pos, vel, acc = np.array([[0.1, 0.2]]), np.array([[0.5, 0.0]]), np.array([[0.0, -1.0]])
+    ahead = np.array([0.0, 0.5, 1.0])
+    predicted = Predictor().predict(3.0, pos, vel, acc, ahead)
+    expected = pos[None] + ahead[:, None, None] * vel[None] + 0.5 * ahead[:, None, None] ** 2 * acc[None]
+    np.testing.assert_allclose(predicted, expected)
+
+
+def test_bad_controller_requests_are_refused():
+    params, chain = Params(), PlanarChain((0.3, 0.3, 0.3, 0.2))
+    solver = make_solver("qp", params)
+    with pytest.raises(InvalidParameterError, match="unknown controller"):
+        make_controller("psychic", chain, params, solver, np.zeros(4))
+    with pytest.raises(InvalidParameterError, match="needs the desired path"):
+        make_controller("predictive", chain, params, solver, np.zeros(4))
+    with pytest.raises(InvalidParameterError, match="horizon setting intervals"):
+        HorizonSettings(intervals=0)
+    with pytest.raises(InvalidParameterError, match="horizon setting spread"):
+        HorizonSettings(spread=float("nan"))
