@@ -45,6 +45,8 @@ PLANNER_SETTINGS: tuple[dict, ...] = (
     {"tracking_weight": 10.0, "horizon": 3.0, "intervals": 15},
     {"tracking_weight": 1.0, "posture_weight": 0.0},
     {"tracking_weight": 10.0, "band": 1.0, "band_weight": 10000.0},
+    {"tracking_weight": 10.0, "proximal_weight": 0.0},
+    {"tracking_weight": 10.0, "horizon": 3.0, "intervals": 15, "proximal_weight": 0.0},
 )
 
 #: Time step of the reachability check [s] and grid steps of its joint angles [rad].

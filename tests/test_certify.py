@@ -1,0 +1,129 @@
+"""The certifier: its reachability bound holds every motion within the limits, a constructed unavoidable episode is
+proven unavoidable (and every controller does hit it), an escapable one is not, a known avoidable episode gets its
+certificate (a physics run with zero contacts, kept as a run folder), and a sweep with --certify reports classes
+and the headline consistently."""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from armsim.controller import Params
+from armsim.sim.output import load_log, load_summary
+from armsim.sim.run import run_scenario
+from armsim.sim.scenarios import LinearMotion, Obstacle, RunOptions, get_scenario
+from armsim.sim.stress import StressConfig, SweepOptions, stress
+from armsim.sim.stress.certify import (
+    CLASSES,
+    CertifyTask,
+    certify_episode,
+    reachability_proof,
+    reachable_interval,
+)
+from armsim.sim.stress.episodes import make_episode
+from armsim.sim.stress.store import read_rows
+
+CONTACT = 0.025 + 0.06  # link radius + sphere radius [m]
+
+
+def test_reachable_interval_holds_every_motion_within_the_limits():
+    """Random accelerations within the limits, with the velocity limit kept: the angle never leaves the interval,
+    and full acceleration from rest reaches its ends."""
+    rng = np.random.default_rng(3)
+    q_max, dq_max, ddq_max, dt = 2.0, 2.0, 2.0, 1e-3
+    for _ in range(40):
+        q0, dq0 = rng.uniform(-1.5, 1.5), rng.uniform(-2.0, 2.0)
+        q, dq = q0, dq0
+        switch = rng.integers(1, 400)
+        a = rng.uniform(-ddq_max, ddq_max)
+        for k in range(1, 1500):
+            if k % switch == 0:
+                a = rng.choice([-ddq_max, ddq_max, rng.uniform(-ddq_max, ddq_max)])
+            step = min(max(a, (-dq_max - dq) / dt), (dq_max - dq) / dt)
+            q, dq = q + dq * dt + 0.5 * step * dt * dt, dq + step * dt
+            if abs(q) > q_max:  # past the angle limit: not a motion within the limits any more
+                break
+            lo, hi = reachable_interval(q0, dq0, k * dt, q_max, dq_max, ddq_max)
+            assert lo - 1e-9 <= q <= hi + 1e-9, (q0, dq0, k, q, lo, hi)
+    # full acceleration from rest for 0.5 s: 0.25 rad either way
+    assert reachable_interval(0.0, 0.0, 0.5, q_max, dq_max, ddq_max) == pytest.approx((-0.25, 0.25))
+
+
+def _thrown_sphere(speed: float = 3.0, arrival: float = 0.1):
+    """A sphere thrown across the middle of link 1 of the paper's circle start, arriving after ``arrival``."""
+    base = get_scenario("circle-static")
+    q1 = base.q0[0]
+    middle = 0.148 * np.array([math.cos(q1), math.sin(q1)])
+    velocity = speed * np.array([math.cos(q1 + math.pi / 2), math.sin(q1 + math.pi / 2)])
+    start = middle - arrival * velocity
+    return base.with_changes(obstacles=(Obstacle(LinearMotion(tuple(start), tuple(velocity))),), duration=0.6)
+
+
+def test_constructed_unavoidable_episode_is_proven_and_every_controller_hits_it():
+    scenario = _thrown_sphere()
+    proof = reachability_proof(scenario, Params(), CONTACT)
+    assert proof is not None and proof.links == 1 and proof.time <= 0.1
+    assert "link 1" in proof.text()
+    # The proof's claim, tried: no controller escapes it.
+    for controller in ("reactive", "predictive"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            result = run_scenario(scenario, RunOptions(controller=controller, solver="qp"))
+        assert result.summary["contact_steps"] > 0, controller
+
+
+def test_no_proof_where_an_escape_exists():
+    """The paper's moving obstacle, which every controller here avoids, and a thrown sphere that arrives late
+    enough to dodge: no proof."""
+    assert reachability_proof(get_scenario("circle-dynamic"), Params(), CONTACT) is None
+    late = _thrown_sphere(speed=0.5, arrival=1.5).with_changes(duration=2.0)
+    assert reachability_proof(late, Params(), CONTACT) is None
+
+
+@pytest.mark.slow
+def test_known_avoidable_episode_gets_its_certificate(tmp_path):
+    """Episode 7 of seed 0 collides with the paper's and the reactive controller; the planner that knows the
+    obstacles' future avoids it, and its physics run, kept as a run folder, has zero contacts."""
+    config = StressConfig()
+    episode = make_episode(0, 7, config)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reactive = run_scenario(episode.scenario, RunOptions(controller="reactive", solver="qp"))
+    assert reactive.summary["contact_steps"] > 0
+    folder = tmp_path / "certificate"
+    result = certify_episode(CertifyTask(0, 7, config, "qp", "daqp", "physics", str(folder)))
+    assert result["certificate"] == "avoidable", result
+    log, summary = load_log(folder), load_summary(folder)  # a run folder that `armsim render` can replay
+    assert int(log["contacts"].sum()) == 0
+    assert summary["joint_limit_violations"] == 0 and summary["certificate"]["class"] == "avoidable"
+    assert log["min_distance"].min() > CONTACT
+    assert np.abs(log["q"]).max() <= Params().q_limit
+
+
+@pytest.mark.slow
+def test_sweep_with_certify_classes_every_episode_and_reports_the_headline(tmp_path):
+    out = tmp_path / "sweep"
+    options = SweepOptions(episodes=6, seed=5, workers=2, videos=0, certify=True, controller="reactive",
+                           solver="qp", config=StressConfig(duration=4.0))
+    summary = stress(out, options, progress=False)
+    rows = read_rows(out / "episodes.csv")
+    assert all(r["certificate"] in CLASSES and r["certificate_detail"] for r in rows)
+    for r in rows:
+        if r["collision"] == "false":
+            assert r["certificate"] == "avoidable" and r["certificate_detail"].startswith("own run")
+    cert = summary["certification"]
+    collided = [r for r in rows if r["collision"] == "true"]
+    assert collided  # there is something to certify
+    assert sum(cert["collision_episodes"].values()) == len(collided)
+    assert cert["avoidable_episodes"] == sum(r["certificate"] == "avoidable" for r in rows)
+    assert cert["collisions_in_avoidable_episodes"] == cert["collision_episodes"]["avoidable"]
+    assert (out / summary["figures"]["certification"]).is_file()
+    stored = json.loads((out / "certificates.json").read_text())
+    assert sorted(int(k) for k in stored) == sorted(int(r["episode"]) for r in collided)
+    for r in rows:
+        if r["certificate"] == "avoidable" and r["collision"] == "true":
+            assert (out / "certificates" / f"episode_{int(r['episode']):05d}" / "log.npz").is_file()
