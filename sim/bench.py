@@ -10,8 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from armsim.controller import Controller, PlanarChain, installed_qp_solvers, make_solver
+from armsim.controller import PlanarChain, installed_qp_solvers, make_solver
 from armsim.controller.params import DEFAULT_CONTROLLER
+from armsim.controller.predictive import make_controller
 from armsim.sim.run import controller_params, run_scenario
 from armsim.sim.scenarios import RunOptions, get_scenario, obstacle_states
 
@@ -32,8 +33,8 @@ def controller_step_cost(kind: str, backend: str, steps: int = 3000, controller:
     params = controller_params(options)
     reference = run_scenario(scenario, RunOptions(mode="kinematic", duration=steps * params.dt,
                                                   controller=controller)).log
-    controller = Controller(PlanarChain(scenario.link_lengths), params, make_solver(kind, params, backend),
-                            scenario.q0)
+    controller = make_controller(controller, PlanarChain(scenario.link_lengths), params,
+                                 make_solver(kind, params, backend), scenario.q0, scenario.path)
     ws = controller.workspace(len(scenario.obstacles))
     inputs = []
     for k in range(steps):
@@ -60,6 +61,22 @@ def real_time_factor(scenario_name: str, mode: str, kind: str, backend: str, dur
     for _ in range(repeats):
         summary = run_scenario(scenario, RunOptions(duration=duration, **common)).summary
         factors.append(summary["duration"] / summary["wall_time"])
+    return factors
+
+
+def five_obstacle_factors(kind: str, backend: str, controller: str = DEFAULT_CONTROLLER, episodes: int = 3,
+                          mode: str = "physics") -> list[float]:
+    """Real-time factors of the first ``episodes`` five-obstacle episodes of the default stress sweep (seed 0)."""
+    from armsim.sim.stress.episodes import StressConfig, make_episode
+
+    config, factors, index = StressConfig(), [], 0
+    options = RunOptions(mode=mode, solver=kind, qp_solver=backend, controller=controller)
+    while len(factors) < episodes:
+        episode = make_episode(0, index, config)
+        index += 1
+        if len(episode.scenario.obstacles) == 5:
+            summary = run_scenario(episode.scenario, options).summary
+            factors.append(summary["duration"] / summary["wall_time"])
     return factors
 
 
@@ -129,6 +146,13 @@ def run_bench(duration: float = 15.0, modes: tuple[str, ...] = ("kinematic",), v
             rtf = float(np.median(factors))
             print(f"  {label:14s} {rtf:8.1f}x real time (median; runs {min(factors):.1f} to {max(factors):.1f})")
             rows.append({"what": "real_time_factor", "mode": mode, "solver": label, "factor": rtf,
+                         "runs": factors})
+        print(f"real-time factor, {mode}, five-obstacle stress episodes (seed 0, the first 3), 15 s each")
+        for label, kind, backend in (("rnn", "rnn", "osqp"), ("qp:daqp", "qp", "daqp")):
+            factors = five_obstacle_factors(kind, backend, controller, mode=mode)
+            rtf = float(np.median(factors))
+            print(f"  {label:14s} {rtf:8.1f}x real time (median; episodes {min(factors):.1f} to {max(factors):.1f})")
+            rows.append({"what": "five_obstacle_real_time_factor", "mode": mode, "solver": label, "factor": rtf,
                          "runs": factors})
     if video:
         cost = render_cost()

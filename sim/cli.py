@@ -26,7 +26,8 @@ _QP_SOLVER_HELP = (f"qpsolvers backend for --solver qp (default {DEFAULT_QP_SOLV
 def _add_solver_options(parser) -> None:
     parser.add_argument("--controller", choices=tuple(CONTROLLERS), default=DEFAULT_CONTROLLER,
                         help=f"paper: the paper's fold of the joint limits (reproduces its tables); reactive: joint "
-                             f"limits that hold (default {DEFAULT_CONTROLLER})")
+                             f"limits that hold, rows that brake early; predictive: the reactive QP following a 2 s "
+                             f"plan against predicted obstacles (default {DEFAULT_CONTROLLER})")
     parser.add_argument("--solver", choices=SOLVER_KINDS, default="rnn",
                         help="rnn: neural dynamics (default); rnn-paper: the paper's own network; qp: exact QP via "
                              "qpsolvers; pinv: pseudo-inverse (tracking only: no obstacle rows, no joint bounds)")
