@@ -443,5 +443,10 @@ def make_controller(name: str, chain: PlanarChain, params: Params, solver: Solve
     if name in PREDICTIVE_CONTROLLERS:
         if path is None:
             raise InvalidParameterError(f"controller {name!r} needs the desired path")
+        settings = settings or HorizonSettings()
+        if params.w2 == 0:  # minimum acceleration norm alone: the plan has no repetitive-motion term either
+            import dataclasses
+
+            settings = dataclasses.replace(settings, posture_weight=0.0)
         return PredictiveController(chain, params, solver, q_home, path, settings=settings, predictor=predictor)
     return Controller(chain, params, solver, q_home)

@@ -107,3 +107,20 @@ def test_bad_controller_requests_are_refused():
         HorizonSettings(intervals=0)
     with pytest.raises(InvalidParameterError, match="horizon setting spread"):
         HorizonSettings(spread=float("nan"))
+
+
+def test_objective_options_act_on_the_plan_or_are_refused():
+    """MAN (``w2 = 0``) drops the plan's repetitive-motion term too; ``d1``, the one-step QP's gain, is refused
+    for the predictive controller rather than silently ignored."""
+    from armsim.sim.run import controller_params
+
+    scenario = get_scenario("circle-static")
+    options = RunOptions(controller="predictive", objective="man")
+    params = controller_params(options)
+    controller = make_controller("predictive", PlanarChain(scenario.link_lengths), params, make_solver("qp", params),
+                                 scenario.q0, scenario.path)
+    assert controller.settings.posture_weight == 0.0
+    assert make_controller("predictive", PlanarChain(scenario.link_lengths), Params(), make_solver("qp", Params()),
+                           scenario.q0, scenario.path).settings.posture_weight > 0
+    with pytest.raises(InvalidParameterError, match="option d1"):
+        RunOptions(controller="predictive", d1=15.0)
