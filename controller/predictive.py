@@ -299,7 +299,7 @@ class HorizonPlanner:
         blocks.append((s.terminal_weight, self.V[-n:], dq.copy()))
         # Joints are pushed out of the band near their limits only while a moving obstacle is near: it is so that
         # the arm keeps a way out, which a static obstacle does not close; and a path may well need a joint there.
-        near = dist < p.safety_distance + s.detection if K else np.zeros((N, n, 0), dtype=bool)
+        near = (dist < p.safety_distance + s.detection) & p.avoidance
         moving = getattr(self, "_moving", np.ones(K, dtype=bool))
         beyond = (np.abs(qbar.ravel()) > s.band) & bool(near[:, :, moving].any())
         if beyond.any():
@@ -319,7 +319,7 @@ class HorizonPlanner:
         lower = [-limit - free.ravel(), -p.dq_limit - np.tile(dq, N)]
         upper = [limit - free.ravel(), p.dq_limit - np.tile(dq, N)]
         n_rows = 0
-        if K:
+        if K and p.avoidance:  # without avoidance the plan has no distance rows either
             margin = s.margin + spread  # (N, K)
             if near.any():
                 k_idx, link_idx, o_idx = np.nonzero(near)

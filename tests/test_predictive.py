@@ -124,3 +124,16 @@ def test_objective_options_act_on_the_plan_or_are_refused():
                            scenario.q0, scenario.path).settings.posture_weight > 0
     with pytest.raises(InvalidParameterError, match="option d1"):
         RunOptions(controller="predictive", d1=15.0)
+
+
+def test_without_avoidance_the_plan_ignores_obstacles_too():
+    """``--no-avoidance`` means no obstacle rows anywhere: the ghost obstacle of circle-dynamic comes as close as
+    with the one-step QP without avoidance."""
+    scenario = get_scenario("circle-dynamic")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        plain = run_scenario(scenario, RunOptions(controller="reactive", avoidance=False, obstacle_kind="ghost",
+                                                  solver="qp"))
+    free = _run(scenario, avoidance=False, obstacle_kind="ghost")
+    assert free.summary["min_distance"] < 0.05
+    assert abs(free.summary["min_distance"] - plain.summary["min_distance"]) < 5e-3
