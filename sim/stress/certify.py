@@ -336,4 +336,5 @@ def certification_figure(rows: list[dict], path: Path) -> str | None:
                  f"{summary['avoidable_episodes']}" + (f" ({100 * rate:.1f}%)" if rate is not None else ""),
                  fontsize=9)
     ax.set_ylabel("episodes")
+    ax.set_ylim(0, 1.15 * max(max(counts), 1))
     return _save(fig, path)
