@@ -264,8 +264,14 @@ def test_same_seed_same_rows_across_runs_and_backends(tmp_path):
     assert local[0]["rows"] == ray_summary["rows"] == 6
 
 
+#: Episodes of the interrupted sweep: enough that the rest cannot all finish between the second row and the signal
+#: (with 8, a fast machine finished them all first, once in CI).
+SWEEP_EPISODES = 30
+
+
 def _start_sweep(out, *extra):
-    args = [sys.executable, "-m", "armsim.sim.cli", "stress", "--episodes", "8", "--seed", "4", "--workers", "1",
+    args = [sys.executable, "-m", "armsim.sim.cli", "stress", "--episodes", str(SWEEP_EPISODES), "--seed", "4",
+            "--workers", "1",
             "--duration", "2", "--videos", "0", "--quiet", "--out", str(out), *extra]
     return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
@@ -285,8 +291,8 @@ def _wait_for_rows(path, count, process, timeout=240):
 @pytest.mark.parametrize("how", ["kill", "ctrl-c", "sigterm"])
 def test_interrupted_sweep_keeps_its_rows_and_resume_finishes_it(tmp_path, how):
     reference = tmp_path / "reference"
-    stress(reference, SweepOptions(episodes=8, seed=4, workers=1, videos=0, config=StressConfig(duration=2.0)),
-           progress=False)
+    stress(reference, SweepOptions(episodes=SWEEP_EPISODES, seed=4, workers=1, videos=0,
+                                   config=StressConfig(duration=2.0)), progress=False)
     out = tmp_path / "interrupted"
     process = _start_sweep(out)
     _wait_for_rows(out / "episodes.csv", 2, process)
@@ -296,7 +302,7 @@ def test_interrupted_sweep_keeps_its_rows_and_resume_finishes_it(tmp_path, how):
         os.killpg(process.pid, signal.SIGKILL if how == "kill" else signal.SIGINT)
     _, stderr = process.communicate(timeout=60)
     kept = read_rows(out / "episodes.csv")
-    assert 2 <= len(kept) < 8
+    assert 2 <= len(kept) < SWEEP_EPISODES
     if how in ("ctrl-c", "sigterm"):
         assert process.returncode == (130 if how == "ctrl-c" else 143)
         assert "interrupted" in stderr and "--resume" in stderr and "Traceback" not in stderr
@@ -304,7 +310,7 @@ def test_interrupted_sweep_keeps_its_rows_and_resume_finishes_it(tmp_path, how):
     _, stderr = resumed.communicate(timeout=300)
     assert resumed.returncode == 0, stderr
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["episodes_run_now"] == 8 - len(kept)  # nothing redone
+    assert summary["episodes_run_now"] == SWEEP_EPISODES - len(kept)  # nothing redone
     assert _deterministic(read_rows(out / "episodes.csv")) == _deterministic(read_rows(reference / "episodes.csv"))
 
 
