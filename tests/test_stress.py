@@ -264,9 +264,14 @@ def test_same_seed_same_rows_across_runs_and_backends(tmp_path):
     assert local[0]["rows"] == ray_summary["rows"] == 6
 
 
-#: Episodes of the interrupted sweep: enough that the rest cannot all finish between the second row and the signal
-#: (with 8, a fast machine finished them all first, once in CI).
+#: Episodes of the interrupted sweep: enough that the rest cannot all finish between the second row and the signal.
 SWEEP_EPISODES = 30
+
+
+def _as_in_a_terminal() -> None:
+    """In the child: SIGINT as a foreground process in a terminal has it. A test run started in the background of
+    a non-interactive shell inherits SIGINT ignored, and then Ctrl-C never reaches the sweep."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _start_sweep(out, *extra):
@@ -274,7 +279,7 @@ def _start_sweep(out, *extra):
             "--workers", "1",
             "--duration", "2", "--videos", "0", "--quiet", "--out", str(out), *extra]
     return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=_as_in_a_terminal)
 
 
 def _wait_for_rows(path, count, process, timeout=240):
