@@ -90,6 +90,10 @@ class Controller:
         """Start a new run (clears the solver's carried state)."""
         self.solver.reset()
 
+    def diagnostics(self) -> dict:
+        """Counts of the run so far for its summary (none for the one-step controller)."""
+        return {}
+
     def workspace(self, n_obstacles: int) -> StepWorkspace:
         """Buffers for :meth:`step_into` with ``n_obstacles`` obstacles."""
         return StepWorkspace(self.chain.n, n_obstacles, self.params.avoidance)

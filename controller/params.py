@@ -28,6 +28,24 @@ DEFAULT_CONTROLLER = "reactive"
 PAPER_LINK_LENGTHS = (0.296, 0.296, 0.296, 0.212)
 
 
+def check_numbers(owner, what: str, positive: tuple[str, ...] = (), non_negative: tuple[str, ...] = (),
+                  counts: tuple[str, ...] = ()) -> None:
+    """Refuse, in one line naming ``what`` and the field, a field of ``owner`` that is not a finite number (> 0 for
+    ``positive``, >= 0 for ``non_negative``) or, for ``counts``, not an integer >= 1."""
+    for name in positive + non_negative:
+        value = getattr(owner, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise InvalidParameterError(f"{what} {name}={value!r} is not a finite number")
+        if name in positive and value <= 0:
+            raise InvalidParameterError(f"{what} {name}={value!r} must be > 0")
+        if name in non_negative and value < 0:
+            raise InvalidParameterError(f"{what} {name}={value!r} must be >= 0")
+    for name in counts:
+        value = getattr(owner, name)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise InvalidParameterError(f"{what} {name}={value!r} must be an integer >= 1")
+
+
 @dataclass(frozen=True)
 class Params:
     """Every number the controller uses. Defaults are the paper's.
@@ -96,17 +114,10 @@ class Params:
     braking_band: float = 1e-3
 
     def __post_init__(self) -> None:
-        positive = ("dt", "safety_distance", "k1", "k2", "kappa1", "kappa2", "q_limit", "dq_limit",
-                    "ddq_limit", "eps", "relax_weight", "braking_gain", "braking_band")
-        non_negative = ("beta", "gamma", "vartheta", "w1", "w2", "d1")
-        for name in positive + non_negative:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise InvalidParameterError(f"parameter {name}={value!r} is not a finite number")
-            if name in positive and value <= 0:
-                raise InvalidParameterError(f"parameter {name}={value!r} must be > 0")
-            if name in non_negative and value < 0:
-                raise InvalidParameterError(f"parameter {name}={value!r} must be >= 0")
+        check_numbers(self, "parameter",
+                      positive=("dt", "safety_distance", "k1", "k2", "kappa1", "kappa2", "q_limit", "dq_limit",
+                                "ddq_limit", "eps", "relax_weight", "braking_gain", "braking_band"),
+                      non_negative=("beta", "gamma", "vartheta", "w1", "w2", "d1"))
         if self.angle_damping is None:
             object.__setattr__(self, "angle_damping", 2.0 * math.sqrt(self.kappa1))
         elif isinstance(self.angle_damping, bool) or not isinstance(self.angle_damping, (int, float)) or not (

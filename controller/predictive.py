@@ -36,7 +36,7 @@ from armsim.controller.controller import Controller
 from armsim.controller.errors import InvalidParameterError
 from armsim.controller.geometry import _nearest_points
 from armsim.controller.kinematics import PlanarChain, _forward, point_jacobian_into
-from armsim.controller.params import Params
+from armsim.controller.params import Params, check_numbers
 from armsim.controller.solvers.base import Solver
 from armsim.controller.workspace import INFINITE_BOUND, StepWorkspace, build_step
 
@@ -62,9 +62,6 @@ class HorizonSettings:
             a trust region, without which successive linearisations can alternate between two plans, each
             keeping the linearised distances and breaking the true ones.
         terminal_weight: weight of the joint velocity at the horizon's end [s^2/rad^2].
-        comfort, comfort_scale: a second, much weaker soft row per distance asks for ``comfort`` [m] more than
-            ``d + margin``: where the arm has room, it keeps away before it must (a 1 cm shortfall there costs about
-            as much as 1 cm of tracking error, with ``comfort_scale`` [1/m]).
         softness, distance_scale: the distance rows are DAQP's soft constraints, each row scaled by
             ``distance_scale`` [1/m], so that a violation ``v`` [m] of one costs ``(distance_scale v)^2 / (2 softness)``
             (a millimetre as much as 3 cm of tracking error). Each row has its own violation: one shared slack
@@ -94,8 +91,6 @@ class HorizonSettings:
     proximal_weight: float = 0.1
     terminal_weight: float = 0.1
     softness: float = 1e-6
-    comfort: float = 0.0
-    comfort_scale: float = 0.15
     distance_scale: float = 30.0
     follow_stiffness: float = 100.0
     give_up: float = 0.004
@@ -105,19 +100,11 @@ class HorizonSettings:
     iterations: int = 1
 
     def __post_init__(self) -> None:
-        for name in ("horizon", "margin", "spread", "detection", "band", "tracking_weight", "band_weight",
-                     "posture_weight", "acceleration_weight", "proximal_weight", "terminal_weight", "softness",
-                     "distance_scale", "comfort", "comfort_scale", "follow_stiffness", "give_up", "give_up_window",
-                     "blend_time"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or (
-                    value < 0 or (value == 0 and name in ("horizon", "blend_time", "softness"))):
-                raise InvalidParameterError(f"horizon setting {name}={value!r} must be a finite number >= 0 "
-                                            f"({'> 0' if name in ('horizon', 'blend_time', 'softness') else ''})")
-        for name in ("intervals", "replan_steps", "first_iterations", "iterations"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise InvalidParameterError(f"horizon setting {name}={value!r} must be an integer >= 1")
+        check_numbers(self, "horizon setting", positive=("horizon", "blend_time", "softness"),
+                      non_negative=("margin", "spread", "detection", "band", "tracking_weight", "band_weight",
+                                    "posture_weight", "acceleration_weight", "proximal_weight", "terminal_weight",
+                                    "distance_scale", "follow_stiffness", "give_up", "give_up_window"),
+                      counts=("intervals", "replan_steps", "first_iterations", "iterations"))
 
 
 class Predictor:
@@ -136,13 +123,6 @@ class Predictor:
         accelerations [m/s^2] at ``t``."""
         s = ahead[:, None, None]
         return pos[None] + s * vel[None] + 0.5 * s * s * acc[None]
-
-
-class PathLike:
-    """What the predictive controller needs of a path: ``trajectory(times) -> (r, dr, ddr)``, each (N, 2)."""
-
-    def trajectory(self, times):  # pragma: no cover - a protocol
-        raise NotImplementedError
 
 
 @dataclass
@@ -263,18 +243,18 @@ class HorizonPlanner:
         ``exact``)."""
         travel = np.zeros(centres.shape[:2]) if now is None else np.linalg.norm(centres - now[None], axis=-1)  # (N, K)
         spread = np.zeros_like(travel) if exact else self.settings.spread * travel
-        self._moving = travel.max(axis=0) > 1e-3 if travel.size else np.zeros(centres.shape[1], dtype=bool)
+        moving = travel.max(axis=0) > 1e-3 if travel.size else np.zeros(centres.shape[1], dtype=bool)  # (K,)
         iterations = self.settings.first_iterations if self.previous is None else self.settings.iterations
         guess = self._guess(t)
         plan = None
         for _ in range(iterations):
-            plan = self._solve(t, q, dq, centres, spread, guess)
+            plan = self._solve(t, q, dq, centres, spread, moving, guess)
             if plan.ok:
                 guess = plan.acc
         self.previous = plan
         return plan
 
-    def _solve(self, t, q, dq, centres, spread, guess) -> Plan:
+    def _solve(self, t, q, dq, centres, spread, moving, guess) -> Plan:
         s, p = self.settings, self.params
         n, N, nv = self.n, self.N, self.nv
         K = centres.shape[1]
@@ -300,7 +280,6 @@ class HorizonPlanner:
         # Joints are pushed out of the band near their limits only while a moving obstacle is near: it is so that
         # the arm keeps a way out, which a static obstacle does not close; and a path may well need a joint there.
         near = (dist < p.safety_distance + s.detection) & p.avoidance
-        moving = getattr(self, "_moving", np.ones(K, dtype=bool))
         beyond = (np.abs(qbar.ravel()) > s.band) & bool(near[:, :, moving].any())
         if beyond.any():
             edge = np.sign(qbar.ravel()[beyond]) * s.band
@@ -318,23 +297,15 @@ class HorizonPlanner:
         rows = [self._joint_rows]
         lower = [-limit - free.ravel(), -p.dq_limit - np.tile(dq, N)]
         upper = [limit - free.ravel(), p.dq_limit - np.tile(dq, N)]
-        n_rows = 0
-        if K and p.avoidance:  # without avoidance the plan has no distance rows either
-            margin = s.margin + spread  # (N, K)
-            if near.any():
-                k_idx, link_idx, o_idx = np.nonzero(near)
-                g = grad[k_idx, link_idx, o_idx]  # (R, n)
-                G = np.einsum("rn,rnm->rm", g, S3[k_idx])
-                n_rows = G.shape[0]
-                bound = (p.safety_distance + margin[k_idx, o_idx] - dist[k_idx, link_idx, o_idx]
-                         + np.einsum("rn,rn->r", g, (qbar - free)[k_idx]))
-                rows.append(s.distance_scale * G)
-                lower.append(s.distance_scale * bound)
-                upper.append(np.full(G.shape[0], INFINITE_BOUND))
-                if s.comfort > 0:
-                    rows.append(s.comfort_scale * G)
-                    lower.append(s.comfort_scale * (bound + s.comfort))
-                    upper.append(np.full(G.shape[0], INFINITE_BOUND))
+        if near.any():  # (none without avoidance)
+            k_idx, link_idx, o_idx = np.nonzero(near)
+            g = grad[k_idx, link_idx, o_idx]  # (R, n)
+            G = np.einsum("rn,rnm->rm", g, S3[k_idx])
+            bound = (p.safety_distance + s.margin + spread[k_idx, o_idx] - dist[k_idx, link_idx, o_idx]
+                     + np.einsum("rn,rn->r", g, (qbar - free)[k_idx]))
+            rows.append(s.distance_scale * G)
+            lower.append(s.distance_scale * bound)
+            upper.append(np.full(G.shape[0], INFINITE_BOUND))
         A = np.ascontiguousarray(np.vstack(rows))
         bupper = np.concatenate([np.full(nv, p.ddq_limit), *upper])
         blower = np.concatenate([np.full(nv, -p.ddq_limit), *lower])
@@ -349,11 +320,9 @@ class HorizonPlanner:
         tip_error = np.linalg.norm((tip @ x + tip_offset).reshape(N, 2), axis=1)
         slack, active = 0.0, False
         if A.shape[0] > joint_rows:
-            hard = slice(joint_rows, joint_rows + n_rows)
-            gap = (blower[nv:][hard] - A[hard] @ x) / s.distance_scale  # > 0: violated [m]
+            gap = (blower[nv + joint_rows:] - A[joint_rows:] @ x) / s.distance_scale  # > 0: violated [m]
             slack, active = max(0.0, float(gap.max())), bool(gap.max() > -1e-5)
-        constrained = active
-        return Plan(t, q.copy(), dq.copy(), acc, self.tau, tip_error, slack, True, constrained)
+        return Plan(t, q.copy(), dq.copy(), acc, self.tau, tip_error, slack, True, active)
 
 
 class PredictiveController(Controller):
@@ -398,14 +367,19 @@ class PredictiveController(Controller):
             self.plans += 1
             self.plans_failed += not self.plan.ok
             self.plans_slack += self.plan.ok and self.plan.slack > 1e-4
+            # Which way the tracking rows blend until the next plan: towards the plan's tip while the plan leaves
+            # the path for safety, back to the path once the plan is on it again, else where they are.
+            window = max(1, int(round(s.give_up_window / self.plan.tau)))
+            plan, rate = self.plan, self.params.dt / s.blend_time
+            if plan.ok and plan.constrained and float(plan.tip_error[:window].max()) > s.give_up:
+                self._blend_rate = rate
+            elif plan.ok and float(plan.tip_error.max()) < 0.5 * s.give_up:
+                self._blend_rate = -rate
+            else:
+                self._blend_rate = 0.0
         plan = self.plan
         q_p, dq_p, a_p = plan.state(t)
-        window = max(1, int(round(s.give_up_window / plan.tau)))
-        leaving = plan.ok and plan.constrained and float(plan.tip_error[:window].max()) > s.give_up
-        back = plan.ok and float(plan.tip_error.max()) < 0.5 * s.give_up
-        rate = self.params.dt / s.blend_time
-        self.blend = min(1.0, self.blend + rate) if leaving else (max(0.0, self.blend - rate) if back
-                                                                  else self.blend)
+        self.blend = min(1.0, max(0.0, self.blend + self._blend_rate))
         if self.blend > 0.0:
             self.gave_up_steps += 1
             state = self.chain.state(q_p, dq_p)

@@ -247,8 +247,9 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
 
     summary = summarize(log, scenario, options, params, wall_time, compile_time)
     summary["initial_intrusion"] = start_warnings
-    if hasattr(controller, "diagnostics"):
-        summary["controller_diagnostics"] = controller.diagnostics()
+    diagnostics = controller.diagnostics()
+    if diagnostics:
+        summary["controller_diagnostics"] = diagnostics
     summary.update(plant.close_summary())
     return RunResult(log=log, summary=summary)
 

@@ -95,7 +95,7 @@ def test_known_avoidable_episode_gets_its_certificate(tmp_path):
         reactive = run_scenario(episode.scenario, RunOptions(controller="reactive", solver="qp"))
     assert reactive.summary["contact_steps"] > 0
     folder = tmp_path / "certificate"
-    result = certify_episode(CertifyTask(0, 7, config, "qp", "daqp", "physics", str(folder)))
+    result = certify_episode(CertifyTask(0, 7, config, str(folder)))
     assert result["certificate"] == "avoidable", result
     log, summary = load_log(folder), load_summary(folder)  # a run folder that `armsim render` can replay
     assert int(log["contacts"].sum()) == 0

@@ -32,6 +32,7 @@ from armsim.controller import Params
 from armsim.controller.predictive import HorizonSettings, Predictor
 from armsim.sim.scenarios import RunOptions, Scenario, obstacle_trajectories
 from armsim.sim.stress.episodes import StressConfig, make_episode
+from armsim.sim.stress.report import _flag
 
 CLASSES = ("unavoidable", "avoidable", "undetermined")
 
@@ -172,11 +173,14 @@ class CertifyTask:
     seed: int
     index: int
     config: StressConfig
-    solver: str
-    qp_solver: str
-    mode: str
     folder: str
-    first_contact: float | None = None
+
+
+def contact_distance(config: StressConfig) -> float:
+    """Centre-line distance below which a link touches a sphere of ``config``: link radius + sphere radius [m]."""
+    from armsim.sim.model import load_scene
+
+    return float(load_scene().link_radius.max()) + config.radius
 
 
 def planner_witness(scenario: Scenario, contact: float, options: RunOptions, folder: Path | None = None,
@@ -215,10 +219,8 @@ def planner_witness(scenario: Scenario, contact: float, options: RunOptions, fol
 
 def certify_episode(task: CertifyTask) -> dict:
     """The class of one collision episode and its evidence: ``{"episode", "certificate", "certificate_detail"}``."""
-    from armsim.sim.model import load_scene
-
     episode = make_episode(task.seed, task.index, task.config)
-    contact = float(load_scene().link_radius.max()) + task.config.radius
+    contact = contact_distance(task.config)
     params = Params(safety_distance=task.config.safety_distance)
     proof = reachability_proof(episode.scenario, params, contact)
     if proof is not None:
@@ -236,10 +238,6 @@ def certify_episode(task: CertifyTask) -> dict:
 CERTIFICATES_FILE = "certificates.json"
 
 
-def _flag(row: dict, key: str) -> bool:
-    return row[key] in (True, "true")
-
-
 def own_run_certificate(row: dict) -> tuple[str, str] | None:
     """A collision-free episode that kept the joint limits is avoidable by the controller's own run."""
     if row["error"] or not _flag(row, "avoidance") or _flag(row, "collision"):
@@ -249,30 +247,27 @@ def own_run_certificate(row: dict) -> tuple[str, str] | None:
     return "avoidable", "own run: 0 contact steps in physics, joint limits kept"
 
 
-def certify_rows(rows: list[dict], out: Path, seed: int, config: StressConfig, solver: str, qp_solver: str,
-                 workers: int, progress: bool = True) -> list[dict]:
+def certify_rows(rows: list[dict], out: Path, seed: int, config: StressConfig, workers: int,
+                 progress: bool = True) -> list[dict]:
     """Give every row with avoidance its class (``certificate``, ``certificate_detail``); the collision episodes
     are certified in parallel, each once (``certificates.json`` in the sweep folder keeps them)."""
     from tqdm import tqdm
 
+    from armsim.sim.output import _write_atomically
     from armsim.sim.workers import completed, process_pool
 
     store = out / CERTIFICATES_FILE
     known = json.loads(store.read_text()) if store.exists() else {}
-    todo = []
+    pending = []  # collision episodes, each certified once
     for row in rows:
         own = own_run_certificate(row)
         if own is not None:
             row["certificate"], row["certificate_detail"] = own
         elif not row["error"] and _flag(row, "avoidance"):
-            key = str(int(row["episode"]))
-            if key in known:
-                row["certificate"], row["certificate_detail"] = known[key]
-            else:
-                first = row["first_contact_time"]
-                todo.append(CertifyTask(seed, int(row["episode"]), config, solver, qp_solver, "physics",
-                                        str(out / "certificates" / f"episode_{int(row['episode']):05d}"),
-                                        float(first) if first not in ("", None) else None))
+            pending.append(row)
+    todo = [CertifyTask(seed, int(row["episode"]), config,
+                        str(out / "certificates" / f"episode_{int(row['episode']):05d}"))
+            for row in pending if str(int(row["episode"])) not in known]
     if todo:
         bar = tqdm(total=len(todo), unit="episode", desc="certify", disable=not progress)
         try:
@@ -281,21 +276,14 @@ def certify_rows(rows: list[dict], out: Path, seed: int, config: StressConfig, s
                 for future in completed(pool, futures):
                     result = future.result()
                     known[str(result["episode"])] = (result["certificate"], result["certificate_detail"])
-                    _write_json(store, known)
+                    text = json.dumps(known, indent=1, sort_keys=True) + "\n"
+                    _write_atomically(store, lambda tmp, text=text: tmp.write_text(text))
                     bar.update(1)
         finally:
             bar.close()
-        for row in rows:
-            key = str(int(row["episode"]))
-            if not row.get("certificate") and key in known and _flag(row, "avoidance"):
-                row["certificate"], row["certificate_detail"] = known[key]
+    for row in pending:
+        row["certificate"], row["certificate_detail"] = known[str(int(row["episode"]))]
     return rows
-
-
-def _write_json(path: Path, value) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(value, indent=1, sort_keys=True) + "\n")
-    tmp.replace(path)
 
 
 def certification_summary(rows: list[dict]) -> dict | None:
@@ -316,13 +304,11 @@ def certification_summary(rows: list[dict]) -> dict | None:
     }
 
 
-def certification_figure(rows: list[dict], path: Path) -> str | None:
-    """Bars: the collision episodes by class, beside the collision-free ones."""
+def certification_figure(summary: dict, path: Path) -> str:
+    """Bars: the collision episodes by class, beside the collision-free ones (``summary`` from
+    :func:`certification_summary`)."""
     from armsim.sim.figures import _pyplot, _save
 
-    summary = certification_summary(rows)
-    if summary is None:
-        return None
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 3.2))
     labels = ["no collision\n(own run)", "collision:\navoidable", "collision:\nundetermined", "collision:\nunavoidable"]

@@ -140,8 +140,7 @@ def stress(out_dir, options: SweepOptions, resume: bool = False, force: bool = F
         from armsim.sim.stress.certify import certify_rows
 
         try:
-            rows = certify_rows(rows, out, options.seed, options.config, options.solver, options.qp_solver, workers,
-                                progress=progress)
+            rows = certify_rows(rows, out, options.seed, options.config, workers, progress=progress)
         except BaseException as exc:
             if not (isinstance(exc, KeyboardInterrupt) or was_terminated()):
                 raise
@@ -149,16 +148,14 @@ def stress(out_dir, options: SweepOptions, resume: bool = False, force: bool = F
                                          f"{out / 'certificates.json'}; run again with --resume --certify") from None
         write_sorted(out / "episodes.csv", rows)
     summary = summarize_sweep(rows, options, sweep_seconds, workers, ran=len(todo))
-    from armsim.sim.model import load_scene
+    from armsim.sim.stress.certify import certification_figure, certification_summary, contact_distance
 
-    contact = float(load_scene().link_radius.max()) + options.config.radius
-    summary["figures"] = sweep_figures(rows, out / "figures", options.config.safety_distance, contact)
+    summary["figures"] = sweep_figures(rows, out / "figures", options.config.safety_distance,
+                                       contact_distance(options.config))
     if options.certify:
-        from armsim.sim.stress.certify import certification_figure, certification_summary
-
         summary["certification"] = certification_summary(rows)
-        figure = certification_figure(rows, out / "figures" / "certification.png")
-        if figure:
+        if summary["certification"]:
+            figure = certification_figure(summary["certification"], out / "figures" / "certification.png")
             summary["figures"]["certification"] = str(Path(figure).relative_to(out))
     summary["videos"] = worst_videos(rows, options, out / "videos", progress=progress)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
