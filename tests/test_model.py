@@ -35,6 +35,18 @@ def test_every_scene_compiles_and_steps_without_warnings(path, rng):
     assert np.all(np.isfinite(data.qpos)) and np.all(np.abs(data.qpos[scene.joint_qpos]) <= 2.0 + 1e-3)
 
 
+def test_the_servos_have_the_gains_and_ranges_the_models_readme_gives():
+    """kp = 10000 N m/rad within +-2.5 rad, kv = 200 N m s/rad within +-3 rad/s, both within +-40 N m (a velocity
+    default in the same class as the position one once overwrote kp with 1)."""
+    scene = load_scene()
+    m = scene.model
+    for ids, gain, bias_index, ctrl in ((scene.pos_actuator, 10000.0, 1, 2.5), (scene.vel_actuator, 200.0, 2, 3.0)):
+        np.testing.assert_array_equal(m.actuator_gainprm[ids, 0], gain)
+        np.testing.assert_array_equal(m.actuator_biasprm[ids, bias_index], -gain)
+        np.testing.assert_array_equal(m.actuator_ctrlrange[ids], np.tile([-ctrl, ctrl], (len(ids), 1)))
+        np.testing.assert_array_equal(m.actuator_forcerange[ids], np.tile([-40.0, 40.0], (len(ids), 1)))
+
+
 def _random_state(plant, rng):
     q, dq = rng.uniform(-2, 2, 4), rng.uniform(-2, 2, 4)
     plant.data.qpos[plant.scene.joint_qpos] = q

@@ -11,8 +11,14 @@
     <default class="arm">
       <joint type="hinge" axis="0 0 1" range="-2 2" damping="0.05" armature="0.01"/>
       <site size="0.012" rgba="0.9 0.9 0.9 1" group="4"/>
-      <position kp="10000" ctrlrange="-2.5 2.5" forcerange="-40 40"/>
-      <velocity kv="200" ctrlrange="-3 3" forcerange="-40 40"/>
+      <!-- One class per servo kind: the actuator shortcuts of one default class share one actuator default, so a
+           <velocity> there would overwrite the <position>'s gain and ranges. -->
+      <default class="position_servo">
+        <position kp="10000" ctrlrange="-2.5 2.5" forcerange="-40 40"/>
+      </default>
+      <default class="velocity_servo">
+        <velocity kv="200" ctrlrange="-3 3" forcerange="-40 40"/>
+      </default>
       <default class="visual">
         <geom type="capsule" contype="0" conaffinity="0" group="2" rgba="0.25 0.45 0.8 1"/>
       </default>
@@ -56,14 +62,14 @@
   </worldbody>
 
   <actuator>
-    <position name="joint1_position" class="arm" joint="joint1"/>
-    <position name="joint2_position" class="arm" joint="joint2"/>
-    <position name="joint3_position" class="arm" joint="joint3"/>
-    <position name="joint4_position" class="arm" joint="joint4"/>
-    <velocity name="joint1_velocity" class="arm" joint="joint1"/>
-    <velocity name="joint2_velocity" class="arm" joint="joint2"/>
-    <velocity name="joint3_velocity" class="arm" joint="joint3"/>
-    <velocity name="joint4_velocity" class="arm" joint="joint4"/>
+    <position name="joint1_position" class="position_servo" joint="joint1"/>
+    <position name="joint2_position" class="position_servo" joint="joint2"/>
+    <position name="joint3_position" class="position_servo" joint="joint3"/>
+    <position name="joint4_position" class="position_servo" joint="joint4"/>
+    <velocity name="joint1_velocity" class="velocity_servo" joint="joint1"/>
+    <velocity name="joint2_velocity" class="velocity_servo" joint="joint2"/>
+    <velocity name="joint3_velocity" class="velocity_servo" joint="joint3"/>
+    <velocity name="joint4_velocity" class="velocity_servo" joint="joint4"/>
   </actuator>
 
   <sensor>
