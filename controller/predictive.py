@@ -55,6 +55,10 @@ class HorizonSettings:
         detection: distance rows only where a link is closer than ``d + detection`` to an obstacle [m].
         band: joints beyond ``|q| > band`` are pushed back towards it [rad].
         tracking_weight: weight of the tip's distance from the path, per knot [1/m^2].
+        cornered_tracking_weight: the tracking weight while the band's term is on (a joint near its limit and a
+            moving obstacle near) [1/m^2], if lower: a cornered arm trades the path for a way out. With the full
+            weight, a slow obstacle herded the arm into its limits in 12 of 1000 one-obstacle episodes (seeds 0 to
+            4) with DAQP; see docs/safety.md.
         band_weight: weight of a joint's excursion past ``band`` [1/rad^2].
         posture_weight: weight of ``q - q_home`` [1/rad^2].
         acceleration_weight: weight of the accelerations [s^4/rad^2].
@@ -85,6 +89,7 @@ class HorizonSettings:
     detection: float = 0.3
     band: float = 1.2
     tracking_weight: float = 1e4
+    cornered_tracking_weight: float = 300.0
     band_weight: float = 1000.0
     posture_weight: float = 0.1
     acceleration_weight: float = 1e-2
@@ -101,8 +106,9 @@ class HorizonSettings:
 
     def __post_init__(self) -> None:
         check_numbers(self, "horizon setting", positive=("horizon", "blend_time", "softness"),
-                      non_negative=("margin", "spread", "detection", "band", "tracking_weight", "band_weight",
-                                    "posture_weight", "acceleration_weight", "proximal_weight", "terminal_weight",
+                      non_negative=("margin", "spread", "detection", "band", "tracking_weight",
+                                    "cornered_tracking_weight", "band_weight", "posture_weight",
+                                    "acceleration_weight", "proximal_weight", "terminal_weight",
                                     "distance_scale", "follow_stiffness", "give_up", "give_up_window"),
                       counts=("intervals", "replan_steps", "first_iterations", "iterations"))
 
@@ -272,15 +278,16 @@ class HorizonPlanner:
         blocks = []
         tip = np.einsum("kan,knm->kam", jac, S3).reshape(2 * N, N * n)
         tip_offset = (ee - r_des - np.einsum("kan,kn->ka", jac, qbar - free)).ravel()
-        blocks.append((s.tracking_weight, tip, tip_offset))
-        blocks.append((s.posture_weight, self.S, (free - self.q_home[None, :]).ravel()))
-        blocks.append((s.acceleration_weight, np.eye(N * n), np.zeros(N * n)))
-        blocks.append((s.proximal_weight, np.eye(N * n), -guess.ravel()))
-        blocks.append((s.terminal_weight, self.V[-n:], dq.copy()))
         # Joints are pushed out of the band near their limits only while a moving obstacle is near: it is so that
         # the arm keeps a way out, which a static obstacle does not close; and a path may well need a joint there.
         near = (dist < p.safety_distance + s.detection) & p.avoidance
         beyond = (np.abs(qbar.ravel()) > s.band) & bool(near[:, :, moving].any())
+        tracking = min(s.tracking_weight, s.cornered_tracking_weight) if beyond.any() else s.tracking_weight
+        blocks.append((tracking, tip, tip_offset))
+        blocks.append((s.posture_weight, self.S, (free - self.q_home[None, :]).ravel()))
+        blocks.append((s.acceleration_weight, np.eye(N * n), np.zeros(N * n)))
+        blocks.append((s.proximal_weight, np.eye(N * n), -guess.ravel()))
+        blocks.append((s.terminal_weight, self.V[-n:], dq.copy()))
         if beyond.any():
             edge = np.sign(qbar.ravel()[beyond]) * s.band
             blocks.append((s.band_weight, self.S[beyond], free.ravel()[beyond] - edge))

@@ -86,16 +86,16 @@ def test_no_proof_where_an_escape_exists():
 
 @pytest.mark.slow
 def test_known_avoidable_episode_gets_its_certificate(tmp_path):
-    """Episode 7 of seed 0 collides with the paper's and the reactive controller; the planner that knows the
-    obstacles' future avoids it, and its physics run, kept as a run folder, has zero contacts."""
+    """Episode 11 of seed 0 collides with the reactive controller (454 contact steps with DAQP); the planner that
+    knows the obstacles' future avoids it, and its physics run, kept as a run folder, has zero contacts."""
     config = StressConfig()
-    episode = make_episode(0, 7, config)
+    episode = make_episode(0, 11, config)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         reactive = run_scenario(episode.scenario, RunOptions(controller="reactive", solver="qp"))
     assert reactive.summary["contact_steps"] > 0
     folder = tmp_path / "certificate"
-    result = certify_episode(CertifyTask(0, 7, config, str(folder)))
+    result = certify_episode(CertifyTask(0, 11, config, str(folder)))
     assert result["certificate"] == "avoidable", result
     log, summary = load_log(folder), load_summary(folder)  # a run folder that `armsim render` can replay
     assert int(log["contacts"].sum()) == 0

@@ -32,7 +32,9 @@ def test_predictive_keeps_distance_and_limits_in_physics_on_the_papers_moving_ob
     assert s["min_distance"] >= 0.1 - 5e-4, s["min_distance"]
     assert s["joint_limit_violations"] == 0
     assert np.abs(result.log["q"]).max() <= Params().q_limit
-    assert s["max_tracking_error"] < 0.02  # it leaves the path a little while the obstacle closes in
+    # It leaves the path by a few centimetres while the obstacle closes in: with joints near their limits and a
+    # moving obstacle near, the plan trades tracking for a way out (cornered_tracking_weight).
+    assert s["max_tracking_error"] < 0.05
     d = s["controller_diagnostics"]
     assert d["plans"] == 376 and d["plans_failed"] == 0  # one plan every 40 steps, every one solved
 
