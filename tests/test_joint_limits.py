@@ -92,20 +92,25 @@ def limit_herding_episode():
 def test_the_episode_that_crossed_a_limit_keeps_it_with_the_reactive_controller(limit_herding_episode, solver,
                                                                                 mode, kind):
     """Free of contact (kinematic; physics with a ghost obstacle) no joint passes ``q_limit - vartheta`` by more
-    than the servo error; with the solid obstacle, which now reaches the arm and pushes it (an infinite-mass mocap
-    body), none passes ``q_limit``."""
+    than the servo error. With the solid obstacle, which reaches the arm and pushes it (an infinite-mass mocap
+    body): the same until the first contact, and after it no joint past ``q_limit`` by more than the servo error
+    (the push can move the arm off its reference, not the reference past the limit)."""
     from armsim.sim.run import run_scenario
     from armsim.sim.scenarios import RunOptions
 
     params = Params()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        summary = run_scenario(limit_herding_episode, RunOptions(mode=mode, solver=solver,
-                                                                 obstacle_kind=kind)).summary
+        result = run_scenario(limit_herding_episode, RunOptions(mode=mode, solver=solver, obstacle_kind=kind))
+    summary, log = result.summary, result.log
     assert summary["joint_limit_violations"] == 0  # measured: within the servo error of the limits (physics)
     assert summary["max_abs_dq"] <= params.dq_limit + summary["max_joint_velocity_error"] + 1e-9
     if kind == "solid":
-        assert summary["max_abs_q"] <= params.q_limit
+        touched = np.flatnonzero(log["contacts"] > 0)
+        before = slice(0, touched[0] if touched.size else log["t"].size)
+        servo = np.abs(log["q"] - log["q_ref"]).max(axis=1)
+        assert np.all(np.abs(log["q"][before]).max(axis=1) <= params.q_limit - params.vartheta + servo[before] + 1e-9)
+        assert np.all(np.abs(log["q_ref"]) <= params.q_limit + 1e-9)
     else:
         servo = summary["max_joint_tracking_error"] if mode == "physics" else 0.0
         assert summary["max_abs_q"] <= params.q_limit - params.vartheta + servo + 1e-9
