@@ -30,8 +30,7 @@ def build_qp(state: ChainState, q_home: np.ndarray, target: PathSample, obstacle
     pos = np.ascontiguousarray(obstacles.pos, dtype=float).reshape(-1, 2)
     ws = StepWorkspace(state.chain.n, pos.shape[0], params.avoidance)
     crossed = build_step(ws, state.q, state.dq, state.chain.link_lengths, np.asarray(q_home, dtype=float),
-                         *_sample(target), pos, *_motion(obstacles), parameter_vector(params),
-                         params.barrier == "exact")
+                         *_sample(target), pos, *_motion(obstacles), parameter_vector(params))
     return ws.qp, ws.near(), crossed
 
 
@@ -84,7 +83,6 @@ class Controller:
         if self.q_home.shape != (chain.n,):
             raise InvalidParameterError(f"q_home must have shape ({chain.n},); got {self.q_home.shape}")
         self._pvec = parameter_vector(params)
-        self._sliding = params.barrier == "exact"
 
     def reset(self) -> None:
         """Start a new run (clears the solver's carried state)."""
@@ -111,8 +109,8 @@ class Controller:
         Returns:
             Whether a joint's acceleration bounds crossed and were resolved.
         """
-        crossed = build_step(ws, q, dq, self.chain.link_lengths, self.q_home, r, dr, ddr, pos, vel, acc, self._pvec,
-                             self._sliding)
+        crossed = build_step(ws, q, dq, self.chain.link_lengths, self.q_home, r, dr, ddr, pos, vel, acc,
+                             self._pvec)
         self.solver.solve_into(ws)
         return crossed
 

@@ -388,8 +388,8 @@ class PredictiveController(Controller):
             r = (1 - w) * r + w * state.ee
             dr = (1 - w) * dr + w * (jac @ dq_p)
             ddr = (1 - w) * ddr + w * (jac @ a_p + state.ee_jdot_dq())
-        crossed = build_step(ws, q, dq, self.chain.link_lengths, self.q_home, r, dr, ddr, pos, vel, acc, self._pvec,
-                             self._sliding)
+        crossed = build_step(ws, q, dq, self.chain.link_lengths, self.q_home, r, dr, ddr, pos, vel, acc,
+                             self._pvec)
         kp, kd = self._gains
         ws.c[:] = -ws.H[0, 0] * (a_p + kp * (q_p - q) + kd * (dq_p - dq))
         self.solver.solve_into(ws)

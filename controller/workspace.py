@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from armsim.controller.flags import RESULT_FIELDS, STATUS, STATUS_CODES
 from armsim.controller.geometry import NearestPoints, _nearest_points
 from armsim.controller.kinematics import _forward, point_jacobian_into
 from armsim.controller.params import Params
@@ -19,11 +20,8 @@ from armsim.controller.terms.joint_bounds import _bounds
 from armsim.controller.terms.obstacle import _barrier_rows, brake_early
 from armsim.controller.terms.tracking import _feedback
 
-#: Solver status names, in the order of their codes (``StepWorkspace.result[0]``, the log's ``solver_status``).
-STATUS_CODES = ("optimal", "relaxed", "infeasible", "settling", "failed")
-
-#: Fields of ``StepWorkspace.result``, in order.
-RESULT_FIELDS = ("status", "relaxed", "infeasible", "failed", "tracking_residual", "obstacle_violation")
+__all__ = ["ACTIVE_TOLERANCE", "INFINITE_BOUND", "KERNEL_PARAMS", "RESULT_FIELDS", "STATUS_CODES", "StepWorkspace",
+           "build_step", "parameter_vector"]
 
 #: An obstacle row holds with equality (is active) within this [m/s^2].
 ACTIVE_TOLERANCE = 1e-6
@@ -32,13 +30,22 @@ ACTIVE_TOLERANCE = 1e-6
 INFINITE_BOUND = 1e30
 
 
+#: The parameters the compiled step reads, in the order of :func:`parameter_vector` (see
+#: :class:`~controller.params.Params` for each; the last three are 0/1: ``joint_limits == "viable"``,
+#: ``obstacle_rows == "brakeable"``, ``barrier == "exact"``). The kernel reads them by the names below, never by bare
+#: numbers, so that no pair of them (the paper's come in equal pairs) can be read one for the other.
+KERNEL_PARAMS = ("beta", "gamma", "q_limit", "dq_limit", "ddq_limit", "kappa1", "kappa2", "vartheta", "angle_damping",
+                 "safety_distance", "k1", "k2", "w1", "w2", "d1", "dt", "braking_gain", "braking_band", "viable",
+                 "brakeable", "sliding")
+(BETA, GAMMA, Q_LIMIT, DQ_LIMIT, DDQ_LIMIT, KAPPA1, KAPPA2, VARTHETA, ANGLE_DAMPING, SAFETY_DISTANCE, K1, K2, W1, W2,
+ D1, DT, BRAKING_GAIN, BRAKING_BAND, VIABLE, BRAKEABLE, SLIDING) = range(len(KERNEL_PARAMS))
+
+
 def parameter_vector(params: Params) -> np.ndarray:
-    """The parameters the compiled kernel reads, in the order :func:`_build_step` unpacks them."""
-    p = params
-    return np.array([p.beta, p.gamma, p.q_limit, p.dq_limit, p.ddq_limit, p.kappa1, p.kappa2, p.vartheta,
-                     p.angle_damping, p.safety_distance, p.k1, p.k2, p.w1, p.w2, p.d1,
-                     float(p.joint_limits == "viable"), p.dt, float(p.obstacle_rows == "brakeable"),
-                     p.braking_gain, p.braking_band], dtype=float)
+    """``params`` as the compiled step reads them: :data:`KERNEL_PARAMS`, in order."""
+    switches = {"viable": params.joint_limits == "viable", "brakeable": params.obstacle_rows == "brakeable",
+                "sliding": params.barrier == "exact"}
+    return np.array([float(switches[name]) if name in switches else getattr(params, name) for name in KERNEL_PARAMS])
 
 
 class StepWorkspace:
@@ -93,36 +100,41 @@ class StepWorkspace:
 
     def status(self) -> str:
         """The solver status name of :attr:`result`."""
-        return STATUS_CODES[int(self.result[0])]
+        return STATUS_CODES[int(self.result[STATUS])]
 
 
-def build_step(ws: StepWorkspace, q, dq, lengths, q_home, r, dr, ddr, pos, vel, acc, pvec: np.ndarray,
-               sliding: bool) -> bool:
+def build_step(ws: StepWorkspace, q, dq, lengths, q_home, r, dr, ddr, pos, vel, acc, pvec: np.ndarray) -> bool:
     """Build the step's QP into ``ws`` from the measured ``q, dq``, the path sample and the obstacles' motion.
+
+    Args:
+        ws: the step's buffers. q, dq: (n,) measured joint angles [rad] and velocities [rad/s].
+        lengths: (n,) link lengths [m]. q_home: (n,) the pose repetitive motion returns to [rad].
+        r, dr, ddr: (2,) the desired tip position [m], velocity [m/s], acceleration [m/s^2].
+        pos, vel, acc: (K, 2) obstacle centres [m], velocities [m/s], accelerations [m/s^2].
+        pvec: from :func:`parameter_vector`.
 
     Returns whether a joint's acceleration bounds crossed and were resolved.
     """
-    return _build_step(q, dq, lengths, q_home, r, dr, ddr, pos, vel, acc, ws.avoid, pvec, sliding, ws.H, ws.c,
-                       ws.A, ws.b, ws.G, ws.h, ws.lo, ws.hi, ws.rows, ws.upper, ws.lower, ws.ee, ws.lam, ws.point,
-                       ws.distance, ws.normal)
+    # Flat arguments: numba types a tuple or a named tuple of arrays in Python at every call, which cost the
+    # 1 kHz loop 3 us of its 7 per step (measured with the network).
+    return _build_step(q, dq, lengths, q_home, r, dr, ddr, pos, vel, acc, ws.avoid, pvec, ws.H, ws.c, ws.A, ws.b,
+                       ws.G, ws.h, ws.lo, ws.hi, ws.rows, ws.upper, ws.lower, ws.ee, ws.lam, ws.point, ws.distance,
+                       ws.normal)
 
 
 @njit(cache=True)
-def _build_step(q, dq, lengths, q_home, r, dr, ddr, pos, vel, acc, avoid, pvec, sliding, H, c, A, b, G, h, lo,
-                hi, rows, upper, lower, ee, lam_out, point_out, distance_out, normal_out):  # pragma: no cover
+def _build_step(q, dq, lengths, q_home, r, dr, ddr, pos, vel, acc, avoid, p, H, c, A, b, G, h, lo, hi, rows, upper,
+                lower, ee, lam_out, point_out, distance_out, normal_out):  # pragma: no cover - compiled
     """The compiled terms in one call, written in place: kinematics, tracking rows, bounds, nearest points,
-    barriers, objective, and the stacked form."""
+    barriers, objective, and the stacked form. ``p`` is :func:`parameter_vector`, read by :data:`KERNEL_PARAMS`."""
     n = q.size
-    beta, gamma, q_limit, dq_limit, ddq_limit = pvec[0], pvec[1], pvec[2], pvec[3], pvec[4]
-    kappa1, kappa2, vartheta, damping, safety = pvec[5], pvec[6], pvec[7], pvec[8], pvec[9]
-    k1, k2, w1, w2, d1 = pvec[10], pvec[11], pvec[12], pvec[13], pvec[14]
-    viable, dt = pvec[15] > 0.5, pvec[16]
-    brakeable, braking_gain, braking_band = pvec[17] > 0.5, pvec[18], pvec[19]
+    safety, k1, k2 = p[SAFETY_DISTANCE], p[K1], p[K2]
     direction, _, points, omega, centripetal = _forward(q, dq, lengths)
     ee[0], ee[1] = points[n, 0], points[n, 1]
     point_jacobian_into(points, n - 1, 1.0, A)
-    b[:] = _feedback(A, dq, points[n], centripetal, r, dr, ddr, beta, gamma)
-    low, high, crossed = _bounds(q, dq, q_limit, dq_limit, ddq_limit, kappa1, kappa2, vartheta, damping, viable, dt)
+    b[:] = _feedback(A, dq, points[n], centripetal, r, dr, ddr, p[BETA], p[GAMMA])
+    low, high, crossed = _bounds(q, dq, p[Q_LIMIT], p[DQ_LIMIT], p[DDQ_LIMIT], p[KAPPA1], p[KAPPA2], p[VARTHETA],
+                                 p[ANGLE_DAMPING], p[VIABLE] > 0.5, p[DT])
     lo[:] = low
     hi[:] = high
     lam, point, distance, normal = _nearest_points(points, pos)
@@ -132,13 +144,13 @@ def _build_step(q, dq, lengths, q_home, r, dr, ddr, pos, vel, acc, avoid, pvec, 
     normal_out[:] = normal
     if avoid:
         rows_G, rows_h, rate = _barrier_rows(points, centripetal, direction, omega, dq, lam, normal, distance, vel,
-                                             acc, safety, k1, k2, sliding)
-        if brakeable:
-            brake_early(rows_G, rows_h, rate, (distance - safety).ravel(), lo, hi, k1, k2, braking_gain,
-                        braking_band)
+                                             acc, safety, k1, k2, p[SLIDING] > 0.5)
+        if p[BRAKEABLE] > 0.5:
+            brake_early(rows_G, rows_h, rate, (distance - safety).ravel(), lo, hi, k1, k2, p[BRAKING_GAIN],
+                        p[BRAKING_BAND])
         G[:] = rows_G
         h[:] = rows_h
-    _objective(q, q_home, w1, w2, d1, H, c)
+    _objective(q, q_home, p[W1], p[W2], p[D1], H, c)
     stack_constraints(G, h, A, b, lo, hi, rows, upper, lower)
     return crossed
 

@@ -13,6 +13,7 @@ from numba import njit
 
 from armsim.controller import Params, PlanarChain, make_solver
 from armsim.controller.errors import ArmSimError
+from armsim.controller.flags import IS_INFEASIBLE, IS_RELAXED, OBSTACLE_VIOLATION, STATUS, TRACKING_RESIDUAL
 from armsim.controller.predictive import make_controller
 from armsim.controller.workspace import ACTIVE_TOLERANCE
 from armsim.sim.scenarios import RunOptions, Scenario, obstacle_states, obstacle_trajectories
@@ -295,11 +296,11 @@ def _record_step(row, q, dq, ddq, ee, result, crossed, G, h, point, distance,
     row[2 * n:3 * n] = ddq
     row[3 * n:3 * n + 2] = ee
     at = 3 * n + 2
-    row[at] = result[0]  # status code
-    row[at + 1] = result[1]  # relaxed
-    row[at + 2] = result[2]  # infeasible
-    row[at + 3] = result[4]  # tracking residual
-    row[at + 4] = result[5]  # obstacle violation
+    row[at] = result[STATUS]
+    row[at + 1] = result[IS_RELAXED]
+    row[at + 2] = result[IS_INFEASIBLE]
+    row[at + 3] = result[TRACKING_RESIDUAL]
+    row[at + 4] = result[OBSTACLE_VIOLATION]
     row[at + 5] = crossed
     active = 0
     for j in range(h.size):

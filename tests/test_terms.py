@@ -109,7 +109,20 @@ def test_build_qp_assembles_every_link_and_every_obstacle(chain, params):
     np.testing.assert_allclose(near_off.distance, near.distance)
 
 
-def test_build_qp_is_exactly_its_terms(chain, params, rng):
+#: Parameters whose paired gains differ (the paper's come in equal pairs: beta = gamma, k1 = k2, kappa1 = kappa2,
+#: w1 = w2), so that a kernel reading one for the other is caught; and the paper's fold and fixed-point barrier.
+UNEQUAL_PAIRS = (
+    {"beta": 13.0, "gamma": 31.0, "k1": 4.0, "k2": 9.0, "kappa1": 17.0, "kappa2": 26.0, "w1": 0.3, "w2": 0.7,
+     "d1": 6.0, "safety_distance": 0.09, "braking_gain": 5.0, "braking_band": 0.003},
+    {"beta": 40.0, "gamma": 5.0, "k1": 11.0, "k2": 2.5, "kappa1": 9.0, "kappa2": 30.0, "w1": 0.9, "w2": 0.1,
+     "joint_limits": "paper", "obstacle_rows": "second_order", "barrier": "paper", "angle_damping": 3.0,
+     "q_limit": 1.8, "dq_limit": 1.5, "ddq_limit": 2.5, "vartheta": 0.2},
+)
+
+
+@pytest.mark.parametrize("changes", [{}, *UNEQUAL_PAIRS], ids=["paper", "unequal", "unequal-paper-forms"])
+def test_build_qp_is_exactly_its_terms(chain, rng, changes):
+    params = Params().replace(**changes)
     for _ in range(5):
         q, dq = rng.uniform(-1.5, 1.5, 4), rng.uniform(-1, 1, 4)
         state, home = chain.state(q, dq), rng.uniform(-1, 1, 4)
@@ -166,3 +179,26 @@ def test_exact_obstacle_row_is_the_barrier_of_the_true_distance_to_the_link(chai
                                              h[link * 2 + k], ddq, params)
                 assert abs(lhs - rhs) < 1e-3 * max(1.0, abs(rhs)), (link, k, lhs, rhs)
     assert checked_inside >= 10
+
+
+def test_the_kernel_reads_each_parameter_and_flag_by_its_own_name():
+    """The compiled step reads its parameter vector, and the solvers write their verdict, by named indices; the
+    names must sit where the vectors put them."""
+    from armsim.controller import flags, workspace
+    from armsim.controller.solvers.base import SolverResult
+
+    for index, name in enumerate(workspace.KERNEL_PARAMS):
+        assert getattr(workspace, name.upper()) == index, name
+    params = Params().replace(**UNEQUAL_PAIRS[0])
+    vector = workspace.parameter_vector(params)
+    for name in ("beta", "gamma", "k1", "k2", "kappa1", "kappa2", "w1", "w2", "braking_gain", "braking_band"):
+        assert vector[getattr(workspace, name.upper())] == getattr(params, name), name
+    assert vector[workspace.VIABLE] == 1.0 and vector[workspace.BRAKEABLE] == 1.0 and vector[workspace.SLIDING] == 1.0
+    for index, name in enumerate(flags.RESULT_FIELDS):
+        assert getattr(flags, {"status": "STATUS"}.get(name, name.upper() if "_" in name else "IS_" + name.upper())) \
+            == index, name
+    result = SolverResult(np.zeros(4), "settling", 0.25, 0.5, relaxed=True, infeasible=False, failed=True)
+    verdict = np.array(result.flags(), dtype=float)
+    assert verdict[flags.STATUS] == flags.SETTLING and verdict[flags.TRACKING_RESIDUAL] == 0.25
+    assert verdict[flags.OBSTACLE_VIOLATION] == 0.5 and verdict[flags.IS_FAILED] == 1.0
+    assert SolverResult.from_flags(result.ddq, verdict) == result

@@ -8,8 +8,18 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from armsim.controller.flags import (
+    IS_FAILED,
+    IS_INFEASIBLE,
+    IS_RELAXED,
+    OBSTACLE_VIOLATION,
+    RESULT_FIELDS,
+    STATUS,
+    STATUS_CODES,
+    TRACKING_RESIDUAL,
+)
 from armsim.controller.problem import QP
-from armsim.controller.workspace import STATUS_CODES, StepWorkspace
+from armsim.controller.workspace import StepWorkspace
 
 
 @dataclass(frozen=True)
@@ -40,15 +50,18 @@ class SolverResult:
 
     @classmethod
     def from_flags(cls, ddq: np.ndarray, flags: np.ndarray) -> SolverResult:
-        """The result a compiled path wrote as ``ddq`` and ``flags`` (:data:`~controller.workspace.RESULT_FIELDS`)."""
-        return cls(ddq=ddq, status=STATUS_CODES[int(flags[0])], tracking_residual=float(flags[4]),
-                   obstacle_violation=float(flags[5]), relaxed=bool(flags[1]), infeasible=bool(flags[2]),
-                   failed=bool(flags[3]))
+        """The result a compiled path wrote as ``ddq`` and ``flags`` (:data:`~controller.flags.RESULT_FIELDS`)."""
+        return cls(ddq=ddq, status=STATUS_CODES[int(flags[STATUS])],
+                   tracking_residual=float(flags[TRACKING_RESIDUAL]),
+                   obstacle_violation=float(flags[OBSTACLE_VIOLATION]), relaxed=bool(flags[IS_RELAXED]),
+                   infeasible=bool(flags[IS_INFEASIBLE]), failed=bool(flags[IS_FAILED]))
 
     def flags(self) -> tuple:
-        """This result as :data:`~controller.workspace.RESULT_FIELDS` (the inverse of :meth:`from_flags`)."""
-        return (STATUS_CODES.index(self.status), self.relaxed, self.infeasible, self.failed, self.tracking_residual,
-                self.obstacle_violation)
+        """This result as :data:`~controller.flags.RESULT_FIELDS` (the inverse of :meth:`from_flags`)."""
+        values = {"status": STATUS_CODES.index(self.status), "relaxed": self.relaxed, "infeasible": self.infeasible,
+                  "failed": self.failed, "tracking_residual": self.tracking_residual,
+                  "obstacle_violation": self.obstacle_violation}
+        return tuple(values[field] for field in RESULT_FIELDS)
 
 
 def residuals(qp: QP, x: np.ndarray) -> tuple[float, float]:

@@ -18,6 +18,15 @@ import math
 import numpy as np
 from numba import njit
 
+from armsim.controller.flags import (
+    IS_FAILED,
+    IS_INFEASIBLE,
+    IS_RELAXED,
+    OBSTACLE_VIOLATION,
+    OPTIMAL,
+    STATUS,
+    TRACKING_RESIDUAL,
+)
 from armsim.controller.native import address, call_int3
 from armsim.controller.solvers.base import clip_and_score
 from armsim.controller.workspace import StepWorkspace
@@ -94,10 +103,10 @@ def _solve(function, result_address, problem_address, exitflag, pristine_sense, 
     tracking, violation = clip_and_score(x, lo, hi, A, b, G, h, out)
     if not tracking <= tolerance:
         return False
-    result[0] = 0.0  # optimal
-    result[1] = result[2] = result[3] = 0.0
-    result[4] = tracking
-    result[5] = violation
+    result[STATUS] = OPTIMAL
+    result[IS_RELAXED] = result[IS_INFEASIBLE] = result[IS_FAILED] = 0.0
+    result[TRACKING_RESIDUAL] = tracking
+    result[OBSTACLE_VIOLATION] = violation
     return True
 
 

@@ -8,6 +8,17 @@ import numpy as np
 from numba import njit
 
 from armsim.controller.errors import InvalidParameterError
+from armsim.controller.flags import (
+    INFEASIBLE,
+    IS_FAILED,
+    IS_INFEASIBLE,
+    IS_RELAXED,
+    OBSTACLE_VIOLATION,
+    OPTIMAL,
+    SETTLING,
+    STATUS,
+    TRACKING_RESIDUAL,
+)
 from armsim.controller.problem import QP
 from armsim.controller.solvers.base import Solver, SolverResult, clip_and_score, residuals
 from armsim.controller.workspace import StepWorkspace
@@ -122,12 +133,12 @@ def _network_step(x, lam1, lam2, h00, c, A, b, G, h, lo, hi, gain, decay, sign, 
     # The network cannot tell infeasible rows from rows it has not yet met: a violation above tolerance is
     # reported as infeasible (the exact check is :func:`~controller.solvers.minimum_obstacle_violation`).
     infeasible = violation > tolerance
-    result[0] = 2 if infeasible else 3 if relaxed else 0  # STATUS_CODES: infeasible, settling, optimal
-    result[1] = relaxed
-    result[2] = infeasible
-    result[3] = 0.0
-    result[4] = tracking
-    result[5] = violation
+    result[STATUS] = INFEASIBLE if infeasible else SETTLING if relaxed else OPTIMAL
+    result[IS_RELAXED] = relaxed
+    result[IS_INFEASIBLE] = infeasible
+    result[IS_FAILED] = 0.0
+    result[TRACKING_RESIDUAL] = tracking
+    result[OBSTACLE_VIOLATION] = violation
     return True
 
 
