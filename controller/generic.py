@@ -1,0 +1,86 @@
+"""The step's QP for any :class:`~controller.robot.Robot` and any :class:`~controller.distance.DistanceQuery`, in
+numpy: the same equations as the compiled planar kernel (:func:`~controller.workspace.build_step`), which stays the
+paper's arm's fast path and is tested equal to this one.
+
+- tracking: ``J ddq = ddr - Jdot dq - beta (J dq - dr) - gamma (x - r)`` along the robot's tip axes;
+- bounds: :func:`~controller.terms.acceleration_bounds`;
+- barriers, one row per pair: ``h = D - d``, ``h'' + (k1 + k2) h' + k1 k2 h >= 0`` with ``h' = n . v``,
+  ``v = J_p dq - dB``; ``D''`` of the true distance loses ``(v . u + D n . (w x u))^2 / D`` where the nearest point
+  slides along a link of direction ``u`` and angular velocity ``w`` (docs/safety.md); then the early braking of
+  :func:`~controller.terms.obstacle.brake_early`;
+- objective: :func:`~controller.terms.bicriteria_objective`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from armsim.controller.distance import DistanceQuery, Pairs
+from armsim.controller.params import Params
+from armsim.controller.problem import QP
+from armsim.controller.robot import Robot, RobotState
+from armsim.controller.terms.bicriteria import bicriteria_objective
+from armsim.controller.terms.joint_bounds import acceleration_bounds
+from armsim.controller.terms.obstacle import brake_early
+
+
+def tracking_rows(robot: Robot, state: RobotState, r, dr, ddr, params: Params) -> tuple[np.ndarray, np.ndarray]:
+    """(J, b): the tip's rows along ``robot.tip_axes``; ``r, dr, ddr`` are given along the same axes."""
+    axes = list(robot.tip_axes)
+    jac = state.tip_jacobian()[axes]
+    tip, jdot_dq = state.tip()[axes], state.tip_jdot_dq()[axes]
+    r, dr, ddr = (np.asarray(x, dtype=float) for x in (r, dr, ddr))
+    b = ddr - jdot_dq - params.beta * (jac @ state.dq - dr) - params.gamma * (tip - r)
+    return jac, b
+
+
+def barrier_rows(state: RobotState, pairs: Pairs, vel: np.ndarray, acc: np.ndarray,
+                 params: Params) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(G, h, rate): ``G ddq <= h`` for every pair, and each row's ``h'`` [m/s]; ``vel``, ``acc`` (K, 3) are the
+    obstacles' velocities and accelerations."""
+    P, n = pairs.distance.size, state.q.size
+    G, h, rate = np.empty((P, n)), np.empty(P), np.empty(P)
+    k1, k2, d = params.k1, params.k2, params.safety_distance
+    for row in range(P):
+        link, k = int(pairs.link[row]), int(pairs.obstacle[row])
+        point, normal = pairs.point[row], pairs.normal[row]
+        jac = state.point_jacobian(link, point)
+        v = jac @ state.dq - vel[k]
+        along = float(normal @ v)
+        dist = max(float(pairs.distance[row]), 1e-9)
+        ndot = (v - normal * along) / dist
+        jo_dot_dq = -(ndot @ v + normal @ state.point_jdot_dq(link, point))
+        G[row] = -(normal @ jac)
+        rate[row] = along
+        h[row] = (k1 + k2) * along + k1 * k2 * (pairs.distance[row] - d) - jo_dot_dq - normal @ acc[k]
+        if params.barrier == "exact" and pairs.sliding[row]:
+            u = pairs.direction[row]
+            slide = v @ u + dist * (normal @ np.cross(state.angular_velocity(link), u))
+            h[row] -= slide * slide / dist
+    return G, h, rate
+
+
+def build_generic_qp(robot: Robot, state: RobotState, q_home, r, dr, ddr, centres, vel, acc, params: Params,
+                     query: DistanceQuery) -> tuple[QP, Pairs | None, bool]:
+    """The step's QP (see the module's description). ``centres, vel, acc``: (K, 3) obstacle centres [m],
+    velocities [m/s], accelerations [m/s^2].
+
+    Returns:
+        (qp, pairs, bounds_crossed): pairs is None with avoidance off or no obstacle.
+    """
+    q, dq = state.q, state.dq
+    A, b = tracking_rows(robot, state, r, dr, ddr, params)
+    lo, hi, crossed = acceleration_bounds(q, dq, params)
+    H, c = bicriteria_objective(q, q_home, params)
+    centres = np.asarray(centres, dtype=float).reshape(-1, 3)
+    pairs = None
+    G, h = np.zeros((0, q.size)), np.zeros(0)
+    if params.avoidance and centres.shape[0]:
+        pairs = query.pairs(state, centres)
+        vel = np.asarray(vel, dtype=float).reshape(-1, 3)
+        acc = np.asarray(acc, dtype=float).reshape(-1, 3)
+        G, h, rate = barrier_rows(state, pairs, vel, acc, params)
+        if params.obstacle_rows == "brakeable":
+            brake_early(G, h, rate, pairs.distance - params.safety_distance, lo, hi, params.k1, params.k2,
+                        params.braking_gain, params.braking_band)
+    return QP(H=H, c=c, A=A, b=b, G=G, h=h, lo=lo, hi=hi), pairs, crossed

@@ -1,0 +1,146 @@
+"""Any MJCF arm as a :class:`~controller.robot.Robot`: kinematics from MuJoCo (``mj_kinematics``, ``mj_comPos``,
+``mj_comVel``, then ``mj_jac`` and ``mj_jacDot`` at the points asked for).
+
+The arm is the chain of hinge and slide joints from the end effector (a site or a body) up to the world; every
+other joint of the model keeps its value of the model's reference pose (``qpos0``). Its collision links are the
+capsules on the chain's bodies (their centre lines are the segments the paper's distance uses).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from armsim.controller.errors import InvalidParameterError
+from armsim.controller.robot import Robot, RobotState
+
+_ARM_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+
+
+def _name(model, kind, index) -> str:
+    return mujoco.mj_id2name(model, kind, index) or f"#{index}"
+
+
+class MujocoRobot(Robot):
+    """The chain of ``model`` that ends at ``ee`` (a site or a body name).
+
+    Args:
+        model: the compiled MjModel.
+        ee: name of the end-effector site or body.
+        tip_axes: world axes the tip is tracked along (default all three).
+
+    Raises:
+        InvalidParameterError: no site or body of that name, no arm joint on its chain, or a chain body with a
+            collision geom that is not a capsule.
+    """
+
+    def __init__(self, model: mujoco.MjModel, ee: str, tip_axes: tuple[int, ...] = (0, 1, 2)):
+        self.model = model
+        self.data = mujoco.MjData(model)
+        site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, ee)
+        body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ee)
+        if site < 0 and body < 0:
+            raise InvalidParameterError(f"--ee {ee!r}: the model has no site or body of that name")
+        self.ee_site = site
+        self.ee_body = int(model.site_bodyid[site]) if site >= 0 else body
+        chain_bodies, joints = [], []
+        b = self.ee_body
+        while b > 0:
+            chain_bodies.append(b)
+            for j in range(model.body_jntadr[b], model.body_jntadr[b] + model.body_jntnum[b]):
+                if model.jnt_type[j] not in _ARM_JOINTS:
+                    raise InvalidParameterError(f"--ee {ee!r}: joint {_name(model, mujoco.mjtObj.mjOBJ_JOINT, j)!r} "
+                                                "on the chain is neither a hinge nor a slide")
+                joints.append(j)
+            b = int(model.body_parentid[b])
+        if not joints:
+            raise InvalidParameterError(f"--ee {ee!r}: no hinge or slide joint between it and the world")
+        joints.reverse()
+        self.joints = np.array(joints, dtype=int)
+        self.qpos = model.jnt_qposadr[self.joints]
+        self.dofs = model.jnt_dofadr[self.joints]
+        self.n = self.joints.size
+        moved = {b for b in chain_bodies if self._moved_by_chain(b)}
+        geoms = []
+        for b in sorted(moved):
+            for g in range(model.body_geomadr[b], model.body_geomadr[b] + model.body_geomnum[b]):
+                if model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0:
+                    continue  # visual only
+                if model.geom_type[g] != int(mujoco.mjtGeom.mjGEOM_CAPSULE):
+                    raise InvalidParameterError(
+                        f"geom {_name(model, mujoco.mjtObj.mjOBJ_GEOM, g)!r} of the arm is not a capsule: only "
+                        "capsule links are supported so far")
+                geoms.append(g)
+        self.link_geoms = np.array(geoms, dtype=int)
+        self.link_bodies = model.geom_bodyid[self.link_geoms]
+        self.n_links = self.link_geoms.size
+        self.tip_axes = tuple(tip_axes)
+        self._jacp = np.zeros((3, model.nv))
+        self._jacr = np.zeros((3, model.nv))
+
+    def _moved_by_chain(self, body: int) -> bool:
+        m = self.model
+        b = body
+        while b > 0:
+            if m.body_jntnum[b] > 0:
+                return True
+            b = int(m.body_parentid[b])
+        return False
+
+    def state(self, q, dq) -> MujocoRobotState:
+        q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
+        if q.shape != (self.n,) or dq.shape != (self.n,):
+            raise InvalidParameterError(f"q and dq must have shape ({self.n},); got {q.shape} and {dq.shape}")
+        m, d = self.model, self.data
+        d.qpos[:] = m.qpos0
+        d.qvel[:] = 0.0
+        d.qpos[self.qpos] = q
+        d.qvel[self.dofs] = dq
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
+        return MujocoRobotState(self, q, dq)
+
+
+class MujocoRobotState(RobotState):
+    """A :class:`MujocoRobot` at one ``(q, dq)``; valid until the robot's next :meth:`~MujocoRobot.state`."""
+
+    def __init__(self, robot: MujocoRobot, q: np.ndarray, dq: np.ndarray):
+        self.robot, self.q, self.dq = robot, q, dq
+        self.tip_link = -1  # the tip is on the end effector's body, not necessarily a link's
+
+    def _body(self, link: int) -> int:
+        r = self.robot
+        return r.ee_body if link == -1 else int(r.link_bodies[link])
+
+    def tip(self) -> np.ndarray:
+        r = self.robot
+        return (r.data.site_xpos[r.ee_site] if r.ee_site >= 0 else r.data.xpos[r.ee_body]).copy()
+
+    def point_jacobian(self, link, point) -> np.ndarray:
+        r = self.robot
+        mujoco.mj_jac(r.model, r.data, r._jacp, None, np.asarray(point, dtype=float), self._body(link))
+        return r._jacp[:, r.dofs].copy()
+
+    def point_jdot_dq(self, link, point) -> np.ndarray:
+        r = self.robot
+        mujoco.mj_jacDot(r.model, r.data, r._jacp, None, np.asarray(point, dtype=float), self._body(link))
+        return r._jacp[:, r.dofs] @ self.dq
+
+    def angular_velocity(self, link) -> np.ndarray:
+        r = self.robot
+        mujoco.mj_jac(r.model, r.data, None, r._jacr, r.data.xpos[self._body(link)], self._body(link))
+        return r._jacr[:, r.dofs] @ self.dq
+
+    def segments(self) -> np.ndarray:
+        r = self.robot
+        d, g = r.data, r.link_geoms
+        centre = d.geom_xpos[g]  # (L, 3)
+        axis = d.geom_xmat[g].reshape(-1, 3, 3)[:, :, 2]  # the capsule's z axis
+        half = r.model.geom_size[g, 1][:, None]
+        ends = np.stack([centre - half * axis, centre + half * axis], axis=1)  # (L, 2, 3)
+        # Each segment starts at the end nearer its body's frame (the joint, for a link drawn from it).
+        origin = d.xpos[r.link_bodies][:, None]
+        flip = np.linalg.norm(ends[:, 0] - origin[:, 0], axis=1) > np.linalg.norm(ends[:, 1] - origin[:, 0], axis=1)
+        ends[flip] = ends[flip, ::-1]
+        return ends

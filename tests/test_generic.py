@@ -1,0 +1,96 @@
+"""The generic QP builder (any Robot, any DistanceQuery) builds the compiled planar kernel's QP, with the paper's
+arm given either analytically or by its MJCF through MuJoCo's Jacobians."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from armsim.controller import PAPER_LINK_LENGTHS, Params, PlanarChain, build_qp
+from armsim.controller.distance import SegmentPointDistance
+from armsim.controller.errors import InvalidParameterError
+from armsim.controller.generic import build_generic_qp
+from armsim.controller.problem import ObstacleState, PathSample
+from armsim.controller.robot import PlanarRobot
+from armsim.sim.model import load_scene
+from armsim.sim.mujoco_robot import MujocoRobot
+from armsim.sim.scenarios import get_scenario, obstacle_states
+from tests.conftest import cached_run
+from tests.test_terms import UNEQUAL_PAIRS
+
+FIELDS = ("H", "c", "A", "b", "G", "h", "lo", "hi")
+
+
+@pytest.fixture(scope="module")
+def mujoco_arm():
+    scene = load_scene()
+    return MujocoRobot(scene.model, "ee", tip_axes=(0, 1)), scene.plane_z
+
+
+def _lift(xy, z):
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    return np.hstack([xy, np.full((xy.shape[0], 1), z)])
+
+
+def test_mujoco_kinematics_are_the_planar_chains(mujoco_arm, rng):
+    robot, z = mujoco_arm
+    planar = PlanarRobot(PlanarChain(PAPER_LINK_LENGTHS), z)
+    assert robot.n == 4 and robot.n_links == 4
+    for _ in range(20):
+        q, dq = rng.uniform(-2, 2, 4), rng.uniform(-2, 2, 4)
+        a, b = robot.state(q, dq), planar.state(q, dq)
+        np.testing.assert_allclose(a.tip(), b.tip(), atol=1e-12)
+        np.testing.assert_allclose(a.segments(), b.segments(), atol=1e-12)
+        for link in range(4):
+            point = a.segments()[link, 0] + rng.uniform(0, 1) * (a.segments()[link, 1] - a.segments()[link, 0])
+            np.testing.assert_allclose(a.point_jacobian(link, point), b.point_jacobian(link, point), atol=1e-12)
+            np.testing.assert_allclose(a.point_jdot_dq(link, point), b.point_jdot_dq(link, point), atol=1e-12)
+            np.testing.assert_allclose(a.angular_velocity(link), b.angular_velocity(link), atol=1e-12)
+        np.testing.assert_allclose(a.tip_jacobian(), b.tip_jacobian(), atol=1e-12)
+        np.testing.assert_allclose(a.tip_jdot_dq(), b.tip_jdot_dq(), atol=1e-12)
+
+
+@pytest.mark.parametrize("changes", [{}, *UNEQUAL_PAIRS], ids=["paper", "unequal", "unequal-paper-forms"])
+def test_generic_builder_builds_the_compiled_qp_along_circle_dynamic(mujoco_arm, changes):
+    """Every 250th step of the paper's moving-obstacle run: H, c, A, b, G, h and the bounds agree within 1e-9, from
+    the analytic chain and from MuJoCo."""
+    robot, z = mujoco_arm
+    params = Params().replace(**changes)
+    chain = PlanarChain(PAPER_LINK_LENGTHS)
+    planar = PlanarRobot(chain, z)
+    scenario = get_scenario("circle-dynamic")
+    log = cached_run("circle-dynamic", mode="kinematic").log
+    query = SegmentPointDistance()
+    home = np.asarray(scenario.q0, dtype=float)
+    steps = range(0, log["t"].size, 250)
+    for k in steps:
+        t, q, dq = float(log["t"][k]), log["q"][k], log["dq"][k]
+        r, dr, ddr = (x[0] for x in scenario.path.trajectory([t]))
+        obstacles = obstacle_states(scenario.obstacles, t)
+        compiled, _, crossed = build_qp(chain.state(q, dq), home, PathSample(r, dr, ddr), obstacles, params)
+        for arm in (planar, robot):
+            generic, pairs, generic_crossed = build_generic_qp(
+                arm, arm.state(q, dq), home, r, dr, ddr, _lift(obstacles.pos, z), _lift(obstacles.vel, 0.0),
+                _lift(obstacles.acc, 0.0), params, query)
+            assert generic_crossed == crossed
+            for field in FIELDS:
+                np.testing.assert_allclose(getattr(generic, field), getattr(compiled, field), rtol=0, atol=1e-9,
+                                           err_msg=f"{field} at t = {t} s with {type(arm).__name__}")
+    assert len(steps) >= 50
+
+
+def test_mujoco_robot_refuses_a_missing_end_effector(mujoco_arm):
+    robot, _ = mujoco_arm
+    with pytest.raises(InvalidParameterError, match="no site or body"):
+        MujocoRobot(robot.model, "gripper")
+
+
+def test_generic_builder_without_obstacles_or_avoidance(mujoco_arm):
+    robot, z = mujoco_arm
+    state = robot.state(np.array([1.5, -1.0, -0.8, 0.0]), np.zeros(4))
+    tip = state.tip()[:2]
+    qp, pairs, _ = build_generic_qp(robot, state, state.q, tip, np.zeros(2), np.zeros(2), np.zeros((0, 3)),
+                                    np.zeros((0, 3)), np.zeros((0, 3)), Params(), SegmentPointDistance())
+    assert qp.G.shape == (0, 4) and pairs is None
+    np.testing.assert_allclose(qp.b, 0.0, atol=1e-12)  # at rest on the path: no correction asked
+    _ = ObstacleState  # (the generic builder takes plain arrays)
