@@ -13,7 +13,8 @@ from armsim.sim.physics import MujocoPlant, centre_line_from_surface
 from armsim.sim.scenarios import LinearMotion, Obstacle, get_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
-SCENES = sorted(glob.glob(str(ROOT / "models" / "**" / "scene*.xml"), recursive=True))
+# The planar loop's scenes (the seven-joint arm has its own tests: tests/test_seven_dof_arm.py).
+SCENES = sorted(glob.glob(str(ROOT / "models" / "four_link_arm" / "scene*.xml")))
 
 
 def test_there_is_a_scene():
