@@ -3,7 +3,7 @@ numpy: the same equations as the compiled planar kernel (:func:`~controller.work
 paper's arm's fast path and is tested equal to this one.
 
 - tracking: ``J ddq = ddr - Jdot dq - beta (J dq - dr) - gamma (x - r)`` along the robot's tip axes;
-- bounds: :func:`~controller.terms.acceleration_bounds`;
+- bounds: :func:`~controller.terms.joint_bounds.joint_acceleration_bounds` with the robot's own limits per joint;
 - barriers, one row per pair: ``h = D - d``, ``h'' + (k1 + k2) h' + k1 k2 h >= 0`` with ``h' = n . v``,
   ``v = J_p dq - dB``; ``D''`` of the true distance loses ``(v . u + D n . (w x u))^2 / D`` where the nearest point
   slides along a link of direction ``u`` and angular velocity ``w`` (docs/safety.md); then the early braking of
@@ -20,7 +20,7 @@ from armsim.controller.params import Params
 from armsim.controller.problem import QP
 from armsim.controller.robot import Robot, RobotState
 from armsim.controller.terms.bicriteria import bicriteria_objective
-from armsim.controller.terms.joint_bounds import acceleration_bounds
+from armsim.controller.terms.joint_bounds import joint_acceleration_bounds
 from armsim.controller.terms.obstacle import brake_early
 
 
@@ -70,7 +70,7 @@ def build_generic_qp(robot: Robot, state: RobotState, q_home, r, dr, ddr, centre
     """
     q, dq = state.q, state.dq
     A, b = tracking_rows(robot, state, r, dr, ddr, params)
-    lo, hi, crossed = acceleration_bounds(q, dq, params)
+    lo, hi, crossed = joint_acceleration_bounds(q, dq, robot.limits, params)
     H, c = bicriteria_objective(q, q_home, params)
     centres = np.asarray(centres, dtype=float).reshape(-1, 3)
     pairs = None

@@ -9,10 +9,55 @@ Everything is in 3D world coordinates [m]; the tip's task space is ``tip_axes`` 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 
 import numpy as np
 
+from armsim.controller.errors import InvalidParameterError
 from armsim.controller.kinematics import PlanarChain
+from armsim.controller.params import Params
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Each joint's own limits, (n,) arrays: angles ``lower <= q <= upper`` [rad] (asymmetric allowed, infinite for
+    an unlimited joint), speeds ``|dq| <= velocity`` [rad/s], accelerations ``|ddq| <= acceleration`` [rad/s^2]."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+    def __post_init__(self):
+        arrays = [np.asarray(getattr(self, f), dtype=float).reshape(-1) for f in ("lower", "upper", "velocity",
+                                                                                    "acceleration")]
+        for name, value in zip(("lower", "upper", "velocity", "acceleration"), arrays, strict=True):
+            object.__setattr__(self, name, value)
+        n = arrays[0].size
+        if any(a.size != n for a in arrays):
+            raise InvalidParameterError(f"joint limits of unequal lengths: {[a.size for a in arrays]}")
+        bad = [i for i in range(n) if not (self.lower[i] < self.upper[i])]
+        if bad:
+            raise InvalidParameterError(f"joint limits: lower < upper fails for joint(s) {[i + 1 for i in bad]}")
+        for name in ("velocity", "acceleration"):
+            value = getattr(self, name)
+            if not np.all(np.isfinite(value) & (value > 0)):
+                raise InvalidParameterError(f"joint {name} limits {value.tolist()} must be finite and > 0")
+
+    @property
+    def n(self) -> int:
+        return self.lower.size
+
+    @classmethod
+    def symmetric(cls, n: int, params: Params) -> JointLimits:
+        """The paper's: ``|q| <= q_limit``, ``|dq| <= dq_limit``, ``|ddq| <= ddq_limit`` on all ``n`` joints."""
+        return cls(np.full(n, -params.q_limit), np.full(n, params.q_limit), np.full(n, params.dq_limit),
+                   np.full(n, params.ddq_limit))
+
+    def outside(self, q) -> list[int]:
+        """Indices of the joints of ``q`` outside their angle range."""
+        q = np.asarray(q, dtype=float)
+        return [i for i in range(self.n) if not (self.lower[i] <= q[i] <= self.upper[i])]
 
 
 class RobotState(ABC):
@@ -62,12 +107,13 @@ class Robot(ABC):
 
     Attributes:
         n: number of joints. n_links: number of collision links. tip_axes: the world axes the tip is tracked
-        along (``(0, 1)`` for an arm in the horizontal plane, ``(0, 1, 2)`` in 3D).
+        along (``(0, 1)`` for an arm in the horizontal plane, ``(0, 1, 2)`` in 3D). limits: each joint's limits.
     """
 
     n: int
     n_links: int
     tip_axes: tuple[int, ...]
+    limits: JointLimits
 
     @abstractmethod
     def state(self, q: np.ndarray, dq: np.ndarray) -> RobotState:
@@ -76,12 +122,16 @@ class Robot(ABC):
 
 class PlanarRobot(Robot):
     """The analytic planar chain (:class:`~controller.kinematics.PlanarChain`) as a :class:`Robot` in the plane
-    ``z = plane_z``; link ``i`` is the segment from joint ``i`` to joint ``i + 1``."""
+    ``z = plane_z``; link ``i`` is the segment from joint ``i`` to joint ``i + 1``. Its limits default to the
+    paper's (:meth:`JointLimits.symmetric` of the default :class:`~controller.params.Params`)."""
 
-    def __init__(self, chain: PlanarChain, plane_z: float = 0.0):
+    def __init__(self, chain: PlanarChain, plane_z: float = 0.0, limits: JointLimits | None = None):
         self.chain, self.plane_z = chain, float(plane_z)
         self.n = self.n_links = chain.n
         self.tip_axes = (0, 1)
+        self.limits = limits or JointLimits.symmetric(chain.n, Params())
+        if self.limits.n != self.n:
+            raise InvalidParameterError(f"{self.limits.n} joint limits for a chain of {self.n} joints")
 
     def state(self, q, dq) -> _PlanarState:
         return _PlanarState(self, np.asarray(q, dtype=float), np.asarray(dq, dtype=float))

@@ -12,7 +12,8 @@ import mujoco
 import numpy as np
 
 from armsim.controller.errors import InvalidParameterError
-from armsim.controller.robot import Robot, RobotState
+from armsim.controller.params import Params
+from armsim.controller.robot import JointLimits, Robot, RobotState
 
 _ARM_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 
@@ -28,13 +29,17 @@ class MujocoRobot(Robot):
         model: the compiled MjModel.
         ee: name of the end-effector site or body.
         tip_axes: world axes the tip is tracked along (default all three).
+        velocity, acceleration: each joint's speed [rad/s] and acceleration [rad/s^2] limit, a number or (n,)
+            (default: the paper's, 2 and 2). Angle limits are the model's joint ranges (infinite where a joint has
+            none).
 
     Raises:
         InvalidParameterError: no site or body of that name, no arm joint on its chain, or a chain body with a
             collision geom that is not a capsule.
     """
 
-    def __init__(self, model: mujoco.MjModel, ee: str, tip_axes: tuple[int, ...] = (0, 1, 2)):
+    def __init__(self, model: mujoco.MjModel, ee: str, tip_axes: tuple[int, ...] = (0, 1, 2),
+                 velocity=None, acceleration=None):
         self.model = model
         self.data = mujoco.MjData(model)
         site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, ee)
@@ -75,6 +80,13 @@ class MujocoRobot(Robot):
         self.link_bodies = model.geom_bodyid[self.link_geoms]
         self.n_links = self.link_geoms.size
         self.tip_axes = tuple(tip_axes)
+        limited = model.jnt_limited[self.joints].astype(bool)
+        ranges = model.jnt_range[self.joints]
+        paper = Params()
+        self.limits = JointLimits(
+            lower=np.where(limited, ranges[:, 0], -np.inf), upper=np.where(limited, ranges[:, 1], np.inf),
+            velocity=np.broadcast_to(paper.dq_limit if velocity is None else velocity, (self.n,)),
+            acceleration=np.broadcast_to(paper.ddq_limit if acceleration is None else acceleration, (self.n,)))
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
 

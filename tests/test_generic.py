@@ -54,10 +54,17 @@ def test_mujoco_kinematics_are_the_planar_chains(mujoco_arm, rng):
 def test_generic_builder_builds_the_compiled_qp_along_circle_dynamic(mujoco_arm, changes):
     """Every 250th step of the paper's moving-obstacle run: H, c, A, b, G, h and the bounds agree within 1e-9, from
     the analytic chain and from MuJoCo."""
-    robot, z = mujoco_arm
+    from armsim.controller.robot import JointLimits
+
+    model_arm, z = mujoco_arm
     params = Params().replace(**changes)
+    limits = JointLimits.symmetric(4, params)  # the loop's limits (the model's ranges are the default's +-2 rad)
+    robot = MujocoRobot(model_arm.model, "ee", tip_axes=(0, 1), velocity=params.dq_limit,
+                        acceleration=params.ddq_limit)
+    np.testing.assert_array_equal(robot.limits.upper, 2.0)
+    robot.limits = limits
     chain = PlanarChain(PAPER_LINK_LENGTHS)
-    planar = PlanarRobot(chain, z)
+    planar = PlanarRobot(chain, z, limits)
     scenario = get_scenario("circle-dynamic")
     log = cached_run("circle-dynamic", mode="kinematic").log
     query = SegmentPointDistance()
@@ -94,3 +101,34 @@ def test_generic_builder_without_obstacles_or_avoidance(mujoco_arm):
     assert qp.G.shape == (0, 4) and pairs is None
     np.testing.assert_allclose(qp.b, 0.0, atol=1e-12)  # at rest on the path: no correction asked
     _ = ObstacleState  # (the generic builder takes plain arrays)
+
+
+def test_joint_limits_come_from_the_model_per_joint_and_hold_asymmetric_ranges():
+    import mujoco
+
+    from armsim.controller.robot import JointLimits
+    from armsim.controller.terms.joint_bounds import joint_acceleration_bounds
+    from tests.test_seven_dof_arm import MODEL, RANGES
+
+    robot = MujocoRobot(mujoco.MjModel.from_xml_path(str(MODEL)), "ee", velocity=[2.175] * 4 + [2.61] * 3)
+    np.testing.assert_array_equal(robot.limits.lower, [r[0] for r in RANGES])
+    np.testing.assert_array_equal(robot.limits.upper, [r[1] for r in RANGES])
+    np.testing.assert_array_equal(robot.limits.velocity, [2.175] * 4 + [2.61] * 3)
+    np.testing.assert_array_equal(robot.limits.acceleration, 2.0)
+    # Joint 4 (range -3.07 .. -0.07) driven at full speed towards each end: its bounds brake it before the end.
+    params = Params()
+    for direction in (1.0, -1.0):
+        q, dq = np.array(robot.model.key("home").qpos), np.zeros(7)
+        for _ in range(4000):
+            lo, hi, _ = joint_acceleration_bounds(q, dq, robot.limits, params)
+            ddq = np.where(direction > 0, hi, lo)
+            q = q + dq * params.dt + 0.5 * ddq * params.dt ** 2
+            dq = dq + ddq * params.dt
+            assert np.all(q >= robot.limits.lower + params.vartheta - 1e-9)
+            assert np.all(q <= robot.limits.upper - params.vartheta + 1e-9)
+            assert np.all(np.abs(dq) <= robot.limits.velocity + 1e-9)
+        assert abs(q[3] - (robot.limits.upper[3] if direction > 0 else robot.limits.lower[3])) < params.vartheta + 0.01
+    with pytest.raises(InvalidParameterError, match="lower < upper"):
+        JointLimits([0.0, 1.0], [1.0, 0.5], [1.0, 1.0], [1.0, 1.0])
+    with pytest.raises(InvalidParameterError, match="velocity"):
+        JointLimits([0.0], [1.0], [0.0], [1.0])

@@ -29,6 +29,16 @@ def acceleration_bounds(q: np.ndarray, dq: np.ndarray, params: Params) -> tuple[
                    p.angle_damping, p.joint_limits == "viable", p.dt)
 
 
+def joint_acceleration_bounds(q: np.ndarray, dq: np.ndarray, limits, params: Params) -> tuple[np.ndarray, np.ndarray,
+                                                                                          bool]:
+    """:func:`acceleration_bounds` with each joint's own limits (a :class:`~controller.robot.JointLimits`); the
+    gains, margin ``vartheta`` and the fold come from ``params``."""
+    p = params
+    return _joint_bounds(np.asarray(q, dtype=float), np.asarray(dq, dtype=float), limits.lower, limits.upper,
+                         limits.velocity, limits.acceleration, p.kappa1, p.kappa2, p.vartheta, p.angle_damping,
+                         p.joint_limits == "viable", p.dt)
+
+
 #: How far inside the velocity limit the ``viable`` bounds aim [rad/s] (see :func:`_bounds`).
 VELOCITY_MARGIN = 1e-3
 
@@ -56,29 +66,41 @@ def braking_bound(q: float, dq: float, q_max: float, braking: float, dt: float) 
 @njit(cache=True)
 def _bounds(q, dq, q_limit, dq_limit, ddq_limit, kappa1, kappa2, vartheta, damping, viable,
             dt):  # pragma: no cover - compiled
+    """:func:`_joint_bounds` with the same symmetric limits on every joint (the paper's arm)."""
+    n = q.size
+    return _joint_bounds(q, dq, np.full(n, -q_limit), np.full(n, q_limit), np.full(n, dq_limit),
+                         np.full(n, ddq_limit), kappa1, kappa2, vartheta, damping, viable, dt)
+
+
+@njit(cache=True)
+def _joint_bounds(q, dq, q_lower, q_upper, dq_limit, ddq_limit, kappa1, kappa2, vartheta, damping, viable,
+                  dt):  # pragma: no cover - compiled
+    """Per joint ``i``: angles in ``[q_lower[i], q_upper[i]]`` (each ``vartheta`` inside), speeds within
+    ``dq_limit[i]``, accelerations within ``ddq_limit[i]`` (see :func:`acceleration_bounds`)."""
     n = q.size
     lo = np.empty(n)
     hi = np.empty(n)
     crossed = False
     for i in range(n):
+        a_max, v_max = ddq_limit[i], dq_limit[i]
         if viable:
-            upper_angle = braking_bound(q[i], dq[i], q_limit - vartheta, ddq_limit, dt)
-            lower_angle = -braking_bound(-q[i], -dq[i], q_limit - vartheta, ddq_limit, dt)
+            upper_angle = braking_bound(q[i], dq[i], q_upper[i] - vartheta, a_max, dt)
+            lower_angle = -braking_bound(-q[i], -dq[i], -(q_lower[i] + vartheta), a_max, dt)
         else:
-            upper_angle = kappa1 * (q_limit - vartheta - q[i]) - damping * max(dq[i], 0.0)
-            lower_angle = kappa1 * (-q_limit + vartheta - q[i]) - damping * min(dq[i], 0.0)
+            upper_angle = kappa1 * (q_upper[i] - vartheta - q[i]) - damping * max(dq[i], 0.0)
+            lower_angle = kappa1 * (q_lower[i] + vartheta - q[i]) - damping * min(dq[i], 0.0)
         # With joint limits that hold, the velocity fold aims a hair inside the limit: under physics the servos'
         # measured velocity runs up to ~4e-5 rad/s past a reference that approaches the limit itself.
-        speed_limit = dq_limit - VELOCITY_MARGIN if viable else dq_limit
+        speed_limit = v_max - VELOCITY_MARGIN if viable else v_max
         upper = min(upper_angle, kappa2 * (speed_limit - dq[i]))
         lower = max(lower_angle, kappa2 * (-speed_limit - dq[i]))
-        upper = min(max(upper, -ddq_limit), ddq_limit)
-        lower = min(max(lower, -ddq_limit), ddq_limit)
+        upper = min(max(upper, -a_max), a_max)
+        lower = min(max(lower, -a_max), a_max)
         if lower > upper:
             crossed = True
-            if dq[i] > dq_limit:
+            if dq[i] > v_max:
                 lower = upper
-            elif dq[i] < -dq_limit:
+            elif dq[i] < -v_max:
                 upper = lower
             else:
                 lower = upper = 0.5 * (lower + upper)
