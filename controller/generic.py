@@ -84,3 +84,40 @@ def build_generic_qp(robot: Robot, state: RobotState, q_home, r, dr, ddr, centre
             brake_early(G, h, rate, pairs.distance - params.safety_distance, lo, hi, params.k1, params.k2,
                         params.braking_gain, params.braking_band)
     return QP(H=H, c=c, A=A, b=b, G=G, h=h, lo=lo, hi=hi), pairs, crossed
+
+
+class GenericController:
+    """The one-step controller on any :class:`~controller.robot.Robot`: builds :func:`build_generic_qp` and hands
+    it to a solver. (The paper's arm keeps its compiled :class:`~controller.Controller` as the fast path.)
+
+    Args:
+        robot: the arm. params: gains, safety distance, the fold and barrier forms (its angle, speed and
+            acceleration limits are the robot's, not ``params``'). solver: any :class:`~controller.solvers.Solver`.
+        q_home: (n,) the pose repetitive motion returns to [rad]. query: how distances are computed (default the
+            paper's centre line to each obstacle's centre).
+    """
+
+    def __init__(self, robot: Robot, params: Params, solver, q_home, query: DistanceQuery | None = None):
+        from armsim.controller.distance import SegmentPointDistance
+        from armsim.controller.errors import InvalidParameterError
+
+        self.robot, self.params, self.solver = robot, params, solver
+        self.q_home = np.asarray(q_home, dtype=float)
+        if self.q_home.shape != (robot.n,):
+            raise InvalidParameterError(f"q_home must have shape ({robot.n},); got {self.q_home.shape}")
+        outside = robot.limits.outside(self.q_home)
+        if outside:
+            raise InvalidParameterError(f"start pose outside the joint ranges at joint(s) {[i + 1 for i in outside]}")
+        self.query = query or SegmentPointDistance()
+
+    def reset(self) -> None:
+        self.solver.reset()
+
+    def step(self, q, dq, r, dr, ddr, centres, vel, acc):
+        """(ddq, result, qp, pairs) for the measured ``q, dq``, the path sample along the robot's tip axes and the
+        obstacles' (K, 3) centres [m], velocities [m/s], accelerations [m/s^2]."""
+        state = self.robot.state(q, dq)
+        qp, pairs, _ = build_generic_qp(self.robot, state, self.q_home, r, dr, ddr, centres, vel, acc, self.params,
+                                        self.query)
+        result = self.solver.solve(qp)
+        return result.ddq, result, qp, pairs

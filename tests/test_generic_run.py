@@ -1,0 +1,86 @@
+"""The generic controller drives the seven-joint arm (kinematic mode): a tip circle in a tilted plane past a
+static sphere near the elbow, tracked while the distance, the joint ranges and the speed limits hold."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from armsim.controller import Params, make_solver
+from armsim.controller.errors import InvalidParameterError
+from armsim.controller.generic import GenericController
+from armsim.sim.generic_run import run_kinematic
+from armsim.sim.mujoco_robot import MujocoRobot
+from tests.test_seven_dof_arm import MODEL
+
+RADIUS, PERIOD, TILT = 0.1, 8.0, np.radians(30.0)
+
+
+def _circle(start):
+    """A circle of RADIUS through ``start``, in a plane tilted TILT about x, one turn per PERIOD."""
+    u = np.array([1.0, 0.0, 0.0])
+    v = np.array([0.0, np.cos(TILT), np.sin(TILT)])
+    centre = start - RADIUS * u
+    w = 2 * np.pi / PERIOD
+
+    def path(t):
+        c, s = np.cos(w * t), np.sin(w * t)
+        return (centre + RADIUS * (c * u + s * v), RADIUS * w * (-s * u + c * v),
+                -RADIUS * w * w * (c * u + s * v))
+
+    return path
+
+
+@pytest.fixture(scope="module")
+def arm():
+    model = mujoco.MjModel.from_xml_path(str(MODEL))
+    robot = MujocoRobot(model, "ee", velocity=[2.175] * 4 + [2.61] * 3)
+    return robot, np.array(model.key("home").qpos)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("solver", ["qp", "rnn"])
+def test_seven_joint_arm_tracks_a_tilted_circle_past_a_sphere_near_the_elbow(arm, solver):
+    """The sphere sits 0.21 m from the elbow, behind and beside it: tracking alone would take a link within
+    0.2 m = d of it; with avoidance the distance closes to d and holds there, while the tip stays on the path."""
+    robot, home = arm
+    state = robot.state(home, np.zeros(7))
+    elbow = state.segments()[3, 0]  # joint 4's centre
+    sphere = elbow + np.array([-0.15, 0.15, 0.0])
+    params = Params(safety_distance=0.2)  # centre line to centre: link radius 0.055 + sphere 0.05 touch at 0.105
+    still = (sphere[None], np.zeros((1, 3)), np.zeros((1, 3)))
+    runs = {}
+    for avoidance in (False, True):
+        p = params.replace(avoidance=avoidance)
+        controller = GenericController(robot, p, make_solver(solver, p), home)
+        runs[avoidance] = run_kinematic(controller, _circle(state.tip()), lambda t: still, duration=PERIOD)
+    free, log = runs[False], runs[True]
+    d = params.safety_distance
+    assert log.min_distance[0] > d
+    assert _distance(robot, free, sphere).min() < d - 0.01  # the path alone would break d
+    assert log.min_distance.min() >= d - 2e-3
+    assert log.min_distance.min() < d + 1e-3  # the barrier shaped the motion
+    settled = log.t >= 1.0
+    error = np.linalg.norm(log.tip - log.tip_des, axis=1)
+    assert error[settled].max() < 5e-3, error[settled].max()
+    lo, hi = robot.limits.lower, robot.limits.upper
+    assert np.all(log.q >= lo) and np.all(log.q <= hi)
+    assert np.all(np.abs(log.dq) <= robot.limits.velocity + 1e-6)
+
+
+def _distance(robot, log, sphere):
+    """The centre-line distance of every logged pose to ``sphere`` (a run without avoidance logs none)."""
+    from armsim.controller.distance import SegmentPointDistance
+
+    query = SegmentPointDistance()
+    return np.array([query.pairs(robot.state(q, np.zeros(robot.n)), sphere[None]).distance.min()
+                     for q in log.q[::50]])
+
+
+def test_a_start_outside_the_ranges_is_one_clear_error(arm):
+    robot, home = arm
+    bad = home.copy()
+    bad[3] = 0.0  # joint 4's range is -3.07 .. -0.07
+    with pytest.raises(InvalidParameterError, match=r"outside the joint ranges at joint\(s\) \[4\]"):
+        GenericController(robot, Params(), make_solver("qp", Params()), bad)
