@@ -220,7 +220,7 @@ def cmd_run(args) -> int:
     options = _run_options(args, avoidance=not args.no_avoidance, objective=args.objective, d1=args.d1)
     # Everything that can be refused is checked before anything is written.
     if args.video:
-        from armsim.sim.render import check_video_request
+        from armsim.sim.render.encoding import check_video_request
 
         check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
     params = controller_params(options)
@@ -242,7 +242,7 @@ def cmd_run(args) -> int:
 
 def _write_video(args, log: dict, summary: dict, **extra) -> None:
     """Render a log to ``args.video`` at ``args.fps`` and ``args.size``, and say so in one line."""
-    from armsim.sim.render import render_log
+    from armsim.sim.render.video import render_log
 
     info = render_log(log, summary, args.video, fps=args.fps, width=args.size[0], height=args.size[1],
                       progress=not args.quiet, **extra)
@@ -252,7 +252,7 @@ def _write_video(args, log: dict, summary: dict, **extra) -> None:
 
 def cmd_render(args) -> int:
     from armsim.sim.output import load_log, load_summary
-    from armsim.sim.render import check_video_request
+    from armsim.sim.render.encoding import check_video_request
 
     log, summary = load_log(args.run_dir), load_summary(args.run_dir)  # a damaged run folder is refused first
     if log["obstacle_pos"].ndim != 3 or log["obstacle_pos"].shape[1] != len(summary["obstacles"]):
@@ -264,7 +264,7 @@ def cmd_render(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from armsim.sim.render import check_video_request
+    from armsim.sim.render.encoding import check_video_request
     from armsim.sim.run import run_scenario
     from armsim.sim.scenarios import get_scenario
 
@@ -331,7 +331,7 @@ def cmd_stress(args) -> int:
     check_run_memory(config.duration, Params().dt, n, n, config.obstacles[1],
                      runs_at_once=args.workers or os.cpu_count() or 1)
     if options.videos:
-        from armsim.sim.render import check_gl_environment
+        from armsim.sim.render.gl import check_gl_environment
 
         check_gl_environment()
     try:
@@ -386,7 +386,7 @@ def main(argv=None) -> int:
         if args.command == "list":
             return cmd_list()
         # MuJoCo reads MUJOCO_GL when it is imported and refuses unknown values: check it first (default egl).
-        from armsim.sim.render import check_gl_environment
+        from armsim.sim.render.gl import check_gl_environment
 
         check_gl_environment()
         return COMMANDS[args.command](args)

@@ -78,7 +78,7 @@ def _run_task(scenario_name: str, options: RunOptions, run_dir: str, video: dict
     """Worker: one run to its folder (log, summary, figures, optional video)."""
     from armsim.sim.figures import run_figures
     from armsim.sim.output import save_run
-    from armsim.sim.render import render_log
+    from armsim.sim.render.video import render_log
     from armsim.sim.run import run_scenario
 
     start = time.perf_counter()
@@ -98,7 +98,7 @@ def _run_task(scenario_name: str, options: RunOptions, run_dir: str, video: dict
 def _compare_task(scenario_name: str, with_dir: str, without_dir: str, video_path: str, video: dict) -> dict:
     """Worker: the "real vs virtual shadow" video of one scenario from two finished runs."""
     from armsim.sim.output import load_log, load_summary
-    from armsim.sim.render import render_log
+    from armsim.sim.render.video import render_log
 
     start = time.perf_counter()
     info = render_log(load_log(with_dir), load_summary(with_dir), video_path, ghost_log=load_log(without_dir),
@@ -123,7 +123,7 @@ def reproduce(out_dir, mode: str = "physics", workers: int = 2, videos: str = "a
 
     from armsim.sim.figures import pair_figure
     from armsim.sim.output import load_log
-    from armsim.sim.render import check_video_request
+    from armsim.sim.render.encoding import check_video_request
     from armsim.sim.workers import completed, process_pool, stop_pool
 
     if videos not in VIDEO_CHOICES:

@@ -152,7 +152,7 @@ def test_frame_sizes_h264_cannot_carry_are_refused_before_the_run(tmp_path, size
 
 
 def test_frame_sizes_beyond_this_gl_are_refused_with_its_limit(tmp_path, monkeypatch):
-    import armsim.sim.render as render
+    import armsim.sim.render.encoding as render
 
     monkeypatch.setattr(render, "gl_max_size", lambda renderer: 4096)
     with pytest.raises(render.RenderError, match="at most 4096x4096"):
@@ -428,3 +428,20 @@ def test_kernels_are_cached_per_source_version(tmp_path, monkeypatch):
     before = kernel_cache.source_hash()
     (copy / "a.py").write_text("x = 2\n")
     assert kernel_cache.source_hash() != before
+
+
+def test_a_simulation_and_the_video_checks_import_no_video_code():
+    """``armsim run`` checks ``--video`` and runs the simulation before any frame: neither imports the frame,
+    overlay or encoder code (PIL, imageio), which load only when a video is written."""
+    code = ("import sys\n"
+            "import armsim.sim.cli, armsim.sim.run\n"
+            "from armsim.sim.render import check_video_request, check_gl_environment\n"
+            "from armsim.sim.run import run_scenario\n"
+            "from armsim.sim.scenarios import RunOptions, get_scenario\n"
+            "run_scenario(get_scenario('circle-dynamic').with_changes(duration=0.05), RunOptions())\n"
+            "heavy = [m for m in sys.modules if m.split('.')[0] in ('PIL', 'imageio', 'imageio_ffmpeg')\n"
+            "         or m in ('armsim.sim.render.frames', 'armsim.sim.render.overlay', 'armsim.sim.render.video')]\n"
+            "print(sorted(heavy))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]", out.stdout
