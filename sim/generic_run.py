@@ -59,3 +59,117 @@ def run_kinematic(controller: GenericController, path, obstacles, duration: floa
         q = q + dq * dt + 0.5 * ddq * dt * dt
         dq = dq + ddq * dt
     return log
+
+
+@dataclass
+class PhysicsLog(GenericLog):
+    """A :class:`GenericLog` of a physics run, plus per step: contacts (N,) between the arm's links and the
+    obstacles; nearest_link (N,) the link of the controller's nearest pair, and mj_distance (N,) MuJoCo's distance
+    of that pair (``mj_geomDistance``, surface to surface) [m]; servo_error (N,) the largest ``|q - q_ref|``
+    [rad]."""
+
+    contacts: np.ndarray = None
+    nearest_link: np.ndarray = None
+    mj_distance: np.ndarray = None
+    servo_error: np.ndarray = None
+
+
+def _servos(model, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The position and the velocity actuator of each joint (a ``position`` shortcut has ``biasprm[1] < 0``, a
+    ``velocity`` one ``biasprm[2] < 0``)."""
+    import mujoco
+
+    from armsim.controller.errors import InvalidParameterError
+
+    position, velocity = [], []
+    for j in joints:
+        on = [a for a in range(model.nu) if model.actuator_trntype[a] == int(mujoco.mjtTrn.mjTRN_JOINT)
+              and model.actuator_trnid[a, 0] == j]
+        pos = [a for a in on if model.actuator_biasprm[a, 1] < 0]
+        vel = [a for a in on if model.actuator_biasprm[a, 1] == 0 and model.actuator_biasprm[a, 2] < 0]
+        if len(pos) != 1 or len(vel) != 1:
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
+            raise InvalidParameterError(f"joint {name!r} needs one position and one velocity servo; has "
+                                        f"{len(pos)} and {len(vel)}")
+        position.append(pos[0])
+        velocity.append(vel[0])
+    return np.array(position), np.array(velocity)
+
+
+def spheres_scene(path, centres, radius: float):
+    """The MJCF scene at ``path`` with one mocap sphere of ``radius`` [m] at each of ``centres`` (K, 3),
+    colliding with the arm's links (contype 2 / conaffinity 1)."""
+    import mujoco
+
+    spec = mujoco.MjSpec.from_file(str(path))
+    for k, centre in enumerate(np.asarray(centres, dtype=float).reshape(-1, 3)):
+        body = spec.worldbody.add_body(name=f"obstacle{k}", mocap=True, pos=list(centre))
+        body.add_geom(name=f"obstacle{k}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[radius, 0, 0], contype=2,
+                      conaffinity=1, rgba=[0.85, 0.25, 0.2, 1.0])
+    return spec.compile()
+
+
+def run_physics(controller: GenericController, model, path, obstacles, duration: float) -> PhysicsLog:
+    """Run ``duration`` [s] with MuJoCo in the loop: every 1 ms control step reads the arm's measured ``q, dq``,
+    integrates the command into the servo references ``(q_ref, dq_ref)``, moves the mocap obstacles and steps
+    physics. ``model`` is the compiled scene with obstacle geoms named ``obstacle<k>`` on mocap bodies
+    (:func:`spheres_scene`); ``controller.robot`` is a :class:`~sim.mujoco_robot.MujocoRobot` of it.
+    """
+    import mujoco
+
+    from armsim.controller.errors import InvalidParameterError
+
+    robot, dt = controller.robot, controller.params.dt
+    substeps = int(round(dt / model.opt.timestep))
+    if substeps < 1 or abs(substeps * model.opt.timestep - dt) > 1e-12:
+        raise InvalidParameterError(f"the model's timestep {model.opt.timestep:g} s does not divide the control "
+                                    f"step {dt:g} s")
+    data = mujoco.MjData(model)
+    data.qpos[:] = model.qpos0
+    data.qpos[robot.qpos] = controller.q_home
+    position, velocity = _servos(model, robot.joints)
+    obstacle_geoms = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"obstacle{k}")
+                      for k in range(model.nmocap)]
+    mocap = [model.body_mocapid[model.geom_bodyid[g]] for g in obstacle_geoms]
+    links = set(robot.link_geoms.tolist())
+    q_ref, dq_ref = controller.q_home.copy(), np.zeros(robot.n)
+    steps = int(round(duration / dt)) + 1
+    m = len(robot.tip_axes)
+    log = PhysicsLog(t=np.arange(steps) * dt, q=np.zeros((steps, robot.n)), dq=np.zeros((steps, robot.n)),
+                     tip=np.zeros((steps, m)), tip_des=np.zeros((steps, m)), min_distance=np.full(steps, np.inf),
+                     status=[], contacts=np.zeros(steps, dtype=int), nearest_link=np.full(steps, -1),
+                     mj_distance=np.full(steps, np.inf), servo_error=np.zeros(steps))
+    controller.reset()
+    axes = list(robot.tip_axes)
+    fromto = np.zeros(6)
+    for k in range(steps):
+        t = k * dt
+        centres, vel, acc = obstacles(t)
+        for i, body in enumerate(mocap):
+            data.mocap_pos[body] = centres[i]
+        mujoco.mj_forward(model, data)
+        q, dq = data.qpos[robot.qpos].copy(), data.qvel[robot.dofs].copy()
+        r, dr, ddr = path(t)
+        ddq, result, _, pairs = controller.step(q, dq, r, dr, ddr, centres, vel, acc)
+        log.q[k], log.dq[k] = q, dq
+        log.tip[k] = robot.state(q, dq).tip()[axes]
+        log.tip_des[k] = r
+        log.servo_error[k] = float(np.abs(q - q_ref).max())
+        if pairs is not None:
+            i = int(np.argmin(pairs.distance))
+            log.min_distance[k] = float(pairs.distance[i])
+            link, obstacle = int(pairs.link[i]), int(pairs.obstacle[i])
+            log.nearest_link[k] = link
+            log.mj_distance[k] = mujoco.mj_geomDistance(model, data, int(robot.link_geoms[link]),
+                                                        int(obstacle_geoms[obstacle]), 1.0, fromto)
+        log.contacts[k] = sum(1 for c in data.contact[:data.ncon]
+                              if (c.geom1 in links) != (c.geom2 in links)
+                              and {c.geom1, c.geom2} & set(obstacle_geoms))
+        log.status.append(result.status)
+        q_ref = q_ref + dq_ref * dt + 0.5 * ddq * dt * dt
+        dq_ref = dq_ref + ddq * dt
+        data.ctrl[position] = q_ref
+        data.ctrl[velocity] = dq_ref
+        for _ in range(substeps):
+            mujoco.mj_step(model, data)
+    return log

@@ -84,3 +84,34 @@ def test_a_start_outside_the_ranges_is_one_clear_error(arm):
     bad[3] = 0.0  # joint 4's range is -3.07 .. -0.07
     with pytest.raises(InvalidParameterError, match=r"outside the joint ranges at joint\(s\) \[4\]"):
         GenericController(robot, Params(), make_solver("qp", Params()), bad)
+
+
+@pytest.mark.slow
+def test_seven_joint_arm_in_physics_keeps_the_distance_with_mujoco_agreeing(arm):
+    """The same circle past the same sphere, now in MuJoCo physics: 0 contacts, the distance held, the tip on the
+    path, the servos close, and MuJoCo's surface distance plus both radii equal to the controller's centre-line
+    distance."""
+    from armsim.sim.generic_run import run_physics, spheres_scene
+
+    robot0, home = arm
+    state = robot0.state(home, np.zeros(7))
+    sphere = state.segments()[3, 0] + np.array([-0.15, 0.15, 0.0])
+    model = spheres_scene(MODEL, sphere[None], radius=0.05)
+    robot = MujocoRobot(model, "ee", velocity=[2.175] * 4 + [2.61] * 3)
+    params = Params(safety_distance=0.2)
+    controller = GenericController(robot, params, make_solver("qp", params), home)
+    still = (sphere[None], np.zeros((1, 3)), np.zeros((1, 3)))
+    log = run_physics(controller, model, _circle(state.tip()), lambda t: still, duration=PERIOD)
+    d = params.safety_distance
+    assert log.contacts.sum() == 0
+    assert log.min_distance.min() >= d - 2e-3 and log.min_distance.min() < d + 1e-3
+    error = np.linalg.norm(log.tip - log.tip_des, axis=1)
+    assert error[log.t >= 1.0].max() < 5e-3, error[log.t >= 1.0].max()
+    assert log.servo_error.max() < 2e-3, log.servo_error.max()
+    assert np.all(log.q >= robot.limits.lower) and np.all(log.q <= robot.limits.upper)
+    # Capsule to sphere: surface distance + link radius + sphere radius is the centre-line distance (both exact,
+    # so they agree to rounding), for the pair the controller found nearest, at every step within 0.3 m.
+    near = log.mj_distance < 0.3
+    radii = model.geom_size[robot.link_geoms[log.nearest_link[near]], 0] + 0.05
+    assert near.sum() > 1000 and len(set(log.nearest_link[near])) >= 1
+    np.testing.assert_allclose(log.mj_distance[near] + radii, log.min_distance[near], atol=1e-9)
