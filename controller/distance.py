@@ -25,7 +25,10 @@ class Pairs:
         normal: (P, 3) unit vector from the obstacle's nearest point to the link's.
         sliding: (P,) whether the nearest point is inside the link's segment (it then slides along the link as the
             arm moves: the barrier's second derivative accounts for it). direction: (P, 3) the link's unit
-            direction at that point.
+            direction at that point. (Both for the segment-point query, whose rates the builder computes; a query
+            that gives ``rate`` and ``drift`` gives in ``sliding`` the correction its drift contains [m/s^2].)
+        rate, drift: (P,) ``D'`` [m/s] and ``D''`` less ``n^T J ddq`` [m/s^2], where the query computed them
+            itself (a query of any primitive shapes, :mod:`controller.surfaces`); None otherwise.
     """
 
     link: np.ndarray
@@ -33,22 +36,25 @@ class Pairs:
     distance: np.ndarray
     point: np.ndarray
     normal: np.ndarray
-    sliding: np.ndarray
-    direction: np.ndarray
+    sliding: np.ndarray | None = None
+    direction: np.ndarray | None = None
+    rate: np.ndarray | None = None
+    drift: np.ndarray | None = None
 
 
 class DistanceQuery(ABC):
     """Computes the :class:`Pairs` of a robot state and the obstacles' centres."""
 
     @abstractmethod
-    def pairs(self, state: RobotState, centres: np.ndarray) -> Pairs:
-        """The pairs of ``state`` with obstacles centred at ``centres`` (K, 3) [m]."""
+    def pairs(self, state: RobotState, centres: np.ndarray, vel: np.ndarray, acc: np.ndarray) -> Pairs:
+        """The pairs of ``state`` with obstacles centred at ``centres`` (K, 3) [m], moving at ``vel`` [m/s] with
+        ``acc`` [m/s^2] (K, 3)."""
 
 
 class SegmentPointDistance(DistanceQuery):
     """Every link's segment against every obstacle's centre, pair ``l * K + k`` for link l and obstacle k."""
 
-    def pairs(self, state: RobotState, centres: np.ndarray) -> Pairs:
+    def pairs(self, state: RobotState, centres: np.ndarray, vel=None, acc=None) -> Pairs:
         seg = state.segments()  # (L, 2, 3)
         centres = np.asarray(centres, dtype=float).reshape(-1, 3)
         start, span = seg[:, 0], seg[:, 1] - seg[:, 0]  # (L, 3)

@@ -45,6 +45,13 @@ def barrier_rows(state: RobotState, pairs: Pairs, vel: np.ndarray, acc: np.ndarr
         link, k = int(pairs.link[row]), int(pairs.obstacle[row])
         point, normal = pairs.point[row], pairs.normal[row]
         jac = state.point_jacobian(link, point)
+        if pairs.drift is not None:  # the query's own rates (any primitive shapes)
+            G[row] = -(normal @ jac)
+            rate[row] = pairs.rate[row]
+            h[row] = (k1 + k2) * pairs.rate[row] + k1 * k2 * (pairs.distance[row] - d) + pairs.drift[row]
+            if params.barrier == "paper":  # the material points' own second derivative: no sliding
+                h[row] += pairs.sliding[row]
+            continue
         v = jac @ state.dq - vel[k]
         along = float(normal @ v)
         dist = max(float(pairs.distance[row]), 1e-9)
@@ -76,9 +83,9 @@ def build_generic_qp(robot: Robot, state: RobotState, q_home, r, dr, ddr, centre
     pairs = None
     G, h = np.zeros((0, q.size)), np.zeros(0)
     if params.avoidance and centres.shape[0]:
-        pairs = query.pairs(state, centres)
         vel = np.asarray(vel, dtype=float).reshape(-1, 3)
         acc = np.asarray(acc, dtype=float).reshape(-1, 3)
+        pairs = query.pairs(state, centres, vel, acc)
         G, h, rate = barrier_rows(state, pairs, vel, acc, params)
         if params.obstacle_rows == "brakeable":
             brake_early(G, h, rate, pairs.distance - params.safety_distance, lo, hi, params.k1, params.k2,

@@ -99,13 +99,24 @@ def _servos(model, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def spheres_scene(path, centres, radius: float):
     """The MJCF scene at ``path`` with one mocap sphere of ``radius`` [m] at each of ``centres`` (K, 3),
     colliding with the arm's links (contype 2 / conaffinity 1)."""
+    return obstacles_scene(path, [("sphere", (radius, 0.0, 0.0), centre, (1.0, 0.0, 0.0, 0.0))
+                                  for centre in np.asarray(centres, dtype=float).reshape(-1, 3)])
+
+
+def obstacles_scene(path, obstacles):
+    """The MJCF scene at ``path`` with one mocap body and geom ``obstacle<k>`` per ``(kind, size, position,
+    quaternion)`` of ``obstacles`` (kind: sphere, capsule, cylinder, box, ellipsoid; MuJoCo's sizes), colliding
+    with the arm's links (contype 2 / conaffinity 1)."""
     import mujoco
 
+    types = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
+             "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER, "box": mujoco.mjtGeom.mjGEOM_BOX,
+             "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID}
     spec = mujoco.MjSpec.from_file(str(path))
-    for k, centre in enumerate(np.asarray(centres, dtype=float).reshape(-1, 3)):
-        body = spec.worldbody.add_body(name=f"obstacle{k}", mocap=True, pos=list(centre))
-        body.add_geom(name=f"obstacle{k}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[radius, 0, 0], contype=2,
-                      conaffinity=1, rgba=[0.85, 0.25, 0.2, 1.0])
+    for k, (kind, size, position, quaternion) in enumerate(obstacles):
+        body = spec.worldbody.add_body(name=f"obstacle{k}", mocap=True, pos=list(position), quat=list(quaternion))
+        body.add_geom(name=f"obstacle{k}", type=types[kind], size=list(size), contype=2, conaffinity=1,
+                      rgba=[0.85, 0.25, 0.2, 1.0])
     return spec.compile()
 
 

@@ -74,7 +74,7 @@ def _distance(robot, log, sphere):
     from armsim.controller.distance import SegmentPointDistance
 
     query = SegmentPointDistance()
-    return np.array([query.pairs(robot.state(q, np.zeros(robot.n)), sphere[None]).distance.min()
+    return np.array([query.pairs(robot.state(q, np.zeros(robot.n)), sphere[None], None, None).distance.min()
                      for q in log.q[::50]])
 
 
@@ -115,3 +115,50 @@ def test_seven_joint_arm_in_physics_keeps_the_distance_with_mujoco_agreeing(arm)
     radii = model.geom_size[robot.link_geoms[log.nearest_link[near]], 0] + 0.05
     assert near.sum() > 1000 and len(set(log.nearest_link[near])) >= 1
     np.testing.assert_allclose(log.mj_distance[near] + radii, log.min_distance[near], atol=1e-9)
+
+
+@pytest.mark.slow
+def test_seven_joint_arm_keeps_a_surface_clearance_from_a_box_bar_in_physics(arm):
+    """A box bar (0.3 x 0.04 x 0.04 m half sizes) lies across the space beside the elbow; distances are MuJoCo's
+    geom-pair distances, surface to surface, with their sliding second derivatives: the arm keeps 5 cm of
+    clearance (within 2 mm) where tracking alone would come within 3 cm, with 0 contacts."""
+    from armsim.sim.generic_run import obstacles_scene, run_physics
+    from armsim.sim.mujoco_distance import MujocoGeomDistance
+
+    robot0, home = arm
+    state = robot0.state(home, np.zeros(7))
+    centre = state.segments()[3, 0] + np.array([-0.15, 0.16, 0.0])
+    bar = ("box", (0.3, 0.04, 0.04), centre, (1.0, 0.0, 0.0, 0.0))
+    model = obstacles_scene(MODEL, [bar])
+    d = 0.05
+    still = (centre[None], np.zeros((1, 3)), np.zeros((1, 3)))
+    runs = {}
+    for avoidance in (False, True):
+        robot = MujocoRobot(model, "ee", velocity=[2.175] * 4 + [2.61] * 3)
+        params = Params(safety_distance=d, avoidance=avoidance)
+        query = MujocoGeomDistance(robot, ["obstacle0"])
+        controller = GenericController(robot, params, make_solver("qp", params), home, query)
+        runs[avoidance] = run_physics(controller, model, _circle(state.tip()), lambda t: still, duration=PERIOD)
+    free, log = runs[False], runs[True]
+    assert log.mj_distance[0] > d
+    assert np.min(_surface_distances(model, free)) < d - 0.02  # tracking alone comes within 3 cm
+    assert log.contacts.sum() == 0
+    assert log.min_distance.min() >= d - 2e-3, log.min_distance.min()
+    assert log.min_distance.min() < d + 1e-3
+    np.testing.assert_allclose(log.mj_distance, log.min_distance, atol=1e-9)  # the same query, from the loop
+    error = np.linalg.norm(log.tip - log.tip_des, axis=1)
+    assert error[log.t >= 1.0].max() < 5e-3, error[log.t >= 1.0].max()
+    assert np.all(log.q >= robot.limits.lower) and np.all(log.q <= robot.limits.upper)
+
+
+def _surface_distances(model, log):
+    """MuJoCo's smallest link-obstacle distance at every 50th logged pose."""
+    data = mujoco.MjData(model)
+    robot = MujocoRobot(model, "ee")
+    out, fromto = [], np.zeros(6)
+    for q in log.q[::50]:
+        data.qpos[robot.qpos] = q
+        mujoco.mj_kinematics(model, data)
+        out.append(min(mujoco.mj_geomDistance(model, data, int(g), model.geom("obstacle0").id, 10.0, fromto)
+                       for g in robot.link_geoms))
+    return np.array(out)
