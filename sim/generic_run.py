@@ -123,7 +123,9 @@ def obstacles_scene(path, obstacles):
 def run_physics(controller: GenericController, model, path, obstacles, duration: float) -> PhysicsLog:
     """Run ``duration`` [s] with MuJoCo in the loop: every 1 ms control step reads the arm's measured ``q, dq``,
     integrates the command into the servo references ``(q_ref, dq_ref)``, moves the mocap obstacles and steps
-    physics. ``model`` is the compiled scene with obstacle geoms named ``obstacle<k>`` on mocap bodies
+    physics. ``obstacles(t)`` gives ``(centres, vel, acc)`` (K, 3), or for spinning obstacles also their
+    orientations (K, 4) and angular velocities (K, 3). ``model`` is the compiled scene with obstacle geoms named
+    ``obstacle<k>`` on mocap bodies
     (:func:`spheres_scene`); ``controller.robot`` is a :class:`~sim.mujoco_robot.MujocoRobot` of it.
     """
     import mujoco
@@ -153,11 +155,17 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
     controller.reset()
     axes = list(robot.tip_axes)
     fromto = np.zeros(6)
+    query = controller.query
     for k in range(steps):
         t = k * dt
-        centres, vel, acc = obstacles(t)
+        centres, vel, acc, *turning = obstacles(t)
         for i, body in enumerate(mocap):
             data.mocap_pos[body] = centres[i]
+        if turning:  # (K, 4) orientations and (K, 3) angular velocities of spinning obstacles
+            orientation, spin = turning
+            data.mocap_quat[mocap] = orientation
+            if hasattr(query, "orientation"):
+                query.orientation, query.spin = np.asarray(orientation), np.asarray(spin)
         mujoco.mj_forward(model, data)
         q, dq = data.qpos[robot.qpos].copy(), data.qvel[robot.dofs].copy()
         r, dr, ddr = path(t)

@@ -162,3 +162,44 @@ def _surface_distances(model, log):
         out.append(min(mujoco.mj_geomDistance(model, data, int(g), model.geom("obstacle0").id, 10.0, fromto)
                        for g in robot.link_geoms))
     return np.array(out)
+
+
+def _quat(axis_angle):
+    q = np.zeros(4)
+    angle = np.linalg.norm(axis_angle)
+    mujoco.mju_axisAngle2Quat(q, axis_angle / angle if angle else np.array([1.0, 0.0, 0.0]), angle)
+    return q
+
+
+@pytest.mark.slow
+def test_seven_joint_arm_keeps_clear_of_a_spinning_capsule_in_physics(arm):
+    """A capsule (radius 0.03 m, half length 0.2 m) turns at 0.5 rad/s (its ends at 0.1 m/s) about a vertical axis
+    through its centre beside the forearm, sweeping towards the arm and away twice a turn: 0 contacts, 5 cm of
+    clearance kept within 2 mm. (At 1.5 rad/s from 6 cm away the clearance falls to 6 mm: not kept.)"""
+    from armsim.sim.generic_run import obstacles_scene, run_physics
+    from armsim.sim.mujoco_distance import MujocoGeomDistance
+
+    robot0, home = arm
+    state = robot0.state(home, np.zeros(7))
+    centre = state.segments()[3, 0] + np.array([-0.15, 0.2, 0.0])
+    axis = np.array([0.0, 0.0, 1.0]) * 0.5  # [rad/s]
+    start = np.array([1.0, 0.0, 0.0]) * (np.pi / 2)  # lying along the world's y, towards the arm
+    model = obstacles_scene(MODEL, [("capsule", (0.03, 0.2, 0.0), centre, _quat(start))])
+    robot = MujocoRobot(model, "ee", velocity=[2.175] * 4 + [2.61] * 3)
+    d = 0.05
+    params = Params(safety_distance=d)
+    controller = GenericController(robot, params, make_solver("qp", params), home,
+                                   MujocoGeomDistance(robot, ["obstacle0"]))
+    base = _quat(start)
+
+    def spinning(t):
+        q = np.zeros(4)
+        mujoco.mju_mulQuat(q, _quat(axis * t), base)
+        return centre[None], np.zeros((1, 3)), np.zeros((1, 3)), q[None], axis[None]
+
+    log = run_physics(controller, model, _circle(state.tip()), spinning, duration=PERIOD)
+    assert log.contacts.sum() == 0
+    assert log.min_distance.min() >= d - 2e-3, log.min_distance.min()
+    assert log.min_distance.min() < d + 5e-3  # the capsule came close: the barrier acted
+    np.testing.assert_allclose(log.mj_distance, log.min_distance, atol=1e-9)
+    assert np.all(log.q >= robot.limits.lower) and np.all(log.q <= robot.limits.upper)
