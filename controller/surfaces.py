@@ -173,12 +173,14 @@ class DistanceRates:
 
 
 def distance_rates(a: Primitive, b: Primitive, surface_a, surface_b, motion_a: Motion, motion_b: Motion,
-                   ) -> DistanceRates:
+                   sliding: bool = True) -> DistanceRates:
     """Rates of the distance between ``a`` and ``b`` whose nearest surface points are ``surface_a``,
     ``surface_b`` (world, e.g. MuJoCo's ``mj_geomDistance`` ``fromto``), moving by ``motion_a``, ``motion_b``.
 
     ``motion_a.acceleration`` is the acceleration of A's material points without the part the caller adds; for
     a rigid obstacle ``b`` it is the whole acceleration. Penetrating pairs (a negative distance) are refused.
+    With ``sliding`` False the drift is the material points' own (``f_tt``), which skips the features: for a
+    pair so far apart that its row cannot bind.
     """
     surface_a, surface_b = np.asarray(surface_a, dtype=float), np.asarray(surface_b, dtype=float)
     gap = surface_a - surface_b
@@ -187,18 +189,18 @@ def distance_rates(a: Primitive, b: Primitive, surface_a, surface_b, motion_a: M
         raise InvalidParameterError("the primitives touch or overlap: no distance rates")
     n = gap / surface
     core_a, core_b = surface_a + a.rho * n, surface_b - b.rho * n
-    xa, ka = _feature(a, a.rotation.T @ (core_a - a.position))
-    xb, kb = _feature(b, b.rotation.T @ (core_b - b.position))
-    da1, da2 = _derivatives(xa, ka) if ka else (np.zeros((3, 0)), np.zeros((3, 0, 0)))
-    db1, db2 = _derivatives(xb, kb) if kb else (np.zeros((3, 0)), np.zeros((3, 0, 0)))
     f = float(np.linalg.norm(core_a - core_b))
     P = np.eye(3) - np.outer(n, n)
     dv = motion_a.velocity(core_a) - motion_b.velocity(core_b)
     rate = float(n @ dv)
     f_tt = float(n @ (motion_a.acceleration(core_a) - motion_b.acceleration(core_b))) + float(dv @ P @ dv) / f
-    k = ka + kb
-    sliding = 0.0
-    if k:
+    correction = 0.0
+    xa, ka = _feature(a, a.rotation.T @ (core_a - a.position)) if sliding else (None, 0)
+    xb, kb = _feature(b, b.rotation.T @ (core_b - b.position)) if sliding else (None, 0)
+    if ka + kb:
+        k = ka + kb
+        da1, da2 = _derivatives(xa, ka) if ka else (np.zeros((3, 0)), np.zeros((3, 0, 0)))
+        db1, db2 = _derivatives(xb, kb) if kb else (np.zeros((3, 0)), np.zeros((3, 0, 0)))
         # Columns of dDelta/ds (world): A's parameters with +, B's with -.
         ds = np.hstack([a.rotation @ da1, -(b.rotation @ db1)])  # (3, k)
         dts = np.hstack([np.cross(motion_a.omega, (a.rotation @ da1).T).T,
@@ -208,6 +210,6 @@ def distance_rates(a: Primitive, b: Primitive, surface_a, surface_b, motion_a: M
         dss[:, ka:, ka:] = -np.einsum("ij,jkl->ikl", b.rotation, db2)
         f_ts = n @ dts + (P @ dv) @ ds / f  # (k,)
         f_ss = ds.T @ P @ ds / f + np.einsum("i,ikl->kl", n, dss)  # (k, k)
-        sliding = float(f_ts @ np.linalg.lstsq(f_ss, f_ts, rcond=1e-10)[0])
-    return DistanceRates(distance=surface, rate=rate, drift=f_tt - sliding, normal=n, point_a=core_a,
-                         point_b=core_b, sliding=sliding)
+        correction = float(f_ts @ np.linalg.lstsq(f_ss, f_ts, rcond=1e-10)[0])
+    return DistanceRates(distance=surface, rate=rate, drift=f_tt - correction, normal=n, point_a=core_a,
+                         point_b=core_b, sliding=correction)

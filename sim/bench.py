@@ -80,6 +80,50 @@ def five_obstacle_factors(kind: str, backend: str, controller: str = DEFAULT_CON
     return factors
 
 
+def seven_joint_factor(kind: str, backend: str, duration: float = 3.0) -> float:
+    """Real-time factor of the seven-joint arm (models/seven_dof_arm) in physics under the generic controller
+    (numpy, MuJoCo's Jacobians and geom-pair distances): a 0.1 m tip circle past three static obstacles of mixed
+    shapes (a sphere, a box, a capsule), after a short warm-up run."""
+    import mujoco
+
+    from armsim.controller.generic import GenericController
+    from armsim.controller.params import Params
+    from armsim.sim.generic_run import obstacles_scene, run_physics
+    from armsim.sim.mujoco_distance import MujocoGeomDistance
+    from armsim.sim.mujoco_robot import MujocoRobot
+
+    path = Path(__file__).resolve().parent.parent / "models" / "seven_dof_arm" / "scene.xml"
+    home = np.array(mujoco.MjModel.from_xml_path(str(path)).key("home").qpos)
+    probe = MujocoRobot(mujoco.MjModel.from_xml_path(str(path)), "ee")
+    state = probe.state(home, np.zeros(7))
+    elbow, tip = state.segments()[3, 0], state.tip()
+    unit = (1.0, 0.0, 0.0, 0.0)
+    shapes = [("sphere", (0.05, 0.0, 0.0), elbow + [-0.15, 0.15, 0.0], unit),
+              ("box", (0.1, 0.04, 0.04), elbow + [0.0, -0.3, 0.1], unit),
+              ("capsule", (0.03, 0.15, 0.0), tip + [0.0, 0.0, -0.3], unit)]
+    model = obstacles_scene(path, shapes)
+    centres = np.array([shape[2] for shape in shapes])
+    still = (centres, np.zeros((3, 3)), np.zeros((3, 3)))
+    w = 2 * np.pi / 8.0
+
+    def circle(t):
+        c, s_ = np.cos(w * t), np.sin(w * t)
+        u, v = np.array([1.0, 0.0, 0.0]), np.array([0.0, np.cos(0.5), np.sin(0.5)])
+        return (tip - 0.1 * u + 0.1 * (c * u + s_ * v), 0.1 * w * (-s_ * u + c * v), -0.1 * w * w * (c * u + s_ * v))
+
+    def run(seconds):
+        robot = MujocoRobot(model, "ee", velocity=[2.175] * 4 + [2.61] * 3)
+        params = Params(safety_distance=0.05)
+        controller = GenericController(robot, params, make_solver(kind, params, backend), home,
+                                       MujocoGeomDistance(robot, [f"obstacle{k}" for k in range(3)]))
+        start = time.perf_counter()
+        run_physics(controller, model, circle, lambda t: still, seconds)
+        return seconds / (time.perf_counter() - start)
+
+    run(0.05)
+    return run(duration)
+
+
 def render_cost(duration: float = 15.0, width: int = 640, height: int = 480, fps: float = 30.0,
                 repeats: int = 3) -> dict:
     """Rendering plus encoding cost per frame [ms] of the paper's circle-dynamic run (15 s, the README's video),
@@ -154,6 +198,13 @@ def run_bench(duration: float = 15.0, modes: tuple[str, ...] = ("kinematic",), v
             print(f"  {label:14s} {rtf:8.1f}x real time (median; episodes {min(factors):.1f} to {max(factors):.1f})")
             rows.append({"what": "five_obstacle_real_time_factor", "mode": mode, "solver": label, "factor": rtf,
                          "runs": factors})
+    if "physics" in modes:
+        print("real-time factor, physics, seven-joint arm (generic numpy path), 3 obstacles (sphere, box, capsule), "
+              "3 s")
+        for label, kind, backend in (("rnn", "rnn", "osqp"), ("qp:daqp", "qp", "daqp")):
+            rtf = seven_joint_factor(kind, backend)
+            print(f"  {label:14s} {rtf:8.2f}x real time")
+            rows.append({"what": "seven_joint_real_time_factor", "solver": label, "factor": rtf})
     if video:
         cost = render_cost()
         print(f"video at 640x480, 30 fps ({cost['frames']} frames, off-screen {os.environ['MUJOCO_GL']})")

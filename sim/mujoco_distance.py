@@ -36,10 +36,12 @@ class MujocoGeomDistance(DistanceQuery):
 
     The obstacles' centres passed to :meth:`pairs` are their mocap bodies' positions; their orientations and spin
     (angular velocity, (K, 3) [rad/s], default none) are :attr:`orientation` and :attr:`spin`, which a loop with
-    spinning obstacles updates.
+    spinning obstacles updates. Pairs farther apart than ``detection`` [m] get the material points' second
+    derivative, without the sliding term (their rows cannot bind: the barrier's ``k1 k2 (D - d)`` dwarfs it).
     """
 
-    def __init__(self, robot: MujocoRobot, obstacles, spin=None):
+    def __init__(self, robot: MujocoRobot, obstacles, spin=None, detection: float = 0.3):
+        self.detection = float(detection)
         model = robot.model
         self.robot = robot
         self.geoms = []
@@ -77,10 +79,11 @@ class MujocoGeomDistance(DistanceQuery):
             a = _primitive(m, d, int(g_link))
             motion_a = self._link_motion(state, link)
             for k, g in enumerate(self.geoms):
-                mujoco.mj_geomDistance(m, d, int(g_link), g, 10.0, self._fromto)
+                distance = mujoco.mj_geomDistance(m, d, int(g_link), g, 10.0, self._fromto)
                 b = _primitive(m, d, g)
                 motion_b = rigid_motion(centres[k], vel[k], acc[k], self.spin[k])
-                rows.append(distance_rates(a, b, self._fromto[:3], self._fromto[3:], motion_a, motion_b))
+                rows.append(distance_rates(a, b, self._fromto[:3], self._fromto[3:], motion_a, motion_b,
+                                           sliding=distance < self.detection))
                 link_index.append(link)
                 obstacle_index.append(k)
         return Pairs(link=np.array(link_index), obstacle=np.array(obstacle_index),
