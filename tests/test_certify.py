@@ -20,7 +20,9 @@ from armsim.sim.stress import StressConfig, SweepOptions, stress
 from armsim.sim.stress.certify import (
     CLASSES,
     CertifyTask,
+    certificate_fingerprint,
     certify_episode,
+    load_certificates,
     reachability_proof,
     reachable_interval,
 )
@@ -123,7 +125,25 @@ def test_sweep_with_certify_classes_every_episode_and_reports_the_headline(tmp_p
     assert cert["collisions_in_avoidable_episodes"] == cert["collision_episodes"]["avoidable"]
     assert (out / summary["figures"]["certification"]).is_file()
     stored = json.loads((out / "certificates.json").read_text())
-    assert sorted(int(k) for k in stored) == sorted(int(r["episode"]) for r in collided)
+    assert stored["fingerprint"] == certificate_fingerprint(5, StressConfig(duration=4.0))
+    assert sorted(int(k) for k in stored["certificates"]) == sorted(int(r["episode"]) for r in collided)
     for r in rows:
         if r["certificate"] == "avoidable" and r["collision"] == "true":
             assert (out / "certificates" / f"episode_{int(r['episode']):05d}" / "log.npz").is_file()
+
+
+def test_stored_certificates_hold_only_for_their_fingerprint(tmp_path):
+    """A certificate depends on the code, the model, the seed and the generator: one stored for another is not
+    reused."""
+    config = StressConfig(duration=4.0)
+    fingerprint = certificate_fingerprint(5, config)
+    assert fingerprint != certificate_fingerprint(6, config)
+    assert fingerprint != certificate_fingerprint(5, StressConfig(duration=5.0))
+    store = tmp_path / "certificates.json"
+    store.write_text(json.dumps({"fingerprint": fingerprint, "certificates": {"3": ["avoidable", "x"]}}))
+    assert load_certificates(store, fingerprint) == {"3": ["avoidable", "x"]}
+    assert load_certificates(store, certificate_fingerprint(6, config)) == {}
+    store.write_text(json.dumps({"3": ["avoidable", "x"]}))  # the layout before fingerprints
+    assert load_certificates(store, fingerprint) == {}
+    store.write_text("{not json")
+    assert load_certificates(store, fingerprint) == {}

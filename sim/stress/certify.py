@@ -238,6 +238,36 @@ def certify_episode(task: CertifyTask) -> dict:
 CERTIFICATES_FILE = "certificates.json"
 
 
+def certificate_fingerprint(seed: int, config: StressConfig) -> str:
+    """What a certificate depends on besides its episode: this project's code, the arm's model files, the seed
+    and the episode generator's configuration. A stored certificate of another fingerprint is stale (a witness
+    found in one physics need not hold in another: the servo-gain fix of the four-link arm turned one witness
+    into a collision)."""
+    import hashlib
+
+    from armsim.controller.kernel_cache import source_hash
+    from armsim.sim.model import DEFAULT_SCENE
+
+    digest = hashlib.sha256(source_hash().encode())
+    for path in sorted(DEFAULT_SCENE.parent.glob("*.xml")):
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    digest.update(repr((seed, config)).encode())
+    return digest.hexdigest()[:16]
+
+
+def load_certificates(store: Path, fingerprint: str) -> dict:
+    """The certificates kept in ``store`` for ``fingerprint``; none if the file is missing, unreadable, of an
+    older layout or of another fingerprint."""
+    try:
+        data = json.loads(store.read_text())
+    except (OSError, ValueError):
+        return {}
+    if not isinstance(data, dict) or data.get("fingerprint") != fingerprint:
+        return {}
+    return dict(data.get("certificates", {}))
+
+
 def own_run_certificate(row: dict) -> tuple[str, str] | None:
     """A collision-free episode that kept the joint limits is avoidable by the controller's own run."""
     if row["error"] or not _flag(row, "avoidance") or _flag(row, "collision"):
@@ -250,14 +280,16 @@ def own_run_certificate(row: dict) -> tuple[str, str] | None:
 def certify_rows(rows: list[dict], out: Path, seed: int, config: StressConfig, workers: int,
                  progress: bool = True) -> list[dict]:
     """Give every row with avoidance its class (``certificate``, ``certificate_detail``); the collision episodes
-    are certified in parallel, each once (``certificates.json`` in the sweep folder keeps them)."""
+    are certified in parallel, each once (``certificates.json`` in the sweep folder keeps them, under the
+    :func:`certificate_fingerprint` they hold for)."""
     from tqdm import tqdm
 
     from armsim.sim.output import _write_atomically
     from armsim.sim.workers import completed, process_pool
 
     store = out / CERTIFICATES_FILE
-    known = json.loads(store.read_text()) if store.exists() else {}
+    fingerprint = certificate_fingerprint(seed, config)
+    known = load_certificates(store, fingerprint)
     pending = []  # collision episodes, each certified once
     for row in rows:
         own = own_run_certificate(row)
@@ -276,7 +308,8 @@ def certify_rows(rows: list[dict], out: Path, seed: int, config: StressConfig, w
                 for future in completed(pool, futures):
                     result = future.result()
                     known[str(result["episode"])] = (result["certificate"], result["certificate_detail"])
-                    text = json.dumps(known, indent=1, sort_keys=True) + "\n"
+                    text = json.dumps({"fingerprint": fingerprint, "certificates": known}, indent=1,
+                                      sort_keys=True) + "\n"
                     _write_atomically(store, lambda tmp, text=text: tmp.write_text(text))
                     bar.update(1)
         finally:
