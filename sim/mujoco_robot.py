@@ -3,7 +3,8 @@
 
 The arm is the chain of hinge and slide joints from the end effector (a site or a body) up to the world; every
 other joint of the model keeps its value of the model's reference pose (``qpos0``). Its collision links are the
-capsules on the chain's bodies (their centre lines are the segments the paper's distance uses).
+geoms of the bodies the chain's joints move (for capsules, their centre lines are the segments the paper's distance
+uses; any primitive works with the geom-pair distance).
 """
 
 from __future__ import annotations
@@ -32,14 +33,15 @@ class MujocoRobot(Robot):
         velocity, acceleration: each joint's speed [rad/s] and acceleration [rad/s^2] limit, a number or (n,)
             (default: the paper's, 2 and 2). Angle limits are the model's joint ranges (infinite where a joint has
             none).
+        geoms: names of the arm's collision geoms (default: every geom of every body the arm's joints move).
 
     Raises:
-        InvalidParameterError: no site or body of that name, no arm joint on its chain, or a chain body with a
-            collision geom that is not a capsule.
+        InvalidParameterError: no site or body of that name, no arm joint on its chain, a joint on the chain
+            that is neither a hinge nor a slide, or a named geom that does not exist.
     """
 
     def __init__(self, model: mujoco.MjModel, ee: str, tip_axes: tuple[int, ...] = (0, 1, 2),
-                 velocity=None, acceleration=None):
+                 velocity=None, acceleration=None, geoms=None):
         self.model = model
         self.data = mujoco.MjData(model)
         site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, ee)
@@ -65,17 +67,19 @@ class MujocoRobot(Robot):
         self.qpos = model.jnt_qposadr[self.joints]
         self.dofs = model.jnt_dofadr[self.joints]
         self.n = self.joints.size
-        moved = {b for b in chain_bodies if self._moved_by_chain(b)}
-        geoms = []
-        for b in sorted(moved):
-            for g in range(model.body_geomadr[b], model.body_geomadr[b] + model.body_geomnum[b]):
-                if model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0:
-                    continue  # visual only
-                if model.geom_type[g] != int(mujoco.mjtGeom.mjGEOM_CAPSULE):
-                    raise InvalidParameterError(
-                        f"geom {_name(model, mujoco.mjtObj.mjOBJ_GEOM, g)!r} of the arm is not a capsule: only "
-                        "capsule links are supported so far")
-                geoms.append(g)
+        first = int(model.jnt_bodyid[self.joints[0]])
+        if geoms is None:  # every geom of every body the arm's joints move
+            link_geoms = [g for g in range(model.ngeom) if self._below(int(model.geom_bodyid[g]), first)]
+        else:
+            link_geoms = []
+            for name in geoms:
+                g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+                if g < 0:
+                    raise InvalidParameterError(f"no geom named {name!r}")
+                link_geoms.append(g)
+        if not link_geoms:
+            raise InvalidParameterError(f"--ee {ee!r}: the arm has no geom to keep away from obstacles")
+        geoms = link_geoms
         self.link_geoms = np.array(geoms, dtype=int)
         self.link_bodies = model.geom_bodyid[self.link_geoms]
         self.n_links = self.link_geoms.size
@@ -90,14 +94,12 @@ class MujocoRobot(Robot):
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
 
-    def _moved_by_chain(self, body: int) -> bool:
-        m = self.model
+    def _below(self, body: int, first: int) -> bool:
+        """Whether ``body`` is ``first`` or hangs from it."""
         b = body
-        while b > 0:
-            if m.body_jntnum[b] > 0:
-                return True
-            b = int(m.body_parentid[b])
-        return False
+        while b > 0 and b != first:
+            b = int(self.model.body_parentid[b])
+        return b == first
 
     def state(self, q, dq) -> MujocoRobotState:
         q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
@@ -147,6 +149,10 @@ class MujocoRobotState(RobotState):
     def segments(self) -> np.ndarray:
         r = self.robot
         d, g = r.data, r.link_geoms
+        capsule = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
+        if np.any(r.model.geom_type[g] != capsule):
+            raise InvalidParameterError("centre-line segments need capsule links; use the geom-pair distance "
+                                        "(armsim.sim.mujoco_distance) for other shapes")
         centre = d.geom_xpos[g]  # (L, 3)
         axis = d.geom_xmat[g].reshape(-1, 3, 3)[:, :, 2]  # the capsule's z axis
         half = r.model.geom_size[g, 1][:, None]

@@ -1,0 +1,218 @@
+"""Any MJCF arm made ready for the loop, through ``MjSpec``: the arm is the chain of hinge and slide joints from the
+end effector up to the world. What is changed is reported in ``notes``:
+
+- every other joint of the model (a gripper's fingers, a free object) is removed, so what it moved stays where the
+  model puts it: fingers become part of their link, a free object a fixed one;
+- the model's own actuators on the arm's joints are replaced by one position and one velocity servo per joint,
+  with gains that scale with the joint's inertia ``I`` (the diagonal of the mass matrix, over seeded poses in the
+  ranges): ``kp = (2 pi f)^2 I_min`` (the explicit position term stays stable where the joint is lightest) and
+  ``kv = 2 (2 pi f) I_max`` (the velocity term, integrated implicitly, is stiff where it is heaviest), ``f`` =
+  :data:`SERVO_HZ`; the model's servos are kept where each arm joint already has one position and one velocity
+  servo;
+- a timestep that does not divide the 1 ms control step is replaced by 1 ms, and the integrator by
+  ``implicitfast``;
+- gravity is compensated on the arm's bodies (``gravcomp``), as an arm's own controller does;
+- the arm's link geoms are made to register contacts with obstacles (contype and conaffinity bit
+  :data:`OBSTACLE_BIT`), whatever their own collision bits; they still never collide with each other or with the
+  rest of the model.
+
+Obstacles (mocap bodies of any primitive shape) are added by :func:`prepare_arm` too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from armsim.controller.errors import InvalidParameterError
+from armsim.sim.model import ModelError
+
+#: The servos' natural frequency [Hz]: at 1 ms steps ``omega h`` = 0.31, inside ``implicitfast``'s stable range.
+SERVO_HZ = 50.0
+#: The collision bit shared by the arm's links (conaffinity) and the obstacles (contype).
+OBSTACLE_BIT = 1 << 5
+CONTROL_STEP = 1e-3
+
+_TYPES = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
+          "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER, "box": mujoco.mjtGeom.mjGEOM_BOX,
+          "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID}
+_ARM = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+
+
+@dataclass
+class PreparedArm:
+    """The compiled model, the arm's joint names (base first), the end effector, the start pose (the model's
+    ``home`` keyframe if it has one, else its reference pose) and what was changed."""
+
+    model: mujoco.MjModel
+    joints: list[str]
+    ee: str
+    home: np.ndarray
+    notes: list[str] = field(default_factory=list)
+
+
+def _load(path) -> mujoco.MjSpec:
+    path = Path(path)
+    if not path.is_file():
+        raise ModelError(f"model {str(path)!r} does not exist")
+    try:
+        return mujoco.MjSpec.from_file(str(path))
+    except Exception as exc:  # noqa: BLE001 - MuJoCo's parser message
+        raise ModelError(f"model {str(path)!r} does not load: {str(exc).strip().splitlines()[0]}") from None
+
+
+def _compile(spec: mujoco.MjSpec, what: str) -> mujoco.MjModel:
+    try:
+        return spec.compile()
+    except Exception as exc:  # noqa: BLE001
+        raise ModelError(f"{what} does not compile: {str(exc).strip().splitlines()[0]}") from None
+
+
+def _chain(model: mujoco.MjModel, ee: str) -> tuple[int, list[int]]:
+    """The end effector's body and the arm's joint ids, base first."""
+    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, ee)
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ee)
+    if site < 0 and body < 0:
+        raise InvalidParameterError(f"--ee {ee!r}: the model has no site or body of that name")
+    b = int(model.site_bodyid[site]) if site >= 0 else body
+    ee_body, joints = b, []
+    while b > 0:
+        for j in range(model.body_jntadr[b] + model.body_jntnum[b] - 1, model.body_jntadr[b] - 1, -1):
+            if model.jnt_type[j] in _ARM:
+                joints.append(j)
+        b = int(model.body_parentid[b])
+    if not joints:
+        raise InvalidParameterError(f"--ee {ee!r}: no hinge or slide joint between it and the world")
+    return ee_body, joints[::-1]
+
+
+def _servos_of(model: mujoco.MjModel, joint: int) -> tuple[list[int], list[int]]:
+    on = [a for a in range(model.nu) if model.actuator_trntype[a] == int(mujoco.mjtTrn.mjTRN_JOINT)
+          and model.actuator_trnid[a, 0] == joint]
+    position = [a for a in on if model.actuator_biasprm[a, 1] < 0 and model.actuator_gainprm[a, 0] > 0]
+    velocity = [a for a in on if model.actuator_biasprm[a, 1] == 0 and model.actuator_biasprm[a, 2] < 0]
+    return position, velocity
+
+
+def _inertia_range(model: mujoco.MjModel, joints: list[int], poses: int = 32) -> tuple[np.ndarray, np.ndarray]:
+    """Per arm joint, the smallest and the largest diagonal of the mass matrix (armature included) over the
+    reference pose and seeded random poses in the ranges [kg m^2 or kg]."""
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(0)
+    dofs = model.jnt_dofadr[joints]
+    qpos = model.jnt_qposadr[joints]
+    lo = np.where(model.jnt_limited[joints], model.jnt_range[joints, 0], -np.pi)
+    hi = np.where(model.jnt_limited[joints], model.jnt_range[joints, 1], np.pi)
+    full = np.zeros((model.nv, model.nv))
+    least, most = np.full(len(joints), np.inf), np.zeros(len(joints))
+    for k in range(poses):
+        data.qpos[:] = model.qpos0
+        if k:
+            data.qpos[qpos] = rng.uniform(lo, hi)
+        mujoco.mj_forward(model, data)
+        mujoco.mj_fullM(model, data, full)
+        least = np.minimum(least, np.diag(full)[dofs])
+        most = np.maximum(most, np.diag(full)[dofs])
+    return least, most
+
+
+def prepare_arm(path, ee: str, obstacles=(), hold_others: bool = True) -> PreparedArm:
+    """The arm of the MJCF at ``path`` ending at ``ee`` (a site or body), ready for the loop (see the module's
+    description), with ``obstacles``: ``(kind, size, position, quaternion)`` each, on mocap bodies named
+    ``obstacle<k>`` (geoms of the same names)."""
+    spec = _load(path)
+    model = _compile(spec, f"model {str(path)!r}")
+    ee_body, joints = _chain(model, ee)
+    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in joints]
+    if any(not n for n in names):
+        raise ModelError("every joint of the arm needs a name (MjSpec finds them by name)")
+    notes = []
+    arm = set(names)
+    arm_qpos = model.jnt_qposadr[joints]
+    key_poses = {spec.keys[k].name: model.key_qpos[k][arm_qpos].copy() for k in range(model.nkey)}
+    # Joints off the chain: removed, so that what they moved stays where the model puts it; actuators on them go
+    # with them.
+    others = [j for j in spec.joints if j.name not in arm]
+    if others and hold_others:
+        removed = {j.name for j in others}
+        held = ", ".join(j.name or "(unnamed)" for j in others)
+        for actuator in [a for a in spec.actuators if a.target in removed]:
+            spec.delete(actuator)
+        for joint in others:
+            spec.delete(joint)
+        notes.append(f"held where the model puts them (joints removed): {held}")
+    for key in spec.keys:  # the keyframes keep the arm's angles; the rest is the new layout's reference pose
+        key.qpos, key.qvel, key.act, key.ctrl, key.mpos, key.mquat = [], [], [], [], [], []
+    model = _compile(spec, f"model {str(path)!r} with its other joints held")
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
+    # Servos: the model's, where each arm joint has one of each kind; else replaced.
+    kinds = [_servos_of(model, j) for j in ids]
+    if not all(len(p) == 1 and len(v) == 1 for p, v in kinds):
+        least, most = _inertia_range(model, ids)
+        omega = 2 * np.pi * SERVO_HZ
+        replaced = [a for a in spec.actuators if a.target in arm]
+        for actuator in replaced:
+            spec.delete(actuator)
+        for name, low, high in zip(names, least, most, strict=True):
+            position = spec.add_actuator(name=f"{name}_position", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+            position.set_to_position(kp=omega * omega * low)
+            velocity = spec.add_actuator(name=f"{name}_velocity", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+            velocity.set_to_velocity(kv=2 * omega * high)
+        notes.append(f"servos added on the arm's {len(names)} joints (replacing {len(replaced)} of the model's "
+                     f"actuators): kp = (2 pi {SERVO_HZ:g} Hz)^2 I_min, kv = 2 (2 pi {SERVO_HZ:g} Hz) I_max, I the "
+                     "joint's inertia over its range")
+    if int(spec.option.integrator) != int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST):
+        spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+        notes.append("integrator set to implicitfast (the velocity servos' damping is integrated implicitly)")
+    timestep = float(spec.option.timestep)
+    steps = CONTROL_STEP / timestep
+    if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
+        spec.option.timestep = CONTROL_STEP
+        notes.append(f"timestep {timestep:g} s does not divide the {CONTROL_STEP:g} s control step: set to "
+                     f"{CONTROL_STEP:g} s")
+    # Links register contacts with obstacles only.
+    model = _compile(spec, f"model {str(path)!r} with servos")
+    moved = _moved_bodies(model, ids)
+    compensated = 0
+    for index, body in enumerate(spec.bodies):  # in the compiled model's order
+        if index in moved:
+            for geom in body.geoms:
+                geom.conaffinity = int(geom.conaffinity) | OBSTACLE_BIT
+            if body.gravcomp != 1.0:
+                body.gravcomp = 1.0
+                compensated += 1
+    if compensated:
+        notes.append(f"gravity compensated on {compensated} of the arm's bodies (gravcomp), as an arm's own "
+                     "controller does: the servos carry the motion's torques only")
+    for k, (kind, size, position, quaternion) in enumerate(obstacles):
+        if kind not in _TYPES:
+            raise InvalidParameterError(f"obstacle {k}: kind {kind!r}; allowed: {', '.join(_TYPES)}")
+        body = spec.worldbody.add_body(name=f"obstacle{k}", mocap=True, pos=list(position), quat=list(quaternion))
+        body.add_geom(name=f"obstacle{k}", type=_TYPES[kind], size=list(size), contype=OBSTACLE_BIT,
+                      conaffinity=0, rgba=[0.85, 0.25, 0.2, 1.0])
+    model = _compile(spec, f"model {str(path)!r} with obstacles")
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
+    home = key_poses.get("home", model.qpos0[model.jnt_qposadr[ids]].copy())
+    limited = model.jnt_limited[ids].astype(bool)
+    outside = [names[i] for i in range(len(ids)) if limited[i]
+               and not model.jnt_range[ids[i], 0] <= home[i] <= model.jnt_range[ids[i], 1]]
+    if outside:
+        raise InvalidParameterError(f"model {str(path)!r}: the start pose is outside the range of joint(s) "
+                                    f"{', '.join(outside)}")
+    return PreparedArm(model=model, joints=names, ee=ee, home=home, notes=notes)
+
+
+def _moved_bodies(model: mujoco.MjModel, joints: list[int]) -> set[int]:
+    """Bodies the arm's joints move (the chain's bodies from the first joint on, and what hangs from them)."""
+    first = int(model.jnt_bodyid[joints[0]])
+    moved = set()
+    for b in range(1, model.nbody):
+        a = b
+        while a > 0 and a != first:
+            a = int(model.body_parentid[a])
+        if a == first:
+            moved.add(b)
+    return moved

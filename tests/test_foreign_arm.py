@@ -1,0 +1,188 @@
+"""An arm written in another style than ours, prepared for the loop and driven in physics: no armsim names, angles
+in degrees, motor actuators, a gripper and a free object besides the arm, a 10 ms timestep, every geom with
+contype 0. The portable scenario: a 0.1 m tip circle through the start tip position, past a sphere beside the
+arm's middle."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from armsim.controller import Params, make_solver
+from armsim.controller.errors import InvalidParameterError
+from armsim.controller.generic import GenericController
+from armsim.sim.arm_model import OBSTACLE_BIT, prepare_arm
+from armsim.sim.generic_run import run_physics
+from armsim.sim.mujoco_distance import MujocoGeomDistance
+from armsim.sim.mujoco_robot import MujocoRobot
+
+FOREIGN = """<mujoco model="foreign">
+  <option timestep="0.01"/>
+  <worldbody>
+    <geom name="ground" type="plane" size="2 2 0.1" contype="0" conaffinity="0"/>
+    <body name="pedestal" pos="0 0 0">
+      <geom type="cylinder" size="0.08 0.05" pos="0 0 0.05" contype="0" conaffinity="0"/>
+      <body name="shoulder" pos="0 0 0.1">
+        <joint name="yaw" axis="0 0 1" range="-170 170"/>
+        <geom type="cylinder" size="0.05 0.05" pos="0 0 0.05" contype="0" conaffinity="0" mass="2"/>
+        <body name="upper" pos="0 0 0.1">
+          <joint name="lift" axis="0 1 0" range="-115 115"/>
+          <geom type="capsule" fromto="0 0 0 0 0 0.4" size="0.04" contype="0" conaffinity="0" mass="2"/>
+          <body name="fore" pos="0 0 0.4">
+            <joint name="bend" axis="0 1 0" range="-150 150"/>
+            <geom type="box" size="0.03 0.03 0.17" pos="0 0 0.17" contype="0" conaffinity="0" mass="1.2"/>
+            <body name="wrist_a" pos="0 0 0.34">
+              <joint name="twist" axis="0 0 1" range="-170 170"/>
+              <geom type="cylinder" size="0.035 0.04" contype="0" conaffinity="0" mass="0.5"/>
+              <body name="wrist_b" pos="0 0 0.08">
+                <joint name="tilt" axis="0 1 0" range="-115 115"/>
+                <geom type="ellipsoid" size="0.03 0.03 0.05" contype="0" conaffinity="0" mass="0.4"/>
+                <body name="flange" pos="0 0 0.08">
+                  <joint name="spin" axis="0 0 1" range="-170 170"/>
+                  <geom type="capsule" fromto="0 0 0 0 0 0.04" size="0.03" contype="0" conaffinity="0" mass="0.3"/>
+                  <site name="tool_center" pos="0 0 0.12"/>
+                  <body name="finger_l" pos="0 0.02 0.06">
+                    <joint name="grip_l" type="slide" axis="0 1 0" range="0 0.04"/>
+                    <geom type="box" size="0.01 0.005 0.03" contype="0" conaffinity="0" mass="0.05"/>
+                  </body>
+                  <body name="finger_r" pos="0 -0.02 0.06">
+                    <joint name="grip_r" type="slide" axis="0 -1 0" range="0 0.04"/>
+                    <geom type="box" size="0.01 0.005 0.03" contype="0" conaffinity="0" mass="0.05"/>
+                  </body>
+                </body>
+              </body>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+    <body name="cube" pos="0.5 0.3 0.05">
+      <freejoint name="cube_free"/>
+      <geom type="box" size="0.03 0.03 0.03" contype="0" conaffinity="0" mass="0.1"/>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor joint="yaw" gear="50"/>
+    <motor joint="lift" gear="50"/>
+    <motor joint="bend" gear="50"/>
+    <motor joint="twist" gear="10"/>
+    <motor joint="tilt" gear="10"/>
+    <motor joint="spin" gear="10"/>
+    <motor joint="grip_l" gear="5"/>
+    <motor joint="grip_r" gear="5"/>
+  </actuator>
+  <keyframe>
+    <key name="home" qpos="0.3 0.6 1.2 0 1.0 0 0.01 0.01 0.5 0.3 0.05 1 0 0 0"/>
+  </keyframe>
+</mujoco>
+"""
+
+RADIUS, PERIOD = 0.1, 8.0
+
+
+@pytest.fixture
+def model_file(tmp_path):
+    path = tmp_path / "arm.xml"
+    path.write_text(FOREIGN)
+    return path
+
+
+def _circle(start, base):
+    """A circle of RADIUS through ``start`` in the vertical plane facing the base, one turn per PERIOD."""
+    out = start - base
+    u = np.array([-out[1], out[0], 0.0]) / np.hypot(out[0], out[1])  # horizontal, across the arm
+    v = np.array([0.0, 0.0, 1.0])
+    centre = start - RADIUS * u
+    w = 2 * np.pi / PERIOD
+
+    def path(t):
+        c, s = np.cos(w * t), np.sin(w * t)
+        return (centre + RADIUS * (c * u + s * v), RADIUS * w * (-s * u + c * v),
+                -RADIUS * w * w * (c * u + s * v))
+
+    return path, u
+
+
+def test_preparing_a_foreign_arm_says_what_it_changed(model_file):
+    arm = prepare_arm(model_file, "tool_center")
+    assert arm.joints == ["yaw", "lift", "bend", "twist", "tilt", "spin"]
+    assert any("grip_l, grip_r, cube_free" in note for note in arm.notes)
+    assert any("servos added on the arm's 6 joints (replacing 6" in note for note in arm.notes)
+    assert any("implicitfast" in note for note in arm.notes)
+    assert any("timestep 0.01 s does not divide" in note for note in arm.notes)
+    model = arm.model
+    assert model.opt.timestep == 0.001 and model.nq == 6 and model.nu == 12
+    np.testing.assert_allclose(arm.home, [0.3, 0.6, 1.2, 0.0, 1.0, 0.0])
+    np.testing.assert_allclose(np.degrees(model.jnt_range[model.joint("bend").id]), [-150, 150])
+    # The fingers and the cube stay where the model put them; the cube is now fixed.
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    np.testing.assert_allclose(data.xpos[model.body("cube").id], [0.5, 0.3, 0.05])
+    # The servos' gains scale with the joints' inertia: the shoulder's far above the wrist's.
+    kp = model.actuator_gainprm[model.actuator_biasprm[:, 1] < 0, 0]
+    assert kp[1] > 100 * kp[5]
+    # ... and they hold the home pose under gravity, stable.
+    data = mujoco.MjData(model)
+    data.qpos[:] = arm.home
+    servo = model.actuator_biasprm[:, 1] < 0
+    data.ctrl[servo], data.ctrl[~servo] = arm.home, 0.0
+    for _ in range(2000):
+        mujoco.mj_step(model, data)
+    assert np.abs(data.qpos - arm.home).max() < 2e-3 and sum(w.number for w in data.warning) == 0
+
+
+def test_a_bad_end_effector_or_start_is_one_clear_error(model_file, tmp_path):
+    with pytest.raises(InvalidParameterError, match="no site or body"):
+        prepare_arm(model_file, "gripper_tip")
+    outside = tmp_path / "outside.xml"
+    outside.write_text(FOREIGN.replace('qpos="0.3 0.6 1.2', 'qpos="0.3 2.6 1.2'))
+    with pytest.raises(InvalidParameterError, match="outside the range of joint.s. lift"):
+        prepare_arm(outside, "tool_center")
+
+
+def test_links_register_contacts_with_obstacles_only(model_file):
+    arm = prepare_arm(model_file, "tool_center")
+    probe = MujocoRobot(arm.model, "tool_center")
+    data = mujoco.MjData(arm.model)
+    data.qpos[probe.qpos] = arm.home
+    mujoco.mj_forward(arm.model, data)
+    inside = data.geom_xpos[probe.link_geoms[2]].copy()  # the forearm box's centre
+    touching = prepare_arm(model_file, "tool_center", [("sphere", (0.05, 0, 0), inside, (1, 0, 0, 0))])
+    data = mujoco.MjData(touching.model)
+    data.qpos[MujocoRobot(touching.model, "tool_center").qpos] = touching.home
+    mujoco.mj_forward(touching.model, data)
+    obstacle = touching.model.geom("obstacle0").id
+    pairs = {(c.geom1, c.geom2) for c in data.contact[:data.ncon]}
+    assert pairs and all(obstacle in pair for pair in pairs)
+    assert touching.model.geom_conaffinity[obstacle] == 0 and touching.model.geom_contype[obstacle] == OBSTACLE_BIT
+
+
+@pytest.mark.slow
+def test_the_portable_circle_runs_on_a_foreign_arm_in_physics(model_file):
+    """0 contacts, the surface clearance d = 5 cm held within 2 mm, the tip within 5 mm after 1 s, no joint past
+    its range, the servos close."""
+    probe = prepare_arm(model_file, "tool_center")
+    robot0 = MujocoRobot(probe.model, "tool_center")
+    state = robot0.state(probe.home, np.zeros(6))
+    base = np.array([0.0, 0.0, 0.1])
+    path, across = _circle(state.tip(), base)
+    data = mujoco.MjData(probe.model)
+    data.qpos[robot0.qpos] = probe.home
+    mujoco.mj_kinematics(probe.model, data)
+    middle = data.xpos[probe.model.body("fore").id]  # the elbow, the arm's middle
+    d = 0.05
+    sphere = middle - across * (0.04 + 0.05 + d + 0.03)  # beside the upper arm's capsule, 3 cm outside d
+    arm = prepare_arm(model_file, "tool_center", [("sphere", (0.05, 0, 0), sphere, (1, 0, 0, 0))])
+    robot = MujocoRobot(arm.model, "tool_center")
+    params = Params(safety_distance=d)
+    controller = GenericController(robot, params, make_solver("qp", params), arm.home,
+                                   MujocoGeomDistance(robot, ["obstacle0"]))
+    still = (sphere[None], np.zeros((1, 3)), np.zeros((1, 3)))
+    log = run_physics(controller, arm.model, path, lambda t: still, duration=PERIOD)
+    assert log.contacts.sum() == 0
+    assert log.min_distance[0] > d and log.min_distance.min() >= d - 2e-3, log.min_distance.min()
+    error = np.linalg.norm(log.tip - log.tip_des, axis=1)
+    assert error[log.t >= 1.0].max() < 5e-3, error[log.t >= 1.0].max()
+    assert np.all(log.q >= robot.limits.lower) and np.all(log.q <= robot.limits.upper)
+    assert log.servo_error.max() < 2e-3, log.servo_error.max()
