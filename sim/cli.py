@@ -100,7 +100,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--duration", type=_positive_float, help="run length [s] (default: the scenario's)")
     run.add_argument("--obstacles", choices=("solid", "ghost"), dest="obstacle_kind",
                      help="make every obstacle solid (collides) or ghost (distance only); default: the scenario's")
-    run.add_argument("--model", help="MJCF scene to load (default: models/four_link_arm/scene.xml)")
+    run.add_argument("--model", help="MJCF scene to load (default: models/four_link_arm/scene.xml); with --ee, "
+                     "any arm's MJCF")
+    run.add_argument("--ee", help="the end effector (site or body) of --model's arm: runs a portable scenario "
+                     "(tip-circle-static, tip-circle-dynamic) on any arm")
     run.add_argument("--force", action="store_true",
                      help="write into a non-empty --out (overwrites our files), and over an existing --video")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -187,6 +190,11 @@ def cmd_list() -> int:
     print("scenarios:")
     for scenario in SCENARIOS.values():
         print(f"  {scenario.name:16s} {scenario.duration:5.1f} s  {scenario.description}")
+    from armsim.sim.portable import PORTABLE
+
+    print("portable scenarios (any arm: --model ARM.xml --ee NAME):")
+    for name, text in PORTABLE.items():
+        print(f"  {name:18s} {text}")
     print("experiments:")
     for name, runs in experiments().items():
         print(f"  {name:16s} " + "; ".join(r.label for r in runs))
@@ -209,7 +217,45 @@ def _note_tracking_only(args) -> None:
               "(the summary says so)", file=sys.stderr)
 
 
+def cmd_run_arm(args) -> int:
+    """``armsim run NAME --model ARM.xml --ee EE``: a portable scenario on any arm (the generic path)."""
+    from armsim.controller.errors import InvalidParameterError
+    from armsim.sim.portable import PORTABLE, run_portable
+
+    if not args.model:
+        raise InvalidParameterError("--ee needs --model ARM.xml (the arm's MJCF)")
+    if args.scenario not in PORTABLE:
+        raise InvalidParameterError(f"scenario {args.scenario!r} with --ee: the portable ones are "
+                                    f"{', '.join(PORTABLE)}")
+    unsupported = [flag for flag, given in (("--video", args.video), ("--controller", args.controller != "reactive"),
+                                            ("--objective", args.objective != "bicriteria"), ("--d1", args.d1),
+                                            ("--obstacles", args.obstacle_kind)) if given]
+    if unsupported:
+        raise InvalidParameterError(f"{', '.join(unsupported)} with --ee: not available yet on the generic path "
+                                    "(docs/any_arm.md)")
+    _check_solver_options(args)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        s = run_portable(args.scenario, args.model, args.ee, args.out, solver=args.solver, qp_solver=args.qp_solver,
+                         mode=args.mode, avoidance=not args.no_avoidance, duration=args.duration, force=args.force)
+    for note in s["model_changes"]:
+        print(f"model: {note}", file=sys.stderr)
+    parts = [f"{s['duration']:g} s"]
+    if s["min_distance"] is not None:
+        parts.append(f"min clearance {s['min_distance']:.4f} m (d = {s['safety_distance']:g}, surface to surface)")
+    if s["contact_steps"] is not None:
+        parts.append(f"{s['contact_steps']} contact steps")
+    if s["max_tracking_error_after_1s"] is not None:
+        parts.append(f"tracking error after 1 s {1000 * s['max_tracking_error_after_1s']:.2f} mm")
+    parts.append(f"{s['joint_limit_violations']} steps past a joint limit")
+    parts.append(f"{s['real_time_factor']:.2f}x real time")
+    print(f"{args.scenario} on {args.model} ({args.mode}, {args.solver}): {', '.join(parts)} -> {args.out}")
+    return 0
+
+
 def cmd_run(args) -> int:
+    if args.ee:
+        return cmd_run_arm(args)
     from armsim.controller import make_solver
     from armsim.sim.output import new_out_dir, save_run
     from armsim.sim.run import controller_params, make_plant, run_scenario

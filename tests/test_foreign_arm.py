@@ -186,3 +186,37 @@ def test_the_portable_circle_runs_on_a_foreign_arm_in_physics(model_file):
     assert error[log.t >= 1.0].max() < 5e-3, error[log.t >= 1.0].max()
     assert np.all(log.q >= robot.limits.lower) and np.all(log.q <= robot.limits.upper)
     assert log.servo_error.max() < 2e-3, log.servo_error.max()
+
+
+@pytest.mark.slow
+def test_armsim_run_tip_circle_dynamic_on_a_foreign_arm(model_file, tmp_path, capsys):
+    """``armsim run tip-circle-dynamic --model ARM.xml --ee NAME --out DIR`` on the foreign-style arm: the run
+    folder has the log and the summary, with 0 contacts, the clearance held within 2 mm and no joint past its
+    range (8 s: the sphere, crossing at 0.05 m/s, reaches the circle's centre)."""
+    import json
+
+    from armsim.sim.cli import main
+
+    out = tmp_path / "run"
+    code = main(["run", "tip-circle-dynamic", "--model", str(model_file), "--ee", "tool_center", "--out", str(out),
+                 "--solver", "qp", "--duration", "8", "--quiet"])
+    assert code == 0
+    printed = capsys.readouterr()
+    assert "0 contact steps" in printed.out and "model: servos added" in printed.err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["contact_steps"] == 0 and summary["joint_limit_violations"] == 0
+    assert summary["min_distance"] >= summary["safety_distance"] - 2e-3
+    assert summary["min_distance"] < summary["safety_distance"] + 5e-3  # the sphere came: the barrier acted
+    log = np.load(out / "log.npz")
+    assert log["q"].shape == (8001, 6) and log["contacts"].sum() == 0
+
+
+def test_armsim_run_with_ee_refuses_what_it_cannot_do(model_file, tmp_path):
+    from armsim.sim.cli import main
+
+    base = ["run", "tip-circle-static", "--ee", "tool_center", "--out", str(tmp_path / "x")]
+    assert main(base) == 2  # no --model
+    assert main(["run", "circle-static", "--model", str(model_file), "--ee", "tool_center",
+                 "--out", str(tmp_path / "y")]) == 2
+    assert main([*base, "--model", str(model_file), "--video", str(tmp_path / "v.mp4")]) == 2
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()

@@ -1,0 +1,156 @@
+"""Scenarios defined relative to an arm's start pose, so that they run on any arm (``--model ARM.xml --ee NAME``):
+
+- ``tip-circle-static``: a tip circle of 0.1 m radius through the start tip position, in the vertical plane facing
+  the base (one turn in 8 s), and a sphere of 0.05 m radius beside the arm's middle joint, ``d + 3 cm`` from the
+  arm;
+- ``tip-circle-dynamic``: the same circle (two turns), and the sphere crossing it along the circle's plane at
+  0.05 m/s, from 0.4 m to one side of the circle's centre to 0.4 m to the other.
+
+Distances are MuJoCo's, surface to surface, and ``d`` is a clearance between surfaces (:data:`CLEARANCE`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from armsim.controller.errors import InvalidParameterError
+
+PORTABLE = {
+    "tip-circle-static": "0.1 m tip circle through the start tip, a static sphere beside the arm's middle",
+    "tip-circle-dynamic": "the same circle, a sphere crossing it at 0.05 m/s",
+}
+RADIUS, PERIOD, SPHERE, SPEED, REACH = 0.1, 8.0, 0.05, 0.05, 0.4
+#: The surface clearance the portable scenarios keep by default [m].
+CLEARANCE = 0.05
+#: The sphere, as :func:`~sim.arm_model.prepare_arm` takes it; :func:`lay_out` moves it.
+SPHERE_OBSTACLE = ("sphere", (SPHERE, 0.0, 0.0), (0.0, 0.0, -10.0), (1.0, 0.0, 0.0, 0.0))
+
+
+@dataclass
+class Portable:
+    """A portable scenario laid out on one arm: the tip path, the sphere's motion, the duration [s]."""
+
+    name: str
+    path: object
+    sphere_start: np.ndarray
+    sphere_velocity: np.ndarray
+    duration: float
+
+    def obstacles(self, t: float):
+        centre = self.sphere_start + t * self.sphere_velocity
+        return centre[None], self.sphere_velocity[None], np.zeros((1, 3))
+
+
+def _circle(start, across):
+    up = np.array([0.0, 0.0, 1.0])
+    centre = start - RADIUS * across
+    w = 2 * np.pi / PERIOD
+
+    def path(t):
+        c, s = np.cos(w * t), np.sin(w * t)
+        return (centre + RADIUS * (c * across + s * up), RADIUS * w * (-s * across + c * up),
+                -RADIUS * w * w * (c * across + s * up))
+
+    return path, centre
+
+
+def lay_out(name: str, model, robot, home, clearance: float = CLEARANCE) -> Portable:
+    """Scenario ``name`` on ``robot`` (a :class:`~sim.mujoco_robot.MujocoRobot` of ``model``, which has the
+    sphere :data:`SPHERE_OBSTACLE` as ``obstacle0``) starting at ``home``."""
+    if name not in PORTABLE:
+        raise InvalidParameterError(f"unknown scenario {name!r} with --ee; portable ones: {', '.join(PORTABLE)}")
+    data = mujoco.MjData(model)
+    data.qpos[robot.qpos] = home
+    mujoco.mj_kinematics(model, data)
+    tip = robot.state(home, np.zeros(robot.n)).tip()
+    base = data.xpos[int(model.jnt_bodyid[robot.joints[0]])].copy()
+    out = tip - base
+    out[2] = 0.0
+    if np.linalg.norm(out) < 1e-6:
+        raise InvalidParameterError("the start tip is straight above the base: no plane faces the base to draw "
+                                    "the circle in; start from a pose that reaches out")
+    out /= np.linalg.norm(out)
+    across = np.array([-out[1], out[0], 0.0])
+    path, centre = _circle(tip, across)
+    obstacle = model.geom("obstacle0").id
+    body = int(model.body_mocapid[model.geom_bodyid[obstacle]])
+    fromto = np.zeros(6)
+
+    def gap(position) -> float:
+        data.mocap_pos[body] = position
+        mujoco.mj_kinematics(model, data)
+        return min(mujoco.mj_geomDistance(model, data, int(g), obstacle, 10.0, fromto) for g in robot.link_geoms)
+
+    if name == "tip-circle-static":
+        middle = data.xpos[int(model.jnt_bodyid[robot.joints[robot.n // 2]])].copy()
+        best = None
+        for side in (across, -across):
+            for step in np.arange(0.0, 1.0, 0.005):
+                if gap(middle + step * side) >= clearance + 0.03:
+                    if best is None or step < best[0]:
+                        best = (step, middle + step * side)
+                    break
+        if best is None:
+            raise InvalidParameterError("no place beside the arm's middle for the sphere within 1 m")
+        return Portable(name, path, best[1], np.zeros(3), PERIOD)
+    start = centre + REACH * across
+    if gap(start) < clearance + 0.03:
+        raise InvalidParameterError("the crossing sphere's start is within d + 3 cm of the arm")
+    return Portable(name, path, start, -SPEED * across, 2 * REACH / SPEED)
+
+
+def run_portable(name: str, model_path, ee: str, out, solver: str = "rnn", qp_solver: str | None = None,
+                 mode: str = "physics", avoidance: bool = True, duration: float | None = None,
+                 force: bool = False, progress: bool = False) -> dict:
+    """``armsim run NAME --model ARM.xml --ee EE``: lay ``name`` out on the arm, run it, write ``log.npz`` and
+    ``summary.json`` to ``out``; returns the summary."""
+    import json
+    import time
+
+    from armsim.controller import Params, make_solver
+    from armsim.controller.generic import GenericController
+    from armsim.sim.arm_model import prepare_arm
+    from armsim.sim.generic_run import run_kinematic, run_physics
+    from armsim.sim.mujoco_distance import MujocoGeomDistance
+    from armsim.sim.mujoco_robot import MujocoRobot
+    from armsim.sim.output import new_out_dir
+
+    arm = prepare_arm(model_path, ee, [SPHERE_OBSTACLE])
+    robot = MujocoRobot(arm.model, ee)
+    scenario = lay_out(name, arm.model, robot, arm.home)
+    params = Params(safety_distance=CLEARANCE, avoidance=avoidance)
+    controller = GenericController(robot, params, make_solver(solver, params, qp_solver), arm.home,
+                                   MujocoGeomDistance(robot, ["obstacle0"]))
+    length = scenario.duration if duration is None else float(duration)
+    with new_out_dir(out, force=force) as folder:
+        start = time.perf_counter()
+        if mode == "physics":
+            log = run_physics(controller, arm.model, scenario.path, scenario.obstacles, length)
+        else:
+            log = run_kinematic(controller, scenario.path, scenario.obstacles, length)
+        wall = time.perf_counter() - start
+        error = np.linalg.norm(log.tip - log.tip_des, axis=1)
+        after = log.t >= 1.0
+        outside = (log.q < robot.limits.lower) | (log.q > robot.limits.upper)
+        arrays = {k: np.asarray(v) for k, v in vars(log).items() if v is not None and k != "status"}
+        np.savez_compressed(folder / "log.npz", **arrays)
+        summary = {
+            "scenario": name, "description": PORTABLE[name], "model": str(model_path), "ee": ee,
+            "joints": arm.joints, "model_changes": arm.notes, "mode": mode, "solver": solver,
+            "avoidance": avoidance, "duration": length, "safety_distance": CLEARANCE,
+            "distance": "surface to surface (mj_geomDistance)",
+            "min_distance": float(np.min(log.min_distance)) if avoidance else None,
+            "contact_steps": int(np.count_nonzero(getattr(log, "contacts", np.zeros(1)))) if mode == "physics"
+            else None,
+            "max_tracking_error_after_1s": float(error[after].max()) if after.any() else None,
+            "joint_limit_violations": int(np.count_nonzero(outside.any(axis=1))),
+            "max_servo_error": float(log.servo_error.max()) if mode == "physics" else None,
+            "solver_status": {s: log.status.count(s) for s in sorted(set(log.status))},
+            "wall_time": wall, "real_time_factor": length / wall,
+            "sphere_start": scenario.sphere_start.tolist(), "sphere_velocity": scenario.sphere_velocity.tolist(),
+        }
+        (folder / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    return summary
