@@ -132,14 +132,15 @@ def test_seven_joint_arm_keeps_a_surface_clearance_from_a_box_bar_in_physics(arm
     model = obstacles_scene(MODEL, [bar])
     d = 0.05
     still = (centre[None], np.zeros((1, 3)), np.zeros((1, 3)))
-    runs = {}
-    for avoidance in (False, True):
-        robot = MujocoRobot(model, "ee", velocity=[2.175] * 4 + [2.61] * 3)
-        params = Params(safety_distance=d, avoidance=avoidance)
-        query = MujocoGeomDistance(robot, ["obstacle0"])
-        controller = GenericController(robot, params, make_solver("qp", params), home, query)
-        runs[avoidance] = run_physics(controller, model, _circle(state.tip()), lambda t: still, duration=PERIOD)
-    free, log = runs[False], runs[True]
+    robot = MujocoRobot(model, "ee", velocity=[2.175] * 4 + [2.61] * 3)
+    # Tracking alone (kinematic: no contact is asked of it, only where it would take the arm).
+    blind = Params(safety_distance=d, avoidance=False)
+    free = run_kinematic(GenericController(robot, blind, make_solver("qp", blind), home), _circle(state.tip()),
+                         lambda t: still, duration=PERIOD)
+    params = Params(safety_distance=d)
+    controller = GenericController(robot, params, make_solver("qp", params), home,
+                                   MujocoGeomDistance(robot, ["obstacle0"]))
+    log = run_physics(controller, model, _circle(state.tip()), lambda t: still, duration=PERIOD)
     assert log.mj_distance[0] > d
     assert np.min(_surface_distances(model, free)) < d - 0.02  # tracking alone comes within 3 cm
     assert log.contacts.sum() == 0
