@@ -227,17 +227,22 @@ def cmd_run_arm(args) -> int:
     if args.scenario not in PORTABLE:
         raise InvalidParameterError(f"scenario {args.scenario!r} with --ee: the portable ones are "
                                     f"{', '.join(PORTABLE)}")
-    unsupported = [flag for flag, given in (("--video", args.video), ("--controller", args.controller != "reactive"),
+    unsupported = [flag for flag, given in (("--controller", args.controller != "reactive"),
                                             ("--objective", args.objective != "bicriteria"), ("--d1", args.d1),
                                             ("--obstacles", args.obstacle_kind)) if given]
     if unsupported:
         raise InvalidParameterError(f"{', '.join(unsupported)} with --ee: not available yet on the generic path "
                                     "(docs/any_arm.md)")
     _check_solver_options(args)
+    if args.video:
+        from armsim.sim.render.encoding import check_video_request
+
+        check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         s = run_portable(args.scenario, args.model, args.ee, args.out, solver=args.solver, qp_solver=args.qp_solver,
-                         mode=args.mode, avoidance=not args.no_avoidance, duration=args.duration, force=args.force)
+                         mode=args.mode, avoidance=not args.no_avoidance, duration=args.duration, force=args.force,
+                         video=args.video, fps=args.fps, size=tuple(args.size))
     for note in s["model_changes"]:
         print(f"model: {note}", file=sys.stderr)
     parts = [f"{s['duration']:g} s"]
@@ -250,6 +255,9 @@ def cmd_run_arm(args) -> int:
     parts.append(f"{s['joint_limit_violations']} steps past a joint limit")
     parts.append(f"{s['real_time_factor']:.2f}x real time")
     print(f"{args.scenario} on {args.model} ({args.mode}, {args.solver}): {', '.join(parts)} -> {args.out}")
+    if args.video:
+        info = s["video"]
+        print(f"video: {info['frames']} frames at {info['fps']:g} fps -> {args.video}")
     return 0
 
 

@@ -104,9 +104,11 @@ def lay_out(name: str, model, robot, home, clearance: float = CLEARANCE) -> Port
 
 def run_portable(name: str, model_path, ee: str, out, solver: str = "rnn", qp_solver: str | None = None,
                  mode: str = "physics", avoidance: bool = True, duration: float | None = None,
-                 force: bool = False, progress: bool = False) -> dict:
+                 force: bool = False, progress: bool = False, video=None, fps: float = 30.0,
+                 size: tuple[int, int] = (640, 480)) -> dict:
     """``armsim run NAME --model ARM.xml --ee EE``: lay ``name`` out on the arm, run it, write ``log.npz`` and
-    ``summary.json`` to ``out``; returns the summary."""
+    ``summary.json`` to ``out`` (and with ``video`` an MP4 there, rendered after the run); returns the
+    summary."""
     import json
     import time
 
@@ -136,6 +138,7 @@ def run_portable(name: str, model_path, ee: str, out, solver: str = "rnn", qp_so
         after = log.t >= 1.0
         outside = (log.q < robot.limits.lower) | (log.q > robot.limits.upper)
         arrays = {k: np.asarray(v) for k, v in vars(log).items() if v is not None and k != "status"}
+        arrays["obstacle_pos"] = np.array([scenario.obstacles(t)[0] for t in log.t])  # (N, 1, 3)
         np.savez_compressed(folder / "log.npz", **arrays)
         summary = {
             "scenario": name, "description": PORTABLE[name], "model": str(model_path), "ee": ee,
@@ -153,4 +156,9 @@ def run_portable(name: str, model_path, ee: str, out, solver: str = "rnn", qp_so
             "sphere_start": scenario.sphere_start.tolist(), "sphere_velocity": scenario.sphere_velocity.tolist(),
         }
         (folder / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    if video:
+        from armsim.sim.render.arm_video import render_arm_run
+
+        summary["video"] = render_arm_run(arm.model, robot.qpos, log.t, log.q, arrays["obstacle_pos"],
+                                          [arm.model.geom("obstacle0").id], CLEARANCE, video, fps, *size)
     return summary

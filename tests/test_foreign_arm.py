@@ -218,5 +218,22 @@ def test_armsim_run_with_ee_refuses_what_it_cannot_do(model_file, tmp_path):
     assert main(base) == 2  # no --model
     assert main(["run", "circle-static", "--model", str(model_file), "--ee", "tool_center",
                  "--out", str(tmp_path / "y")]) == 2
-    assert main([*base, "--model", str(model_file), "--video", str(tmp_path / "v.mp4")]) == 2
+    assert main([*base, "--model", str(model_file), "--controller", "predictive"]) == 2
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+def test_armsim_run_with_ee_writes_a_3d_video(model_file, tmp_path):
+    """A second of tip-circle-dynamic on the foreign-style arm with --video: one frame per 1/30 s, the arm and
+    the sphere with its safety shell in view (the frame is not blank)."""
+    import imageio.v2 as imageio
+
+    from armsim.sim.cli import main
+
+    out, video = tmp_path / "run", tmp_path / "run" / "video.mp4"
+    assert main(["run", "tip-circle-dynamic", "--model", str(model_file), "--ee", "tool_center", "--out", str(out),
+                 "--solver", "qp", "--duration", "1", "--video", str(video), "--size", "160x128", "--quiet"]) == 0
+    with imageio.get_reader(video) as reader:
+        frames = [frame for frame in reader]
+    assert len(frames) == 31 and frames[0].shape == (128, 160, 3)
+    assert frames[15].std() > 10  # not a blank frame
+    assert not list(out.glob("*.part.mp4"))

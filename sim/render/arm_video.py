@@ -1,0 +1,94 @@
+"""Video of a run on any arm (the generic path): a three-quarter camera framed on the space the arm and the
+obstacles swept, and a translucent shell of the safety distance around each obstacle geom."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from armsim.sim.render.encoding import check_video_request
+from armsim.sim.render.gl import make_renderer
+
+SHELL_RGBA = np.array([1.0, 0.55, 0.1, 0.25], dtype=np.float32)
+
+
+def _frame_rows(t: np.ndarray, fps: float) -> np.ndarray:
+    dt = float(t[1] - t[0]) if t.size > 1 else 1.0
+    frames = int(np.floor((t[-1] - t[0]) * fps + 1e-9)) + 1
+    return np.minimum(np.round(np.arange(frames) / fps / dt).astype(int), t.size - 1)
+
+
+def _shell(scene, model, data, geom: int, clearance: float) -> None:
+    """A translucent copy of obstacle geom ``geom`` grown by ``clearance`` [m] on every side."""
+    if scene.ngeom >= scene.maxgeom:
+        return
+    size = model.geom_size[geom].copy()
+    kind = int(model.geom_type[geom])
+    if kind in (int(mujoco.mjtGeom.mjGEOM_SPHERE), int(mujoco.mjtGeom.mjGEOM_CAPSULE)):
+        size[0] += clearance
+    elif kind == int(mujoco.mjtGeom.mjGEOM_CYLINDER):
+        size[:2] += clearance
+    else:  # box, ellipsoid: each half size
+        size[:3] += clearance
+    mujoco.mjv_initGeom(scene.geoms[scene.ngeom], kind, size, data.geom_xpos[geom], data.geom_xmat[geom],
+                        SHELL_RGBA)
+    scene.ngeom += 1
+
+
+def render_arm_run(model, qpos: np.ndarray, log_t: np.ndarray, log_q: np.ndarray, obstacle_pos: np.ndarray,
+                   obstacle_geoms, clearance: float, video_path, fps: float = 30.0, width: int = 640,
+                   height: int = 480) -> dict:
+    """Render the run (``log_q`` (N, n) at the joints' ``qpos`` addresses, obstacle centres (N, K, 3) on their
+    mocap bodies) to an MP4 at ``video_path``, written under a temporary name and renamed when complete."""
+    import imageio_ffmpeg
+
+    video_path = check_video_request(video_path, fps, width, height, probe_gl=False, overwrite=True)
+    data = mujoco.MjData(model)
+    mocap = [int(model.body_mocapid[model.geom_bodyid[g]]) for g in obstacle_geoms]
+    rows = _frame_rows(log_t, fps)
+    # Frame the space the arm and the obstacles sweep: every body's position over the run, and the obstacles'.
+    points = []
+    for row in rows[:: max(1, rows.size // 40)]:
+        data.qpos[qpos] = log_q[row]
+        for k, body in enumerate(mocap):
+            data.mocap_pos[body] = obstacle_pos[row, k]
+        mujoco.mj_kinematics(model, data)
+        points.append(data.xpos[1:].copy())
+    points.append(obstacle_pos.reshape(-1, 3))
+    points = np.vstack(points)
+    low, high = points.min(axis=0), points.max(axis=0)
+    camera = mujoco.MjvCamera()
+    camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+    camera.lookat[:] = 0.5 * (low + high)
+    camera.distance = 1.6 * float(np.linalg.norm(high - low)) + 0.3
+    camera.azimuth, camera.elevation = 135.0, -25.0
+    renderer = make_renderer(model, width, height)
+    option = mujoco.MjvOption()
+    option.geomgroup[:] = 1
+    video_path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = video_path.with_name(video_path.name + ".part.mp4")
+    writer = imageio_ffmpeg.write_frames(str(tmp), (width, height), pix_fmt_in="rgb24", pix_fmt_out="yuv420p",
+                                         fps=fps, codec="libx264", quality=None, macro_block_size=16,
+                                         ffmpeg_log_level="error", output_params=["-preset", "ultrafast"])
+    writer.send(None)
+    try:
+        for row in rows:
+            data.qpos[qpos] = log_q[row]
+            for k, body in enumerate(mocap):
+                data.mocap_pos[body] = obstacle_pos[row, k]
+            mujoco.mj_kinematics(model, data)
+            renderer.update_scene(data, camera=camera, scene_option=option)
+            for geom in obstacle_geoms:
+                _shell(renderer.scene, model, data, int(geom), clearance)
+            writer.send(np.ascontiguousarray(renderer.render()))
+        writer.close()
+        tmp.replace(video_path)
+    except BaseException:
+        writer.close()
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    finally:
+        renderer.close()
+    return {"frames": int(rows.size), "fps": fps, "width": width, "height": height}
