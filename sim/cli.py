@@ -227,8 +227,7 @@ def cmd_run_arm(args) -> int:
     if args.scenario not in PORTABLE:
         raise InvalidParameterError(f"scenario {args.scenario!r} with --ee: the portable ones are "
                                     f"{', '.join(PORTABLE)}")
-    unsupported = [flag for flag, given in (("--controller", args.controller != "reactive"),
-                                            ("--objective", args.objective != "bicriteria"), ("--d1", args.d1),
+    unsupported = [flag for flag, given in (("--controller predictive", args.controller == "predictive"),
                                             ("--obstacles", args.obstacle_kind)) if given]
     if unsupported:
         raise InvalidParameterError(f"{', '.join(unsupported)} with --ee: not available yet on the generic path "
@@ -242,7 +241,8 @@ def cmd_run_arm(args) -> int:
         warnings.simplefilter("ignore")
         s = run_portable(args.scenario, args.model, args.ee, args.out, solver=args.solver, qp_solver=args.qp_solver,
                          mode=args.mode, avoidance=not args.no_avoidance, duration=args.duration, force=args.force,
-                         video=args.video, fps=args.fps, size=tuple(args.size))
+                         video=args.video, fps=args.fps, size=tuple(args.size), controller=args.controller,
+                         objective=args.objective, d1=args.d1)
     for note in s["model_changes"]:
         print(f"model: {note}", file=sys.stderr)
     parts = [f"{s['duration']:g} s"]
@@ -254,7 +254,8 @@ def cmd_run_arm(args) -> int:
         parts.append(f"tracking error after 1 s {1000 * s['max_tracking_error_after_1s']:.2f} mm")
     parts.append(f"{s['joint_limit_violations']} steps past a joint limit")
     parts.append(f"{s['real_time_factor']:.2f}x real time")
-    print(f"{args.scenario} on {args.model} ({args.mode}, {args.solver}): {', '.join(parts)} -> {args.out}")
+    print(f"{args.scenario} on {args.model} ({args.mode}, {args.controller}, {args.solver}): {', '.join(parts)} "
+          f"-> {args.out}")
     if args.video:
         info = s["video"]
         print(f"video: {info['frames']} frames at {info['fps']:g} fps -> {args.video}")

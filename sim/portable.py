@@ -105,7 +105,8 @@ def lay_out(name: str, model, robot, home, clearance: float = CLEARANCE) -> Port
 def run_portable(name: str, model_path, ee: str, out, solver: str = "rnn", qp_solver: str | None = None,
                  mode: str = "physics", avoidance: bool = True, duration: float | None = None,
                  force: bool = False, progress: bool = False, video=None, fps: float = 30.0,
-                 size: tuple[int, int] = (640, 480)) -> dict:
+                 size: tuple[int, int] = (640, 480), controller: str = "reactive", objective: str = "bicriteria",
+                 d1: float | None = None) -> dict:
     """``armsim run NAME --model ARM.xml --ee EE``: lay ``name`` out on the arm, run it, write ``log.npz`` and
     ``summary.json`` to ``out`` (and with ``video`` an MP4 there, rendered after the run); returns the
     summary."""
@@ -123,16 +124,23 @@ def run_portable(name: str, model_path, ee: str, out, solver: str = "rnn", qp_so
     arm = prepare_arm(model_path, ee, [SPHERE_OBSTACLE])
     robot = MujocoRobot(arm.model, ee)
     scenario = lay_out(name, arm.model, robot, arm.home)
-    params = Params(safety_distance=CLEARANCE, avoidance=avoidance)
-    controller = GenericController(robot, params, make_solver(solver, params, qp_solver), arm.home,
-                                   MujocoGeomDistance(robot, ["obstacle0"]))
+    from armsim.sim.run import controller_params
+    from armsim.sim.scenarios import RunOptions
+
+    if controller not in ("paper", "reactive"):
+        raise InvalidParameterError(f"--controller {controller} with --ee: the generic path has the paper's and the "
+                                    "reactive controller only")
+    params = controller_params(RunOptions(controller=controller, avoidance=avoidance, objective=objective, d1=d1),
+                               base=Params(safety_distance=CLEARANCE))
+    generic = GenericController(robot, params, make_solver(solver, params, qp_solver), arm.home,
+                                MujocoGeomDistance(robot, ["obstacle0"]))
     length = scenario.duration if duration is None else float(duration)
     with new_out_dir(out, force=force) as folder:
         start = time.perf_counter()
         if mode == "physics":
-            log = run_physics(controller, arm.model, scenario.path, scenario.obstacles, length)
+            log = run_physics(generic, arm.model, scenario.path, scenario.obstacles, length)
         else:
-            log = run_kinematic(controller, scenario.path, scenario.obstacles, length)
+            log = run_kinematic(generic, scenario.path, scenario.obstacles, length)
         wall = time.perf_counter() - start
         error = np.linalg.norm(log.tip - log.tip_des, axis=1)
         after = log.t >= 1.0
@@ -143,6 +151,7 @@ def run_portable(name: str, model_path, ee: str, out, solver: str = "rnn", qp_so
         summary = {
             "scenario": name, "description": PORTABLE[name], "model": str(model_path), "ee": ee,
             "joints": arm.joints, "model_changes": arm.notes, "mode": mode, "solver": solver,
+            "controller": controller, "objective": objective, "d1": params.d1,
             "avoidance": avoidance, "duration": length, "safety_distance": CLEARANCE,
             "distance": "surface to surface (mj_geomDistance)",
             "min_distance": float(np.min(log.min_distance)) if avoidance else None,

@@ -237,3 +237,17 @@ def test_armsim_run_with_ee_writes_a_3d_video(model_file, tmp_path):
     assert len(frames) == 31 and frames[0].shape == (128, 160, 3)
     assert frames[15].std() > 10  # not a blank frame
     assert not list(out.glob("*.part.mp4"))
+
+
+def test_armsim_run_with_ee_takes_the_papers_controller_and_objective(model_file, tmp_path):
+    import json
+
+    from armsim.sim.cli import main
+
+    out = tmp_path / "run"
+    assert main(["run", "tip-circle-static", "--model", str(model_file), "--ee", "tool_center", "--out", str(out),
+                 "--mode", "kinematic", "--duration", "0.5", "--controller", "paper", "--objective", "man",
+                 "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["controller"] == "paper" and summary["objective"] == "man" and summary["mode"] == "kinematic"
+    assert summary["joint_limit_violations"] == 0 and summary["min_distance"] >= summary["safety_distance"]
