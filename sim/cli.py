@@ -307,7 +307,14 @@ def _write_video(args, log: dict, summary: dict, **extra) -> None:
 
 def cmd_render(args) -> int:
     from armsim.sim.output import load_log, load_summary
+    from armsim.sim.portable import is_portable_run, render_portable
     from armsim.sim.render.encoding import check_video_request
+
+    if is_portable_run(args.run_dir):  # a run on any arm (`armsim run ... --ee`)
+        check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
+        info = render_portable(args.run_dir, args.video, args.fps, tuple(args.size))
+        print(f"video: {info['frames']} frames at {info['fps']:g} fps -> {args.video}")
+        return 0
 
     log, summary = load_log(args.run_dir), load_summary(args.run_dir)  # a damaged run folder is refused first
     if log["obstacle_pos"].ndim != 3 or log["obstacle_pos"].shape[1] != len(summary["obstacles"]):

@@ -11,7 +11,9 @@ Distances are MuJoCo's, surface to surface, and ``d`` is a clearance between sur
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -110,7 +112,6 @@ def run_portable(name: str, model_path, ee: str, out, solver: str = "rnn", qp_so
     """``armsim run NAME --model ARM.xml --ee EE``: lay ``name`` out on the arm, run it, write ``log.npz`` and
     ``summary.json`` to ``out`` (and with ``video`` an MP4 there, rendered after the run); returns the
     summary."""
-    import json
     import time
 
     from armsim.controller import Params, make_solver
@@ -149,7 +150,7 @@ def run_portable(name: str, model_path, ee: str, out, solver: str = "rnn", qp_so
         arrays["obstacle_pos"] = np.array([scenario.obstacles(t)[0] for t in log.t])  # (N, 1, 3)
         np.savez_compressed(folder / "log.npz", **arrays)
         summary = {
-            "scenario": name, "description": PORTABLE[name], "model": str(model_path), "ee": ee,
+            "scenario": name, "description": PORTABLE[name], "model": str(Path(model_path).resolve()), "ee": ee,
             "joints": arm.joints, "model_changes": arm.notes, "mode": mode, "solver": solver,
             "controller": controller, "objective": objective, "d1": params.d1,
             "avoidance": avoidance, "duration": length, "safety_distance": CLEARANCE,
@@ -171,3 +172,36 @@ def run_portable(name: str, model_path, ee: str, out, solver: str = "rnn", qp_so
         summary["video"] = render_arm_run(arm.model, robot.qpos, log.t, log.q, arrays["obstacle_pos"],
                                           [arm.model.geom("obstacle0").id], CLEARANCE, video, fps, *size)
     return summary
+
+
+def is_portable_run(run_dir) -> bool:
+    """Whether ``run_dir`` holds a run of :func:`run_portable` (its summary names an end effector)."""
+    try:
+        summary = json.loads((Path(run_dir) / "summary.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(summary, dict) and "ee" in summary and "scenario" in summary
+
+
+def render_portable(run_dir, video, fps: float = 30.0, size: tuple[int, int] = (640, 480)) -> dict:
+    """``armsim render DIR --video FILE.mp4`` for a run folder of :func:`run_portable`: its arm prepared again
+    from the model the summary names, its log replayed."""
+    from armsim.controller.errors import ArmSimError
+    from armsim.sim.arm_model import prepare_arm
+    from armsim.sim.mujoco_robot import MujocoRobot
+    from armsim.sim.render.arm_video import render_arm_run
+
+    summary = json.loads((Path(run_dir) / "summary.json").read_text())
+    try:
+        with np.load(Path(run_dir) / "log.npz", allow_pickle=False) as data:
+            log = {k: data[k] for k in ("t", "q", "obstacle_pos")}
+    except (OSError, ValueError, KeyError, EOFError) as exc:
+        raise ArmSimError(f"{str(run_dir)!r}: log.npz is missing, damaged or not a portable run's "
+                          f"({type(exc).__name__})") from None
+    arm = prepare_arm(summary["model"], summary["ee"], [SPHERE_OBSTACLE])
+    robot = MujocoRobot(arm.model, summary["ee"])
+    if log["q"].shape[1:] != (robot.n,):
+        raise ArmSimError(f"{str(run_dir)!r}: the log has {log['q'].shape[1]} joints, the model's arm {robot.n} "
+                          "(the model file changed since the run)")
+    return render_arm_run(arm.model, robot.qpos, log["t"], log["q"], log["obstacle_pos"],
+                          [arm.model.geom("obstacle0").id], summary["safety_distance"], video, fps, *size)

@@ -224,7 +224,8 @@ def test_armsim_run_with_ee_refuses_what_it_cannot_do(model_file, tmp_path):
 
 def test_armsim_run_with_ee_writes_a_3d_video(model_file, tmp_path):
     """A second of tip-circle-dynamic on the foreign-style arm with --video: one frame per 1/30 s, the arm and
-    the sphere with its safety shell in view (the frame is not blank)."""
+    the sphere with its safety shell in view (the frame is not blank); `armsim render` of the folder gives the
+    same frames."""
     import imageio.v2 as imageio
 
     from armsim.sim.cli import main
@@ -237,6 +238,12 @@ def test_armsim_run_with_ee_writes_a_3d_video(model_file, tmp_path):
     assert len(frames) == 31 and frames[0].shape == (128, 160, 3)
     assert frames[15].std() > 10  # not a blank frame
     assert not list(out.glob("*.part.mp4"))
+    # `armsim render` replays the run folder into the same frames.
+    replay = tmp_path / "replay.mp4"
+    assert main(["render", str(out), "--video", str(replay), "--size", "160x128"]) == 0
+    with imageio.get_reader(replay) as reader:
+        again = [frame for frame in reader]
+    assert len(again) == 31 and all(np.array_equal(a, b) for a, b in zip(frames, again, strict=True))
 
 
 def test_armsim_run_with_ee_takes_the_papers_controller_and_objective(model_file, tmp_path):
