@@ -160,6 +160,8 @@ def build_parser() -> argparse.ArgumentParser:
                              "that knows the obstacles' future, replayed in physics with 0 contacts; kept in "
                              "certificates/), or undetermined")
     stress.add_argument("--quiet", action="store_true", help="no progress bar")
+    stress.add_argument("--model", help="with --ee: any arm's MJCF, for random 3D episodes on the generic path")
+    stress.add_argument("--ee", help="the end effector (site or body) of --model's arm")
 
     bench = sub.add_parser("bench", help="print per-step cost of each solver and real-time factors")
     bench.add_argument("--duration", type=_positive_float, default=15.0, help="simulated seconds per figure")
@@ -371,7 +373,35 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_stress_arm(args) -> int:
+    """``armsim stress --model ARM.xml --ee NAME``: random 3D episodes on any arm (the generic path)."""
+    from armsim.sim.stress.any_arm import arm_sweep
+
+    if not args.model:
+        raise ArmSimError("--ee needs --model ARM.xml (the arm's MJCF)")
+    unsupported = [flag for flag, given in (("--certify", args.certify), ("--baseline", args.baseline),
+                                            ("--resume", args.resume), ("--backend", args.backend != "local"),
+                                            ("--mode kinematic", args.mode != "physics"),
+                                            ("--controller", args.controller != "reactive")) if given]
+    if unsupported:
+        raise ArmSimError(f"{', '.join(unsupported)} with --ee: not available yet on the generic path "
+                          "(docs/any_arm.md)")
+    if args.episodes < 1:
+        raise ArmSimError(f"--episodes {args.episodes}: at least 1")
+    _check_solver_options(args)
+    summary = arm_sweep(args.out, args.model, args.ee, args.episodes, seed=args.seed, workers=args.workers,
+                        solver=args.solver, qp_solver=args.qp_solver, duration=args.duration, force=args.force,
+                        progress=not args.quiet)
+    print(f"stress on {args.model} ({args.solver}, {summary['episodes']} episodes of {summary['duration']:g} s): "
+          f"{summary['collisions']} collisions, min clearance {summary['min_clearance']:.4f} m (d = "
+          f"{summary['safety_distance']:g}, surface to surface), {summary['episodes_past_a_joint_limit']} episodes "
+          f"past a joint limit, {summary['sweep_seconds']:.0f} s (no videos with --ee yet) -> {args.out}")
+    return 0
+
+
 def cmd_stress(args) -> int:
+    if args.ee:
+        return cmd_stress_arm(args)
     from armsim.sim.stress import StressConfig, StressInterruptedError, SweepOptions, stress
 
     if args.resume and args.force:

@@ -258,3 +258,40 @@ def test_armsim_run_with_ee_takes_the_papers_controller_and_objective(model_file
     summary = json.loads((out / "summary.json").read_text())
     assert summary["controller"] == "paper" and summary["objective"] == "man" and summary["mode"] == "kinematic"
     assert summary["joint_limit_violations"] == 0 and summary["min_distance"] >= summary["safety_distance"]
+
+
+def test_random_3d_episodes_are_drawn_again_the_same_for_the_same_seed():
+    from armsim.sim.stress.any_arm import KINDS, draw_episode
+
+    tip, base = np.array([0.6, 0.2, 0.3]), np.array([0.0, 0.0, 0.1])
+    a, b, c = draw_episode(3, 7, tip, base), draw_episode(3, 7, tip, base), draw_episode(3, 8, tip, base)
+    assert [o["kind"] for o in a["obstacles"]] == [o["kind"] for o in b["obstacles"]]
+    for x, y in zip(a["obstacles"], b["obstacles"], strict=True):
+        np.testing.assert_array_equal(x["start"], y["start"])
+        np.testing.assert_array_equal(x["spin"], y["spin"])
+    assert a["radius"] != c["radius"]
+    kinds = {o["kind"] for i in range(40) for o in draw_episode(0, i, tip, base)["obstacles"]}
+    assert kinds == set(KINDS)
+
+
+@pytest.mark.slow
+def test_armsim_stress_on_a_foreign_arm(model_file, tmp_path, capsys):
+    """Two random 3D episodes (seed 0) of 2 s on the foreign-style arm: a row each in episodes.csv, a summary, no
+    joint past its range, every obstacle starting outside d."""
+    import csv
+    import json
+
+    from armsim.sim.cli import main
+
+    out = tmp_path / "sweep"
+    assert main(["stress", "--model", str(model_file), "--ee", "tool_center", "--episodes", "2", "--seed", "0",
+                 "--workers", "2", "--duration", "2", "--out", str(out), "--solver", "qp", "--quiet"]) == 0
+    rows = list(csv.DictReader(open(out / "episodes.csv")))
+    assert sorted(int(r["episode"]) for r in rows) == [0, 1]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["episodes"] == 2 and summary["episodes_past_a_joint_limit"] == 0
+    assert summary["collisions"] == sum(r["collision"] == "True" for r in rows)
+    assert "collisions" in capsys.readouterr().out
+    assert main(["stress", "--model", str(model_file), "--ee", "tool_center", "--episodes", "2", "--certify",
+                 "--out", str(tmp_path / "other")]) == 2
+    assert not (tmp_path / "other").exists()

@@ -1,0 +1,219 @@
+"""Stress on any arm (``armsim stress --model ARM.xml --ee NAME``): random 3D episodes on the generic path.
+
+Each episode (drawn from ``numpy.random.default_rng([seed, episode])``, so the same seed gives the same episodes)
+has the portable tip circle (radius 0.05 to 0.12 m, through the start tip, tilted up to 45 degrees about the
+out direction), and 1 to 3 obstacles:
+
+- kind: sphere, capsule, cylinder, box or ellipsoid, of random size;
+- orientation: random;
+- spin: non-spheres spin at up to 1 rad/s about a random axis;
+- path: a straight line at 0.02 to 0.1 m/s towards a random point within 0.15 m of the circle's centre, starting
+  0.35 m before it, and pushed back until it starts at least ``d + 2 cm`` from the arm.
+
+The controller is the reactive one on MuJoCo's surface distances (``d`` = 5 cm). Each finished episode is appended
+to ``episodes.csv``; ``summary.json`` has the counts.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+KINDS = ("sphere", "capsule", "cylinder", "box", "ellipsoid")
+CLEARANCE = 0.05
+COLUMNS = ("episode", "seed", "n_obstacles", "kinds", "speeds", "collision", "contact_steps", "first_contact_time",
+           "min_clearance", "max_tracking_error_after_1s", "joint_limit_violations", "max_servo_error", "wall_time")
+
+
+@dataclass(frozen=True)
+class ArmEpisodeTask:
+    """One episode to run (small and picklable: the episode is drawn again from it in the worker)."""
+
+    seed: int
+    index: int
+    model: str
+    ee: str
+    solver: str
+    qp_solver: str | None
+    duration: float
+
+
+def _size(kind: str, rng) -> tuple[float, float, float]:
+    if kind == "sphere":
+        return (rng.uniform(0.03, 0.06), 0.0, 0.0)
+    if kind == "capsule":
+        return (rng.uniform(0.02, 0.04), rng.uniform(0.05, 0.15), 0.0)
+    if kind == "cylinder":
+        return (rng.uniform(0.03, 0.05), rng.uniform(0.03, 0.1), 0.0)
+    return tuple(rng.uniform(0.02, 0.08, 3)) if kind == "box" else tuple(rng.uniform(0.03, 0.07, 3))
+
+
+def _quat(axis_angle) -> np.ndarray:
+    q = np.zeros(4)
+    angle = float(np.linalg.norm(axis_angle))
+    mujoco.mju_axisAngle2Quat(q, np.asarray(axis_angle) / angle if angle > 0 else np.array([1.0, 0.0, 0.0]), angle)
+    return q
+
+
+def draw_episode(seed: int, index: int, tip: np.ndarray, base: np.ndarray) -> dict:
+    """The random episode ``index`` of ``seed`` for an arm whose start tip is ``tip`` and base ``base`` (3,)."""
+    rng = np.random.default_rng([seed, index])
+    out = tip - base
+    out[2] = 0.0
+    out /= max(np.linalg.norm(out), 1e-9)
+    across = np.array([-out[1], out[0], 0.0])
+    tilt = rng.uniform(-np.pi / 4, np.pi / 4)
+    up = np.cos(tilt) * np.array([0.0, 0.0, 1.0]) + np.sin(tilt) * out
+    radius = rng.uniform(0.05, 0.12)
+    centre = tip - radius * across
+    obstacles = []
+    for _ in range(int(rng.integers(1, 4))):
+        kind = str(rng.choice(KINDS))
+        target = centre + rng.uniform(-0.15, 0.15, 3)
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        speed = rng.uniform(0.02, 0.1)
+        spin = np.zeros(3) if kind == "sphere" else rng.normal(size=3)
+        if kind != "sphere":
+            spin *= rng.uniform(0.0, 1.0) / np.linalg.norm(spin)
+        obstacles.append({"kind": kind, "size": _size(kind, rng), "start": target - 0.35 * direction,
+                          "velocity": speed * direction, "orientation": _quat(rng.normal(size=3)), "spin": spin})
+    return {"radius": radius, "across": across, "up": up, "centre": centre, "obstacles": obstacles}
+
+
+def _path(episode: dict):
+    centre, across, up, radius = episode["centre"], episode["across"], episode["up"], episode["radius"]
+    w = 2 * np.pi / 8.0
+
+    def path(t):
+        c, s = np.cos(w * t), np.sin(w * t)
+        return (centre + radius * (c * across + s * up), radius * w * (-s * across + c * up),
+                -radius * w * w * (c * across + s * up))
+
+    return path
+
+
+def run_arm_episode(task: ArmEpisodeTask) -> dict:
+    """Run one episode; its row of :data:`COLUMNS`."""
+    import warnings
+
+    from armsim.controller import Params, make_solver
+    from armsim.controller.generic import GenericController
+    from armsim.sim.arm_model import prepare_arm
+    from armsim.sim.generic_run import run_physics
+    from armsim.sim.mujoco_distance import MujocoGeomDistance
+    from armsim.sim.mujoco_robot import MujocoRobot
+
+    probe = prepare_arm(task.model, task.ee)
+    robot0 = MujocoRobot(probe.model, task.ee)
+    state = robot0.state(probe.home, np.zeros(robot0.n))
+    base = robot0.data.xpos[int(probe.model.jnt_bodyid[robot0.joints[0]])].copy()
+    episode = draw_episode(task.seed, task.index, state.tip(), base)
+    obstacles = episode["obstacles"]
+    arm = prepare_arm(task.model, task.ee, [(o["kind"], o["size"], o["start"], o["orientation"]) for o in obstacles])
+    model = arm.model
+    robot = MujocoRobot(model, task.ee)
+    # Every obstacle starts at least d + 2 cm from the arm: pushed back along its path until it does.
+    data = mujoco.MjData(model)
+    data.qpos[robot.qpos] = arm.home
+    fromto = np.zeros(6)
+    for k, o in enumerate(obstacles):
+        geom = model.geom(f"obstacle{k}").id
+        body = int(model.body_mocapid[model.geom_bodyid[geom]])
+        step = o["velocity"] / np.linalg.norm(o["velocity"]) * 0.01
+        for _ in range(100):
+            data.mocap_pos[body] = o["start"]
+            data.mocap_quat[body] = o["orientation"]
+            mujoco.mj_kinematics(model, data)
+            gap = min(mujoco.mj_geomDistance(model, data, int(g), geom, 10.0, fromto) for g in robot.link_geoms)
+            if gap >= CLEARANCE + 0.02:
+                break
+            o["start"] = o["start"] - step
+    starts = np.array([o["start"] for o in obstacles])
+    velocity = np.array([o["velocity"] for o in obstacles])
+    spin = np.array([o["spin"] for o in obstacles])
+    base_quats = [o["orientation"] for o in obstacles]
+
+    def moving(t):
+        quats = np.zeros((len(obstacles), 4))
+        for k in range(len(obstacles)):
+            mujoco.mju_mulQuat(quats[k], _quat(spin[k] * t), base_quats[k])
+        return starts + t * velocity, velocity, np.zeros_like(velocity), quats, spin
+
+    params = Params(safety_distance=CLEARANCE)
+    query = MujocoGeomDistance(robot, [f"obstacle{k}" for k in range(len(obstacles))])
+    controller = GenericController(robot, params, make_solver(task.solver, params, task.qp_solver), arm.home, query)
+    start = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        log = run_physics(controller, model, _path(episode), moving, task.duration)
+    wall = time.perf_counter() - start
+    error = np.linalg.norm(log.tip - log.tip_des, axis=1)
+    touched = np.flatnonzero(log.contacts > 0)
+    outside = (log.q < robot.limits.lower) | (log.q > robot.limits.upper)
+    return {
+        "episode": task.index, "seed": task.seed, "n_obstacles": len(obstacles),
+        "kinds": ";".join(o["kind"] for o in obstacles),
+        "speeds": ";".join(f"{np.linalg.norm(o['velocity']):.4f}" for o in obstacles),
+        "collision": bool(touched.size), "contact_steps": int(touched.size),
+        "first_contact_time": float(log.t[touched[0]]) if touched.size else "",
+        "min_clearance": float(np.min(log.mj_distance)),
+        "max_tracking_error_after_1s": float(error[log.t >= 1.0].max()) if (log.t >= 1.0).any() else "",
+        "joint_limit_violations": int(np.count_nonzero(outside.any(axis=1))),
+        "max_servo_error": float(log.servo_error.max()), "wall_time": round(wall, 3),
+    }
+
+
+def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: int | None = None,
+              solver: str = "rnn", qp_solver: str | None = None, duration: float = 8.0, force: bool = False,
+              progress: bool = True) -> dict:
+    """Run ``episodes`` random episodes on the arm of ``model`` ending at ``ee``, in parallel, into ``out``."""
+    import os
+
+    from tqdm import tqdm
+
+    from armsim.sim.arm_model import prepare_arm
+    from armsim.sim.output import new_out_dir
+    from armsim.sim.workers import completed, process_pool
+
+    model = str(Path(model).resolve())
+    prepare_arm(model, ee)  # a bad model or end effector is refused before anything is written
+    workers = max(1, min(workers or os.cpu_count() or 1, episodes))
+    tasks = [ArmEpisodeTask(seed, i, model, ee, solver, qp_solver, float(duration)) for i in range(episodes)]
+    start = time.perf_counter()
+    with new_out_dir(out, force=force) as folder:
+        rows = []
+        with open(folder / "episodes.csv", "w", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=COLUMNS)
+            writer.writeheader()
+            bar = tqdm(total=episodes, unit="episode", desc="stress (any arm)", disable=not progress)
+            try:
+                with process_pool(workers) as pool:
+                    futures = [pool.submit(run_arm_episode, task) for task in tasks]
+                    for future in completed(pool, futures):
+                        row = future.result()
+                        rows.append(row)
+                        writer.writerow(row)
+                        handle.flush()
+                        os.fsync(handle.fileno())
+                        bar.update(1)
+            finally:
+                bar.close()
+        rows.sort(key=lambda r: r["episode"])
+        collided = [r for r in rows if r["collision"]]
+        summary = {
+            "model": model, "ee": ee, "episodes": episodes, "seed": seed, "solver": solver, "duration": duration,
+            "safety_distance": CLEARANCE, "collisions": len(collided),
+            "collision_episodes": [r["episode"] for r in collided],
+            "min_clearance": min(r["min_clearance"] for r in rows),
+            "episodes_past_a_joint_limit": sum(r["joint_limit_violations"] > 0 for r in rows),
+            "sweep_seconds": time.perf_counter() - start,
+        }
+        (folder / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    return summary
