@@ -116,6 +116,7 @@ class GenericController:
         if outside:
             raise InvalidParameterError(f"start pose outside the joint ranges at joint(s) {[i + 1 for i in outside]}")
         self.query = query or SegmentPointDistance()
+        self.state = None  # the robot state of the last step
 
     def reset(self) -> None:
         self.solver.reset()
@@ -123,7 +124,7 @@ class GenericController:
     def step(self, q, dq, r, dr, ddr, centres, vel, acc):
         """(ddq, result, qp, pairs) for the measured ``q, dq``, the path sample along the robot's tip axes and the
         obstacles' (K, 3) centres [m], velocities [m/s], accelerations [m/s^2]."""
-        state = self.robot.state(q, dq)
+        state = self.state = self.robot.state(q, dq)  # kept: the loop logs its tip without computing it again
         qp, pairs, _ = build_generic_qp(self.robot, state, self.q_home, r, dr, ddr, centres, vel, acc, self.params,
                                         self.query)
         result = self.solver.solve(qp)

@@ -29,6 +29,7 @@ import numpy as np
 
 from armsim.controller.errors import InvalidParameterError
 from armsim.sim.model import ModelError
+from armsim.sim.mujoco_robot import MujocoRobot, hangs_from
 
 #: The servos' natural frequency [Hz]: at 1 ms steps ``omega h`` = 0.31, inside ``implicitfast``'s stable range.
 SERVO_HZ = 50.0
@@ -39,7 +40,6 @@ CONTROL_STEP = 1e-3
 _TYPES = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
           "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER, "box": mujoco.mjtGeom.mjGEOM_BOX,
           "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID}
-_ARM = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 
 
 @dataclass
@@ -71,25 +71,9 @@ def _compile(spec: mujoco.MjSpec, what: str) -> mujoco.MjModel:
         raise ModelError(f"{what} does not compile: {str(exc).strip().splitlines()[0]}") from None
 
 
-def _chain(model: mujoco.MjModel, ee: str) -> tuple[int, list[int]]:
-    """The end effector's body and the arm's joint ids, base first."""
-    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, ee)
-    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ee)
-    if site < 0 and body < 0:
-        raise InvalidParameterError(f"--ee {ee!r}: the model has no site or body of that name")
-    b = int(model.site_bodyid[site]) if site >= 0 else body
-    ee_body, joints = b, []
-    while b > 0:
-        for j in range(model.body_jntadr[b] + model.body_jntnum[b] - 1, model.body_jntadr[b] - 1, -1):
-            if model.jnt_type[j] in _ARM:
-                joints.append(j)
-        b = int(model.body_parentid[b])
-    if not joints:
-        raise InvalidParameterError(f"--ee {ee!r}: no hinge or slide joint between it and the world")
-    return ee_body, joints[::-1]
-
-
-def _servos_of(model: mujoco.MjModel, joint: int) -> tuple[list[int], list[int]]:
+def joint_servos(model: mujoco.MjModel, joint: int) -> tuple[list[int], list[int]]:
+    """The position servos (a ``position`` shortcut: ``biasprm[1] < 0``) and the velocity servos (``biasprm[2] <
+    0``) acting on ``joint``."""
     on = [a for a in range(model.nu) if model.actuator_trntype[a] == int(mujoco.mjtTrn.mjTRN_JOINT)
           and model.actuator_trnid[a, 0] == joint]
     position = [a for a in on if model.actuator_biasprm[a, 1] < 0 and model.actuator_gainprm[a, 0] > 0]
@@ -125,7 +109,7 @@ def prepare_arm(path, ee: str, obstacles=(), hold_others: bool = True) -> Prepar
     ``obstacle<k>`` (geoms of the same names)."""
     spec = _load(path)
     model = _compile(spec, f"model {str(path)!r}")
-    ee_body, joints = _chain(model, ee)
+    joints = [int(j) for j in MujocoRobot(model, ee).joints]  # the arm, base first (clear errors for a bad --ee)
     names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in joints]
     if any(not n for n in names):
         raise ModelError("every joint of the arm needs a name (MjSpec finds them by name)")
@@ -149,7 +133,7 @@ def prepare_arm(path, ee: str, obstacles=(), hold_others: bool = True) -> Prepar
     model = _compile(spec, f"model {str(path)!r} with its other joints held")
     ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
     # Servos: the model's, where each arm joint has one of each kind; else replaced.
-    kinds = [_servos_of(model, j) for j in ids]
+    kinds = [joint_servos(model, j) for j in ids]
     if not all(len(p) == 1 and len(v) == 1 for p, v in kinds):
         least, most = _inertia_range(model, ids)
         omega = 2 * np.pi * SERVO_HZ
@@ -175,7 +159,8 @@ def prepare_arm(path, ee: str, obstacles=(), hold_others: bool = True) -> Prepar
                      f"{CONTROL_STEP:g} s")
     # Links register contacts with obstacles only.
     model = _compile(spec, f"model {str(path)!r} with servos")
-    moved = _moved_bodies(model, ids)
+    first = int(model.jnt_bodyid[ids[0]])
+    moved = {b for b in range(1, model.nbody) if hangs_from(model, b, first)}  # what the arm's joints move
     compensated = 0
     for index, body in enumerate(spec.bodies):  # in the compiled model's order
         if index in moved:
@@ -203,16 +188,3 @@ def prepare_arm(path, ee: str, obstacles=(), hold_others: bool = True) -> Prepar
         raise InvalidParameterError(f"model {str(path)!r}: the start pose is outside the range of joint(s) "
                                     f"{', '.join(outside)}")
     return PreparedArm(model=model, joints=names, ee=ee, home=home, notes=notes)
-
-
-def _moved_bodies(model: mujoco.MjModel, joints: list[int]) -> set[int]:
-    """Bodies the arm's joints move (the chain's bodies from the first joint on, and what hangs from them)."""
-    first = int(model.jnt_bodyid[joints[0]])
-    moved = set()
-    for b in range(1, model.nbody):
-        a = b
-        while a > 0 and a != first:
-            a = int(model.body_parentid[a])
-        if a == first:
-            moved.add(b)
-    return moved

@@ -91,6 +91,7 @@ def seven_joint_factor(kind: str, backend: str, duration: float = 3.0) -> float:
     from armsim.sim.generic_run import obstacles_scene, run_physics
     from armsim.sim.mujoco_distance import MujocoGeomDistance
     from armsim.sim.mujoco_robot import MujocoRobot
+    from armsim.sim.portable import tip_circle
 
     path = Path(__file__).resolve().parent.parent / "models" / "seven_dof_arm" / "scene.xml"
     home = np.array(mujoco.MjModel.from_xml_path(str(path)).key("home").qpos)
@@ -104,12 +105,7 @@ def seven_joint_factor(kind: str, backend: str, duration: float = 3.0) -> float:
     model = obstacles_scene(path, shapes)
     centres = np.array([shape[2] for shape in shapes])
     still = (centres, np.zeros((3, 3)), np.zeros((3, 3)))
-    w = 2 * np.pi / 8.0
-
-    def circle(t):
-        c, s_ = np.cos(w * t), np.sin(w * t)
-        u, v = np.array([1.0, 0.0, 0.0]), np.array([0.0, np.cos(0.5), np.sin(0.5)])
-        return (tip - 0.1 * u + 0.1 * (c * u + s_ * v), 0.1 * w * (-s_ * u + c * v), -0.1 * w * w * (c * u + s_ * v))
+    circle, _ = tip_circle(tip, [1.0, 0.0, 0.0], [0.0, np.cos(0.5), np.sin(0.5)], 0.1, 8.0)
 
     def run(seconds):
         robot = MujocoRobot(model, "ee", velocity=[2.175] * 4 + [2.61] * 3)

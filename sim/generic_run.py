@@ -51,7 +51,7 @@ def run_kinematic(controller: GenericController, path, obstacles, duration: floa
         centres, vel, acc = obstacles(t)
         ddq, result, _, pairs = controller.step(q, dq, r, dr, ddr, centres, vel, acc)
         log.q[k], log.dq[k] = q, dq
-        log.tip[k] = robot.state(q, dq).tip()[axes]
+        log.tip[k] = controller.state.tip()[axes]
         log.tip_des[k] = r
         if pairs is not None:
             log.min_distance[k] = float(pairs.distance.min())
@@ -74,21 +74,28 @@ class PhysicsLog(GenericLog):
     servo_error: np.ndarray = None
 
 
+def quaternion(axis_angle) -> np.ndarray:
+    """The unit quaternion (w, x, y, z) of a rotation by ``|axis_angle|`` [rad] about its direction."""
+    import mujoco
+
+    q = np.zeros(4)
+    angle = float(np.linalg.norm(axis_angle))
+    mujoco.mju_axisAngle2Quat(q, np.asarray(axis_angle) / angle if angle > 0 else np.array([1.0, 0.0, 0.0]), angle)
+    return q
+
+
 def _servos(model, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The position and the velocity actuator of each joint (a ``position`` shortcut has ``biasprm[1] < 0``, a
-    ``velocity`` one ``biasprm[2] < 0``)."""
+    """The position and the velocity servo of each joint (:func:`~sim.arm_model.joint_servos`), one of each."""
     import mujoco
 
     from armsim.controller.errors import InvalidParameterError
+    from armsim.sim.arm_model import joint_servos
 
     position, velocity = [], []
     for j in joints:
-        on = [a for a in range(model.nu) if model.actuator_trntype[a] == int(mujoco.mjtTrn.mjTRN_JOINT)
-              and model.actuator_trnid[a, 0] == j]
-        pos = [a for a in on if model.actuator_biasprm[a, 1] < 0]
-        vel = [a for a in on if model.actuator_biasprm[a, 1] == 0 and model.actuator_biasprm[a, 2] < 0]
+        pos, vel = joint_servos(model, int(j))
         if len(pos) != 1 or len(vel) != 1:
-            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, int(j))
             raise InvalidParameterError(f"joint {name!r} needs one position and one velocity servo; has "
                                         f"{len(pos)} and {len(vel)}")
         position.append(pos[0])
@@ -171,7 +178,7 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
         r, dr, ddr = path(t)
         ddq, result, _, pairs = controller.step(q, dq, r, dr, ddr, centres, vel, acc)
         log.q[k], log.dq[k] = q, dq
-        log.tip[k] = robot.state(q, dq).tip()[axes]
+        log.tip[k] = controller.state.tip()[axes]
         log.tip_des[k] = r
         log.servo_error[k] = float(np.abs(q - q_ref).max())
         if pairs is not None:

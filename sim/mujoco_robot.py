@@ -19,6 +19,14 @@ from armsim.controller.robot import JointLimits, Robot, RobotState
 _ARM_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 
 
+def hangs_from(model, body: int, first: int) -> bool:
+    """Whether ``body`` is ``first`` or hangs from it."""
+    b = body
+    while b > 0 and b != first:
+        b = int(model.body_parentid[b])
+    return b == first
+
+
 def _name(model, kind, index) -> str:
     return mujoco.mj_id2name(model, kind, index) or f"#{index}"
 
@@ -95,11 +103,7 @@ class MujocoRobot(Robot):
         self._jacr = np.zeros((3, model.nv))
 
     def _below(self, body: int, first: int) -> bool:
-        """Whether ``body`` is ``first`` or hangs from it."""
-        b = body
-        while b > 0 and b != first:
-            b = int(self.model.body_parentid[b])
-        return b == first
+        return hangs_from(self.model, body, first)
 
     def state(self, q, dq) -> MujocoRobotState:
         q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)

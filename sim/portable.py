@@ -46,17 +46,31 @@ class Portable:
         return centre[None], self.sphere_velocity[None], np.zeros((1, 3))
 
 
-def _circle(start, across):
-    up = np.array([0.0, 0.0, 1.0])
-    centre = start - RADIUS * across
-    w = 2 * np.pi / PERIOD
+def tip_circle(start, u, v, radius: float = RADIUS, period: float = PERIOD):
+    """A tip circle of ``radius`` [m] through ``start``, in the plane of the unit vectors ``u`` (from the centre to
+    ``start``) and ``v``, one turn per ``period`` [s]: ``(path, centre)`` with ``path(t) -> (r, dr, ddr)``."""
+    start, u, v = (np.asarray(x, dtype=float) for x in (start, u, v))
+    centre = start - radius * u
+    w = 2 * np.pi / period
 
     def path(t):
         c, s = np.cos(w * t), np.sin(w * t)
-        return (centre + RADIUS * (c * across + s * up), RADIUS * w * (-s * across + c * up),
-                -RADIUS * w * w * (c * across + s * up))
+        return (centre + radius * (c * u + s * v), radius * w * (-s * u + c * v),
+                -radius * w * w * (c * u + s * v))
 
     return path, centre
+
+
+def facing_base(tip, base) -> tuple[np.ndarray, np.ndarray]:
+    """``(out, across)``: the horizontal unit vector from ``base`` towards ``tip``, and the horizontal one across
+    it (the circle's plane faces the base when it holds ``across`` and the vertical)."""
+    out = np.asarray(tip, dtype=float) - np.asarray(base, dtype=float)
+    out[2] = 0.0
+    if np.linalg.norm(out) < 1e-6:
+        raise InvalidParameterError("the start tip is straight above the base: no plane faces the base to draw "
+                                    "the circle in; start from a pose that reaches out")
+    out /= np.linalg.norm(out)
+    return out, np.array([-out[1], out[0], 0.0])
 
 
 def lay_out(name: str, model, robot, home, clearance: float = CLEARANCE) -> Portable:
@@ -69,14 +83,8 @@ def lay_out(name: str, model, robot, home, clearance: float = CLEARANCE) -> Port
     mujoco.mj_kinematics(model, data)
     tip = robot.state(home, np.zeros(robot.n)).tip()
     base = data.xpos[int(model.jnt_bodyid[robot.joints[0]])].copy()
-    out = tip - base
-    out[2] = 0.0
-    if np.linalg.norm(out) < 1e-6:
-        raise InvalidParameterError("the start tip is straight above the base: no plane faces the base to draw "
-                                    "the circle in; start from a pose that reaches out")
-    out /= np.linalg.norm(out)
-    across = np.array([-out[1], out[0], 0.0])
-    path, centre = _circle(tip, across)
+    _, across = facing_base(tip, base)
+    path, centre = tip_circle(tip, across, np.array([0.0, 0.0, 1.0]))
     obstacle = model.geom("obstacle0").id
     body = int(model.body_mocapid[model.geom_bodyid[obstacle]])
     fromto = np.zeros(6)

@@ -16,6 +16,7 @@ from armsim.sim.arm_model import OBSTACLE_BIT, prepare_arm
 from armsim.sim.generic_run import run_physics
 from armsim.sim.mujoco_distance import MujocoGeomDistance
 from armsim.sim.mujoco_robot import MujocoRobot
+from armsim.sim.portable import facing_base, tip_circle
 
 FOREIGN = """<mujoco model="foreign">
   <option timestep="0.01"/>
@@ -90,18 +91,8 @@ def model_file(tmp_path):
 
 def _circle(start, base):
     """A circle of RADIUS through ``start`` in the vertical plane facing the base, one turn per PERIOD."""
-    out = start - base
-    u = np.array([-out[1], out[0], 0.0]) / np.hypot(out[0], out[1])  # horizontal, across the arm
-    v = np.array([0.0, 0.0, 1.0])
-    centre = start - RADIUS * u
-    w = 2 * np.pi / PERIOD
-
-    def path(t):
-        c, s = np.cos(w * t), np.sin(w * t)
-        return (centre + RADIUS * (c * u + s * v), RADIUS * w * (-s * u + c * v),
-                -RADIUS * w * w * (c * u + s * v))
-
-    return path, u
+    _, across = facing_base(start, base)
+    return tip_circle(start, across, [0.0, 0.0, 1.0], RADIUS, PERIOD)[0], across
 
 
 def test_preparing_a_foreign_arm_says_what_it_changed(model_file):

@@ -10,8 +10,9 @@ import pytest
 from armsim.controller import Params, make_solver
 from armsim.controller.errors import InvalidParameterError
 from armsim.controller.generic import GenericController
-from armsim.sim.generic_run import run_kinematic
+from armsim.sim.generic_run import quaternion, run_kinematic
 from armsim.sim.mujoco_robot import MujocoRobot
+from armsim.sim.portable import tip_circle
 from tests.test_seven_dof_arm import MODEL
 
 RADIUS, PERIOD, TILT = 0.1, 8.0, np.radians(30.0)
@@ -19,17 +20,7 @@ RADIUS, PERIOD, TILT = 0.1, 8.0, np.radians(30.0)
 
 def _circle(start):
     """A circle of RADIUS through ``start``, in a plane tilted TILT about x, one turn per PERIOD."""
-    u = np.array([1.0, 0.0, 0.0])
-    v = np.array([0.0, np.cos(TILT), np.sin(TILT)])
-    centre = start - RADIUS * u
-    w = 2 * np.pi / PERIOD
-
-    def path(t):
-        c, s = np.cos(w * t), np.sin(w * t)
-        return (centre + RADIUS * (c * u + s * v), RADIUS * w * (-s * u + c * v),
-                -RADIUS * w * w * (c * u + s * v))
-
-    return path
+    return tip_circle(start, [1.0, 0.0, 0.0], [0.0, np.cos(TILT), np.sin(TILT)], RADIUS, PERIOD)[0]
 
 
 @pytest.fixture(scope="module")
@@ -165,13 +156,6 @@ def _surface_distances(model, log):
     return np.array(out)
 
 
-def _quat(axis_angle):
-    q = np.zeros(4)
-    angle = np.linalg.norm(axis_angle)
-    mujoco.mju_axisAngle2Quat(q, axis_angle / angle if angle else np.array([1.0, 0.0, 0.0]), angle)
-    return q
-
-
 @pytest.mark.slow
 def test_seven_joint_arm_keeps_clear_of_a_spinning_capsule_in_physics(arm):
     """A capsule (radius 0.03 m, half length 0.2 m) turns at 0.5 rad/s (its ends at 0.1 m/s) about a vertical axis
@@ -185,17 +169,17 @@ def test_seven_joint_arm_keeps_clear_of_a_spinning_capsule_in_physics(arm):
     centre = state.segments()[3, 0] + np.array([-0.15, 0.2, 0.0])
     axis = np.array([0.0, 0.0, 1.0]) * 0.5  # [rad/s]
     start = np.array([1.0, 0.0, 0.0]) * (np.pi / 2)  # lying along the world's y, towards the arm
-    model = obstacles_scene(MODEL, [("capsule", (0.03, 0.2, 0.0), centre, _quat(start))])
+    model = obstacles_scene(MODEL, [("capsule", (0.03, 0.2, 0.0), centre, quaternion(start))])
     robot = MujocoRobot(model, "ee", velocity=[2.175] * 4 + [2.61] * 3)
     d = 0.05
     params = Params(safety_distance=d)
     controller = GenericController(robot, params, make_solver("qp", params), home,
                                    MujocoGeomDistance(robot, ["obstacle0"]))
-    base = _quat(start)
+    base = quaternion(start)
 
     def spinning(t):
         q = np.zeros(4)
-        mujoco.mju_mulQuat(q, _quat(axis * t), base)
+        mujoco.mju_mulQuat(q, quaternion(axis * t), base)
         return centre[None], np.zeros((1, 3)), np.zeros((1, 3)), q[None], axis[None]
 
     log = run_physics(controller, model, _circle(state.tip()), spinning, duration=PERIOD)

@@ -25,6 +25,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from armsim.sim.generic_run import quaternion
+from armsim.sim.portable import facing_base, tip_circle
+
 KINDS = ("sphere", "capsule", "cylinder", "box", "ellipsoid")
 CLEARANCE = 0.05
 COLUMNS = ("episode", "seed", "n_obstacles", "kinds", "speeds", "collision", "contact_steps", "first_contact_time",
@@ -54,20 +57,10 @@ def _size(kind: str, rng) -> tuple[float, float, float]:
     return tuple(rng.uniform(0.02, 0.08, 3)) if kind == "box" else tuple(rng.uniform(0.03, 0.07, 3))
 
 
-def _quat(axis_angle) -> np.ndarray:
-    q = np.zeros(4)
-    angle = float(np.linalg.norm(axis_angle))
-    mujoco.mju_axisAngle2Quat(q, np.asarray(axis_angle) / angle if angle > 0 else np.array([1.0, 0.0, 0.0]), angle)
-    return q
-
-
 def draw_episode(seed: int, index: int, tip: np.ndarray, base: np.ndarray) -> dict:
     """The random episode ``index`` of ``seed`` for an arm whose start tip is ``tip`` and base ``base`` (3,)."""
     rng = np.random.default_rng([seed, index])
-    out = tip - base
-    out[2] = 0.0
-    out /= max(np.linalg.norm(out), 1e-9)
-    across = np.array([-out[1], out[0], 0.0])
+    out, across = facing_base(tip, base)
     tilt = rng.uniform(-np.pi / 4, np.pi / 4)
     up = np.cos(tilt) * np.array([0.0, 0.0, 1.0]) + np.sin(tilt) * out
     radius = rng.uniform(0.05, 0.12)
@@ -83,20 +76,12 @@ def draw_episode(seed: int, index: int, tip: np.ndarray, base: np.ndarray) -> di
         if kind != "sphere":
             spin *= rng.uniform(0.0, 1.0) / np.linalg.norm(spin)
         obstacles.append({"kind": kind, "size": _size(kind, rng), "start": target - 0.35 * direction,
-                          "velocity": speed * direction, "orientation": _quat(rng.normal(size=3)), "spin": spin})
-    return {"radius": radius, "across": across, "up": up, "centre": centre, "obstacles": obstacles}
+                          "velocity": speed * direction, "orientation": quaternion(rng.normal(size=3)), "spin": spin})
+    return {"start": tip, "radius": radius, "across": across, "up": up, "centre": centre, "obstacles": obstacles}
 
 
 def _path(episode: dict):
-    centre, across, up, radius = episode["centre"], episode["across"], episode["up"], episode["radius"]
-    w = 2 * np.pi / 8.0
-
-    def path(t):
-        c, s = np.cos(w * t), np.sin(w * t)
-        return (centre + radius * (c * across + s * up), radius * w * (-s * across + c * up),
-                -radius * w * w * (c * across + s * up))
-
-    return path
+    return tip_circle(episode["start"], episode["across"], episode["up"], episode["radius"])[0]
 
 
 def run_arm_episode(task: ArmEpisodeTask) -> dict:
@@ -143,7 +128,7 @@ def run_arm_episode(task: ArmEpisodeTask) -> dict:
     def moving(t):
         quats = np.zeros((len(obstacles), 4))
         for k in range(len(obstacles)):
-            mujoco.mju_mulQuat(quats[k], _quat(spin[k] * t), base_quats[k])
+            mujoco.mju_mulQuat(quats[k], quaternion(spin[k] * t), base_quats[k])
         return starts + t * velocity, velocity, np.zeros_like(velocity), quats, spin
 
     params = Params(safety_distance=CLEARANCE)
