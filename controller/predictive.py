@@ -11,7 +11,8 @@ kinematics are linearised about the previous plan, shifted):
   predicted by a :class:`Predictor` (by default extrapolated from their position, velocity and acceleration now,
   never their future path); the margin is a share of how far the obstacle is predicted to move;
 - the distance rows are soft (DAQP's soft constraints, each with its own violation, weighed far above the rest),
-  so that a plan always exists; the joint rows are hard;
+  so that a plan always exists; the joint rows are hard; a plan that cannot keep them is compared with two escape
+  plans that care little for the path, and the one that keeps the distances best is followed;
 - the cost: the tip on the path (weighted), joints kept out of a band near their limits while a moving obstacle is
   near, the pose drawn to ``q_home`` (repetitive motion), small accelerations, and a small joint velocity at the
   horizon's end.
@@ -79,6 +80,12 @@ class HorizonSettings:
         blend_time: time to blend between the path and the plan's tip [s].
         first_iterations: linearisation passes of the first plan.
         iterations: linearisation passes of every later plan.
+        escape: when a plan cannot keep its distances (its slack above ``escape_slack`` [m]), solve two escape
+            plans with the tracking weight cut to ``escape_tracking_weight`` [1/m^2] (``escape_iterations``
+            linearisation passes each), one from the plan's own accelerations, one from none and without the
+            proximal term, and follow whichever of the three keeps the distances best. A sequential QP is local:
+            the way out may lie in another basin than the plan that tracks. On the default sweep (seed 0, 200
+            episodes, network) the escapes took the collisions from 62 to 47; see docs/safety.md.
     """
 
     horizon: float = 2.0
@@ -103,14 +110,19 @@ class HorizonSettings:
     blend_time: float = 0.1
     first_iterations: int = 3
     iterations: int = 1
+    escape: bool = True
+    escape_slack: float = 0.01
+    escape_tracking_weight: float = 10.0
+    escape_iterations: int = 2
 
     def __post_init__(self) -> None:
         check_numbers(self, "horizon setting", positive=("horizon", "blend_time", "softness"),
                       non_negative=("margin", "spread", "detection", "band", "tracking_weight",
                                     "cornered_tracking_weight", "band_weight", "posture_weight",
                                     "acceleration_weight", "proximal_weight", "terminal_weight",
-                                    "distance_scale", "follow_stiffness", "give_up", "give_up_window"),
-                      counts=("intervals", "replan_steps", "first_iterations", "iterations"))
+                                    "distance_scale", "follow_stiffness", "give_up", "give_up_window",
+                                    "escape_slack", "escape_tracking_weight"),
+                      counts=("intervals", "replan_steps", "first_iterations", "iterations", "escape_iterations"))
 
 
 class Predictor:
@@ -226,9 +238,11 @@ class HorizonPlanner:
         self.nv = N * n  # the accelerations
         self._joint_rows = np.vstack([self.S, self.V])
         self.previous: Plan | None = None
+        self.escapes = 0
 
     def reset(self) -> None:
         self.previous = None
+        self.escapes = 0
 
     def _guess(self, t: float) -> np.ndarray:
         """(N, n) accelerations to linearise about: the previous plan's, shifted to ``t`` (zero past it)."""
@@ -257,10 +271,29 @@ class HorizonPlanner:
             plan = self._solve(t, q, dq, centres, spread, moving, guess)
             if plan.ok:
                 guess = plan.acc
+        if self.settings.escape and plan is not None and plan.ok and plan.slack > self.settings.escape_slack:
+            plan = self._escape(t, q, dq, centres, spread, moving, guess, plan)
         self.previous = plan
         return plan
 
-    def _solve(self, t, q, dq, centres, spread, moving, guess) -> Plan:
+    def _escape(self, t, q, dq, centres, spread, moving, guess, plan: Plan) -> Plan:
+        """The plan that keeps the distances best, of ``plan`` and two escapes: plans with the tracking weight cut to
+        ``escape_tracking_weight``, one linearised about ``guess``, one about no acceleration at all and without the
+        proximal term (so that it may find a way out in another direction than the plans before)."""
+        s, first = self.settings, plan
+        for start, proximal in ((guess, None), (np.zeros_like(guess), 0.0)):
+            alt = None
+            for _ in range(s.escape_iterations):
+                alt = self._solve(t, q, dq, centres, spread, moving, start, tracking_cap=s.escape_tracking_weight,
+                                  proximal=proximal)
+                if alt.ok:
+                    start = alt.acc
+            if alt is not None and alt.ok and alt.slack < plan.slack - 1e-3:
+                plan = alt
+        self.escapes += plan is not first
+        return plan
+
+    def _solve(self, t, q, dq, centres, spread, moving, guess, tracking_cap=None, proximal=None) -> Plan:
         s, p = self.settings, self.params
         n, N, nv = self.n, self.N, self.nv
         K = centres.shape[1]
@@ -283,10 +316,12 @@ class HorizonPlanner:
         near = (dist < p.safety_distance + s.detection) & p.avoidance
         beyond = (np.abs(qbar.ravel()) > s.band) & bool(near[:, :, moving].any())
         tracking = min(s.tracking_weight, s.cornered_tracking_weight) if beyond.any() else s.tracking_weight
+        if tracking_cap is not None:
+            tracking = min(tracking, tracking_cap)
         blocks.append((tracking, tip, tip_offset))
         blocks.append((s.posture_weight, self.S, (free - self.q_home[None, :]).ravel()))
         blocks.append((s.acceleration_weight, np.eye(N * n), np.zeros(N * n)))
-        blocks.append((s.proximal_weight, np.eye(N * n), -guess.ravel()))
+        blocks.append((s.proximal_weight if proximal is None else proximal, np.eye(N * n), -guess.ravel()))
         blocks.append((s.terminal_weight, self.V[-n:], dq.copy()))
         if beyond.any():
             edge = np.sign(qbar.ravel()[beyond]) * s.band
@@ -404,9 +439,10 @@ class PredictiveController(Controller):
         return crossed
 
     def diagnostics(self) -> dict:
-        """Counts for the run's summary: plans made, failed, needing slack; steps following the plan's tip."""
+        """Counts for the run's summary: plans made, failed, needing slack; steps following the plan's tip; plans
+        replaced by an escape."""
         return {"plans": self.plans, "plans_failed": self.plans_failed, "plans_needing_slack": self.plans_slack,
-                "tracking_given_up_steps": self.gave_up_steps}
+                "tracking_given_up_steps": self.gave_up_steps, "plan_escapes": self.planner.escapes}
 
 
 #: Controllers that plan over a horizon (they need the path, and may take a predictor).

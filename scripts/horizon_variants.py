@@ -1,0 +1,74 @@
+"""The predictive controller with other plan settings, over the default sweep's episodes: which settings matter.
+
+    python scripts/horizon_variants.py '{"escape": false}' --episodes 200 --seed 0 --solver rnn
+    python scripts/horizon_variants.py '{"escape": false}' --predictor true    # knows the obstacles' future
+
+The first argument is a JSON object of :class:`~armsim.controller.predictive.HorizonSettings` fields. Each episode
+runs in MuJoCo physics as in ``armsim stress`` (same episodes, same safety distance); a collision is any
+arm-obstacle contact. ``--predictor true`` gives the plan the obstacles' true future (the certifier's predictor),
+to tell a prediction error from a planning one. Prints the collision count and the colliding episodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+import warnings
+from concurrent.futures import ProcessPoolExecutor
+
+from armsim.controller.errors import ArmSimError
+
+
+def _run(job) -> tuple[int, bool]:
+    seed, index, settings, solver, predictor = job
+    from armsim.controller import Params
+    from armsim.controller.predictive import HorizonSettings
+    from armsim.sim.run import run_scenario
+    from armsim.sim.scenarios import RunOptions
+    from armsim.sim.stress.certify import TrueFuture
+    from armsim.sim.stress.episodes import StressConfig, make_episode
+
+    config = StressConfig()
+    scenario = make_episode(seed, index, config).scenario
+    options = RunOptions(mode="physics", solver=solver, controller="predictive")
+    future = TrueFuture(scenario.obstacles) if predictor == "true" else None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = run_scenario(scenario, options, params=Params(safety_distance=config.safety_distance),
+                              predictor=future, settings=dataclasses.replace(HorizonSettings(), **settings))
+    return index, result.summary["contact_steps"] > 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("settings", help="JSON object of HorizonSettings fields, e.g. '{\"escape\": false}'")
+    parser.add_argument("--episodes", type=int, default=200)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--solver", default="rnn", choices=("rnn", "qp"))
+    parser.add_argument("--predictor", default="extrapolate", choices=("extrapolate", "true"))
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args(argv)
+    try:
+        settings = json.loads(args.settings)
+        from armsim.controller.predictive import HorizonSettings
+
+        dataclasses.replace(HorizonSettings(), **settings)
+    except (ValueError, TypeError, ArmSimError) as exc:
+        print(f"horizon_variants: bad settings {args.settings!r}: {exc}", file=sys.stderr)
+        return 2
+    start = time.perf_counter()
+    jobs = [(args.seed, i, settings, args.solver, args.predictor) for i in range(args.episodes)]
+    with ProcessPoolExecutor(args.workers) as pool:
+        results = list(pool.map(_run, jobs))
+    collided = [index for index, hit in results if hit]
+    print(f"{json.dumps(settings)} {args.solver} predictor={args.predictor}: collisions in {len(collided)} of "
+          f"{len(results)} episodes ({time.perf_counter() - start:.0f} s)")
+    print("episodes:", " ".join(map(str, collided)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
