@@ -12,7 +12,6 @@ to tell a prediction error from a planning one. Prints the collision count and t
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 import time
@@ -38,7 +37,7 @@ def _run(job) -> tuple[int, bool]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         result = run_scenario(scenario, options, params=Params(safety_distance=config.safety_distance),
-                              predictor=future, settings=dataclasses.replace(HorizonSettings(), **settings))
+                              predictor=future, settings=HorizonSettings(**settings))
     return index, result.summary["contact_steps"] > 0
 
 
@@ -55,7 +54,7 @@ def main(argv=None) -> int:
         settings = json.loads(args.settings)
         from armsim.controller.predictive import HorizonSettings
 
-        dataclasses.replace(HorizonSettings(), **settings)
+        HorizonSettings(**settings)
     except (ValueError, TypeError, ArmSimError) as exc:
         print(f"horizon_variants: bad settings {args.settings!r}: {exc}", file=sys.stderr)
         return 2

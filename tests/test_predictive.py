@@ -146,15 +146,13 @@ def test_an_escape_plan_saves_an_episode_the_tracking_plan_loses():
     """Episode 3 of the default sweep (seed 0): obstacles close in on an arm near its limits. The plan that tracks
     cannot keep its distances; without the escape plans the arm is hit, with them (the default) it keeps clear of
     contact and of its limits. (This episode is certified avoidable: docs/safety.md.)"""
-    import dataclasses
-
     scenario = make_episode(0, 3, StressConfig()).scenario.with_changes(duration=7.0)  # first contact at 6 s
 
     def run(escape: bool):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             return run_scenario(scenario, RunOptions(controller="predictive", solver="rnn"),
-                                settings=dataclasses.replace(HorizonSettings(), escape=escape))
+                                settings=HorizonSettings(escape=escape))
 
     lost, saved = run(False).summary, run(True).summary
     assert lost["contact_steps"] > 0 and lost["controller_diagnostics"]["plan_escapes"] == 0
