@@ -29,6 +29,8 @@ class Pairs:
             that gives ``rate`` and ``drift`` gives in ``sliding`` the correction its drift contains [m/s^2].)
         rate, drift: (P,) ``D'`` [m/s] and ``D''`` less ``n^T J ddq`` [m/s^2], where the query computed them
             itself (a query of any primitive shapes, :mod:`controller.surfaces`); None otherwise.
+        row: (P, n) ``n^T J`` of each pair's nearest link point, where the query computed it (else the builder
+            takes the robot's point Jacobian); None otherwise.
     """
 
     link: np.ndarray
@@ -40,6 +42,7 @@ class Pairs:
     direction: np.ndarray | None = None
     rate: np.ndarray | None = None
     drift: np.ndarray | None = None
+    row: np.ndarray | None = None
 
 
 class DistanceQuery(ABC):

@@ -39,8 +39,13 @@ def barrier_rows(state: RobotState, pairs: Pairs, vel: np.ndarray, acc: np.ndarr
     """(G, h, rate): ``G ddq <= h`` for every pair, and each row's ``h'`` [m/s]; ``vel``, ``acc`` (K, 3) are the
     obstacles' velocities and accelerations."""
     P, n = pairs.distance.size, state.q.size
-    G, h, rate = np.empty((P, n)), np.empty(P), np.empty(P)
     k1, k2, d = params.k1, params.k2, params.safety_distance
+    if pairs.drift is not None and pairs.row is not None:  # the query's own rates and rows, for every pair
+        h = (k1 + k2) * pairs.rate + k1 * k2 * (pairs.distance - d) + pairs.drift
+        if params.barrier == "paper":  # the material points' own second derivative: no sliding
+            h = h + pairs.sliding
+        return -pairs.row, h, pairs.rate.copy()
+    G, h, rate = np.empty((P, n)), np.empty(P), np.empty(P)
     for row in range(P):
         link, k = int(pairs.link[row]), int(pairs.obstacle[row])
         point, normal = pairs.point[row], pairs.normal[row]

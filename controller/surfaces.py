@@ -14,8 +14,8 @@ minimum (envelope theorem)::
 
 where ``f_tt = n . (a_A - a_B) + |P (v_A - v_B)|^2 / D`` is the material points' own second derivative
 (``P = I - n n^T``) and the second term is what the sliding of the nearest points takes off. The feature
-parametrisations are analytic; their first and second derivatives in ``s`` are taken by central differences of
-the parametrisation (smooth: accurate to about 1e-9), never of a distance.
+parametrisations and their first and second derivatives in ``s`` are analytic (never a difference of a
+distance).
 
 The materials' motion comes from callables, so the same code serves a robot's link (velocity ``J dq``, acceleration
 ``Jdot dq`` at ``ddq = 0``: the row's ``n^T J ddq`` part is added by the caller) and a rigid obstacle.
@@ -37,7 +37,6 @@ KINDS = ("sphere", "capsule", "cylinder", "box", "ellipsoid")
 #: A point is on a face, an edge or a rim when within this of it [m] (MuJoCo's nearest points on its analytic
 #: pairs are exact to rounding; on its convex solver to its tolerance).
 FEATURE_TOLERANCE = 1e-6
-_STEP = 1e-5  # for the parametrisations' derivatives [m or rad]
 
 
 @dataclass(frozen=True)
@@ -70,85 +69,72 @@ class Motion:
     omega: np.ndarray
 
 
+def cross(a, b) -> np.ndarray:
+    """The cross product of two 3-vectors (``np.cross`` is general and several times slower on one pair)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def skew(a) -> np.ndarray:
+    """(3, 3) matrix of ``x -> a x x``."""
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
 def rigid_motion(origin, velocity, acceleration, omega, alpha=(0.0, 0.0, 0.0)) -> Motion:
     """A rigid body's motion from its origin's velocity and acceleration and its angular velocity and
     acceleration (world frame)."""
     origin, v, a = (np.asarray(x, dtype=float) for x in (origin, velocity, acceleration))
     w, al = np.asarray(omega, dtype=float), np.asarray(alpha, dtype=float)
-    return Motion(velocity=lambda x: v + np.cross(w, x - origin),
-                  acceleration=lambda x: a + np.cross(al, x - origin) + np.cross(w, np.cross(w, x - origin)),
+    if not (w.any() or al.any()):  # a translating body: every point moves alike
+        return Motion(velocity=lambda x: v, acceleration=lambda x: a, omega=w)
+    return Motion(velocity=lambda x: v + cross(w, x - origin),
+                  acceleration=lambda x: a + cross(al, x - origin) + cross(w, cross(w, x - origin)),
                   omega=w)
 
 
-def _feature(shape: Primitive, core_local: np.ndarray):
-    """The feature of ``shape``'s core at the local point ``core_local``: ``x(s) -> local point`` with
-    ``x(0) = core_local``, and its number of free parameters."""
+def _feature(shape: Primitive, core_local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The feature of ``shape``'s core at the local point ``core_local``, as the derivatives of its
+    parametrisation ``x(s)`` (local frame, ``x(0) = core_local``) at ``s = 0``: ``(dx/ds (3, k), d2x/ds2 (3, k,
+    k))`` for its ``k`` free parameters (all analytic)."""
     p = np.asarray(core_local, dtype=float)
-    kind, size = shape.kind, np.asarray(shape.size, dtype=float)
+    kind, size = shape.kind, shape.size
     tol = FEATURE_TOLERANCE
     if kind == "sphere":
-        return (lambda s: np.zeros(3)), 0
-    if kind == "capsule":
-        half = size[1]
-        if abs(p[2]) >= half - tol:
-            return (lambda s: np.array([0.0, 0.0, np.sign(p[2]) * half])), 0
-        return (lambda s: np.array([0.0, 0.0, p[2] + s[0]])), 1
-    if kind == "box":
-        on = [abs(abs(p[i]) - size[i]) < tol for i in range(3)]
-        free = [i for i in range(3) if not on[i]]
-        corner = np.where(on, np.sign(p) * size, p)
-
-        def box_point(s, free=free, corner=corner):
-            x = corner.copy()
-            for j, axis in enumerate(free):
-                x[axis] += s[j]
-            return x
-
-        return box_point, len(free)
+        return _NONE
+    if kind == "capsule":  # the segment along z, or one of its ends
+        return _NONE if abs(p[2]) >= size[1] - tol else (_AXES[:, 2:], np.zeros((3, 1, 1)))
+    if kind == "box":  # free along every axis whose face the point is not on: a face, an edge or a corner
+        free = [i for i in range(3) if abs(abs(p[i]) - size[i]) >= tol]
+        return _AXES[:, free], np.zeros((3, len(free), len(free)))
     if kind == "cylinder":
         radius, half = size[0], size[1]
         on_side = abs(np.hypot(p[0], p[1]) - radius) < tol
         on_cap = abs(abs(p[2]) - half) < tol
+        if not on_side:  # a cap's inside: free in x and y
+            return _AXES[:, :2], np.zeros((3, 2, 2))
         theta = np.arctan2(p[1], p[0])
-        if on_side and on_cap:  # the rim
-            z = np.sign(p[2]) * half
-            return (lambda s: np.array([radius * np.cos(theta + s[0]), radius * np.sin(theta + s[0]), z])), 1
-        if on_side:
-            return (lambda s: np.array([radius * np.cos(theta + s[0]), radius * np.sin(theta + s[0]),
-                                        p[2] + s[1]])), 2
-        return (lambda s: np.array([p[0] + s[0], p[1] + s[1], p[2]])), 2
-    # ellipsoid: the surface point along a direction u, moved in the plane normal to u0
-    radii = size[:3]
+        c, si = np.cos(theta), np.sin(theta)
+        around = np.array([-radius * si, radius * c, 0.0])  # d/dtheta of (r cos, r sin, z)
+        inward = np.array([-radius * c, -radius * si, 0.0])  # d2/dtheta2
+        if on_cap:  # the rim: the angle alone
+            return around[:, None], inward[:, None, None]
+        d2 = np.zeros((3, 2, 2))
+        d2[:, 0, 0] = inward
+        return np.column_stack([around, _AXES[:, 2]]), d2  # the side: angle and height
+    # ellipsoid: x(s) = radii * u / |u| with u = u0 + s1 e1 + s2 e2 (u0 the unit direction of p / radii, e1, e2
+    # unit and normal to it and each other): at s = 0, d(u/|u|)/ds_i = e_i and d2(u/|u|)/ds_i ds_j = -u0 delta_ij.
+    radii = np.asarray(size[:3], dtype=float)
     u0 = p / radii
-    u0 = u0 / np.linalg.norm(u0)
-    e1 = np.cross(u0, [1.0, 0.0, 0.0] if abs(u0[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(u0, e1)
-
-    def ellipsoid_point(s):
-        u = u0 + s[0] * e1 + s[1] * e2
-        return radii * u / np.linalg.norm(u)
-
-    return ellipsoid_point, 2
+    u0 = u0 / np.sqrt(u0 @ u0)
+    e1 = cross(u0, [1.0, 0.0, 0.0] if abs(u0[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.sqrt(e1 @ e1)
+    e2 = cross(u0, e1)
+    d2 = np.zeros((3, 2, 2))
+    d2[:, 0, 0] = d2[:, 1, 1] = -radii * u0
+    return np.column_stack([radii * e1, radii * e2]), d2
 
 
-def _derivatives(x, k: int):
-    """(dx/ds (3, k), d2x/ds2 (3, k, k)) at s = 0 by central differences."""
-    h = _STEP
-    d1 = np.zeros((3, k))
-    d2 = np.zeros((3, k, k))
-    zero = np.zeros(k)
-    x0 = x(zero)
-    for i in range(k):
-        ei = np.zeros(k)
-        ei[i] = h
-        d1[:, i] = (x(ei) - x(-ei)) / (2 * h)
-        d2[:, i, i] = (x(ei) - 2 * x0 + x(-ei)) / (h * h)
-        for j in range(i):
-            ej = np.zeros(k)
-            ej[j] = h
-            d2[:, i, j] = d2[:, j, i] = (x(ei + ej) - x(ei - ej) - x(-ei + ej) + x(-ei - ej)) / (4 * h * h)
-    return d1, d2
+_AXES = np.eye(3)
+_NONE = (np.zeros((3, 0)), np.zeros((3, 0, 0)))
 
 
 @dataclass(frozen=True)
@@ -184,32 +170,31 @@ def distance_rates(a: Primitive, b: Primitive, surface_a, surface_b, motion_a: M
     """
     surface_a, surface_b = np.asarray(surface_a, dtype=float), np.asarray(surface_b, dtype=float)
     gap = surface_a - surface_b
-    surface = float(np.linalg.norm(gap))
+    surface = float(np.sqrt(gap @ gap))
     if surface <= 0.0:
         raise InvalidParameterError("the primitives touch or overlap: no distance rates")
     n = gap / surface
     core_a, core_b = surface_a + a.rho * n, surface_b - b.rho * n
-    f = float(np.linalg.norm(core_a - core_b))
-    P = np.eye(3) - np.outer(n, n)
+    between = core_a - core_b
+    f = float(np.sqrt(between @ between))
     dv = motion_a.velocity(core_a) - motion_b.velocity(core_b)
     rate = float(n @ dv)
-    f_tt = float(n @ (motion_a.acceleration(core_a) - motion_b.acceleration(core_b))) + float(dv @ P @ dv) / f
+    across = dv - rate * n  # P dv, P = I - n n^T
+    f_tt = float(n @ (motion_a.acceleration(core_a) - motion_b.acceleration(core_b))) + float(across @ across) / f
     correction = 0.0
-    xa, ka = _feature(a, a.rotation.T @ (core_a - a.position)) if sliding else (None, 0)
-    xb, kb = _feature(b, b.rotation.T @ (core_b - b.position)) if sliding else (None, 0)
-    if ka + kb:
-        k = ka + kb
-        da1, da2 = _derivatives(xa, ka) if ka else (np.zeros((3, 0)), np.zeros((3, 0, 0)))
-        db1, db2 = _derivatives(xb, kb) if kb else (np.zeros((3, 0)), np.zeros((3, 0, 0)))
-        # Columns of dDelta/ds (world): A's parameters with +, B's with -.
-        ds = np.hstack([a.rotation @ da1, -(b.rotation @ db1)])  # (3, k)
-        dts = np.hstack([np.cross(motion_a.omega, (a.rotation @ da1).T).T,
-                         -np.cross(motion_b.omega, (b.rotation @ db1).T).T])  # d/ds of dDelta/dt
-        dss = np.zeros((3, k, k))
-        dss[:, :ka, :ka] = np.einsum("ij,jkl->ikl", a.rotation, da2)
-        dss[:, ka:, ka:] = -np.einsum("ij,jkl->ikl", b.rotation, db2)
-        f_ts = n @ dts + (P @ dv) @ ds / f  # (k,)
-        f_ss = ds.T @ P @ ds / f + np.einsum("i,ikl->kl", n, dss)  # (k, k)
-        correction = float(f_ts @ np.linalg.lstsq(f_ss, f_ts, rcond=1e-10)[0])
+    if sliding:
+        da1, da2 = _feature(a, a.rotation.T @ (core_a - a.position))
+        db1, db2 = _feature(b, b.rotation.T @ (core_b - b.position))
+        ka, kb = da1.shape[1], db1.shape[1]
+        if ka + kb:
+            # Columns of dDelta/ds (world): A's parameters with +, B's with -; and their d/dt.
+            wa, wb = a.rotation @ da1, b.rotation @ db1
+            ds = np.hstack([wa, -wb])  # (3, k)
+            dts = np.hstack([skew(motion_a.omega) @ wa, -(skew(motion_b.omega) @ wb)])
+            f_ts = n @ dts + across @ ds / f  # (k,)
+            f_ss = (ds.T @ ds - np.outer(n @ ds, n @ ds)) / f  # ds^T P ds / f
+            f_ss[:ka, :ka] += np.einsum("i,ikl->kl", a.rotation.T @ n, da2)  # n . d2(Delta)/ds2, block by block
+            f_ss[ka:, ka:] -= np.einsum("i,ikl->kl", b.rotation.T @ n, db2)
+            correction = float(f_ts @ np.linalg.lstsq(f_ss, f_ts, rcond=1e-10)[0])
     return DistanceRates(distance=surface, rate=rate, drift=f_tt - correction, normal=n, point_a=core_a,
                          point_b=core_b, sliding=correction)

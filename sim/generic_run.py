@@ -151,7 +151,7 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
     obstacle_geoms = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"obstacle{k}")
                       for k in range(model.nmocap)]
     mocap = [model.body_mocapid[model.geom_bodyid[g]] for g in obstacle_geoms]
-    links = set(robot.link_geoms.tolist())
+    link_geoms = np.asarray(robot.link_geoms)
     q_ref, dq_ref = controller.q_home.copy(), np.zeros(robot.n)
     steps = int(round(duration / dt)) + 1
     m = len(robot.tip_axes)
@@ -188,9 +188,11 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
             log.nearest_link[k] = link
             log.mj_distance[k] = mujoco.mj_geomDistance(model, data, int(robot.link_geoms[link]),
                                                         int(obstacle_geoms[obstacle]), 1.0, fromto)
-        log.contacts[k] = sum(1 for c in data.contact[:data.ncon]
-                              if (c.geom1 in links) != (c.geom2 in links)
-                              and {c.geom1, c.geom2} & set(obstacle_geoms))
+        if data.ncon:
+            pair = data.contact.geom[:data.ncon]  # (ncon, 2)
+            on_link, on_obstacle = np.isin(pair, link_geoms), np.isin(pair, obstacle_geoms)
+            log.contacts[k] = int(np.count_nonzero((on_link[:, 0] & on_obstacle[:, 1])
+                                                   | (on_obstacle[:, 0] & on_link[:, 1])))
         log.status.append(result.status)
         q_ref = q_ref + dq_ref * dt + 0.5 * ddq * dt * dt
         dq_ref = dq_ref + ddq * dt

@@ -1,7 +1,8 @@
 """MuJoCo's geom-pair distance as a :class:`~controller.distance.DistanceQuery`: for every link geom of a
 :class:`~sim.mujoco_robot.MujocoRobot` and every obstacle geom (on a mocap body), ``mj_geomDistance`` gives the
 distance surface to surface and the nearest points; :func:`~controller.surfaces.distance_rates` gives its first and
-second derivatives with the nearest points sliding over both surfaces. The safety distance ``d`` is then a
+second derivatives with the nearest points sliding over both surfaces (here its compiled twin,
+:func:`~controller.surface_kernel.pair_rates`, in one compiled loop over the pairs). The safety distance ``d`` is then a
 clearance between surfaces.
 """
 
@@ -9,16 +10,23 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from armsim.controller.distance import DistanceQuery, Pairs
 from armsim.controller.errors import InvalidParameterError
-from armsim.controller.surfaces import Motion, Primitive, distance_rates, rigid_motion
+from armsim.controller.surface_kernel import pair_rates
+from armsim.controller.surfaces import KINDS, Primitive
+from armsim.sim import mjc
 from armsim.sim.mujoco_robot import MujocoRobot, MujocoRobotState
 
 #: MuJoCo's geom types by this project's primitive names.
 KIND = {int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere", int(mujoco.mjtGeom.mjGEOM_CAPSULE): "capsule",
         int(mujoco.mjtGeom.mjGEOM_CYLINDER): "cylinder", int(mujoco.mjtGeom.mjGEOM_BOX): "box",
         int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): "ellipsoid"}
+#: Index into :data:`~controller.surfaces.KINDS` of each MuJoCo geom type (-1: not supported).
+KIND_INDEX = np.full(int(mujoco.mjtGeom.mjNGEOMTYPES), -1, dtype=np.int64)
+for _type, _kind in KIND.items():
+    KIND_INDEX[_type] = KINDS.index(_kind)
 
 
 def _primitive(model, data, geom: int) -> Primitive:
@@ -58,35 +66,61 @@ class MujocoGeomDistance(DistanceQuery):
         self.mocap = [int(model.body_mocapid[model.geom_bodyid[g]]) for g in self.geoms]
         self.orientation = np.array([model.body_quat[model.geom_bodyid[g]] for g in self.geoms]).reshape(-1, 4)
         self.spin = np.zeros((len(self.geoms), 3)) if spin is None else np.asarray(spin, dtype=float).reshape(-1, 3)
-        self._fromto = np.zeros(6)
-
-    def _link_motion(self, state: MujocoRobotState, link: int) -> Motion:
-        return Motion(velocity=lambda x: state.point_jacobian(link, x) @ state.dq,
-                      acceleration=lambda x: state.point_jdot_dq(link, x), omega=state.angular_velocity(link))
+        self._pairs = np.array([(int(g_link), g, link, k) for link, g_link in enumerate(robot.link_geoms)
+                                for k, g in enumerate(self.geoms)], dtype=np.int64).reshape(-1, 4)
 
     def pairs(self, state: MujocoRobotState, centres, vel, acc) -> Pairs:
         robot = self.robot
         m, d = robot.model, robot.data
         centres = np.asarray(centres, dtype=float).reshape(-1, 3)
-        if centres.shape[0] != len(self.geoms):
-            raise InvalidParameterError(f"{centres.shape[0]} obstacle centres for {len(self.geoms)} obstacle geoms")
+        K, L = len(self.geoms), robot.n_links
+        if centres.shape[0] != K:
+            raise InvalidParameterError(f"{centres.shape[0]} obstacle centres for {K} obstacle geoms")
         for k, body in enumerate(self.mocap):
             d.mocap_pos[body] = centres[k]
             d.mocap_quat[body] = self.orientation[k]
         mujoco.mj_kinematics(m, d)  # the obstacles' poses (the arm's are unchanged)
-        link_index, obstacle_index, rows = [], [], []
-        for link, g_link in enumerate(robot.link_geoms):
-            a = _primitive(m, d, int(g_link))
-            motion_a = self._link_motion(state, link)
-            for k, g in enumerate(self.geoms):
-                distance = mujoco.mj_geomDistance(m, d, int(g_link), g, 10.0, self._fromto)
-                b = _primitive(m, d, g)
-                motion_b = rigid_motion(centres[k], vel[k], acc[k], self.spin[k])
-                rows.append(distance_rates(a, b, self._fromto[:3], self._fromto[3:], motion_a, motion_b,
-                                           sliding=distance < self.detection))
-                link_index.append(link)
-                obstacle_index.append(k)
-        return Pairs(link=np.array(link_index), obstacle=np.array(obstacle_index),
-                     distance=np.array([r.distance for r in rows]), point=np.array([r.point_a for r in rows]),
-                     normal=np.array([r.normal for r in rows]), rate=np.array([r.rate for r in rows]),
-                     drift=np.array([r.drift for r in rows]), sliding=np.array([r.sliding for r in rows]))
+        n = robot.n
+        motions = np.zeros((L + K, 5, 3))  # (origin, velocity, acceleration, omega, alpha) of links, obstacles
+        jo, jw = np.zeros((L, 3, n)), np.zeros((L, 3, n))
+        for link in range(L):
+            origin, jo[link], jw[link], a_o, alpha, w = state._frame(link)
+            motions[link] = origin, jo[link] @ state.dq, a_o, w, alpha
+        motions[L:, 0], motions[L:, 1], motions[L:, 2], motions[L:, 3] = centres, vel, acc, self.spin
+        out, rows = np.zeros((L * K, 14)), np.zeros((L * K, n))
+        _pair_rows(mjc.FUNCTIONS[mjc.GEOM_DISTANCE], *mjc.addresses(m, d), self._pairs, m.geom_type, m.geom_size,
+                   d.geom_xpos, d.geom_xmat, motions, jo, jw, self.detection, out, rows)
+        if np.any(out[:, 13]):
+            bad = self._pairs[int(np.argmax(out[:, 13]))]
+            raise InvalidParameterError(f"link geom {_name(m, int(bad[0]))!r} touches obstacle geom "
+                                        f"{_name(m, int(bad[1]))!r}: no distance rates")
+        return Pairs(link=np.repeat(np.arange(L), K), obstacle=np.tile(np.arange(K), L), distance=out[:, 0].copy(),
+                     point=out[:, 7:10].copy(), normal=out[:, 4:7].copy(), rate=out[:, 1].copy(),
+                     drift=out[:, 2].copy(), sliding=out[:, 3].copy(), row=rows)
+
+
+def _name(model, geom: int) -> str:
+    return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, geom) or f"#{geom}"
+
+
+@njit(cache=True)
+def _pair_rows(function, model, data, pairs, geom_type, geom_size, geom_xpos, geom_xmat, motions, jo, jw, detection,
+               out, rows):  # pragma: no cover - compiled
+    """Every pair ``(link geom, obstacle geom, link, obstacle)`` of ``pairs``: ``mj_geomDistance``, then
+    :func:`~controller.surface_kernel.pair_rates` into ``out`` (P, 14), and ``n^T J`` of the link's nearest point
+    into ``rows`` (P, n)."""
+    fromto = np.zeros(6)
+    L = jo.shape[0]
+    for p in range(pairs.shape[0]):
+        ga, gb, link, k = pairs[p, 0], pairs[p, 1], pairs[p, 2], pairs[p, 3]
+        distance = mjc.geom_distance(function, model, data, np.int32(ga), np.int32(gb), 10.0, fromto.ctypes.data)
+        pair_rates(KIND_INDEX[geom_type[ga]], geom_size[ga], geom_xpos[ga], geom_xmat[ga].reshape(3, 3),
+                   KIND_INDEX[geom_type[gb]], geom_size[gb], geom_xpos[gb], geom_xmat[gb].reshape(3, 3),
+                   fromto[:3].copy(), fromto[3:].copy(), motions[link], motions[L + k], distance < detection,
+                   out[p])
+        r = out[p, 7:10] - motions[link, 0]
+        normal = out[p, 4:7]
+        # n^T (J_o - [r]x J_w) = n^T J_o + (r x n)^T J_w
+        rn = np.array([r[1] * normal[2] - r[2] * normal[1], r[2] * normal[0] - r[0] * normal[2],
+                       r[0] * normal[1] - r[1] * normal[0]])
+        rows[p] = normal @ jo[link] + rn @ jw[link]

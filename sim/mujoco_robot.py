@@ -1,5 +1,5 @@
 """Any MJCF arm as a :class:`~controller.robot.Robot`: kinematics from MuJoCo (``mj_kinematics``, ``mj_comPos``,
-``mj_comVel``, then ``mj_jac`` and ``mj_jacDot`` at the points asked for).
+``mj_comVel``, then ``mj_jac`` and ``mj_jacDot`` at each body's origin, once per state).
 
 The arm is the chain of hinge and slide joints from the end effector (a site or a body) up to the world; every
 other joint of the model keeps its value of the model's reference pose (``qpos0``). Its collision links are the
@@ -15,6 +15,7 @@ import numpy as np
 from armsim.controller.errors import InvalidParameterError
 from armsim.controller.params import Params
 from armsim.controller.robot import JointLimits, Robot, RobotState
+from armsim.controller.surfaces import cross, skew
 
 _ARM_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 
@@ -99,8 +100,6 @@ class MujocoRobot(Robot):
             lower=np.where(limited, ranges[:, 0], -np.inf), upper=np.where(limited, ranges[:, 1], np.inf),
             velocity=np.broadcast_to(paper.dq_limit if velocity is None else velocity, (self.n,)),
             acceleration=np.broadcast_to(paper.ddq_limit if acceleration is None else acceleration, (self.n,)))
-        self._jacp = np.zeros((3, model.nv))
-        self._jacr = np.zeros((3, model.nv))
 
     def _below(self, body: int, first: int) -> bool:
         return hangs_from(self.model, body, first)
@@ -121,34 +120,52 @@ class MujocoRobot(Robot):
 
 
 class MujocoRobotState(RobotState):
-    """A :class:`MujocoRobot` at one ``(q, dq)``; valid until the robot's next :meth:`~MujocoRobot.state`."""
+    """A :class:`MujocoRobot` at one ``(q, dq)``; valid until the robot's next :meth:`~MujocoRobot.state`.
+
+    Each body's motion is read from MuJoCo once (``mj_jac`` and ``mj_jacDot`` at its frame's origin) and every
+    material point's follows from the rigid-body formulas, ``J_p = J_o - [p - o]x J_w`` and
+    ``Jdot_p dq = Jdot_o dq + alpha x r + w x (w x r)`` with ``r = p - o``, ``alpha = Jdot_w dq``.
+    """
 
     def __init__(self, robot: MujocoRobot, q: np.ndarray, dq: np.ndarray):
         self.robot, self.q, self.dq = robot, q, dq
         self.tip_link = -1  # the tip is on the end effector's body, not necessarily a link's
+        self._frames = {}
 
     def _body(self, link: int) -> int:
         r = self.robot
         return r.ee_body if link == -1 else int(r.link_bodies[link])
+
+    def _frame(self, link: int):
+        """(origin, J_o (3, n), J_w (3, n), Jdot_o dq, alpha, w) of ``link``'s body."""
+        body = self._body(link)
+        frame = self._frames.get(body)
+        if frame is None:
+            r = self.robot
+            origin = r.data.xpos[body].copy()
+            jacp, jacr = np.zeros((3, r.model.nv)), np.zeros((3, r.model.nv))
+            mujoco.mj_jac(r.model, r.data, jacp, jacr, origin, body)
+            jo, jw = jacp[:, r.dofs], jacr[:, r.dofs]
+            mujoco.mj_jacDot(r.model, r.data, jacp, jacr, origin, body)
+            frame = self._frames[body] = (origin, jo, jw, jacp[:, r.dofs] @ self.dq, jacr[:, r.dofs] @ self.dq,
+                                          jw @ self.dq)
+        return frame
 
     def tip(self) -> np.ndarray:
         r = self.robot
         return (r.data.site_xpos[r.ee_site] if r.ee_site >= 0 else r.data.xpos[r.ee_body]).copy()
 
     def point_jacobian(self, link, point) -> np.ndarray:
-        r = self.robot
-        mujoco.mj_jac(r.model, r.data, r._jacp, None, np.asarray(point, dtype=float), self._body(link))
-        return r._jacp[:, r.dofs].copy()
+        origin, jo, jw, _, _, _ = self._frame(link)
+        return jo - skew(np.asarray(point, dtype=float) - origin) @ jw
 
     def point_jdot_dq(self, link, point) -> np.ndarray:
-        r = self.robot
-        mujoco.mj_jacDot(r.model, r.data, r._jacp, None, np.asarray(point, dtype=float), self._body(link))
-        return r._jacp[:, r.dofs] @ self.dq
+        origin, _, _, acc, alpha, w = self._frame(link)
+        arm = np.asarray(point, dtype=float) - origin
+        return acc + cross(alpha, arm) + cross(w, cross(w, arm))
 
     def angular_velocity(self, link) -> np.ndarray:
-        r = self.robot
-        mujoco.mj_jac(r.model, r.data, None, r._jacr, r.data.xpos[self._body(link)], self._body(link))
-        return r._jacr[:, r.dofs] @ self.dq
+        return self._frame(link)[5].copy()
 
     def segments(self) -> np.ndarray:
         r = self.robot

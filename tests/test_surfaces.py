@@ -1,6 +1,6 @@
 """The distance between two moving primitives and its derivatives (controller/surfaces.py), against MuJoCo: along
 random rigid motions (translation, spin, both accelerating), the predicted first and second derivatives equal
-finite differences of ``mj_geomDistance`` in time."""
+finite differences of ``mj_geomDistance`` in time; the compiled twin of the rates agrees with them."""
 
 from __future__ import annotations
 
@@ -65,6 +65,8 @@ def _trial(model, data, kinds, rng):
     prims = [Primitive(kinds[i], SIZES[kinds[i]], b[0], b[1]) for i, b in enumerate(bodies)]
     motions = [rigid_motion(p0, v, a, w, alpha) for p0, _, v, a, w, alpha in bodies]
     rates = distance_rates(prims[0], prims[1], ends[:3], ends[3:], motions[0], motions[1])
+    _assert_compiled_agrees(prims, [np.array([p0, v, a, w, alpha]) for p0, _, v, a, w, alpha in bodies], ends,
+                            rates)
 
     def second(h):
         return (distance(h) - 2 * d0 + distance(-h)) / h ** 2
@@ -99,6 +101,25 @@ def test_predicted_second_derivative_equals_mujocos_finite_difference(kinds):
     assert slid >= 10, slid  # the nearest points slid in most trials: the correction was tested, not idle
 
 
+def _assert_compiled_agrees(prims, motions, ends, rates):
+    """The compiled twin (controller/surface_kernel.py) gives the same distance, rates and points, with and
+    without the sliding correction."""
+    from armsim.controller.surface_kernel import pair_rates
+    from armsim.controller.surfaces import KINDS
+
+    for sliding in (True, False):
+        out = np.zeros(14)
+        a, b = prims
+        pair_rates(KINDS.index(a.kind), np.array(a.size, dtype=float), a.position, a.rotation, KINDS.index(b.kind),
+                   np.array(b.size, dtype=float), b.position, b.rotation, ends[:3].copy(), ends[3:].copy(),
+                   motions[0], motions[1], sliding, out)
+        ref = rates if sliding else distance_rates(a, b, ends[:3], ends[3:], rigid_motion(*motions[0]),
+                                                   rigid_motion(*motions[1]), sliding=False)
+        np.testing.assert_allclose(out[:4], [ref.distance, ref.rate, ref.drift, ref.sliding], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(out[4:13], np.concatenate([ref.normal, ref.point_a, ref.point_b]), atol=1e-12)
+        assert out[13] == 0.0
+
+
 def test_a_material_point_pair_alone_misses_the_sliding():
     """Without the sliding correction the second derivative is wrong by far more than the tolerance: the test
     above can fail."""
@@ -122,3 +143,61 @@ def test_touching_primitives_and_unknown_kinds_are_refused():
     still = rigid_motion(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
     with pytest.raises(InvalidParameterError, match="touch"):
         distance_rates(a, a, np.zeros(3), np.zeros(3), still, still)
+
+
+def test_mujocos_geom_pair_query_equals_the_python_rates_on_the_seven_joint_arm():
+    """``MujocoGeomDistance`` (one compiled loop over the pairs) against ``distance_rates`` pair by pair, with the
+    links' motion from ``MujocoRobotState`` and the rows from its point Jacobians: random arm states, a moving
+    sphere, a spinning box and a spinning capsule."""
+    from armsim.sim.generic_run import obstacles_scene, quaternion
+    from armsim.sim.mujoco_distance import MujocoGeomDistance, _primitive
+    from armsim.sim.mujoco_robot import MujocoRobot
+    from tests.test_seven_dof_arm import MODEL
+
+    shapes = [("sphere", (0.05, 0.0, 0.0)), ("box", (0.1, 0.04, 0.03)), ("capsule", (0.03, 0.15, 0.0))]
+    rng = np.random.default_rng(11)
+    model = obstacles_scene(MODEL, [(kind, size, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)) for kind, size in shapes])
+    robot = MujocoRobot(model, "ee")
+    home = np.array(model.key("home").qpos)
+    query = MujocoGeomDistance(robot, [f"obstacle{k}" for k in range(3)])
+    near = 0
+    for _ in range(10):
+        q = np.clip(home + rng.uniform(-0.3, 0.3, 7), robot.limits.lower + 0.01, robot.limits.upper - 0.01)
+        state = robot.state(q, rng.uniform(-1.0, 1.0, 7))
+        tip = state.tip()
+        centres = tip + rng.uniform(-0.3, 0.3, (3, 3))
+        vel, acc = rng.uniform(-0.2, 0.2, (3, 3)), rng.uniform(-0.5, 0.5, (3, 3))
+        query.orientation = np.array([quaternion(rng.normal(size=3)) for _ in range(3)])
+        query.spin = rng.uniform(-1.0, 1.0, (3, 3))
+        try:
+            pairs = query.pairs(state, centres, vel, acc)
+        except InvalidParameterError:  # an obstacle drawn into a link
+            continue
+        m, d = robot.model, robot.data
+        for row in range(pairs.distance.size):
+            link, k = int(pairs.link[row]), int(pairs.obstacle[row])
+            ga, gb = int(robot.link_geoms[link]), query.geoms[k]
+            fromto = np.zeros(6)
+            mujoco.mj_geomDistance(m, d, ga, gb, 10.0, fromto)
+            origin = d.xpos[robot.link_bodies[link]]
+            jacobian = state.point_jacobian(link, origin)
+            motion_a = rigid_motion(origin, jacobian @ state.dq, state.point_jdot_dq(link, origin),
+                                    state.angular_velocity(link), _alpha(state, link))
+            ref = distance_rates(_primitive(m, d, ga), _primitive(m, d, gb), fromto[:3], fromto[3:], motion_a,
+                                 rigid_motion(centres[k], vel[k], acc[k], query.spin[k]),
+                                 sliding=pairs.distance[row] < query.detection)
+            got = [pairs.distance[row], pairs.rate[row], pairs.drift[row], pairs.sliding[row]]
+            np.testing.assert_allclose(got, [ref.distance, ref.rate, ref.drift, ref.sliding], rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(pairs.row[row], ref.normal @ state.point_jacobian(link, ref.point_a),
+                                       atol=1e-12)
+            near += pairs.distance[row] < query.detection
+    assert near >= 50, near  # most pairs took the sliding correction
+
+
+def _alpha(state, link):
+    """The link's angular acceleration at ``ddq = 0`` (``Jdot_w dq``), from MuJoCo."""
+    r = state.robot
+    jacr = np.zeros((3, r.model.nv))
+    body = int(r.link_bodies[link])
+    mujoco.mj_jacDot(r.model, r.data, None, jacr, r.data.xpos[body], body)
+    return jacr[:, r.dofs] @ state.dq
