@@ -122,6 +122,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_solver_options(compare)
     compare.add_argument("--duration", type=_positive_float, help="run length [s] (default: the scenario's)")
     compare.add_argument("--obstacles", choices=("solid", "ghost"), dest="obstacle_kind")
+    compare.add_argument("--model", help="with --ee: any arm's MJCF, for a portable scenario (default for those: "
+                         "models/seven_dof_arm/scene.xml)")
+    compare.add_argument("--ee", help="the end effector (site or body) of --model's arm")
     compare.add_argument("--force", action="store_true", help="overwrite an existing --video")
     compare.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_video_options(compare, required=True)
@@ -194,7 +197,7 @@ def cmd_list() -> int:
         print(f"  {scenario.name:16s} {scenario.duration:5.1f} s  {scenario.description}")
     from armsim.sim.portable import PORTABLE
 
-    print("portable scenarios (any arm: --model ARM.xml --ee NAME):")
+    print("portable scenarios (the seven-joint arm of models/seven_dof_arm, or any arm: --model ARM.xml --ee NAME):")
     for name, text in PORTABLE.items():
         print(f"  {name:18s} {text}")
     print("experiments:")
@@ -219,13 +222,19 @@ def _note_tracking_only(args) -> None:
               "(the summary says so)", file=sys.stderr)
 
 
-def cmd_run_arm(args) -> int:
-    """``armsim run NAME --model ARM.xml --ee EE``: a portable scenario on any arm (the generic path)."""
+def _resolve_arm(args) -> None:
+    """Check a portable scenario's arm options (``--model ARM.xml --ee NAME``, or neither: the seven-joint arm of
+    models/) and what the generic path cannot do yet; fills in the default arm."""
     from armsim.controller.errors import InvalidParameterError
-    from armsim.sim.portable import PORTABLE, run_portable
+    from armsim.sim.portable import DEFAULT_ARM, PORTABLE
 
-    if not args.model:
+    if args.ee and not args.model:
         raise InvalidParameterError("--ee needs --model ARM.xml (the arm's MJCF)")
+    if args.model and not args.ee:
+        raise InvalidParameterError(f"scenario {args.scenario!r} with --model needs --ee NAME (the arm's end "
+                                    "effector, a site or a body)")
+    if not args.model:  # the seven-joint arm of models/
+        args.model, args.ee = (str(x) for x in DEFAULT_ARM)
     if args.scenario not in PORTABLE:
         raise InvalidParameterError(f"scenario {args.scenario!r} with --ee: the portable ones are "
                                     f"{', '.join(PORTABLE)}")
@@ -235,6 +244,13 @@ def cmd_run_arm(args) -> int:
         raise InvalidParameterError(f"{', '.join(unsupported)} with --ee: not available yet on the generic path "
                                     "(docs/any_arm.md)")
     _check_solver_options(args)
+
+
+def cmd_run_arm(args) -> int:
+    """``armsim run NAME --model ARM.xml --ee EE``: a portable scenario on any arm (the generic path)."""
+    from armsim.sim.portable import run_portable
+
+    _resolve_arm(args)
     if args.video:
         from armsim.sim.render.encoding import check_video_request
 
@@ -265,7 +281,9 @@ def cmd_run_arm(args) -> int:
 
 
 def cmd_run(args) -> int:
-    if args.ee:
+    from armsim.sim.portable import PORTABLE
+
+    if args.ee or args.scenario in PORTABLE:
         return cmd_run_arm(args)
     from armsim.controller import make_solver
     from armsim.sim.output import new_out_dir, save_run
@@ -327,10 +345,37 @@ def cmd_render(args) -> int:
     return 0
 
 
+def cmd_compare_arm(args) -> int:
+    """``armsim compare NAME [--model ARM.xml --ee EE] --video FILE``: a portable scenario with and without
+    avoidance (a ghost arm), and their figure beside the video."""
+    from armsim.sim.portable import compare_portable
+    from armsim.sim.render.encoding import check_video_request
+
+    _resolve_arm(args)
+    check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        real, shadow, figure = compare_portable(args.scenario, args.model, args.ee, args.video, args.fps,
+                                                tuple(args.size), solver=args.solver, qp_solver=args.qp_solver,
+                                                mode=args.mode, duration=args.duration, controller=args.controller)
+    for label, s in (("with avoidance:   ", real), ("without avoidance:", shadow)):
+        print(f"{label} min clearance {s['min_distance']:.4f} m (d = {s['safety_distance']:g}), "
+              f"{s['contact_steps'] if s['contact_steps'] is not None else '-'} contact steps, tracking error "
+              f"after 1 s {1000 * s['max_tracking_error_after_1s']:.2f} mm, {s['joint_limit_violations']} steps "
+              "past a joint limit")
+    print(f"video: {real['video']['frames']} frames at {real['video']['fps']:g} fps -> {args.video}; "
+          f"figure -> {figure}")
+    return 0
+
+
 def cmd_compare(args) -> int:
+    from armsim.sim.portable import PORTABLE
     from armsim.sim.render.encoding import check_video_request
     from armsim.sim.run import run_scenario
     from armsim.sim.scenarios import get_scenario
+
+    if args.ee or args.scenario in PORTABLE:
+        return cmd_compare_arm(args)
 
     scenario = get_scenario(args.scenario)
     _check_solver_options(args)

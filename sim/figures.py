@@ -118,3 +118,58 @@ def pair_figure(path, runs: list[tuple[str, dict]], quantity: str, ylabel: str, 
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=8)
     return _save(fig, Path(path))
+
+
+def arm_run_figure(log: dict, summary: dict, path, baseline: dict | None = None) -> Path:
+    """One PNG of a run on any arm (``armsim run NAME --ee``): the clearance against ``d`` (the controller's and
+    MuJoCo's of the same pair), the tip's tracking error, each joint within its range (0 and 1 its limits), and
+    ``|q - q(0)|`` with the path's whole periods marked. ``baseline``, a log of the same scenario without avoidance
+    (``t``, ``tip``, ``tip_des``, and its MuJoCo clearance ``clearance`` at times ``clearance_t``), is drawn
+    dashed."""
+    plt = _pyplot()
+    t = log["t"]
+    d = summary["safety_distance"]
+    fig, axes = plt.subplots(4, 1, figsize=(7.5, 9), sharex=True)
+    ax = axes[0]
+    if np.isfinite(log["min_distance"]).any():
+        ax.plot(t, log["min_distance"], lw=1.2, label="clearance (controller)")
+    if "mj_distance" in log and np.isfinite(log["mj_distance"]).any():
+        ax.plot(t, log["mj_distance"], lw=0.8, ls=":", color="k", label="MuJoCo, same pair")
+    if baseline is not None and "clearance" in baseline:
+        ax.plot(baseline["clearance_t"], baseline["clearance"], lw=1, ls="--", color="tab:grey",
+                label="without avoidance")
+    ax.axhline(d, color="tab:red", ls="--", lw=0.8, label=f"d = {d:g} m")
+    ax.axhline(d - 0.002, color="tab:red", ls=":", lw=0.6)
+    finite = log["min_distance"][np.isfinite(log["min_distance"])]
+    ax.set_ylim(0.0, max(3 * d, min(float(finite.max()) if finite.size else 0.0, 0.4)))
+    ax.set_ylabel("clearance [m]")
+    ax.legend(fontsize=7, loc="upper right")
+    ax = axes[1]
+    ax.plot(t, 1e3 * np.linalg.norm(log["tip"] - log["tip_des"], axis=1), lw=1, label="with avoidance")
+    if baseline is not None:
+        ax.plot(baseline["t"], 1e3 * np.linalg.norm(baseline["tip"] - baseline["tip_des"], axis=1), lw=1, ls="--",
+                color="tab:grey", label="without avoidance")
+    ax.axhline(5.0, color="tab:red", ls=":", lw=0.6, label="5 mm")
+    ax.set_ylabel("tip error [mm]")
+    ax.legend(fontsize=7, loc="upper right")
+    ax = axes[2]
+    lower, upper = (np.array([np.inf * sign if v is None else v for v in summary[key]], dtype=float)
+                    for key, sign in (("joint_lower", -1), ("joint_upper", 1)))
+    span = np.where(np.isfinite(upper - lower), upper - lower, 2 * np.pi)
+    ax.plot(t, (log["q"] - np.where(np.isfinite(lower), lower, -np.pi)) / span, lw=1)
+    ax.axhline(0.0, color="tab:red", ls="--", lw=0.8)
+    ax.axhline(1.0, color="tab:red", ls="--", lw=0.8)
+    ax.set_ylabel("q in its range")
+    ax.legend([f"joint {j + 1}" for j in range(log["q"].shape[1])], fontsize=6, ncol=4, loc="upper right")
+    ax = axes[3]
+    ax.plot(t, np.abs(log["q"] - log["q"][0]).max(axis=1), lw=1, label="max |q - q(0)|")
+    period = summary.get("period")
+    if period:
+        for k in range(1, int(t[-1] / period + 1e-9) + 1):
+            ax.axvline(k * period, color="grey", ls=":", lw=0.8)
+    ax.set_ylabel("drift [rad]")
+    ax.set_xlabel("t [s]")
+    ax.legend(fontsize=7, loc="upper right")
+    axes[0].set_title(f"{summary['scenario']} on {Path(summary['model']).name} ({summary['mode']}, "
+                      f"{summary['controller']}, {summary['solver']})", fontsize=9)
+    return _save(fig, Path(path))

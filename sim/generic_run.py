@@ -32,7 +32,8 @@ def run_kinematic(controller: GenericController, path, obstacles, duration: floa
 
     Args:
         path: ``path(t) -> (r, dr, ddr)`` along the robot's tip axes.
-        obstacles: ``obstacles(t) -> (centres, vel, acc)``, each (K, 3).
+        obstacles: ``obstacles(t) -> (centres, vel, acc)``, each (K, 3), or for spinning obstacles also their
+            orientations (K, 4) and angular velocities (K, 3).
         q0: start pose (default the controller's ``q_home``), at rest.
     """
     robot, dt = controller.robot, controller.params.dt
@@ -48,7 +49,7 @@ def run_kinematic(controller: GenericController, path, obstacles, duration: floa
     for k in range(steps):
         t = k * dt
         r, dr, ddr = path(t)
-        centres, vel, acc = obstacles(t)
+        centres, vel, acc = _obstacles_now(controller, obstacles, t)
         ddq, result, _, pairs = controller.step(q, dq, r, dr, ddr, centres, vel, acc)
         log.q[k], log.dq[k] = q, dq
         log.tip[k] = controller.state.tip()[axes]
@@ -59,6 +60,16 @@ def run_kinematic(controller: GenericController, path, obstacles, duration: floa
         q = q + dq * dt + 0.5 * ddq * dt * dt
         dq = dq + ddq * dt
     return log
+
+
+def _obstacles_now(controller: GenericController, obstacles, t: float):
+    """``(centres, vel, acc)`` of ``obstacles(t)``; where it also gives orientations (K, 4) and angular velocities
+    (K, 3), they are handed to the controller's distance query (one that knows the obstacles' shapes)."""
+    centres, vel, acc, *turning = obstacles(t)
+    query = controller.query
+    if turning and hasattr(query, "orientation"):
+        query.orientation, query.spin = (np.asarray(x, dtype=float) for x in turning)
+    return centres, vel, acc
 
 
 @dataclass
@@ -165,14 +176,11 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
     query = controller.query
     for k in range(steps):
         t = k * dt
-        centres, vel, acc, *turning = obstacles(t)
+        centres, vel, acc = _obstacles_now(controller, obstacles, t)
         for i, body in enumerate(mocap):
             data.mocap_pos[body] = centres[i]
-        if turning:  # (K, 4) orientations and (K, 3) angular velocities of spinning obstacles
-            orientation, spin = turning
-            data.mocap_quat[mocap] = orientation
             if hasattr(query, "orientation"):
-                query.orientation, query.spin = np.asarray(orientation), np.asarray(spin)
+                data.mocap_quat[body] = query.orientation[i]
         mujoco.mj_forward(model, data)
         q, dq = data.qpos[robot.qpos].copy(), data.qvel[robot.dofs].copy()
         r, dr, ddr = path(t)

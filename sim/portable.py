@@ -12,38 +12,99 @@ Distances are MuJoCo's, surface to surface, and ``d`` is a clearance between sur
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from armsim.controller.errors import InvalidParameterError
+from armsim.sim.generic_run import quaternion
 
 PORTABLE = {
     "tip-circle-static": "0.1 m tip circle through the start tip, a static sphere beside the arm's middle",
     "tip-circle-dynamic": "the same circle, a sphere crossing it at 0.05 m/s",
+    "elbow-sphere": "a 0.1 m tip circle in a plane tilted 30 degrees, a static sphere near the elbow",
+    "crossing-sphere": "the tilted circle, a sphere crossing the workspace over the forearm at 0.3 m/s",
+    "sweeping-bar": "the tilted circle, a box bar sweeping over the arm along its length at 0.1 m/s",
+    "spinning-capsule": "the tilted circle, a capsule beside the forearm spinning at 1 rad/s",
+    "periodic-circle": "the tilted circle for three turns past the elbow sphere: joint drift per turn",
 }
 RADIUS, PERIOD, SPHERE, SPEED, REACH = 0.1, 8.0, 0.05, 0.05, 0.4
+TILT = np.radians(30.0)
 #: The surface clearance the portable scenarios keep by default [m].
 CLEARANCE = 0.05
-#: The sphere, as :func:`~sim.arm_model.prepare_arm` takes it; :func:`lay_out` moves it.
-SPHERE_OBSTACLE = ("sphere", (SPHERE, 0.0, 0.0), (0.0, 0.0, -10.0), (1.0, 0.0, 0.0, 0.0))
+#: How far inside ``d`` tracking alone would take the arm, where a scenario places an obstacle so [m].
+INTRUSION = 0.02
+#: Each scenario's obstacles as :func:`~sim.arm_model.prepare_arm` takes them (placed by :func:`lay_out`).
+SHAPES = {
+    "tip-circle-static": [("sphere", (SPHERE, 0.0, 0.0))],
+    "tip-circle-dynamic": [("sphere", (SPHERE, 0.0, 0.0))],
+    "elbow-sphere": [("sphere", (SPHERE, 0.0, 0.0))],
+    "crossing-sphere": [("sphere", (0.06, 0.0, 0.0))],
+    "sweeping-bar": [("box", (0.03, 0.3, 0.03))],
+    "spinning-capsule": [("capsule", (0.03, 0.2, 0.0))],
+    "periodic-circle": [("sphere", (SPHERE, 0.0, 0.0))],
+}
+#: The arm the portable scenarios run on without ``--model/--ee``.
+DEFAULT_ARM = (Path(__file__).resolve().parent.parent / "models" / "seven_dof_arm" / "scene.xml", "ee")
+UNIT = (1.0, 0.0, 0.0, 0.0)
+
+
+def obstacle_specs(name: str) -> list:
+    """``(kind, size, position, quaternion)`` of scenario ``name``'s obstacles, out of the way until laid out."""
+    if name not in SHAPES:
+        raise InvalidParameterError(f"unknown portable scenario {name!r}; portable ones: {', '.join(PORTABLE)}")
+    return [(kind, size, (0.0, 0.0, -10.0 - k), UNIT) for k, (kind, size) in enumerate(SHAPES[name])]
+
+
+#: The sphere of the first two scenarios, as :func:`~sim.arm_model.prepare_arm` takes it.
+SPHERE_OBSTACLE = obstacle_specs("tip-circle-static")[0]
+
+
+@dataclass
+class ObstaclePlan:
+    """One obstacle's motion: from ``start`` [m] along a line at ``velocity`` [m/s], turning from ``orientation``
+    (w, x, y, z) at ``spin`` (3,) [rad/s, world frame] about its centre."""
+
+    kind: str
+    size: tuple
+    start: np.ndarray
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    orientation: np.ndarray = field(default_factory=lambda: np.array(UNIT))
+    spin: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def quaternion(self, t: float) -> np.ndarray:
+        turn = np.zeros(4)
+        mujoco.mju_mulQuat(turn, quaternion(self.spin * t), np.asarray(self.orientation, dtype=float))
+        return turn
 
 
 @dataclass
 class Portable:
-    """A portable scenario laid out on one arm: the tip path, the sphere's motion, the duration [s]."""
+    """A portable scenario laid out on one arm: the tip path, the obstacles' motions, the duration [s] and the
+    path's period [s]."""
 
     name: str
     path: object
-    sphere_start: np.ndarray
-    sphere_velocity: np.ndarray
+    plans: list
     duration: float
+    period: float = PERIOD
+
+    @property
+    def sphere_start(self) -> np.ndarray:
+        return self.plans[0].start
+
+    @property
+    def sphere_velocity(self) -> np.ndarray:
+        return self.plans[0].velocity
 
     def obstacles(self, t: float):
-        centre = self.sphere_start + t * self.sphere_velocity
-        return centre[None], self.sphere_velocity[None], np.zeros((1, 3))
+        """``(centres, vel, acc, orientations, spins)``: (K, 3), (K, 3), (K, 3), (K, 4), (K, 3)."""
+        centres = np.array([p.start + t * p.velocity for p in self.plans])
+        vel = np.array([p.velocity for p in self.plans], dtype=float)
+        return (centres, vel, np.zeros_like(vel), np.array([p.quaternion(t) for p in self.plans]),
+                np.array([p.spin for p in self.plans], dtype=float))
 
 
 def tip_circle(start, u, v, radius: float = RADIUS, period: float = PERIOD):
@@ -73,53 +134,131 @@ def facing_base(tip, base) -> tuple[np.ndarray, np.ndarray]:
     return out, np.array([-out[1], out[0], 0.0])
 
 
-def lay_out(name: str, model, robot, home, clearance: float = CLEARANCE) -> Portable:
-    """Scenario ``name`` on ``robot`` (a :class:`~sim.mujoco_robot.MujocoRobot` of ``model``, which has the
-    sphere :data:`SPHERE_OBSTACLE` as ``obstacle0``) starting at ``home``."""
-    if name not in PORTABLE:
-        raise InvalidParameterError(f"unknown scenario {name!r} with --ee; portable ones: {', '.join(PORTABLE)}")
-    data = mujoco.MjData(model)
-    data.qpos[robot.qpos] = home
-    mujoco.mj_kinematics(model, data)
-    tip = robot.state(home, np.zeros(robot.n)).tip()
-    base = data.xpos[int(model.jnt_bodyid[robot.joints[0]])].copy()
-    _, across = facing_base(tip, base)
-    path, centre = tip_circle(tip, across, np.array([0.0, 0.0, 1.0]))
-    obstacle = model.geom("obstacle0").id
-    body = int(model.body_mocapid[model.geom_bodyid[obstacle]])
-    fromto = np.zeros(6)
+class _Layout:
+    """The start pose's landmarks (tip, base, the middle joint, the out/across/up directions) and MuJoCo's
+    clearance of obstacle ``k`` placed anywhere, to lay a scenario out on any arm."""
 
-    def gap(position) -> float:
-        data.mocap_pos[body] = position
+    def __init__(self, model, robot, home):
+        self.model, self.robot = model, robot
+        self.data = data = mujoco.MjData(model)
+        data.qpos[robot.qpos] = home
         mujoco.mj_kinematics(model, data)
-        return min(mujoco.mj_geomDistance(model, data, int(g), obstacle, 10.0, fromto) for g in robot.link_geoms)
+        self.tip = robot.state(home, np.zeros(robot.n)).tip()
+        self.base = data.xpos[int(model.jnt_bodyid[robot.joints[0]])].copy()
+        self.middle = data.xpos[int(model.jnt_bodyid[robot.joints[robot.n // 2]])].copy()
+        self.out, self.across = facing_base(self.tip, self.base)
+        self.up = np.array([0.0, 0.0, 1.0])
+        self._fromto = np.zeros(6)
 
-    if name == "tip-circle-static":
-        middle = data.xpos[int(model.jnt_bodyid[robot.joints[robot.n // 2]])].copy()
+    def gap(self, k: int, position, orientation=UNIT) -> float:
+        """The smallest surface distance of the start pose's links to obstacle ``k`` at ``position``."""
+        m, d = self.model, self.data
+        geom = m.geom(f"obstacle{k}").id
+        body = int(m.body_mocapid[m.geom_bodyid[geom]])
+        d.mocap_pos[body], d.mocap_quat[body] = position, orientation
+        mujoco.mj_kinematics(m, d)
+        gap = min(mujoco.mj_geomDistance(m, d, int(g), geom, 10.0, self._fromto) for g in self.robot.link_geoms)
+        d.mocap_pos[body] = (0.0, 0.0, -10.0 - k)
+        return gap
+
+    def first_clear(self, gap_of, sides, wanted: float, what: str):
+        """The nearest of ``point + step * side`` (steps of 5 mm up to 1 m, over ``(point, side)`` of ``sides``)
+        whose ``gap_of(position)`` is at least ``wanted`` [m]."""
         best = None
-        for side in (across, -across):
+        for point, side in sides:
             for step in np.arange(0.0, 1.0, 0.005):
-                if gap(middle + step * side) >= clearance + 0.03:
+                if gap_of(point + step * side) >= wanted:
                     if best is None or step < best[0]:
-                        best = (step, middle + step * side)
+                        best = (step, point + step * side)
                     break
         if best is None:
-            raise InvalidParameterError("no place beside the arm's middle for the sphere within 1 m")
-        return Portable(name, path, best[1], np.zeros(3), PERIOD)
-    start = centre + REACH * across
-    if gap(start) < clearance + 0.03:
-        raise InvalidParameterError("the crossing sphere's start is within d + 3 cm of the arm")
-    return Portable(name, path, start, -SPEED * across, 2 * REACH / SPEED)
+            raise InvalidParameterError(f"no place for the {what} within 1 m of the arm")
+        return best[1]
 
 
-def run_portable(name: str, model_path, ee: str, out, solver: str = "rnn", qp_solver: str | None = None,
-                 mode: str = "physics", avoidance: bool = True, duration: float | None = None,
-                 force: bool = False, progress: bool = False, video=None, fps: float = 30.0,
-                 size: tuple[int, int] = (640, 480), controller: str = "reactive", objective: str = "bicriteria",
-                 d1: float | None = None) -> dict:
-    """``armsim run NAME --model ARM.xml --ee EE``: lay ``name`` out on the arm, run it, write ``log.npz`` and
-    ``summary.json`` to ``out`` (and with ``video`` an MP4 there, rendered after the run); returns the
-    summary."""
+def lay_out(name: str, model, robot, home, clearance: float = CLEARANCE) -> Portable:
+    """Scenario ``name`` on ``robot`` (a :class:`~sim.mujoco_robot.MujocoRobot` of ``model``, which has the
+    obstacles of :func:`obstacle_specs` as ``obstacle<k>``) starting at ``home``."""
+    if name not in PORTABLE:
+        raise InvalidParameterError(f"unknown scenario {name!r} with --ee; portable ones: {', '.join(PORTABLE)}")
+    at = _Layout(model, robot, home)
+    kind, size = SHAPES[name][0]
+    if name in ("tip-circle-static", "tip-circle-dynamic"):
+        path, centre = tip_circle(at.tip, at.across, at.up)
+        if name == "tip-circle-static":
+            start = at.first_clear(lambda x: at.gap(0, x), [(at.middle, at.across), (at.middle, -at.across)],
+                                   clearance + 0.03, "sphere beside the arm's middle")
+            return Portable(name, path, [ObstaclePlan(kind, size, start)], PERIOD)
+        start = centre + REACH * at.across
+        if at.gap(0, start) < clearance + 0.03:
+            raise InvalidParameterError("the crossing sphere's start is within d + 3 cm of the arm")
+        return Portable(name, path, [ObstaclePlan(kind, size, start, -SPEED * at.across)], 2 * REACH / SPEED)
+    # The tilted circle: in the plane of ``across`` and the vertical tilted 30 degrees towards the base.
+    path, centre = tip_circle(at.tip, at.across, np.cos(TILT) * at.up - np.sin(TILT) * at.out)
+    near = clearance - INTRUSION  # where tracking alone would take the arm: INTRUSION inside d
+    if name in ("elbow-sphere", "periodic-circle"):
+        start = at.first_clear(lambda x: at.gap(0, x), [(at.middle, at.across), (at.middle, -at.across)],
+                               clearance + 0.01, "sphere near the elbow")
+        turns = 3 if name == "periodic-circle" else 1
+        return Portable(name, path, [ObstaclePlan(kind, size, start)], turns * PERIOD)
+    forearm = 0.5 * (at.middle + at.tip)
+    if name == "crossing-sphere":  # along ``across`` at 0.3 m/s, over the forearm, 0.75 m out at the start
+        speed, reach = 0.3, 0.75
+        line = np.linspace(-reach, reach, 31)
+        above = at.first_clear(lambda x: min(at.gap(0, x + s * at.across) for s in line), [(forearm, at.up)],
+                               near, "crossing sphere")
+        return Portable(name, path, [ObstaclePlan(kind, size, above + reach * at.across, -speed * at.across)],
+                        2 * reach / speed)
+    if name == "sweeping-bar":  # a bar along ``across``, over the arm, sweeping from beyond the tip to the base
+        speed = 0.1
+        bar = quaternion(np.arctan2(-at.across[0], at.across[1]) * at.up)  # the bar's long axis (y) onto across
+        begin, end = at.tip + 0.2 * at.out, at.base - 0.1 * at.out
+        begin, end = begin - (begin @ at.up) * at.up, end - (end @ at.up) * at.up  # heights from the search
+        low = min(at.middle @ at.up, at.tip @ at.up)
+        sweep = np.linspace(0.0, 1.0, 31)
+
+        def lowest(x):  # the bar's smallest gap to the arm along the sweep at height x . up
+            return min(at.gap(0, begin + s * (end - begin) + (x @ at.up) * at.up, bar) for s in sweep)
+
+        height = at.first_clear(lowest, [(low * at.up, at.up)], near, "sweeping bar")
+        start = begin + (height @ at.up) * at.up
+        velocity = speed * (end - begin) / np.linalg.norm(end - begin)
+        return Portable(name, path, [ObstaclePlan(kind, size, start, velocity, bar)],
+                        float(np.linalg.norm(end - begin)) / speed)
+    # spinning-capsule: lying along ``out`` beside the forearm, turning about the vertical at 1 rad/s
+    spin = 1.0 * at.up
+    lying = quaternion(np.pi / 2 * np.cross(at.up, at.out))  # capsule's z onto ``out``
+    turn = [quaternion(spin * t) for t in np.linspace(0.0, 2 * np.pi, 25)]
+
+    def swept(x):  # the smallest gap over a whole turn
+        out = np.zeros(4)
+        gaps = []
+        for q in turn:
+            mujoco.mju_mulQuat(out, q, lying)
+            gaps.append(at.gap(0, x, out.copy()))
+        return min(gaps)
+
+    start = at.first_clear(swept, [(forearm, at.across), (forearm, -at.across)], near, "spinning capsule")
+    return Portable(name, path, [ObstaclePlan(kind, size, start, np.zeros(3), lying, spin)], PERIOD)
+
+
+@dataclass
+class ArmRun:
+    """One run of a portable scenario: the prepared arm, its robot, the laid-out scenario, the obstacle geoms'
+    names, the log's arrays (as ``log.npz`` holds them) and the summary."""
+
+    arm: object
+    robot: object
+    scenario: Portable
+    names: list
+    arrays: dict
+    summary: dict
+
+
+def simulate(name: str, model_path, ee: str, solver: str = "rnn", qp_solver: str | None = None,
+             mode: str = "physics", avoidance: bool = True, duration: float | None = None,
+             controller: str = "reactive", objective: str = "bicriteria", d1: float | None = None) -> ArmRun:
+    """Lay ``name`` out on the arm of ``model_path`` ending at ``ee`` and run it (nothing is written)."""
     import time
 
     from armsim.controller import Params, make_solver
@@ -128,58 +267,133 @@ def run_portable(name: str, model_path, ee: str, out, solver: str = "rnn", qp_so
     from armsim.sim.generic_run import run_kinematic, run_physics
     from armsim.sim.mujoco_distance import MujocoGeomDistance
     from armsim.sim.mujoco_robot import MujocoRobot
-    from armsim.sim.output import new_out_dir
-
-    arm = prepare_arm(model_path, ee, [SPHERE_OBSTACLE])
-    robot = MujocoRobot(arm.model, ee)
-    scenario = lay_out(name, arm.model, robot, arm.home)
     from armsim.sim.run import controller_params
     from armsim.sim.scenarios import RunOptions
 
+    if name not in PORTABLE:
+        raise InvalidParameterError(f"unknown scenario {name!r} with --ee; portable ones: {', '.join(PORTABLE)}")
     if controller not in ("paper", "reactive"):
         raise InvalidParameterError(f"--controller {controller} with --ee: the generic path has the paper's and the "
                                     "reactive controller only")
+    arm = prepare_arm(model_path, ee, obstacle_specs(name))
+    robot = MujocoRobot(arm.model, ee)
+    scenario = lay_out(name, arm.model, robot, arm.home)
+    names = [f"obstacle{k}" for k in range(len(scenario.plans))]
     params = controller_params(RunOptions(controller=controller, avoidance=avoidance, objective=objective, d1=d1),
                                base=Params(safety_distance=CLEARANCE))
     generic = GenericController(robot, params, make_solver(solver, params, qp_solver), arm.home,
-                                MujocoGeomDistance(robot, ["obstacle0"]))
+                                MujocoGeomDistance(robot, names))
     length = scenario.duration if duration is None else float(duration)
-    with new_out_dir(out, force=force) as folder:
-        start = time.perf_counter()
-        if mode == "physics":
-            log = run_physics(generic, arm.model, scenario.path, scenario.obstacles, length)
-        else:
-            log = run_kinematic(generic, scenario.path, scenario.obstacles, length)
-        wall = time.perf_counter() - start
-        error = np.linalg.norm(log.tip - log.tip_des, axis=1)
-        after = log.t >= 1.0
-        outside = (log.q < robot.limits.lower) | (log.q > robot.limits.upper)
-        arrays = {k: np.asarray(v) for k, v in vars(log).items() if v is not None and k != "status"}
-        arrays["obstacle_pos"] = np.array([scenario.obstacles(t)[0] for t in log.t])  # (N, 1, 3)
-        np.savez_compressed(folder / "log.npz", **arrays)
-        summary = {
-            "scenario": name, "description": PORTABLE[name], "model": str(Path(model_path).resolve()), "ee": ee,
-            "joints": arm.joints, "model_changes": arm.notes, "mode": mode, "solver": solver,
-            "controller": controller, "objective": objective, "d1": params.d1,
-            "avoidance": avoidance, "duration": length, "safety_distance": CLEARANCE,
-            "distance": "surface to surface (mj_geomDistance)",
-            "min_distance": float(np.min(log.min_distance)) if avoidance else None,
-            "contact_steps": int(np.count_nonzero(getattr(log, "contacts", np.zeros(1)))) if mode == "physics"
-            else None,
-            "max_tracking_error_after_1s": float(error[after].max()) if after.any() else None,
-            "joint_limit_violations": int(np.count_nonzero(outside.any(axis=1))),
-            "max_servo_error": float(log.servo_error.max()) if mode == "physics" else None,
-            "solver_status": {s: log.status.count(s) for s in sorted(set(log.status))},
-            "wall_time": wall, "real_time_factor": length / wall,
-            "sphere_start": scenario.sphere_start.tolist(), "sphere_velocity": scenario.sphere_velocity.tolist(),
-        }
-        (folder / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    if video:
-        from armsim.sim.render.arm_video import render_arm_run
+    start = time.perf_counter()
+    if mode == "physics":
+        log = run_physics(generic, arm.model, scenario.path, scenario.obstacles, length)
+    else:
+        log = run_kinematic(generic, scenario.path, scenario.obstacles, length)
+    wall = time.perf_counter() - start
+    error = np.linalg.norm(log.tip - log.tip_des, axis=1)
+    after = log.t >= 1.0
+    outside = (log.q < robot.limits.lower) | (log.q > robot.limits.upper)
+    arrays = {k: np.asarray(v) for k, v in vars(log).items() if v is not None and k != "status"}
+    poses = [scenario.obstacles(t) for t in log.t]
+    arrays["obstacle_pos"] = np.array([pose[0] for pose in poses])  # (N, K, 3)
+    arrays["obstacle_quat"] = np.array([pose[3] for pose in poses])  # (N, K, 4)
+    summary = {
+        "scenario": name, "description": PORTABLE[name], "model": str(Path(model_path).resolve()), "ee": ee,
+        "joints": arm.joints, "model_changes": arm.notes, "mode": mode, "solver": solver,
+        "controller": controller, "objective": objective, "d1": params.d1,
+        "avoidance": avoidance, "duration": length, "safety_distance": CLEARANCE,
+        "distance": "surface to surface (mj_geomDistance)",
+        "min_distance": float(np.min(log.min_distance)) if avoidance else None,
+        "contact_steps": int(np.count_nonzero(getattr(log, "contacts", np.zeros(1)))) if mode == "physics"
+        else None,
+        "max_tracking_error_after_1s": float(error[after].max()) if after.any() else None,
+        "joint_limit_violations": int(np.count_nonzero(outside.any(axis=1))),
+        "max_servo_error": float(log.servo_error.max()) if mode == "physics" else None,
+        "max_distance_disagreement": (float(np.max(np.abs(log.mj_distance - log.min_distance)[
+            np.isfinite(log.min_distance)], initial=0.0)) if mode == "physics" and avoidance else None),
+        "solver_status": {s: log.status.count(s) for s in sorted(set(log.status))},
+        "wall_time": wall, "real_time_factor": length / wall,
+        "sphere_start": scenario.sphere_start.tolist(), "sphere_velocity": scenario.sphere_velocity.tolist(),
+        "obstacles": [{"kind": p.kind, "size": list(p.size), "start": p.start.tolist(),
+                       "velocity": p.velocity.tolist(), "spin": np.asarray(p.spin).tolist()}
+                      for p in scenario.plans],
+        "period": scenario.period,
+        "joint_drift": joint_drift(log.t, log.q, scenario.period),
+        "joint_lower": [float(x) if np.isfinite(x) else None for x in robot.limits.lower],
+        "joint_upper": [float(x) if np.isfinite(x) else None for x in robot.limits.upper],
+    }
+    return ArmRun(arm, robot, scenario, names, arrays, summary)
 
-        summary["video"] = render_arm_run(arm.model, robot.qpos, log.t, log.q, arrays["obstacle_pos"],
-                                          [arm.model.geom("obstacle0").id], CLEARANCE, video, fps, *size)
-    return summary
+
+def run_portable(name: str, model_path, ee: str, out, solver: str = "rnn", qp_solver: str | None = None,
+                 mode: str = "physics", avoidance: bool = True, duration: float | None = None,
+                 force: bool = False, progress: bool = False, video=None, fps: float = 30.0,
+                 size: tuple[int, int] = (640, 480), controller: str = "reactive", objective: str = "bicriteria",
+                 d1: float | None = None, figure: bool = True) -> dict:
+    """``armsim run NAME --model ARM.xml --ee EE``: lay ``name`` out on the arm, run it, write ``log.npz``,
+    ``summary.json`` and ``figure.png`` (:func:`~sim.figures.arm_run_figure`) to ``out`` (and with ``video`` an
+    MP4 there, rendered after the run); returns the summary."""
+    from armsim.sim.output import new_out_dir
+
+    with new_out_dir(out, force=force) as folder:
+        run = simulate(name, model_path, ee, solver, qp_solver, mode, avoidance, duration, controller, objective,
+                       d1)
+        np.savez_compressed(folder / "log.npz", **run.arrays)
+        (folder / "summary.json").write_text(json.dumps(run.summary, indent=1) + "\n")
+        if figure:
+            from armsim.sim.figures import arm_run_figure
+
+            arm_run_figure(run.arrays, run.summary, folder / "figure.png")
+    if video:
+        run.summary["video"] = _render(run, video, fps, size)
+    return run.summary
+
+
+def _render(run: ArmRun, video, fps: float, size, ghost: ArmRun | None = None) -> dict:
+    from armsim.sim.render.arm_video import render_arm_run
+
+    model = run.arm.model
+    return render_arm_run(model, run.robot.qpos, run.arrays["t"], run.arrays["q"], run.arrays["obstacle_pos"],
+                          [model.geom(n).id for n in run.names], CLEARANCE, video, fps, *size,
+                          obstacle_quat=run.arrays["obstacle_quat"],
+                          ghost_q=None if ghost is None else ghost.arrays["q"], arm_geoms=run.robot.link_geoms)
+
+
+def clearance(run: ArmRun, every: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, clearance)``: MuJoCo's smallest link-obstacle distance at every ``every``-th logged step of ``run``
+    (for a run without avoidance, whose controller computes none) [s], [m]."""
+    model, robot = run.arm.model, run.robot
+    data = mujoco.MjData(model)
+    geoms = [model.geom(n).id for n in run.names]
+    mocap = [int(model.body_mocapid[model.geom_bodyid[g]]) for g in geoms]
+    rows = np.arange(0, run.arrays["t"].size, every)
+    fromto, out = np.zeros(6), np.zeros(rows.size)
+    for i, row in enumerate(rows):
+        data.qpos[robot.qpos] = run.arrays["q"][row]
+        data.mocap_pos[mocap] = run.arrays["obstacle_pos"][row]
+        data.mocap_quat[mocap] = run.arrays["obstacle_quat"][row]
+        mujoco.mj_kinematics(model, data)
+        out[i] = min(mujoco.mj_geomDistance(model, data, int(a), b, 10.0, fromto)
+                     for a in robot.link_geoms for b in geoms)
+    return run.arrays["t"][rows], out
+
+
+def compare_portable(name: str, model_path, ee: str, video, fps: float = 30.0, size=(640, 480),
+                     **options) -> tuple[dict, dict, Path]:
+    """``armsim compare NAME [--model ARM.xml --ee EE] --video FILE.mp4``: the run with avoidance, and without it
+    as a translucent ghost arm, in one video; and their figure (:func:`~sim.figures.arm_run_figure`, the run
+    without avoidance dashed) beside it as ``FILE.png``. Returns both summaries and the figure's path."""
+    from armsim.sim.figures import arm_run_figure
+
+    real = simulate(name, model_path, ee, avoidance=True, **options)
+    shadow = simulate(name, model_path, ee, avoidance=False, **options)
+    t, gap = clearance(shadow)
+    shadow.summary["min_distance"] = float(gap.min())
+    figure = Path(video).with_suffix(".png")
+    arm_run_figure(real.arrays, real.summary, figure, baseline={**shadow.arrays, "clearance": gap,
+                                                                  "clearance_t": t})
+    real.summary["video"] = _render(real, video, fps, size, ghost=shadow)
+    return real.summary, shadow.summary, figure
 
 
 def is_portable_run(run_dir) -> bool:
@@ -203,13 +417,23 @@ def render_portable(run_dir, video, fps: float = 30.0, size: tuple[int, int] = (
     try:
         with np.load(Path(run_dir) / "log.npz", allow_pickle=False) as data:
             log = {k: data[k] for k in ("t", "q", "obstacle_pos")}
+            quat = data["obstacle_quat"] if "obstacle_quat" in data else None
     except (OSError, ValueError, KeyError, EOFError) as exc:
         raise ArmSimError(f"{str(run_dir)!r}: log.npz is missing, damaged or not a portable run's "
                           f"({type(exc).__name__})") from None
-    arm = prepare_arm(summary["model"], summary["ee"], [SPHERE_OBSTACLE])
+    arm = prepare_arm(summary["model"], summary["ee"], obstacle_specs(summary["scenario"]))
     robot = MujocoRobot(arm.model, summary["ee"])
     if log["q"].shape[1:] != (robot.n,):
         raise ArmSimError(f"{str(run_dir)!r}: the log has {log['q'].shape[1]} joints, the model's arm {robot.n} "
                           "(the model file changed since the run)")
-    return render_arm_run(arm.model, robot.qpos, log["t"], log["q"], log["obstacle_pos"],
-                          [arm.model.geom("obstacle0").id], summary["safety_distance"], video, fps, *size)
+    geoms = [arm.model.geom(f"obstacle{k}").id for k in range(log["obstacle_pos"].shape[1])]
+    return render_arm_run(arm.model, robot.qpos, log["t"], log["q"], log["obstacle_pos"], geoms,
+                          summary["safety_distance"], video, fps, *size, obstacle_quat=quat)
+
+
+def joint_drift(t: np.ndarray, q: np.ndarray, period: float) -> list[float]:
+    """The largest ``|q(k T) - q(0)|`` over the joints [rad] at each whole period ``T`` the run covers (empty
+    for a run shorter than one period): how far repetitive motion lets the joints drift, turn by turn."""
+    dt = float(t[1] - t[0]) if t.size > 1 else 1.0
+    turns = int(np.floor((t[-1] - t[0]) / period + 1e-9))
+    return [float(np.abs(q[int(round(k * period / dt))] - q[0]).max()) for k in range(1, turns + 1)]

@@ -37,24 +37,53 @@ def _shell(scene, model, data, geom: int, clearance: float) -> None:
     scene.ngeom += 1
 
 
+GHOST_RGBA = np.array([0.55, 0.6, 0.7, 0.3], dtype=np.float32)
+
+
+def _ghost(scene, model, data, q, qpos, option, arm_geoms) -> None:
+    """The arm at ``q`` added to ``scene`` as translucent copies of its geoms ``arm_geoms``."""
+    data.qpos[qpos] = q
+    mujoco.mj_kinematics(model, data)
+    first = scene.ngeom
+    mujoco.mjv_addGeoms(model, data, option, mujoco.MjvPerturb(), int(mujoco.mjtCatBit.mjCAT_DYNAMIC), scene)
+    keep = first
+    for i in range(first, scene.ngeom):
+        g = scene.geoms[i]
+        if g.objtype == int(mujoco.mjtObj.mjOBJ_GEOM) and g.objid in arm_geoms:
+            g.rgba[:] = GHOST_RGBA
+            if keep != i:
+                mujoco.mjv_initGeom(scene.geoms[keep], g.type, g.size, g.pos, g.mat.ravel(), GHOST_RGBA)
+            keep += 1
+    scene.ngeom = keep
+
+
 def render_arm_run(model, qpos: np.ndarray, log_t: np.ndarray, log_q: np.ndarray, obstacle_pos: np.ndarray,
                    obstacle_geoms, clearance: float, video_path, fps: float = 30.0, width: int = 640,
-                   height: int = 480) -> dict:
-    """Render the run (``log_q`` (N, n) at the joints' ``qpos`` addresses, obstacle centres (N, K, 3) on their
-    mocap bodies) to an MP4 at ``video_path``, written under a temporary name and renamed when complete."""
+                   height: int = 480, obstacle_quat: np.ndarray | None = None, ghost_q: np.ndarray | None = None,
+                   arm_geoms=None) -> dict:
+    """Render the run (``log_q`` (N, n) at the joints' ``qpos`` addresses, obstacle centres (N, K, 3) and
+    orientations ``obstacle_quat`` (N, K, 4, default the model's) on their mocap bodies) to an MP4 at
+    ``video_path``, written under a temporary name and renamed when complete. ``ghost_q`` (N, n), another run of
+    the same arm (without avoidance, say), is drawn as a translucent ghost of the geoms ``arm_geoms``."""
     import imageio_ffmpeg
 
     video_path = check_video_request(video_path, fps, width, height, probe_gl=False, overwrite=True)
     data = mujoco.MjData(model)
     mocap = [int(model.body_mocapid[model.geom_bodyid[g]]) for g in obstacle_geoms]
     rows = _frame_rows(log_t, fps)
-    # Frame the space the arm and the obstacles sweep: every body's position over the run, and the obstacles'.
-    points = []
-    for row in rows[:: max(1, rows.size // 40)]:
+
+    def pose(row):
         data.qpos[qpos] = log_q[row]
         for k, body in enumerate(mocap):
             data.mocap_pos[body] = obstacle_pos[row, k]
+            if obstacle_quat is not None:
+                data.mocap_quat[body] = obstacle_quat[row, k]
         mujoco.mj_kinematics(model, data)
+
+    # Frame the space the arm and the obstacles sweep: every body's position over the run, and the obstacles'.
+    points = []
+    for row in rows[:: max(1, rows.size // 40)]:
+        pose(row)
         points.append(data.xpos[1:].copy())
     points.append(obstacle_pos.reshape(-1, 3))
     points = np.vstack(points)
@@ -65,6 +94,8 @@ def render_arm_run(model, qpos: np.ndarray, log_t: np.ndarray, log_q: np.ndarray
     camera.distance = 1.6 * float(np.linalg.norm(high - low)) + 0.3
     camera.azimuth, camera.elevation = 135.0, -25.0
     renderer = make_renderer(model, width, height)
+    ghost = mujoco.MjData(model)
+    arm = set(int(g) for g in (arm_geoms if arm_geoms is not None else []))
     option = mujoco.MjvOption()
     option.geomgroup[:] = 1
     video_path.parent.mkdir(parents=True, exist_ok=True)
@@ -75,11 +106,10 @@ def render_arm_run(model, qpos: np.ndarray, log_t: np.ndarray, log_q: np.ndarray
     writer.send(None)
     try:
         for row in rows:
-            data.qpos[qpos] = log_q[row]
-            for k, body in enumerate(mocap):
-                data.mocap_pos[body] = obstacle_pos[row, k]
-            mujoco.mj_kinematics(model, data)
+            pose(row)
             renderer.update_scene(data, camera=camera, scene_option=option)
+            if ghost_q is not None:
+                _ghost(renderer.scene, model, ghost, ghost_q[min(row, ghost_q.shape[0] - 1)], qpos, option, arm)
             for geom in obstacle_geoms:
                 _shell(renderer.scene, model, data, int(geom), clearance)
             writer.send(np.ascontiguousarray(renderer.render()))
