@@ -80,44 +80,19 @@ def five_obstacle_factors(kind: str, backend: str, controller: str = DEFAULT_CON
     return factors
 
 
-def seven_joint_factor(kind: str, backend: str, duration: float = 3.0) -> float:
-    """Real-time factor of the seven-joint arm (models/seven_dof_arm) in physics under the generic controller
-    (numpy, MuJoCo's Jacobians and geom-pair distances): a 0.1 m tip circle past three static obstacles of mixed
-    shapes (a sphere, a box, a capsule), after a short warm-up run."""
-    import mujoco
+def arm_factor(kind: str, backend: str, duration: float = 3.0, model=None, ee: str | None = None,
+               mode: str = "physics", controller: str = "reactive") -> float:
+    """Real-time factor of an arm on the generic path (default the seven-joint arm of models/seven_dof_arm): the
+    portable ``mixed-obstacles`` scenario (the tilted tip circle, a static sphere, a crossing box, a spinning
+    capsule; MuJoCo's Jacobians and geom-pair distances), timed over its first ``duration`` [s] after a short
+    warm-up run (the compiled kernels load)."""
+    from armsim.sim.portable import DEFAULT_ARM, simulate
 
-    from armsim.controller.generic import GenericController
-    from armsim.controller.params import Params
-    from armsim.sim.generic_run import obstacles_scene, run_physics
-    from armsim.sim.mujoco_distance import MujocoGeomDistance
-    from armsim.sim.mujoco_robot import MujocoRobot
-    from armsim.sim.portable import tip_circle
-
-    path = Path(__file__).resolve().parent.parent / "models" / "seven_dof_arm" / "scene.xml"
-    home = np.array(mujoco.MjModel.from_xml_path(str(path)).key("home").qpos)
-    probe = MujocoRobot(mujoco.MjModel.from_xml_path(str(path)), "ee")
-    state = probe.state(home, np.zeros(7))
-    elbow, tip = state.segments()[3, 0], state.tip()
-    unit = (1.0, 0.0, 0.0, 0.0)
-    shapes = [("sphere", (0.05, 0.0, 0.0), elbow + [-0.15, 0.15, 0.0], unit),
-              ("box", (0.1, 0.04, 0.04), elbow + [0.0, -0.3, 0.1], unit),
-              ("capsule", (0.03, 0.15, 0.0), tip + [0.0, 0.0, -0.3], unit)]
-    model = obstacles_scene(path, shapes)
-    centres = np.array([shape[2] for shape in shapes])
-    still = (centres, np.zeros((3, 3)), np.zeros((3, 3)))
-    circle, _ = tip_circle(tip, [1.0, 0.0, 0.0], [0.0, np.cos(0.5), np.sin(0.5)], 0.1, 8.0)
-
-    def run(seconds):
-        robot = MujocoRobot(model, "ee", velocity=[2.175] * 4 + [2.61] * 3)
-        params = Params(safety_distance=0.05)
-        controller = GenericController(robot, params, make_solver(kind, params, backend), home,
-                                       MujocoGeomDistance(robot, [f"obstacle{k}" for k in range(3)]))
-        start = time.perf_counter()
-        run_physics(controller, model, circle, lambda t: still, seconds)
-        return seconds / (time.perf_counter() - start)
-
-    run(0.05)
-    return run(duration)
+    model, ee = (DEFAULT_ARM[0], DEFAULT_ARM[1]) if model is None else (model, ee)
+    options = {"solver": kind, "qp_solver": backend if kind == "qp" else None, "mode": mode,
+               "controller": controller}
+    simulate("mixed-obstacles", model, ee, duration=0.05, **options)
+    return simulate("mixed-obstacles", model, ee, duration=duration, **options).summary["real_time_factor"]
 
 
 def render_cost(duration: float = 15.0, width: int = 640, height: int = 480, fps: float = 30.0,
@@ -163,6 +138,22 @@ def stress_throughput(episodes: int = 40, duration: float = 15.0, workers: int |
             "projected_200x15s_seconds": 200 * (int(round(15.0 / 1e-3)) + 1) / (rate * workers)}
 
 
+def arm_bench(model=None, ee: str | None = None, modes: tuple[str, ...] = ("physics",), duration: float = 3.0,
+              controller: str = "reactive") -> list[dict]:
+    """Print and return the generic path's real-time factors on an arm (default the seven-joint arm)."""
+    which = "seven-joint arm (models/seven_dof_arm)" if model is None else f"{model} ({ee})"
+    rows = []
+    for mode in modes:
+        print(f"real-time factor, {mode}, {which}, generic path, mixed-obstacles (sphere, crossing box, spinning "
+              f"capsule), {duration:g} s")
+        for label, kind, backend in (("rnn", "rnn", "osqp"), ("qp:daqp", "qp", "daqp")):
+            rtf = arm_factor(kind, backend, duration, model, ee, mode, controller)
+            print(f"  {label:14s} {rtf:8.2f}x real time")
+            rows.append({"what": "seven_joint_real_time_factor" if model is None else "arm_real_time_factor",
+                         "mode": mode, "solver": label, "factor": rtf})
+    return rows
+
+
 def run_bench(duration: float = 15.0, modes: tuple[str, ...] = ("kinematic",), video: bool = False,
               stress_episodes: int = 0, controller: str = DEFAULT_CONTROLLER) -> list[dict]:
     """Print and return the benchmark figures (of ``controller``; the video figure does not depend on it)."""
@@ -194,13 +185,8 @@ def run_bench(duration: float = 15.0, modes: tuple[str, ...] = ("kinematic",), v
             print(f"  {label:14s} {rtf:8.1f}x real time (median; episodes {min(factors):.1f} to {max(factors):.1f})")
             rows.append({"what": "five_obstacle_real_time_factor", "mode": mode, "solver": label, "factor": rtf,
                          "runs": factors})
-    if "physics" in modes:
-        print("real-time factor, physics, seven-joint arm (generic numpy path), 3 obstacles (sphere, box, capsule), "
-              "3 s")
-        for label, kind, backend in (("rnn", "rnn", "osqp"), ("qp:daqp", "qp", "daqp")):
-            rtf = seven_joint_factor(kind, backend)
-            print(f"  {label:14s} {rtf:8.2f}x real time")
-            rows.append({"what": "seven_joint_real_time_factor", "solver": label, "factor": rtf})
+    if "physics" in modes and controller != "predictive":  # the generic path has no predictive controller yet
+        rows += arm_bench(controller=controller)
     if video:
         cost = render_cost()
         print(f"video at 640x480, 30 fps ({cost['frames']} frames, off-screen {os.environ['MUJOCO_GL']})")

@@ -173,6 +173,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--stress-episodes", type=int, default=40, help="episodes of the stress figure (0: skip)")
     bench.add_argument("--controller", choices=tuple(CONTROLLERS), default=DEFAULT_CONTROLLER,
                        help=f"the controller whose figures are printed (default {DEFAULT_CONTROLLER})")
+    bench.add_argument("--model", help="with --ee: the real-time factors of this arm on the generic path only "
+                       "(the mixed-obstacles scenario, its first 3 s, or --duration if shorter)")
+    bench.add_argument("--ee", help="the end effector (site or body) of --model's arm")
     return parser
 
 
@@ -411,7 +414,18 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from armsim.sim.bench import run_bench
+    from armsim.sim.bench import arm_bench, run_bench
+
+    if args.model or args.ee:
+        if not (args.model and args.ee):
+            raise ArmSimError("bench on an arm needs both --model ARM.xml and --ee NAME")
+        if args.controller == "predictive":
+            raise ArmSimError("--controller predictive with --ee: not available yet on the generic path "
+                              "(docs/any_arm.md)")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            arm_bench(args.model, args.ee, tuple(args.modes), min(args.duration, 3.0), args.controller)
+        return 0
 
     run_bench(duration=args.duration, modes=tuple(args.modes), video=not args.no_video,
               stress_episodes=args.stress_episodes, controller=args.controller)

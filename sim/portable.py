@@ -29,6 +29,8 @@ PORTABLE = {
     "sweeping-bar": "the tilted circle, a box bar sweeping over the arm along its length at 0.1 m/s",
     "spinning-capsule": "the tilted circle, a capsule beside the forearm spinning at 1 rad/s",
     "periodic-circle": "the tilted circle for three turns past the elbow sphere: joint drift per turn",
+    "mixed-obstacles": "the tilted circle, the elbow sphere, a box crossing over the forearm at 0.1 m/s and a "
+                       "capsule spinning at 0.5 rad/s beside it",
 }
 RADIUS, PERIOD, SPHERE, SPEED, REACH = 0.1, 8.0, 0.05, 0.05, 0.4
 TILT = np.radians(30.0)
@@ -45,6 +47,7 @@ SHAPES = {
     "sweeping-bar": [("box", (0.03, 0.3, 0.03))],
     "spinning-capsule": [("capsule", (0.03, 0.2, 0.0))],
     "periodic-circle": [("sphere", (SPHERE, 0.0, 0.0))],
+    "mixed-obstacles": [("sphere", (SPHERE, 0.0, 0.0)), ("box", (0.04, 0.04, 0.04)), ("capsule", (0.03, 0.15, 0.0))],
 }
 #: The arm the portable scenarios run on without ``--model/--ee``.
 DEFAULT_ARM = (Path(__file__).resolve().parent.parent / "models" / "seven_dof_arm" / "scene.xml", "ee")
@@ -196,50 +199,72 @@ def lay_out(name: str, model, robot, home, clearance: float = CLEARANCE) -> Port
     # The tilted circle: in the plane of ``across`` and the vertical tilted 30 degrees towards the base.
     path, centre = tip_circle(at.tip, at.across, np.cos(TILT) * at.up - np.sin(TILT) * at.out)
     near = clearance - INTRUSION  # where tracking alone would take the arm: INTRUSION inside d
-    if name in ("elbow-sphere", "periodic-circle"):
-        start = at.first_clear(lambda x: at.gap(0, x), [(at.middle, at.across), (at.middle, -at.across)],
-                               clearance + 0.01, "sphere near the elbow")
-        turns = 3 if name == "periodic-circle" else 1
-        return Portable(name, path, [ObstaclePlan(kind, size, start)], turns * PERIOD)
     forearm = 0.5 * (at.middle + at.tip)
-    if name == "crossing-sphere":  # along ``across`` at 0.3 m/s, over the forearm, 0.75 m out at the start
-        speed, reach = 0.3, 0.75
-        line = np.linspace(-reach, reach, 31)
-        above = at.first_clear(lambda x: min(at.gap(0, x + s * at.across) for s in line), [(forearm, at.up)],
-                               near, "crossing sphere")
-        return Portable(name, path, [ObstaclePlan(kind, size, above + reach * at.across, -speed * at.across)],
-                        2 * reach / speed)
-    if name == "sweeping-bar":  # a bar along ``across``, over the arm, sweeping from beyond the tip to the base
-        speed = 0.1
-        bar = quaternion(np.arctan2(-at.across[0], at.across[1]) * at.up)  # the bar's long axis (y) onto across
-        begin, end = at.tip + 0.2 * at.out, at.base - 0.1 * at.out
-        begin, end = begin - (begin @ at.up) * at.up, end - (end @ at.up) * at.up  # heights from the search
-        low = min(at.middle @ at.up, at.tip @ at.up)
-        sweep = np.linspace(0.0, 1.0, 31)
+    if name in ("elbow-sphere", "periodic-circle"):
+        turns = 3 if name == "periodic-circle" else 1
+        return Portable(name, path, [_elbow_sphere(at, 0, kind, size, clearance)], turns * PERIOD)
+    if name == "crossing-sphere":
+        return Portable(name, path, [_crossing(at, 0, kind, size, forearm, 0.3, 0.75, near)], 2 * 0.75 / 0.3)
+    if name == "spinning-capsule":
+        return Portable(name, path, [_spinning(at, 0, kind, size, forearm, 1.0, near, (at.across, -at.across))],
+                        PERIOD)
+    if name == "mixed-obstacles":
+        sphere = _elbow_sphere(at, 0, *SHAPES[name][0], clearance)
+        side = np.sign((sphere.start - at.middle) @ at.across) * at.across  # the capsule on the other side
+        plans = [sphere, _crossing(at, 1, *SHAPES[name][1], forearm, 0.1, 0.4, near),
+                 _spinning(at, 2, *SHAPES[name][2], forearm, 0.5, near, (-side,))]
+        return Portable(name, path, plans, PERIOD)
+    # sweeping-bar: a bar along ``across``, over the arm, sweeping from beyond the tip to the base at 0.1 m/s
+    speed = 0.1
+    bar = quaternion(np.arctan2(-at.across[0], at.across[1]) * at.up)  # the bar's long axis (y) onto across
+    begin, end = at.tip + 0.2 * at.out, at.base - 0.1 * at.out
+    begin, end = begin - (begin @ at.up) * at.up, end - (end @ at.up) * at.up  # heights from the search
+    low = min(at.middle @ at.up, at.tip @ at.up)
+    sweep = np.linspace(0.0, 1.0, 31)
 
-        def lowest(x):  # the bar's smallest gap to the arm along the sweep at height x . up
-            return min(at.gap(0, begin + s * (end - begin) + (x @ at.up) * at.up, bar) for s in sweep)
+    def lowest(x):  # the bar's smallest gap to the arm along the sweep at height x . up
+        return min(at.gap(0, begin + s * (end - begin) + (x @ at.up) * at.up, bar) for s in sweep)
 
-        height = at.first_clear(lowest, [(low * at.up, at.up)], near, "sweeping bar")
-        start = begin + (height @ at.up) * at.up
-        velocity = speed * (end - begin) / np.linalg.norm(end - begin)
-        return Portable(name, path, [ObstaclePlan(kind, size, start, velocity, bar)],
-                        float(np.linalg.norm(end - begin)) / speed)
-    # spinning-capsule: lying along ``out`` beside the forearm, turning about the vertical at 1 rad/s
-    spin = 1.0 * at.up
-    lying = quaternion(np.pi / 2 * np.cross(at.up, at.out))  # capsule's z onto ``out``
-    turn = [quaternion(spin * t) for t in np.linspace(0.0, 2 * np.pi, 25)]
+    height = at.first_clear(lowest, [(low * at.up, at.up)], near, "sweeping bar")
+    start = begin + (height @ at.up) * at.up
+    velocity = speed * (end - begin) / np.linalg.norm(end - begin)
+    return Portable(name, path, [ObstaclePlan(kind, size, start, velocity, bar)],
+                    float(np.linalg.norm(end - begin)) / speed)
+
+
+def _elbow_sphere(at: _Layout, k: int, kind, size, clearance: float) -> ObstaclePlan:
+    """Obstacle ``k`` static beside the middle joint, ``d + 1 cm`` from the start pose."""
+    start = at.first_clear(lambda x: at.gap(k, x), [(at.middle, at.across), (at.middle, -at.across)],
+                           clearance + 0.01, "sphere near the elbow")
+    return ObstaclePlan(kind, size, start)
+
+
+def _crossing(at: _Layout, k: int, kind, size, over, speed: float, reach: float, near: float) -> ObstaclePlan:
+    """Obstacle ``k`` crossing along ``across`` at ``speed`` [m/s] above ``over``, from ``reach`` [m] to one side
+    to ``reach`` to the other, as low as keeps it ``near`` [m] from the start pose."""
+    line = np.linspace(-reach, reach, 31)
+    above = at.first_clear(lambda x: min(at.gap(k, x + s * at.across) for s in line), [(over, at.up)], near,
+                           f"crossing {kind}")
+    return ObstaclePlan(kind, size, above + reach * at.across, -speed * at.across)
+
+
+def _spinning(at: _Layout, k: int, kind, size, beside, rate: float, near: float, sides) -> ObstaclePlan:
+    """Obstacle ``k`` lying along ``out`` beside ``beside``, turning about the vertical at ``rate`` [rad/s], as
+    near as keeps it ``near`` [m] from the start pose over a whole turn."""
+    spin = rate * at.up
+    lying = quaternion(np.pi / 2 * np.cross(at.up, at.out))  # the capsule's z onto ``out``
+    turns = [quaternion(spin * t) for t in np.linspace(0.0, 2 * np.pi / rate, 25)]
 
     def swept(x):  # the smallest gap over a whole turn
-        out = np.zeros(4)
+        q = np.zeros(4)
         gaps = []
-        for q in turn:
-            mujoco.mju_mulQuat(out, q, lying)
-            gaps.append(at.gap(0, x, out.copy()))
+        for turn in turns:
+            mujoco.mju_mulQuat(q, turn, lying)
+            gaps.append(at.gap(k, x, q.copy()))
         return min(gaps)
 
-    start = at.first_clear(swept, [(forearm, at.across), (forearm, -at.across)], near, "spinning capsule")
-    return Portable(name, path, [ObstaclePlan(kind, size, start, np.zeros(3), lying, spin)], PERIOD)
+    start = at.first_clear(swept, [(beside, side) for side in sides], near, f"spinning {kind}")
+    return ObstaclePlan(kind, size, start, np.zeros(3), lying, spin)
 
 
 @dataclass

@@ -286,3 +286,48 @@ def test_armsim_stress_on_a_foreign_arm(model_file, tmp_path, capsys):
     assert main(["stress", "--model", str(model_file), "--ee", "tool_center", "--episodes", "2", "--certify",
                  "--out", str(tmp_path / "other")]) == 2
     assert not (tmp_path / "other").exists()
+
+
+def test_armsim_compare_on_a_foreign_arm_draws_a_ghost_and_a_figure(model_file, tmp_path, capsys):
+    """``armsim compare crossing-sphere --model ARM.xml --ee NAME --video FILE``: both runs are told, the video has
+    one frame per 1/30 s with the run without avoidance drawn over the arm as a translucent ghost (its frames are
+    not those of the run alone), and the pair's figure is written beside the video."""
+    import imageio.v2 as imageio
+
+    from armsim.sim.cli import main
+
+    video = tmp_path / "compare.mp4"
+    common = ["--model", str(model_file), "--ee", "tool_center", "--solver", "qp", "--duration", "1",
+              "--size", "160x128", "--quiet"]
+    assert main(["compare", "crossing-sphere", *common, "--video", str(video)]) == 0
+    printed = capsys.readouterr().out
+    assert "with avoidance:" in printed and "without avoidance:" in printed
+    assert (tmp_path / "compare.png").stat().st_size > 10_000
+    alone = tmp_path / "run" / "alone.mp4"
+    assert main(["run", "crossing-sphere", *common, "--out", str(tmp_path / "run"), "--video", str(alone)]) == 0
+    with imageio.get_reader(video) as a, imageio.get_reader(alone) as b:
+        ghosted, plain = [f for f in a], [f for f in b]
+    assert len(ghosted) == len(plain) == 31
+    # The ghost is drawn: in the first second the two runs coincide, so it tints the arm's own pixels.
+    tinted = np.abs(ghosted[10].astype(int) - plain[10].astype(int)).max(axis=2) > 5
+    assert tinted.sum() > 100, tinted.sum()
+
+
+def test_portable_scenarios_default_to_the_seven_joint_arm_and_bench_takes_an_arm(tmp_path, capsys, model_file):
+    import json
+
+    from armsim.sim.cli import main
+
+    out = tmp_path / "run"
+    assert main(["run", "elbow-sphere", "--out", str(out), "--mode", "kinematic", "--duration", "0.3",
+                 "--solver", "qp", "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["model"].endswith("seven_dof_arm/scene.xml") and summary["ee"] == "ee"
+    assert len(summary["joints"]) == 7 and (out / "figure.png").exists()
+    assert main(["run", "elbow-sphere", "--model", str(model_file), "--out", str(tmp_path / "x")]) == 2  # no --ee
+    capsys.readouterr()
+    assert main(["bench", "--model", str(model_file), "--ee", "tool_center", "--modes", "kinematic",
+                 "--duration", "0.2"]) == 0
+    printed = capsys.readouterr().out
+    assert "mixed-obstacles" in printed and printed.count("x real time") == 2
+    assert main(["bench", "--ee", "tool_center"]) == 2
