@@ -84,7 +84,7 @@ class MujocoGeomDistance(DistanceQuery):
         motions = np.zeros((L + K, 5, 3))  # (origin, velocity, acceleration, omega, alpha) of links, obstacles
         jo, jw = np.zeros((L, 3, n)), np.zeros((L, 3, n))
         for link in range(L):
-            origin, jo[link], jw[link], a_o, alpha, w = state._frame(link)
+            origin, jo[link], jw[link], a_o, alpha, w = state.link_frame(link)
             motions[link] = origin, jo[link] @ state.dq, a_o, w, alpha
         motions[L:, 0], motions[L:, 1], motions[L:, 2], motions[L:, 3] = centres, vel, acc, self.spin
         out, rows = np.zeros((L * K, 14)), np.zeros((L * K, n))

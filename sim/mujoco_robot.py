@@ -136,8 +136,11 @@ class MujocoRobotState(RobotState):
         r = self.robot
         return r.ee_body if link == -1 else int(r.link_bodies[link])
 
-    def _frame(self, link: int):
-        """(origin, J_o (3, n), J_w (3, n), Jdot_o dq, alpha, w) of ``link``'s body."""
+    def link_frame(self, link: int):
+        """The motion of ``link``'s body (``-1``: the end effector's) now: ``(origin, J_o, J_w, Jdot_o dq, alpha,
+        w)``, its frame's origin (3,) [m], the origin's linear and the body's angular Jacobian (3, n), the origin's
+        acceleration and the body's angular acceleration at ``ddq = 0`` (3,), and its angular velocity (3,). Read
+        from MuJoCo once per body and state (the arrays are shared: do not write to them)."""
         body = self._body(link)
         frame = self._frames.get(body)
         if frame is None:
@@ -156,16 +159,16 @@ class MujocoRobotState(RobotState):
         return (r.data.site_xpos[r.ee_site] if r.ee_site >= 0 else r.data.xpos[r.ee_body]).copy()
 
     def point_jacobian(self, link, point) -> np.ndarray:
-        origin, jo, jw, _, _, _ = self._frame(link)
+        origin, jo, jw, _, _, _ = self.link_frame(link)
         return jo - skew(np.asarray(point, dtype=float) - origin) @ jw
 
     def point_jdot_dq(self, link, point) -> np.ndarray:
-        origin, _, _, acc, alpha, w = self._frame(link)
+        origin, _, _, acc, alpha, w = self.link_frame(link)
         arm = np.asarray(point, dtype=float) - origin
         return acc + cross(alpha, arm) + cross(w, cross(w, arm))
 
     def angular_velocity(self, link) -> np.ndarray:
-        return self._frame(link)[5].copy()
+        return self.link_frame(link)[5].copy()
 
     def segments(self) -> np.ndarray:
         r = self.robot
