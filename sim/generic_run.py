@@ -195,7 +195,7 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
             link, obstacle = int(pairs.link[i]), int(pairs.obstacle[i])
             log.nearest_link[k] = link
             log.mj_distance[k] = mujoco.mj_geomDistance(model, data, int(robot.link_geoms[link]),
-                                                        int(obstacle_geoms[obstacle]), 1.0, fromto)
+                                                        int(obstacle_geoms[obstacle]), 10.0, fromto)
         if data.ncon:
             pair = data.contact.geom[:data.ncon]  # (ncon, 2)
             on_link, on_obstacle = np.isin(pair, link_geoms), np.isin(pair, obstacle_geoms)

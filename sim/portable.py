@@ -1,12 +1,12 @@
-"""Scenarios defined relative to an arm's start pose, so that they run on any arm (``--model ARM.xml --ee NAME``):
-
-- ``tip-circle-static``: a tip circle of 0.1 m radius through the start tip position, in the vertical plane facing
-  the base (one turn in 8 s), and a sphere of 0.05 m radius beside the arm's middle joint, ``d + 3 cm`` from the
-  arm;
-- ``tip-circle-dynamic``: the same circle (two turns), and the sphere crossing it along the circle's plane at
-  0.05 m/s, from 0.4 m to one side of the circle's centre to 0.4 m to the other.
+"""Scenarios defined relative to an arm's start pose, so that they run on any arm (``--model ARM.xml --ee NAME``;
+without them, on the seven-joint arm of ``models/seven_dof_arm``). :data:`PORTABLE` names them and docs/any_arm.md
+describes each. Their landmarks are the start tip, the base (the first joint's body), the middle joint ("elbow"),
+the horizontal direction ``out`` from the base to the tip and ``across`` it. Moving obstacles are placed so that
+their path (or their whole turn) comes :data:`INTRUSION` inside ``d`` of the start pose.
 
 Distances are MuJoCo's, surface to surface, and ``d`` is a clearance between surfaces (:data:`CLEARANCE`).
+:func:`simulate` runs a scenario, :func:`run_portable` writes its run folder, :func:`compare_portable` runs it with
+and without avoidance into one video with a ghost arm.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ RADIUS, PERIOD, SPHERE, SPEED, REACH = 0.1, 8.0, 0.05, 0.05, 0.4
 TILT = np.radians(30.0)
 #: The surface clearance the portable scenarios keep by default [m].
 CLEARANCE = 0.05
-#: How far inside ``d`` tracking alone would take the arm, where a scenario places an obstacle so [m].
+#: How far inside ``d`` of the start pose a moving obstacle's path is placed [m].
 INTRUSION = 0.02
 #: Each scenario's obstacles as :func:`~sim.arm_model.prepare_arm` takes them (placed by :func:`lay_out`).
 SHAPES = {
