@@ -20,7 +20,8 @@ SPHERE, CAPSULE, CYLINDER, BOX, ELLIPSOID = (KINDS.index(k) for k in
 
 
 @njit(cache=True)
-def _cross(a, b):  # pragma: no cover - compiled
+def cross(a, b):  # pragma: no cover - compiled
+    """The cross product of two 3-vectors, in compiled code."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
@@ -29,7 +30,7 @@ def _point_motion(motion, x):  # pragma: no cover - compiled
     """(velocity, acceleration) of the material point at ``x``."""
     r = x - motion[0]
     w = motion[3]
-    return motion[1] + _cross(w, r), motion[2] + _cross(motion[4], r) + _cross(w, _cross(w, r))
+    return motion[1] + cross(w, r), motion[2] + cross(motion[4], r) + cross(w, cross(w, r))
 
 
 @njit(cache=True)
@@ -73,9 +74,9 @@ def _feature(kind, size, p, d1, d2):  # pragma: no cover - compiled
     u0 = p / size
     u0 = u0 / np.sqrt(u0 @ u0)
     helper = np.array([1.0, 0.0, 0.0]) if abs(u0[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = _cross(u0, helper)
+    e1 = cross(u0, helper)
     e1 = e1 / np.sqrt(e1 @ e1)
-    e2 = _cross(u0, e1)
+    e2 = cross(u0, e1)
     for i in range(3):
         d1[i, 0] = size[i] * e1[i]
         d1[i, 1] = size[i] * e2[i]
@@ -120,10 +121,10 @@ def pair_rates(kind_a, size_a, pos_a, rot_a, kind_b, size_b, pos_b, rot_b, surfa
             wa, wb = rot_a @ da1, rot_b @ db1
             for j in range(ka):
                 ds[:, j] = wa[:, j]
-                dts[:, j] = _cross(motion_a[3], wa[:, j])
+                dts[:, j] = cross(motion_a[3], wa[:, j])
             for j in range(kb):
                 ds[:, ka + j] = -wb[:, j]
-                dts[:, ka + j] = -_cross(motion_b[3], wb[:, j])
+                dts[:, ka + j] = -cross(motion_b[3], wb[:, j])
             nds = n @ ds
             f_ts = n @ dts + (across @ ds) / f
             f_ss = (ds.T @ ds - np.outer(nds, nds)) / f

@@ -14,7 +14,7 @@ from numba import njit
 
 from armsim.controller.distance import DistanceQuery, Pairs
 from armsim.controller.errors import InvalidParameterError
-from armsim.controller.surface_kernel import pair_rates
+from armsim.controller.surface_kernel import cross, pair_rates
 from armsim.controller.surfaces import KINDS, Primitive
 from armsim.sim import mjc
 from armsim.sim.mujoco_robot import MujocoRobot, MujocoRobotState
@@ -118,9 +118,6 @@ def _pair_rows(function, model, data, pairs, geom_type, geom_size, geom_xpos, ge
                    KIND_INDEX[geom_type[gb]], geom_size[gb], geom_xpos[gb], geom_xmat[gb].reshape(3, 3),
                    fromto[:3].copy(), fromto[3:].copy(), motions[link], motions[L + k], distance < detection,
                    out[p])
-        r = out[p, 7:10] - motions[link, 0]
         normal = out[p, 4:7]
-        # n^T (J_o - [r]x J_w) = n^T J_o + (r x n)^T J_w
-        rn = np.array([r[1] * normal[2] - r[2] * normal[1], r[2] * normal[0] - r[0] * normal[2],
-                       r[0] * normal[1] - r[1] * normal[0]])
-        rows[p] = normal @ jo[link] + rn @ jw[link]
+        # n^T (J_o - [r]x J_w) = n^T J_o + (r x n)^T J_w, r from the body's origin to the nearest point
+        rows[p] = normal @ jo[link] + cross(out[p, 7:10] - motions[link, 0], normal) @ jw[link]
