@@ -46,6 +46,12 @@ def check_numbers(owner, what: str, positive: tuple[str, ...] = (), non_negative
             raise InvalidParameterError(f"{what} {name}={value!r} must be an integer >= 1")
 
 
+#: The :class:`Params` fields that must be > 0, and those that must be >= 0 (the scenario file format reads these).
+POSITIVE_PARAMS = ("dt", "safety_distance", "k1", "k2", "kappa1", "kappa2", "q_limit", "dq_limit", "ddq_limit", "eps",
+                   "relax_weight", "braking_gain", "braking_band")
+NON_NEGATIVE_PARAMS = ("beta", "gamma", "vartheta", "w1", "w2", "d1")
+
+
 @dataclass(frozen=True)
 class Params:
     """Every number the controller uses. Defaults are the paper's.
@@ -114,10 +120,7 @@ class Params:
     braking_band: float = 1e-3
 
     def __post_init__(self) -> None:
-        check_numbers(self, "parameter",
-                      positive=("dt", "safety_distance", "k1", "k2", "kappa1", "kappa2", "q_limit", "dq_limit",
-                                "ddq_limit", "eps", "relax_weight", "braking_gain", "braking_band"),
-                      non_negative=("beta", "gamma", "vartheta", "w1", "w2", "d1"))
+        check_numbers(self, "parameter", positive=POSITIVE_PARAMS, non_negative=NON_NEGATIVE_PARAMS)
         if self.angle_damping is None:
             object.__setattr__(self, "angle_damping", 2.0 * math.sqrt(self.kappa1))
         elif isinstance(self.angle_damping, bool) or not isinstance(self.angle_damping, (int, float)) or not (

@@ -105,8 +105,8 @@ def _inertia_range(model: mujoco.MjModel, joints: list[int], poses: int = 32) ->
 
 def prepare_arm(path, ee: str, obstacles=(), hold_others: bool = True) -> PreparedArm:
     """The arm of the MJCF at ``path`` ending at ``ee`` (a site or body), ready for the loop (see the module's
-    description), with ``obstacles``: ``(kind, size, position, quaternion)`` each, on mocap bodies named
-    ``obstacle<k>`` (geoms of the same names)."""
+    description), with ``obstacles``: ``(kind, size, position, quaternion)`` each (and ``solid``, default True;
+    a ghost registers no contacts), on mocap bodies named ``obstacle<k>`` (geoms of the same names)."""
     spec = _load(path)
     model = _compile(spec, f"model {str(path)!r}")
     joints = [int(j) for j in MujocoRobot(model, ee).joints]  # the arm, base first (clear errors for a bad --ee)
@@ -172,12 +172,13 @@ def prepare_arm(path, ee: str, obstacles=(), hold_others: bool = True) -> Prepar
     if compensated:
         notes.append(f"gravity compensated on {compensated} of the arm's bodies (gravcomp), as an arm's own "
                      "controller does: the servos carry the motion's torques only")
-    for k, (kind, size, position, quaternion) in enumerate(obstacles):
+    for k, (kind, size, position, quaternion, *solid) in enumerate(obstacles):
         if kind not in _TYPES:
             raise InvalidParameterError(f"obstacle {k}: kind {kind!r}; allowed: {', '.join(_TYPES)}")
+        solid = solid[0] if solid else True  # a ghost registers no contact: distance only
         body = spec.worldbody.add_body(name=f"obstacle{k}", mocap=True, pos=list(position), quat=list(quaternion))
-        body.add_geom(name=f"obstacle{k}", type=_TYPES[kind], size=list(size), contype=OBSTACLE_BIT,
-                      conaffinity=0, rgba=[0.85, 0.25, 0.2, 1.0])
+        body.add_geom(name=f"obstacle{k}", type=_TYPES[kind], size=list(size), contype=OBSTACLE_BIT if solid else 0,
+                      conaffinity=0, rgba=[0.85, 0.25, 0.2, 1.0] if solid else [0.85, 0.25, 0.2, 0.35])
     model = _compile(spec, f"model {str(path)!r} with obstacles")
     ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
     home = key_poses.get("home", model.qpos0[model.jnt_qposadr[ids]].copy())

@@ -76,6 +76,16 @@ class ObstaclePlan:
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
     orientation: np.ndarray = field(default_factory=lambda: np.array(UNIT))
     spin: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    #: another motion of the centre (``state(t) -> (pos, vel, acc)``) instead of the line.
+    motion: object = None
+    solid: bool = True
+    name: str = ""
+
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Centre [m], velocity [m/s], acceleration [m/s^2] at ``t`` [s]."""
+        if self.motion is not None:
+            return self.motion.state(t)
+        return self.start + t * self.velocity, np.asarray(self.velocity, dtype=float), np.zeros(3)
 
     def quaternion(self, t: float) -> np.ndarray:
         turn = np.zeros(4)
@@ -92,7 +102,13 @@ class Portable:
     path: object
     plans: list
     duration: float
-    period: float = PERIOD
+    period: float | None = PERIOD
+    description: str = ""
+    #: the start pose [rad] (None: the model's, :attr:`~sim.arm_model.PreparedArm.home`).
+    home: object = None
+    #: the video's camera: ``name`` (a camera of the model) or free-camera ``azimuth``, ``elevation``, ``distance``,
+    #: ``lookat`` (each optional).
+    camera: dict = field(default_factory=dict)
 
     @property
     def sphere_start(self) -> np.ndarray:
@@ -104,24 +120,21 @@ class Portable:
 
     def obstacles(self, t: float):
         """``(centres, vel, acc, orientations, spins)``: (K, 3), (K, 3), (K, 3), (K, 4), (K, 3)."""
-        centres = np.array([p.start + t * p.velocity for p in self.plans])
-        vel = np.array([p.velocity for p in self.plans], dtype=float)
-        return (centres, vel, np.zeros_like(vel), np.array([p.quaternion(t) for p in self.plans]),
+        states = [p.state(t) for p in self.plans]
+        return (np.array([x[0] for x in states]).reshape(-1, 3), np.array([x[1] for x in states]).reshape(-1, 3),
+                np.array([x[2] for x in states]).reshape(-1, 3), np.array([p.quaternion(t) for p in self.plans]),
                 np.array([p.spin for p in self.plans], dtype=float))
 
 
 def tip_circle(start, u, v, radius: float = RADIUS, period: float = PERIOD):
     """A tip circle of ``radius`` [m] through ``start``, in the plane of the unit vectors ``u`` (from the centre to
-    ``start``) and ``v``, one turn per ``period`` [s]: ``(path, centre)`` with ``path(t) -> (r, dr, ddr)``."""
+    ``start``) and ``v``, one turn per ``period`` [s]: ``(path, centre)``, ``path`` a
+    :class:`~sim.scenarios.CirclePath` (``path(t) -> (r, dr, ddr)``)."""
+    from armsim.sim.scenarios import CirclePath
+
     start, u, v = (np.asarray(x, dtype=float) for x in (start, u, v))
     centre = start - radius * u
-    w = 2 * np.pi / period
-
-    def path(t):
-        c, s = np.cos(w * t), np.sin(w * t)
-        return (centre + radius * (c * u + s * v), radius * w * (-s * u + c * v),
-                -radius * w * w * (c * u + s * v))
-
+    path = CirclePath(tuple(centre.tolist()), radius, 2 * np.pi / period, 0.0, (tuple(u.tolist()), tuple(v.tolist())))
     return path, centre
 
 
@@ -284,31 +297,47 @@ def simulate(name: str, model_path, ee: str, solver: str = "rnn", qp_solver: str
              mode: str = "physics", avoidance: bool = True, duration: float | None = None,
              controller: str = "reactive", objective: str = "bicriteria", d1: float | None = None) -> ArmRun:
     """Lay ``name`` out on the arm of ``model_path`` ending at ``ee`` and run it (nothing is written)."""
-    import time
-
-    from armsim.controller import Params, make_solver
-    from armsim.controller.generic import GenericController
+    from armsim.controller import Params
     from armsim.sim.arm_model import prepare_arm
-    from armsim.sim.generic_run import run_kinematic, run_physics
-    from armsim.sim.mujoco_distance import MujocoGeomDistance
     from armsim.sim.mujoco_robot import MujocoRobot
     from armsim.sim.run import controller_params
     from armsim.sim.scenarios import RunOptions
 
     if name not in PORTABLE:
         raise InvalidParameterError(f"unknown scenario {name!r} with --ee; portable ones: {', '.join(PORTABLE)}")
-    if controller not in ("paper", "reactive"):
-        raise InvalidParameterError(f"--controller {controller} with --ee: the generic path has the paper's and the "
-                                    "reactive controller only")
+    check_generic_controller(controller)
     arm = prepare_arm(model_path, ee, obstacle_specs(name))
     robot = MujocoRobot(arm.model, ee)
     scenario = lay_out(name, arm.model, robot, arm.home)
+    options = RunOptions(mode=mode, controller=controller, avoidance=avoidance, objective=objective, d1=d1,
+                         solver=solver, **({"qp_solver": qp_solver} if qp_solver else {}))
+    params = controller_params(options, base=Params(safety_distance=CLEARANCE))
+    return run_arm(arm, robot, scenario, options, params, model_path, duration)
+
+
+def check_generic_controller(controller: str) -> None:
+    """Refuse a controller the generic path does not have yet."""
+    if controller not in ("paper", "reactive"):
+        raise InvalidParameterError(f"--controller {controller} with --ee: the generic path has the paper's and the "
+                                    "reactive controller only")
+
+
+def run_arm(arm, robot, scenario: Portable, options, params, model_path, duration: float | None = None) -> ArmRun:
+    """Run ``scenario`` (laid out on ``robot``, the arm of ``arm``, a :class:`~sim.arm_model.PreparedArm`) with the
+    run ``options`` (:class:`~sim.scenarios.RunOptions`) and controller ``params``; nothing is written."""
+    import time
+
+    from armsim.controller import make_solver
+    from armsim.controller.generic import GenericController
+    from armsim.sim.generic_run import run_kinematic, run_physics
+    from armsim.sim.mujoco_distance import MujocoGeomDistance
+
     names = [f"obstacle{k}" for k in range(len(scenario.plans))]
-    params = controller_params(RunOptions(controller=controller, avoidance=avoidance, objective=objective, d1=d1),
-                               base=Params(safety_distance=CLEARANCE))
-    generic = GenericController(robot, params, make_solver(solver, params, qp_solver), arm.home,
-                                MujocoGeomDistance(robot, names))
+    home = arm.home if scenario.home is None else np.asarray(scenario.home, dtype=float)
+    solver = make_solver(options.solver, params, options.qp_solver)
+    generic = GenericController(robot, params, solver, home, MujocoGeomDistance(robot, names))
     length = scenario.duration if duration is None else float(duration)
+    mode, avoidance = options.mode, params.avoidance
     start = time.perf_counter()
     if mode == "physics":
         log = run_physics(generic, arm.model, scenario.path, scenario.obstacles, length)
@@ -320,15 +349,16 @@ def simulate(name: str, model_path, ee: str, solver: str = "rnn", qp_solver: str
     outside = (log.q < robot.limits.lower) | (log.q > robot.limits.upper)
     arrays = {k: np.asarray(v) for k, v in vars(log).items() if v is not None and k != "status"}
     poses = [scenario.obstacles(t) for t in log.t]
-    arrays["obstacle_pos"] = np.array([pose[0] for pose in poses])  # (N, K, 3)
-    arrays["obstacle_quat"] = np.array([pose[3] for pose in poses])  # (N, K, 4)
+    arrays["obstacle_pos"] = np.array([pose[0] for pose in poses]).reshape(log.t.size, -1, 3)  # (N, K, 3)
+    arrays["obstacle_quat"] = np.array([pose[3] for pose in poses]).reshape(log.t.size, -1, 4)  # (N, K, 4)
     summary = {
-        "scenario": name, "description": PORTABLE[name], "model": str(Path(model_path).resolve()), "ee": ee,
-        "joints": arm.joints, "model_changes": arm.notes, "mode": mode, "solver": solver,
-        "controller": controller, "objective": objective, "d1": params.d1,
-        "avoidance": avoidance, "duration": length, "safety_distance": CLEARANCE,
+        "scenario": scenario.name, "description": scenario.description or PORTABLE.get(scenario.name, ""),
+        "model": str(Path(model_path).resolve()), "ee": arm.ee,
+        "joints": arm.joints, "model_changes": arm.notes, "mode": mode, "solver": options.solver,
+        "controller": options.controller, "objective": options.objective, "d1": params.d1,
+        "avoidance": avoidance, "duration": length, "safety_distance": params.safety_distance,
         "distance": "surface to surface (mj_geomDistance)",
-        "min_distance": float(np.min(log.min_distance)) if avoidance else None,
+        "min_distance": float(np.min(log.min_distance)) if avoidance and names else None,
         "contact_steps": int(np.count_nonzero(getattr(log, "contacts", np.zeros(1)))) if mode == "physics"
         else None,
         "max_tracking_error_after_1s": float(error[after].max()) if after.any() else None,
@@ -338,12 +368,14 @@ def simulate(name: str, model_path, ee: str, solver: str = "rnn", qp_solver: str
             np.isfinite(log.min_distance)], initial=0.0)) if mode == "physics" and avoidance else None),
         "solver_status": {s: log.status.count(s) for s in sorted(set(log.status))},
         "wall_time": wall, "real_time_factor": length / wall,
-        "sphere_start": scenario.sphere_start.tolist(), "sphere_velocity": scenario.sphere_velocity.tolist(),
+        "sphere_start": scenario.sphere_start.tolist() if scenario.plans else None,
+        "sphere_velocity": scenario.sphere_velocity.tolist() if scenario.plans else None,
         "obstacles": [{"kind": p.kind, "size": list(p.size), "start": p.start.tolist(),
-                       "velocity": p.velocity.tolist(), "spin": np.asarray(p.spin).tolist()}
+                       "velocity": np.asarray(p.velocity).tolist(), "spin": np.asarray(p.spin).tolist(),
+                       "orientation": np.asarray(p.orientation).tolist(), "solid": p.solid, "name": p.name}
                       for p in scenario.plans],
         "period": scenario.period,
-        "joint_drift": joint_drift(log.t, log.q, scenario.period),
+        "joint_drift": joint_drift(log.t, log.q, scenario.period) if scenario.period else [],
         "joint_lower": [float(x) if np.isfinite(x) else None for x in robot.limits.lower],
         "joint_upper": [float(x) if np.isfinite(x) else None for x in robot.limits.upper],
     }
@@ -379,7 +411,8 @@ def _render(run: ArmRun, video, fps: float, size, ghost: ArmRun | None = None) -
 
     model = run.arm.model
     return render_arm_run(model, run.robot.qpos, run.arrays["t"], run.arrays["q"], run.arrays["obstacle_pos"],
-                          [model.geom(n).id for n in run.names], CLEARANCE, video, fps, *size,
+                          [model.geom(n).id for n in run.names], run.summary["safety_distance"], video, fps, *size,
+                          camera=run.scenario.camera,
                           obstacle_quat=run.arrays["obstacle_quat"],
                           ghost_q=None if ghost is None else ghost.arrays["q"], arm_geoms=run.robot.link_geoms)
 

@@ -71,7 +71,7 @@ class LinearMotion:
         times = np.atleast_1d(np.asarray(times, dtype=float))
         v = np.array(self.velocity, dtype=float)
         pos = np.asarray(self.start, dtype=float) + times[:, None] * v
-        return pos, np.tile(v, (times.size, 1)), np.zeros((times.size, 2))
+        return pos, np.tile(v, (times.size, 1)), np.zeros_like(pos)
 
     def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Position [m], velocity [m/s], acceleration [m/s^2] at ``t`` [s]."""
@@ -148,6 +148,128 @@ class WaypointMotion:
     def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Position [m], velocity [m/s], acceleration [m/s^2] at ``t`` [s]."""
         return tuple(x[0] for x in self.trajectory([t]))
+
+
+class _FromTrajectory:
+    """``sample``, ``state`` and ``path(t)`` of a path or motion that defines ``trajectory(times)``."""
+
+    def sample(self, t: float) -> PathSample:
+        """Desired position [m], velocity [m/s] and acceleration [m/s^2] at time ``t`` [s]."""
+        return PathSample(*self.state(t))
+
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position [m], velocity [m/s], acceleration [m/s^2] at ``t`` [s]."""
+        return tuple(x[0] for x in self.trajectory([t]))
+
+    def __call__(self, t: float):
+        return self.state(t)
+
+
+def _plane(axes, dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """The plane's unit vectors ``u, v``: ``axes`` if given, else the first two world axes (in ``dim`` dimensions)."""
+    if axes is not None:
+        return np.asarray(axes[0], dtype=float), np.asarray(axes[1], dtype=float)
+    return np.eye(dim)[0], np.eye(dim)[1]
+
+
+@dataclass(frozen=True)
+class CirclePath(_FromTrajectory):
+    """A circle in 2D or 3D: ``centre + radius (cos(w t + phase) u + sin(w t + phase) v)``; a tip path or an obstacle's
+    motion. ``axes = (u, v)``, orthogonal unit vectors (default the first two world axes)."""
+
+    centre: tuple[float, ...]
+    radius: float
+    angular_speed: float
+    phase: float = 0.0
+    axes: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+
+    @property
+    def period(self) -> float:
+        return 2 * math.pi / abs(self.angular_speed)
+
+    def __call__(self, t: float):
+        """``(r, dr, ddr)`` at one time ``t`` [s] (the generic loop's path interface)."""
+        u, v = _plane(self.axes, len(self.centre))
+        centre, radius, w = np.asarray(self.centre, dtype=float), self.radius, self.angular_speed
+        angle = w * t if self.phase == 0.0 else w * t + self.phase
+        c, s = np.cos(angle), np.sin(angle)
+        return (centre + radius * (c * u + s * v), radius * w * (-s * u + c * v),
+                -radius * w * w * (c * u + s * v))
+
+    def trajectory(self, times):
+        """Positions, velocities, accelerations, each (N, dim), at ``times`` (N,) [s]."""
+        rows = [self(float(t)) for t in np.atleast_1d(np.asarray(times, dtype=float))]
+        return tuple(np.array([row[i] for row in rows]) for i in range(3))
+
+
+@dataclass(frozen=True)
+class LissajousPath(_FromTrajectory):
+    """``centre + a_x sin(w_x t + p_x) u + a_y sin(w_y t + p_y) v`` in 2D or 3D (``axes = (u, v)``)."""
+
+    centre: tuple[float, ...]
+    amplitude: tuple[float, float]
+    frequency: tuple[float, float]
+    phase: tuple[float, float] = (0.0, 0.0)
+    axes: tuple | None = None
+    period: float | None = None
+
+    def trajectory(self, times):
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        r = np.tile(np.asarray(self.centre, dtype=float), (times.size, 1))
+        dr, ddr = np.zeros_like(r), np.zeros_like(r)
+        for a, w, p, axis in zip(self.amplitude, self.frequency, self.phase, _plane(self.axes, r.shape[1]),
+                                 strict=True):
+            angle = (w * times + p)[:, None]
+            r += a * np.sin(angle) * axis
+            dr += a * w * np.cos(angle) * axis
+            ddr -= a * w * w * np.sin(angle) * axis
+        return r, dr, ddr
+
+
+@dataclass(frozen=True)
+class WaypointPath(_FromTrajectory):
+    """A tip path through ``points`` at ``times`` [s]: ``timing`` ``"spline"`` (:class:`WaypointMotion`, through every
+    point at its time) or ``"minimum-jerk"`` (at rest at every point, the minimum-jerk blend in between; at rest at
+    the last point after it)."""
+
+    points: tuple[tuple[float, ...], ...]
+    times: tuple[float, ...]
+    timing: str = "minimum-jerk"
+    period: float | None = None
+
+    def trajectory(self, times):
+        if self.timing == "spline":
+            return WaypointMotion(self.points, self.times).trajectory(times)
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        p, knots = np.asarray(self.points, dtype=float), np.asarray(self.times, dtype=float)
+        seg = np.clip(np.searchsorted(knots, times, side="right") - 1, 0, len(knots) - 2)
+        h = (knots[seg + 1] - knots[seg])[:, None]
+        s = np.clip((times - knots[seg])[:, None] / h, 0.0, 1.0)
+        step = p[seg + 1] - p[seg]
+        pos = p[seg] + step * (10 * s**3 - 15 * s**4 + 6 * s**5)
+        vel = step * (30 * s**2 - 60 * s**3 + 30 * s**4) / h
+        acc = step * (60 * s - 180 * s**2 + 120 * s**3) / h**2
+        return pos, vel, acc
+
+
+@dataclass(frozen=True)
+class InPlane(_FromTrajectory):
+    """A 2D ``curve`` (anything with ``trajectory`` and ``period``) drawn in 3D: ``centre + x u + y v``."""
+
+    curve: object
+    centre: tuple[float, float, float]
+    axes: tuple
+
+    @property
+    def period(self):
+        return self.curve.period
+
+    def trajectory(self, times):
+        u, v = _plane(self.axes, 3)
+        out = []
+        for i, x in enumerate(self.curve.trajectory(times)):
+            out.append((np.asarray(self.centre, dtype=float) if i == 0 else 0.0) + x[:, :1] * u + x[:, 1:2] * v)
+        return tuple(out)
 
 
 @dataclass(frozen=True)

@@ -60,11 +60,13 @@ def _ghost(scene, model, data, q, qpos, option, arm_geoms) -> None:
 def render_arm_run(model, qpos: np.ndarray, log_t: np.ndarray, log_q: np.ndarray, obstacle_pos: np.ndarray,
                    obstacle_geoms, clearance: float, video_path, fps: float = 30.0, width: int = 640,
                    height: int = 480, obstacle_quat: np.ndarray | None = None, ghost_q: np.ndarray | None = None,
-                   arm_geoms=None) -> dict:
+                   arm_geoms=None, camera: dict | None = None) -> dict:
     """Render the run (``log_q`` (N, n) at the joints' ``qpos`` addresses, obstacle centres (N, K, 3) and
     orientations ``obstacle_quat`` (N, K, 4, default the model's) on their mocap bodies) to an MP4 at
     ``video_path``, written under a temporary name and renamed when complete. ``ghost_q`` (N, n), another run of
-    the same arm (without avoidance, say), is drawn as a translucent ghost of the geoms ``arm_geoms``."""
+    the same arm (without avoidance, say), is drawn as a translucent ghost of the geoms ``arm_geoms``. ``camera``:
+    ``name``, a camera of the model, or any of the free camera's ``azimuth``, ``elevation`` [deg], ``distance`` [m]
+    and ``lookat`` (3,) [m] (default: a three-quarter view framed on what the run sweeps)."""
     import imageio_ffmpeg
 
     video_path = check_video_request(video_path, fps, width, height, probe_gl=False, overwrite=True)
@@ -88,11 +90,19 @@ def render_arm_run(model, qpos: np.ndarray, log_t: np.ndarray, log_q: np.ndarray
     points.append(obstacle_pos.reshape(-1, 3))
     points = np.vstack(points)
     low, high = points.min(axis=0), points.max(axis=0)
-    camera = mujoco.MjvCamera()
-    camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-    camera.lookat[:] = 0.5 * (low + high)
-    camera.distance = 1.6 * float(np.linalg.norm(high - low)) + 0.3
-    camera.azimuth, camera.elevation = 135.0, -25.0
+    view = mujoco.MjvCamera()
+    view.type = mujoco.mjtCamera.mjCAMERA_FREE
+    view.lookat[:] = 0.5 * (low + high)
+    view.distance = 1.6 * float(np.linalg.norm(high - low)) + 0.3
+    view.azimuth, view.elevation = 135.0, -25.0
+    camera = dict(camera or {})
+    if camera.get("name"):
+        view = camera["name"]  # a camera of the model
+    for key in ("azimuth", "elevation", "distance"):
+        if camera.get(key) is not None and not isinstance(view, str):
+            setattr(view, key, float(camera[key]))
+    if camera.get("lookat") is not None and not isinstance(view, str):
+        view.lookat[:] = camera["lookat"]
     renderer = make_renderer(model, width, height)
     ghost = mujoco.MjData(model)
     arm = set(int(g) for g in (arm_geoms if arm_geoms is not None else []))
@@ -107,7 +117,7 @@ def render_arm_run(model, qpos: np.ndarray, log_t: np.ndarray, log_q: np.ndarray
     try:
         for row in rows:
             pose(row)
-            renderer.update_scene(data, camera=camera, scene_option=option)
+            renderer.update_scene(data, camera=view, scene_option=option)
             if ghost_q is not None:
                 _ghost(renderer.scene, model, ghost, ghost_q[min(row, ghost_q.shape[0] - 1)], qpos, option, arm)
             for geom in obstacle_geoms:
