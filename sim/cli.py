@@ -23,14 +23,18 @@ _QP_SOLVER_HELP = (f"qpsolvers backend for --solver qp (default {DEFAULT_QP_SOLV
                    "osqp is the cross-check)")
 
 
-def _add_solver_options(parser) -> None:
-    parser.add_argument("--controller", choices=tuple(CONTROLLERS), default=DEFAULT_CONTROLLER,
+def _add_solver_options(parser, from_scenario: bool = False) -> None:
+    """--controller, --solver, --qp-solver; ``from_scenario``: their defaults are the scenario file's (None here)."""
+    default = "the scenario's; " if from_scenario else ""
+    parser.add_argument("--controller", choices=tuple(CONTROLLERS), default=None if from_scenario else
+                        DEFAULT_CONTROLLER,
                         help=f"paper: the paper's fold of the joint limits (reproduces its tables); reactive: joint "
                              f"limits that hold, rows that brake early; predictive: the reactive QP following a 2 s "
-                             f"plan against predicted obstacles (default {DEFAULT_CONTROLLER})")
-    parser.add_argument("--solver", choices=SOLVER_KINDS, default="rnn",
-                        help="rnn: neural dynamics (default); rnn-paper: the paper's own network; qp: exact QP via "
-                             "qpsolvers; pinv: pseudo-inverse (tracking only: no obstacle rows, no joint bounds)")
+                             f"plan against predicted obstacles (default {default}{DEFAULT_CONTROLLER})")
+    parser.add_argument("--solver", choices=SOLVER_KINDS, default=None if from_scenario else "rnn",
+                        help=f"rnn: neural dynamics (default {default}rnn); rnn-paper: the paper's own network; qp: "
+                             "exact QP via qpsolvers; pinv: pseudo-inverse (tracking only: no obstacle rows, no joint "
+                             "bounds)")
     parser.add_argument("--qp-solver", help=_QP_SOLVER_HELP)
 
 
@@ -86,17 +90,23 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     sub.add_parser("list", help="list the scenarios and experiments")
+    show = sub.add_parser("show", help="print a built-in scenario's file (a starting point to copy)")
+    show.add_argument("scenario", help="built-in scenario name (see `armsim list`)")
 
-    run = sub.add_parser("run", help="run one scenario into a run folder (log.npz, summary.json)")
-    run.add_argument("scenario", help="scenario name (see `armsim list`)")
+    run = sub.add_parser("run", help="run one scenario into a run folder (log.npz, summary.json, scenario.toml)")
+    run.add_argument("scenario", help="a built-in scenario's name (see `armsim list`) or a scenario file FILE.toml "
+                     "(docs/scenario_files.md)")
     run.add_argument("--out", required=True, help="run folder to write (must be new or empty, or use --force)")
-    run.add_argument("--mode", choices=("physics", "kinematic"), default="physics",
-                     help="physics: MuJoCo in the loop (default); kinematic: ideal double integrator")
+    run.add_argument("--mode", choices=("physics", "kinematic"), default=None,
+                     help="physics: MuJoCo in the loop; kinematic: ideal double integrator (default: the scenario's, "
+                          "physics)")
     run.add_argument("--no-avoidance", action="store_true", help="leave out the obstacle rows")
-    run.add_argument("--objective", choices=("bicriteria", "man"), default="bicriteria",
-                     help="bicriteria (MAN + repetitive motion, default) or man (minimum acceleration norm)")
-    run.add_argument("--d1", type=_non_negative_float, help="repetitive-motion gain [1/s^2] (default 10)")
-    _add_solver_options(run)
+    run.add_argument("--objective", choices=("bicriteria", "man"), default=None,
+                     help="bicriteria (MAN + repetitive motion) or man (minimum acceleration norm) (default: the "
+                          "scenario's, bicriteria)")
+    run.add_argument("--d1", type=_non_negative_float, help="repetitive-motion gain [1/s^2] (default: the "
+                     "scenario's, 10)")
+    _add_solver_options(run, from_scenario=True)
     run.add_argument("--duration", type=_positive_float, help="run length [s] (default: the scenario's)")
     run.add_argument("--obstacles", choices=("solid", "ghost"), dest="obstacle_kind",
                      help="make every obstacle solid (collides) or ghost (distance only); default: the scenario's")
@@ -117,9 +127,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_video_options(render, required=True)
 
     compare = sub.add_parser("compare", help="video: the run with avoidance, and without it as a translucent ghost")
-    compare.add_argument("scenario", help="scenario name (see `armsim list`)")
-    compare.add_argument("--mode", choices=("physics", "kinematic"), default="physics")
-    _add_solver_options(compare)
+    compare.add_argument("scenario", help="a built-in scenario's name (see `armsim list`) or FILE.toml")
+    compare.add_argument("--mode", choices=("physics", "kinematic"), default=None,
+                         help="default: the scenario's (physics)")
+    _add_solver_options(compare, from_scenario=True)
     compare.add_argument("--duration", type=_positive_float, help="run length [s] (default: the scenario's)")
     compare.add_argument("--obstacles", choices=("solid", "ghost"), dest="obstacle_kind")
     compare.add_argument("--model", help="with --ee: any arm's MJCF, for a portable scenario (default for those: "
@@ -145,15 +156,19 @@ def build_parser() -> argparse.ArgumentParser:
     stress.add_argument("--seed", type=int, default=0, help="sweep seed (same seed, same episodes; default 0)")
     stress.add_argument("--workers", type=int, help="parallel episodes (default: all cores)")
     stress.add_argument("--out", required=True, help="sweep folder (new or empty; or --resume / --force)")
-    _add_solver_options(stress)
-    stress.add_argument("--mode", choices=("physics", "kinematic"), default="physics")
+    _add_solver_options(stress, from_scenario=True)
+    stress.add_argument("--mode", choices=("physics", "kinematic"), default=None,
+                        help="default: --scenario's, else physics")
+    stress.add_argument("--scenario", help="a scenario file (or a built-in's name) as the base: its arm, start pose, "
+                        "path, controller, solver, parameters, mode and duration; the sweep draws the obstacles")
     stress.add_argument("--backend", default="local", help="local (process pool) or ray")
     stress.add_argument("--address", help="Ray cluster address HOST:PORT (default: start a local Ray)")
     stress.add_argument("--baseline", action="store_true", help="also run every episode without the obstacle rows")
     stress.add_argument("--videos", type=int, default=3, help="re-run the K lowest-clearance episodes with video")
     stress.add_argument("--resume", action="store_true", help="finish an interrupted sweep in --out")
     stress.add_argument("--force", action="store_true", help="start over in a non-empty --out")
-    stress.add_argument("--duration", type=_positive_float, default=15.0, help="episode length [s] (default 15)")
+    stress.add_argument("--duration", type=_positive_float, default=None,
+                        help="episode length [s] (default: --scenario's, else 15)")
     stress.add_argument("--obstacles", type=int, nargs=2, metavar=("MIN", "MAX"), default=(1, 5),
                         help="obstacle count range (default 1 5)")
     stress.add_argument("--speed", type=float, nargs=2, metavar=("MIN", "MAX"), default=(0.01, 0.2),
@@ -193,35 +208,63 @@ def describe_summary(s: dict) -> str:
 
 
 def cmd_list() -> int:
-    from armsim.sim.scenarios import SCENARIOS, experiments
-
-    print("scenarios:")
-    for scenario in SCENARIOS.values():
-        print(f"  {scenario.name:16s} {scenario.duration:5.1f} s  {scenario.description}")
     from armsim.sim.portable import PORTABLE
+    from armsim.sim.scenario_file import builtin_names, builtin_path, parse
+    from armsim.sim.scenarios import experiments
 
-    print("portable scenarios (the seven-joint arm of models/seven_dof_arm, or any arm: --model ARM.xml --ee NAME):")
-    for name, text in PORTABLE.items():
-        print(f"  {name:18s} {text}")
+    print("scenarios (`armsim show NAME` prints one's file; `armsim run FILE.toml` runs your own):")
+    for name in builtin_names():
+        raw = parse(builtin_path(name))
+        arm = "paper's arm" if raw.get("arm", {}).get("model") == "paper" else "7-DoF arm "
+        print(f"  {name:18s} {arm} {raw.get('duration', 0):5.1f} s  {raw.get('description', '')}")
+    print(f"portable: {', '.join(PORTABLE)} also run on any arm: --model ARM.xml --ee NAME")
     print("experiments:")
     for name, runs in experiments().items():
         print(f"  {name:16s} " + "; ".join(r.label for r in runs))
     return 0
 
 
-def _run_options(args, **changes):
-    from armsim.sim.scenarios import RunOptions
+def cmd_show(args) -> int:
+    from armsim.sim.scenario_file import builtin_path
 
-    fields = {"mode": args.mode, "solver": args.solver, "duration": args.duration, "obstacle_kind": args.obstacle_kind,
-              "controller": args.controller}
-    if args.qp_solver is not None:
-        fields["qp_solver"] = args.qp_solver
-    return RunOptions(**{**fields, **changes})
+    sys.stdout.write(builtin_path(args.scenario).read_text())
+    return 0
 
 
-def _note_tracking_only(args) -> None:
-    if args.solver in TRACKING_ONLY_SOLVERS:
-        print(f"note: --solver {args.solver} solves the tracking rows alone: no obstacle rows, no joint bounds "
+def load_scenario(args, arm_flags: bool = True):
+    """The scenario file of ``args.scenario`` (a built-in's name or FILE.toml), checked, with the command line's
+    options over the file's (the run folder's ``scenario.toml`` records the result)."""
+    from armsim.sim.scenario_file import load
+
+    changes: dict = {}
+    if getattr(args, "mode", None):
+        changes["mode"] = args.mode
+    if getattr(args, "duration", None):
+        changes["duration"] = args.duration
+    controller = {key: getattr(args, attr) for key, attr in (("name", "controller"), ("solver", "solver"),
+                                                              ("qp_solver", "qp_solver"), ("objective", "objective"))
+                  if getattr(args, attr, None) is not None}
+    if getattr(args, "no_avoidance", False):
+        controller["avoidance"] = False
+    if getattr(args, "d1", None) is not None:
+        controller["params"] = {"d1": args.d1}
+    if controller:
+        changes["controller"] = controller
+    scenario = load(args.scenario, changes, solid=None if not getattr(args, "obstacle_kind", None)
+                    else args.obstacle_kind == "solid")
+    solver = scenario.content["controller"]["solver"]
+    if args.qp_solver is not None and solver != "qp":
+        raise ArmSimError(f"--qp-solver {args.qp_solver} has no effect with --solver {solver}; it names the backend "
+                          "of --solver qp")
+    if arm_flags and not scenario.paper and (args.model or args.ee):
+        raise ArmSimError(f"--model/--ee with {args.scenario}: the scenario names its arm (arm.model, arm.ee); "
+                          "the portable layout on another arm is `armsim run NAME --model ARM.xml --ee NAME`")
+    return scenario
+
+
+def _note_tracking_only(solver: str) -> None:
+    if solver in TRACKING_ONLY_SOLVERS:
+        print(f"note: --solver {solver} solves the tracking rows alone: no obstacle rows, no joint bounds "
               "(the summary says so)", file=sys.stderr)
 
 
@@ -249,10 +292,19 @@ def _resolve_arm(args) -> None:
     _check_solver_options(args)
 
 
+def _fill_defaults(args) -> None:
+    """The defaults of the options a scenario file would give, for the portable layout on a user's arm."""
+    for name, value in (("mode", "physics"), ("solver", "rnn"), ("controller", DEFAULT_CONTROLLER),
+                        ("objective", "bicriteria")):
+        if getattr(args, name, None) is None:
+            setattr(args, name, value)
+
+
 def cmd_run_arm(args) -> int:
     """``armsim run NAME --model ARM.xml --ee EE``: a portable scenario on any arm (the generic path)."""
     from armsim.sim.portable import run_portable
 
+    _fill_defaults(args)
     _resolve_arm(args)
     if args.video:
         from armsim.sim.render.encoding import check_video_request
@@ -264,6 +316,11 @@ def cmd_run_arm(args) -> int:
                          mode=args.mode, avoidance=not args.no_avoidance, duration=args.duration, force=args.force,
                          video=args.video, fps=args.fps, size=tuple(args.size), controller=args.controller,
                          objective=args.objective, d1=args.d1)
+    _print_arm_run(args.scenario, s, args)
+    return 0
+
+
+def _print_arm_run(label: str, s: dict, args) -> None:
     for note in s["model_changes"]:
         print(f"model: {note}", file=sys.stderr)
     parts = [f"{s['duration']:g} s"]
@@ -275,41 +332,50 @@ def cmd_run_arm(args) -> int:
         parts.append(f"tracking error after 1 s {1000 * s['max_tracking_error_after_1s']:.2f} mm")
     parts.append(f"{s['joint_limit_violations']} steps past a joint limit")
     parts.append(f"{s['real_time_factor']:.2f}x real time")
-    print(f"{args.scenario} on {args.model} ({args.mode}, {args.controller}, {args.solver}): {', '.join(parts)} "
+    print(f"{label} on {s['model']} ({s['mode']}, {s['controller']}, {s['solver']}): {', '.join(parts)} "
           f"-> {args.out}")
     if args.video:
         info = s["video"]
         print(f"video: {info['frames']} frames at {info['fps']:g} fps -> {args.video}")
-    return 0
 
 
 def cmd_run(args) -> int:
     from armsim.sim.portable import PORTABLE
+    from armsim.sim.scenario_file import is_scenario_file
 
-    if args.ee or args.scenario in PORTABLE:
-        return cmd_run_arm(args)
-    from armsim.controller import make_solver
-    from armsim.sim.output import new_out_dir, save_run
-    from armsim.sim.run import controller_params, make_plant, run_scenario
-    from armsim.sim.scenarios import get_scenario
-
-    scenario = get_scenario(args.scenario)
-    _check_solver_options(args)
-    options = _run_options(args, avoidance=not args.no_avoidance, objective=args.objective, d1=args.d1)
+    if args.ee or (args.model and args.scenario in PORTABLE and not is_scenario_file(args.scenario)):
+        return cmd_run_arm(args)  # a portable scenario laid out on the user's arm
+    scenario_file = load_scenario(args)
     # Everything that can be refused is checked before anything is written.
     if args.video:
         from armsim.sim.render.encoding import check_video_request
 
         check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
-    params = controller_params(options)
-    make_solver(options.solver, params, options.qp_solver)
+    if not scenario_file.paper:
+        from armsim.sim.portable import run_file
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            s = run_file(scenario_file, args.out, force=args.force, video=args.video, fps=args.fps,
+                         size=tuple(args.size))
+        _print_arm_run(scenario_file.name, s, args)
+        return 0
+
+    from armsim.sim.output import new_out_dir, save_run
+    from armsim.sim.run import make_plant, run_scenario
+
+    scenario, options, params = scenario_file.paper_run()
     plant = make_plant(scenario, options, params, args.model)
-    _note_tracking_only(args)
+    if options.solver in TRACKING_ONLY_SOLVERS:
+        _note_tracking_only(options.solver)
     with new_out_dir(args.out, force=args.force) as out:  # removed again if the run fails or is interrupted
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # backend chatter (OSQP status lines, sparse conversions)
-            result = run_scenario(scenario, options, plant=plant, progress=not args.quiet)
+            result = run_scenario(scenario, options, params=scenario_file.base_params(), plant=plant,
+                                  progress=not args.quiet)
+        result.summary["scenario_file"] = scenario_file.record()
         save_run(result, out)
+        (out / "scenario.toml").write_text(scenario_file.text)
     for message in result.summary.get("initial_intrusion", []):
         print(f"warning: {message}", file=sys.stderr)
     print(f"{scenario.name} ({options.mode}, {options.solver}): {describe_summary(result.summary)} -> {out}")
@@ -349,11 +415,12 @@ def cmd_render(args) -> int:
 
 
 def cmd_compare_arm(args) -> int:
-    """``armsim compare NAME [--model ARM.xml --ee EE] --video FILE``: a portable scenario with and without
-    avoidance (a ghost arm), and their figure beside the video."""
+    """``armsim compare NAME --model ARM.xml --ee EE --video FILE``: a portable scenario laid out on the user's arm,
+    with and without avoidance (a ghost arm), and their figure beside the video."""
     from armsim.sim.portable import compare_portable
     from armsim.sim.render.encoding import check_video_request
 
+    _fill_defaults(args)
     _resolve_arm(args)
     check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
     with warnings.catch_warnings():
@@ -361,6 +428,11 @@ def cmd_compare_arm(args) -> int:
         real, shadow, figure = compare_portable(args.scenario, args.model, args.ee, args.video, args.fps,
                                                 tuple(args.size), solver=args.solver, qp_solver=args.qp_solver,
                                                 mode=args.mode, duration=args.duration, controller=args.controller)
+    _print_arm_compare(real, shadow, figure, args)
+    return 0
+
+
+def _print_arm_compare(real: dict, shadow: dict, figure, args) -> None:
     for label, s in (("with avoidance:   ", real), ("without avoidance:", shadow)):
         print(f"{label} min clearance {s['min_distance']:.4f} m (d = {s['safety_distance']:g}), "
               f"{s['contact_steps'] if s['contact_steps'] is not None else '-'} contact steps, tracking error "
@@ -368,29 +440,43 @@ def cmd_compare_arm(args) -> int:
               "past a joint limit")
     print(f"video: {real['video']['frames']} frames at {real['video']['fps']:g} fps -> {args.video}; "
           f"figure -> {figure}")
-    return 0
 
 
 def cmd_compare(args) -> int:
+    import dataclasses
+
     from armsim.sim.portable import PORTABLE
     from armsim.sim.render.encoding import check_video_request
     from armsim.sim.run import run_scenario
-    from armsim.sim.scenarios import get_scenario
+    from armsim.sim.scenario_file import is_scenario_file
 
-    if args.ee or args.scenario in PORTABLE:
+    if args.ee or (args.model and args.scenario in PORTABLE and not is_scenario_file(args.scenario)):
         return cmd_compare_arm(args)
-
-    scenario = get_scenario(args.scenario)
-    _check_solver_options(args)
-    real_options = _run_options(args)
-    # The shadow passes through the obstacle as the paper's virtual shadow does (a ghost) unless told otherwise.
-    shadow_options = _run_options(args, avoidance=False, obstacle_kind=args.obstacle_kind or "ghost")
+    args.objective = args.d1 = None
+    obstacle_kind, args.obstacle_kind = args.obstacle_kind, None  # the shadow's default differs (below)
+    scenario_file = load_scenario(args)
     check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
-    _note_tracking_only(args)
+    if not scenario_file.paper:
+        from armsim.sim.portable import compare_runs, simulate_file
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            real, shadow, figure = compare_runs(simulate_file(scenario_file, True),
+                                                simulate_file(scenario_file, False), args.video, args.fps,
+                                                tuple(args.size))
+        _print_arm_compare(real, shadow, figure, args)
+        return 0
+    scenario, options, _ = scenario_file.paper_run()
+    real_options = dataclasses.replace(options, obstacle_kind=obstacle_kind)
+    # The shadow passes through the obstacle as the paper's virtual shadow does (a ghost) unless told otherwise.
+    shadow_options = dataclasses.replace(options, avoidance=False, obstacle_kind=obstacle_kind or "ghost")
+    _note_tracking_only(options.solver)
+    base = scenario_file.base_params()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        real = run_scenario(scenario, real_options, progress=not args.quiet)
-        shadow = run_scenario(scenario, shadow_options, progress=not args.quiet)
+        real = run_scenario(scenario, real_options, params=base, progress=not args.quiet, scene_path=args.model)
+        shadow = run_scenario(scenario, shadow_options, params=base, progress=not args.quiet,
+                              scene_path=args.model)
     print(f"with avoidance:    {describe_summary(real.summary)}")
     print(f"without avoidance: {describe_summary(shadow.summary)}")
     _write_video(args, real.log, real.summary, ghost_log=shadow.log)
@@ -432,8 +518,15 @@ def cmd_bench(args) -> int:
     return 0
 
 
-def cmd_stress_arm(args) -> int:
-    """``armsim stress --model ARM.xml --ee NAME``: random 3D episodes on any arm (the generic path)."""
+def _base_distance(base: str) -> float:
+    from armsim.sim.stress.episodes import base_scenario
+
+    return base_scenario(base).params().safety_distance
+
+
+def cmd_stress_arm(args, base: str = "") -> int:
+    """``armsim stress --model ARM.xml --ee NAME``: random 3D episodes on any arm (the generic path); ``base``: a
+    scenario file's resolved text (``--scenario``)."""
     from armsim.sim.stress.any_arm import arm_sweep
 
     if not args.model:
@@ -450,7 +543,7 @@ def cmd_stress_arm(args) -> int:
     _check_solver_options(args)
     summary = arm_sweep(args.out, args.model, args.ee, args.episodes, seed=args.seed, workers=args.workers,
                         solver=args.solver, qp_solver=args.qp_solver, duration=args.duration, force=args.force,
-                        progress=not args.quiet)
+                        progress=not args.quiet, scenario=base)
     print(f"stress on {args.model} ({args.solver}, {summary['episodes']} episodes of {summary['duration']:g} s): "
           f"{summary['collisions']} collisions, min clearance {summary['min_clearance']:.4f} m (d = "
           f"{summary['safety_distance']:g}, surface to surface), {summary['episodes_past_a_joint_limit']} episodes "
@@ -458,9 +551,31 @@ def cmd_stress_arm(args) -> int:
     return 0
 
 
+def _stress_base(args) -> str:
+    """``stress --scenario``: the file's resolved content as the sweep's base (the command line's options over the
+    file's), its arm, solver, controller, mode and duration into ``args``; ``""`` without one."""
+    if not args.scenario:
+        args.duration = args.duration or 15.0
+        _fill_defaults(args)
+        return ""
+    from armsim.sim.scenario_format import dump_toml
+
+    if args.model or args.ee:
+        raise ArmSimError("--scenario names its arm (arm.model, arm.ee): leave out --model/--ee")
+    base = load_scenario(args, arm_flags=False)
+    c = base.content["controller"]
+    args.solver, args.controller = c["solver"], c["name"]
+    args.qp_solver = c["qp_solver"] if c["solver"] == "qp" else None
+    args.mode, args.duration = base.content["mode"], base.content["duration"]
+    if not base.paper:
+        args.model, args.ee = base.content["arm"]["model"], base.content["arm"]["ee"]
+    return dump_toml(base.content)
+
+
 def cmd_stress(args) -> int:
+    base = _stress_base(args)
     if args.ee:
-        return cmd_stress_arm(args)
+        return cmd_stress_arm(args, base)
     from armsim.sim.stress import StressConfig, StressInterruptedError, SweepOptions, stress
 
     if args.resume and args.force:
@@ -468,7 +583,8 @@ def cmd_stress(args) -> int:
     _check_solver_options(args)
     if args.baseline and args.solver in TRACKING_ONLY_SOLVERS:
         raise ArmSimError(f"--baseline with --solver {args.solver}: its runs have no obstacle rows already")
-    config = StressConfig(duration=args.duration, obstacles=tuple(args.obstacles), speed=tuple(args.speed))
+    config = StressConfig(duration=args.duration, obstacles=tuple(args.obstacles), speed=tuple(args.speed),
+                          **({"scenario": base, "safety_distance": _base_distance(base)} if base else {}))
     options = SweepOptions(episodes=args.episodes, seed=args.seed, workers=args.workers, solver=args.solver,
                            qp_solver=args.qp_solver or DEFAULT_QP_SOLVER, mode=args.mode,
                            controller=args.controller, backend=args.backend,
@@ -524,7 +640,7 @@ def describe_sweep(summary: dict, out) -> str:
     return "\n".join(lines)
 
 
-COMMANDS = {"run": cmd_run, "render": cmd_render, "compare": cmd_compare, "reproduce": cmd_reproduce,
+COMMANDS = {"show": cmd_show, "run": cmd_run, "render": cmd_render, "compare": cmd_compare, "reproduce": cmd_reproduce,
             "stress": cmd_stress, "bench": cmd_bench}
 
 
@@ -542,7 +658,8 @@ def main(argv=None) -> int:
         check_gl_environment()
         return COMMANDS[args.command](args)
     except ArmSimError as exc:
-        print(f"armsim: error: {exc}", file=sys.stderr)
+        for line in str(exc).splitlines() or [""]:  # a scenario file's problems: one line each
+            print(f"armsim: error: {line}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
         status = exit_status(exc)

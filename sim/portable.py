@@ -390,13 +390,45 @@ def run_portable(name: str, model_path, ee: str, out, solver: str = "rnn", qp_so
     """``armsim run NAME --model ARM.xml --ee EE``: lay ``name`` out on the arm, run it, write ``log.npz``,
     ``summary.json`` and ``figure.png`` (:func:`~sim.figures.arm_run_figure`) to ``out`` (and with ``video`` an
     MP4 there, rendered after the run); returns the summary."""
+    return write_arm_run(lambda: simulate(name, model_path, ee, solver, qp_solver, mode, avoidance, duration,
+                                          controller, objective, d1),
+                         out, force=force, video=video, fps=fps, size=size, figure=figure)
+
+
+def run_file(scenario_file, out, force: bool = False, video=None, fps: float = 30.0,
+             size: tuple[int, int] = (640, 480), figure: bool = True, avoidance: bool | None = None) -> dict:
+    """``armsim run FILE.toml`` for a file's MJCF arm (a checked :class:`~sim.scenario_file.ScenarioFile`): the run
+    folder of :func:`run_portable`, with the file's resolved content as ``scenario.toml`` and in the summary
+    (``scenario_file``: source, sha256, content)."""
+    return write_arm_run(lambda: simulate_file(scenario_file, avoidance), out, force=force, video=video, fps=fps,
+                         size=size, figure=figure, scenario_file=scenario_file)
+
+
+def simulate_file(scenario_file, avoidance: bool | None = None) -> ArmRun:
+    """Run a checked scenario file's MJCF arm (``avoidance``: override the file's); nothing is written."""
+    import dataclasses
+
+    arm, robot, scenario, options, params = scenario_file.arm_run()
+    if avoidance is not None:
+        options = dataclasses.replace(options, avoidance=avoidance)
+        params = params.replace(avoidance=avoidance)
+    run = run_arm(arm, robot, scenario, options, params, scenario_file.content["arm"]["model"])
+    run.summary["scenario_file"] = scenario_file.record()
+    return run
+
+
+def write_arm_run(simulate_run, out, force: bool = False, video=None, fps: float = 30.0,
+                  size: tuple[int, int] = (640, 480), figure: bool = True, scenario_file=None) -> dict:
+    """Write the run folder of ``simulate_run()`` (an :class:`ArmRun`): ``log.npz``, ``summary.json``,
+    ``figure.png``, with ``scenario_file`` its ``scenario.toml``, and with ``video`` the MP4 (after the run)."""
     from armsim.sim.output import new_out_dir
 
     with new_out_dir(out, force=force) as folder:
-        run = simulate(name, model_path, ee, solver, qp_solver, mode, avoidance, duration, controller, objective,
-                       d1)
+        run = simulate_run()
         np.savez_compressed(folder / "log.npz", **run.arrays)
         (folder / "summary.json").write_text(json.dumps(run.summary, indent=1) + "\n")
+        if scenario_file is not None:
+            (folder / "scenario.toml").write_text(scenario_file.text)
         if figure:
             from armsim.sim.figures import arm_run_figure
 
@@ -441,10 +473,15 @@ def compare_portable(name: str, model_path, ee: str, video, fps: float = 30.0, s
     """``armsim compare NAME [--model ARM.xml --ee EE] --video FILE.mp4``: the run with avoidance, and without it
     as a translucent ghost arm, in one video; and their figure (:func:`~sim.figures.arm_run_figure`, the run
     without avoidance dashed) beside it as ``FILE.png``. Returns both summaries and the figure's path."""
-    from armsim.sim.figures import arm_run_figure
-
     real = simulate(name, model_path, ee, avoidance=True, **options)
     shadow = simulate(name, model_path, ee, avoidance=False, **options)
+    return compare_runs(real, shadow, video, fps, size)
+
+
+def compare_runs(real: ArmRun, shadow: ArmRun, video, fps: float = 30.0, size=(640, 480)) -> tuple[dict, dict, Path]:
+    """The video and figure of :func:`compare_portable` for two runs of one scenario, with and without avoidance."""
+    from armsim.sim.figures import arm_run_figure
+
     t, gap = clearance(shadow)
     shadow.summary["min_distance"] = float(gap.min())
     figure = Path(video).with_suffix(".png")
@@ -479,14 +516,22 @@ def render_portable(run_dir, video, fps: float = 30.0, size: tuple[int, int] = (
     except (OSError, ValueError, KeyError, EOFError) as exc:
         raise ArmSimError(f"{str(run_dir)!r}: log.npz is missing, damaged or not a portable run's "
                           f"({type(exc).__name__})") from None
-    arm = prepare_arm(summary["model"], summary["ee"], obstacle_specs(summary["scenario"]))
+    if "scenario_file" in summary:  # a scenario file's run: its obstacles as the file gave them
+        from armsim.sim.scenario_file import ScenarioFile
+
+        file = summary["scenario_file"]
+        record = ScenarioFile(Path(file["source"]), summary["scenario"], file["content"])
+        specs, camera = record.obstacle_specs(), file["content"].get("camera", {})
+    else:
+        specs, camera = obstacle_specs(summary["scenario"]), {}
+    arm = prepare_arm(summary["model"], summary["ee"], specs)
     robot = MujocoRobot(arm.model, summary["ee"])
     if log["q"].shape[1:] != (robot.n,):
         raise ArmSimError(f"{str(run_dir)!r}: the log has {log['q'].shape[1]} joints, the model's arm {robot.n} "
                           "(the model file changed since the run)")
     geoms = [arm.model.geom(f"obstacle{k}").id for k in range(log["obstacle_pos"].shape[1])]
     return render_arm_run(arm.model, robot.qpos, log["t"], log["q"], log["obstacle_pos"], geoms,
-                          summary["safety_distance"], video, fps, *size, obstacle_quat=quat)
+                          summary["safety_distance"], video, fps, *size, obstacle_quat=quat, camera=camera)
 
 
 def joint_drift(t: np.ndarray, q: np.ndarray, period: float) -> list[float]:

@@ -211,8 +211,8 @@ class Table(Spec):
                     out[name] = checked
             elif default is REQUIRED:
                 problems.append(f"{where}: missing key {name!r} ({spec.description or 'required'})")
-            elif default is not None:
-                out[name] = _copy(default)
+            elif default is not None:  # checked too, so that a table's own defaults are filled in
+                out[name] = spec.check(_copy(default), path, problems)
         return out
 
     def schema(self):
@@ -291,6 +291,12 @@ def _params_table() -> Table:
         if f.name == "avoidance":  # a run option ([controller] avoidance), not a parameter to set twice
             continue
         text = described.get(f.name, "")
+        text += (" (default: critical damping, 2 sqrt(kappa1))" if f.name == "angle_damping"
+                 else f" (default {f.default!r})")
+        if f.name == "safety_distance":
+            text += "; MJCF arms: surface to surface (mj_geomDistance)"
+        elif f.name == "q_limit":
+            text += "; MJCF arms: the joints' ranges instead"
         if f.name in choices:
             spec = String(text, tuple(choices[f.name]))
         elif f.name == "rnn_substeps":
@@ -438,8 +444,8 @@ def file_format() -> Table:
 
 
 def json_schema() -> dict:
-    """The JSON Schema (draft 2020-12) of the scenario file format."""
-    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": "armsim scenario",
+    """The JSON Schema (draft 7, which editors' TOML tools take more widely than later drafts) of the format."""
+    return {"$schema": "http://json-schema.org/draft-07/schema#", "title": "armsim scenario",
             **file_format().schema()}
 
 
@@ -487,3 +493,50 @@ def dump_toml(content: dict, header: str = "") -> str:
 
     table("", content)
     return "\n".join(lines).lstrip("\n") + "\n"
+
+
+# -------------------------------------------------------------------------------------- the key reference
+
+
+def _type_text(spec: Spec) -> str:
+    if isinstance(spec, Number):
+        return spec.allowed()
+    if isinstance(spec, Integer):
+        return "an integer" + (f" >= {spec.minimum}" if spec.minimum is not None else "")
+    if isinstance(spec, Boolean):
+        return "true or false"
+    if isinstance(spec, String):
+        return " or ".join(f"`{c}`" for c in spec.choices) if spec.choices else "a string"
+    if isinstance(spec, Array):
+        return f"{spec.length_text()} x ({_type_text(spec.item)})"
+    if isinstance(spec, Choice):
+        return "a table: `kind` = " + ", ".join(f"`{k}`" for k in spec.variants)
+    return "a table"
+
+
+def reference_rows(spec: Table | None = None, prefix: str = "") -> list[tuple[str, str, str, str]]:
+    """``(key, allowed, default, description)`` of every key of the format, tables' keys after their table's."""
+    spec = spec or file_format()
+    rows = []
+    for name, (child, default) in spec.fields.items():
+        key = f"{prefix}{name}"
+        shown = ("required" if default is REQUIRED else "-" if default is None or default == {} or default == []
+                 else f"`{_toml_value(default)}`")
+        item = child.item if isinstance(child, Array) and isinstance(child.item, Table) else child
+        rows.append((key + ("[]" if item is not child else ""), _type_text(child) if item is child else
+                     "array of tables", shown, child.description))
+        if isinstance(item, Choice):
+            for kind, variant in item.variants.items():
+                rows.extend((f"{k} ({kind})", a, d, text) for k, a, d, text in
+                            reference_rows(variant, f"{key}{'[]' if item is not child else ''}."))
+        elif isinstance(item, Table):
+            rows.extend(reference_rows(item, f"{key}{'[]' if item is not child else ''}."))
+    return rows
+
+
+def reference_markdown() -> str:
+    """The key reference of docs/scenario_files.md, as a table."""
+    lines = ["| key | allowed | default | what |", "|---|---|---|---|"]
+    for key, allowed, default, text in reference_rows():
+        lines.append(f"| `{key}` | {allowed} | {default} | {text.replace('|', '/')} |")
+    return "\n".join(lines) + "\n"

@@ -333,30 +333,13 @@ class Scenario:
         return dataclasses.replace(self, **changes)
 
 
-_CIRCLE = circle_path((0.6470, 0.3125), 0.1, 0.5)
-_CIRCLE_Q0 = (math.pi / 2, -math.pi / 3, -math.pi / 4, 0.0)
-_THREE_RING = EpicyclePath((0.4888, 0.0040), ((0.05, math.pi / 10), (-0.025, 4 * math.pi / 10)), 20.0)
-
-SCENARIOS: dict[str, Scenario] = {
-    s.name: s
-    for s in (
-        Scenario("circle-static", "circle path, static obstacle at [-0.1, 0.3] m", _CIRCLE,
-                 (Obstacle(LinearMotion((-0.1, 0.3))),), _CIRCLE_Q0, (0.0,) * 4, 25.0),
-        Scenario("circle-dynamic", "circle path, obstacle moving +x at 0.01 m/s from [-0.1, 0.3] m", _CIRCLE,
-                 (Obstacle(LinearMotion((-0.1, 0.3), (0.01, 0.0))),), _CIRCLE_Q0, (0.0,) * 4, 15.0),
-        Scenario("three-ring", "three-ring path, static obstacle at [-0.025, 0.25] m", _THREE_RING,
-                 (Obstacle(LinearMotion((-0.025, 0.25))),), (math.pi / 2.5, -math.pi / 3, -math.pi / 4, -math.pi / 2),
-                 (-0.0210, -0.0101, 0.0032, 0.0092), 20.0),
-    )
-}
-
-
 def get_scenario(name: str) -> Scenario:
     """The scenario called ``name``; an error listing the valid names otherwise."""
+    scenarios = __getattr__("SCENARIOS")
     try:
-        return SCENARIOS[name]
+        return scenarios[name]
     except KeyError:
-        raise UnknownScenarioError(f"unknown scenario {name!r}; valid: {', '.join(SCENARIOS)}") from None
+        raise UnknownScenarioError(f"unknown scenario {name!r}; valid: {', '.join(scenarios)}") from None
 
 
 # --------------------------------------------------------------------------------------------- experiments
@@ -425,11 +408,12 @@ def _pair(scenario, label_a, label_b, options_a, options_b):
 def experiments(mode: str = "physics") -> dict[str, list[RunSpec]]:
     """The paper's experiments (DESIGN section 2) as lists of runs, with the paper's controller (its fold of the
     joint limits), so that they reproduce its tables."""
-    two_periods = 2 * _CIRCLE.period + 0.07  # about 25.2 s
+    scenarios = __getattr__("SCENARIOS")
+    two_periods = 2 * scenarios["circle-static"].path.period + 0.07  # about 25.2 s
     # Without avoidance the obstacle is a ghost, the paper's point obstacle: the arm passes through it, and the
     # table shows the paper's near-collision distances (a solid sphere would push the arm off instead).
     return {
-        "avoidance": [spec for name in SCENARIOS for spec in _pair(
+        "avoidance": [spec for name in scenarios for spec in _pair(
             name, "with avoidance", "without avoidance",
             RunOptions(mode=mode, controller="paper"),
             RunOptions(mode=mode, controller="paper", avoidance=False, obstacle_kind="ghost"))],
@@ -448,7 +432,7 @@ def experiments(mode: str = "physics") -> dict[str, list[RunSpec]]:
                                           obstacle_kind="ghost")),
         # Where the default controller (reactive) differs from the paper's: every scenario with avoidance, and the
         # three-ring MAN run whose joint drives through its margin, each run with both controllers.
-        "controllers": [spec for name, extra in [*((name, {}) for name in SCENARIOS),
+        "controllers": [spec for name, extra in [*((name, {}) for name in scenarios),
                                                  ("three-ring", {"duration": 40.0, "d1": 15.0, "objective": "man"})]
                         for spec in _pair(name, "paper's controller" + (" (MAN, 40 s)" if extra else ""),
                                           "reactive controller" + (" (MAN, 40 s)" if extra else ""),
@@ -461,3 +445,24 @@ def experiments(mode: str = "physics") -> dict[str, list[RunSpec]]:
             RunOptions(mode=mode, controller="paper", avoidance=False, objective="man", solver="pinv",
                        obstacle_kind="ghost"))],
     }
+
+
+def _builtin_scenarios() -> dict[str, Scenario]:
+    """The paper's scenarios, read from their files (``sim/scenario_files``)."""
+    from armsim.sim.scenario_file import builtin_names, builtin_path, load, parse
+
+    return {name: load(name).paper_run()[0] for name in builtin_names()
+            if parse(builtin_path(name)).get("arm", {}).get("model") == "paper"}
+
+
+_CACHE: dict = {}
+
+
+def __getattr__(name: str):
+    """``SCENARIOS``: the paper's scenarios by name, read from their files in ``sim/scenario_files`` when first asked
+    for (the seven-joint arm's files there run on the generic path, :mod:`sim.portable`)."""
+    if name == "SCENARIOS":
+        if "SCENARIOS" not in _CACHE:
+            _CACHE["SCENARIOS"] = _builtin_scenarios()
+        return _CACHE["SCENARIOS"]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

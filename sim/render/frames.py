@@ -26,17 +26,20 @@ class FrameRenderer:
     #: A geom group the frames never show (the floor is moved there, see below).
     HIDDEN_GROUP = 5
 
-    def __init__(self, scene, width: int, height: int, desired_path: np.ndarray, link_lengths=None):
+    def __init__(self, scene, width: int, height: int, desired_path: np.ndarray, link_lengths=None,
+                 camera: str = "top"):
         import mujoco
+
+        from armsim.controller.errors import ArmSimError
 
         self.mujoco = mujoco
         self.scene = scene
         self.model = scene.model
         self.data = mujoco.MjData(self.model)
+        self.camera = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        if self.camera < 0 and camera != "top":
+            raise ArmSimError(f"camera {camera!r}: the scene has no camera of that name")
         self.renderer = make_renderer(self.model, width, height)
-        self.camera = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, "top")
-        if self.camera < 0:
-            self.camera = -1
         self.option = mujoco.MjvOption()
         self.option.geomgroup[3] = 1  # collision capsules are the links' visible shape
         # Under software GL (llvmpipe) the floor, a lit plane over every pixel, costs more than the rest of the

@@ -27,7 +27,9 @@ def render_log(log: dict, summary: dict, video_path, fps: float = 30.0, width: i
     params = summary.get("params", {})
     scene = load_scene(obstacles_from_summary(summary, log), scene_path or DEFAULT_SCENE,
                        params.get("safety_distance", 0.1))
-    renderer = FrameRenderer(scene, width, height, log["ee_des"], link_lengths=summary.get("link_lengths"))
+    camera = summary.get("scenario_file", {}).get("content", {}).get("camera", {}).get("name", "top")
+    renderer = FrameRenderer(scene, width, height, log["ee_des"], link_lengths=summary.get("link_lengths"),
+                             camera=camera)
     rows = frame_indices(log["t"], fps)
     video_path.parent.mkdir(parents=True, exist_ok=True)
     tmp = video_path.with_name(video_path.name + ".part.mp4")

@@ -45,6 +45,9 @@ class ArmEpisodeTask:
     solver: str
     qp_solver: str | None
     duration: float
+    #: a scenario file's resolved text (``stress --scenario FILE.toml``): its start pose, path and controller
+    #: parameters replace the drawn path and the defaults; the obstacles are drawn as without it.
+    scenario: str = ""
 
 
 def _size(kind: str, rng) -> tuple[float, float, float]:
@@ -95,9 +98,17 @@ def run_arm_episode(task: ArmEpisodeTask) -> dict:
     from armsim.sim.mujoco_distance import MujocoGeomDistance
     from armsim.sim.mujoco_robot import MujocoRobot
 
+    base_file = None
+    if task.scenario:
+        from armsim.sim.stress.episodes import base_scenario
+
+        base_file = base_scenario(task.scenario)
     probe = prepare_arm(task.model, task.ee)
     robot0 = MujocoRobot(probe.model, task.ee)
-    state = robot0.state(probe.home, np.zeros(robot0.n))
+    home = probe.home
+    if base_file is not None and "q0" in base_file.content["arm"]:
+        home = np.asarray(base_file.content["arm"]["q0"], dtype=float)
+    state = robot0.state(home, np.zeros(robot0.n))
     base = robot0.data.xpos[int(probe.model.jnt_bodyid[robot0.joints[0]])].copy()
     episode = draw_episode(task.seed, task.index, state.tip(), base)
     obstacles = episode["obstacles"]
@@ -106,7 +117,7 @@ def run_arm_episode(task: ArmEpisodeTask) -> dict:
     robot = MujocoRobot(model, task.ee)
     # Every obstacle starts at least d + 2 cm from the arm: pushed back along its path until it does.
     data = mujoco.MjData(model)
-    data.qpos[robot.qpos] = arm.home
+    data.qpos[robot.qpos] = home
     fromto = np.zeros(6)
     for k, o in enumerate(obstacles):
         geom = model.geom(f"obstacle{k}").id
@@ -131,13 +142,22 @@ def run_arm_episode(task: ArmEpisodeTask) -> dict:
             mujoco.mju_mulQuat(quats[k], quaternion(spin[k] * t), base_quats[k])
         return starts + t * velocity, velocity, np.zeros_like(velocity), quats, spin
 
-    params = Params(safety_distance=CLEARANCE)
+    params, path = Params(safety_distance=CLEARANCE), _path(episode)
+    if base_file is not None:  # the file's parameters, its arm's limits and its path from this start pose
+        from armsim.sim.scenario_file import build_path
+
+        params = base_file.params()
+        given = base_file.content["controller"]["params"]
+        robot = MujocoRobot(model, task.ee, **{name: given[key] for name, key in
+                                               (("velocity", "dq_limit"), ("acceleration", "ddq_limit"))
+                                               if key in given})
+        path = build_path(base_file.content["path"], state.tip())
     query = MujocoGeomDistance(robot, [f"obstacle{k}" for k in range(len(obstacles))])
-    controller = GenericController(robot, params, make_solver(task.solver, params, task.qp_solver), arm.home, query)
+    controller = GenericController(robot, params, make_solver(task.solver, params, task.qp_solver), home, query)
     start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        log = run_physics(controller, model, _path(episode), moving, task.duration)
+        log = run_physics(controller, model, path, moving, task.duration)
     wall = time.perf_counter() - start
     error = np.linalg.norm(log.tip - log.tip_des, axis=1)
     touched = np.flatnonzero(log.contacts > 0)
@@ -157,7 +177,7 @@ def run_arm_episode(task: ArmEpisodeTask) -> dict:
 
 def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: int | None = None,
               solver: str = "rnn", qp_solver: str | None = None, duration: float = 8.0, force: bool = False,
-              progress: bool = True) -> dict:
+              progress: bool = True, scenario: str = "") -> dict:
     """Run ``episodes`` random episodes on the arm of ``model`` ending at ``ee``, in parallel, into ``out``."""
     import os
 
@@ -169,8 +189,15 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
 
     model = str(Path(model).resolve())
     prepare_arm(model, ee)  # a bad model or end effector is refused before anything is written
+    safety_distance = CLEARANCE
+    if scenario:
+        from armsim.sim.stress.episodes import base_scenario
+
+        base = base_scenario(scenario)
+        safety_distance = base.params().safety_distance
     workers = max(1, min(workers or os.cpu_count() or 1, episodes))
-    tasks = [ArmEpisodeTask(seed, i, model, ee, solver, qp_solver, float(duration)) for i in range(episodes)]
+    tasks = [ArmEpisodeTask(seed, i, model, ee, solver, qp_solver, float(duration), scenario)
+             for i in range(episodes)]
     start = time.perf_counter()
     with new_out_dir(out, force=force) as folder:
         rows = []
@@ -194,11 +221,13 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
         collided = [r for r in rows if r["collision"]]
         summary = {
             "model": model, "ee": ee, "episodes": episodes, "seed": seed, "solver": solver, "duration": duration,
-            "safety_distance": CLEARANCE, "collisions": len(collided),
+            "safety_distance": safety_distance, "collisions": len(collided),
             "collision_episodes": [r["episode"] for r in collided],
             "min_clearance": min(r["min_clearance"] for r in rows),
             "episodes_past_a_joint_limit": sum(r["joint_limit_violations"] > 0 for r in rows),
             "sweep_seconds": time.perf_counter() - start,
         }
+        if scenario:
+            summary["base_scenario"] = base.record()
         (folder / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     return summary

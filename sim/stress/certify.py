@@ -221,7 +221,7 @@ def certify_episode(task: CertifyTask) -> dict:
     """The class of one collision episode and its evidence: ``{"episode", "certificate", "certificate_detail"}``."""
     episode = make_episode(task.seed, task.index, task.config)
     contact = contact_distance(task.config)
-    params = Params(safety_distance=task.config.safety_distance)
+    params = task.config.controller_params()
     proof = reachability_proof(episode.scenario, params, contact)
     if proof is not None:
         return {"episode": task.index, "certificate": "unavoidable", "certificate_detail": proof.text()}

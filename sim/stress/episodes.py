@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -40,6 +41,9 @@ class StressConfig:
         start_clearance: at t = 0 every obstacle is at least ``d`` plus this from the arm [m].
         radius: sphere radius [m].
         safety_distance: ``d`` [m].
+        scenario: a scenario file's resolved text (``stress --scenario FILE.toml``): its arm, start pose and path
+            replace the drawn path, and its ``[controller.params]`` the paper's (:meth:`controller_params`); the
+            obstacles are drawn as without it. Empty: none.
     """
 
     duration: float = 15.0
@@ -51,6 +55,15 @@ class StressConfig:
     start_clearance: float = 0.02
     radius: float = 0.06
     safety_distance: float = 0.1
+    scenario: str = ""
+
+    def controller_params(self):
+        """The parameters a sweep's controller starts from: the paper's with ``d``, and the base scenario file's
+        ``[controller.params]`` (the run's controller and options change them further)."""
+        from armsim.controller import Params
+
+        base = Params(safety_distance=self.safety_distance)
+        return base.replace(**base_scenario(self.scenario).content["controller"]["params"]) if self.scenario else base
 
     def __post_init__(self):
         lo, hi = self.obstacles
@@ -67,8 +80,19 @@ class StressConfig:
             problems.append(f"paths={self.paths!r}; allowed: {', '.join(PATHS)}")
         if not (self.min_base_distance >= 0 and self.start_clearance >= 0 and self.radius > 0):
             problems.append("min_base_distance and start_clearance must be >= 0, radius > 0")
+        if self.scenario and not base_scenario(self.scenario).paper:
+            problems.append("scenario: the paper's arm's sweep takes a file with arm.model = 'paper' (an MJCF arm's "
+                            "file goes to the any-arm sweep)")
         if problems:
             raise InvalidParameterError("stress config: " + "; ".join(problems))
+
+
+@lru_cache(maxsize=8)
+def base_scenario(text: str):
+    """The :class:`~sim.scenario_file.ScenarioFile` of a sweep's base scenario text (read once per process)."""
+    from armsim.sim.scenario_file import from_text
+
+    return from_text(text, "the sweep's base scenario")
 
 
 @dataclass(frozen=True)
@@ -167,9 +191,15 @@ def _random_motion(rng: np.random.Generator, kind: str, speed: float, crossing: 
 def make_episode(seed: int, index: int, config: StressConfig = StressConfig()) -> Episode:
     """Episode ``index`` of the sweep with ``seed``: the same on every machine."""
     rng = np.random.default_rng([int(seed), int(index)])
-    chain = PlanarChain(_PAPER_CIRCLE.link_lengths)
+    lengths = _PAPER_CIRCLE.link_lengths
+    chain = PlanarChain(lengths)
     path_kind = str(rng.choice(config.paths))
-    path, q0, dq0 = _random_path(rng, chain, path_kind)
+    if config.scenario:  # the base scenario's arm, start pose and path; the obstacles drawn below
+        base = base_scenario(config.scenario).paper_run()[0]
+        path, q0, dq0, lengths, path_kind = base.path, base.q0, base.dq0, base.link_lengths, "scenario"
+        chain = PlanarChain(lengths)
+    else:
+        path, q0, dq0 = _random_path(rng, chain, path_kind)
     count = int(rng.integers(config.obstacles[0], config.obstacles[1] + 1))
     times = np.arange(0.0, config.duration + 1e-9, 0.01)
     arm0 = chain.state(np.asarray(q0), np.zeros(chain.n)).points
@@ -199,6 +229,5 @@ def make_episode(seed: int, index: int, config: StressConfig = StressConfig()) -
         speeds.append(speed)
         fastest = max(fastest, float(np.linalg.norm(vel, axis=1).max()))
     scenario = Scenario(f"stress-{index}", f"random episode {index} of seed {seed}", path, tuple(obstacles),
-                        tuple(float(v) for v in q0), tuple(float(v) for v in dq0), config.duration,
-                        _PAPER_CIRCLE.link_lengths)
+                        tuple(float(v) for v in q0), tuple(float(v) for v in dq0), config.duration, lengths)
     return Episode(index, scenario, path_kind, tuple(kinds), tuple(speeds), fastest)

@@ -10,7 +10,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from armsim.controller import Params
 from armsim.sim.scenarios import RunOptions
 from armsim.sim.stress.episodes import make_episode
 
@@ -174,8 +173,7 @@ def worst_videos(rows: list[dict], options: SweepOptions, video_dir: Path, progr
                                  controller=options.controller)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            result = run_scenario(episode.scenario, run_options,
-                                  params=Params(safety_distance=options.config.safety_distance))
+            result = run_scenario(episode.scenario, run_options, params=options.config.controller_params())
         folder = video_dir / f"episode_{index:05d}"
         folder.mkdir(parents=True, exist_ok=True)
         save_run(result, folder)

@@ -50,12 +50,14 @@ def run_episode(task: EpisodeTask) -> dict:
            "stratum": stratum(len(episode.motions), episode.max_speed)}
     options = RunOptions(mode=task.mode, avoidance=task.avoidance, solver=task.solver, qp_solver=task.qp_solver,
                          controller=task.controller)
-    merged = {**scenario_row(episode.scenario, options, task.config.safety_distance), **row}
+    merged = {**scenario_row(episode.scenario, options, task.config.safety_distance,
+                             base=task.config.controller_params()), **row}
     return {name: merged[name] for name in COLUMNS}
 
 
-def scenario_row(scenario: Scenario, options: RunOptions, safety_distance: float = 0.1) -> dict:
-    """Run any scenario as a stress episode: the metric columns of its CSV row (an error is recorded, not raised)."""
+def scenario_row(scenario: Scenario, options: RunOptions, safety_distance: float = 0.1, base=None) -> dict:
+    """Run any scenario as a stress episode: the metric columns of its CSV row (an error is recorded, not raised).
+    ``base``: the parameters the controller starts from (default the paper's with ``safety_distance``)."""
     from armsim.sim.run import controller_params, make_plant, run_scenario
 
     row = {"avoidance": options.avoidance, "solver": options.solver, "controller": options.controller,
@@ -63,7 +65,7 @@ def scenario_row(scenario: Scenario, options: RunOptions, safety_distance: float
            "duration": scenario.duration, "n_obstacles": len(scenario.obstacles)}
     start = time.perf_counter()
     try:
-        base = Params(safety_distance=safety_distance)
+        base = base or Params(safety_distance=safety_distance)
         params = controller_params(options, base)
         plant = make_plant(scenario, options, params)
         with warnings.catch_warnings():

@@ -54,8 +54,11 @@ class SweepOptions:
 
     def manifest(self) -> dict:
         """What makes a sweep's rows what they are (a resumed sweep must match it)."""
+        config = dataclasses.asdict(self.config)
+        if not config["scenario"]:  # sweeps without a base scenario keep the manifest they always had
+            del config["scenario"]
         return {"seed": self.seed, "solver": self.solver, "qp_solver": self.qp_solver, "mode": self.mode,
-                "controller": self.controller, "baseline": self.baseline, "config": dataclasses.asdict(self.config)}
+                "controller": self.controller, "baseline": self.baseline, "config": config}
 
     def tasks(self) -> list[EpisodeTask]:
         arms = (True, False) if self.baseline else (True,)
