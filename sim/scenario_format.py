@@ -354,7 +354,8 @@ PATH = Choice({
     "waypoints": Table({
         "frame": (FRAME, "world"), "points": (POINTS, REQUIRED), "times": (TIMES, REQUIRED),
         "timing": (String("'spline': through every point at its time (Catmull-Rom); 'minimum-jerk': at rest at "
-                          "every point, minimum-jerk in between", ("spline", "minimum-jerk")), "minimum-jerk"),
+                          "every point, minimum-jerk in between; either stays at the last point after its time",
+                          ("spline", "minimum-jerk")), "minimum-jerk"),
         "period": (Number("the path's period [s], if it repeats (the drift check's)", exclusive_minimum=0), None)}),
 }, "the tip's desired path")
 

@@ -229,8 +229,8 @@ class LissajousPath(_FromTrajectory):
 @dataclass(frozen=True)
 class WaypointPath(_FromTrajectory):
     """A tip path through ``points`` at ``times`` [s]: ``timing`` ``"spline"`` (:class:`WaypointMotion`, through every
-    point at its time) or ``"minimum-jerk"`` (at rest at every point, the minimum-jerk blend in between; at rest at
-    the last point after it)."""
+    point at its time) or ``"minimum-jerk"`` (at rest at every point, the minimum-jerk blend in between). Either
+    stays at the last point after its time."""
 
     points: tuple[tuple[float, ...], ...]
     times: tuple[float, ...]
@@ -239,7 +239,10 @@ class WaypointPath(_FromTrajectory):
 
     def trajectory(self, times):
         if self.timing == "spline":
-            return WaypointMotion(self.points, self.times).trajectory(times)
+            pos, vel, acc = WaypointMotion(self.points, self.times).trajectory(times)
+            past = np.atleast_1d(np.asarray(times, dtype=float)) > self.times[-1]
+            pos[past], vel[past], acc[past] = self.points[-1], 0.0, 0.0  # the tip stops at the last point
+            return pos, vel, acc
         times = np.atleast_1d(np.asarray(times, dtype=float))
         p, knots = np.asarray(self.points, dtype=float), np.asarray(self.times, dtype=float)
         seg = np.clip(np.searchsorted(knots, times, side="right") - 1, 0, len(knots) - 2)

@@ -279,7 +279,7 @@ def test_sigterm_during_video_keeps_the_finished_run_and_leaves_no_partial_mp4(t
     _, stderr = process.communicate(timeout=60)
     assert process.returncode == 143, stderr
     assert "terminated" in stderr and "Traceback" not in stderr
-    assert sorted(p.name for p in out.iterdir()) == ["log.npz", "summary.json"]  # the finished run, no video
+    assert sorted(p.name for p in out.iterdir()) == ["log.npz", "scenario.toml", "summary.json"]  # no video
 
 
 @pytest.mark.slow
@@ -324,14 +324,14 @@ def test_the_first_steps_cost_is_kept_out_of_wall_time_and_real_time_factor():
 
 
 def test_one_default_exact_solver_for_every_command():
-    from armsim.sim.cli import _run_options
+    from armsim.sim.cli import load_scenario
     from armsim.sim.scenarios import RunOptions
     from armsim.sim.stress import SweepOptions
 
     parser = build_parser()
     for argv in (["run", "circle-dynamic", "--out", "x", "--solver", "qp"],
                  ["compare", "circle-dynamic", "--video", "x.mp4", "--solver", "qp"]):
-        assert _run_options(parser.parse_args(argv)).qp_solver == DEFAULT_QP_SOLVER == "daqp"
+        assert load_scenario(parser.parse_args(argv)).options().qp_solver == DEFAULT_QP_SOLVER == "daqp"
     assert parser.parse_args(["stress", "--episodes", "1", "--out", "x"]).qp_solver is None  # -> the default
     assert RunOptions().qp_solver == SweepOptions(episodes=1).qp_solver == DEFAULT_QP_SOLVER
 
@@ -368,7 +368,8 @@ def test_every_readme_command_parses():
     assert any(c.startswith("armsim run circle-dynamic") for c in commands)
     assert any(c.startswith("armsim stress") for c in commands)
     for command in commands:
-        words = [w for w in shlex.split(command, comments=True)[1:]]
+        words = shlex.split(command, comments=True)[1:]
+        words = words[:next((i for i, w in enumerate(words) if w in (">", "|", "&&")), len(words))]  # shell
         try:
             parser.parse_args(words)
         except SystemExit:
