@@ -1,4 +1,5 @@
-"""The paper's scenarios and experiments as data: desired paths, obstacle motion laws, initial states, durations."""
+"""Scenarios as data: desired paths and obstacle motion laws (2D and 3D), the paper's arm's :class:`Scenario`, the
+paper's scenarios (``SCENARIOS``, read from their files in ``sim/scenario_files``) and experiments, run options."""
 
 from __future__ import annotations
 
