@@ -6,6 +6,7 @@ import argparse
 import os
 import sys
 import warnings
+from pathlib import Path
 
 from armsim.controller.errors import ArmSimError
 from armsim.controller.params import CONTROLLERS, DEFAULT_CONTROLLER
@@ -531,7 +532,7 @@ def cmd_stress_arm(args, base: str = "") -> int:
 
     if not args.model:
         raise ArmSimError("--ee needs --model ARM.xml (the arm's MJCF)")
-    unsupported = [flag for flag, given in (("--certify", args.certify), ("--baseline", args.baseline),
+    unsupported = [flag for flag, given in (("--certify", args.certify),
                                             ("--resume", args.resume), ("--backend", args.backend != "local"),
                                             ("--mode kinematic", args.mode != "physics"),
                                             ("--controller", args.controller != "reactive")) if given]
@@ -540,14 +541,26 @@ def cmd_stress_arm(args, base: str = "") -> int:
                           "(docs/any_arm.md)")
     if args.episodes < 1:
         raise ArmSimError(f"--episodes {args.episodes}: at least 1")
+    if args.videos < 0:
+        raise ArmSimError(f"--videos {args.videos} must be >= 0")
     _check_solver_options(args)
+    if args.videos:
+        from armsim.sim.render.gl import check_gl_environment
+
+        check_gl_environment()
     summary = arm_sweep(args.out, args.model, args.ee, args.episodes, seed=args.seed, workers=args.workers,
                         solver=args.solver, qp_solver=args.qp_solver, duration=args.duration, force=args.force,
-                        progress=not args.quiet, scenario=base)
+                        progress=not args.quiet, scenario=base, baseline=args.baseline, videos=args.videos)
     print(f"stress on {args.model} ({args.solver}, {summary['episodes']} episodes of {summary['duration']:g} s): "
           f"{summary['collisions']} collisions, min clearance {summary['min_clearance']:.4f} m (d = "
           f"{summary['safety_distance']:g}, surface to surface), {summary['episodes_past_a_joint_limit']} episodes "
-          f"past a joint limit, {summary['sweep_seconds']:.0f} s (no videos with --ee yet) -> {args.out}")
+          f"past a joint limit, {summary['sweep_seconds']:.0f} s -> {args.out}")
+    if args.baseline:
+        s = summary["without_avoidance"]
+        print(f"  without avoidance: {s['collisions']} collisions, min clearance {s['min_clearance']:.4f} m")
+    for video in summary.get("videos", []):
+        print(f"  video of episode {video['episode']} (min clearance {video['min_clearance']:.4f} m) -> "
+              f"{Path(args.out) / video['video']}")
     return 0
 
 

@@ -267,21 +267,34 @@ def test_random_3d_episodes_are_drawn_again_the_same_for_the_same_seed():
 
 @pytest.mark.slow
 def test_armsim_stress_on_a_foreign_arm(model_file, tmp_path, capsys):
-    """Two random 3D episodes (seed 0) of 2 s on the foreign-style arm: a row each in episodes.csv, a summary, no
-    joint past its range, every obstacle starting outside d."""
+    """Two random 3D episodes (seed 0) of 2 s on the foreign-style arm, each also without avoidance (--baseline):
+    a row each in episodes.csv, a summary of both, no joint past its range with avoidance, the lowest-clearance
+    episode's video (--videos 1) of one frame per 1/30 s."""
     import csv
     import json
+
+    import imageio.v2 as imageio
 
     from armsim.sim.cli import main
 
     out = tmp_path / "sweep"
     assert main(["stress", "--model", str(model_file), "--ee", "tool_center", "--episodes", "2", "--seed", "0",
-                 "--workers", "2", "--duration", "2", "--out", str(out), "--solver", "qp", "--quiet"]) == 0
+                 "--workers", "2", "--duration", "2", "--out", str(out), "--solver", "qp", "--quiet", "--baseline",
+                 "--videos", "1"]) == 0
     rows = list(csv.DictReader(open(out / "episodes.csv")))
-    assert sorted(int(r["episode"]) for r in rows) == [0, 1]
+    assert sorted((int(r["episode"]), r["avoidance"]) for r in rows) == [(0, "False"), (0, "True"), (1, "False"),
+                                                                         (1, "True")]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["episodes"] == 2 and summary["episodes_past_a_joint_limit"] == 0
-    assert summary["collisions"] == sum(r["collision"] == "True" for r in rows)
+    with_rows = [r for r in rows if r["avoidance"] == "True"]
+    assert summary["collisions"] == sum(r["collision"] == "True" for r in with_rows)
+    assert summary["without_avoidance"]["collisions"] == sum(r["collision"] == "True" for r in rows
+                                                             if r["avoidance"] == "False")
+    worst = min(with_rows, key=lambda r: float(r["min_clearance"]))
+    (video,) = summary["videos"]
+    assert video["episode"] == int(worst["episode"]) and video["min_clearance"] == float(worst["min_clearance"])
+    with imageio.get_reader(out / video["video"]) as reader:
+        assert sum(1 for _ in reader) == 61
     assert "collisions" in capsys.readouterr().out
     assert main(["stress", "--model", str(model_file), "--ee", "tool_center", "--episodes", "2", "--certify",
                  "--out", str(tmp_path / "other")]) == 2

@@ -30,8 +30,9 @@ from armsim.sim.portable import facing_base, tip_circle
 
 KINDS = ("sphere", "capsule", "cylinder", "box", "ellipsoid")
 CLEARANCE = 0.05
-COLUMNS = ("episode", "seed", "n_obstacles", "kinds", "speeds", "collision", "contact_steps", "first_contact_time",
-           "min_clearance", "max_tracking_error_after_1s", "joint_limit_violations", "max_servo_error", "wall_time")
+COLUMNS = ("episode", "seed", "avoidance", "n_obstacles", "kinds", "speeds", "collision", "contact_steps",
+           "first_contact_time", "min_clearance", "max_tracking_error_after_1s", "joint_limit_violations",
+           "max_servo_error", "wall_time")
 
 
 @dataclass(frozen=True)
@@ -48,6 +49,8 @@ class ArmEpisodeTask:
     #: a scenario file's resolved text (``stress --scenario FILE.toml``): its start pose, path and controller
     #: parameters replace the drawn path and the defaults; the obstacles are drawn as without it.
     scenario: str = ""
+    #: with the obstacle rows (False: the ``--baseline`` run of the same episode, tracking alone).
+    avoidance: bool = True
 
 
 def _size(kind: str, rng) -> tuple[float, float, float]:
@@ -89,6 +92,11 @@ def _path(episode: dict):
 
 def run_arm_episode(task: ArmEpisodeTask) -> dict:
     """Run one episode; its row of :data:`COLUMNS`."""
+    return _episode(task)[0]
+
+
+def _episode(task: ArmEpisodeTask):
+    """Run one episode: ``(row, run)``, ``run`` what its video needs (model, robot, log, obstacle poses)."""
     import warnings
 
     from armsim.controller import Params, make_solver
@@ -142,11 +150,11 @@ def run_arm_episode(task: ArmEpisodeTask) -> dict:
             mujoco.mju_mulQuat(quats[k], quaternion(spin[k] * t), base_quats[k])
         return starts + t * velocity, velocity, np.zeros_like(velocity), quats, spin
 
-    params, path = Params(safety_distance=CLEARANCE), _path(episode)
+    params, path = Params(safety_distance=CLEARANCE, avoidance=task.avoidance), _path(episode)
     if base_file is not None:  # the file's parameters, its arm's limits and its path from this start pose
         from armsim.sim.scenario_file import build_path
 
-        params = base_file.params()
+        params = base_file.params().replace(avoidance=task.avoidance)
         given = base_file.content["controller"]["params"]
         robot = MujocoRobot(model, task.ee, **{name: given[key] for name, key in
                                                (("velocity", "dq_limit"), ("acceleration", "ddq_limit"))
@@ -162,8 +170,8 @@ def run_arm_episode(task: ArmEpisodeTask) -> dict:
     error = np.linalg.norm(log.tip - log.tip_des, axis=1)
     touched = np.flatnonzero(log.contacts > 0)
     outside = (log.q < robot.limits.lower) | (log.q > robot.limits.upper)
-    return {
-        "episode": task.index, "seed": task.seed, "n_obstacles": len(obstacles),
+    row = {
+        "episode": task.index, "seed": task.seed, "avoidance": task.avoidance, "n_obstacles": len(obstacles),
         "kinds": ";".join(o["kind"] for o in obstacles),
         "speeds": ";".join(f"{np.linalg.norm(o['velocity']):.4f}" for o in obstacles),
         "collision": bool(touched.size), "contact_steps": int(touched.size),
@@ -173,12 +181,17 @@ def run_arm_episode(task: ArmEpisodeTask) -> dict:
         "joint_limit_violations": int(np.count_nonzero(outside.any(axis=1))),
         "max_servo_error": float(log.servo_error.max()), "wall_time": round(wall, 3),
     }
+    run = {"model": model, "robot": robot, "log": log, "moving": moving, "geoms": [model.geom(f"obstacle{k}").id
+                                                                            for k in range(len(obstacles))]}
+    return row, run
 
 
 def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: int | None = None,
               solver: str = "rnn", qp_solver: str | None = None, duration: float = 8.0, force: bool = False,
-              progress: bool = True, scenario: str = "") -> dict:
-    """Run ``episodes`` random episodes on the arm of ``model`` ending at ``ee``, in parallel, into ``out``."""
+              progress: bool = True, scenario: str = "", baseline: bool = False, videos: int = 0) -> dict:
+    """Run ``episodes`` random episodes on the arm of ``model`` ending at ``ee``, in parallel, into ``out``; with
+    ``baseline`` each also without the obstacle rows; then the ``videos`` lowest-clearance episodes with avoidance
+    again, into ``videos/episode_<i>/video.mp4``."""
     import os
 
     from tqdm import tqdm
@@ -196,15 +209,15 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
         base = base_scenario(scenario)
         safety_distance = base.params().safety_distance
     workers = max(1, min(workers or os.cpu_count() or 1, episodes))
-    tasks = [ArmEpisodeTask(seed, i, model, ee, solver, qp_solver, float(duration), scenario)
-             for i in range(episodes)]
+    tasks = [ArmEpisodeTask(seed, i, model, ee, solver, qp_solver, float(duration), scenario, avoidance)
+             for i in range(episodes) for avoidance in ((True, False) if baseline else (True,))]
     start = time.perf_counter()
     with new_out_dir(out, force=force) as folder:
         rows = []
         with open(folder / "episodes.csv", "w", newline="") as handle:
             writer = csv.DictWriter(handle, fieldnames=COLUMNS)
             writer.writeheader()
-            bar = tqdm(total=episodes, unit="episode", desc="stress (any arm)", disable=not progress)
+            bar = tqdm(total=len(tasks), unit="episode", desc="stress (any arm)", disable=not progress)
             try:
                 with process_pool(workers) as pool:
                     futures = [pool.submit(run_arm_episode, task) for task in tasks]
@@ -217,17 +230,40 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
                         bar.update(1)
             finally:
                 bar.close()
-        rows.sort(key=lambda r: r["episode"])
-        collided = [r for r in rows if r["collision"]]
-        summary = {
-            "model": model, "ee": ee, "episodes": episodes, "seed": seed, "solver": solver, "duration": duration,
-            "safety_distance": safety_distance, "collisions": len(collided),
-            "collision_episodes": [r["episode"] for r in collided],
-            "min_clearance": min(r["min_clearance"] for r in rows),
-            "episodes_past_a_joint_limit": sum(r["joint_limit_violations"] > 0 for r in rows),
-            "sweep_seconds": time.perf_counter() - start,
-        }
+        rows.sort(key=lambda r: (r["episode"], not r["avoidance"]))
+        summary = {"model": model, "ee": ee, "episodes": episodes, "seed": seed, "solver": solver,
+                   "duration": duration, "safety_distance": safety_distance,
+                   **_counts([r for r in rows if r["avoidance"]])}
+        if baseline:
+            summary["without_avoidance"] = _counts([r for r in rows if not r["avoidance"]])
+        summary["sweep_seconds"] = time.perf_counter() - start
+        if videos:
+            worst = sorted((r for r in rows if r["avoidance"]), key=lambda r: (r["min_clearance"], r["episode"]))
+            summary["videos"] = []
+            for row in tqdm(worst[:videos], unit="video", desc="videos", disable=not progress):
+                task = ArmEpisodeTask(seed, row["episode"], model, ee, solver, qp_solver, float(duration), scenario)
+                summary["videos"].append(_episode_video(task, folder / "videos", safety_distance))
         if scenario:
             summary["base_scenario"] = base.record()
         (folder / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     return summary
+
+
+def _counts(rows: list[dict]) -> dict:
+    collided = [r for r in rows if r["collision"]]
+    return {"collisions": len(collided), "collision_episodes": [r["episode"] for r in collided],
+            "min_clearance": min(r["min_clearance"] for r in rows),
+            "episodes_past_a_joint_limit": sum(r["joint_limit_violations"] > 0 for r in rows)}
+
+
+def _episode_video(task: ArmEpisodeTask, folder: Path, safety_distance: float) -> dict:
+    """Run ``task`` again and render it (3D, the obstacles' shells of ``d``) to ``folder/episode_<i>/video.mp4``."""
+    from armsim.sim.render.arm_video import render_arm_run
+
+    row, run = _episode(task)
+    log, moving = run["log"], run["moving"]
+    poses = [moving(t) for t in log.t]
+    path = folder / f"episode_{task.index:05d}" / "video.mp4"
+    render_arm_run(run["model"], run["robot"].qpos, log.t, log.q, np.array([p[0] for p in poses]), run["geoms"],
+                   safety_distance, path, obstacle_quat=np.array([p[3] for p in poses]))
+    return {"episode": task.index, "min_clearance": row["min_clearance"], "video": str(path.relative_to(folder.parent))}
