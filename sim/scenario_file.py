@@ -290,7 +290,7 @@ def load(source, overrides: dict | None = None, solid: bool | None = None) -> Sc
         raw["obstacles"] = [{**o, "solid": solid} if isinstance(o, dict) else o for o in raw["obstacles"]]
     problems: list[str] = []
     content = file_format().check(raw, "", problems)
-    if not problems:
+    if isinstance(content, dict):
         _check_consistency(content, path, problems)
     if problems:
         raise ScenarioFileError(path, problems)
@@ -315,111 +315,130 @@ def _merge(base: dict, changes: dict) -> dict:
 
 def _check_consistency(content: dict, path: Path, problems: list[str]) -> None:
     """What the key-by-key check cannot see: dimensions, the paper's arm's keys, shapes' sizes, times, axes; makes
-    ``arm.model`` absolute."""
+    ``arm.model`` absolute. Runs on what passed the key-by-key check (a part that failed it is skipped: its problem
+    is reported already), so that every problem of a file comes out at once."""
+    arm = content.get("arm") or {}
+    paper = arm.get("model") == "paper"
+    dim = None if "model" not in arm else 2 if paper else 3
+    sections = [lambda: _check_arm(content, arm, paper, path, problems)]
+    if "path" in content:
+        sections.append(lambda: _check_place(content["path"], "path", dim, paper, problems))
+    for k, o in enumerate(content.get("obstacles") or []):
+        if o is not None:
+            sections.append(lambda k=k, o=o: _check_obstacle(o, f"obstacles[{k}]", dim, paper, problems))
+    sections.append(lambda: _check_camera(content.get("camera") or {}, paper, problems))
+    if "controller" in content:
+        sections.append(lambda: _check_controller(content["controller"], problems))
+    for section in sections:
+        try:
+            section()
+        except (KeyError, TypeError, IndexError, ValueError):  # built on a part that failed the key-by-key check
+            pass
+
+
+def _check_arm(content: dict, arm: dict, paper: bool, path: Path, problems: list[str]) -> None:
     from armsim.sim.portable import check_generic_controller
 
-    arm = content["arm"]
-    paper = arm["model"] == "paper"
-    dim = 2 if paper else 3
+    if "model" not in arm:
+        return
     if paper:
         if "q0" not in arm:
             problems.append("[arm]: missing key 'q0' (the paper's arm has no keyframe: give its start pose)")
-        for key in ("ee",):
-            if key in arm:
-                problems.append(f"arm.{key}: only for an MJCF arm (arm.model = 'paper' is the paper's arm)")
+        if "ee" in arm:
+            problems.append("arm.ee: only for an MJCF arm (arm.model = 'paper' is the paper's arm)")
         n = len(arm.get("link_lengths", (0,) * 4))
         for key in ("q0", "dq0"):
             if key in arm and len(arm[key]) != n:
                 problems.append(f"arm.{key}: {len(arm[key])} values; the arm has {n} joints")
-    else:
-        model = (path.parent / arm["model"]).resolve()
-        if not model.is_file():
-            problems.append(f"arm.model = {arm['model']!r}: no such file (looked for {model})")
-        arm["model"] = str(model)
-        if "ee" not in arm:
-            problems.append("[arm]: missing key 'ee' (the MJCF arm's end effector: a site or a body)")
-        if "q_limit" in content["controller"]["params"]:
-            problems.append("controller.params.q_limit: an MJCF arm's angle limits are its joints' ranges in the "
-                            "model (dq_limit and ddq_limit apply to every joint)")
-        for key in ("dq0", "link_lengths"):
-            if key in arm:
-                problems.append(f"arm.{key}: only for the paper's arm (an MJCF arm starts at rest, its links are "
-                                "the model's)")
+        return
+    model = (path.parent / arm["model"]).resolve()
+    if not model.is_file():
+        problems.append(f"arm.model = {arm['model']!r}: no such file (looked for {model})")
+    arm["model"] = str(model)
+    if "ee" not in arm:
+        problems.append("[arm]: missing key 'ee' (the MJCF arm's end effector: a site or a body)")
+    for key in ("dq0", "link_lengths"):
+        if key in arm:
+            problems.append(f"arm.{key}: only for the paper's arm (an MJCF arm starts at rest, its links are the "
+                            "model's)")
+    controller = content.get("controller") or {}
+    if "q_limit" in (controller.get("params") or {}):
+        problems.append("controller.params.q_limit: an MJCF arm's angle limits are its joints' ranges in the model "
+                        "(dq_limit and ddq_limit apply to every joint)")
+    if "name" in controller:
         try:
-            check_generic_controller(content["controller"]["name"])
+            check_generic_controller(controller["name"])
         except ArmSimError as exc:
-            problems.append(f"controller.name = {content['controller']['name']!r}: {exc}".replace(
+            problems.append(f"controller.name = {controller['name']!r}: {exc}".replace(
                 "--controller predictive with --ee: ", ""))
 
-    def vectors(table: dict, where: str, keys) -> None:
-        for key in keys:
-            value = table.get(key)
-            rows = value if key == "points" else [value]
-            if value is not None and any(len(row) != dim for row in rows):
-                problems.append(f"{where}.{key}: {'points of ' if key == 'points' else ''}{dim} numbers "
-                                f"({'the paper''s planar arm' if paper else 'a 3D arm'}), got "
-                                f"{[len(row) for row in rows] if key == 'points' else len(value)}")
 
-    def plane(table: dict, where: str) -> None:
-        if table.get("axes") is None:
-            return
+def _check_place(table: dict, where: str, dim: int | None, paper: bool, problems: list[str]) -> None:
+    """A path's or a motion's vectors of the arm's dimension, its plane's axes, its waypoints' times."""
+    if dim is not None:
+        for key in ("position", "start", "velocity", "centre", "points"):
+            value = table.get(key)
+            if value is None:
+                continue
+            rows = value if key == "points" else [value]
+            if any(len(row) != dim for row in rows):
+                got = [len(row) for row in rows] if key == "points" else len(value)
+                problems.append(f"{where}.{key}: {'points of ' if key == 'points' else ''}{dim} numbers "
+                                f"({'the paper' + chr(39) + 's planar arm' if paper else 'a 3D arm'}), got {got}")
+    if table.get("axes") is not None:
         if paper:
             problems.append(f"{where}.axes: only for a 3D arm (the paper's arm moves in its plane)")
-            return
-        u, v = (np.asarray(a, dtype=float) for a in table["axes"])
-        if abs(np.linalg.norm(u) - 1) > 1e-6 or abs(np.linalg.norm(v) - 1) > 1e-6 or abs(u @ v) > 1e-6:
-            problems.append(f"{where}.axes: must be two orthogonal unit vectors")
-
-    def times(table: dict, where: str) -> None:
-        if "times" not in table:
-            return
+        else:
+            u, v = (np.asarray(a, dtype=float) for a in table["axes"])
+            if abs(np.linalg.norm(u) - 1) > 1e-6 or abs(np.linalg.norm(v) - 1) > 1e-6 or abs(u @ v) > 1e-6:
+                problems.append(f"{where}.axes: must be two orthogonal unit vectors")
+    if "times" in table and "points" in table:
         t = table["times"]
         if len(t) != len(table["points"]):
             problems.append(f"{where}.times: {len(t)} times for {len(table['points'])} points")
         elif t[0] != 0 or any(b <= a for a, b in zip(t, t[1:], strict=False)):
             problems.append(f"{where}.times = {t}: must start at 0 and increase")
 
-    p = content["path"]
-    vectors(p, "path", ("centre", "points"))
-    plane(p, "path")
-    times(p, "path")
-    for k, o in enumerate(content["obstacles"]):
-        where = f"obstacles[{k}]"
-        if paper and o["shape"] != "sphere":
-            problems.append(f"{where}.shape = {o['shape']!r}: the paper's arm has sphere obstacles only")
-        if len(o["size"]) != SIZE_COUNT[o["shape"]]:
-            problems.append(f"{where}.size: a {o['shape']} takes {SIZE_COUNT[o['shape']]} number(s), got "
-                            f"{len(o['size'])}")
-        for key in ("orientation", "spin"):
-            if paper and key in o:
-                problems.append(f"{where}.{key}: only for a 3D arm")
-        if "orientation" in o and abs(np.linalg.norm(o["orientation"]) - 1) > 1e-6:
-            problems.append(f"{where}.orientation: must be a unit quaternion [w, x, y, z]")
-        m = o["motion"]
-        vectors(m, f"{where}.motion", ("position", "start", "velocity", "centre", "points"))
-        plane(m, f"{where}.motion")
-        times(m, f"{where}.motion")
-    camera = content["camera"]
+
+def _check_obstacle(o: dict, where: str, dim: int | None, paper: bool, problems: list[str]) -> None:
+    if paper and o.get("shape") != "sphere":
+        problems.append(f"{where}.shape = {o.get('shape')!r}: the paper's arm has sphere obstacles only")
+    if "size" in o and len(o["size"]) != SIZE_COUNT[o["shape"]]:
+        problems.append(f"{where}.size: a {o['shape']} takes {SIZE_COUNT[o['shape']]} number(s), got "
+                        f"{len(o['size'])}")
+    for key in ("orientation", "spin"):
+        if paper and key in o:
+            problems.append(f"{where}.{key}: only for a 3D arm")
+    if "orientation" in o and abs(np.linalg.norm(o["orientation"]) - 1) > 1e-6:
+        problems.append(f"{where}.orientation: must be a unit quaternion [w, x, y, z]")
+    if "motion" in o:
+        _check_place(o["motion"], f"{where}.motion", dim, paper, problems)
+
+
+def _check_camera(camera: dict, paper: bool, problems: list[str]) -> None:
     free = [k for k in ("azimuth", "elevation", "distance", "lookat") if k in camera]
     if paper and free:
         problems.append(f"camera.{free[0]}: the paper's arm's video draws through a fixed camera of the model; "
                         "give camera.name")
     if "name" in camera and free:
         problems.append(f"camera: name and {', '.join(free)} exclude each other (a model's camera, or a free one)")
+
+
+def _check_controller(c: dict, problems: list[str]) -> None:
+    from armsim.controller.params import CONTROLLERS
     from armsim.controller.solvers import TRACKING_ONLY_SOLVERS
 
-    c = content["controller"]
-    if c["solver"] == "qp":
+    if c.get("solver") == "qp" and "qp_solver" in c:
         try:
             from armsim.controller import Params, make_solver
 
             make_solver("qp", Params(), c["qp_solver"])
         except ArmSimError as exc:
             problems.append(f"controller.qp_solver = {c['qp_solver']!r}: {exc}")
-    if c["solver"] in TRACKING_ONLY_SOLVERS:
+    if c.get("solver") in TRACKING_ONLY_SOLVERS:
         c["avoidance"] = False
-    from armsim.controller.params import CONTROLLERS
-
+    if "name" not in c or "params" not in c:
+        return
     for key, value in CONTROLLERS[c["name"]].items():
         if key in c["params"] and c["params"][key] != value:
             problems.append(f"controller.params.{key} = {c['params'][key]!r}: controller.name = {c['name']!r} sets "
@@ -429,7 +448,7 @@ def _check_consistency(content: dict, path: Path, problems: list[str]) -> None:
         from armsim.sim.scenarios import RunOptions
 
         Params().for_controller(c["name"]).replace(**c["params"])
-        RunOptions(controller=c["name"], d1=c["params"].get("d1"), solver=c["solver"])
+        RunOptions(controller=c["name"], d1=c["params"].get("d1"), solver=c.get("solver", "rnn"))
     except ArmSimError as exc:
         problems.append(f"[controller]: {exc}")
 

@@ -173,6 +173,8 @@ class Array(Spec):
             return None
         before = len(problems)
         out = [self.item.check(v, f"{key}[{i}]", problems) for i, v in enumerate(value)]
+        if isinstance(self.item, (Table, Choice)):
+            return out  # tables that failed are None: the others are checked further (every problem at once)
         return out if len(problems) == before else None
 
     def schema(self):

@@ -203,13 +203,18 @@ def test_each_kind_of_bad_file_is_one_line_naming_the_key(tmp_path, capsys, chan
 
 
 def test_every_problem_of_a_file_is_reported_at_once(tmp_path, capsys):
+    """Key-by-key problems and the checks across keys (dimensions, sizes, what the paper's arm takes) in one go;
+    the geometric checks (reach, start distance) need a file without them, and come once it is."""
     text = (GOOD.replace("radius = 0.1", 'radius = "big"').replace("duration = 0.5", "duration = -1")
-            .replace("[[obstacles]]", "[[obstacles]]\ncolour = \"red\"").replace("model = \"paper\"",
-                                                                                "model = \"paper\"\nqq = 1"))
+            .replace("[[obstacles]]", "[[obstacles]]\ncolour = \"red\"\nshape = \"box\"")
+            .replace('model = "paper"', 'model = "paper"\nqq = 1')
+            .replace("position = [-0.1, 0.3]", "position = [-0.1, 0.3, 0.0]"))
     lines = _refused(tmp_path, capsys, text)
-    assert len(lines) == 4, lines
+    assert len(lines) == 7, lines
     for expected in ("duration = -1.0", "[arm]: unknown key 'qq'", "path.radius", "[obstacles[0]]: unknown key "
-                     "'colour'"):
+                     "'colour'", "obstacles[0].shape = 'box': the paper's arm has sphere obstacles only",
+                     "obstacles[0].size: a box takes 3 number(s), got 1",
+                     "obstacles[0].motion.position: 2 numbers (the paper's planar arm), got 3"):
         assert any(expected in line for line in lines), (expected, lines)
 
 
