@@ -466,8 +466,11 @@ def _check_against_arm(scenario: ScenarioFile, problems: list[str]) -> None:
         from armsim.controller.geometry import nearest_points
         from armsim.sim.scenarios import obstacle_states
 
-        built, _, _ = scenario.paper_run()
+        built, _, params = scenario.paper_run()
         base, reach = np.zeros(2), float(sum(built.link_lengths))
+        if np.abs(built.q0).max() > params.q_limit:
+            problems.append(f"arm.q0 = {list(built.q0)}: outside the joint limit; allowed: |q| <= "
+                            f"controller.params.q_limit = {params.q_limit:g} rad")
         path = built.path.trajectory(times)[0]
         if built.obstacles:
             state = PlanarChain(built.link_lengths).state(np.asarray(built.q0), np.asarray(built.dq0))
@@ -477,7 +480,23 @@ def _check_against_arm(scenario: ScenarioFile, problems: list[str]) -> None:
             gaps = []
         convention = "centre to link centre line"
     else:
+        q0 = content["arm"].get("q0")
         try:
+            if q0 is not None:  # the start pose before the arm is built from it
+                from armsim.sim.arm_model import prepare_arm
+                from armsim.sim.mujoco_robot import MujocoRobot
+
+                probe = prepare_arm(content["arm"]["model"], content["arm"]["ee"])
+                limits = MujocoRobot(probe.model, content["arm"]["ee"]).limits
+                if len(q0) != limits.lower.size:
+                    problems.append(f"arm.q0: {len(q0)} values; the arm has {limits.lower.size} joints "
+                                    f"({', '.join(probe.joints)})")
+                    return
+                outside = [probe.joints[i] for i, q in enumerate(q0) if not limits.lower[i] <= q <= limits.upper[i]]
+                if outside:
+                    problems.append(f"arm.q0: outside the range of joint(s) {', '.join(outside)}; allowed: within "
+                                    "each joint's range in the model")
+                    return
             arm, robot, built, _, _ = scenario.arm_run()
         except ArmSimError as exc:
             problems.append(f"[arm]: {exc}")

@@ -194,6 +194,9 @@ def _refused(tmp_path, capsys, text: str) -> list[str]:
                                                            "controller.params.safety_distance = 0.1 m; allowed: at "
                                                            "least 0.1 m"),
     (("size = [0.06]", "size = [0.06, 0.1]"), "obstacles[0].size: a sphere takes 1 number(s), got 2"),
+    (("q0 = [1.5707963267948966,", "q0 = [2.5,"), "arm.q0 = [2.5, -1.0471975511965976, -0.7853981633974483, "
+                                                  "0.0]: outside the joint limit; allowed: |q| <= "
+                                                  "controller.params.q_limit = 2 rad"),
     (("centre = [0.647, 0.3125]", "centre = [0.647, 0.3125, 0.0]"), "path.centre: 2 numbers"),
 ])
 def test_each_kind_of_bad_file_is_one_line_naming_the_key(tmp_path, capsys, change, expected):
