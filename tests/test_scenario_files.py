@@ -384,3 +384,14 @@ def test_the_readmes_example_file_loads_and_is_the_paper_scenario_with_the_qp(tm
     reference = REFERENCE["circle-dynamic"]
     assert scenario.path == reference.path and scenario.obstacles == reference.obstacles
     assert options.solver == "qp" and options.controller == "reactive"
+
+
+def test_an_mjcf_arms_start_pose_is_checked_against_its_joints(tmp_path, capsys):
+    model = Path(__file__).resolve().parent.parent / "models" / "seven_dof_arm" / "scene.xml"
+    text = (f'description = "x"\nduration = 1.0\n[arm]\nmodel = "{model}"\nee = "ee"\nq0 = [0.0, 0.0, 0.0]\n'
+            '[path]\nkind = "circle"\nframe = "start-tip"\ncentre = [0.0, 0.0, 0.0]\nradius = 0.05\n'
+            'angular_speed = 1.0\n')
+    lines = _refused(tmp_path, capsys, text)
+    assert len(lines) == 1 and "arm.q0: 3 values; the arm has 7 joints (joint1," in lines[0], lines
+    lines = _refused(tmp_path, capsys, text.replace("q0 = [0.0, 0.0, 0.0]", "q0 = [0, 0, 0, -1.5, 0, 9, 0]"))
+    assert len(lines) == 1 and "arm.q0: outside the range of joint(s) joint6" in lines[0], lines
