@@ -532,8 +532,7 @@ def cmd_stress_arm(args, base: str = "") -> int:
 
     if not args.model:
         raise ArmSimError("--ee needs --model ARM.xml (the arm's MJCF)")
-    unsupported = [flag for flag, given in (("--certify", args.certify),
-                                            ("--resume", args.resume), ("--backend", args.backend != "local"),
+    unsupported = [flag for flag, given in (("--certify", args.certify), ("--backend", args.backend != "local"),
                                             ("--mode kinematic", args.mode != "physics"),
                                             ("--controller", args.controller != "reactive")) if given]
     if unsupported:
@@ -548,9 +547,20 @@ def cmd_stress_arm(args, base: str = "") -> int:
         from armsim.sim.render.gl import check_gl_environment
 
         check_gl_environment()
-    summary = arm_sweep(args.out, args.model, args.ee, args.episodes, seed=args.seed, workers=args.workers,
-                        solver=args.solver, qp_solver=args.qp_solver, duration=args.duration, force=args.force,
-                        progress=not args.quiet, scenario=base, baseline=args.baseline, videos=args.videos)
+    if args.resume and args.force:
+        raise ArmSimError("--resume and --force exclude each other")
+    from armsim.sim.stress import StressInterruptedError
+
+    try:
+        summary = arm_sweep(args.out, args.model, args.ee, args.episodes, seed=args.seed, workers=args.workers,
+                            solver=args.solver, qp_solver=args.qp_solver, duration=args.duration, force=args.force,
+                            progress=not args.quiet, scenario=base, baseline=args.baseline, videos=args.videos,
+                            resume=args.resume)
+    except StressInterruptedError as exc:
+        from armsim.sim.interrupts import exit_status
+
+        print(f"armsim: {exc}", file=sys.stderr)
+        return exit_status()
     print(f"stress on {args.model} ({args.solver}, {summary['episodes']} episodes of {summary['duration']:g} s): "
           f"{summary['collisions']} collisions, min clearance {summary['min_clearance']:.4f} m (d = "
           f"{summary['safety_distance']:g}, surface to surface), {summary['episodes_past_a_joint_limit']} episodes "

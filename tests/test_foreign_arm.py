@@ -344,3 +344,28 @@ def test_portable_scenarios_default_to_the_seven_joint_arm_and_bench_takes_an_ar
     printed = capsys.readouterr().out
     assert "mixed-obstacles" in printed and printed.count("x real time") == 2
     assert main(["bench", "--ee", "tool_center"]) == 2
+
+
+def test_an_arm_sweep_resumes_where_it_stopped(model_file, tmp_path, capsys):
+    """An arm sweep whose last row was lost (a killed sweep) and that is asked for one episode more: --resume runs
+    exactly the two missing episodes, keeps the finished one as it was, and refuses other options."""
+    import csv
+    import json
+
+    from armsim.sim.cli import main
+
+    out = tmp_path / "sweep"
+    common = ["stress", "--model", str(model_file), "--ee", "tool_center", "--seed", "1", "--workers", "1",
+              "--duration", "0.5", "--out", str(out), "--videos", "0", "--quiet"]
+    assert main([*common, "--episodes", "2"]) == 0
+    lines = (out / "episodes.csv").read_text().splitlines(keepends=True)
+    (out / "episodes.csv").write_text("".join(lines[:2]) + lines[2][:20])  # episode 1 lost, a line cut short
+    kept = next(csv.DictReader(open(out / "episodes.csv")))
+    assert main([*common, "--episodes", "3", "--resume"]) == 0
+    rows = list(csv.DictReader(open(out / "episodes.csv")))
+    assert sorted(int(r["episode"]) for r in rows) == [0, 1, 2] and rows[0] == kept
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["episodes_run_now"] == 2 and summary["episodes"] == 3
+    capsys.readouterr()
+    assert main([*common, "--episodes", "3", "--resume", "--solver", "qp"]) == 2
+    assert "was run with other solver" in capsys.readouterr().err

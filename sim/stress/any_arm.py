@@ -188,16 +188,23 @@ def _episode(task: ArmEpisodeTask):
 
 def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: int | None = None,
               solver: str = "rnn", qp_solver: str | None = None, duration: float = 8.0, force: bool = False,
-              progress: bool = True, scenario: str = "", baseline: bool = False, videos: int = 0) -> dict:
+              progress: bool = True, scenario: str = "", baseline: bool = False, videos: int = 0,
+              resume: bool = False) -> dict:
     """Run ``episodes`` random episodes on the arm of ``model`` ending at ``ee``, in parallel, into ``out``; with
     ``baseline`` each also without the obstacle rows; then the ``videos`` lowest-clearance episodes with avoidance
-    again, into ``videos/episode_<i>/video.mp4``."""
+    again, into ``videos/episode_<i>/video.mp4``. Every finished episode is on disk as it finishes; interrupted,
+    the sweep keeps them and ``resume`` runs the rest (with the same options, ``stress.json``).
+
+    Raises:
+        StressInterruptedError: on Ctrl-C or SIGTERM, with the finished episodes kept.
+    """
     import os
 
     from tqdm import tqdm
 
     from armsim.sim.arm_model import prepare_arm
-    from armsim.sim.output import new_out_dir
+    from armsim.sim.output import prepare_out_dir
+    from armsim.sim.stress.errors import StressInterruptedError
     from armsim.sim.workers import completed, process_pool
 
     model = str(Path(model).resolve())
@@ -208,45 +215,99 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
 
         base = base_scenario(scenario)
         safety_distance = base.params().safety_distance
-    workers = max(1, min(workers or os.cpu_count() or 1, episodes))
+    manifest = {"model": model, "ee": ee, "seed": seed, "solver": solver,
+                "qp_solver": qp_solver, "duration": float(duration), "baseline": baseline, "scenario": scenario}
+    folder = Path(out)
+    if resume:
+        done = _resumed_rows(folder, manifest)
+    else:
+        prepare_out_dir(folder, force=force)
+        for name in ("episodes.csv", "summary.json"):
+            (folder / name).unlink(missing_ok=True)
+        (folder / "stress.json").write_text(json.dumps(manifest, indent=1) + "\n")
+        done = []
+    finished = {(r["episode"], r["avoidance"]) for r in done}
     tasks = [ArmEpisodeTask(seed, i, model, ee, solver, qp_solver, float(duration), scenario, avoidance)
-             for i in range(episodes) for avoidance in ((True, False) if baseline else (True,))]
+             for i in range(episodes) for avoidance in ((True, False) if baseline else (True,))
+             if (i, avoidance) not in finished]
+    workers = max(1, min(workers or os.cpu_count() or 1, max(1, len(tasks))))
     start = time.perf_counter()
-    with new_out_dir(out, force=force) as folder:
-        rows = []
-        with open(folder / "episodes.csv", "w", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=COLUMNS)
+    rows = list(done)
+    csv_path = folder / "episodes.csv"
+    new_file = not csv_path.exists() or csv_path.stat().st_size == 0
+    with open(csv_path, "a", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=COLUMNS, lineterminator="\n")
+        if new_file:
             writer.writeheader()
-            bar = tqdm(total=len(tasks), unit="episode", desc="stress (any arm)", disable=not progress)
-            try:
-                with process_pool(workers) as pool:
-                    futures = [pool.submit(run_arm_episode, task) for task in tasks]
-                    for future in completed(pool, futures):
-                        row = future.result()
-                        rows.append(row)
-                        writer.writerow(row)
-                        handle.flush()
-                        os.fsync(handle.fileno())
-                        bar.update(1)
-            finally:
-                bar.close()
-        rows.sort(key=lambda r: (r["episode"], not r["avoidance"]))
-        summary = {"model": model, "ee": ee, "episodes": episodes, "seed": seed, "solver": solver,
-                   "duration": duration, "safety_distance": safety_distance,
-                   **_counts([r for r in rows if r["avoidance"]])}
-        if baseline:
-            summary["without_avoidance"] = _counts([r for r in rows if not r["avoidance"]])
-        summary["sweep_seconds"] = time.perf_counter() - start
-        if videos:
-            worst = sorted((r for r in rows if r["avoidance"]), key=lambda r: (r["min_clearance"], r["episode"]))
-            summary["videos"] = []
-            for row in tqdm(worst[:videos], unit="video", desc="videos", disable=not progress):
-                task = ArmEpisodeTask(seed, row["episode"], model, ee, solver, qp_solver, float(duration), scenario)
-                summary["videos"].append(_episode_video(task, folder / "videos", safety_distance))
-        if scenario:
-            summary["base_scenario"] = base.record()
-        (folder / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+        bar = tqdm(total=len(tasks), unit="episode", desc="stress (any arm)", disable=not progress)
+        try:
+            with process_pool(workers) as pool:
+                futures = [pool.submit(run_arm_episode, task) for task in tasks]
+                for future in completed(pool, futures):
+                    row = future.result()
+                    rows.append(row)
+                    writer.writerow(row)
+                    handle.flush()
+                    os.fsync(handle.fileno())
+                    bar.update(1)
+        except KeyboardInterrupt:
+            raise StressInterruptedError(f"interrupted: {len(rows)} of {len(rows) + len(tasks) - bar.n} episodes "
+                                         f"kept in {csv_path}; run again with --resume to finish") from None
+        finally:
+            bar.close()
+    rows.sort(key=lambda r: (r["episode"], not r["avoidance"]))
+    summary = {"model": model, "ee": ee, "episodes": episodes, "seed": seed, "solver": solver,
+               "duration": duration, "safety_distance": safety_distance,
+               **_counts([r for r in rows if r["avoidance"]])}
+    if baseline:
+        summary["without_avoidance"] = _counts([r for r in rows if not r["avoidance"]])
+    summary["sweep_seconds"] = time.perf_counter() - start
+    summary["episodes_run_now"] = len(tasks)
+    if videos:
+        worst = sorted((r for r in rows if r["avoidance"]), key=lambda r: (r["min_clearance"], r["episode"]))
+        summary["videos"] = []
+        for row in tqdm(worst[:videos], unit="video", desc="videos", disable=not progress):
+            task = ArmEpisodeTask(seed, row["episode"], model, ee, solver, qp_solver, float(duration), scenario)
+            summary["videos"].append(_episode_video(task, folder / "videos", safety_distance))
+    if scenario:
+        summary["base_scenario"] = base.record()
+    (folder / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     return summary
+
+
+#: How each column of episodes.csv reads back.
+_TYPES = {"episode": int, "seed": int, "n_obstacles": int, "contact_steps": int, "joint_limit_violations": int,
+          "min_clearance": float, "max_servo_error": float, "wall_time": float,
+          "avoidance": lambda v: v == "True", "collision": lambda v: v == "True",
+          "first_contact_time": lambda v: float(v) if v else "",
+          "max_tracking_error_after_1s": lambda v: float(v) if v else ""}
+
+
+def _resumed_rows(folder: Path, manifest: dict) -> list[dict]:
+    """The finished rows of an arm sweep in ``folder`` run with ``manifest``'s options (a line cut short by a kill
+    is dropped)."""
+    from armsim.sim.stress.errors import StressError
+
+    path = folder / "stress.json"
+    if not path.is_file():
+        raise StressError(f"--resume: {str(folder)!r} holds no arm sweep (no stress.json)")
+    previous = json.loads(path.read_text())
+    changed = [k for k in manifest if previous.get(k) != json.loads(json.dumps(manifest))[k]]
+    if changed:
+        raise StressError(f"--resume: the sweep in {str(folder)!r} was run with other {', '.join(changed)}; resume "
+                          "it with the same options or use a new --out")
+    csv_path = folder / "episodes.csv"
+    if not csv_path.exists():
+        return []
+    data = csv_path.read_bytes()
+    if data and not data.endswith(b"\n"):
+        with csv_path.open("r+b") as handle:
+            handle.truncate(data.rfind(b"\n") + 1)
+    with csv_path.open(newline="") as handle:
+        reader = csv.DictReader(handle)
+        if reader.fieldnames is not None and tuple(reader.fieldnames) != COLUMNS:
+            raise StressError(f"{csv_path} has other columns than this version writes; use a new --out")
+        return [{k: _TYPES.get(k, str)(v) for k, v in row.items()} for row in reader]
 
 
 def _counts(rows: list[dict]) -> dict:
