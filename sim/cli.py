@@ -87,7 +87,8 @@ def _add_video_options(parser, required: bool) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(
-        prog="armsim", description="Bi-criteria acceleration-level obstacle avoidance of a redundant planar arm.")
+        prog="armsim", description="Bi-criteria acceleration-level obstacle avoidance of a redundant arm (the "
+                                   "paper's planar arm, or any MJCF arm).")
     sub = parser.add_subparsers(dest="command", required=True)
 
     sub.add_parser("list", help="list the scenarios and experiments")
