@@ -9,9 +9,16 @@ paper's arm's fast path and is tested equal to this one.
   slides along a link of direction ``u`` and angular velocity ``w`` (docs/safety.md); then the early braking of
   :func:`~controller.terms.obstacle.brake_early`;
 - objective: :func:`~controller.terms.bicriteria_objective`.
+
+Each is a term object (:class:`TrackingTerm`, :class:`JointLimitTerm`, :class:`BicriteriaTerm`,
+:class:`BarrierTerm`) that adds its part to one :class:`QPStack`: objectives add up, rows stack in order, bounds
+intersect. :data:`DEFAULT_TERMS` is the paper's QP; a user's own term is any object with ``add_to(stack, ctx)``
+(``GenericController(..., terms=(*DEFAULT_TERMS, mine))``).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -72,30 +79,137 @@ def barrier_rows(state: RobotState, pairs: Pairs, vel: np.ndarray, acc: np.ndarr
     return G, h, rate
 
 
+@dataclass
+class StepContext:
+    """What the terms of one control step read: the robot and its state, the start pose, the path sample along the
+    tip axes, the obstacles' (K, 3) centres [m], velocities [m/s] and accelerations [m/s^2], the parameters and
+    the distance query. A term may leave results for the step's caller (``pairs``, ``bounds_crossed``)."""
+
+    robot: Robot
+    state: RobotState
+    q_home: np.ndarray
+    r: np.ndarray
+    dr: np.ndarray
+    ddr: np.ndarray
+    centres: np.ndarray
+    vel: np.ndarray
+    acc: np.ndarray
+    params: Params
+    query: DistanceQuery
+    pairs: Pairs | None = None
+    bounds_crossed: bool = False
+
+
+class QPStack:
+    """The QP being stacked: objective parts are added up, equality and inequality rows stacked in the order the
+    terms add them, bounds intersected. :meth:`qp` is the result."""
+
+    def __init__(self, n: int):
+        self.n = n
+        self.H, self.c = None, None
+        self._eq, self._ineq = [], []
+        self.lo, self.hi = np.full(n, -np.inf), np.full(n, np.inf)
+
+    def objective(self, H: np.ndarray, c: np.ndarray) -> None:
+        """Add ``1/2 x^T H x + c^T x``."""
+        if self.H is None:
+            self.H, self.c = H, c
+        else:
+            self.H, self.c = self.H + H, self.c + c
+
+    def equality(self, A: np.ndarray, b: np.ndarray) -> None:
+        """Add the rows ``A x = b``."""
+        self._eq.append((A, b))
+
+    def inequality(self, G: np.ndarray, h: np.ndarray) -> None:
+        """Add the rows ``G x <= h``."""
+        self._ineq.append((G, h))
+
+    def bounds(self, lo: np.ndarray, hi: np.ndarray) -> None:
+        """Intersect the bounds with ``lo <= x <= hi``."""
+        self.lo, self.hi = np.maximum(self.lo, lo), np.minimum(self.hi, hi)
+
+    @staticmethod
+    def _stack(rows, n):
+        if not rows:
+            return np.zeros((0, n)), np.zeros(0)
+        if len(rows) == 1:
+            return rows[0]
+        return np.vstack([m for m, _ in rows]), np.concatenate([v for _, v in rows])
+
+    def qp(self) -> QP:
+        H = np.zeros((self.n, self.n)) if self.H is None else self.H
+        c = np.zeros(self.n) if self.c is None else self.c
+        (A, b), (G, h) = self._stack(self._eq, self.n), self._stack(self._ineq, self.n)
+        return QP(H=H, c=c, A=A, b=b, G=G, h=h, lo=self.lo, hi=self.hi)
+
+
+class TrackingTerm:
+    """The tip's rows along the robot's tip axes (:func:`tracking_rows`)."""
+
+    def add_to(self, stack: QPStack, ctx: StepContext) -> None:
+        stack.equality(*tracking_rows(ctx.robot, ctx.state, ctx.r, ctx.dr, ctx.ddr, ctx.params))
+
+
+class JointLimitTerm:
+    """Each joint's angle, speed and acceleration limits as acceleration bounds
+    (:func:`~controller.terms.joint_bounds.joint_acceleration_bounds`)."""
+
+    def add_to(self, stack: QPStack, ctx: StepContext) -> None:
+        lo, hi, crossed = joint_acceleration_bounds(ctx.state.q, ctx.state.dq, ctx.robot.limits, ctx.params)
+        ctx.bounds_crossed = ctx.bounds_crossed or bool(crossed)
+        stack.bounds(lo, hi)
+
+
+class BicriteriaTerm:
+    """Minimum acceleration norm and repetitive motion (:func:`~controller.terms.bicriteria_objective`)."""
+
+    def add_to(self, stack: QPStack, ctx: StepContext) -> None:
+        stack.objective(*bicriteria_objective(ctx.state.q, ctx.q_home, ctx.params))
+
+
+class BarrierTerm:
+    """One row per link-obstacle pair the query finds (:func:`barrier_rows`), braking early with the deceleration the
+    bounds stacked so far allow (add it after the joint limits). Leaves the pairs in ``ctx.pairs``."""
+
+    def add_to(self, stack: QPStack, ctx: StepContext) -> None:
+        params = ctx.params
+        centres = np.asarray(ctx.centres, dtype=float).reshape(-1, 3)
+        if not (params.avoidance and centres.shape[0]):
+            return
+        vel = np.asarray(ctx.vel, dtype=float).reshape(-1, 3)
+        acc = np.asarray(ctx.acc, dtype=float).reshape(-1, 3)
+        pairs = ctx.pairs = ctx.query.pairs(ctx.state, centres, vel, acc)
+        G, h, rate = barrier_rows(ctx.state, pairs, vel, acc, params)
+        if params.obstacle_rows == "brakeable":
+            brake_early(G, h, rate, pairs.distance - params.safety_distance, stack.lo, stack.hi, params.k1,
+                        params.k2, params.braking_gain, params.braking_band)
+        stack.inequality(G, h)
+
+
+#: The step's terms, in the order they are stacked: the paper's QP.
+DEFAULT_TERMS = (TrackingTerm(), JointLimitTerm(), BicriteriaTerm(), BarrierTerm())
+
+
+def stack_qp(ctx: StepContext, terms=DEFAULT_TERMS) -> QP:
+    """The QP of ``terms`` (objects with ``add_to(stack, ctx)``), stacked in order by one :class:`QPStack`."""
+    stack = QPStack(ctx.state.q.size)
+    for term in terms:
+        term.add_to(stack, ctx)
+    return stack.qp()
+
+
 def build_generic_qp(robot: Robot, state: RobotState, q_home, r, dr, ddr, centres, vel, acc, params: Params,
-                     query: DistanceQuery) -> tuple[QP, Pairs | None, bool]:
-    """The step's QP (see the module's description). ``centres, vel, acc``: (K, 3) obstacle centres [m],
-    velocities [m/s], accelerations [m/s^2].
+                     query: DistanceQuery, terms=DEFAULT_TERMS) -> tuple[QP, Pairs | None, bool]:
+    """The step's QP (see the module's description), :data:`DEFAULT_TERMS` stacked by :func:`stack_qp`.
+    ``centres, vel, acc``: (K, 3) obstacle centres [m], velocities [m/s], accelerations [m/s^2].
 
     Returns:
         (qp, pairs, bounds_crossed): pairs is None with avoidance off or no obstacle.
     """
-    q, dq = state.q, state.dq
-    A, b = tracking_rows(robot, state, r, dr, ddr, params)
-    lo, hi, crossed = joint_acceleration_bounds(q, dq, robot.limits, params)
-    H, c = bicriteria_objective(q, q_home, params)
-    centres = np.asarray(centres, dtype=float).reshape(-1, 3)
-    pairs = None
-    G, h = np.zeros((0, q.size)), np.zeros(0)
-    if params.avoidance and centres.shape[0]:
-        vel = np.asarray(vel, dtype=float).reshape(-1, 3)
-        acc = np.asarray(acc, dtype=float).reshape(-1, 3)
-        pairs = query.pairs(state, centres, vel, acc)
-        G, h, rate = barrier_rows(state, pairs, vel, acc, params)
-        if params.obstacle_rows == "brakeable":
-            brake_early(G, h, rate, pairs.distance - params.safety_distance, lo, hi, params.k1, params.k2,
-                        params.braking_gain, params.braking_band)
-    return QP(H=H, c=c, A=A, b=b, G=G, h=h, lo=lo, hi=hi), pairs, crossed
+    ctx = StepContext(robot, state, np.asarray(q_home, dtype=float), r, dr, ddr, centres, vel, acc, params, query)
+    qp = stack_qp(ctx, terms)
+    return qp, ctx.pairs, ctx.bounds_crossed
 
 
 class GenericController:
@@ -106,10 +220,12 @@ class GenericController:
         robot: the arm. params: gains, safety distance, the fold and barrier forms (its angle, speed and
             acceleration limits are the robot's, not ``params``'). solver: any :class:`~controller.solvers.Solver`.
         q_home: (n,) the pose repetitive motion returns to [rad]. query: how distances are computed (default the
-            paper's centre line to each obstacle's centre).
+            paper's centre line to each obstacle's centre). terms: the QP's terms, stacked in order
+            (:data:`DEFAULT_TERMS`; add your own: any object with ``add_to(stack, ctx)``).
     """
 
-    def __init__(self, robot: Robot, params: Params, solver, q_home, query: DistanceQuery | None = None):
+    def __init__(self, robot: Robot, params: Params, solver, q_home, query: DistanceQuery | None = None,
+                 terms=DEFAULT_TERMS):
         from armsim.controller.distance import SegmentPointDistance
         from armsim.controller.errors import InvalidParameterError
 
@@ -121,6 +237,7 @@ class GenericController:
         if outside:
             raise InvalidParameterError(f"start pose outside the joint ranges at joint(s) {[i + 1 for i in outside]}")
         self.query = query or SegmentPointDistance()
+        self.terms = tuple(terms)
         self.state = None  # the robot state of the last step
 
     def reset(self) -> None:
@@ -131,6 +248,6 @@ class GenericController:
         obstacles' (K, 3) centres [m], velocities [m/s], accelerations [m/s^2]."""
         state = self.state = self.robot.state(q, dq)  # kept: the loop logs its tip without computing it again
         qp, pairs, _ = build_generic_qp(self.robot, state, self.q_home, r, dr, ddr, centres, vel, acc, self.params,
-                                        self.query)
+                                        self.query, self.terms)
         result = self.solver.solve(qp)
         return result.ddq, result, qp, pairs

@@ -132,3 +132,54 @@ def test_joint_limits_come_from_the_model_per_joint_and_hold_asymmetric_ranges()
         JointLimits([0.0, 1.0], [1.0, 0.5], [1.0, 1.0], [1.0, 1.0])
     with pytest.raises(InvalidParameterError, match="velocity"):
         JointLimits([0.0], [1.0], [0.0], [1.0])
+
+
+def test_the_qp_is_its_terms_stacked_and_a_users_term_joins_them():
+    """The generic QP is DEFAULT_TERMS stacked by one QPStack: the builder's QP equals the stack of the four terms
+    (each field exactly). A user's own term joins them: a joint's acceleration capped by two inequality rows after
+    the barrier rows, and a posture objective added to the bi-criteria one. Solved exactly (DAQP) along a motion
+    past an obstacle, the capped joint never accelerates more than the cap (without it, it reaches 2 rad/s^2 there),
+    and the rows of the default terms are all still there."""
+    from armsim.controller import make_solver
+    from armsim.controller.generic import DEFAULT_TERMS, GenericController, QPStack, StepContext, stack_qp
+
+    class CapJoint:
+        def __init__(self, joint, cap):
+            self.joint, self.cap = joint, cap
+
+        def add_to(self, stack: QPStack, ctx: StepContext) -> None:
+            row = np.zeros((2, stack.n))
+            row[0, self.joint], row[1, self.joint] = 1.0, -1.0
+            stack.inequality(row, np.array([self.cap, self.cap]))
+            stack.objective(0.1 * np.eye(stack.n), np.zeros(stack.n))
+
+    robot = PlanarRobot(PlanarChain(PAPER_LINK_LENGTHS))
+    params = Params()
+    scenario = get_scenario("circle-dynamic")
+    q, dq = np.array(scenario.q0), np.zeros(4)
+    query = SegmentPointDistance()
+    centres = np.array([[-0.1, 0.3, 0.0]])
+    state = robot.state(q, dq)
+    sample = scenario.path.sample(0.0)
+    args = (robot, state, q, sample.r, sample.dr, sample.ddr, centres, np.zeros((1, 3)), np.zeros((1, 3)), params,
+            query)
+    built, pairs, _ = build_generic_qp(*args)
+    ctx = StepContext(*args[:3], *args[3:10], query)
+    stacked = stack_qp(ctx, DEFAULT_TERMS)
+    for name in FIELDS:
+        np.testing.assert_array_equal(getattr(built, name), getattr(stacked, name), err_msg=name)
+    cap = CapJoint(1, 0.3)
+    extended, _, _ = build_generic_qp(*args, terms=(*DEFAULT_TERMS, cap))
+    assert extended.G.shape == (built.G.shape[0] + 2, 4)
+    np.testing.assert_array_equal(extended.G[:-2], built.G)
+    np.testing.assert_allclose(extended.H, built.H + 0.1 * np.eye(4))
+    controller = GenericController(robot, params, make_solver("qp", params), q, query,
+                                   terms=(*DEFAULT_TERMS, cap))
+    dt = params.dt
+    for k in range(1500):
+        sample = scenario.path.sample(k * dt)
+        ddq, result, qp, pairs = controller.step(q, dq, sample.r, sample.dr, sample.ddr, centres + [0.01 * k * dt,
+                                                 0.0, 0.0], np.array([[0.01, 0.0, 0.0]]), np.zeros((1, 3)))
+        assert abs(ddq[1]) <= 0.3 + 1e-6, (k, ddq)
+        assert qp.G.shape[0] == pairs.distance.size + 2
+        q, dq = q + dq * dt + 0.5 * ddq * dt * dt, dq + ddq * dt
