@@ -175,3 +175,56 @@ def test_native_daqp_call_matches_the_wrapper_along_a_run(chain, params):
         np.testing.assert_allclose(ws.x, expected.ddq, atol=1e-9, rtol=0)
         np.testing.assert_allclose(ws.x, log["ddq"][k], atol=1e-12, rtol=0)  # the run took the same path
     assert relaxed > 0, "the run's first steps should exercise the relaxation"
+
+
+def test_exact_solvers_return_duals_that_meet_the_optimality_conditions(chain, params):
+    """Every exact backend returns the rows' multipliers: on a QP with an active inequality row and active bounds,
+    on the paper's arm's feasible QP, on one whose tracking must be relaxed and on one whose obstacle rows cannot
+    all hold, ``H x + c + A^T eq + G^T ineq + box = 0`` (in ``x``: the relaxed problem's rows are the QP's), every
+    multiplier has its sign, and the rows that hold strictly have none (where the rows were not relaxed)."""
+    from armsim.controller.solvers import kkt_residuals
+
+    active = QP(H=np.eye(4), c=-np.array([3.0, 1.0, 0.0, -2.0]), A=np.array([[1.0, 1.0, 0.0, 0.0]]),
+                b=np.array([0.5]), G=np.array([[0.0, 0.0, 1.0, 1.0], [0.0, 0.0, -1.0, 0.0]]),
+                h=np.array([-1.5, 5.0]), lo=np.full(4, -1.0), hi=np.full(4, 1.0))
+    conflicting = _feasible_qp(chain, params)
+    conflicting.h = conflicting.h - 50.0
+    cases = [("active", active, "optimal"), ("feasible", _feasible_qp(chain, params), "optimal"),
+             ("relaxed", _infeasible_qp(chain, params), "relaxed"), ("conflicting", conflicting, "infeasible")]
+    solvers = [(n, QPSolver(n)) for n in installed_qp_solvers()] + [("daqp-direct", DAQPSolver())]
+    for label, qp, status in cases:
+        for name, solver in solvers:
+            result = solver.solve(qp)
+            assert result.status == status and result.duals is not None, (label, name)
+            kkt = kkt_residuals(qp, result.ddq, result.duals)
+            scale = 1.0 + float(np.abs(result.duals.ineq).max(initial=0.0)) + float(np.abs(result.duals.eq).max())
+            assert kkt["stationarity"] <= 1e-5 * scale, (label, name, kkt)
+            assert kkt["dual_sign"] <= 1e-6 * scale, (label, name, kkt)
+            if status != "infeasible":
+                assert kkt["complementarity"] <= 1e-6 * scale, (label, name, kkt)
+    result = DAQPSolver().solve(active)
+    assert result.duals.ineq[0] > 0.1 and result.duals.ineq[1] == 0.0  # the first row binds, the second does not
+    assert result.duals.box[0] > 0.1 and result.duals.box[3] < -0.1  # joints 1 and 4 at their upper, lower bound
+    assert PseudoInverseSolver().solve(active).duals is None
+
+
+def test_the_settled_network_s_multipliers_meet_the_optimality_conditions(chain, params):
+    """The network's state is its multipliers: once settled on a fixed QP they satisfy the optimality conditions (on
+    the paper's arm's QP, whose multipliers are not unique: two bounds and a row can share a direction), and on a QP
+    with unique multipliers (one active row, active bounds) they equal the exact QP's (DAQP) within 1e-4."""
+    from armsim.controller.solvers import kkt_residuals
+
+    unique = QP(H=np.eye(4), c=-np.array([3.0, 1.0, 0.0, -2.0]), A=np.array([[1.0, 1.0, 0.0, 0.0]]),
+                b=np.array([0.5]), G=np.array([[0.0, 0.0, 1.0, 1.0], [0.0, 0.0, -1.0, 0.0]]),
+                h=np.array([-1.5, 5.0]), lo=np.full(4, -1.0), hi=np.full(4, 1.0))
+    for qp in (_feasible_qp(chain, params), unique):
+        network = NeuralDynamicsSolver(dt=params.dt, eps=params.eps, substeps=params.rnn_substeps)
+        for _ in range(10000):
+            result = network.solve(qp)
+        kkt = kkt_residuals(qp, result.ddq, result.duals)
+        assert kkt["stationarity"] < 1e-6 and kkt["dual_sign"] < 1e-9 and kkt["complementarity"] < 1e-6, kkt
+    exact = DAQPSolver().solve(unique).duals
+    assert exact.ineq[0] > 0.1
+    np.testing.assert_allclose(result.duals.eq, exact.eq, atol=1e-4)
+    np.testing.assert_allclose(result.duals.ineq, exact.ineq, atol=1e-4)
+    np.testing.assert_allclose(result.duals.box, exact.box, atol=1e-4)

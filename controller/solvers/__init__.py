@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from armsim.controller.errors import SolverNotFoundError
 from armsim.controller.params import Params
-from armsim.controller.solvers.base import Solver, SolverResult, residuals
+from armsim.controller.solvers.base import Duals, Solver, SolverResult, kkt_residuals, residuals
 from armsim.controller.solvers.neural_dynamics import NeuralDynamicsSolver
 from armsim.controller.solvers.pseudo_inverse import PseudoInverseSolver
 from armsim.controller.solvers.qpsolvers_ import DAQPSolver, QPSolver, installed_qp_solvers
@@ -47,4 +47,4 @@ def make_solver(kind: str, params: Params, qp_solver: str | None = None) -> Solv
 
 __all__ = ["DEFAULT_QP_SOLVER", "PAPER_NETWORK_SUBSTEPS", "SOLVER_KINDS", "TRACKING_ONLY_SOLVERS", "DAQPSolver",
            "NeuralDynamicsSolver", "PseudoInverseSolver", "QPSolver", "Solver", "SolverResult",
-           "installed_qp_solvers", "make_solver", "residuals"]
+           "installed_qp_solvers", "make_solver", "residuals", "Duals", "kkt_residuals"]

@@ -23,6 +23,35 @@ from armsim.controller.workspace import StepWorkspace
 
 
 @dataclass(frozen=True)
+class Duals:
+    """The multipliers of a QP's rows at a solution ``x``: ``H x + c + A^T eq + G^T ineq + box = 0``, with
+    ``ineq >= 0`` (0 on a row that does not hold with equality) and ``box > 0`` where ``x`` is at its upper bound,
+    ``< 0`` at its lower, 0 in between. (When the exact QP relaxed a row set, these are the multipliers of the
+    relaxed problem, for which the same equation holds in ``x``.)
+
+    Attributes:
+        eq: (m,) of the equality rows. ineq: (r,) of the inequality rows. box: (n,) of the bounds.
+    """
+
+    eq: np.ndarray
+    ineq: np.ndarray
+    box: np.ndarray
+
+
+def kkt_residuals(qp: QP, x: np.ndarray, duals: Duals) -> dict:
+    """How far ``(x, duals)`` is from the QP's optimality conditions: ``stationarity``
+    ``|H x + c + A^T eq + G^T ineq + box|_inf``, ``dual_sign`` the largest wrong-signed multiplier (an inequality's
+    below 0, a bound's against the side ``x`` is nearer), ``complementarity`` ``max |ineq_i (G x - h)_i|``."""
+    gradient = qp.H @ x + qp.c + qp.A.T @ duals.eq + qp.G.T @ duals.ineq + duals.box
+    middle = 0.5 * (qp.lo + qp.hi)
+    wrong_box = np.where(x >= middle, np.maximum(-duals.box, 0.0), np.maximum(duals.box, 0.0))
+    wrong = max(float(np.max(-duals.ineq, initial=0.0)), float(np.max(wrong_box, initial=0.0)))
+    slack = qp.G @ x - qp.h
+    return {"stationarity": float(np.max(np.abs(gradient), initial=0.0)), "dual_sign": wrong,
+            "complementarity": float(np.max(np.abs(duals.ineq * slack), initial=0.0))}
+
+
+@dataclass(frozen=True)
 class SolverResult:
     """What a solver returns for one control step.
 
@@ -38,6 +67,9 @@ class SolverResult:
         relaxed: tracking was relaxed (exact QP) or left a residual above the solver's tolerance (network).
         infeasible: the obstacle rows and the joint bounds could not all hold.
         failed: the backend failed; the fallback command was used.
+        duals: the rows' multipliers (:class:`Duals`) where the solver has them: the exact QP and the network
+            through :meth:`Solver.solve` (the network's are its state, optimal once it has settled); None for the
+            pseudo-inverse, a failed step, and the compiled 1 kHz path (:meth:`Solver.solve_into`).
     """
 
     ddq: np.ndarray
@@ -47,6 +79,7 @@ class SolverResult:
     relaxed: bool = False
     infeasible: bool = False
     failed: bool = False
+    duals: Duals | None = None
 
     @classmethod
     def from_flags(cls, ddq: np.ndarray, flags: np.ndarray) -> SolverResult:

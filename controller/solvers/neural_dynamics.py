@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -20,7 +21,7 @@ from armsim.controller.flags import (
     TRACKING_RESIDUAL,
 )
 from armsim.controller.problem import QP
-from armsim.controller.solvers.base import Solver, SolverResult, clip_and_score, residuals
+from armsim.controller.solvers.base import Duals, Solver, SolverResult, clip_and_score, residuals
 from armsim.controller.workspace import StepWorkspace
 
 
@@ -94,7 +95,17 @@ class NeuralDynamicsSolver(Solver):
         ddq, result = np.empty(qp.c.size), np.empty(6)
         if not self._advance(qp, ddq, result):
             return self._diverged(qp)
-        return SolverResult.from_flags(ddq, result)
+        out = SolverResult.from_flags(ddq, result)
+        return dataclasses.replace(out, duals=self.duals(qp))
+
+    def duals(self, qp: QP) -> Duals:
+        """The network's multipliers as :class:`~controller.solvers.base.Duals` of ``qp``: ``eq = -lam1``,
+        ``ineq = lam2``, and the bounds' ``s (u - P_box(u))`` for the drive ``u = (-c + A^T lam1 - G^T lam2) / s``
+        (``H = s I``). They satisfy the optimality conditions once the network has settled (its output is then
+        ``P_box(u)``)."""
+        s = float(qp.H[0, 0])
+        drive = (-qp.c + qp.A.T @ self.lam1 - qp.G.T @ self.lam2) / s
+        return Duals(eq=-self.lam1.copy(), ineq=self.lam2.copy(), box=s * (drive - np.clip(drive, qp.lo, qp.hi)))
 
     def solve_into(self, ws: StepWorkspace) -> None:
         if not self._advance(ws.qp, ws.x, ws.result):

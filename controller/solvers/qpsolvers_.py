@@ -9,7 +9,7 @@ import numpy as np
 
 from armsim.controller.errors import SolverError, SolverNotFoundError
 from armsim.controller.problem import QP
-from armsim.controller.solvers.base import Solver, SolverResult, clip_and_score, residuals
+from armsim.controller.solvers.base import Duals, Solver, SolverResult, clip_and_score, residuals
 from armsim.controller.solvers.daqp_native import native_daqp
 from armsim.controller.workspace import StepWorkspace, stack_constraints
 
@@ -83,10 +83,22 @@ class QPSolver(Solver):
             return None
         if not solution.found or solution.x is None or not np.all(np.isfinite(solution.x)):
             return None
+        self._multipliers = (solution.y, solution.z, solution.z_box)
         return solution.x
+
+    def _duals(self, n: int, m: int, r: int) -> Duals | None:
+        """The multipliers of the last problem solved, cut to the QP's own rows and variables (a relaxed problem's
+        rows are the QP's rows, its first ``n`` variables the QP's)."""
+        eq, ineq, box = getattr(self, "_multipliers", (None, None, None))
+        if (m and eq is None) or (r and ineq is None) or box is None:
+            return None
+        return Duals(eq=np.array(eq[:m] if m else np.zeros(0), dtype=float),
+                     ineq=np.array(ineq[:r] if r else np.zeros(0), dtype=float),
+                     box=np.array(box[:n], dtype=float))
 
     def solve(self, qp: QP) -> SolverResult:
         n, m, r = qp.c.size, qp.b.size, qp.h.size
+        self._multipliers = (None, None, None)
         x = self._solve(qp.H, qp.c, qp.G, qp.h, qp.A, qp.b, qp.lo, qp.hi)
         status = "optimal"
         if x is not None and residuals(qp, x)[0] > EQUALITY_TOLERANCE:
@@ -125,7 +137,7 @@ class QPSolver(Solver):
         x = np.array(x, dtype=float)
         tracking, violation = clip_and_score(x, qp.lo, qp.hi, qp.A, qp.b, qp.G, qp.h, x)
         return SolverResult(ddq=x, status=status, tracking_residual=tracking, obstacle_violation=violation,
-                            relaxed=status != "optimal", infeasible=status == "infeasible")
+                            relaxed=status != "optimal", infeasible=status == "infeasible", duals=self._duals(n, m, r))
 
 
 class DAQPSolver(QPSolver):
@@ -148,12 +160,17 @@ class DAQPSolver(QPSolver):
         """DAQP on the stacked form: the solution, or None when it found none."""
         import daqp
 
+        n, m = c.size, int(np.count_nonzero(sense == 5))  # before the call: DAQP may write into ``sense``
+        r = rows.shape[0] - m
         try:
-            x, _, exitflag, _ = daqp.solve(H, c, rows, upper, lower, sense, **self.options)
+            x, _, exitflag, info = daqp.solve(H, c, rows, upper, lower, sense, **self.options)
         except Exception:  # noqa: BLE001 - a backend error must become a recorded failure, not a crash
             return None
         if exitflag <= 0 or not math.isfinite(x.dot(x)):
             return None
+        # DAQP's multipliers, H x + c + M^T lam = 0 over its stacked rows M: the bounds, then G, then A.
+        lam = np.asarray(info.get("lam", ()), dtype=float)
+        self._multipliers = (lam[n + r:], lam[n:n + r], lam[:n]) if lam.size == n + r + m else (None, None, None)
         return x
 
     def reset(self) -> None:
