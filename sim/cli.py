@@ -533,7 +533,7 @@ def cmd_stress_arm(args, base: str = "") -> int:
 
     if not args.model:
         raise ArmSimError("--ee needs --model ARM.xml (the arm's MJCF)")
-    unsupported = [flag for flag, given in (("--certify", args.certify), ("--backend", args.backend != "local"),
+    unsupported = [flag for flag, given in (("--certify", args.certify),
                                             ("--mode kinematic", args.mode != "physics"),
                                             ("--controller", args.controller != "reactive")) if given]
     if unsupported:
@@ -551,12 +551,18 @@ def cmd_stress_arm(args, base: str = "") -> int:
     if args.resume and args.force:
         raise ArmSimError("--resume and --force exclude each other")
     from armsim.sim.stress import StressInterruptedError
+    from armsim.sim.stress.executors import BACKENDS
+
+    if args.backend not in BACKENDS:
+        raise ArmSimError(f"--backend {args.backend!r}; allowed: {', '.join(BACKENDS)}")
+    if args.address and args.backend != "ray":
+        raise ArmSimError("--address is for --backend ray")
 
     try:
         summary = arm_sweep(args.out, args.model, args.ee, args.episodes, seed=args.seed, workers=args.workers,
                             solver=args.solver, qp_solver=args.qp_solver, duration=args.duration, force=args.force,
                             progress=not args.quiet, scenario=base, baseline=args.baseline, videos=args.videos,
-                            resume=args.resume)
+                            resume=args.resume, backend=args.backend, address=args.address)
     except StressInterruptedError as exc:
         from armsim.sim.interrupts import exit_status
 

@@ -369,3 +369,23 @@ def test_an_arm_sweep_resumes_where_it_stopped(model_file, tmp_path, capsys):
     capsys.readouterr()
     assert main([*common, "--episodes", "3", "--resume", "--solver", "qp"]) == 2
     assert "was run with other solver" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_an_arm_sweep_on_ray_gives_the_local_sweep_s_rows(model_file, tmp_path):
+    """`--backend ray` (a local Ray) runs the same episodes as the process pool: every column but the wall time
+    equal, episode by episode."""
+    import csv
+
+    from armsim.sim.cli import main
+
+    common = ["stress", "--model", str(model_file), "--ee", "tool_center", "--seed", "2", "--workers", "2",
+              "--duration", "0.3", "--episodes", "2", "--videos", "0", "--quiet"]
+    assert main([*common, "--out", str(tmp_path / "local")]) == 0
+    assert main([*common, "--out", str(tmp_path / "ray"), "--backend", "ray"]) == 0
+    rows = {}
+    for name in ("local", "ray"):
+        with open(tmp_path / name / "episodes.csv") as handle:
+            rows[name] = sorted(({k: v for k, v in r.items() if k != "wall_time"} for r in csv.DictReader(handle)),
+                                key=lambda r: int(r["episode"]))
+    assert len(rows["local"]) == 2 and rows["local"] == rows["ray"]

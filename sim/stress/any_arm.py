@@ -189,11 +189,12 @@ def _episode(task: ArmEpisodeTask):
 def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: int | None = None,
               solver: str = "rnn", qp_solver: str | None = None, duration: float = 8.0, force: bool = False,
               progress: bool = True, scenario: str = "", baseline: bool = False, videos: int = 0,
-              resume: bool = False) -> dict:
+              resume: bool = False, backend: str = "local", address: str | None = None) -> dict:
     """Run ``episodes`` random episodes on the arm of ``model`` ending at ``ee``, in parallel, into ``out``; with
     ``baseline`` each also without the obstacle rows; then the ``videos`` lowest-clearance episodes with avoidance
     again, into ``videos/episode_<i>/video.mp4``. Every finished episode is on disk as it finishes; interrupted,
-    the sweep keeps them and ``resume`` runs the rest (with the same options, ``stress.json``).
+    the sweep keeps them and ``resume`` runs the rest (with the same options, ``stress.json``). ``backend``:
+    ``local`` (a process pool) or ``ray`` (a Ray cluster at ``address``, or a local Ray), as for the paper's arm.
 
     Raises:
         StressInterruptedError: on Ctrl-C or SIGTERM, with the finished episodes kept.
@@ -203,12 +204,17 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
     from tqdm import tqdm
 
     from armsim.sim.arm_model import prepare_arm
+    from armsim.sim.interrupts import was_terminated
     from armsim.sim.output import prepare_out_dir
     from armsim.sim.stress.errors import StressInterruptedError
-    from armsim.sim.workers import completed, process_pool
+    from armsim.sim.stress.executors import _check_ray_address, _import_ray, _local_results, _ray_results
 
     model = str(Path(model).resolve())
     prepare_arm(model, ee)  # a bad model or end effector is refused before anything is written
+    if backend == "ray":  # refused before any file is written
+        _import_ray()
+        if address:
+            _check_ray_address(address)
     safety_distance = CLEARANCE
     if scenario:
         from armsim.sim.stress.episodes import base_scenario
@@ -240,17 +246,18 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
         if new_file:
             writer.writeheader()
         bar = tqdm(total=len(tasks), unit="episode", desc="stress (any arm)", disable=not progress)
+        results = (_local_results(tasks, workers, run_arm_episode) if backend == "local"
+                   else _ray_results(tasks, workers, address, run_arm_episode))
         try:
-            with process_pool(workers) as pool:
-                futures = [pool.submit(run_arm_episode, task) for task in tasks]
-                for future in completed(pool, futures):
-                    row = future.result()
-                    rows.append(row)
-                    writer.writerow(row)
-                    handle.flush()
-                    os.fsync(handle.fileno())
-                    bar.update(1)
-        except KeyboardInterrupt:
+            for row in results:
+                rows.append(row)
+                writer.writerow(row)
+                handle.flush()
+                os.fsync(handle.fileno())
+                bar.update(1)
+        except BaseException as exc:
+            if not (isinstance(exc, KeyboardInterrupt) or was_terminated()):  # SIGTERM may surface as another error
+                raise
             raise StressInterruptedError(f"interrupted: {len(rows)} of {len(rows) + len(tasks) - bar.n} episodes "
                                          f"kept in {csv_path}; run again with --resume to finish") from None
         finally:

@@ -10,8 +10,9 @@ BACKENDS = ("local", "ray")
 RAY_CONNECT_TIMEOUT = 10.0
 
 
-def _local_results(tasks: list[EpisodeTask], workers: int):
-    """Yield rows as episodes finish, from a pool of spawned processes that end with this one.
+def _local_results(tasks: list[EpisodeTask], workers: int, run=run_episode):
+    """Yield rows as episodes finish (``run(task)``, default :func:`~sim.stress.runner.run_episode`), from a pool of
+    spawned processes that end with this one.
 
     On an interrupt, what has not started is dropped and what runs is stopped (its rows are not needed; resume
     redoes it).
@@ -19,7 +20,7 @@ def _local_results(tasks: list[EpisodeTask], workers: int):
     from armsim.sim.workers import completed, process_pool
 
     with process_pool(workers) as pool:
-        futures = [pool.submit(run_episode, task) for task in tasks]
+        futures = [pool.submit(run, task) for task in tasks]
         for future in completed(pool, futures):
             yield future.result()
 
@@ -50,8 +51,8 @@ def _import_ray():
     return ray
 
 
-def _ray_results(tasks: list[EpisodeTask], workers: int, address: str | None):
-    """Yield rows as episodes finish on a Ray cluster (``address``) or a local Ray started here."""
+def _ray_results(tasks: list[EpisodeTask], workers: int, address: str | None, run=run_episode):
+    """Yield rows (``run(task)``) as episodes finish on a Ray cluster (``address``) or a local Ray started here."""
     ray = _import_ray()
     started_here = not ray.is_initialized()
     if started_here:
@@ -65,7 +66,7 @@ def _ray_results(tasks: list[EpisodeTask], workers: int, address: str | None):
         except Exception as exc:  # noqa: BLE001 - any failure to start or join becomes one clear line
             raise StressError(f"cannot start or join Ray ({'address ' + address if address else 'local'}): "
                               f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
-    remote = ray.remote(num_cpus=1, max_retries=2)(run_episode)
+    remote = ray.remote(num_cpus=1, max_retries=2)(run)
     pending = [remote.remote(task) for task in tasks]
     try:
         while pending:
