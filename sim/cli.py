@@ -454,9 +454,7 @@ def cmd_compare(args) -> int:
 
     if args.ee or (args.model and args.scenario in PORTABLE and not is_scenario_file(args.scenario)):
         return cmd_compare_arm(args)
-    args.objective = args.d1 = None
-    obstacle_kind, args.obstacle_kind = args.obstacle_kind, None  # the shadow's default differs (below)
-    scenario_file = load_scenario(args)
+    scenario_file = load_scenario(args)  # --obstacles solid|ghost sets every obstacle of the file
     check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
     if not scenario_file.paper:
         from armsim.sim.portable import compare_runs, simulate_file
@@ -469,9 +467,9 @@ def cmd_compare(args) -> int:
         _print_arm_compare(real, shadow, figure, args)
         return 0
     scenario, options, _ = scenario_file.paper_run()
-    real_options = dataclasses.replace(options, obstacle_kind=obstacle_kind)
+    real_options = dataclasses.replace(options, obstacle_kind=args.obstacle_kind)
     # The shadow passes through the obstacle as the paper's virtual shadow does (a ghost) unless told otherwise.
-    shadow_options = dataclasses.replace(options, avoidance=False, obstacle_kind=obstacle_kind or "ghost")
+    shadow_options = dataclasses.replace(options, avoidance=False, obstacle_kind=args.obstacle_kind or "ghost")
     _note_tracking_only(options.solver)
     base = scenario_file.base_params()
     with warnings.catch_warnings():

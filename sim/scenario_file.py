@@ -161,17 +161,28 @@ class ScenarioFile:
         return [(o["shape"], tuple(o["size"]) + (0.0,) * (3 - len(o["size"])), (0.0, 0.0, -10.0 - k),
                  (1.0, 0.0, 0.0, 0.0), o["solid"]) for k, o in enumerate(self.content["obstacles"])]
 
-    def arm_run(self):
-        """``(arm, robot, scenario, options, params)`` for :func:`~sim.portable.run_arm`."""
+    def robot_limits(self) -> dict:
+        """The speed and acceleration limits the file sets (``controller.params`` ``dq_limit``, ``ddq_limit``), as
+        :class:`~sim.mujoco_robot.MujocoRobot` takes them (``velocity``, ``acceleration``)."""
+        given = self.content["controller"]["params"]
+        return {name: given[key] for name, key in (("velocity", "dq_limit"), ("acceleration", "ddq_limit"))
+                if key in given}
+
+    def arm_and_robot(self):
+        """``(arm, robot)``: the MJCF arm prepared with the file's obstacles, and its robot with the file's limits."""
         from armsim.sim.arm_model import prepare_arm
         from armsim.sim.mujoco_robot import MujocoRobot
 
         arm_table = self.content["arm"]
         arm = prepare_arm(arm_table["model"], arm_table["ee"], self.obstacle_specs())
-        given = self.content["controller"]["params"]  # the speed and acceleration limits, if the file sets them
-        limits = {name: given[key] for name, key in (("velocity", "dq_limit"), ("acceleration", "ddq_limit"))
-                  if key in given}
-        robot = MujocoRobot(arm.model, arm_table["ee"], **limits)
+        return arm, MujocoRobot(arm.model, arm_table["ee"], **self.robot_limits())
+
+    def arm_run(self, arm=None, robot=None):
+        """``(arm, robot, scenario, options, params)`` for :func:`~sim.portable.run_arm` (``arm, robot``: those of
+        :meth:`arm_and_robot`, if already made)."""
+        if arm is None:
+            arm, robot = self.arm_and_robot()
+        arm_table = self.content["arm"]
         home = np.asarray(arm_table["q0"], dtype=float) if "q0" in arm_table else arm.home
         return arm, robot, self._portable(robot, home), self.options(), self.params()
 
@@ -482,22 +493,19 @@ def _check_against_arm(scenario: ScenarioFile, problems: list[str]) -> None:
     else:
         q0 = content["arm"].get("q0")
         try:
-            if q0 is not None:  # the start pose before the arm is built from it
-                from armsim.sim.arm_model import prepare_arm
-                from armsim.sim.mujoco_robot import MujocoRobot
-
-                probe = prepare_arm(content["arm"]["model"], content["arm"]["ee"])
-                limits = MujocoRobot(probe.model, content["arm"]["ee"]).limits
+            arm, robot = scenario.arm_and_robot()
+            if q0 is not None:  # the start pose, before the scenario is laid out from it
+                limits = robot.limits
                 if len(q0) != limits.lower.size:
                     problems.append(f"arm.q0: {len(q0)} values; the arm has {limits.lower.size} joints "
-                                    f"({', '.join(probe.joints)})")
+                                    f"({', '.join(arm.joints)})")
                     return
-                outside = [probe.joints[i] for i, q in enumerate(q0) if not limits.lower[i] <= q <= limits.upper[i]]
+                outside = [arm.joints[i] for i, q in enumerate(q0) if not limits.lower[i] <= q <= limits.upper[i]]
                 if outside:
                     problems.append(f"arm.q0: outside the range of joint(s) {', '.join(outside)}; allowed: within "
                                     "each joint's range in the model")
                     return
-            arm, robot, built, _, _ = scenario.arm_run()
+            arm, robot, built, _, _ = scenario.arm_run(arm, robot)
         except ArmSimError as exc:
             problems.append(f"[arm]: {exc}")
             return

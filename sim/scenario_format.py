@@ -45,6 +45,11 @@ class Spec:
         return {"description": self.description, **schema} if self.description else schema
 
 
+def _bounds(kind: str, **bounds) -> dict:
+    """A JSON Schema of type ``kind`` with the bounds that are set (``minimum=...``, ``exclusiveMinimum=...``)."""
+    return {"type": kind, **{name: value for name, value in bounds.items() if value is not None}}
+
+
 class Number(Spec):
     """A finite number (an integer is taken as a float) within optional bounds."""
 
@@ -78,13 +83,7 @@ class Number(Spec):
         return value
 
     def schema(self):
-        out = {"type": "number"}
-        if self.minimum is not None:
-            out["minimum"] = self.minimum
-        if self.maximum is not None:
-            out["maximum"] = self.maximum
-        if self.exclusive_minimum is not None:
-            out["exclusiveMinimum"] = self.exclusive_minimum
+        out = _bounds("number", minimum=self.minimum, maximum=self.maximum, exclusiveMinimum=self.exclusive_minimum)
         if self.nonzero:
             out["not"] = {"const": 0}
         return self._with_description(out)
@@ -108,12 +107,7 @@ class Integer(Spec):
         return value
 
     def schema(self):
-        out = {"type": "integer"}
-        if self.minimum is not None:
-            out["minimum"] = self.minimum
-        if self.maximum is not None:
-            out["maximum"] = self.maximum
-        return self._with_description(out)
+        return self._with_description(_bounds("integer", minimum=self.minimum, maximum=self.maximum))
 
 
 class Boolean(Spec):

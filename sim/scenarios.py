@@ -3,6 +3,7 @@ paper's scenarios (``SCENARIOS``, read from their files in ``sim/scenario_files`
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -339,7 +340,7 @@ class Scenario:
 
 def get_scenario(name: str) -> Scenario:
     """The scenario called ``name``; an error listing the valid names otherwise."""
-    scenarios = __getattr__("SCENARIOS")
+    scenarios = paper_scenarios()
     try:
         return scenarios[name]
     except KeyError:
@@ -412,7 +413,7 @@ def _pair(scenario, label_a, label_b, options_a, options_b):
 def experiments(mode: str = "physics") -> dict[str, list[RunSpec]]:
     """The paper's experiments (DESIGN section 2) as lists of runs, with the paper's controller (its fold of the
     joint limits), so that they reproduce its tables."""
-    scenarios = __getattr__("SCENARIOS")
+    scenarios = paper_scenarios()
     two_periods = 2 * scenarios["circle-static"].path.period + 0.07  # about 25.2 s
     # Without avoidance the obstacle is a ghost, the paper's point obstacle: the arm passes through it, and the
     # table shows the paper's near-collision distances (a solid sphere would push the arm off instead).
@@ -451,22 +452,18 @@ def experiments(mode: str = "physics") -> dict[str, list[RunSpec]]:
     }
 
 
-def _builtin_scenarios() -> dict[str, Scenario]:
-    """The paper's scenarios, read from their files (``sim/scenario_files``)."""
+@functools.cache
+def paper_scenarios() -> dict[str, Scenario]:
+    """The paper's scenarios by name, read from their files in ``sim/scenario_files`` once (the seven-joint arm's
+    files there run on the generic path, :mod:`sim.portable`)."""
     from armsim.sim.scenario_file import builtin_names, builtin_path, load, parse
 
     return {name: load(name).paper_run()[0] for name in builtin_names()
             if parse(builtin_path(name)).get("arm", {}).get("model") == "paper"}
 
 
-_CACHE: dict = {}
-
-
 def __getattr__(name: str):
-    """``SCENARIOS``: the paper's scenarios by name, read from their files in ``sim/scenario_files`` when first asked
-    for (the seven-joint arm's files there run on the generic path, :mod:`sim.portable`)."""
+    """``SCENARIOS``: :func:`paper_scenarios`, read when first asked for."""
     if name == "SCENARIOS":
-        if "SCENARIOS" not in _CACHE:
-            _CACHE["SCENARIOS"] = _builtin_scenarios()
-        return _CACHE["SCENARIOS"]
+        return paper_scenarios()
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

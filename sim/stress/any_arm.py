@@ -155,10 +155,7 @@ def _episode(task: ArmEpisodeTask):
         from armsim.sim.scenario_file import build_path
 
         params = base_file.params().replace(avoidance=task.avoidance)
-        given = base_file.content["controller"]["params"]
-        robot = MujocoRobot(model, task.ee, **{name: given[key] for name, key in
-                                               (("velocity", "dq_limit"), ("acceleration", "ddq_limit"))
-                                               if key in given})
+        robot = MujocoRobot(model, task.ee, **base_file.robot_limits())
         path = build_path(base_file.content["path"], state.tip())
     query = MujocoGeomDistance(robot, [f"obstacle{k}" for k in range(len(obstacles))])
     controller = GenericController(robot, params, make_solver(task.solver, params, task.qp_solver), home, query)
@@ -204,10 +201,8 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
     from tqdm import tqdm
 
     from armsim.sim.arm_model import prepare_arm
-    from armsim.sim.interrupts import was_terminated
     from armsim.sim.output import prepare_out_dir
-    from armsim.sim.stress.errors import StressInterruptedError
-    from armsim.sim.stress.executors import _check_ray_address, _import_ray, _local_results, _ray_results
+    from armsim.sim.stress.executors import _check_ray_address, _import_ray, _local_results, _ray_results, collect
 
     model = str(Path(model).resolve())
     prepare_arm(model, ee)  # a bad model or end effector is refused before anything is written
@@ -248,18 +243,14 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
         bar = tqdm(total=len(tasks), unit="episode", desc="stress (any arm)", disable=not progress)
         results = (_local_results(tasks, workers, run_arm_episode) if backend == "local"
                    else _ray_results(tasks, workers, address, run_arm_episode))
+        def write(row):
+            writer.writerow(row)
+            handle.flush()
+            os.fsync(handle.fileno())
+
+        total = len(done) + len(tasks)
         try:
-            for row in results:
-                rows.append(row)
-                writer.writerow(row)
-                handle.flush()
-                os.fsync(handle.fileno())
-                bar.update(1)
-        except BaseException as exc:
-            if not (isinstance(exc, KeyboardInterrupt) or was_terminated()):  # SIGTERM may surface as another error
-                raise
-            raise StressInterruptedError(f"interrupted: {len(rows)} of {len(rows) + len(tasks) - bar.n} episodes "
-                                         f"kept in {csv_path}; run again with --resume to finish") from None
+            collect(results, write, bar, rows, lambda kept: f"{kept} of {total} episodes kept in {csv_path}")
         finally:
             bar.close()
     rows.sort(key=lambda r: (r["episode"], not r["avoidance"]))
@@ -303,13 +294,12 @@ def _resumed_rows(folder: Path, manifest: dict) -> list[dict]:
     if changed:
         raise StressError(f"--resume: the sweep in {str(folder)!r} was run with other {', '.join(changed)}; resume "
                           "it with the same options or use a new --out")
+    from armsim.sim.stress.store import drop_partial_line
+
     csv_path = folder / "episodes.csv"
     if not csv_path.exists():
         return []
-    data = csv_path.read_bytes()
-    if data and not data.endswith(b"\n"):
-        with csv_path.open("r+b") as handle:
-            handle.truncate(data.rfind(b"\n") + 1)
+    drop_partial_line(csv_path)
     with csv_path.open(newline="") as handle:
         reader = csv.DictReader(handle)
         if reader.fieldnames is not None and tuple(reader.fieldnames) != COLUMNS:

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from armsim.sim.stress.errors import StressError
+from armsim.sim.interrupts import was_terminated
+from armsim.sim.stress.errors import StressError, StressInterruptedError
 from armsim.sim.stress.runner import EpisodeTask, run_episode
 
 BACKENDS = ("local", "ray")
@@ -77,3 +78,21 @@ def _ray_results(tasks: list[EpisodeTask], workers: int, address: str | None, ru
             ray.cancel(ref, force=True)
         if started_here:
             ray.shutdown()
+
+
+def collect(results, write, bar, kept: list, where) -> None:
+    """Write each row of ``results`` as its episode finishes (``write(row)``), keep it in ``kept`` and advance the
+    progress ``bar``; then close ``results`` (a pool's or Ray's unfinished work is stopped). An interrupt (Ctrl-C,
+    or SIGTERM, which may surface as another error) becomes a :class:`StressInterruptedError` saying how many rows
+    are kept ``where`` (``where(len(kept))``: "N of M episodes kept in PATH")."""
+    try:
+        for row in results:
+            write(row)
+            kept.append(row)
+            bar.update(1)
+    except BaseException as exc:
+        if not (isinstance(exc, KeyboardInterrupt) or was_terminated()):
+            raise
+        raise StressInterruptedError(f"interrupted: {where(len(kept))}; run again with --resume to finish") from None
+    finally:
+        results.close()

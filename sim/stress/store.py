@@ -31,6 +31,15 @@ def _row_text(row: dict) -> dict:
             for name in COLUMNS}
 
 
+def drop_partial_line(path: Path) -> None:
+    """Cut a last line a kill left short from the CSV at ``path``, so that rows appended next start on a new line."""
+    if path.exists():
+        data = path.read_bytes()
+        if data and not data.endswith(b"\n"):
+            with path.open("r+b") as handle:
+                handle.truncate(data.rfind(b"\n") + 1)
+
+
 def read_rows(path: Path) -> list[dict]:
     """Complete rows of an ``episodes.csv`` as strings (a line cut short by a kill is dropped)."""
     if not path.exists():

@@ -14,10 +14,17 @@ from armsim.controller.solvers import DEFAULT_QP_SOLVER
 from armsim.sim.interrupts import was_terminated
 from armsim.sim.stress.episodes import StressConfig
 from armsim.sim.stress.errors import StressError, StressInterruptedError
-from armsim.sim.stress.executors import BACKENDS, _check_ray_address, _import_ray, _local_results, _ray_results
+from armsim.sim.stress.executors import (
+    BACKENDS,
+    _check_ray_address,
+    _import_ray,
+    _local_results,
+    _ray_results,
+    collect,
+)
 from armsim.sim.stress.report import summarize_sweep, sweep_figures, worst_videos
 from armsim.sim.stress.runner import EpisodeTask
-from armsim.sim.stress.store import RowWriter, read_rows, row_key, write_sorted
+from armsim.sim.stress.store import RowWriter, drop_partial_line, read_rows, row_key, write_sorted
 
 
 @dataclass
@@ -81,11 +88,7 @@ def _prepare(out: Path, options: SweepOptions, resume: bool, force: bool) -> lis
             raise StressError(f"--resume: the sweep in {str(out)!r} was run with other {', '.join(changed)}; "
                               f"resume it with the same options or use a new --out")
         csv_path = out / "episodes.csv"
-        if csv_path.exists():  # a line cut short by a kill: drop it, so that appended rows start on a new line
-            data = csv_path.read_bytes()
-            if data and not data.endswith(b"\n"):
-                with csv_path.open("r+b") as handle:
-                    handle.truncate(data.rfind(b"\n") + 1)
+        drop_partial_line(csv_path)
         return read_rows(csv_path)
     prepare_out_dir(out, force=force)
     if force:
@@ -123,19 +126,11 @@ def stress(out_dir, options: SweepOptions, resume: bool = False, force: bool = F
     results = _local_results(todo, workers) if options.backend == "local" else _ray_results(
         todo, workers, options.address)
     try:
-        for row in results:
-            writer.write(row)
-            rows.append(row)
-            bar.update(1)
-    except BaseException as exc:
-        if not (isinstance(exc, KeyboardInterrupt) or was_terminated()):  # SIGTERM may surface as another error
-            raise
-        raise StressInterruptedError(f"interrupted: {len(rows)} of {total} episodes kept in "
-                                f"{out / 'episodes.csv'}; run again with --resume to finish") from None
+        collect(results, writer.write, bar, rows, lambda kept: f"{kept} of {total} episodes kept in "
+                                                               f"{out / 'episodes.csv'}")
     finally:
         writer.close()
         bar.close()
-        results.close()
     sweep_seconds = time.perf_counter() - start
     write_sorted(out / "episodes.csv", rows)
     rows = read_rows(out / "episodes.csv")
