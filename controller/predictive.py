@@ -143,6 +143,43 @@ class Predictor:
         return pos[None] + s * vel[None] + 0.5 * s * s * acc[None]
 
 
+class ConstantTurn(Predictor):
+    """Extrapolates each centre along the curve its velocity and acceleration now describe: the tangential
+    acceleration changes its speed (until it stops), the normal one turns its heading at a constant rate.
+
+    This is exact for an obstacle moving on a line or on a circle at constant speed, where the quadratic
+    extrapolation of :class:`Predictor` leaves the circle within a fraction of a turn (at 0.2 m/s on a circle of
+    0.1 m radius, 0.8 m off after 2 s). To second order in the time ahead the two agree; like it, this knows
+    nothing but the present state.
+    """
+
+    def predict(self, t: float, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray,
+                ahead: np.ndarray) -> np.ndarray:
+        pos, vel, acc = (np.asarray(a, dtype=float).reshape(-1, 2) for a in (pos, vel, acc))
+        out = super().predict(t, pos, vel, acc, ahead)
+        s = np.asarray(ahead, dtype=float)
+        for k in range(pos.shape[0]):
+            v0 = float(np.hypot(*vel[k]))
+            if v0 < 1e-9:  # at rest: only the acceleration moves it
+                continue
+            tangent = vel[k] / v0
+            normal = np.array([-tangent[1], tangent[0]])
+            a_t, omega = float(acc[k] @ tangent), float(acc[k] @ normal) / v0
+            span = np.minimum(s, -v0 / a_t) if a_t < 0 else s  # it stops where its speed would reach 0
+            along, across = _turn_integral(v0, a_t, omega, span)
+            out[:, k] = pos[k] + along[:, None] * tangent + across[:, None] * normal
+        return out
+
+
+def _turn_integral(v0: float, a_t: float, omega: float, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The displacement ``int_0^s (v0 + a_t u) exp(i omega u) du`` [m], along and across the initial heading."""
+    if abs(omega) * float(np.max(s, initial=0.0)) < 1e-6:  # straight to well below a micrometre
+        return v0 * s + 0.5 * a_t * s * s, omega * (0.5 * v0 * s * s + a_t * s ** 3 / 3.0)
+    e = np.exp(1j * omega * s)
+    integral = v0 * (e - 1) / (1j * omega) + a_t * (s * e / (1j * omega) + (e - 1) / omega ** 2)
+    return integral.real, integral.imag
+
+
 @dataclass
 class Plan:
     """One plan: from ``start`` [s] at the measured ``q, dq``, accelerations ``acc`` (N, n) on intervals of ``tau``.
@@ -187,6 +224,35 @@ def _plan_state(q, dq, acc, tau, s):  # pragma: no cover - compiled
             return q, dq, acc[i].copy()
     q += dq * max(s, 0.0)
     return q, dq, np.zeros_like(q)
+
+
+@njit(cache=True)
+def _follow_into(q, dq, acc, tau, s, lengths, w, r, dr, ddr, q_now, dq_now, kp, kd, out):  # pragma: no cover
+    """The 1 kHz loop's view of the plan at ``s`` [s] after its start, into ``out`` (4, max(n, 2)): rows 0-2 the
+    tracking rows' tip position, velocity and acceleration (the path's ``r, dr, ddr`` blended by ``w`` towards the
+    plan's tip), row 3 the objective's target ``a_p + kp (q_p - q) + kd (dq_p - dq)``."""
+    n = q.size
+    q_p, dq_p, a_p = _plan_state(q, dq, acc, tau, s)
+    for i in range(n):
+        out[3, i] = a_p[i] + kp * (q_p[i] - q_now[i]) + kd * (dq_p[i] - dq_now[i])
+    if w <= 0.0:
+        for a in range(2):
+            out[0, a], out[1, a], out[2, a] = r[a], dr[a], ddr[a]
+        return
+    _, _, points, _, centripetal = _forward(q_p, dq_p, lengths)
+    jac = np.empty((2, n))
+    point_jacobian_into(points, n - 1, 1.0, jac)
+    for a in range(2):
+        v = 0.0
+        ja = 0.0
+        jd = 0.0
+        for j in range(n):
+            v += jac[a, j] * dq_p[j]
+            ja += jac[a, j] * a_p[j]
+            jd += centripetal[j, a]
+        out[0, a] = (1 - w) * r[a] + w * points[n, a]
+        out[1, a] = (1 - w) * dr[a] + w * v
+        out[2, a] = (1 - w) * ddr[a] + w * (ja + jd)
 
 
 @njit(cache=True)
@@ -236,7 +302,12 @@ class HorizonPlanner:
         self.S = np.kron(s_bar, np.eye(n))  # (N n, N n)
         self.V = np.kron(v_bar, np.eye(n))
         self.nv = N * n  # the accelerations
-        self._joint_rows = np.vstack([self.S, self.V])
+        self._joint_rows = np.ascontiguousarray(np.vstack([self.S, self.V]))
+        # The cost's parts that no linearisation changes: posture, accelerations, terminal velocity.
+        self._eye = np.eye(self.nv)
+        self._V_end = self.V[-n:]
+        self._H_fixed = (settings.posture_weight * (self.S.T @ self.S) + settings.acceleration_weight * self._eye
+                         + settings.terminal_weight * (self._V_end.T @ self._V_end))
         self.previous: Plan | None = None
         self.escapes = 0
 
@@ -266,17 +337,18 @@ class HorizonPlanner:
         moving = travel.max(axis=0) > 1e-3 if travel.size else np.zeros(centres.shape[1], dtype=bool)  # (K,)
         iterations = self.settings.first_iterations if self.previous is None else self.settings.iterations
         guess = self._guess(t)
+        fixed = self._fixed(t, q, dq, centres, spread, moving)
         plan = None
         for _ in range(iterations):
-            plan = self._solve(t, q, dq, centres, spread, moving, guess)
+            plan = self._solve(fixed, guess)
             if plan.ok:
                 guess = plan.acc
         if self.settings.escape and plan is not None and plan.ok and plan.slack > self.settings.escape_slack:
-            plan = self._escape(t, q, dq, centres, spread, moving, guess, plan)
+            plan = self._escape(fixed, guess, plan)
         self.previous = plan
         return plan
 
-    def _escape(self, t, q, dq, centres, spread, moving, guess, plan: Plan) -> Plan:
+    def _escape(self, fixed: _Fixed, guess, plan: Plan) -> Plan:
         """The plan that keeps the distances best, of ``plan`` and two escapes: plans with the tracking weight cut to
         ``escape_tracking_weight``, one linearised about ``guess``, one about no acceleration at all and without the
         proximal term (so that it may find a way out in another direction than the plans before)."""
@@ -284,8 +356,7 @@ class HorizonPlanner:
         for start, proximal in ((guess, None), (np.zeros_like(guess), 0.0)):
             alt = None
             for _ in range(s.escape_iterations):
-                alt = self._solve(t, q, dq, centres, spread, moving, start, tracking_cap=s.escape_tracking_weight,
-                                  proximal=proximal)
+                alt = self._solve(fixed, start, tracking_cap=s.escape_tracking_weight, proximal=proximal)
                 if alt.ok:
                     start = alt.acc
             if alt is not None and alt.ok and alt.slack < plan.slack - 1e-3:
@@ -293,66 +364,66 @@ class HorizonPlanner:
         self.escapes += plan is not first
         return plan
 
-    def _solve(self, t, q, dq, centres, spread, moving, guess, tracking_cap=None, proximal=None) -> Plan:
+    def _fixed(self, t, q, dq, centres, spread, moving) -> _Fixed:
+        """What every QP of one plan shares (its linearisations differ only in the point they are taken about)."""
+        p, N = self.params, self.N
+        free = q[None, :] + self.ahead[:, None] * dq[None, :]  # (N, n) with no acceleration
+        limit = p.q_limit - 0.5 * p.vartheta
+        # The box, then the angles and velocities at the knots (hard: braking at the acceleration limit keeps them,
+        # from any state the 1 kHz bounds allow; the angle limit is halfway into the 1 kHz loop's margin, so that a
+        # coarse knot never makes them infeasible).
+        upper = np.concatenate([np.full(self.nv, p.ddq_limit), limit - free.ravel(), p.dq_limit - np.tile(dq, N)])
+        lower = np.concatenate([np.full(self.nv, -p.ddq_limit), -limit - free.ravel(), -p.dq_limit - np.tile(dq, N)])
+        return _Fixed(t=t, q=q, dq=dq, centres=np.ascontiguousarray(centres), spread=spread, moving=moving,
+                      free=free, r_des=self.path.trajectory(t + self.ahead)[0], upper=upper, lower=lower,
+                      posture=self.S.T @ (free - self.q_home[None, :]).ravel(), terminal=self._V_end.T @ dq)
+
+    def _solve(self, fx: _Fixed, guess, tracking_cap=None, proximal=None) -> Plan:
         s, p = self.settings, self.params
         n, N, nv = self.n, self.N, self.nv
+        t, q, dq, centres, free = fx.t, fx.q, fx.dq, fx.centres, fx.free
         K = centres.shape[1]
-        free = q[None, :] + self.ahead[:, None] * dq[None, :]  # (N, n) with no acceleration
         qbar = free + (self.S @ guess.ravel()).reshape(N, n)
         ee = np.empty((N, 2))
         jac = np.empty((N, 2, n))
         dist = np.empty((N, n, K))
         grad = np.empty((N, n, K, n))
-        _linearize(qbar, self.chain.link_lengths, np.ascontiguousarray(centres), ee, jac, dist, grad)
+        _linearize(qbar, self.chain.link_lengths, centres, ee, jac, dist, grad)
         S3 = self.S.reshape(N, n, N * n)
-        r_des = self.path.trajectory(t + self.ahead)[0]
 
-        # The cost, as weighted residuals M x + m over the accelerations x.
-        blocks = []
+        # The cost, 1/2 x^T H x + f^T x: a sum of weighted residuals |M x + m|^2 / 2 over the accelerations x.
         tip = np.einsum("kan,knm->kam", jac, S3).reshape(2 * N, N * n)
-        tip_offset = (ee - r_des - np.einsum("kan,kn->ka", jac, qbar - free)).ravel()
+        tip_offset = (ee - fx.r_des - np.einsum("kan,kn->ka", jac, qbar - free)).ravel()
         # Joints are pushed out of the band near their limits only while a moving obstacle is near: it is so that
         # the arm keeps a way out, which a static obstacle does not close; and a path may well need a joint there.
         near = (dist < p.safety_distance + s.detection) & p.avoidance
-        beyond = (np.abs(qbar.ravel()) > s.band) & bool(near[:, :, moving].any())
+        beyond = (np.abs(qbar.ravel()) > s.band) & bool(near[:, :, fx.moving].any())
         tracking = min(s.tracking_weight, s.cornered_tracking_weight) if beyond.any() else s.tracking_weight
         if tracking_cap is not None:
             tracking = min(tracking, tracking_cap)
-        blocks.append((tracking, tip, tip_offset))
-        blocks.append((s.posture_weight, self.S, (free - self.q_home[None, :]).ravel()))
-        blocks.append((s.acceleration_weight, np.eye(N * n), np.zeros(N * n)))
-        blocks.append((s.proximal_weight if proximal is None else proximal, np.eye(N * n), -guess.ravel()))
-        blocks.append((s.terminal_weight, self.V[-n:], dq.copy()))
+        proximal = s.proximal_weight if proximal is None else proximal
+        H = tracking * (tip.T @ tip) + self._H_fixed + proximal * self._eye
+        f = (tracking * (tip.T @ tip_offset) + s.posture_weight * fx.posture - proximal * guess.ravel()
+             + s.terminal_weight * fx.terminal)
         if beyond.any():
+            band = self.S[beyond]
             edge = np.sign(qbar.ravel()[beyond]) * s.band
-            blocks.append((s.band_weight, self.S[beyond], free.ravel()[beyond] - edge))
-        H = np.zeros((nv, nv))
-        f = np.zeros(nv)
-        for weight, M, m in blocks:
-            H += weight * (M.T @ M)
-            f += weight * (M.T @ m)
+            H += s.band_weight * (band.T @ band)
+            f += s.band_weight * (band.T @ (free.ravel()[beyond] - edge))
 
-        # The constraints: angles and velocities at the knots (hard: braking at the acceleration limit keeps them,
-        # from any state the 1 kHz bounds allow; the angle limit is halfway into the 1 kHz loop's margin, so that a
-        # coarse knot never makes them infeasible), then the distances, DAQP's soft constraints.
-        limit = p.q_limit - 0.5 * p.vartheta
-        rows = [self._joint_rows]
-        lower = [-limit - free.ravel(), -p.dq_limit - np.tile(dq, N)]
-        upper = [limit - free.ravel(), p.dq_limit - np.tile(dq, N)]
+        # The constraints: the fixed rows, then the distances, DAQP's soft constraints.
+        A, bupper, blower = self._joint_rows, fx.upper, fx.lower
+        joint_rows = 2 * N * n
         if near.any():  # (none without avoidance)
             k_idx, link_idx, o_idx = np.nonzero(near)
             g = grad[k_idx, link_idx, o_idx]  # (R, n)
             G = np.einsum("rn,rnm->rm", g, S3[k_idx])
-            bound = (p.safety_distance + s.margin + spread[k_idx, o_idx] - dist[k_idx, link_idx, o_idx]
+            bound = (p.safety_distance + s.margin + fx.spread[k_idx, o_idx] - dist[k_idx, link_idx, o_idx]
                      + np.einsum("rn,rn->r", g, (qbar - free)[k_idx]))
-            rows.append(s.distance_scale * G)
-            lower.append(s.distance_scale * bound)
-            upper.append(np.full(G.shape[0], INFINITE_BOUND))
-        A = np.ascontiguousarray(np.vstack(rows))
-        bupper = np.concatenate([np.full(nv, p.ddq_limit), *upper])
-        blower = np.concatenate([np.full(nv, -p.ddq_limit), *lower])
+            A = np.vstack([A, s.distance_scale * G])
+            blower = np.concatenate([blower, s.distance_scale * bound])
+            bupper = np.concatenate([bupper, np.full(G.shape[0], INFINITE_BOUND)])
         sense = np.zeros(bupper.size, dtype=np.intc)
-        joint_rows = 2 * N * n
         sense[nv + joint_rows:] = 8  # soft
         x, _, flag, _ = self._daqp.solve(H, f, A, bupper, blower, sense, rho_soft=s.softness)
         if flag <= 0 or not np.all(np.isfinite(x)):
@@ -365,6 +436,24 @@ class HorizonPlanner:
             gap = (blower[nv + joint_rows:] - A[joint_rows:] @ x) / s.distance_scale  # > 0: violated [m]
             slack, active = max(0.0, float(gap.max())), bool(gap.max() > -1e-5)
         return Plan(t, q.copy(), dq.copy(), acc, self.tau, tip_error, slack, True, active)
+
+
+@dataclass
+class _Fixed:
+    """The parts of a plan's QPs that do not depend on the linearisation (see :meth:`HorizonPlanner._fixed`)."""
+
+    t: float
+    q: np.ndarray
+    dq: np.ndarray
+    centres: np.ndarray  # (N, K, 2) predicted obstacle centres
+    spread: np.ndarray  # (N, K) the prediction's margin [m]
+    moving: np.ndarray  # (K,) which obstacles move
+    free: np.ndarray  # (N, n) the knots' angles with no acceleration
+    r_des: np.ndarray  # (N, 2) the path at the knots
+    upper: np.ndarray  # bounds of the box and of the joint rows
+    lower: np.ndarray
+    posture: np.ndarray  # S^T (free - q_home): the posture term's linear part
+    terminal: np.ndarray  # V_end^T dq: the terminal velocity term's linear part
 
 
 class PredictiveController(Controller):
@@ -398,6 +487,9 @@ class PredictiveController(Controller):
         self.plans_failed = 0
         self.plans_slack = 0
         self.gave_up_steps = 0
+        self._blend_rate = 0.0
+        # rows: the tracking rows' r, dr, ddr (first 2 columns), then the 1 kHz objective's target acceleration
+        self._follow = np.zeros((4, max(self.chain.n, 2)))
 
     def step_into(self, ws: StepWorkspace, q, dq, r, dr, ddr, pos, vel, acc) -> bool:
         t = self.steps * self.params.dt
@@ -420,20 +512,19 @@ class PredictiveController(Controller):
             else:
                 self._blend_rate = 0.0
         plan = self.plan
-        q_p, dq_p, a_p = plan.state(t)
         self.blend = min(1.0, max(0.0, self.blend + self._blend_rate))
-        if self.blend > 0.0:
-            self.gave_up_steps += 1
-            state = self.chain.state(q_p, dq_p)
-            jac = state.ee_jacobian()
-            w = self.blend
-            r = (1 - w) * r + w * state.ee
-            dr = (1 - w) * dr + w * (jac @ dq_p)
-            ddr = (1 - w) * ddr + w * (jac @ a_p + state.ee_jdot_dq())
-        crossed = build_step(ws, q, dq, self.chain.link_lengths, self.q_home, r, dr, ddr, pos, vel, acc,
-                             self._pvec)
+        self.gave_up_steps += self.blend > 0.0
+        # One compiled call: the plan's state now, the tracking rows' target blended towards its tip, and the pull
+        # towards it (in Python these small array operations cost the 1 kHz loop about 150 us a step).
+        follow = self._follow
         kp, kd = self._gains
-        ws.c[:] = -ws.H[0, 0] * (a_p + kp * (q_p - q) + kd * (dq_p - dq))
+        _follow_into(plan.q, plan.dq, plan.acc, plan.tau, t - plan.start, self.chain.link_lengths, self.blend,
+                     np.asarray(r, dtype=float), np.asarray(dr, dtype=float), np.asarray(ddr, dtype=float), q, dq,
+                     kp, kd, follow)
+        n = self.chain.n
+        crossed = build_step(ws, q, dq, self.chain.link_lengths, self.q_home, follow[0, :2], follow[1, :2],
+                             follow[2, :2], pos, vel, acc, self._pvec)
+        np.multiply(follow[3, :n], -ws.H[0, 0], out=ws.c)
         self.solver.solve_into(ws)
         self.steps += 1
         return crossed

@@ -33,7 +33,9 @@ def _run(job) -> tuple[int, bool]:
     config = StressConfig()
     scenario = make_episode(seed, index, config).scenario
     options = RunOptions(mode="physics", solver=solver, controller="predictive")
-    future = TrueFuture(scenario.obstacles) if predictor == "true" else None
+    from armsim.controller.predictive import ConstantTurn, Predictor
+
+    future = {"true": TrueFuture(scenario.obstacles), "quadratic": Predictor(), "turn": ConstantTurn()}.get(predictor)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         result = run_scenario(scenario, options, params=Params(safety_distance=config.safety_distance),
@@ -47,7 +49,10 @@ def main(argv=None) -> int:
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--solver", default="rnn", choices=("rnn", "qp"))
-    parser.add_argument("--predictor", default="extrapolate", choices=("extrapolate", "true"))
+    parser.add_argument("--predictor", default="default", choices=("default", "quadratic", "turn", "true"),
+                        help="how the plan predicts the obstacles: the controller's default, quadratic extrapolation, "
+                             "constant turn, or their true future")
+    parser.add_argument("--only", default="", help="comma-separated episode numbers to run (default: all)")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args(argv)
     try:
@@ -59,7 +64,8 @@ def main(argv=None) -> int:
         print(f"horizon_variants: bad settings {args.settings!r}: {exc}", file=sys.stderr)
         return 2
     start = time.perf_counter()
-    jobs = [(args.seed, i, settings, args.solver, args.predictor) for i in range(args.episodes)]
+    indices = [int(i) for i in args.only.split(",")] if args.only else range(args.episodes)
+    jobs = [(args.seed, i, settings, args.solver, args.predictor) for i in indices]
     with ProcessPoolExecutor(args.workers) as pool:
         results = list(pool.map(_run, jobs))
     collided = [index for index, hit in results if hit]

@@ -12,7 +12,7 @@ import pytest
 from armsim.controller import Params, PlanarChain
 from armsim.controller.errors import InvalidParameterError
 from armsim.controller.geometry import nearest_points
-from armsim.controller.predictive import HorizonPlanner, HorizonSettings, Predictor, make_controller
+from armsim.controller.predictive import ConstantTurn, HorizonPlanner, HorizonSettings, Predictor, make_controller
 from armsim.controller.solvers import make_solver
 from armsim.sim.run import run_scenario
 from armsim.sim.scenarios import LinearMotion, Obstacle, RunOptions, get_scenario
@@ -97,6 +97,32 @@ def test_the_default_predictor_extrapolates_from_the_present_only():
     predicted = Predictor().predict(3.0, pos, vel, acc, ahead)
     expected = pos[None] + ahead[:, None, None] * vel[None] + 0.5 * ahead[:, None, None] ** 2 * acc[None]
     np.testing.assert_allclose(predicted, expected)
+
+
+def test_the_constant_turn_predictor_follows_circles_and_lines_from_the_present_only():
+    ahead = np.linspace(0.0, 2.0, 11)
+    # A circle of 0.1 m at 0.2 m/s (the stress sweep's tightest, fastest one): exact, where the quadratic
+    # extrapolation is 0.79 m off after 2 s.
+    centre, radius, omega, phase = np.array([0.5, 0.3]), 0.1, -2.0, 0.7
+    angle = phase + omega * ahead
+    truth = centre + radius * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    pos = truth[:1]
+    vel = radius * omega * np.array([[-np.sin(phase), np.cos(phase)]])
+    acc = -radius * omega ** 2 * np.array([[np.cos(phase), np.sin(phase)]])
+    np.testing.assert_allclose(ConstantTurn().predict(0.0, pos, vel, acc, ahead)[:, 0], truth, atol=1e-12)
+    assert np.abs(Predictor().predict(0.0, pos, vel, acc, ahead)[:, 0] - truth).max() > 0.5
+    # A line, a body at rest, and one braking to a stop (it stays where its speed reaches 0): two obstacles at once.
+    pos = np.array([[0.0, 0.0], [0.3, 0.3]])
+    vel = np.array([[0.1, 0.0], [0.0, 0.0]])
+    for acc, end in ((np.zeros((2, 2)), 0.2), (np.array([[-0.1, 0.0], [0.0, 0.0]]), 0.05)):
+        predicted = ConstantTurn().predict(5.0, pos, vel, acc, ahead)
+        assert predicted.shape == (ahead.size, 2, 2)
+        np.testing.assert_allclose(predicted[-1, 0], [end, 0.0], atol=1e-12)
+        np.testing.assert_allclose(predicted[:, 1], np.repeat(pos[1:], ahead.size, axis=0))
+    # To second order in the time ahead it is the quadratic extrapolation.
+    pos, vel, acc, short = np.array([[0.1, 0.2]]), np.array([[0.1, 0.05]]), np.array([[-0.2, 0.3]]), np.array([1e-3])
+    gap = np.abs(ConstantTurn().predict(0.0, pos, vel, acc, short) - Predictor().predict(0.0, pos, vel, acc, short))
+    assert gap.max() < 1e-9
 
 
 def test_bad_controller_requests_are_refused():
