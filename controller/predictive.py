@@ -277,6 +277,90 @@ def _linearize(qbar, lengths, centres, ee, jac_ee, dist, grad):  # pragma: no co
                     grad[k, link, o, j] = normal[link, o, 0] * jac[0, j] + normal[link, o, 1] * jac[1, j]
 
 
+@dataclass
+class Linearization:
+    """The plan's kinematics about the knots' joint angles ``qbar`` (N, n), from :meth:`Linearizer.linearize`.
+
+    Attributes:
+        tip: (N, m) the tip along the tracked axes [m]. tip_jacobian: (N, m, n) its Jacobian [m/rad].
+        knot, link, obstacle: (R,) the knot, link and obstacle of each distance row (only pairs closer than the
+            ``within`` asked for). distance: (R,) their distances [m]. gradient: (R, n) each distance's gradient
+            in ``q``, ``n^T J`` at the nearest point [m/rad].
+    """
+
+    tip: np.ndarray
+    tip_jacobian: np.ndarray
+    knot: np.ndarray
+    link: np.ndarray
+    obstacle: np.ndarray
+    distance: np.ndarray
+    gradient: np.ndarray
+
+
+class Linearizer:
+    """The arm's kinematics for the plan: what :class:`HorizonPlanner` needs of a robot. The paper's arm has the
+    compiled :class:`PlanarLinearizer`; any MJCF arm has ``armsim.sim.mujoco_plan.MujocoLinearizer`` (MuJoCo's
+    kinematics and geom distances: ``controller/`` imports no MuJoCo)."""
+
+    n: int
+
+    def linearize(self, qbar: np.ndarray, centres: np.ndarray, within: float) -> Linearization:
+        """The kinematics at each knot's angles ``qbar`` (N, n), with the obstacles' centres ``centres`` (N, K, dim)
+        predicted at the knots; distance rows for the pairs closer than ``within`` [m]."""
+        raise NotImplementedError
+
+
+class PlanarLinearizer(Linearizer):
+    """The paper's planar chain against point obstacles (the centre-line distance), compiled."""
+
+    def __init__(self, chain: PlanarChain):
+        self.chain, self.n = chain, chain.n
+
+    def linearize(self, qbar, centres, within) -> Linearization:
+        N, n = qbar.shape
+        K = centres.shape[1]
+        ee, jac = np.empty((N, 2)), np.empty((N, 2, n))
+        dist, grad = np.empty((N, n, K)), np.empty((N, n, K, n))
+        _linearize(qbar, self.chain.link_lengths, np.ascontiguousarray(centres), ee, jac, dist, grad)
+        k_idx, link_idx, o_idx = np.nonzero(dist < within)
+        return Linearization(ee, jac, k_idx, link_idx, o_idx, dist[k_idx, link_idx, o_idx],
+                             grad[k_idx, link_idx, o_idx])
+
+
+@dataclass(frozen=True)
+class PlanLimits:
+    """Each joint's limits as the plan keeps them, (n,) arrays: angles ``lower <= q <= upper`` [rad] (infinite
+    for an unlimited joint), speeds ``|dq| <= velocity``, accelerations ``|ddq| <= acceleration``; and the band
+    edges ``band_lower, band_upper`` beyond which a joint is pushed back while a moving obstacle is near."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    band_lower: np.ndarray
+    band_upper: np.ndarray
+
+    @classmethod
+    def of(cls, lower, upper, velocity, acceleration, params: Params, settings: HorizonSettings) -> PlanLimits:
+        """From the hard limits: the angles halfway into the 1 kHz loop's margin ``vartheta`` (a coarse knot never
+        makes them infeasible), the band ``q_limit - band`` inside each limit (``|q| > band`` on the paper's arm;
+        the middle of a joint's range where that is narrower)."""
+        lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+        room = params.q_limit - settings.band
+        band_lower, band_upper = lower + room, upper - room
+        middle = np.where(np.isfinite(lower + upper), 0.5 * (lower + upper), 0.0)
+        narrow = band_lower > band_upper
+        band_lower, band_upper = np.where(narrow, middle, band_lower), np.where(narrow, middle, band_upper)
+        return cls(lower + 0.5 * params.vartheta, upper - 0.5 * params.vartheta,
+                   np.asarray(velocity, dtype=float), np.asarray(acceleration, dtype=float), band_lower, band_upper)
+
+    @classmethod
+    def symmetric(cls, n: int, params: Params, settings: HorizonSettings) -> PlanLimits:
+        """The paper's limits, the same for every joint."""
+        return cls.of(np.full(n, -params.q_limit), np.full(n, params.q_limit), np.full(n, params.dq_limit),
+                      np.full(n, params.ddq_limit), params, settings)
+
+
 class HorizonPlanner:
     """Builds and solves the plan's QP (see the module's description) with DAQP.
 
@@ -285,13 +369,16 @@ class HorizonPlanner:
         path: the desired tip path. q_home: (n,) the pose repetitive motion returns to [rad].
     """
 
-    def __init__(self, chain: PlanarChain, params: Params, settings: HorizonSettings, path, q_home):
+    def __init__(self, chain: PlanarChain | Linearizer, params: Params, settings: HorizonSettings, path, q_home,
+                 limits: PlanLimits | None = None):
         import daqp
 
         self._daqp = daqp
-        self.chain, self.params, self.settings, self.path = chain, params, settings, path
+        self.kinematics = PlanarLinearizer(chain) if isinstance(chain, PlanarChain) else chain
+        self.params, self.settings, self.path = params, settings, path
         self.q_home = np.asarray(q_home, dtype=float)
-        n, N = chain.n, settings.intervals
+        n, N = self.kinematics.n, settings.intervals
+        self.limits = limits or PlanLimits.symmetric(n, params, settings)
         self.n, self.N = n, N
         self.tau = settings.horizon / N
         self.ahead = self.tau * np.arange(1, N + 1)
@@ -366,38 +453,37 @@ class HorizonPlanner:
 
     def _fixed(self, t, q, dq, centres, spread, moving) -> _Fixed:
         """What every QP of one plan shares (its linearisations differ only in the point they are taken about)."""
-        p, N = self.params, self.N
+        lim, N = self.limits, self.N
         free = q[None, :] + self.ahead[:, None] * dq[None, :]  # (N, n) with no acceleration
-        limit = p.q_limit - 0.5 * p.vartheta
         # The box, then the angles and velocities at the knots (hard: braking at the acceleration limit keeps them,
-        # from any state the 1 kHz bounds allow; the angle limit is halfway into the 1 kHz loop's margin, so that a
-        # coarse knot never makes them infeasible).
-        upper = np.concatenate([np.full(self.nv, p.ddq_limit), limit - free.ravel(), p.dq_limit - np.tile(dq, N)])
-        lower = np.concatenate([np.full(self.nv, -p.ddq_limit), -limit - free.ravel(), -p.dq_limit - np.tile(dq, N)])
-        return _Fixed(t=t, q=q, dq=dq, centres=np.ascontiguousarray(centres), spread=spread, moving=moving,
+        # from any state the 1 kHz bounds allow; see PlanLimits for the angles).
+        upper = np.concatenate([np.tile(lim.acceleration, N), np.tile(lim.upper, N) - free.ravel(),
+                                np.tile(lim.velocity, N) - np.tile(dq, N)])
+        lower = np.concatenate([-np.tile(lim.acceleration, N), np.tile(lim.lower, N) - free.ravel(),
+                                -np.tile(lim.velocity, N) - np.tile(dq, N)])
+        upper, lower = np.minimum(upper, INFINITE_BOUND), np.maximum(lower, -INFINITE_BOUND)
+        return _Fixed(t=t, q=q, dq=dq, centres=np.ascontiguousarray(centres, dtype=float), spread=spread, moving=moving,
                       free=free, r_des=self.path.trajectory(t + self.ahead)[0], upper=upper, lower=lower,
                       posture=self.S.T @ (free - self.q_home[None, :]).ravel(), terminal=self._V_end.T @ dq)
 
     def _solve(self, fx: _Fixed, guess, tracking_cap=None, proximal=None) -> Plan:
-        s, p = self.settings, self.params
+        s, p, lim = self.settings, self.params, self.limits
         n, N, nv = self.n, self.N, self.nv
-        t, q, dq, centres, free = fx.t, fx.q, fx.dq, fx.centres, fx.free
-        K = centres.shape[1]
+        t, q, dq, free = fx.t, fx.q, fx.dq, fx.free
         qbar = free + (self.S @ guess.ravel()).reshape(N, n)
-        ee = np.empty((N, 2))
-        jac = np.empty((N, 2, n))
-        dist = np.empty((N, n, K))
-        grad = np.empty((N, n, K, n))
-        _linearize(qbar, self.chain.link_lengths, centres, ee, jac, dist, grad)
+        within = p.safety_distance + s.detection if p.avoidance else -np.inf
+        lin = self.kinematics.linearize(qbar, fx.centres, within)
         S3 = self.S.reshape(N, n, N * n)
+        m = lin.tip.shape[1]
 
         # The cost, 1/2 x^T H x + f^T x: a sum of weighted residuals |M x + m|^2 / 2 over the accelerations x.
-        tip = np.einsum("kan,knm->kam", jac, S3).reshape(2 * N, N * n)
-        tip_offset = (ee - fx.r_des - np.einsum("kan,kn->ka", jac, qbar - free)).ravel()
+        tip = np.einsum("kan,knm->kam", lin.tip_jacobian, S3).reshape(m * N, N * n)
+        tip_offset = (lin.tip - fx.r_des - np.einsum("kan,kn->ka", lin.tip_jacobian, qbar - free)).ravel()
         # Joints are pushed out of the band near their limits only while a moving obstacle is near: it is so that
         # the arm keeps a way out, which a static obstacle does not close; and a path may well need a joint there.
-        near = (dist < p.safety_distance + s.detection) & p.avoidance
-        beyond = (np.abs(qbar.ravel()) > s.band) & bool(near[:, :, fx.moving].any())
+        flat = qbar.ravel()
+        high, low = flat > np.tile(lim.band_upper, N), flat < np.tile(lim.band_lower, N)
+        beyond = (high | low) & bool(fx.moving[lin.obstacle].any())
         tracking = min(s.tracking_weight, s.cornered_tracking_weight) if beyond.any() else s.tracking_weight
         if tracking_cap is not None:
             tracking = min(tracking, tracking_cap)
@@ -407,18 +493,17 @@ class HorizonPlanner:
              + s.terminal_weight * fx.terminal)
         if beyond.any():
             band = self.S[beyond]
-            edge = np.sign(qbar.ravel()[beyond]) * s.band
+            edge = np.where(high, np.tile(lim.band_upper, N), np.tile(lim.band_lower, N))[beyond]
             H += s.band_weight * (band.T @ band)
             f += s.band_weight * (band.T @ (free.ravel()[beyond] - edge))
 
         # The constraints: the fixed rows, then the distances, DAQP's soft constraints.
         A, bupper, blower = self._joint_rows, fx.upper, fx.lower
         joint_rows = 2 * N * n
-        if near.any():  # (none without avoidance)
-            k_idx, link_idx, o_idx = np.nonzero(near)
-            g = grad[k_idx, link_idx, o_idx]  # (R, n)
+        if lin.knot.size:
+            k_idx, g = lin.knot, lin.gradient  # (R,), (R, n)
             G = np.einsum("rn,rnm->rm", g, S3[k_idx])
-            bound = (p.safety_distance + s.margin + fx.spread[k_idx, o_idx] - dist[k_idx, link_idx, o_idx]
+            bound = (p.safety_distance + s.margin + fx.spread[k_idx, lin.obstacle] - lin.distance
                      + np.einsum("rn,rn->r", g, (qbar - free)[k_idx]))
             A = np.vstack([A, s.distance_scale * G])
             blower = np.concatenate([blower, s.distance_scale * bound])
@@ -427,10 +512,10 @@ class HorizonPlanner:
         sense[nv + joint_rows:] = 8  # soft
         x, _, flag, _ = self._daqp.solve(H, f, A, bupper, blower, sense, rho_soft=s.softness)
         if flag <= 0 or not np.all(np.isfinite(x)):
-            acc = np.clip(guess, -p.ddq_limit, p.ddq_limit)
+            acc = np.clip(guess, -lim.acceleration, lim.acceleration)
             return Plan(t, q.copy(), dq.copy(), acc, self.tau, np.full(N, np.inf), float("inf"), False)
         acc = x.reshape(N, n)
-        tip_error = np.linalg.norm((tip @ x + tip_offset).reshape(N, 2), axis=1)
+        tip_error = np.linalg.norm((tip @ x + tip_offset).reshape(N, m), axis=1)
         slack, active = 0.0, False
         if A.shape[0] > joint_rows:
             gap = (blower[nv + joint_rows:] - A[joint_rows:] @ x) / s.distance_scale  # > 0: violated [m]
@@ -445,7 +530,7 @@ class _Fixed:
     t: float
     q: np.ndarray
     dq: np.ndarray
-    centres: np.ndarray  # (N, K, 2) predicted obstacle centres
+    centres: np.ndarray  # (N, K, dim) predicted obstacle centres
     spread: np.ndarray  # (N, K) the prediction's margin [m]
     moving: np.ndarray  # (K,) which obstacles move
     free: np.ndarray  # (N, n) the knots' angles with no acceleration
@@ -454,6 +539,18 @@ class _Fixed:
     lower: np.ndarray
     posture: np.ndarray  # S^T (free - q_home): the posture term's linear part
     terminal: np.ndarray  # V_end^T dq: the terminal velocity term's linear part
+
+
+def blend_rate(plan: Plan, settings: HorizonSettings, dt: float) -> float:
+    """Which way the tracking rows blend until the next plan, per control step: towards the plan's tip while the
+    plan leaves the path for safety, back to the path once the plan is on it again, else where they are."""
+    window = max(1, int(round(settings.give_up_window / plan.tau)))
+    rate = dt / settings.blend_time
+    if plan.ok and plan.constrained and float(plan.tip_error[:window].max()) > settings.give_up:
+        return rate
+    if plan.ok and float(plan.tip_error.max()) < 0.5 * settings.give_up:
+        return -rate
+    return 0.0
 
 
 class PredictiveController(Controller):
@@ -501,16 +598,7 @@ class PredictiveController(Controller):
             self.plans += 1
             self.plans_failed += not self.plan.ok
             self.plans_slack += self.plan.ok and self.plan.slack > 1e-4
-            # Which way the tracking rows blend until the next plan: towards the plan's tip while the plan leaves
-            # the path for safety, back to the path once the plan is on it again, else where they are.
-            window = max(1, int(round(s.give_up_window / self.plan.tau)))
-            plan, rate = self.plan, self.params.dt / s.blend_time
-            if plan.ok and plan.constrained and float(plan.tip_error[:window].max()) > s.give_up:
-                self._blend_rate = rate
-            elif plan.ok and float(plan.tip_error.max()) < 0.5 * s.give_up:
-                self._blend_rate = -rate
-            else:
-                self._blend_rate = 0.0
+            self._blend_rate = blend_rate(self.plan, s, self.params.dt)
         plan = self.plan
         self.blend = min(1.0, max(0.0, self.blend + self._blend_rate))
         self.gave_up_steps += self.blend > 0.0
@@ -558,3 +646,114 @@ def make_controller(name: str, chain: PlanarChain, params: Params, solver: Solve
             settings = dataclasses.replace(settings, posture_weight=0.0)
         return PredictiveController(chain, params, solver, q_home, path, settings=settings, predictor=predictor)
     return Controller(chain, params, solver, q_home)
+
+
+class SampledPath:
+    """A path given as ``path(t) -> (r, dr, ddr)`` (the generic loop's), with the plan's ``trajectory(times)``."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def trajectory(self, times):
+        samples = [self.path(float(t)) for t in np.atleast_1d(times)]
+        return tuple(np.array([sample[i] for sample in samples]) for i in range(3))
+
+
+class FollowPlanTerm:
+    """The 1 kHz objective of the predictive controller on any arm: ``h |ddq - target|^2 / 2``, with ``h`` the
+    bi-criteria Hessian's diagonal and ``target`` the plan's acceleration plus the pull towards its trajectory (set
+    by the controller before each step). It takes :class:`~controller.generic.BicriteriaTerm`'s place."""
+
+    def __init__(self):
+        self.target = None
+
+    def add_to(self, stack, ctx) -> None:
+        from armsim.controller.terms.bicriteria import bicriteria_objective
+
+        H, _ = bicriteria_objective(ctx.state.q, ctx.q_home, ctx.params)
+        stack.objective(H, -H[0, 0] * self.target)
+
+
+class GenericPredictiveController:
+    """The predictive controller on any :class:`~controller.robot.Robot`: the plan of :class:`HorizonPlanner` with
+    the robot's own kinematics (a :class:`Linearizer`) and limits, followed by the generic one-step QP
+    (:class:`~controller.generic.GenericController` with :class:`FollowPlanTerm` for its objective); the same
+    blending of the tracking rows towards the plan's tip as :class:`PredictiveController`.
+
+    Args:
+        robot, params, solver, q_home, query: as :class:`~controller.generic.GenericController`.
+        path: ``path(t) -> (r, dr, ddr)`` along the robot's tip axes. linearizer: the robot's kinematics for the
+            plan. settings, predictor: as :class:`PredictiveController` (the predictor works in 3D).
+    """
+
+    def __init__(self, robot, params: Params, solver: Solver, q_home, path, linearizer: Linearizer, query=None,
+                 settings: HorizonSettings | None = None, predictor: Predictor | None = None):
+        from armsim.controller.generic import BarrierTerm, GenericController, JointLimitTerm, TrackingTerm
+
+        self.follow = FollowPlanTerm()
+        self.inner = GenericController(robot, params, solver, q_home, query,
+                                       terms=(TrackingTerm(), JointLimitTerm(), self.follow, BarrierTerm()))
+        self.robot, self.params, self.solver, self.query = robot, params, solver, self.inner.query
+        self.q_home = self.inner.q_home
+        self.settings = settings or HorizonSettings()
+        if params.w2 == 0:  # minimum acceleration norm alone: the plan has no repetitive-motion term either
+            import dataclasses
+
+            self.settings = dataclasses.replace(self.settings, posture_weight=0.0)
+        self.predictor = predictor or Predictor()
+        limits = robot.limits
+        self.planner = HorizonPlanner(linearizer, params, self.settings, SampledPath(path), q_home,
+                                      PlanLimits.of(limits.lower, limits.upper, limits.velocity, limits.acceleration,
+                                                    params, self.settings))
+        stiffness = self.settings.follow_stiffness
+        self._gains = (stiffness, 2.0 * math.sqrt(stiffness))
+        self.reset()
+
+    @property
+    def state(self):
+        """The robot state of the last step (the loop logs its tip)."""
+        return self.inner.state
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self.planner.reset()
+        self.steps, self.blend, self._blend_rate = 0, 0.0, 0.0
+        self.plan: Plan | None = None
+        self.plans = self.plans_failed = self.plans_slack = self.gave_up_steps = 0
+
+    def step(self, q, dq, r, dr, ddr, centres, vel, acc):
+        """As :meth:`~controller.generic.GenericController.step`, following the plan."""
+        s = self.settings
+        t = self.steps * self.params.dt
+        q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
+        centres = np.asarray(centres, dtype=float)
+        if self.steps % s.replan_steps == 0:
+            dim = centres.shape[-1] if centres.size else 3
+            now = centres.reshape(-1, dim)
+            predicted = self.predictor.predict(t, now, np.asarray(vel, dtype=float).reshape(-1, dim),
+                                               np.asarray(acc, dtype=float).reshape(-1, dim), self.planner.ahead)
+            self.plan = self.planner.plan(t, q, dq, predicted, self.predictor.exact, now)
+            self.plans += 1
+            self.plans_failed += not self.plan.ok
+            self.plans_slack += self.plan.ok and self.plan.slack > 1e-4
+            self._blend_rate = blend_rate(self.plan, s, self.params.dt)
+        q_p, dq_p, a_p = self.plan.state(t)
+        self.blend = min(1.0, max(0.0, self.blend + self._blend_rate))
+        if self.blend > 0.0:
+            self.gave_up_steps += 1
+            axes = list(self.robot.tip_axes)
+            planned = self.robot.state(q_p, dq_p)
+            jac = planned.tip_jacobian()[axes]
+            w = self.blend
+            r = (1 - w) * np.asarray(r, dtype=float) + w * planned.tip()[axes]
+            dr = (1 - w) * np.asarray(dr, dtype=float) + w * (jac @ dq_p)
+            ddr = (1 - w) * np.asarray(ddr, dtype=float) + w * (jac @ a_p + planned.tip_jdot_dq()[axes])
+        kp, kd = self._gains
+        self.follow.target = a_p + kp * (q_p - q) + kd * (dq_p - dq)
+        self.steps += 1
+        return self.inner.step(q, dq, r, dr, ddr, centres, vel, acc)
+
+    def diagnostics(self) -> dict:
+        """As :meth:`PredictiveController.diagnostics`."""
+        return {"plans": self.plans, "plans_failed": self.plans_failed, "plans_needing_slack": self.plans_slack,
+                "tracking_given_up_steps": self.gave_up_steps, "plan_escapes": self.planner.escapes}

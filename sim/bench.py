@@ -185,7 +185,7 @@ def run_bench(duration: float = 15.0, modes: tuple[str, ...] = ("kinematic",), v
             print(f"  {label:14s} {rtf:8.1f}x real time (median; episodes {min(factors):.1f} to {max(factors):.1f})")
             rows.append({"what": "five_obstacle_real_time_factor", "mode": mode, "solver": label, "factor": rtf,
                          "runs": factors})
-    if "physics" in modes and controller != "predictive":  # the generic path has no predictive controller yet
+    if "physics" in modes:
         rows += arm_bench(controller=controller)
     if video:
         cost = render_cost()

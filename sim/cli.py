@@ -286,8 +286,7 @@ def _resolve_arm(args) -> None:
     if args.scenario not in PORTABLE:
         raise InvalidParameterError(f"scenario {args.scenario!r} with --ee: the portable ones are "
                                     f"{', '.join(PORTABLE)}")
-    unsupported = [flag for flag, given in (("--controller predictive", args.controller == "predictive"),
-                                            ("--obstacles", args.obstacle_kind)) if given]
+    unsupported = [flag for flag, given in (("--obstacles", args.obstacle_kind),) if given]
     if unsupported:
         raise InvalidParameterError(f"{', '.join(unsupported)} with --ee: not available yet on the generic path "
                                     "(docs/any_arm.md)")
@@ -505,9 +504,6 @@ def cmd_bench(args) -> int:
     if args.model or args.ee:
         if not (args.model and args.ee):
             raise ArmSimError("bench on an arm needs both --model ARM.xml and --ee NAME")
-        if args.controller == "predictive":
-            raise ArmSimError("--controller predictive with --ee: not available yet on the generic path "
-                              "(docs/any_arm.md)")
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             arm_bench(args.model, args.ee, tuple(args.modes), min(args.duration, 3.0), args.controller)
@@ -532,8 +528,7 @@ def cmd_stress_arm(args, base: str = "") -> int:
     if not args.model:
         raise ArmSimError("--ee needs --model ARM.xml (the arm's MJCF)")
     unsupported = [flag for flag, given in (("--certify", args.certify),
-                                            ("--mode kinematic", args.mode != "physics"),
-                                            ("--controller", args.controller != "reactive")) if given]
+                                            ("--mode kinematic", args.mode != "physics")) if given]
     if unsupported:
         raise ArmSimError(f"{', '.join(unsupported)} with --ee: not available yet on the generic path "
                           "(docs/any_arm.md)")
@@ -560,13 +555,15 @@ def cmd_stress_arm(args, base: str = "") -> int:
         summary = arm_sweep(args.out, args.model, args.ee, args.episodes, seed=args.seed, workers=args.workers,
                             solver=args.solver, qp_solver=args.qp_solver, duration=args.duration, force=args.force,
                             progress=not args.quiet, scenario=base, baseline=args.baseline, videos=args.videos,
-                            resume=args.resume, backend=args.backend, address=args.address)
+                            resume=args.resume, backend=args.backend, address=args.address,
+                            controller=args.controller or DEFAULT_CONTROLLER)
     except StressInterruptedError as exc:
         from armsim.sim.interrupts import exit_status
 
         print(f"armsim: {exc}", file=sys.stderr)
         return exit_status()
-    print(f"stress on {args.model} ({args.solver}, {summary['episodes']} episodes of {summary['duration']:g} s): "
+    print(f"stress on {args.model} ({args.solver}, {summary['controller']}, {summary['episodes']} episodes"
+          f" of {summary['duration']:g} s): "
           f"{summary['collisions']} collisions, min clearance {summary['min_clearance']:.4f} m (d = "
           f"{summary['safety_distance']:g}, surface to surface), {summary['episodes_past_a_joint_limit']} episodes "
           f"past a joint limit, {summary['sweep_seconds']:.0f} s -> {args.out}")

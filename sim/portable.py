@@ -316,10 +316,11 @@ def simulate(name: str, model_path, ee: str, solver: str = "rnn", qp_solver: str
 
 
 def check_generic_controller(controller: str) -> None:
-    """Refuse a controller the generic path does not have yet."""
-    if controller not in ("paper", "reactive"):
-        raise InvalidParameterError(f"--controller {controller} with --ee: the generic path has the paper's and the "
-                                    "reactive controller only")
+    """Refuse a controller the generic path does not have."""
+    from armsim.controller.params import CONTROLLERS
+
+    if controller not in CONTROLLERS:
+        raise InvalidParameterError(f"--controller {controller} with --ee: allowed: {', '.join(CONTROLLERS)}")
 
 
 def run_arm(arm, robot, scenario: Portable, options, params, model_path, duration: float | None = None) -> ArmRun:
@@ -328,14 +329,15 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
     import time
 
     from armsim.controller import make_solver
-    from armsim.controller.generic import GenericController
     from armsim.sim.generic_run import run_kinematic, run_physics
     from armsim.sim.mujoco_distance import MujocoGeomDistance
+    from armsim.sim.mujoco_plan import arm_controller
 
     names = [f"obstacle{k}" for k in range(len(scenario.plans))]
     home = arm.home if scenario.home is None else np.asarray(scenario.home, dtype=float)
     solver = make_solver(options.solver, params, options.qp_solver)
-    generic = GenericController(robot, params, solver, home, MujocoGeomDistance(robot, names))
+    generic = arm_controller(options.controller, robot, params, solver, home, MujocoGeomDistance(robot, names),
+                             scenario.path)
     length = scenario.duration if duration is None else float(duration)
     mode, avoidance = options.mode, params.avoidance
     start = time.perf_counter()
@@ -367,6 +369,7 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
         "max_distance_disagreement": (float(np.max(np.abs(log.mj_distance - log.min_distance)[
             np.isfinite(log.min_distance)], initial=0.0)) if mode == "physics" and avoidance else None),
         "solver_status": {s: log.status.count(s) for s in sorted(set(log.status))},
+        **({"controller_diagnostics": generic.diagnostics()} if hasattr(generic, "diagnostics") else {}),
         "wall_time": wall, "real_time_factor": length / wall,
         "sphere_start": scenario.sphere_start.tolist() if scenario.plans else None,
         "sphere_velocity": scenario.sphere_velocity.tolist() if scenario.plans else None,

@@ -209,7 +209,7 @@ def test_armsim_run_with_ee_refuses_what_it_cannot_do(model_file, tmp_path):
     assert main(base) == 2  # no --model
     assert main(["run", "circle-static", "--model", str(model_file), "--ee", "tool_center",
                  "--out", str(tmp_path / "y")]) == 2
-    assert main([*base, "--model", str(model_file), "--controller", "predictive"]) == 2
+    assert main([*base, "--model", str(model_file), "--obstacles", "ghost"]) == 2  # a portable layout's are solid
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
 
@@ -389,3 +389,30 @@ def test_an_arm_sweep_on_ray_gives_the_local_sweep_s_rows(model_file, tmp_path):
             rows[name] = sorted(({k: v for k, v in r.items() if k != "wall_time"} for r in csv.DictReader(handle)),
                                 key=lambda r: int(r["episode"]))
     assert len(rows["local"]) == 2 and rows["local"] == rows["ray"]
+
+
+def test_the_predictive_controller_runs_on_a_foreign_arm_and_its_sweep(model_file, tmp_path):
+    """``--controller predictive`` on the foreign-style arm: a run of tip-circle-dynamic and a one-episode sweep,
+    each planning every 40 steps (every plan solved), no contact, no joint past its range; the sweep's manifest
+    and summary name the controller."""
+    import csv
+    import json
+
+    from armsim.sim.cli import main
+
+    out = tmp_path / "run"
+    assert main(["run", "tip-circle-dynamic", "--model", str(model_file), "--ee", "tool_center", "--out", str(out),
+                 "--duration", "1", "--solver", "qp", "--controller", "predictive", "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["controller"] == "predictive"
+    assert summary["contact_steps"] == 0 and summary["joint_limit_violations"] == 0
+    assert summary["controller_diagnostics"]["plans"] == 26 and summary["controller_diagnostics"]["plans_failed"] == 0
+    assert summary["min_distance"] >= summary["safety_distance"] - 2e-3
+    sweep = tmp_path / "sweep"
+    assert main(["stress", "--model", str(model_file), "--ee", "tool_center", "--episodes", "1", "--duration", "1",
+                 "--workers", "1", "--out", str(sweep), "--solver", "qp", "--controller", "predictive",
+                 "--quiet", "--videos", "0"]) == 0
+    assert json.loads((sweep / "stress.json").read_text())["controller"] == "predictive"
+    assert json.loads((sweep / "summary.json").read_text())["controller"] == "predictive"
+    (row,) = list(csv.DictReader(open(sweep / "episodes.csv")))
+    assert int(row["joint_limit_violations"]) == 0

@@ -10,8 +10,8 @@ out direction), and 1 to 3 obstacles:
 - path: a straight line at 0.02 to 0.1 m/s towards a random point within 0.15 m of the circle's centre, starting
   0.35 m before it, and pushed back until it starts at least ``d + 2 cm`` from the arm.
 
-The controller is the reactive one on MuJoCo's surface distances (``d`` = 5 cm). Each finished episode is appended
-to ``episodes.csv``; ``summary.json`` has the counts.
+The controller (``--controller``, the reactive one by default) runs on MuJoCo's surface distances (``d`` = 5 cm).
+Each finished episode is appended to ``episodes.csv``; ``summary.json`` has the counts.
 """
 
 from __future__ import annotations
@@ -51,6 +51,8 @@ class ArmEpisodeTask:
     scenario: str = ""
     #: with the obstacle rows (False: the ``--baseline`` run of the same episode, tracking alone).
     avoidance: bool = True
+    #: ``--controller``: ``paper``, ``reactive`` or ``predictive`` (:data:`~controller.params.CONTROLLERS`).
+    controller: str = "reactive"
 
 
 def _size(kind: str, rng) -> tuple[float, float, float]:
@@ -100,10 +102,10 @@ def _episode(task: ArmEpisodeTask):
     import warnings
 
     from armsim.controller import Params, make_solver
-    from armsim.controller.generic import GenericController
     from armsim.sim.arm_model import prepare_arm
     from armsim.sim.generic_run import run_physics
     from armsim.sim.mujoco_distance import MujocoGeomDistance
+    from armsim.sim.mujoco_plan import arm_controller
     from armsim.sim.mujoco_robot import MujocoRobot
 
     base_file = None
@@ -157,8 +159,10 @@ def _episode(task: ArmEpisodeTask):
         params = base_file.params().replace(avoidance=task.avoidance)
         robot = MujocoRobot(model, task.ee, **base_file.robot_limits())
         path = build_path(base_file.content["path"], state.tip())
+    params = params.for_controller(task.controller)
     query = MujocoGeomDistance(robot, [f"obstacle{k}" for k in range(len(obstacles))])
-    controller = GenericController(robot, params, make_solver(task.solver, params, task.qp_solver), home, query)
+    controller = arm_controller(task.controller, robot, params, make_solver(task.solver, params, task.qp_solver),
+                                home, query, path)
     start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -186,12 +190,14 @@ def _episode(task: ArmEpisodeTask):
 def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: int | None = None,
               solver: str = "rnn", qp_solver: str | None = None, duration: float = 8.0, force: bool = False,
               progress: bool = True, scenario: str = "", baseline: bool = False, videos: int = 0,
-              resume: bool = False, backend: str = "local", address: str | None = None) -> dict:
+              resume: bool = False, backend: str = "local", address: str | None = None,
+              controller: str = "reactive") -> dict:
     """Run ``episodes`` random episodes on the arm of ``model`` ending at ``ee``, in parallel, into ``out``; with
     ``baseline`` each also without the obstacle rows; then the ``videos`` lowest-clearance episodes with avoidance
     again, into ``videos/episode_<i>/video.mp4``. Every finished episode is on disk as it finishes; interrupted,
     the sweep keeps them and ``resume`` runs the rest (with the same options, ``stress.json``). ``backend``:
     ``local`` (a process pool) or ``ray`` (a Ray cluster at ``address``, or a local Ray), as for the paper's arm.
+    ``controller``: as ``--controller`` (:data:`~controller.params.CONTROLLERS`).
 
     Raises:
         StressInterruptedError: on Ctrl-C or SIGTERM, with the finished episodes kept.
@@ -218,6 +224,8 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
         safety_distance = base.params().safety_distance
     manifest = {"model": model, "ee": ee, "seed": seed, "solver": solver,
                 "qp_solver": qp_solver, "duration": float(duration), "baseline": baseline, "scenario": scenario}
+    if controller != "reactive":  # (a reactive sweep's manifest stays as it was: older sweeps still resume)
+        manifest["controller"] = controller
     folder = Path(out)
     if resume:
         done = _resumed_rows(folder, manifest)
@@ -228,7 +236,7 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
         (folder / "stress.json").write_text(json.dumps(manifest, indent=1) + "\n")
         done = []
     finished = {(r["episode"], r["avoidance"]) for r in done}
-    tasks = [ArmEpisodeTask(seed, i, model, ee, solver, qp_solver, float(duration), scenario, avoidance)
+    tasks = [ArmEpisodeTask(seed, i, model, ee, solver, qp_solver, float(duration), scenario, avoidance, controller)
              for i in range(episodes) for avoidance in ((True, False) if baseline else (True,))
              if (i, avoidance) not in finished]
     workers = max(1, min(workers or os.cpu_count() or 1, max(1, len(tasks))))
@@ -254,7 +262,7 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
         finally:
             bar.close()
     rows.sort(key=lambda r: (r["episode"], not r["avoidance"]))
-    summary = {"model": model, "ee": ee, "episodes": episodes, "seed": seed, "solver": solver,
+    summary = {"model": model, "ee": ee, "episodes": episodes, "seed": seed, "solver": solver, "controller": controller,
                "duration": duration, "safety_distance": safety_distance,
                **_counts([r for r in rows if r["avoidance"]])}
     if baseline:
@@ -265,7 +273,8 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
         worst = sorted((r for r in rows if r["avoidance"]), key=lambda r: (r["min_clearance"], r["episode"]))
         summary["videos"] = []
         for row in tqdm(worst[:videos], unit="video", desc="videos", disable=not progress):
-            task = ArmEpisodeTask(seed, row["episode"], model, ee, solver, qp_solver, float(duration), scenario)
+            task = ArmEpisodeTask(seed, row["episode"], model, ee, solver, qp_solver, float(duration), scenario,
+                                  controller=controller)
             summary["videos"].append(_episode_video(task, folder / "videos", safety_distance))
     if scenario:
         summary["base_scenario"] = base.record()

@@ -1,0 +1,86 @@
+"""The predictive controller on any MJCF arm: the plan's kinematics from MuJoCo (distances and their gradients at
+the knots equal to ``mj_geomDistance`` and its finite differences), and the controller on the seven-joint arm in
+physics keeping its clearance and its joints' ranges while it plans."""
+
+from __future__ import annotations
+
+import warnings
+
+import mujoco
+import numpy as np
+import pytest
+
+from armsim.controller import Params
+from armsim.sim.arm_model import prepare_arm
+from armsim.sim.mujoco_distance import MujocoGeomDistance
+from armsim.sim.mujoco_plan import MujocoLinearizer
+from armsim.sim.mujoco_robot import MujocoRobot
+from armsim.sim.portable import CLEARANCE, DEFAULT_ARM, simulate
+
+SHAPES = [("sphere", (0.05, 0.0, 0.0)), ("box", (0.04, 0.12, 0.03)), ("capsule", (0.03, 0.1, 0.0))]
+
+
+def test_the_plan_s_distances_and_gradients_are_mujoco_s():
+    arm = prepare_arm(DEFAULT_ARM[0], DEFAULT_ARM[1], [(kind, size, (1.0, 1.0, 1.0), (0.9, 0.1, 0.3, 0.2))
+                                                        for kind, size in SHAPES])
+    model = arm.model
+    robot = MujocoRobot(model, DEFAULT_ARM[1])
+    names = [f"obstacle{k}" for k in range(len(SHAPES))]
+    query = MujocoGeomDistance(robot, names)
+    tip = robot.state(arm.home, np.zeros(robot.n)).tip()
+    rng = np.random.default_rng(3)
+    N = 4
+    qbar = arm.home[None] + rng.normal(0.0, 0.15, (N, robot.n))
+    centres = tip[None, None] + rng.uniform(-0.2, 0.2, (N, len(SHAPES), 3))
+    lin = MujocoLinearizer(robot, query).linearize(qbar, centres, 0.4)
+    assert lin.knot.size >= 10  # enough pairs near for the check to mean something
+    # An independent MjData: the same poses, MuJoCo's own distance and its central differences in q.
+    data = mujoco.MjData(model)
+    geoms = [model.geom(name).id for name in names]
+
+    def distance(q, k, link, o):
+        data.qpos[:] = model.qpos0
+        data.qpos[robot.qpos] = q
+        for j, g in enumerate(geoms):
+            body = model.body_mocapid[model.geom_bodyid[g]]
+            data.mocap_pos[body] = centres[k, j]
+            data.mocap_quat[body] = query.orientation[j]
+        mujoco.mj_kinematics(model, data)
+        return mujoco.mj_geomDistance(model, data, int(robot.link_geoms[link]), geoms[o], 10.0, None)
+
+    h = 1e-6
+    for row in range(lin.knot.size):
+        k, link, o = int(lin.knot[row]), int(lin.link[row]), int(lin.obstacle[row])
+        assert lin.distance[row] == pytest.approx(distance(qbar[k], k, link, o), abs=1e-12)
+        direction = rng.normal(size=robot.n)
+        direction /= np.linalg.norm(direction)
+        ahead, behind = (distance(qbar[k] + sign * h * direction, k, link, o) for sign in (1.0, -1.0))
+        slope = (ahead - behind) / (2 * h)
+        assert lin.gradient[row] @ direction == pytest.approx(slope, rel=1e-3, abs=1e-6), (row, link, o)
+    # The tip and its Jacobian at each knot: MuJoCo's forward kinematics and their finite differences.
+    for k in range(N):
+        state = robot.state(qbar[k], np.zeros(robot.n))
+        np.testing.assert_allclose(lin.tip[k], state.tip(), atol=1e-12)
+        e = np.eye(robot.n)[2]
+        plus = robot.state(qbar[k] + h * e, np.zeros(robot.n)).tip()
+        minus = robot.state(qbar[k] - h * e, np.zeros(robot.n)).tip()
+        np.testing.assert_allclose(lin.tip_jacobian[k][:, 2], (plus - minus) / (2 * h), atol=1e-6)
+
+
+@pytest.mark.slow
+def test_the_predictive_controller_on_the_seven_joint_arm_keeps_clearance_and_ranges_in_physics():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        run = simulate("crossing-sphere", DEFAULT_ARM[0], DEFAULT_ARM[1], solver="qp", controller="predictive")
+    s = run.summary
+    assert s["controller"] == "predictive"
+    assert s["contact_steps"] == 0
+    assert s["min_distance"] >= CLEARANCE - 2e-3, s["min_distance"]
+    # (without avoidance the same sphere comes inside d: tests/test_arm_scenarios.py; the plan, seeing it come,
+    # moves the arm's redundancy early and keeps about twice d, with the tip on its path)
+    assert s["max_tracking_error_after_1s"] <= 5e-3, s["max_tracking_error_after_1s"]
+    assert s["joint_limit_violations"] == 0
+    assert s["max_servo_error"] < 2e-3, s["max_servo_error"]
+    d = s["controller_diagnostics"]
+    steps = int(round(s["duration"] / Params().dt)) + 1
+    assert d["plans"] == -(-steps // 40) and d["plans_failed"] == 0
