@@ -527,8 +527,7 @@ def cmd_stress_arm(args, base: str = "") -> int:
 
     if not args.model:
         raise ArmSimError("--ee needs --model ARM.xml (the arm's MJCF)")
-    unsupported = [flag for flag, given in (("--certify", args.certify),
-                                            ("--mode kinematic", args.mode != "physics")) if given]
+    unsupported = [flag for flag, given in (("--mode kinematic", args.mode != "physics"),) if given]
     if unsupported:
         raise ArmSimError(f"{', '.join(unsupported)} with --ee: not available yet on the generic path "
                           "(docs/any_arm.md)")
@@ -556,7 +555,7 @@ def cmd_stress_arm(args, base: str = "") -> int:
                             solver=args.solver, qp_solver=args.qp_solver, duration=args.duration, force=args.force,
                             progress=not args.quiet, scenario=base, baseline=args.baseline, videos=args.videos,
                             resume=args.resume, backend=args.backend, address=args.address,
-                            controller=args.controller or DEFAULT_CONTROLLER)
+                            controller=args.controller or DEFAULT_CONTROLLER, certify=args.certify)
     except StressInterruptedError as exc:
         from armsim.sim.interrupts import exit_status
 
@@ -570,6 +569,12 @@ def cmd_stress_arm(args, base: str = "") -> int:
     if args.baseline:
         s = summary["without_avoidance"]
         print(f"  without avoidance: {s['collisions']} collisions, min clearance {s['min_clearance']:.4f} m")
+    certification = summary.get("certification")
+    if certification:
+        c, rate = certification, certification["collision_rate_in_avoidable_episodes"]
+        print(f"  certified: collisions in avoidable episodes {c['collisions_in_avoidable_episodes']} of "
+              f"{c['avoidable_episodes']}" + (f" ({100 * rate:.1f}%)" if rate is not None else "") +
+              "; collision episodes " + ", ".join(f"{k} {v}" for k, v in c["collision_episodes"].items()))
     for video in summary.get("videos", []):
         print(f"  video of episode {video['episode']} (min clearance {video['min_clearance']:.4f} m) -> "
               f"{Path(args.out) / video['video']}")

@@ -62,12 +62,14 @@ class MujocoLinearizer(Linearizer):
                              np.array(gradient))
 
 
-def arm_controller(name: str, robot, params, solver, q_home, query, path):
+def arm_controller(name: str, robot, params, solver, q_home, query, path, predictor=None, settings=None):
     """The generic path's controller ``name`` (``--controller`` with ``--ee``) on ``robot`` with the distance
-    ``query``; ``path(t) -> (r, dr, ddr)`` along its tip axes (the predictive controller plans along it)."""
+    ``query``; ``path(t) -> (r, dr, ddr)`` along its tip axes (the predictive controller plans along it, with the
+    ``predictor`` and horizon ``settings`` given, else its defaults)."""
     from armsim.controller.generic import GenericController
     from armsim.controller.predictive import PREDICTIVE_CONTROLLERS, GenericPredictiveController
 
     if name in PREDICTIVE_CONTROLLERS:
-        return GenericPredictiveController(robot, params, solver, q_home, path, MujocoLinearizer(robot, query), query)
+        return GenericPredictiveController(robot, params, solver, q_home, path, MujocoLinearizer(robot, query), query,
+                                           settings=settings, predictor=predictor)
     return GenericController(robot, params, solver, q_home, query)

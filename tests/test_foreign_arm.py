@@ -296,8 +296,8 @@ def test_armsim_stress_on_a_foreign_arm(model_file, tmp_path, capsys):
     with imageio.get_reader(out / video["video"]) as reader:
         assert sum(1 for _ in reader) == 61
     assert "collisions" in capsys.readouterr().out
-    assert main(["stress", "--model", str(model_file), "--ee", "tool_center", "--episodes", "2", "--certify",
-                 "--out", str(tmp_path / "other")]) == 2
+    assert main(["stress", "--model", str(model_file), "--ee", "tool_center", "--episodes", "2", "--mode",
+                 "kinematic", "--out", str(tmp_path / "other")]) == 2
     assert not (tmp_path / "other").exists()
 
 
@@ -416,3 +416,40 @@ def test_the_predictive_controller_runs_on_a_foreign_arm_and_its_sweep(model_fil
     assert json.loads((sweep / "summary.json").read_text())["controller"] == "predictive"
     (row,) = list(csv.DictReader(open(sweep / "episodes.csv")))
     assert int(row["joint_limit_violations"]) == 0
+
+
+def test_an_arm_sweep_certifies_its_episodes(model_file, tmp_path):
+    """``--certify`` on the foreign-style arm: every episode with avoidance gets a class in episodes.csv and the
+    summary; the offline planner (predictive, the true future, the exact QP) certifies an episode by a physics run
+    with zero contacts and every joint in its range, whose log it keeps; a rerun reuses the certificates."""
+    import csv
+    import json
+
+    from armsim.sim.cli import main
+    from armsim.sim.stress.any_arm import ArmEpisodeTask, certify_arm_episode
+
+    out = tmp_path / "sweep"
+    args = ["stress", "--model", str(model_file), "--ee", "tool_center", "--episodes", "2", "--duration", "1",
+            "--workers", "2", "--out", str(out), "--solver", "qp", "--quiet", "--videos", "0", "--certify"]
+    assert main(args) == 0
+    rows = list(csv.DictReader(open(out / "episodes.csv")))
+    assert len(rows) == 2 and all(r["certificate"] in ("avoidable", "undetermined") for r in rows)
+    for r in rows:
+        if r["collision"] == "False" and int(r["joint_limit_violations"]) == 0:
+            assert r["certificate"] == "avoidable" and r["certificate_detail"].startswith("own run")
+    c = json.loads((out / "summary.json").read_text())["certification"]
+    assert c["avoidable_episodes"] == sum(r["certificate"] == "avoidable" for r in rows)
+    assert c["collision_episodes"]["unavoidable"] == 0
+    assert (out / json.loads((out / "summary.json").read_text())["certification_figure"]).stat().st_size > 5_000
+    stored = json.loads((out / "certificates.json").read_text())["certificates"]
+    assert set(stored) == {r["episode"] for r in rows if r["collision"] == "True"}
+    assert main([*args, "--resume"]) == 0  # nothing to run or certify again: the same classes
+    assert [r["certificate"] for r in csv.DictReader(open(out / "episodes.csv"))] == [r["certificate"] for r in rows]
+    # The planner itself, on episode 0: a witness with zero contacts and the joints in range, kept on disk.
+    task = ArmEpisodeTask(0, 0, str(model_file), "tool_center", "qp", None, 1.0)
+    result = certify_arm_episode(task, str(tmp_path / "witness"))
+    assert result["certificate"] == "avoidable", result
+    log = np.load(tmp_path / "witness" / "log.npz")
+    assert log["contacts"].sum() == 0 and log["q"].shape == (1001, 6)
+    record = json.loads((tmp_path / "witness" / "certificate.json").read_text())
+    assert record["row"]["joint_limit_violations"] == 0 and record["settings"]["tracking_weight"] == 10.0

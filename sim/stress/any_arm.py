@@ -25,6 +25,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from armsim.controller.predictive import Predictor
 from armsim.sim.generic_run import quaternion
 from armsim.sim.portable import facing_base, tip_circle
 
@@ -32,7 +33,9 @@ KINDS = ("sphere", "capsule", "cylinder", "box", "ellipsoid")
 CLEARANCE = 0.05
 COLUMNS = ("episode", "seed", "avoidance", "n_obstacles", "kinds", "speeds", "collision", "contact_steps",
            "first_contact_time", "min_clearance", "max_tracking_error_after_1s", "joint_limit_violations",
-           "max_servo_error", "wall_time")
+           "max_servo_error", "wall_time", "certificate", "certificate_detail")
+#: The columns before ``--certify`` came to arm sweeps (such a sweep still resumes).
+_OLD_COLUMNS = COLUMNS[:-2]
 
 
 @dataclass(frozen=True)
@@ -92,13 +95,29 @@ def _path(episode: dict):
     return tip_circle(episode["start"], episode["across"], episode["up"], episode["radius"])[0]
 
 
+class ArmTrueFuture(Predictor):
+    """The obstacles' true future on an arm episode, from their motion ``moving(t)``: only the certifier's planner
+    may know it."""
+
+    exact = True
+
+    def __init__(self, moving):
+        self.moving = moving
+
+    def predict(self, t, pos, vel, acc, ahead):
+        return np.array([self.moving(t + float(s))[0] for s in np.asarray(ahead)])
+
+
 def run_arm_episode(task: ArmEpisodeTask) -> dict:
     """Run one episode; its row of :data:`COLUMNS`."""
     return _episode(task)[0]
 
 
-def _episode(task: ArmEpisodeTask):
-    """Run one episode: ``(row, run)``, ``run`` what its video needs (model, robot, log, obstacle poses)."""
+def _episode(task: ArmEpisodeTask, planner: dict | None = None):
+    """Run one episode: ``(row, run)``, ``run`` what its video needs (model, robot, log, obstacle poses).
+    ``planner``: run the certifier's offline planner instead, the predictive controller with these
+    :class:`~controller.predictive.HorizonSettings` knowing the obstacles' true future, at a safety distance of
+    :data:`~sim.stress.certify.PLANNER_CLEARANCE` (surface to surface: just clear of contact)."""
     import warnings
 
     from armsim.controller import Params, make_solver
@@ -161,8 +180,15 @@ def _episode(task: ArmEpisodeTask):
         path = build_path(base_file.content["path"], state.tip())
     params = params.for_controller(task.controller)
     query = MujocoGeomDistance(robot, [f"obstacle{k}" for k in range(len(obstacles))])
+    extra = {}
+    if planner is not None:
+        from armsim.controller.predictive import HorizonSettings
+        from armsim.sim.stress.certify import PLANNER_CLEARANCE
+
+        params = params.replace(safety_distance=PLANNER_CLEARANCE, avoidance=True)
+        extra = {"predictor": ArmTrueFuture(moving), "settings": HorizonSettings(**planner)}
     controller = arm_controller(task.controller, robot, params, make_solver(task.solver, params, task.qp_solver),
-                                home, query, path)
+                                home, query, path, **extra)
     start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -181,6 +207,7 @@ def _episode(task: ArmEpisodeTask):
         "max_tracking_error_after_1s": float(error[log.t >= 1.0].max()) if (log.t >= 1.0).any() else "",
         "joint_limit_violations": int(np.count_nonzero(outside.any(axis=1))),
         "max_servo_error": float(log.servo_error.max()), "wall_time": round(wall, 3),
+        "certificate": "", "certificate_detail": "",
     }
     run = {"model": model, "robot": robot, "log": log, "moving": moving, "geoms": [model.geom(f"obstacle{k}").id
                                                                             for k in range(len(obstacles))]}
@@ -191,13 +218,14 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
               solver: str = "rnn", qp_solver: str | None = None, duration: float = 8.0, force: bool = False,
               progress: bool = True, scenario: str = "", baseline: bool = False, videos: int = 0,
               resume: bool = False, backend: str = "local", address: str | None = None,
-              controller: str = "reactive") -> dict:
+              controller: str = "reactive", certify: bool = False) -> dict:
     """Run ``episodes`` random episodes on the arm of ``model`` ending at ``ee``, in parallel, into ``out``; with
     ``baseline`` each also without the obstacle rows; then the ``videos`` lowest-clearance episodes with avoidance
     again, into ``videos/episode_<i>/video.mp4``. Every finished episode is on disk as it finishes; interrupted,
     the sweep keeps them and ``resume`` runs the rest (with the same options, ``stress.json``). ``backend``:
     ``local`` (a process pool) or ``ray`` (a Ray cluster at ``address``, or a local Ray), as for the paper's arm.
-    ``controller``: as ``--controller`` (:data:`~controller.params.CONTROLLERS`).
+    ``controller``: as ``--controller`` (:data:`~controller.params.CONTROLLERS`). ``certify``: give every episode
+    with avoidance its class (:func:`certify_arm_rows`).
 
     Raises:
         StressInterruptedError: on Ctrl-C or SIGTERM, with the finished episodes kept.
@@ -262,12 +290,24 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
         finally:
             bar.close()
     rows.sort(key=lambda r: (r["episode"], not r["avoidance"]))
+    certification = None
+    if certify:
+        from armsim.sim.stress.certify import certification_figure, certification_summary
+
+        certify_arm_rows(rows, folder, manifest, workers, progress)
+        _write_rows(csv_path, rows)
+        certification = certification_summary([{**r, "error": ""} for r in rows])
     summary = {"model": model, "ee": ee, "episodes": episodes, "seed": seed, "solver": solver, "controller": controller,
                "duration": duration, "safety_distance": safety_distance,
                **_counts([r for r in rows if r["avoidance"]])}
     if baseline:
         summary["without_avoidance"] = _counts([r for r in rows if not r["avoidance"]])
     summary["sweep_seconds"] = time.perf_counter() - start
+    if certification:
+        summary["certification"] = certification
+        (folder / "figures").mkdir(exist_ok=True)
+        summary["certification_figure"] = str(Path(certification_figure(
+            certification, folder / "figures" / "certification.png")).relative_to(folder))
     summary["episodes_run_now"] = len(tasks)
     if videos:
         worst = sorted((r for r in rows if r["avoidance"]), key=lambda r: (r["min_clearance"], r["episode"]))
@@ -311,9 +351,26 @@ def _resumed_rows(folder: Path, manifest: dict) -> list[dict]:
     drop_partial_line(csv_path)
     with csv_path.open(newline="") as handle:
         reader = csv.DictReader(handle)
-        if reader.fieldnames is not None and tuple(reader.fieldnames) != COLUMNS:
+        if reader.fieldnames is not None and tuple(reader.fieldnames) not in (COLUMNS, _OLD_COLUMNS):
             raise StressError(f"{csv_path} has other columns than this version writes; use a new --out")
-        return [{k: _TYPES.get(k, str)(v) for k, v in row.items()} for row in reader]
+        rows = [{**dict.fromkeys(COLUMNS, ""), **{k: _TYPES.get(k, str)(v) for k, v in row.items()}}
+                for row in reader]
+    if reader.fieldnames is not None and tuple(reader.fieldnames) != COLUMNS:
+        _write_rows(csv_path, rows)  # the new columns, before new rows are appended
+    return rows
+
+
+def _write_rows(path: Path, rows: list[dict]) -> None:
+    """``episodes.csv`` with every row, in one replace (a kill leaves the old file or the new one)."""
+    from armsim.sim.output import _write_atomically
+
+    def write(tmp):
+        with open(tmp, "w", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=COLUMNS, lineterminator="\n")
+            writer.writeheader()
+            writer.writerows({k: row.get(k, "") for k in COLUMNS} for row in rows)
+
+    _write_atomically(path, write)
 
 
 def _counts(rows: list[dict]) -> dict:
@@ -334,3 +391,94 @@ def _episode_video(task: ArmEpisodeTask, folder: Path, safety_distance: float) -
     render_arm_run(run["model"], run["robot"].qpos, log.t, log.q, np.array([p[0] for p in poses]), run["geoms"],
                    safety_distance, path, obstacle_quat=np.array([p[3] for p in poses]))
     return {"episode": task.index, "min_clearance": row["min_clearance"], "video": str(path.relative_to(folder.parent))}
+
+
+# ------------------------------------------------------------------------------------------- certification
+
+
+def certify_arm_episode(task: ArmEpisodeTask, folder: str) -> dict:
+    """The class of one arm episode by the offline planner: the predictive controller with the exact QP, knowing
+    the obstacles' true future, tried with each of :data:`~sim.stress.certify.PLANNER_SETTINGS` until its physics
+    run has zero contacts and keeps every joint in its range (``avoidable``; that run's log and settings go to
+    ``folder``), else ``undetermined``. The planar arm's reachability bound has no counterpart here yet, so no
+    arm episode is called unavoidable."""
+    import dataclasses
+
+    from armsim.sim.stress.certify import PLANNER_SETTINGS
+
+    planner_task = dataclasses.replace(task, solver="qp", qp_solver=None, controller="predictive", avoidance=True)
+    best = None
+    for number, changes in enumerate(PLANNER_SETTINGS, 1):
+        row, run = _episode(planner_task, planner=changes)
+        detail = (f"planner try {number} ({json.dumps(changes, sort_keys=True)}): {row['contact_steps']} contact "
+                  f"steps, min clearance {row['min_clearance']:.4f} m, {row['joint_limit_violations']} steps past "
+                  "a joint limit")
+        if row["contact_steps"] == 0 and row["joint_limit_violations"] == 0:
+            out = Path(folder)
+            out.mkdir(parents=True, exist_ok=True)
+            log = run["log"]
+            np.savez_compressed(out / "log.npz", **{k: np.asarray(v) for k, v in vars(log).items()
+                                                     if v is not None and k != "status"})
+            (out / "certificate.json").write_text(json.dumps(
+                {"class": "avoidable", "detail": detail, "settings": changes, "episode": task.index,
+                 "seed": task.seed, "model": task.model, "ee": task.ee, "row": row}, indent=1, default=str) + "\n")
+            return {"episode": task.index, "certificate": "avoidable", "certificate_detail": detail}
+        if best is None or row["contact_steps"] < best[0]:
+            best = (row["contact_steps"], detail)
+    return {"episode": task.index, "certificate": "undetermined", "certificate_detail": best[1]}
+
+
+def _certify_job(job) -> dict:
+    return certify_arm_episode(*job)
+
+
+def certify_arm_rows(rows: list[dict], folder: Path, manifest: dict, workers: int, progress: bool = True) -> None:
+    """Give every row with avoidance its class, in place: ``avoidable`` by its own run (no contact, every joint in
+    its range), else by :func:`certify_arm_episode`, in parallel. ``certificates.json`` keeps them under a
+    fingerprint of the code, the model and the sweep's options, so a rerun or a resume does not redo them."""
+    import hashlib
+
+    from tqdm import tqdm
+
+    from armsim.controller.kernel_cache import source_hash
+    from armsim.sim.output import _write_atomically
+    from armsim.sim.stress.certify import CERTIFICATES_FILE, load_certificates
+    from armsim.sim.workers import completed, process_pool
+
+    digest = hashlib.sha256(source_hash().encode())
+    digest.update(Path(manifest["model"]).read_bytes())
+    digest.update(json.dumps(manifest, sort_keys=True).encode())
+    fingerprint = digest.hexdigest()[:16]
+    store = folder / CERTIFICATES_FILE
+    known = load_certificates(store, fingerprint)
+    pending = []
+    for row in rows:
+        if not row["avoidance"]:
+            continue
+        if not row["collision"]:
+            row["certificate"], row["certificate_detail"] = (
+                ("avoidable", "own run: 0 contact steps in physics, joint limits kept")
+                if row["joint_limit_violations"] == 0 else
+                ("undetermined", "own run: no contact, but a joint past its limit"))
+        else:
+            pending.append(row)
+    todo = [row for row in pending if str(row["episode"]) not in known]
+    if todo:
+        jobs = [(ArmEpisodeTask(manifest["seed"], row["episode"], manifest["model"], manifest["ee"], "qp", None,
+                                manifest["duration"], manifest["scenario"]),
+                 str(folder / "certificates" / f"episode_{row['episode']:05d}")) for row in todo]
+        bar = tqdm(total=len(jobs), unit="episode", desc="certify (any arm)", disable=not progress)
+        try:
+            with process_pool(max(1, min(workers, len(jobs)))) as pool:
+                futures = [pool.submit(_certify_job, job) for job in jobs]
+                for future in completed(pool, futures):
+                    result = future.result()
+                    known[str(result["episode"])] = (result["certificate"], result["certificate_detail"])
+                    text = json.dumps({"fingerprint": fingerprint, "certificates": known}, indent=1,
+                                      sort_keys=True) + "\n"
+                    _write_atomically(store, lambda tmp, text=text: tmp.write_text(text))
+                    bar.update(1)
+        finally:
+            bar.close()
+    for row in pending:
+        row["certificate"], row["certificate_detail"] = known[str(row["episode"])]
