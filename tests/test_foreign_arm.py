@@ -442,7 +442,7 @@ def test_an_arm_sweep_certifies_its_episodes(model_file, tmp_path):
     assert c["collision_episodes"]["unavoidable"] == 0
     assert (out / json.loads((out / "summary.json").read_text())["certification_figure"]).stat().st_size > 5_000
     stored = json.loads((out / "certificates.json").read_text())["certificates"]
-    assert set(stored) == {r["episode"] for r in rows if r["collision"] == "True"}
+    assert set(stored) == {r["episode"] for r in rows if r["collision"] == "True"}  # the planner's, kept
     assert main([*args, "--resume"]) == 0  # nothing to run or certify again: the same classes
     assert [r["certificate"] for r in csv.DictReader(open(out / "episodes.csv"))] == [r["certificate"] for r in rows]
     # The planner itself, on episode 0: a witness with zero contacts and the joints in range, kept on disk.

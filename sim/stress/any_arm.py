@@ -480,5 +480,7 @@ def certify_arm_rows(rows: list[dict], folder: Path, manifest: dict, workers: in
                     bar.update(1)
         finally:
             bar.close()
+    text = json.dumps({"fingerprint": fingerprint, "certificates": known}, indent=1, sort_keys=True) + "\n"
+    _write_atomically(store, lambda tmp: tmp.write_text(text))  # also when no episode needed the planner
     for row in pending:
         row["certificate"], row["certificate_detail"] = known[str(row["episode"])]
