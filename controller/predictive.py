@@ -541,6 +541,24 @@ class _Fixed:
     terminal: np.ndarray  # V_end^T dq: the terminal velocity term's linear part
 
 
+class _PlanCounts:
+    """What both predictive controllers count of their plans and report in the run's summary."""
+
+    def _reset_counts(self) -> None:
+        self.plans = self.plans_failed = self.plans_slack = self.gave_up_steps = 0
+
+    def _count(self, plan: Plan) -> None:
+        self.plans += 1
+        self.plans_failed += not plan.ok
+        self.plans_slack += plan.ok and plan.slack > 1e-4
+
+    def diagnostics(self) -> dict:
+        """Counts for the run's summary: plans made, failed, needing slack; steps following the plan's tip; plans
+        replaced by an escape."""
+        return {"plans": self.plans, "plans_failed": self.plans_failed, "plans_needing_slack": self.plans_slack,
+                "tracking_given_up_steps": self.gave_up_steps, "plan_escapes": self.planner.escapes}
+
+
 def blend_rate(plan: Plan, settings: HorizonSettings, dt: float) -> float:
     """Which way the tracking rows blend until the next plan, per control step: towards the plan's tip while the
     plan leaves the path for safety, back to the path once the plan is on it again, else where they are."""
@@ -553,7 +571,7 @@ def blend_rate(plan: Plan, settings: HorizonSettings, dt: float) -> float:
     return 0.0
 
 
-class PredictiveController(Controller):
+class PredictiveController(_PlanCounts, Controller):
     """The one-step QP at 1 kHz, following a plan over a horizon (see the module's description).
 
     Args:
@@ -580,10 +598,7 @@ class PredictiveController(Controller):
         self.steps = 0
         self.blend = 0.0  # 0: the 1 kHz loop tracks the path; 1: it follows the plan's tip
         self.plan: Plan | None = None
-        self.plans = 0
-        self.plans_failed = 0
-        self.plans_slack = 0
-        self.gave_up_steps = 0
+        self._reset_counts()
         self._blend_rate = 0.0
         # rows: the tracking rows' r, dr, ddr (first 2 columns), then the 1 kHz objective's target acceleration
         self._follow = np.zeros((4, max(self.chain.n, 2)))
@@ -595,9 +610,7 @@ class PredictiveController(Controller):
             centres = self.predictor.predict(t, pos, vel, acc, self.planner.ahead)
             now = np.asarray(pos, dtype=float).reshape(-1, 2)
             self.plan = self.planner.plan(t, q, dq, centres, self.predictor.exact, now)
-            self.plans += 1
-            self.plans_failed += not self.plan.ok
-            self.plans_slack += self.plan.ok and self.plan.slack > 1e-4
+            self._count(self.plan)
             self._blend_rate = blend_rate(self.plan, s, self.params.dt)
         plan = self.plan
         self.blend = min(1.0, max(0.0, self.blend + self._blend_rate))
@@ -616,13 +629,6 @@ class PredictiveController(Controller):
         self.solver.solve_into(ws)
         self.steps += 1
         return crossed
-
-    def diagnostics(self) -> dict:
-        """Counts for the run's summary: plans made, failed, needing slack; steps following the plan's tip; plans
-        replaced by an escape."""
-        return {"plans": self.plans, "plans_failed": self.plans_failed, "plans_needing_slack": self.plans_slack,
-                "tracking_given_up_steps": self.gave_up_steps, "plan_escapes": self.planner.escapes}
-
 
 #: Controllers that plan over a horizon (they need the path, and may take a predictor).
 PREDICTIVE_CONTROLLERS = ("predictive",)
@@ -674,7 +680,7 @@ class FollowPlanTerm:
         stack.objective(H, -H[0, 0] * self.target)
 
 
-class GenericPredictiveController:
+class GenericPredictiveController(_PlanCounts):
     """The predictive controller on any :class:`~controller.robot.Robot`: the plan of :class:`HorizonPlanner` with
     the robot's own kinematics (a :class:`Linearizer`) and limits, followed by the generic one-step QP
     (:class:`~controller.generic.GenericController` with :class:`FollowPlanTerm` for its objective); the same
@@ -719,7 +725,7 @@ class GenericPredictiveController:
         self.planner.reset()
         self.steps, self.blend, self._blend_rate = 0, 0.0, 0.0
         self.plan: Plan | None = None
-        self.plans = self.plans_failed = self.plans_slack = self.gave_up_steps = 0
+        self._reset_counts()
 
     def step(self, q, dq, r, dr, ddr, centres, vel, acc):
         """As :meth:`~controller.generic.GenericController.step`, following the plan."""
@@ -733,9 +739,7 @@ class GenericPredictiveController:
             predicted = self.predictor.predict(t, now, np.asarray(vel, dtype=float).reshape(-1, dim),
                                                np.asarray(acc, dtype=float).reshape(-1, dim), self.planner.ahead)
             self.plan = self.planner.plan(t, q, dq, predicted, self.predictor.exact, now)
-            self.plans += 1
-            self.plans_failed += not self.plan.ok
-            self.plans_slack += self.plan.ok and self.plan.slack > 1e-4
+            self._count(self.plan)
             self._blend_rate = blend_rate(self.plan, s, self.params.dt)
         q_p, dq_p, a_p = self.plan.state(t)
         self.blend = min(1.0, max(0.0, self.blend + self._blend_rate))
@@ -752,8 +756,3 @@ class GenericPredictiveController:
         self.follow.target = a_p + kp * (q_p - q) + kd * (dq_p - dq)
         self.steps += 1
         return self.inner.step(q, dq, r, dr, ddr, centres, vel, acc)
-
-    def diagnostics(self) -> dict:
-        """As :meth:`PredictiveController.diagnostics`."""
-        return {"plans": self.plans, "plans_failed": self.plans_failed, "plans_needing_slack": self.plans_slack,
-                "tracking_given_up_steps": self.gave_up_steps, "plan_escapes": self.planner.escapes}
