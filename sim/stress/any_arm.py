@@ -438,49 +438,28 @@ def certify_arm_rows(rows: list[dict], folder: Path, manifest: dict, workers: in
     fingerprint of the code, the model and the sweep's options, so a rerun or a resume does not redo them."""
     import hashlib
 
-    from tqdm import tqdm
-
     from armsim.controller.kernel_cache import source_hash
-    from armsim.sim.output import _write_atomically
-    from armsim.sim.stress.certify import CERTIFICATES_FILE, load_certificates
-    from armsim.sim.workers import completed, process_pool
+    from armsim.sim.stress.certify import CERTIFICATES_FILE, certify_in_pool, load_certificates, own_run_certificate
 
     digest = hashlib.sha256(source_hash().encode())
     digest.update(Path(manifest["model"]).read_bytes())
     digest.update(json.dumps(manifest, sort_keys=True).encode())
     fingerprint = digest.hexdigest()[:16]
-    store = folder / CERTIFICATES_FILE
-    known = load_certificates(store, fingerprint)
+    known = load_certificates(folder / CERTIFICATES_FILE, fingerprint)
     pending = []
     for row in rows:
         if not row["avoidance"]:
             continue
-        if not row["collision"]:
-            row["certificate"], row["certificate_detail"] = (
-                ("avoidable", "own run: 0 contact steps in physics, joint limits kept")
-                if row["joint_limit_violations"] == 0 else
-                ("undetermined", "own run: no contact, but a joint past its limit"))
+        own = own_run_certificate({**row, "error": ""})
+        if own is not None:
+            row["certificate"], row["certificate_detail"] = own
         else:
             pending.append(row)
     todo = [row for row in pending if str(row["episode"]) not in known]
-    if todo:
-        jobs = [(ArmEpisodeTask(manifest["seed"], row["episode"], manifest["model"], manifest["ee"], "qp", None,
-                                manifest["duration"], manifest["scenario"]),
-                 str(folder / "certificates" / f"episode_{row['episode']:05d}")) for row in todo]
-        bar = tqdm(total=len(jobs), unit="episode", desc="certify (any arm)", disable=not progress)
-        try:
-            with process_pool(max(1, min(workers, len(jobs)))) as pool:
-                futures = [pool.submit(_certify_job, job) for job in jobs]
-                for future in completed(pool, futures):
-                    result = future.result()
-                    known[str(result["episode"])] = (result["certificate"], result["certificate_detail"])
-                    text = json.dumps({"fingerprint": fingerprint, "certificates": known}, indent=1,
-                                      sort_keys=True) + "\n"
-                    _write_atomically(store, lambda tmp, text=text: tmp.write_text(text))
-                    bar.update(1)
-        finally:
-            bar.close()
-    text = json.dumps({"fingerprint": fingerprint, "certificates": known}, indent=1, sort_keys=True) + "\n"
-    _write_atomically(store, lambda tmp: tmp.write_text(text))  # also when no episode needed the planner
+    jobs = [(ArmEpisodeTask(manifest["seed"], row["episode"], manifest["model"], manifest["ee"], "qp", None,
+                            manifest["duration"], manifest["scenario"]),
+             str(folder / "certificates" / f"episode_{row['episode']:05d}")) for row in todo]
+    certify_in_pool(_certify_job, jobs, folder / CERTIFICATES_FILE, fingerprint, known, workers,
+                    "certify (any arm)", progress)
     for row in pending:
         row["certificate"], row["certificate_detail"] = known[str(row["episode"])]

@@ -282,10 +282,7 @@ def certify_rows(rows: list[dict], out: Path, seed: int, config: StressConfig, w
     """Give every row with avoidance its class (``certificate``, ``certificate_detail``); the collision episodes
     are certified in parallel, each once (``certificates.json`` in the sweep folder keeps them, under the
     :func:`certificate_fingerprint` they hold for)."""
-    from tqdm import tqdm
 
-    from armsim.sim.output import _write_atomically
-    from armsim.sim.workers import completed, process_pool
 
     store = out / CERTIFICATES_FILE
     fingerprint = certificate_fingerprint(seed, config)
@@ -300,23 +297,40 @@ def certify_rows(rows: list[dict], out: Path, seed: int, config: StressConfig, w
     todo = [CertifyTask(seed, int(row["episode"]), config,
                         str(out / "certificates" / f"episode_{int(row['episode']):05d}"))
             for row in pending if str(int(row["episode"])) not in known]
-    if todo:
-        bar = tqdm(total=len(todo), unit="episode", desc="certify", disable=not progress)
-        try:
-            with process_pool(min(workers, len(todo))) as pool:
-                futures = [pool.submit(certify_episode, task) for task in todo]
-                for future in completed(pool, futures):
-                    result = future.result()
-                    known[str(result["episode"])] = (result["certificate"], result["certificate_detail"])
-                    text = json.dumps({"fingerprint": fingerprint, "certificates": known}, indent=1,
-                                      sort_keys=True) + "\n"
-                    _write_atomically(store, lambda tmp, text=text: tmp.write_text(text))
-                    bar.update(1)
-        finally:
-            bar.close()
+    certify_in_pool(certify_episode, todo, store, fingerprint, known, workers, "certify", progress)
     for row in pending:
         row["certificate"], row["certificate_detail"] = known[str(int(row["episode"]))]
     return rows
+
+
+def certify_in_pool(function, jobs: list, store: Path, fingerprint: str, known: dict, workers: int, desc: str,
+                    progress: bool = True) -> None:
+    """Run ``function(job)`` (a dict with ``episode``, ``certificate``, ``certificate_detail``) for every job in a
+    process pool, with progress; each result goes into ``known`` and ``store`` (under ``fingerprint``) as it comes,
+    so an interrupted certification keeps what it found. ``store`` is written even when there is nothing to run."""
+    from tqdm import tqdm
+
+    from armsim.sim.output import _write_atomically
+    from armsim.sim.workers import completed, process_pool
+
+    def save() -> None:
+        text = json.dumps({"fingerprint": fingerprint, "certificates": known}, indent=1, sort_keys=True) + "\n"
+        _write_atomically(store, lambda tmp: tmp.write_text(text))
+
+    if jobs:
+        bar = tqdm(total=len(jobs), unit="episode", desc=desc, disable=not progress)
+        try:
+            with process_pool(max(1, min(workers, len(jobs)))) as pool:
+                futures = [pool.submit(function, job) for job in jobs]
+                for future in completed(pool, futures):
+                    result = future.result()
+                    known[str(result["episode"])] = (result["certificate"], result["certificate_detail"])
+                    save()
+                    bar.update(1)
+        finally:
+            bar.close()
+    else:
+        save()
 
 
 def certification_summary(rows: list[dict]) -> dict | None:
