@@ -26,11 +26,92 @@ def cross(a, b):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _point_motion(motion, x):  # pragma: no cover - compiled
-    """(velocity, acceleration) of the material point at ``x``."""
-    r = x - motion[0]
-    w = motion[3]
-    return motion[1] + cross(w, r), motion[2] + cross(motion[4], r) + cross(w, cross(w, r))
+def _rotate_back_into(rot, v0, v1, v2, out):  # pragma: no cover - compiled
+    """``out = rot.T @ (v0, v1, v2)`` for a 3x3 rotation, without a BLAS call or an allocation."""
+    for i in range(3):
+        out[i] = rot[0, i] * v0 + rot[1, i] * v1 + rot[2, i] * v2
+
+
+@njit(cache=True)
+def symmetric_lstsq(S, b, rcond):  # pragma: no cover - compiled
+    """``np.linalg.lstsq(S, b, rcond)[0]`` for a small symmetric ``S`` (k, k): see :func:`symmetric_lstsq_into`."""
+    k = b.size
+    x = np.zeros(k)
+    symmetric_lstsq_into(S, b, k, rcond, np.zeros((k, k)), np.zeros((k, k)), x)
+    return x
+
+
+@njit(cache=True)
+def symmetric_lstsq_into(S, b, k, rcond, a, v, x):  # pragma: no cover - compiled
+    """The minimum-norm least-squares solution of ``S[:k, :k] x = b[:k]`` for a symmetric ``S``, as
+    ``np.linalg.lstsq(S, b, rcond)`` gives it, into ``x[:k]``; ``a`` and ``v`` are (>= k, >= k) scratch. By
+    Jacobi's eigenvalue method: the singular values of a symmetric matrix are its eigenvalues' magnitudes, and
+    those below ``rcond`` times the largest are dropped, as lstsq drops them. The features' parameters are few (k
+    <= 6), and such tiny systems cost far less this way than through LAPACK."""
+    for i in range(k):
+        x[i] = 0.0
+        for j in range(k):
+            a[i, j] = S[i, j]
+            v[i, j] = 1.0 if i == j else 0.0
+    for _ in range(60):
+        off, scale = 0.0, 0.0
+        for i in range(k):
+            scale += a[i, i] * a[i, i]
+            for j in range(i + 1, k):
+                off += a[i, j] * a[i, j]
+        if off <= 1e-32 * scale or off == 0.0:
+            break
+        for i in range(k):
+            for j in range(i + 1, k):
+                if a[i, j] == 0.0:
+                    continue
+                theta = (a[j, j] - a[i, i]) / (2.0 * a[i, j])
+                t = (1.0 if theta >= 0.0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                s = t * c
+                for m in range(k):  # a <- a J (columns i, j)
+                    ami, amj = a[m, i], a[m, j]
+                    a[m, i], a[m, j] = c * ami - s * amj, s * ami + c * amj
+                for m in range(k):  # a <- J^T a (rows i, j)
+                    aim, ajm = a[i, m], a[j, m]
+                    a[i, m], a[j, m] = c * aim - s * ajm, s * aim + c * ajm
+                for m in range(k):
+                    vmi, vmj = v[m, i], v[m, j]
+                    v[m, i], v[m, j] = c * vmi - s * vmj, s * vmi + c * vmj
+    largest = 0.0
+    for i in range(k):
+        largest = max(largest, abs(a[i, i]))
+    for i in range(k):
+        if largest == 0.0 or abs(a[i, i]) <= rcond * largest:
+            continue
+        proj = 0.0
+        for m in range(k):
+            proj += v[m, i] * b[m]
+        proj /= a[i, i]
+        for m in range(k):
+            x[m] += proj * v[m, i]
+
+
+#: The length of :func:`pair_rates`' scratch array (:func:`pair_scratch`).
+SCRATCH_SIZE = 246
+
+
+def pair_scratch() -> np.ndarray:
+    """A scratch array for :func:`pair_rates` (reuse one across pairs and steps)."""
+    return np.zeros(SCRATCH_SIZE)
+
+
+@njit(cache=True)
+def _point_motion(motion, x0, x1, x2):  # pragma: no cover - compiled
+    """(velocity, acceleration) of the material point at ``(x0, x1, x2)``, as six scalars."""
+    r0, r1, r2 = x0 - motion[0, 0], x1 - motion[0, 1], x2 - motion[0, 2]
+    w0, w1, w2 = motion[3, 0], motion[3, 1], motion[3, 2]
+    e0, e1, e2 = motion[4, 0], motion[4, 1], motion[4, 2]
+    c0, c1, c2 = w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0  # omega x r
+    return (motion[1, 0] + c0, motion[1, 1] + c1, motion[1, 2] + c2,
+            motion[2, 0] + e1 * r2 - e2 * r1 + w1 * c2 - w2 * c1,
+            motion[2, 1] + e2 * r0 - e0 * r2 + w2 * c0 - w0 * c2,
+            motion[2, 2] + e0 * r1 - e1 * r0 + w0 * c1 - w1 * c0)
 
 
 @njit(cache=True)
@@ -87,56 +168,76 @@ def _feature(kind, size, p, d1, d2):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def pair_rates(kind_a, size_a, pos_a, rot_a, kind_b, size_b, pos_b, rot_b, surface_a, surface_b, motion_a,
-               motion_b, sliding, out):  # pragma: no cover - compiled
+               motion_b, sliding, out, scratch):  # pragma: no cover - compiled
     """One pair: writes ``out`` (14,) = ``distance, rate, drift, sliding correction, normal (3), core point of a
-    (3), core point of b (3), status`` (status 0, or 1 where the surfaces touch: no rates)."""
-    gap = surface_a - surface_b
-    surface = np.sqrt(gap @ gap)
-    out[:] = 0.0
+    (3), core point of b (3), status`` (status 0, or 1 where the surfaces touch: no rates). ``scratch``: from
+    :func:`pair_scratch`, the sliding correction's working arrays (no allocation per pair)."""
+    # Scalar arithmetic throughout the common part: the 1 ms loop calls this for every pair, and small arrays'
+    # allocations cost more than the arithmetic.
+    for i in range(14):
+        out[i] = 0.0
+    g0, g1, g2 = surface_a[0] - surface_b[0], surface_a[1] - surface_b[1], surface_a[2] - surface_b[2]
+    surface = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
     if surface <= 0.0:
         out[13] = 1.0
         return
-    n = gap / surface
+    n0, n1, n2 = g0 / surface, g1 / surface, g2 / surface
     rho_a = size_a[0] if kind_a == SPHERE or kind_a == CAPSULE else 0.0
     rho_b = size_b[0] if kind_b == SPHERE or kind_b == CAPSULE else 0.0
-    core_a, core_b = surface_a + rho_a * n, surface_b - rho_b * n
-    between = core_a - core_b
-    f = np.sqrt(between @ between)
-    va, aa = _point_motion(motion_a, core_a)
-    vb, ab = _point_motion(motion_b, core_b)
-    dv = va - vb
-    rate = n @ dv
-    across = dv - rate * n
-    f_tt = n @ (aa - ab) + (across @ across) / f
+    a0, a1, a2 = surface_a[0] + rho_a * n0, surface_a[1] + rho_a * n1, surface_a[2] + rho_a * n2
+    b0, b1, b2 = surface_b[0] - rho_b * n0, surface_b[1] - rho_b * n1, surface_b[2] - rho_b * n2
+    f = np.sqrt((a0 - b0) ** 2 + (a1 - b1) ** 2 + (a2 - b2) ** 2)
+    va0, va1, va2, aa0, aa1, aa2 = _point_motion(motion_a, a0, a1, a2)
+    vb0, vb1, vb2, ab0, ab1, ab2 = _point_motion(motion_b, b0, b1, b2)
+    dv0, dv1, dv2 = va0 - vb0, va1 - vb1, va2 - vb2
+    rate = n0 * dv0 + n1 * dv1 + n2 * dv2
+    x0, x1, x2 = dv0 - rate * n0, dv1 - rate * n1, dv2 - rate * n2
+    f_tt = n0 * (aa0 - ab0) + n1 * (aa1 - ab1) + n2 * (aa2 - ab2) + (x0 * x0 + x1 * x1 + x2 * x2) / f
+    out[4], out[5], out[6] = n0, n1, n2
+    out[7], out[8], out[9] = a0, a1, a2
+    out[10], out[11], out[12] = b0, b1, b2
     correction = 0.0
     if sliding:
-        da1, da2 = np.zeros((3, 3)), np.zeros((3, 3, 3))
-        db1, db2 = np.zeros((3, 3)), np.zeros((3, 3, 3))
-        ka = _feature(kind_a, size_a, rot_a.T @ (core_a - pos_a), da1, da2)
-        kb = _feature(kind_b, size_b, rot_b.T @ (core_b - pos_b), db1, db2)
+        da1, da2 = scratch[0:9].reshape(3, 3), scratch[9:36].reshape(3, 3, 3)
+        db1, db2 = scratch[36:45].reshape(3, 3), scratch[45:72].reshape(3, 3, 3)
+        local_a, local_b, na, nb = scratch[234:237], scratch[237:240], scratch[240:243], scratch[243:246]
+        _rotate_back_into(rot_a, a0 - pos_a[0], a1 - pos_a[1], a2 - pos_a[2], local_a)
+        _rotate_back_into(rot_b, b0 - pos_b[0], b1 - pos_b[1], b2 - pos_b[2], local_b)
+        ka = _feature(kind_a, size_a, local_a, da1, da2)
+        kb = _feature(kind_b, size_b, local_b, db1, db2)
         k = ka + kb
         if k > 0:
-            ds = np.zeros((3, k))
-            dts = np.zeros((3, k))
-            wa, wb = rot_a @ da1, rot_b @ db1
-            for j in range(ka):
-                ds[:, j] = wa[:, j]
-                dts[:, j] = cross(motion_a[3], wa[:, j])
-            for j in range(kb):
-                ds[:, ka + j] = -wb[:, j]
-                dts[:, ka + j] = -cross(motion_b[3], wb[:, j])
-            nds = n @ ds
-            f_ts = n @ dts + (across @ ds) / f
-            f_ss = (ds.T @ ds - np.outer(nds, nds)) / f
-            na, nb = rot_a.T @ n, rot_b.T @ n
+            # ds: the core points' derivatives by the features' parameters (a's, then b's negated), world frame;
+            # dts: their rates as the bodies turn. (k <= 6: a box's inside point has 3 free parameters.)
+            ds, dts = scratch[72:90].reshape(3, 6), scratch[90:108].reshape(3, 6)
+            nds, f_ts, f_ss = scratch[108:114], scratch[114:120], scratch[120:156].reshape(6, 6)
+            w_a, w_b = motion_a[3], motion_b[3]
+            for j in range(k):
+                rot, d1, w, sign, col = (rot_a, da1, w_a, 1.0, j) if j < ka else (rot_b, db1, w_b, -1.0, j - ka)
+                for i in range(3):
+                    ds[i, j] = sign * (rot[i, 0] * d1[0, col] + rot[i, 1] * d1[1, col] + rot[i, 2] * d1[2, col])
+                dts[0, j] = w[1] * ds[2, j] - w[2] * ds[1, j]
+                dts[1, j] = w[2] * ds[0, j] - w[0] * ds[2, j]
+                dts[2, j] = w[0] * ds[1, j] - w[1] * ds[0, j]
+            for j in range(k):
+                nds[j] = n0 * ds[0, j] + n1 * ds[1, j] + n2 * ds[2, j]
+                f_ts[j] = (n0 * dts[0, j] + n1 * dts[1, j] + n2 * dts[2, j]
+                           + (x0 * ds[0, j] + x1 * ds[1, j] + x2 * ds[2, j]) / f)
+            for i in range(k):
+                for j in range(k):
+                    s_ij = ds[0, i] * ds[0, j] + ds[1, i] * ds[1, j] + ds[2, i] * ds[2, j]
+                    f_ss[i, j] = (s_ij - nds[i] * nds[j]) / f
+            _rotate_back_into(rot_a, n0, n1, n2, na)
+            _rotate_back_into(rot_b, n0, n1, n2, nb)
             for i in range(ka):
                 for j in range(ka):
                     f_ss[i, j] += na[0] * da2[0, i, j] + na[1] * da2[1, i, j] + na[2] * da2[2, i, j]
             for i in range(kb):
                 for j in range(kb):
                     f_ss[ka + i, ka + j] -= nb[0] * db2[0, i, j] + nb[1] * db2[1, i, j] + nb[2] * db2[2, i, j]
-            correction = f_ts @ np.linalg.lstsq(f_ss, f_ts, 1e-10)[0]
+            x = scratch[228:234]
+            symmetric_lstsq_into(f_ss, f_ts, k, 1e-10, scratch[156:192].reshape(6, 6),
+                                 scratch[192:228].reshape(6, 6), x)
+            for j in range(k):
+                correction += f_ts[j] * x[j]
     out[0], out[1], out[2], out[3] = surface, rate, f_tt - correction, correction
-    out[4:7] = n
-    out[7:10] = core_a
-    out[10:13] = core_b

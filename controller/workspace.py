@@ -49,7 +49,9 @@ def parameter_vector(params: Params) -> np.ndarray:
 
 
 class StepWorkspace:
-    """Every array one control step reads or writes, allocated once for ``n`` joints and ``n_obstacles``.
+    """Every array one control step reads or writes, allocated once for ``n`` joints and ``n_obstacles``, with
+    ``tracking`` rows (2 for the paper's arm, 3 for a tip in 3D) and ``links`` collision links (default one per
+    joint, the paper's arm).
 
     Attributes:
         qp: the step's :class:`~controller.problem.QP`, whose arrays are views of this workspace (``G``, ``h`` have
@@ -59,12 +61,13 @@ class StepWorkspace:
         x: (n,) the solver's joint accelerations [rad/s^2].
         result: (6,) the solver's verdict, :data:`RESULT_FIELDS` (status code of :data:`STATUS_CODES`, flags as
             0/1, residuals [m/s^2]).
-        ee: (2,) tip position [m]; lam, point, distance, normal: the nearest points (see
+        ee: (tracking,) tip position [m]; lam, point, distance, normal: the nearest points (see
             :class:`~controller.geometry.NearestPoints`).
     """
 
-    def __init__(self, n: int, n_obstacles: int, avoidance: bool):
-        m, r = 2, (n * n_obstacles if avoidance and n_obstacles else 0)
+    def __init__(self, n: int, n_obstacles: int, avoidance: bool, tracking: int = 2, links: int | None = None):
+        links = n if links is None else links
+        m, r = tracking, (links * n_obstacles if avoidance and n_obstacles else 0)
         self.n, self.n_obstacles, self.avoid = n, n_obstacles, r > 0
         self.H = np.zeros((n, n))
         self.c = np.zeros(n)
@@ -81,11 +84,12 @@ class StepWorkspace:
         self.sense[n + r:] = 5  # the tracking rows are equalities
         self.x = np.zeros(n)
         self.result = np.zeros(len(RESULT_FIELDS))
-        self.ee = np.zeros(2)
-        self.lam = np.zeros((n, n_obstacles))
-        self.point = np.zeros((n, n_obstacles, 2))
-        self.distance = np.zeros((n, n_obstacles))
-        self.normal = np.zeros((n, n_obstacles, 2))
+        self.ee = np.zeros(m)
+        # The paper's arm's nearest points (its compiled step writes them; a 3D arm's step keeps its own).
+        self.lam = np.zeros((links, n_obstacles))
+        self.point = np.zeros((links, n_obstacles, 2))
+        self.distance = np.zeros((links, n_obstacles))
+        self.normal = np.zeros((links, n_obstacles, 2))
         self.qp = QP(H=self.H, c=self.c, A=self.A, b=self.b, G=self.G, h=self.h, lo=self.lo, hi=self.hi)
 
     def near(self) -> NearestPoints:

@@ -9,8 +9,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from armsim.controller.generic import GenericController
+from armsim.sim import mjc
 
 
 @dataclass
@@ -138,13 +140,54 @@ def obstacles_scene(path, obstacles):
     return spec.compile()
 
 
-def run_physics(controller: GenericController, model, path, obstacles, duration: float) -> PhysicsLog:
+def spun(times, spin, orientation) -> np.ndarray:
+    """(N, K, 4): each obstacle's quaternion at ``times`` (N,) [s], turned from ``orientation`` (K, 4) at the
+    constant world-frame ``spin`` (K, 3) [rad/s] (``quaternion(spin t) * orientation``), vectorised."""
+    times = np.asarray(times, dtype=float).reshape(-1, 1, 1)
+    spin, base = np.asarray(spin, dtype=float).reshape(1, -1, 3), np.asarray(orientation, dtype=float).reshape(1, -1, 4)
+    rate = np.linalg.norm(spin, axis=-1, keepdims=True)  # (1, K, 1)
+    axis = np.where(rate > 0, spin / np.where(rate > 0, rate, 1.0), np.array([1.0, 0.0, 0.0]))
+    half = 0.5 * rate * times  # (N, K, 1)
+    w, v = np.cos(half), np.sin(half) * axis  # the turn so far, (N, K, 1) and (N, K, 3)
+    b0, bv = base[..., :1], base[..., 1:]
+    out = np.empty(np.broadcast_shapes(w.shape[:-1], base.shape[:-1]) + (4,))
+    out[..., :1] = w * b0 - np.sum(v * bv, axis=-1, keepdims=True)
+    out[..., 1:] = w * bv + b0 * v + np.cross(v, bv)
+    return out
+
+
+def timeline(path, obstacles, times, table=None):
+    """The run's inputs at every control step, computed before the loop: ``(r, dr, ddr)`` (N, m) of ``path``
+    (its ``trajectory(times)`` where it has one) and the obstacles' ``(centres, vel, acc, quats, spins)``, (N, K,
+    3) and (N, K, 4), (N, K, 3) (quats and spins None where ``obstacles`` gives neither), from ``table(times)``
+    where given, else from ``obstacles(t)`` at each time. The controller still sees only each step's row."""
+    trajectory = getattr(path, "trajectory", None)
+    if trajectory is not None:
+        r, dr, ddr = (np.asarray(x, dtype=float) for x in trajectory(times))
+    else:
+        rows = [path(float(t)) for t in times]
+        r, dr, ddr = (np.array([row[i] for row in rows], dtype=float) for i in range(3))
+    if table is not None:
+        moving = tuple(None if x is None else np.asarray(x, dtype=float) for x in table(times))
+    else:
+        rows = [obstacles(float(t)) for t in times]
+        moving = tuple(np.array([np.asarray(row[i], dtype=float) for row in rows]) if len(rows[0]) > i else None
+                       for i in range(5))
+    return (r, dr, ddr), moving
+
+
+def run_physics(controller: GenericController, model, path, obstacles, duration: float, table=None) -> PhysicsLog:
     """Run ``duration`` [s] with MuJoCo in the loop: every 1 ms control step reads the arm's measured ``q, dq``,
     integrates the command into the servo references ``(q_ref, dq_ref)``, moves the mocap obstacles and steps
     physics. ``obstacles(t)`` gives ``(centres, vel, acc)`` (K, 3), or for spinning obstacles also their
-    orientations (K, 4) and angular velocities (K, 3). ``model`` is the compiled scene with obstacle geoms named
-    ``obstacle<k>`` on mocap bodies
-    (:func:`spheres_scene`); ``controller.robot`` is a :class:`~sim.mujoco_robot.MujocoRobot` of it.
+    orientations (K, 4) and angular velocities (K, 3); ``table(times)``, where given, gives the same for all the
+    run's times at once (see :func:`timeline`). ``model`` is the compiled scene with obstacle geoms named
+    ``obstacle<k>`` on mocap bodies (:func:`spheres_scene`); ``controller.robot`` is a
+    :class:`~sim.mujoco_robot.MujocoRobot` of it.
+
+    Each step is MuJoCo's first half-step (positions, velocities, collisions: the contacts counted), the controller,
+    then the second half-step with the new servo references (``mj_step1``, ``mj_step2``), and ``mj_step`` for any
+    further physics sub-steps; with the RK4 integrator, which cannot be split, ``mj_forward`` then ``mj_step``.
     """
     import mujoco
 
@@ -155,6 +198,7 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
     if substeps < 1 or abs(substeps * model.opt.timestep - dt) > 1e-12:
         raise InvalidParameterError(f"the model's timestep {model.opt.timestep:g} s does not divide the control "
                                     f"step {dt:g} s")
+    split = model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4
     data = mujoco.MjData(model)
     data.qpos[:] = model.qpos0
     data.qpos[robot.qpos] = controller.q_home
@@ -174,20 +218,34 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
     axes = list(robot.tip_axes)
     fromto = np.zeros(6)
     query = controller.query
+    turning = hasattr(query, "orientation")
+    (r_all, dr_all, ddr_all), (pos_all, vel_all, acc_all, quat_all, spin_all) = timeline(path, obstacles, log.t,
+                                                                                          table)
+    K = len(mocap)
+    pos_all, vel_all, acc_all = (x.reshape(steps, K, 3) for x in (pos_all, vel_all, acc_all))
+    log.tip_des[:] = r_all
+    if hasattr(controller, "step_into"):  # the compiled step (sim/mujoco_step.py): the loop's compiled calls
+        _compiled_loop(controller, model, data, log, (r_all, dr_all, ddr_all),
+                       (pos_all, vel_all, acc_all, quat_all, spin_all), mocap, position, velocity, link_geoms,
+                       obstacle_geoms, split, substeps)
+        return log
+    mocap_pos, mocap_quat, qpos, qvel, ctrl = data.mocap_pos, data.mocap_quat, data.qpos, data.qvel, data.ctrl
     for k in range(steps):
-        t = k * dt
-        centres, vel, acc = _obstacles_now(controller, obstacles, t)
+        centres, vel, acc = pos_all[k], vel_all[k], acc_all[k]
+        if turning and quat_all is not None:
+            query.orientation, query.spin = quat_all[k], spin_all[k]
         for i, body in enumerate(mocap):
-            data.mocap_pos[body] = centres[i]
-            if hasattr(query, "orientation"):
-                data.mocap_quat[body] = query.orientation[i]
-        mujoco.mj_forward(model, data)
-        q, dq = data.qpos[robot.qpos].copy(), data.qvel[robot.dofs].copy()
-        r, dr, ddr = path(t)
-        ddq, result, _, pairs = controller.step(q, dq, r, dr, ddr, centres, vel, acc)
+            mocap_pos[body] = centres[i]
+            if turning:
+                mocap_quat[body] = query.orientation[i]
+        if split:
+            mujoco.mj_step1(model, data)
+        else:
+            mujoco.mj_forward(model, data)
+        q, dq = qpos[robot.qpos], qvel[robot.dofs]
+        ddq, result, _, pairs = controller.step(q, dq, r_all[k], dr_all[k], ddr_all[k], centres, vel, acc)
         log.q[k], log.dq[k] = q, dq
         log.tip[k] = controller.state.tip()[axes]
-        log.tip_des[k] = r
         log.servo_error[k] = float(np.abs(q - q_ref).max())
         if pairs is not None:
             i = int(np.argmin(pairs.distance))
@@ -197,15 +255,114 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
             log.mj_distance[k] = mujoco.mj_geomDistance(model, data, int(robot.link_geoms[link]),
                                                         int(obstacle_geoms[obstacle]), 10.0, fromto)
         if data.ncon:
-            pair = data.contact.geom[:data.ncon]  # (ncon, 2)
-            on_link, on_obstacle = np.isin(pair, link_geoms), np.isin(pair, obstacle_geoms)
-            log.contacts[k] = int(np.count_nonzero((on_link[:, 0] & on_obstacle[:, 1])
-                                                   | (on_obstacle[:, 0] & on_link[:, 1])))
+            log.contacts[k] = _arm_obstacle_contacts(data, link_geoms, obstacle_geoms)
         log.status.append(result.status)
         q_ref = q_ref + dq_ref * dt + 0.5 * ddq * dt * dt
         dq_ref = dq_ref + ddq * dt
-        data.ctrl[position] = q_ref
-        data.ctrl[velocity] = dq_ref
-        for _ in range(substeps):
+        ctrl[position] = q_ref
+        ctrl[velocity] = dq_ref
+        if split:
+            mujoco.mj_step2(model, data)
+        for _ in range(substeps - 1 if split else substeps):
             mujoco.mj_step(model, data)
     return log
+
+
+def _arm_obstacle_contacts(data, link_geoms, obstacle_geoms) -> int:
+    """How many of MuJoCo's contacts now are between a link geom and an obstacle geom."""
+    pair = data.contact.geom[:data.ncon]  # (ncon, 2)
+    on_link, on_obstacle = np.isin(pair, link_geoms), np.isin(pair, obstacle_geoms)
+    return int(np.count_nonzero((on_link[:, 0] & on_obstacle[:, 1]) | (on_obstacle[:, 0] & on_link[:, 1])))
+
+
+def _compiled_loop(controller, model, data, log: PhysicsLog, path_rows, obstacle_rows, mocap, position, velocity,
+                   link_geoms, obstacle_geoms, split: bool, substeps: int) -> None:
+    """:func:`run_physics`'s loop for a controller with the compiled ``step_into``
+    (:class:`~sim.mujoco_step.CompiledArmController`): the same steps and log, each step three compiled calls
+    (MuJoCo's first half-step and the measurement; the controller; the log row, the servo references and the
+    second half-step) around the controller's solve."""
+    import mujoco
+
+    from armsim.controller.flags import STATUS, STATUS_CODES
+
+    robot, query, ws, dt = controller.robot, controller.query, controller.ws, controller.params.dt
+    steps, n, K = log.t.size, robot.n, len(mocap)
+    pos, vel, acc, quats, spins = obstacle_rows
+    if quats is None:  # obstacles that do not turn: the query's orientations throughout
+        quats = np.broadcast_to(query.orientation, (steps, K, 4))
+        spins = np.broadcast_to(query.spin, (steps, K, 3))
+    target = np.ascontiguousarray(np.stack(path_rows, axis=1), dtype=float)  # (N, 3, m)
+    motion = np.ascontiguousarray(np.stack([pos, vel, acc, np.reshape(spins, (steps, K, 3))], axis=1),
+                                  dtype=float)  # (N, 4, K, 3)
+    quats = np.ascontiguousarray(np.reshape(quats, (steps, K, 4)), dtype=float)
+    index = np.stack([robot.qpos, robot.dofs]).astype(np.int64)
+    mocap = np.asarray(mocap, dtype=np.int64)
+    position, velocity = np.asarray(position, dtype=np.int64), np.asarray(velocity, dtype=np.int64)
+    functions, (model_address, data_address) = mjc.FUNCTIONS, mjc.addresses(model, data)
+    q, dq = np.zeros(n), np.zeros(n)
+    q_ref, dq_ref = controller.q_home.copy(), np.zeros(n)
+    codes = np.zeros(steps, dtype=np.int64)
+    fromto = np.zeros(6)
+    out, pairs, result, ee = controller.pair_out, query._pairs, ws.result, ws.ee
+    mocap_pos, mocap_quat, qpos, qvel, ctrl = data.mocap_pos, data.mocap_quat, data.qpos, data.qvel, data.ctrl
+    extra = substeps - 1 if split else substeps
+    for k in range(steps):
+        _sense(functions, model_address, data_address, split, mocap_pos, mocap_quat, mocap, motion[k, 0], quats[k],
+               qpos, qvel, index, q, dq)
+        controller.step_into(q, dq, target[k], motion[k], quats[k])
+        if data.ncon:
+            log.contacts[k] = _arm_obstacle_contacts(data, link_geoms, obstacle_geoms)
+        _record_and_actuate(functions, model_address, data_address, split, k, q, dq, q_ref, dq_ref, ws.x, dt, ee,
+                            result[STATUS], ws.avoid, out, pairs, fromto, ctrl, position, velocity, log.q, log.dq,
+                            log.tip, log.servo_error, codes, log.min_distance, log.nearest_link, log.mj_distance)
+        for _ in range(extra):
+            mujoco.mj_step(model, data)
+    log.status = [STATUS_CODES[int(c)] for c in codes]
+
+
+@njit(cache=True)
+def _sense(functions, model, data, split, mocap_pos, mocap_quat, mocap, centres, quats, qpos, qvel, index, q,
+           dq):  # pragma: no cover - compiled
+    """The obstacles' poses into their mocap bodies, MuJoCo's first half-step (``mj_forward`` where the
+    integrator cannot be split), and the arm's measured ``q, dq`` into the outs."""
+    for k in range(mocap.size):
+        for a in range(3):
+            mocap_pos[mocap[k], a] = centres[k, a]
+        for a in range(4):
+            mocap_quat[mocap[k], a] = quats[k, a]
+    mjc.call(functions[mjc.STEP1 if split else mjc.FORWARD], model, data)
+    for i in range(q.size):
+        q[i] = qpos[index[0, i]]
+        dq[i] = qvel[index[1, i]]
+
+
+@njit(cache=True)
+def _record_and_actuate(functions, model, data, split, k, q, dq, q_ref, dq_ref, ddq, dt, ee, status, avoid, out,
+                        pairs, fromto, ctrl, position, velocity, log_q, log_dq, log_tip, servo_error, codes,
+                        min_distance, nearest_link, mj_distance):  # pragma: no cover - compiled
+    """Step ``k``'s log row (the nearest pair's distance, and MuJoCo's ``mj_geomDistance`` of it); then the servo
+    references integrate ``ddq`` over ``dt`` into the servos, and MuJoCo's second half-step where split."""
+    error = 0.0
+    for i in range(q.size):
+        log_q[k, i], log_dq[k, i] = q[i], dq[i]
+        error = max(error, abs(q[i] - q_ref[i]))
+    servo_error[k] = error
+    for a in range(ee.size):
+        log_tip[k, a] = ee[a]
+    codes[k] = int(status)
+    if avoid:
+        best = 0
+        for p in range(1, out.shape[0]):
+            if out[p, 0] < out[best, 0]:
+                best = p
+        min_distance[k] = out[best, 0]
+        nearest_link[k] = pairs[best, 2]
+        mj_distance[k] = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, np.int32(pairs[best, 0]),
+                                           np.int32(pairs[best, 1]), 10.0, fromto.ctypes.data)
+    for i in range(q.size):
+        q_ref[i] = q_ref[i] + dq_ref[i] * dt + 0.5 * ddq[i] * dt * dt
+        dq_ref[i] = dq_ref[i] + ddq[i] * dt
+        ctrl[position[i]] = q_ref[i]
+        ctrl[velocity[i]] = dq_ref[i]
+    if split:
+        mjc.call(functions[mjc.STEP2], model, data)

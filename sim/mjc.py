@@ -35,14 +35,17 @@ def _library_path() -> Path:
 _LIB = ctypes.CDLL(str(_library_path()))
 
 #: Indices into :data:`FUNCTIONS`.
-STEP1, STEP2, KINEMATICS, COLLISION, GEOM_DISTANCE = range(5)
+STEP1, STEP2, KINEMATICS, COLLISION, GEOM_DISTANCE, COM_POS, COM_VEL, JAC, JAC_DOT, FORWARD = range(10)
 
-#: Addresses of ``mj_step1``, ``mj_step2``, ``mj_kinematics``, ``mj_collision`` (each ``void f(const mjModel*,
-#: mjData*)``) and ``mj_geomDistance`` (``mjtNum f(const mjModel*, const mjData*, int geom1, int geom2, mjtNum
-#: distmax, mjtNum fromto[6])``) in this process. The kernels take them as an argument (never as compile-time
-#: constants), so that their compiled code can be cached across processes.
+#: Addresses of ``mj_step1``, ``mj_step2``, ``mj_kinematics``, ``mj_collision``, ``mj_comPos``, ``mj_comVel``,
+#: ``mj_forward`` (each ``void f(const mjModel*, mjData*)``), ``mj_geomDistance`` (``mjtNum f(const mjModel*,
+#: const mjData*, int geom1, int geom2, mjtNum distmax, mjtNum fromto[6])``), ``mj_jac`` and ``mj_jacDot`` (``void
+#: f(const mjModel*, const mjData*, mjtNum* jacp, mjtNum* jacr, const mjtNum point[3], int body)``) in this process,
+#: in the order of the indices above. The kernels take them as an argument (never as compile-time constants), so
+#: that their compiled code can be cached across processes.
 FUNCTIONS = np.array([address(_LIB, name) for name in (
-    "mj_step1", "mj_step2", "mj_kinematics", "mj_collision", "mj_geomDistance")], dtype=np.int64)
+    "mj_step1", "mj_step2", "mj_kinematics", "mj_collision", "mj_geomDistance", "mj_comPos", "mj_comVel", "mj_jac",
+    "mj_jacDot", "mj_forward")], dtype=np.int64)
 
 
 def addresses(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int]:
@@ -67,3 +70,17 @@ def geom_distance(typingctx, function, model, data, geom1, geom2, distmax, fromt
 
     return types.float64(types.int64, types.int64, types.int64, types.int32, types.int32, types.float64,
                          types.int64), codegen
+
+
+@intrinsic
+def jacobian(typingctx, function, model, data, jacp, jacr, point, body):  # pragma: no cover
+    """In compiled code: ``mj_jac`` or ``mj_jacDot`` (``function``) of the point at the address ``point`` (3
+    doubles) on ``body``, into the (3, nv) row-major arrays at the addresses ``jacp`` and ``jacr``."""
+    def codegen(context, builder, signature, args):
+        kind = ir.FunctionType(ir.VoidType(), [POINTER, POINTER, POINTER, POINTER, POINTER, ir.IntType(32)])
+        target = builder.inttoptr(args[0], kind.as_pointer())
+        builder.call(target, [builder.inttoptr(value, POINTER) for value in args[1:6]] + [args[6]])
+        return context.get_dummy_value()
+
+    return types.void(types.int64, types.int64, types.int64, types.int64, types.int64, types.int64,
+                      types.int32), codegen

@@ -14,7 +14,7 @@ from numba import njit
 
 from armsim.controller.distance import DistanceQuery, Pairs
 from armsim.controller.errors import InvalidParameterError
-from armsim.controller.surface_kernel import cross, pair_rates
+from armsim.controller.surface_kernel import SCRATCH_SIZE, pair_rates
 from armsim.controller.surfaces import KINDS, Primitive
 from armsim.sim import mjc
 from armsim.sim.mujoco_robot import MujocoRobot, MujocoRobotState
@@ -109,15 +109,19 @@ def _pair_rows(function, model, data, pairs, geom_type, geom_size, geom_xpos, ge
     """Every pair ``(link geom, obstacle geom, link, obstacle)`` of ``pairs``: ``mj_geomDistance``, then
     :func:`~controller.surface_kernel.pair_rates` into ``out`` (P, 14), and ``n^T J`` of the link's nearest point
     into ``rows`` (P, n)."""
-    fromto = np.zeros(6)
+    fromto, scratch = np.zeros(6), np.zeros(SCRATCH_SIZE)
     L = jo.shape[0]
     for p in range(pairs.shape[0]):
         ga, gb, link, k = pairs[p, 0], pairs[p, 1], pairs[p, 2], pairs[p, 3]
         distance = mjc.geom_distance(function, model, data, np.int32(ga), np.int32(gb), 10.0, fromto.ctypes.data)
         pair_rates(KIND_INDEX[geom_type[ga]], geom_size[ga], geom_xpos[ga], geom_xmat[ga].reshape(3, 3),
                    KIND_INDEX[geom_type[gb]], geom_size[gb], geom_xpos[gb], geom_xmat[gb].reshape(3, 3),
-                   fromto[:3].copy(), fromto[3:].copy(), motions[link], motions[L + k], distance < detection,
-                   out[p])
-        normal = out[p, 4:7]
+                   fromto[:3], fromto[3:], motions[link], motions[L + k], distance < detection,
+                   out[p], scratch)
+        n0, n1, n2 = out[p, 4], out[p, 5], out[p, 6]
         # n^T (J_o - [r]x J_w) = n^T J_o + (r x n)^T J_w, r from the body's origin to the nearest point
-        rows[p] = normal @ jo[link] + cross(out[p, 7:10] - motions[link, 0], normal) @ jw[link]
+        r0, r1, r2 = out[p, 7] - motions[link, 0, 0], out[p, 8] - motions[link, 0, 1], out[p, 9] - motions[link, 0, 2]
+        c0, c1, c2 = r1 * n2 - r2 * n1, r2 * n0 - r0 * n2, r0 * n1 - r1 * n0
+        for i in range(rows.shape[1]):
+            rows[p, i] = (n0 * jo[link, 0, i] + n1 * jo[link, 1, i] + n2 * jo[link, 2, i]
+                          + c0 * jw[link, 0, i] + c1 * jw[link, 1, i] + c2 * jw[link, 2, i])

@@ -62,14 +62,22 @@ class MujocoLinearizer(Linearizer):
                              np.array(gradient))
 
 
-def arm_controller(name: str, robot, params, solver, q_home, query, path, predictor=None, settings=None):
+def arm_controller(name: str, robot, params, solver, q_home, query, path, predictor=None, settings=None,
+                   compiled: bool = True):
     """The generic path's controller ``name`` (``--controller`` with ``--ee``) on ``robot`` with the distance
     ``query``; ``path(t) -> (r, dr, ddr)`` along its tip axes (the predictive controller plans along it, with the
-    ``predictor`` and horizon ``settings`` given, else its defaults)."""
+    ``predictor`` and horizon ``settings`` given, else its defaults). The one-step controllers with MuJoCo's
+    geom-pair distance build their QP in one compiled call (:class:`~sim.mujoco_step.CompiledArmController`) unless
+    ``compiled`` is False (the numpy :class:`~controller.generic.GenericController`, the same QP)."""
     from armsim.controller.generic import GenericController
     from armsim.controller.predictive import PREDICTIVE_CONTROLLERS, GenericPredictiveController
+    from armsim.sim.mujoco_distance import MujocoGeomDistance
 
     if name in PREDICTIVE_CONTROLLERS:
         return GenericPredictiveController(robot, params, solver, q_home, path, MujocoLinearizer(robot, query), query,
                                            settings=settings, predictor=predictor)
+    if compiled and isinstance(query, MujocoGeomDistance):
+        from armsim.sim.mujoco_step import CompiledArmController
+
+        return CompiledArmController(robot, params, solver, q_home, query)
     return GenericController(robot, params, solver, q_home, query)

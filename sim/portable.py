@@ -87,6 +87,18 @@ class ObstaclePlan:
             return self.motion.state(t)
         return self.start + t * self.velocity, np.asarray(self.velocity, dtype=float), np.zeros(3)
 
+    def track(self, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`state` at every time of ``times`` (N,): each (N, 3)."""
+        times = np.asarray(times, dtype=float)
+        if self.motion is None:
+            velocity = np.broadcast_to(np.asarray(self.velocity, dtype=float), (times.size, 3))
+            return self.start + times[:, None] * velocity, velocity.copy(), np.zeros((times.size, 3))
+        trajectory = getattr(self.motion, "trajectory", None)
+        if trajectory is not None:
+            return tuple(np.asarray(x, dtype=float).reshape(times.size, 3) for x in trajectory(times))
+        rows = [self.motion.state(float(t)) for t in times]
+        return tuple(np.array([row[i] for row in rows], dtype=float) for i in range(3))
+
     def quaternion(self, t: float) -> np.ndarray:
         turn = np.zeros(4)
         mujoco.mju_mulQuat(turn, quaternion(self.spin * t), np.asarray(self.orientation, dtype=float))
@@ -117,6 +129,19 @@ class Portable:
     @property
     def sphere_velocity(self) -> np.ndarray:
         return self.plans[0].velocity
+
+    def timeline(self, times):
+        """:meth:`obstacles` at every time of ``times`` (N,), vectorised: (N, K, 3) three times, (N, K, 4), (N, K,
+        3)."""
+        from armsim.sim.generic_run import spun
+
+        times = np.asarray(times, dtype=float)
+        tracks = [p.track(times) for p in self.plans]
+        pos, vel, acc = (np.stack([track[i] for track in tracks], axis=1).reshape(times.size, -1, 3)
+                         for i in range(3))
+        spins = np.array([p.spin for p in self.plans], dtype=float).reshape(-1, 3)
+        quats = spun(times, spins, np.array([p.orientation for p in self.plans], dtype=float).reshape(-1, 4))
+        return pos, vel, acc, quats, np.broadcast_to(spins, (times.size,) + spins.shape).copy()
 
     def obstacles(self, t: float):
         """``(centres, vel, acc, orientations, spins)``: (K, 3), (K, 3), (K, 3), (K, 4), (K, 3)."""
@@ -342,7 +367,7 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
     mode, avoidance = options.mode, params.avoidance
     start = time.perf_counter()
     if mode == "physics":
-        log = run_physics(generic, arm.model, scenario.path, scenario.obstacles, length)
+        log = run_physics(generic, arm.model, scenario.path, scenario.obstacles, length, table=scenario.timeline)
     else:
         log = run_kinematic(generic, scenario.path, scenario.obstacles, length)
     wall = time.perf_counter() - start
@@ -350,9 +375,9 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
     after = log.t >= 1.0
     outside = (log.q < robot.limits.lower) | (log.q > robot.limits.upper)
     arrays = {k: np.asarray(v) for k, v in vars(log).items() if v is not None and k != "status"}
-    poses = [scenario.obstacles(t) for t in log.t]
-    arrays["obstacle_pos"] = np.array([pose[0] for pose in poses]).reshape(log.t.size, -1, 3)  # (N, K, 3)
-    arrays["obstacle_quat"] = np.array([pose[3] for pose in poses]).reshape(log.t.size, -1, 4)  # (N, K, 4)
+    poses = scenario.timeline(log.t)
+    arrays["obstacle_pos"] = poses[0].reshape(log.t.size, -1, 3)  # (N, K, 3)
+    arrays["obstacle_quat"] = poses[3].reshape(log.t.size, -1, 4)  # (N, K, 4)
     summary = {
         "scenario": scenario.name, "description": scenario.description or PORTABLE.get(scenario.name, ""),
         "model": str(Path(model_path).resolve()), "ee": arm.ee,

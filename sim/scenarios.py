@@ -200,8 +200,14 @@ class CirclePath(_FromTrajectory):
 
     def trajectory(self, times):
         """Positions, velocities, accelerations, each (N, dim), at ``times`` (N,) [s]."""
-        rows = [self(float(t)) for t in np.atleast_1d(np.asarray(times, dtype=float))]
-        return tuple(np.array([row[i] for row in rows]) for i in range(3))
+        u, v = _plane(self.axes, len(self.centre))
+        angle = self.angular_speed * np.atleast_1d(np.asarray(times, dtype=float))[:, None]
+        if self.phase != 0.0:
+            angle = angle + self.phase
+        c, s, radius, w = np.cos(angle), np.sin(angle), self.radius, self.angular_speed
+        out = c * u + s * v
+        return (np.asarray(self.centre, dtype=float) + radius * out, radius * w * (-s * u + c * v),
+                -radius * w * w * out)
 
 
 @dataclass(frozen=True)

@@ -104,7 +104,7 @@ def test_predicted_second_derivative_equals_mujocos_finite_difference(kinds):
 def _assert_compiled_agrees(prims, motions, ends, rates):
     """The compiled twin (controller/surface_kernel.py) gives the same distance, rates and points, with and
     without the sliding correction."""
-    from armsim.controller.surface_kernel import pair_rates
+    from armsim.controller.surface_kernel import pair_rates, pair_scratch
     from armsim.controller.surfaces import KINDS
 
     for sliding in (True, False):
@@ -112,7 +112,7 @@ def _assert_compiled_agrees(prims, motions, ends, rates):
         a, b = prims
         pair_rates(KINDS.index(a.kind), np.array(a.size, dtype=float), a.position, a.rotation, KINDS.index(b.kind),
                    np.array(b.size, dtype=float), b.position, b.rotation, ends[:3].copy(), ends[3:].copy(),
-                   motions[0], motions[1], sliding, out)
+                   motions[0], motions[1], sliding, out, pair_scratch())
         ref = rates if sliding else distance_rates(a, b, ends[:3], ends[3:], rigid_motion(*motions[0]),
                                                    rigid_motion(*motions[1]), sliding=False)
         np.testing.assert_allclose(out[:4], [ref.distance, ref.rate, ref.drift, ref.sliding], rtol=1e-9, atol=1e-9)

@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 
 from armsim.controller.predictive import Predictor
-from armsim.sim.generic_run import quaternion
+from armsim.sim.generic_run import quaternion, spun
 from armsim.sim.portable import facing_base, tip_circle
 
 KINDS = ("sphere", "capsule", "cylinder", "box", "ellipsoid")
@@ -171,6 +171,13 @@ def _episode(task: ArmEpisodeTask, planner: dict | None = None):
             mujoco.mju_mulQuat(quats[k], quaternion(spin[k] * t), base_quats[k])
         return starts + t * velocity, velocity, np.zeros_like(velocity), quats, spin
 
+    def table(times):  # moving(t) at every time, vectorised (run_physics's inputs)
+        times = np.asarray(times, dtype=float)
+        N = times.size
+        return (starts + times[:, None, None] * velocity, np.broadcast_to(velocity, (N,) + velocity.shape).copy(),
+                np.zeros((N,) + velocity.shape), spun(times, spin, np.array(base_quats, dtype=float)),
+                np.broadcast_to(spin, (N,) + spin.shape).copy())
+
     params, path = Params(safety_distance=CLEARANCE, avoidance=task.avoidance), _path(episode)
     if base_file is not None:  # the file's parameters, its arm's limits and its path from this start pose
         from armsim.sim.scenario_file import build_path
@@ -192,7 +199,7 @@ def _episode(task: ArmEpisodeTask, planner: dict | None = None):
     start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        log = run_physics(controller, model, path, moving, task.duration)
+        log = run_physics(controller, model, path, moving, task.duration, table=table)
     wall = time.perf_counter() - start
     error = np.linalg.norm(log.tip - log.tip_des, axis=1)
     touched = np.flatnonzero(log.contacts > 0)
@@ -209,7 +216,7 @@ def _episode(task: ArmEpisodeTask, planner: dict | None = None):
         "max_servo_error": float(log.servo_error.max()), "wall_time": round(wall, 3),
         "certificate": "", "certificate_detail": "",
     }
-    run = {"model": model, "robot": robot, "log": log, "moving": moving, "geoms": [model.geom(f"obstacle{k}").id
+    run = {"model": model, "robot": robot, "log": log, "table": table, "geoms": [model.geom(f"obstacle{k}").id
                                                                             for k in range(len(obstacles))]}
     return row, run
 
@@ -385,11 +392,11 @@ def _episode_video(task: ArmEpisodeTask, folder: Path, safety_distance: float) -
     from armsim.sim.render.arm_video import render_arm_run
 
     row, run = _episode(task)
-    log, moving = run["log"], run["moving"]
-    poses = [moving(t) for t in log.t]
+    log = run["log"]
+    poses = run["table"](log.t)
     path = folder / f"episode_{task.index:05d}" / "video.mp4"
-    render_arm_run(run["model"], run["robot"].qpos, log.t, log.q, np.array([p[0] for p in poses]), run["geoms"],
-                   safety_distance, path, obstacle_quat=np.array([p[3] for p in poses]))
+    render_arm_run(run["model"], run["robot"].qpos, log.t, log.q, poses[0], run["geoms"], safety_distance, path,
+                   obstacle_quat=poses[3])
     return {"episode": task.index, "min_clearance": row["min_clearance"], "video": str(path.relative_to(folder.parent))}
 
 

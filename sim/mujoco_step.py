@@ -1,0 +1,243 @@
+"""The generic path's compiled step on a MuJoCo arm: the one-step controller of :mod:`controller.generic` with
+:class:`~sim.mujoco_robot.MujocoRobot` kinematics and :class:`~sim.mujoco_distance.MujocoGeomDistance` pairs, built
+in one compiled call into a :class:`~controller.workspace.StepWorkspace`, then solved in place by the solver's
+``solve_into`` (the network and DAQP have compiled paths there).
+
+It computes what :func:`~controller.generic.build_generic_qp` does with :data:`~controller.generic.DEFAULT_TERMS`,
+calling the same MuJoCo functions from compiled code (:mod:`sim.mjc`): ``mj_kinematics``, ``mj_comPos``,
+``mj_comVel``, then ``mj_jac`` and ``mj_jacDot`` once per body, ``mj_geomDistance`` once per pair. The numpy path
+stays the reference, and any term list other than the default takes it; ``tests/test_compiled_arm_step.py`` checks
+that both build the same QP. A MuJoCo arm's reactive and paper controllers use this one
+(:func:`~sim.mujoco_plan.arm_controller`, ``compiled=False`` for the numpy one).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from armsim.controller.distance import Pairs
+from armsim.controller.errors import InvalidParameterError
+from armsim.controller.generic import DEFAULT_TERMS, GenericController
+from armsim.controller.solvers.base import SolverResult
+from armsim.controller.surface_kernel import cross
+from armsim.controller.terms.bicriteria import _objective
+from armsim.controller.terms.joint_bounds import _joint_bounds
+from armsim.controller.terms.obstacle import brake_early
+from armsim.controller.workspace import (
+    ANGLE_DAMPING,
+    BETA,
+    BRAKEABLE,
+    BRAKING_BAND,
+    BRAKING_GAIN,
+    D1,
+    DT,
+    GAMMA,
+    K1,
+    K2,
+    KAPPA1,
+    KAPPA2,
+    SAFETY_DISTANCE,
+    SLIDING,
+    VARTHETA,
+    VIABLE,
+    W1,
+    W2,
+    StepWorkspace,
+    parameter_vector,
+    stack_constraints,
+)
+from armsim.sim import mjc
+from armsim.sim.mujoco_distance import MujocoGeomDistance, _name, _pair_rows
+from armsim.sim.mujoco_robot import MujocoRobot, MujocoRobotState
+
+
+class CompiledArmController(GenericController):
+    """:class:`~controller.generic.GenericController` with the default terms, MuJoCo kinematics and the geom-pair
+    distance, its step built by one compiled kernel. ``step`` returns what the numpy controller's does; its ``qp``
+    is the workspace's (valid until the next step)."""
+
+    def __init__(self, robot: MujocoRobot, params, solver, q_home, query: MujocoGeomDistance):
+        super().__init__(robot, params, solver, q_home, query, DEFAULT_TERMS)
+        m, d = robot.model, robot.data
+        K, L, n = len(query.geoms), robot.n_links, robot.n
+        self.ws = ws = StepWorkspace(n, K, params.avoidance, tracking=len(robot.tip_axes), links=L)
+        # One frame per body: every link's body, then the end effector's.
+        bodies = list(dict.fromkeys([int(b) for b in robot.link_bodies] + [int(robot.ee_body)]))
+        F = len(bodies)
+        self._out, self._rows = np.zeros((L * K, 14)), np.zeros((L * K, n))
+        self._link_of_pair, self._obstacle_of_pair = np.repeat(np.arange(L), K), np.tile(np.arange(K), L)
+        limits = robot.limits
+        # Everything the kernel reads or writes but the step's inputs, in its order. MjData's arrays are views of
+        # its buffers, which stay where they are for the data's life; fetching them once saves the bindings' calls.
+        # (Every argument costs numba's dispatcher a type check per call: the few dozen here are a large part of the
+        # step, hence the grouping into a few arrays.)
+        self._fixed = (
+            mjc.FUNCTIONS, *mjc.addresses(m, d), d.qpos, d.qvel, m.qpos0,
+            np.stack([robot.qpos, robot.dofs]).astype(np.int64), d.mocap_pos, d.mocap_quat,
+            np.array(query.mocap, dtype=np.int64), d.xpos, d.site_xpos, np.array(bodies, dtype=np.int32),
+            int(robot.ee_site), bodies.index(int(robot.ee_body)),
+            np.array([bodies.index(int(b)) for b in robot.link_bodies], dtype=np.int64),
+            np.zeros((2, 3, m.nv)), np.zeros((F, 4, 3)), np.zeros((F, 2, 3, n)),
+            np.array(robot.tip_axes, dtype=np.int64), self.q_home,
+            np.ascontiguousarray(np.stack([limits.lower, limits.upper, limits.velocity, limits.acceleration]),
+                                 dtype=float),
+            parameter_vector(params), bool(ws.avoid), query._pairs, m.geom_type, m.geom_size, d.geom_xpos,
+            d.geom_xmat, query.detection, np.zeros((L + K, 5, 3)), np.zeros((L, 3, n)), np.zeros((L, 3, n)),
+            self._out, self._rows, np.zeros(L * K),
+            ws.H, ws.c, ws.A, ws.b, ws.G, ws.h, ws.lo, ws.hi, ws.rows, ws.upper, ws.lower, ws.ee)
+        self.bounds_crossed = False
+
+    def step_into(self, q, dq, target, motion, orientation) -> None:
+        """The loop's fast path: the step's QP built and solved in :attr:`ws` (command ``ws.x``, verdict
+        ``ws.result``, tip ``ws.ee``); every pair's distance, rates and nearest points in :attr:`pair_out` (P, 14),
+        as :func:`~controller.surface_kernel.pair_rates` gives them. ``q, dq`` (n,) float arrays; ``target`` (3,
+        m): ``r, dr, ddr`` along the tip axes; ``motion`` (4, K, 3): the obstacles' centres [m], velocities [m/s],
+        accelerations [m/s^2] and angular velocities [rad/s]; ``orientation`` (K, 4) their quaternions."""
+        crossed, touching = _arm_step(q, dq, target, motion, orientation, *self._fixed)
+        if touching >= 0:
+            m, bad = self.robot.model, self.query._pairs[touching]
+            raise InvalidParameterError(f"link geom {_name(m, int(bad[0]))!r} touches obstacle geom "
+                                        f"{_name(m, int(bad[1]))!r}: no distance rates")
+        self.bounds_crossed = bool(crossed)
+        self.solver.solve_into(self.ws)
+
+    @property
+    def pair_out(self) -> np.ndarray:
+        return self._out
+
+    def step(self, q, dq, r, dr, ddr, centres, vel, acc):
+        """(ddq, result, qp, pairs), as :meth:`GenericController.step`."""
+        robot, query, ws = self.robot, self.query, self.ws
+        q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
+        if q.shape != (robot.n,) or dq.shape != (robot.n,):
+            raise InvalidParameterError(f"q and dq must have shape ({robot.n},); got {q.shape} and {dq.shape}")
+        motion = np.array((centres, vel, acc, query.spin), dtype=float).reshape(4, -1, 3)
+        if motion.shape[1] != len(query.geoms):
+            raise InvalidParameterError(f"{motion.shape[1]} obstacle centres for {len(query.geoms)} obstacle geoms")
+        self.step_into(q, dq, np.array((r, dr, ddr), dtype=float), motion,
+                       np.ascontiguousarray(query.orientation, dtype=float))
+        self.state = MujocoRobotState(robot, q, dq)  # the kernel left MuJoCo's data at this state
+        pairs = None
+        if ws.avoid:
+            out = self._out
+            pairs = Pairs(link=self._link_of_pair, obstacle=self._obstacle_of_pair, distance=out[:, 0].copy(),
+                          point=out[:, 7:10].copy(), normal=out[:, 4:7].copy(), rate=out[:, 1].copy(),
+                          drift=out[:, 2].copy(), sliding=out[:, 3].copy(), row=self._rows.copy())
+        ddq = ws.x.copy()
+        return ddq, SolverResult.from_flags(ddq, ws.result), ws.qp, pairs
+
+
+@njit(cache=True)
+def _arm_step(q, dq, target, motion, orientation, functions, model, data, qpos, qvel, qpos0, index, mocap_pos,
+              mocap_quat, mocap, xpos, site_xpos, bodies, ee_site, tip_frame, link_frame, jac, frames, frame_jac, axes,
+              q_home, limits, p, avoid, pairs, geom_type, geom_size, geom_xpos, geom_xmat, detection, motions, link_jo,
+              link_jw, out, pair_rows, rate, H, c, A, b, G, h, lo, hi, rows, upper, lower,
+              tip_out):  # pragma: no cover - compiled
+    """One step's QP in place (see the module's description).
+
+    Inputs: ``q, dq`` (n,); ``target`` (3, m): ``r, dr, ddr`` along the tip axes; ``motion`` (4, K, 3): the obstacles'
+    centres, velocities, accelerations and angular velocities; ``orientation`` (K, 4) their quaternions. ``index``
+    (2, n): each joint's qpos and dof address; ``frames`` (F, 4, 3): each body's origin, origin acceleration at
+    ``ddq = 0``, angular acceleration and angular velocity; ``frame_jac`` (F, 2, 3, n): its origin's and its angular
+    Jacobian; ``limits`` (4, n): lower and upper angle, speed and acceleration limits; ``p``:
+    :func:`~controller.workspace.parameter_vector`. Returns ``(crossed, touching)``: whether a joint's bounds crossed
+    and were resolved, and the first pair whose geoms touch (-1: none)."""
+    n = q.size
+    # The state: the model's reference pose with the arm at (q, dq) and the obstacles where they are now.
+    for i in range(qpos.size):
+        qpos[i] = qpos0[i]
+    for i in range(qvel.size):
+        qvel[i] = 0.0
+    for i in range(n):
+        qpos[index[0, i]] = q[i]
+        qvel[index[1, i]] = dq[i]
+    for k in range(mocap.size):
+        for a in range(3):
+            mocap_pos[mocap[k], a] = motion[0, k, a]
+        for a in range(4):
+            mocap_quat[mocap[k], a] = orientation[k, a]
+    mjc.call(functions[mjc.KINEMATICS], model, data)
+    mjc.call(functions[mjc.COM_POS], model, data)
+    mjc.call(functions[mjc.COM_VEL], model, data)
+    # Each body's motion: its origin, Jacobians, and accelerations at ddq = 0.
+    jacp, jacr = jac[0], jac[1]
+    for f in range(bodies.size):
+        body = bodies[f]
+        for a in range(3):
+            frames[f, 0, a] = xpos[body, a]
+        origin = frames[f, 0]
+        mjc.jacobian(functions[mjc.JAC], model, data, jacp.ctypes.data, jacr.ctypes.data, origin.ctypes.data, body)
+        for a in range(3):
+            for i in range(n):
+                frame_jac[f, 0, a, i] = jacp[a, index[1, i]]
+                frame_jac[f, 1, a, i] = jacr[a, index[1, i]]
+        mjc.jacobian(functions[mjc.JAC_DOT], model, data, jacp.ctypes.data, jacr.ctypes.data, origin.ctypes.data,
+                     body)
+        for a in range(3):
+            s_acc, s_alpha, s_w = 0.0, 0.0, 0.0
+            for i in range(n):
+                s_acc += jacp[a, index[1, i]] * dq[i]
+                s_alpha += jacr[a, index[1, i]] * dq[i]
+                s_w += frame_jac[f, 1, a, i] * dq[i]
+            frames[f, 1, a], frames[f, 2, a], frames[f, 3, a] = s_acc, s_alpha, s_w
+    # Tracking: J ddq = ddr - Jdot dq - beta (J dq - dr) - gamma (x - r) along the tip axes, with the tip's
+    # J = J_o - [arm]x J_w and Jdot dq = a_o + alpha x arm + w x (w x arm), arm from the body's origin to the tip.
+    f = tip_frame
+    t0, t1, t2 = ((site_xpos[ee_site, 0], site_xpos[ee_site, 1], site_xpos[ee_site, 2]) if ee_site >= 0 else
+                  (xpos[bodies[f], 0], xpos[bodies[f], 1], xpos[bodies[f], 2]))
+    tip = np.array([t0, t1, t2])
+    arm = tip - frames[f, 0]
+    w, alpha = frames[f, 3], frames[f, 2]
+    jdot_dq = frames[f, 1] + cross(alpha, arm) + cross(w, cross(w, arm))
+    jo, jw = frame_jac[f, 0], frame_jac[f, 1]
+    for row in range(axes.size):
+        ax = axes[row]
+        u, v = (ax + 1) % 3, (ax + 2) % 3
+        speed = 0.0
+        for i in range(n):
+            # (J_o - [arm]x J_w)[ax, i] = J_o[ax, i] + (J_w[:, i] x arm)[ax]
+            A[row, i] = jo[ax, i] + jw[u, i] * arm[v] - jw[v, i] * arm[u]
+            speed += A[row, i] * dq[i]
+        tip_out[row] = tip[ax]
+        b[row] = (target[2, row] - jdot_dq[ax] - p[BETA] * (speed - target[1, row])
+                  - p[GAMMA] * (tip[ax] - target[0, row]))
+    # Joint limits as acceleration bounds, then the objective.
+    low, high, crossed = _joint_bounds(q, dq, limits[0], limits[1], limits[2], limits[3], p[KAPPA1], p[KAPPA2],
+                                       p[VARTHETA], p[ANGLE_DAMPING], p[VIABLE] > 0.5, p[DT])
+    lo[:] = low
+    hi[:] = high
+    _objective(q, q_home, p[W1], p[W2], p[D1], H, c)
+    touching = -1
+    if avoid:
+        L, K = link_frame.size, mocap.size
+        for link in range(L):
+            f = link_frame[link]
+            for a in range(3):
+                v = 0.0
+                for i in range(n):
+                    link_jo[link, a, i] = frame_jac[f, 0, a, i]
+                    link_jw[link, a, i] = frame_jac[f, 1, a, i]
+                    v += frame_jac[f, 0, a, i] * dq[i]
+                motions[link, 0, a], motions[link, 1, a], motions[link, 2, a] = frames[f, 0, a], v, frames[f, 1, a]
+                motions[link, 3, a], motions[link, 4, a] = frames[f, 3, a], frames[f, 2, a]
+        for k in range(K):
+            for a in range(3):
+                motions[L + k, 0, a], motions[L + k, 1, a] = motion[0, k, a], motion[1, k, a]
+                motions[L + k, 2, a], motions[L + k, 3, a], motions[L + k, 4, a] = motion[2, k, a], motion[3, k, a], 0.0
+        _pair_rows(functions[mjc.GEOM_DISTANCE], model, data, pairs, geom_type, geom_size, geom_xpos, geom_xmat,
+                   motions, link_jo, link_jw, detection, out, pair_rows)
+        k1, k2, safety = p[K1], p[K2], p[SAFETY_DISTANCE]
+        for row in range(out.shape[0]):
+            if out[row, 13] != 0.0 and touching < 0:
+                touching = row
+            rate[row] = out[row, 1]
+            h[row] = (k1 + k2) * out[row, 1] + k1 * k2 * (out[row, 0] - safety) + out[row, 2]
+            if p[SLIDING] < 0.5:  # the paper's barrier: the material points' own second derivative, no sliding
+                h[row] += out[row, 3]
+            for i in range(n):
+                G[row, i] = -pair_rows[row, i]
+        if p[BRAKEABLE] > 0.5:
+            brake_early(G, h, rate, out[:, 0] - safety, lo, hi, k1, k2, p[BRAKING_GAIN], p[BRAKING_BAND])
+    stack_constraints(G, h, A, b, lo, hi, rows, upper, lower)
+    return crossed, touching

@@ -1,0 +1,142 @@
+"""The MuJoCo arm's compiled step (sim/mujoco_step.py) builds the same QP as the numpy generic path, and the
+vectorised inputs of the generic loop equal their one-time-at-a-time originals."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from armsim.controller import Params, make_solver
+from armsim.controller.errors import InvalidParameterError
+from armsim.controller.generic import GenericController
+from armsim.controller.surface_kernel import symmetric_lstsq
+from armsim.sim.arm_model import prepare_arm
+from armsim.sim.generic_run import quaternion, spun
+from armsim.sim.mujoco_distance import MujocoGeomDistance
+from armsim.sim.mujoco_robot import MujocoRobot
+from armsim.sim.mujoco_step import CompiledArmController
+from armsim.sim.portable import DEFAULT_ARM, lay_out, obstacle_specs
+
+FIELDS = ("H", "c", "A", "b", "G", "h", "lo", "hi")
+
+
+def _scene(name="mixed-obstacles"):
+    arm = prepare_arm(DEFAULT_ARM[0], DEFAULT_ARM[1], obstacle_specs(name))
+    robot = MujocoRobot(arm.model, DEFAULT_ARM[1])
+    return arm, robot, lay_out(name, arm.model, robot, arm.home)
+
+
+# Unequal pairs (beta/gamma, k1/k2, kappa1/kappa2, w1/w2): a swapped unpack would show.
+UNEQUAL = dict(beta=7.0, gamma=31.0, k1=4.0, k2=9.0, kappa1=3.0, kappa2=11.0, w1=0.3, w2=0.7, d1=2.5)
+
+
+@pytest.mark.parametrize("params", [
+    Params(safety_distance=0.05),
+    Params(safety_distance=0.05, **UNEQUAL),
+    Params(safety_distance=0.05, barrier="paper", joint_limits="paper", obstacle_rows="second_order"),
+    Params(safety_distance=0.05, avoidance=False),
+], ids=["default", "unequal-pairs", "paper-forms", "no-avoidance"])
+def test_compiled_step_builds_the_numpy_qp(params):
+    """Along mixed-obstacles (a static sphere, a crossing box, a spinning capsule), at random arm states near the
+    start pose: every array of the QP and every pair's distance, rates and row agree within 1e-9 (relative to
+    max(1, |value|))."""
+    arm, robot, scenario = _scene()
+    names = [f"obstacle{k}" for k in range(len(scenario.plans))]
+    twin = MujocoRobot(arm.model, DEFAULT_ARM[1])
+    fast_query, slow_query = MujocoGeomDistance(robot, names), MujocoGeomDistance(twin, names)
+    fast = CompiledArmController(robot, params, make_solver("qp", params), arm.home, fast_query)
+    slow = GenericController(twin, params, make_solver("qp", params), arm.home, slow_query)
+    rng = np.random.default_rng(3)
+    worst, pairs_seen, near = 0.0, 0, 0
+    for t in np.linspace(0.0, scenario.duration, 25):
+        q = arm.home + rng.normal(0.0, 0.3, robot.n)
+        q = np.clip(q, robot.limits.lower + 0.01, robot.limits.upper - 0.01)
+        dq = rng.normal(0.0, 0.6, robot.n)
+        r, dr, ddr = scenario.path(t)
+        centres, vel, acc, quats, spins = scenario.obstacles(t)
+        for query in (fast_query, slow_query):
+            query.orientation, query.spin = quats, spins
+        try:
+            _, _, qp_slow, pairs_slow = slow.step(q, dq, r, dr, ddr, centres, vel, acc)
+        except InvalidParameterError:  # a random state whose link touches an obstacle: no rates; both refuse it
+            with pytest.raises(InvalidParameterError):
+                fast.step(q, dq, r, dr, ddr, centres, vel, acc)
+            continue
+        _, _, qp_fast, pairs_fast = fast.step(q, dq, r, dr, ddr, centres, vel, acc)
+        for name in FIELDS:
+            a, b = getattr(qp_fast, name), getattr(qp_slow, name)
+            assert a.shape == b.shape, name
+            finite = np.isfinite(b)
+            assert np.array_equal(finite, np.isfinite(a)), name
+            worst = max(worst, float(np.max(np.abs(a - b)[finite] / np.maximum(1.0, np.abs(b[finite])),
+                                            initial=0.0)))
+        if params.avoidance:
+            for name in ("distance", "rate", "drift", "sliding", "row", "normal", "point"):
+                a, b = getattr(pairs_fast, name), getattr(pairs_slow, name)
+                worst = max(worst, float(np.max(np.abs(a - b) / np.maximum(1.0, np.abs(b)))))
+            pairs_seen += pairs_slow.distance.size
+            near += int(np.count_nonzero(pairs_slow.distance < slow_query.detection))
+        assert np.allclose(fast.state.tip(), slow.state.tip(), atol=1e-12)
+    assert worst < 1e-9
+    if params.avoidance:
+        assert pairs_seen > 300 and near > 50  # the sliding terms (within the detection distance) were exercised
+
+
+def test_arm_controller_compiles_the_one_step_controllers_only():
+    from armsim.controller.predictive import GenericPredictiveController
+    from armsim.sim.mujoco_plan import arm_controller
+
+    arm, robot, scenario = _scene("crossing-sphere")
+    params = Params(safety_distance=0.05)
+    query = MujocoGeomDistance(robot, ["obstacle0"])
+    solver = make_solver("rnn", params)
+    assert isinstance(arm_controller("reactive", robot, params, solver, arm.home, query, scenario.path),
+                      CompiledArmController)
+    plain = arm_controller("reactive", robot, params, solver, arm.home, query, scenario.path, compiled=False)
+    assert type(plain) is GenericController
+    assert isinstance(arm_controller("predictive", robot, params, solver, arm.home, query, scenario.path),
+                      GenericPredictiveController)
+
+
+def test_symmetric_lstsq_is_lstsq():
+    """The sliding correction's small solve equals numpy's lstsq (minimum norm, the same cut-off), on random
+    symmetric matrices up to 6 x 6: definite, singular (rank k - 1), zero."""
+    rng = np.random.default_rng(0)
+    for k in range(1, 7):
+        for trial in range(100):
+            if trial % 10 == 0:
+                S = np.zeros((k, k))
+            elif trial % 2:
+                B = rng.normal(size=(k, k))
+                S = B @ B.T + 0.1 * np.eye(k)
+            else:
+                U = rng.normal(size=(k, max(1, k - 1)))
+                S = U @ U.T
+            b = rng.normal(size=k)
+            expected = np.linalg.lstsq(S, b, rcond=1e-10)[0]
+            assert np.allclose(symmetric_lstsq(S, b, 1e-10), expected, rtol=1e-8, atol=1e-8)
+
+
+def test_vectorised_inputs_equal_the_pointwise_ones():
+    """The loop's precomputed inputs: the spun quaternions equal MuJoCo's product of quaternions, and a portable
+    scenario's timeline equals its obstacles(t) and path(t) at every time."""
+    rng = np.random.default_rng(5)
+    spin, base = rng.normal(size=(3, 3)), rng.normal(size=(3, 4))
+    spin[1] = 0.0  # one that does not turn
+    base /= np.linalg.norm(base, axis=1, keepdims=True)
+    times = np.linspace(0.0, 7.0, 11)
+    table = spun(times, spin, base)
+    for i, t in enumerate(times):
+        for k in range(3):
+            expected = np.zeros(4)
+            mujoco.mju_mulQuat(expected, quaternion(spin[k] * t), base[k])
+            assert np.allclose(table[i, k], expected, atol=1e-14)
+    _, _, scenario = _scene()
+    pos, vel, acc, quats, spins = scenario.timeline(times)
+    r, dr, ddr = scenario.path.trajectory(times)
+    for i, t in enumerate(times):
+        for got, expected in zip((pos[i], vel[i], acc[i], quats[i], spins[i]), scenario.obstacles(t), strict=True):
+            assert np.allclose(got, expected, atol=1e-12)
+        for got, expected in zip((r[i], dr[i], ddr[i]), scenario.path(t), strict=True):
+            assert np.allclose(got, expected, atol=1e-12)
