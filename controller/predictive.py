@@ -690,15 +690,21 @@ class GenericPredictiveController(_PlanCounts):
         robot, params, solver, q_home, query: as :class:`~controller.generic.GenericController`.
         path: ``path(t) -> (r, dr, ddr)`` along the robot's tip axes. linearizer: the robot's kinematics for the
             plan. settings, predictor: as :class:`PredictiveController` (the predictor works in 3D).
+        inner: ``inner(follow) -> controller``, the one-step controller that follows the plan, building the same
+            QP with the :class:`FollowPlanTerm` ``follow`` (default the numpy generic one; a MuJoCo arm's is
+            compiled, :class:`~sim.mujoco_step.CompiledArmController`).
     """
 
     def __init__(self, robot, params: Params, solver: Solver, q_home, path, linearizer: Linearizer, query=None,
-                 settings: HorizonSettings | None = None, predictor: Predictor | None = None):
+                 settings: HorizonSettings | None = None, predictor: Predictor | None = None, inner=None):
         from armsim.controller.generic import BarrierTerm, GenericController, JointLimitTerm, TrackingTerm
 
         self.follow = FollowPlanTerm()
-        self.inner = GenericController(robot, params, solver, q_home, query,
-                                       terms=(TrackingTerm(), JointLimitTerm(), self.follow, BarrierTerm()))
+        if inner is None:
+            self.inner = GenericController(robot, params, solver, q_home, query,
+                                           terms=(TrackingTerm(), JointLimitTerm(), self.follow, BarrierTerm()))
+        else:  # the caller's one-step controller of the same QP, given the follow term (a compiled one)
+            self.inner = inner(self.follow)
         self.robot, self.params, self.solver, self.query = robot, params, solver, self.inner.query
         self.q_home = self.inner.q_home
         self.settings = settings or HorizonSettings()

@@ -10,10 +10,11 @@ obstacle's turn is not predicted); its centre is the predictor's.
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
+from numba import njit
 
 from armsim.controller.predictive import Linearization, Linearizer
+from armsim.sim import mjc
 
 
 class MujocoLinearizer(Linearizer):
@@ -22,44 +23,96 @@ class MujocoLinearizer(Linearizer):
 
     def __init__(self, robot, query):
         self.robot, self.query, self.n = robot, query, robot.n
-        self._fromto = np.zeros(6)
+        model, data = robot.model, robot.data
+        L, K = robot.n_links, len(query.geoms)
+        # The kernel's fixed arguments (MjData's arrays are views of buffers that stay put).
+        self._fixed = (mjc.FUNCTIONS, *mjc.addresses(model, data), data.qpos, data.qvel, model.qpos0,
+                       np.stack([robot.qpos, robot.dofs]).astype(np.int64), data.mocap_pos, data.mocap_quat,
+                       np.array(query.mocap, dtype=np.int64), data.xpos, data.site_xpos, int(robot.ee_site),
+                       int(robot.ee_body), np.array(robot.tip_axes, dtype=np.int64),
+                       np.stack([np.asarray(robot.link_geoms), np.asarray(robot.link_bodies)]).astype(np.int32),
+                       np.array(query.geoms, dtype=np.int32), np.zeros((2, 3, model.nv)), np.zeros(6))
+        self._capacity = 0
+        self._L, self._K = L, K
 
     def linearize(self, qbar, centres, within) -> Linearization:
         robot, query = self.robot, self.query
-        model, data = robot.model, robot.data
+        qbar = np.ascontiguousarray(qbar, dtype=float)
         N, n = qbar.shape
-        axes = list(robot.tip_axes)
-        tip, tip_jac = np.empty((N, len(axes))), np.empty((N, len(axes), n))
-        rows: list[tuple[int, int, int, float, np.ndarray]] = []
-        K = len(query.geoms)
-        centres = np.asarray(centres, dtype=float).reshape(N, K, 3)
-        zero, fromto = np.zeros(n), self._fromto
-        for k in range(N):
-            for o, body in enumerate(query.mocap):
-                data.mocap_pos[body] = centres[k, o]
-                data.mocap_quat[body] = query.orientation[o]
-            state = robot.state(qbar[k], zero)  # the arm's and the obstacles' poses at the knot
-            tip[k] = state.tip()[axes]
-            tip_jac[k] = state.tip_jacobian()[axes]
-            if not np.isfinite(within):
-                continue
-            for link, g_link in enumerate(robot.link_geoms):
-                for o, g_obstacle in enumerate(query.geoms):
-                    distance = mujoco.mj_geomDistance(model, data, int(g_link), int(g_obstacle), within, fromto)
-                    if distance >= within:
-                        continue
-                    point, gap = fromto[:3].copy(), fromto[:3] - fromto[3:]
-                    norm = float(np.linalg.norm(gap))
-                    if norm < 1e-12:  # touching at one point: no direction to move away along
-                        continue
-                    normal = np.sign(distance) * gap / norm if distance != 0 else gap / norm
-                    rows.append((k, link, o, distance, normal @ state.point_jacobian(link, point)))
-        if not rows:
-            empty = np.zeros(0, dtype=np.int64)
-            return Linearization(tip, tip_jac, empty, empty, empty, np.zeros(0), np.zeros((0, n)))
-        knot, link, obstacle, distance, gradient = zip(*rows, strict=True)
-        return Linearization(tip, tip_jac, np.array(knot), np.array(link), np.array(obstacle), np.array(distance),
-                             np.array(gradient))
+        m, L, K = len(robot.tip_axes), self._L, self._K
+        centres = np.ascontiguousarray(centres, dtype=float).reshape(N, K, 3)
+        tip, tip_jac = np.empty((N, m)), np.empty((N, m, n))
+        if self._capacity < N * L * K:  # the rows' buffers, reused from plan to plan
+            self._capacity = N * L * K
+            self._index, self._distance = np.zeros((self._capacity, 3), dtype=np.int64), np.zeros(self._capacity)
+            self._gradient = np.zeros((self._capacity, n))
+        count = _linearize(qbar, centres, np.ascontiguousarray(query.orientation, dtype=float), float(within),
+                           *self._fixed, tip, tip_jac, self._index, self._distance, self._gradient)
+        index = self._index[:count]
+        return Linearization(tip, tip_jac, index[:, 0].copy(), index[:, 1].copy(), index[:, 2].copy(),
+                             self._distance[:count].copy(), self._gradient[:count].copy())
+
+
+@njit(cache=True)
+def _linearize(qbar, centres, orientation, within, functions, model, data, qpos, qvel, qpos0, index, mocap_pos,
+               mocap_quat, mocap, xpos, site_xpos, ee_site, ee_body, axes, links, obstacles, jac, fromto, tip, tip_jac,
+               row_index, row_distance, row_gradient):  # pragma: no cover - compiled
+    """:meth:`MujocoLinearizer.linearize` at every knot: the arm at rest at ``qbar[k]`` and the obstacles at
+    ``centres[k]`` in ``orientation``, then ``mj_kinematics``, ``mj_comPos``, the tip and its Jacobian along
+    ``axes``, and every pair ``(links[0, l], obstacles[o])`` nearer than ``within``: its ``mj_geomDistance`` and
+    gradient ``n^T J_p`` (``mj_jac`` at the link's nearest point on ``links[1, l]``), into the rows. Returns the
+    number of rows."""
+    N, n = qbar.shape
+    jacp, jacr = jac[0], jac[1]
+    point = np.zeros(3)
+    count = 0
+    for k in range(N):
+        for i in range(qpos.size):
+            qpos[i] = qpos0[i]
+        for i in range(qvel.size):
+            qvel[i] = 0.0
+        for i in range(n):
+            qpos[index[0, i]] = qbar[k, i]
+        for o in range(mocap.size):
+            for a in range(3):
+                mocap_pos[mocap[o], a] = centres[k, o, a]
+            for a in range(4):
+                mocap_quat[mocap[o], a] = orientation[o, a]
+        mjc.call(functions[mjc.KINEMATICS], model, data)
+        mjc.call(functions[mjc.COM_POS], model, data)
+        for a in range(3):
+            point[a] = site_xpos[ee_site, a] if ee_site >= 0 else xpos[ee_body, a]
+        mjc.jacobian(functions[mjc.JAC], model, data, jacp.ctypes.data, jacr.ctypes.data, point.ctypes.data,
+                     np.int32(ee_body))
+        for row in range(axes.size):
+            tip[k, row] = point[axes[row]]
+            for i in range(n):
+                tip_jac[k, row, i] = jacp[axes[row], index[1, i]]
+        if not np.isfinite(within):
+            continue
+        for link in range(links.shape[1]):
+            for o in range(obstacles.size):
+                distance = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, links[0, link], obstacles[o],
+                                             within, fromto.ctypes.data)
+                if distance >= within:
+                    continue
+                g0, g1, g2 = fromto[0] - fromto[3], fromto[1] - fromto[4], fromto[2] - fromto[5]
+                norm = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+                if norm < 1e-12:  # touching at one point: no direction to move away along
+                    continue
+                sign = -1.0 if distance < 0.0 else 1.0  # overlapping: MuJoCo's points cross over
+                n0, n1, n2 = sign * g0 / norm, sign * g1 / norm, sign * g2 / norm
+                for a in range(3):
+                    point[a] = fromto[a]
+                mjc.jacobian(functions[mjc.JAC], model, data, jacp.ctypes.data, jacr.ctypes.data, point.ctypes.data,
+                             links[1, link])
+                row_index[count, 0], row_index[count, 1], row_index[count, 2] = k, link, o
+                row_distance[count] = distance
+                for i in range(n):
+                    d = index[1, i]
+                    row_gradient[count, i] = n0 * jacp[0, d] + n1 * jacp[1, d] + n2 * jacp[2, d]
+                count += 1
+    return count
 
 
 def arm_controller(name: str, robot, params, solver, q_home, query, path, predictor=None, settings=None,
@@ -73,11 +126,14 @@ def arm_controller(name: str, robot, params, solver, q_home, query, path, predic
     from armsim.controller.predictive import PREDICTIVE_CONTROLLERS, GenericPredictiveController
     from armsim.sim.mujoco_distance import MujocoGeomDistance
 
-    if name in PREDICTIVE_CONTROLLERS:
-        return GenericPredictiveController(robot, params, solver, q_home, path, MujocoLinearizer(robot, query), query,
-                                           settings=settings, predictor=predictor)
-    if compiled and isinstance(query, MujocoGeomDistance):
+    fast = compiled and isinstance(query, MujocoGeomDistance)
+    if fast:
         from armsim.sim.mujoco_step import CompiledArmController
-
+    if name in PREDICTIVE_CONTROLLERS:
+        inner = ((lambda follow: CompiledArmController(robot, params, solver, q_home, query, follow=follow)) if fast
+                 else None)
+        return GenericPredictiveController(robot, params, solver, q_home, path, MujocoLinearizer(robot, query), query,
+                                           settings=settings, predictor=predictor, inner=inner)
+    if fast:
         return CompiledArmController(robot, params, solver, q_home, query)
     return GenericController(robot, params, solver, q_home, query)

@@ -55,10 +55,15 @@ from armsim.sim.mujoco_robot import MujocoRobot, MujocoRobotState
 class CompiledArmController(GenericController):
     """:class:`~controller.generic.GenericController` with the default terms, MuJoCo kinematics and the geom-pair
     distance, its step built by one compiled kernel. ``step`` returns what the numpy controller's does; its ``qp``
-    is the workspace's (valid until the next step)."""
+    is the workspace's (valid until the next step). With ``follow`` (a
+    :class:`~controller.predictive.FollowPlanTerm`), that term takes the bi-criteria objective's place: the
+    predictive controller's 1 kHz QP."""
 
-    def __init__(self, robot: MujocoRobot, params, solver, q_home, query: MujocoGeomDistance):
+    def __init__(self, robot: MujocoRobot, params, solver, q_home, query: MujocoGeomDistance, follow=None):
         super().__init__(robot, params, solver, q_home, query, DEFAULT_TERMS)
+        # The predictive controller's FollowPlanTerm in the bi-criteria objective's place: the same Hessian, the
+        # linear term -H00 target (controller/predictive.py).
+        self.follow = follow
         m, d = robot.model, robot.data
         K, L, n = len(query.geoms), robot.n_links, robot.n
         self.ws = ws = StepWorkspace(n, K, params.avoidance, tracking=len(robot.tip_axes), links=L)
@@ -100,6 +105,9 @@ class CompiledArmController(GenericController):
             raise InvalidParameterError(f"link geom {_name(m, int(bad[0]))!r} touches obstacle geom "
                                         f"{_name(m, int(bad[1]))!r}: no distance rates")
         self.bounds_crossed = bool(crossed)
+        if self.follow is not None:
+            ws = self.ws
+            ws.c[:] = -ws.H[0, 0] * self.follow.target
         self.solver.solve_into(self.ws)
 
     @property

@@ -95,8 +95,43 @@ def test_arm_controller_compiles_the_one_step_controllers_only():
                       CompiledArmController)
     plain = arm_controller("reactive", robot, params, solver, arm.home, query, scenario.path, compiled=False)
     assert type(plain) is GenericController
-    assert isinstance(arm_controller("predictive", robot, params, solver, arm.home, query, scenario.path),
-                      GenericPredictiveController)
+    predictive = arm_controller("predictive", robot, params, solver, arm.home, query, scenario.path)
+    assert isinstance(predictive, GenericPredictiveController)
+    assert isinstance(predictive.inner, CompiledArmController) and predictive.inner.follow is predictive.follow
+    plain = arm_controller("predictive", robot, params, solver, arm.home, query, scenario.path, compiled=False)
+    assert type(plain.inner) is GenericController
+
+
+def test_compiled_step_with_the_follow_term_builds_the_numpy_qp():
+    """The predictive controller's 1 kHz QP (FollowPlanTerm in the bi-criteria term's place), compiled and numpy,
+    with unequal parameter pairs: the same QP within 1e-9."""
+    from armsim.controller.generic import BarrierTerm, JointLimitTerm, TrackingTerm
+    from armsim.controller.predictive import FollowPlanTerm
+
+    arm, robot, scenario = _scene()
+    names = [f"obstacle{k}" for k in range(len(scenario.plans))]
+    params = Params(safety_distance=0.05, **UNEQUAL)
+    twin = MujocoRobot(arm.model, DEFAULT_ARM[1])
+    follow = FollowPlanTerm()
+    fast = CompiledArmController(robot, params, make_solver("rnn", params), arm.home, MujocoGeomDistance(robot, names),
+                                 follow=follow)
+    slow = GenericController(twin, params, make_solver("rnn", params), arm.home, MujocoGeomDistance(twin, names),
+                             terms=(TrackingTerm(), JointLimitTerm(), follow, BarrierTerm()))
+    rng = np.random.default_rng(8)
+    for t in np.linspace(0.0, 4.0, 6):
+        q, dq = arm.home + rng.normal(0.0, 0.1, robot.n), rng.normal(0.0, 0.3, robot.n)
+        follow.target = rng.normal(0.0, 1.0, robot.n)
+        r, dr, ddr = scenario.path(t)
+        centres, vel, acc, quats, spins = scenario.obstacles(t)
+        for controller in (fast, slow):
+            controller.query.orientation, controller.query.spin = quats, spins
+        qp_fast, qp_slow = fast.step(q, dq, r, dr, ddr, centres, vel, acc)[2], slow.step(q, dq, r, dr, ddr, centres,
+                                                                                          vel, acc)[2]
+        assert np.abs(qp_fast.c).max() > 0.1  # the follow term's, not the bi-criteria one's
+        for name in FIELDS:
+            a, b = getattr(qp_fast, name), getattr(qp_slow, name)
+            finite = np.isfinite(b)
+            assert np.allclose(a[finite], b[finite], rtol=1e-9, atol=1e-9), name
 
 
 def test_symmetric_lstsq_is_lstsq():
@@ -140,3 +175,29 @@ def test_vectorised_inputs_equal_the_pointwise_ones():
             assert np.allclose(got, expected, atol=1e-12)
         for got, expected in zip((r[i], dr[i], ddr[i]), scenario.path(t), strict=True):
             assert np.allclose(got, expected, atol=1e-12)
+
+
+def test_compiled_loop_runs_the_numpy_loop():
+    """run_physics with the compiled controller (its compiled loop) and with the numpy controller (the Python loop):
+    the same physics run of mixed-obstacles' first 0.4 s, step for step (the two QPs differ by rounding only), and
+    the same log: joints, tip, distances and MuJoCo's, servo error, solver status, no contact."""
+    from armsim.sim.generic_run import run_physics
+
+    arm, robot, scenario = _scene()
+    names = [f"obstacle{k}" for k in range(len(scenario.plans))]
+    params = Params(safety_distance=0.05)
+    logs = []
+    for compiled in (True, False):
+        own = MujocoRobot(arm.model, DEFAULT_ARM[1])
+        query = MujocoGeomDistance(own, names)
+        kind = CompiledArmController if compiled else GenericController
+        controller = kind(own, params, make_solver("rnn", params), arm.home, query)
+        logs.append(run_physics(controller, arm.model, scenario.path, scenario.obstacles, 0.4,
+                                table=scenario.timeline if compiled else None))
+    fast, slow = logs
+    for name in ("q", "dq", "tip", "tip_des", "min_distance", "mj_distance", "servo_error"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=0, atol=1e-7, err_msg=name)
+    assert np.array_equal(fast.nearest_link, slow.nearest_link)
+    assert fast.status == slow.status
+    assert not fast.contacts.any() and not slow.contacts.any()
+    assert np.max(np.abs(fast.mj_distance - fast.min_distance)) < 1e-9  # MuJoCo's distance is the controller's
