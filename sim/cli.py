@@ -122,7 +122,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_video_options(run, required=False)
 
     render = sub.add_parser("render", help="replay a finished run's log through the model into an MP4")
-    render.add_argument("run_dir", help="a run folder written by `armsim run`")
+    render.add_argument("run_dir", help="a run folder written by `armsim run`, or an arm sweep's certificate folder "
+                        "(DIR/certificates/episode_N of `armsim stress --ee ... --certify`)")
     render.add_argument("--model", help="MJCF scene (default: models/four_link_arm/scene.xml)")
     render.add_argument("--force", action="store_true", help="overwrite an existing --video")
     render.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -403,6 +404,13 @@ def cmd_render(args) -> int:
     if is_portable_run(args.run_dir):  # a run on any arm (`armsim run ... --ee`)
         check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
         info = render_portable(args.run_dir, args.video, args.fps, tuple(args.size))
+        print(f"video: {info['frames']} frames at {info['fps']:g} fps -> {args.video}")
+        return 0
+    from armsim.sim.stress.any_arm import is_arm_certificate, render_certificate
+
+    if is_arm_certificate(args.run_dir):  # an arm sweep's certificate (`stress --ee ... --certify`)
+        check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
+        info = render_certificate(args.run_dir, args.video, args.fps, tuple(args.size))
         print(f"video: {info['frames']} frames at {info['fps']:g} fps -> {args.video}")
         return 0
 

@@ -453,3 +453,11 @@ def test_an_arm_sweep_certifies_its_episodes(model_file, tmp_path):
     assert log["contacts"].sum() == 0 and log["q"].shape == (1001, 6)
     record = json.loads((tmp_path / "witness" / "certificate.json").read_text())
     assert record["row"]["joint_limit_violations"] == 0 and record["settings"]["tracking_weight"] == 10.0
+    # `armsim render` replays the certificate: the episode laid out again, the witness's joints.
+    video = tmp_path / "witness.mp4"
+    assert main(["render", str(tmp_path / "witness"), "--video", str(video), "--quiet"]) == 0
+    import imageio.v2 as imageio
+
+    with imageio.get_reader(video) as reader:
+        frames = [frame for frame in reader]
+    assert len(frames) == 31 and frames[15].std() > 10  # 1 s at 30 fps, both ends; not a blank frame

@@ -147,8 +147,9 @@ def test_qp_dataclass_shapes(chain, params):
 
 
 def test_native_daqp_call_matches_the_wrapper_along_a_run(chain, params):
-    """The loop calls DAQP's C entry point (daqp_native) on the workspace: same answers as DAQP's Python wrapper,
-    at every step of a circle-dynamic run, including the first milliseconds where the hard QP is infeasible."""
+    """The loop calls DAQP's C entry point (daqp_native) on the workspace, for the QP and, where it has no solution,
+    its relaxed QP: same answers and status as DAQP's Python wrapper, at every step of a circle-dynamic run,
+    including the first milliseconds where the hard QP is infeasible."""
     pytest.importorskip("daqp")
     from armsim.controller import Controller
     from armsim.controller.solvers.daqp_native import native_daqp
@@ -168,7 +169,7 @@ def test_native_daqp_call_matches_the_wrapper_along_a_run(chain, params):
         obstacles = obstacle_states(scenario.obstacles, t)
         controller.step_into(ws, log["q"][k], log["dq"][k], sample.r, sample.dr, sample.ddr, obstacles.pos,
                              obstacles.vel, obstacles.acc)
-        assert native._native is not None
+        assert native._native is not None and native._relaxed is not None  # both native paths bound
         expected = wrapper.solve(ws.qp)
         assert ws.status() == expected.status
         relaxed += expected.status != "optimal"

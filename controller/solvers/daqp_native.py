@@ -24,12 +24,13 @@ from armsim.controller.flags import (
     IS_RELAXED,
     OBSTACLE_VIOLATION,
     OPTIMAL,
+    RELAXED,
     STATUS,
     TRACKING_RESIDUAL,
 )
 from armsim.controller.native import address, call_int3
 from armsim.controller.solvers.base import clip_and_score
-from armsim.controller.workspace import StepWorkspace
+from armsim.controller.workspace import INFINITE_BOUND, StepWorkspace
 
 
 class _Problem(ctypes.Structure):
@@ -105,6 +106,86 @@ def _solve(function, result_address, problem_address, exitflag, pristine_sense, 
         return False
     result[STATUS] = OPTIMAL
     result[IS_RELAXED] = result[IS_INFEASIBLE] = result[IS_FAILED] = 0.0
+    result[TRACKING_RESIDUAL] = tracking
+    result[OBSTACLE_VIOLATION] = violation
+    return True
+
+
+class _RelaxedArrays:
+    """The stacked arrays of a workspace's relaxed QP, in a workspace's shape for :class:`NativeDAQP`: variables
+    ``[x; s]`` (the ``m`` slacks of the tracking rows), cost ``1/2 x^T H x + c^T x + w/2 |s|^2``, rows ``G x <= h``
+    and ``A x - s = b``, bounds on ``x`` only (what :meth:`~controller.solvers.QPSolver.solve` relaxes to)."""
+
+    def __init__(self, ws: StepWorkspace):
+        n, r, m = ws.lo.size, ws.h.size, ws.b.size
+        size = n + m
+        self.lo = np.zeros(size)
+        self.H, self.c = np.zeros((size, size)), np.zeros(size)
+        self.rows = np.zeros((r + m, size))
+        self.upper, self.lower = np.zeros(size + r + m), np.zeros(size + r + m)
+        self.sense = np.zeros(size + r + m, dtype=np.intc)
+        self.sense[size + r:] = 5  # the relaxed tracking rows are still equalities (with their slacks)
+
+
+class NativeRelaxedDAQP:
+    """``daqp_quadprog`` on a workspace's relaxed QP (:class:`_RelaxedArrays`, weight ``relax_weight`` on the
+    slacks), the loop's path when the hard QP has no solution; the same problem and answer as the wrapper's."""
+
+    def __init__(self, function: int, ws: StepWorkspace, relax_weight: float):
+        self.ws, self.weight = ws, float(relax_weight)
+        self.arrays = _RelaxedArrays(ws)
+        self.native = NativeDAQP(function, self.arrays)
+
+    def solve(self) -> bool:
+        """Solve the relaxed QP; on success write ``ws.x`` (clipped to the bounds) and ``ws.result`` (relaxed)."""
+        ws, a, native = self.ws, self.arrays, self.native
+        _relax_into(ws.H, ws.c, ws.A, ws.b, ws.G, ws.h, ws.lo, ws.hi, self.weight, a.H, a.c, a.rows, a.upper, a.lower)
+        return _solve_relaxed(native.function, *native._addresses, native._exitflag, a.sense, native.sense, native.x,
+                              ws.lo, ws.hi, ws.A, ws.b, ws.G, ws.h, ws.x, ws.result)
+
+
+@njit(cache=True)
+def _relax_into(H, c, A, b, G, h, lo, hi, weight, H_r, c_r, rows, upper, lower):  # pragma: no cover - compiled
+    """The relaxed QP of ``(H, c, A, b, G, h, lo, hi)`` in DAQP's stacked form (see :class:`_RelaxedArrays`)."""
+    n, r, m = lo.size, h.size, b.size
+    size = n + m
+    H_r[:] = 0.0
+    c_r[:] = 0.0
+    rows[:] = 0.0
+    for i in range(n):
+        c_r[i] = c[i]
+        for j in range(n):
+            H_r[i, j] = H[i, j]
+        lower[i] = max(lo[i], -INFINITE_BOUND)
+        upper[i] = min(hi[i], INFINITE_BOUND)
+    for i in range(m):
+        H_r[n + i, n + i] = weight
+        lower[n + i], upper[n + i] = -INFINITE_BOUND, INFINITE_BOUND
+        rows[r + i, n + i] = -1.0
+        for j in range(n):
+            rows[r + i, j] = A[i, j]
+        lower[size + r + i] = upper[size + r + i] = b[i]
+    for i in range(r):
+        for j in range(n):
+            rows[i, j] = G[i, j]
+        lower[size + i], upper[size + i] = -INFINITE_BOUND, min(h[i], INFINITE_BOUND)
+
+
+@njit(cache=True)
+def _solve_relaxed(function, result_address, problem_address, exitflag, pristine_sense, sense, z, lo, hi, A, b, G, h,
+                   out, result):  # pragma: no cover - compiled
+    """``daqp_quadprog`` on the relaxed QP; its ``x`` part clipped and scored against the hard QP into ``out``."""
+    sense[:] = pristine_sense
+    call_int3(function, result_address, problem_address, 0)
+    if exitflag[0] <= 0:
+        return False
+    for i in range(z.size):
+        if not np.isfinite(z[i]):
+            return False
+    tracking, violation = clip_and_score(z[:lo.size], lo, hi, A, b, G, h, out)
+    result[STATUS] = RELAXED
+    result[IS_RELAXED] = 1.0
+    result[IS_INFEASIBLE] = result[IS_FAILED] = 0.0
     result[TRACKING_RESIDUAL] = tracking
     result[OBSTACLE_VIOLATION] = violation
     return True

@@ -10,7 +10,7 @@ import numpy as np
 from armsim.controller.errors import SolverError, SolverNotFoundError
 from armsim.controller.problem import QP
 from armsim.controller.solvers.base import Duals, Solver, SolverResult, clip_and_score, residuals
-from armsim.controller.solvers.daqp_native import native_daqp
+from armsim.controller.solvers.daqp_native import NativeRelaxedDAQP, native_daqp
 from armsim.controller.workspace import StepWorkspace, stack_constraints
 
 #: Settings per backend, tight enough for a cross-check against the neural dynamics (OSQP's default is 1e-3).
@@ -174,15 +174,23 @@ class DAQPSolver(QPSolver):
         return x
 
     def reset(self) -> None:
-        self._bound = self._native = None  # DAQP's C entry point bound to the loop's workspace (daqp_native)
+        # DAQP's C entry point bound to the loop's workspace, for its QP and its relaxed QP (daqp_native)
+        self._bound = self._native = self._relaxed = None
 
     def solve_into(self, ws: StepWorkspace) -> None:
         # The hard QP straight from the workspace's stacked form through DAQP's C entry point, when it passed its
         # self-check; otherwise, and for the relaxations (rare), through solve().
+        # The relaxed QP (no solution with exact tracking) goes the same native way before the wrapper's path,
+        # which then only has the rarer fully relaxed problem (obstacle rows too) left.
         if self._bound is not ws:
             self._bound, self._native = ws, native_daqp(ws)
-        if self._native is None or not self._native.solve(EQUALITY_TOLERANCE):
-            super().solve_into(ws)
+            self._relaxed = (NativeRelaxedDAQP(self._native.function, ws, self.relax_weight)
+                             if self._native is not None and ws.b.size and not self.options else None)
+        if self._native is not None and self._native.solve(EQUALITY_TOLERANCE):
+            return
+        if self._relaxed is not None and self._relaxed.solve():
+            return
+        super().solve_into(ws)
 
 
 def minimum_obstacle_violation(qp: QP) -> float:

@@ -113,18 +113,24 @@ def run_arm_episode(task: ArmEpisodeTask) -> dict:
     return _episode(task)[0]
 
 
-def _episode(task: ArmEpisodeTask, planner: dict | None = None):
-    """Run one episode: ``(row, run)``, ``run`` what its video needs (model, robot, log, obstacle poses).
-    ``planner``: run the certifier's offline planner instead, the predictive controller with these
-    :class:`~controller.predictive.HorizonSettings` knowing the obstacles' true future, at a safety distance of
-    :data:`~sim.stress.certify.PLANNER_CLEARANCE` (surface to surface: just clear of contact)."""
-    import warnings
+@dataclass
+class _Prepared:
+    """One episode laid out, before it runs: its scene, the arm, start pose, drawn episode, base scenario file (or
+    None), start state, and the obstacles' motion ``moving(t)`` and ``table(times)`` (run_physics's inputs)."""
 
-    from armsim.controller import Params, make_solver
+    model: object
+    robot: object
+    home: np.ndarray
+    episode: dict
+    base_file: object
+    state: object
+    moving: object
+    table: object
+
+
+def _prepare(task: ArmEpisodeTask) -> _Prepared:
+    """Lay episode ``task`` out on its arm (the scene with its obstacles, each pushed back to start clear)."""
     from armsim.sim.arm_model import prepare_arm
-    from armsim.sim.generic_run import run_physics
-    from armsim.sim.mujoco_distance import MujocoGeomDistance
-    from armsim.sim.mujoco_plan import arm_controller
     from armsim.sim.mujoco_robot import MujocoRobot
 
     base_file = None
@@ -178,6 +184,27 @@ def _episode(task: ArmEpisodeTask, planner: dict | None = None):
                 np.zeros((N,) + velocity.shape), spun(times, spin, np.array(base_quats, dtype=float)),
                 np.broadcast_to(spin, (N,) + spin.shape).copy())
 
+    return _Prepared(model, robot, home, episode, base_file, state, moving, table)
+
+
+def _episode(task: ArmEpisodeTask, planner: dict | None = None):
+    """Run one episode: ``(row, run)``, ``run`` what its video needs (model, robot, log, obstacle poses).
+    ``planner``: run the certifier's offline planner instead, the predictive controller with these
+    :class:`~controller.predictive.HorizonSettings` knowing the obstacles' true future, at a safety distance of
+    :data:`~sim.stress.certify.PLANNER_CLEARANCE` (surface to surface: just clear of contact)."""
+    import warnings
+
+    from armsim.controller import Params, make_solver
+    from armsim.sim.generic_run import run_physics
+    from armsim.sim.mujoco_distance import MujocoGeomDistance
+    from armsim.sim.mujoco_plan import arm_controller
+    from armsim.sim.mujoco_robot import MujocoRobot
+
+    prepared = _prepare(task)
+    model, robot, home, episode, base_file = (prepared.model, prepared.robot, prepared.home, prepared.episode,
+                                              prepared.base_file)
+    state, moving, table = prepared.state, prepared.moving, prepared.table
+    obstacles = episode["obstacles"]
     params, path = Params(safety_distance=CLEARANCE, avoidance=task.avoidance), _path(episode)
     if base_file is not None:  # the file's parameters, its arm's limits and its path from this start pose
         from armsim.sim.scenario_file import build_path
@@ -407,11 +434,20 @@ def certify_arm_episode(task: ArmEpisodeTask, folder: str) -> dict:
     """The class of one arm episode by the offline planner: the predictive controller with the exact QP, knowing
     the obstacles' true future, tried with each of :data:`~sim.stress.certify.PLANNER_SETTINGS` until its physics
     run has zero contacts and keeps every joint in its range (``avoidable``; that run's log and settings go to
-    ``folder``), else ``undetermined``. The planar arm's reachability bound has no counterpart here yet, so no
-    arm episode is called unavoidable."""
+    ``folder``), else ``undetermined``; but first the arm's reachability bound
+    (:func:`~sim.stress.arm_reach.arm_reachability_proof`): ``unavoidable`` where it proves that no motion within
+    the limits escapes."""
     import dataclasses
 
+    from armsim.sim.stress.arm_reach import arm_reachability_proof
     from armsim.sim.stress.certify import PLANNER_SETTINGS
+
+    prepared = _prepare(task)
+    obstacle_geoms = [prepared.model.geom(f"obstacle{k}").id for k in range(len(prepared.episode["obstacles"]))]
+    proof = arm_reachability_proof(prepared.model, prepared.robot, prepared.home, prepared.table, task.duration,
+                                   obstacle_geoms)
+    if proof is not None:
+        return {"episode": task.index, "certificate": "unavoidable", "certificate_detail": proof.text()}
 
     planner_task = dataclasses.replace(task, solver="qp", qp_solver=None, controller="predictive", avoidance=True)
     best = None
@@ -428,7 +464,8 @@ def certify_arm_episode(task: ArmEpisodeTask, folder: str) -> dict:
                                                      if v is not None and k != "status"})
             (out / "certificate.json").write_text(json.dumps(
                 {"class": "avoidable", "detail": detail, "settings": changes, "episode": task.index,
-                 "seed": task.seed, "model": task.model, "ee": task.ee, "row": row}, indent=1, default=str) + "\n")
+                 "seed": task.seed, "model": task.model, "ee": task.ee, "duration": task.duration,
+                 "scenario": task.scenario, "row": row}, indent=1, default=str) + "\n")
             return {"episode": task.index, "certificate": "avoidable", "certificate_detail": detail}
         if best is None or row["contact_steps"] < best[0]:
             best = (row["contact_steps"], detail)
@@ -470,3 +507,41 @@ def certify_arm_rows(rows: list[dict], folder: Path, manifest: dict, workers: in
                     "certify (any arm)", progress)
     for row in pending:
         row["certificate"], row["certificate_detail"] = known[str(row["episode"])]
+
+
+# ---------------------------------------------------------------------------------------------- replay
+
+
+def is_arm_certificate(folder) -> bool:
+    """Whether ``folder`` holds an arm episode's planner certificate (``certificate.json`` naming the model)."""
+    try:
+        record = json.loads((Path(folder) / "certificate.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(record, dict) and {"model", "ee", "seed", "episode"} <= set(record)
+
+
+def render_certificate(folder, video, fps: float = 30.0, size: tuple[int, int] = (640, 480)) -> dict:
+    """``armsim render DIR --video FILE.mp4`` for an arm certificate's folder: the episode laid out again from its
+    seed, index and model (the obstacles' motion), the witness's joints replayed from its ``log.npz``; the shells
+    at the sweep's safety distance."""
+    from armsim.controller.errors import ArmSimError
+    from armsim.sim.portable import CLEARANCE
+    from armsim.sim.render.arm_video import render_arm_run
+
+    record = json.loads((Path(folder) / "certificate.json").read_text())
+    try:
+        with np.load(Path(folder) / "log.npz", allow_pickle=False) as data:
+            t, q = data["t"], data["q"]
+    except (OSError, ValueError, KeyError, EOFError) as exc:
+        raise ArmSimError(f"{str(folder)!r}: log.npz is missing or damaged ({type(exc).__name__})") from None
+    task = ArmEpisodeTask(int(record["seed"]), int(record["episode"]), record["model"], record["ee"], "qp", None,
+                          float(record.get("duration", t[-1])), record.get("scenario", ""))
+    prepared = _prepare(task)
+    if q.shape[1:] != (prepared.robot.n,):
+        raise ArmSimError(f"{str(folder)!r}: the log has {q.shape[1]} joints, the model's arm {prepared.robot.n} "
+                          "(the model file changed since the certificate)")
+    centres, _, _, quats, _ = prepared.table(t)
+    geoms = [prepared.model.geom(f"obstacle{k}").id for k in range(centres.shape[1])]
+    return render_arm_run(prepared.model, prepared.robot.qpos, t, q, centres, geoms, CLEARANCE, video, fps, *size,
+                          obstacle_quat=quats)

@@ -1,0 +1,98 @@
+"""The reachability bound of an MJCF arm (sim/stress/arm_reach.py): a constructed unavoidable episode is proven
+unavoidable, avoidable ones are not, and the Lipschitz levers the proof rests on bound how fast MuJoCo's distances
+change with the first joints."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from armsim.sim.arm_model import prepare_arm
+from armsim.sim.mujoco_robot import MujocoRobot
+from armsim.sim.portable import DEFAULT_ARM
+from armsim.sim.stress.arm_reach import _Checker, arm_reachability_proof, reachable_range
+
+
+def _arm(radius=0.1):
+    arm = prepare_arm(DEFAULT_ARM[0], DEFAULT_ARM[1], [("sphere", (radius, 0.0, 0.0), (0.6, 0.0, 0.25),
+                                                        (1.0, 0.0, 0.0, 0.0))])
+    return arm, MujocoRobot(arm.model, DEFAULT_ARM[1]), arm.model.geom("obstacle0").id
+
+
+def _line(start, velocity):
+    start, velocity = np.asarray(start, dtype=float), np.asarray(velocity, dtype=float)
+
+    def table(times):
+        N = times.size
+        return (start + times[:, None, None] * velocity, np.broadcast_to(velocity, (N, 1, 3)), np.zeros((N, 1, 3)),
+                np.tile([1.0, 0.0, 0.0, 0.0], (N, 1, 1)), np.zeros((N, 1, 3)))
+
+    return table
+
+
+def test_a_sphere_driven_into_the_shoulder_pillar_is_unavoidable():
+    """A 0.1 m sphere at 1 m/s straight into the first link (a capsule of radius 0.06 m on joint 1's axis, centre
+    line at x = y = 0): its surface meets the capsule's when the centre is 0.16 m from the axis, at t = 0.44 s.
+    No pose of joint 1 escapes, so the proof holds from the first checked instant after that."""
+    arm, robot, geom = _arm()
+    proof = arm_reachability_proof(arm.model, robot, arm.home, _line([(0.6, 0.0, 0.25)], [(-1.0, 0.0, 0.0)]), 1.5,
+                                   [geom])
+    assert proof is not None
+    assert proof.joints == 1 and proof.geoms == ("link1",)
+    assert 0.44 <= proof.time <= 0.46
+    assert "unavoidable" not in proof.text() and "every pose of joint 1" in proof.text()
+
+
+def test_avoidable_encounters_are_not_proven():
+    """The same sphere passing 0.5 m beside the pillar, or over the shoulder: 27 mm above the first link's top (z
+    = 0.393 m) it meets only the second link, which joint 2 can turn away, or higher still: no proof. (At a centre
+    height of 0.45 m it would hit the first link's top, which no joint moves out of the way: that one is proven.)"""
+    arm, robot, geom = _arm()
+    proof = arm_reachability_proof(arm.model, robot, arm.home, _line([(0.6, 0.0, 0.45)], [(-1.0, 0.0, 0.0)]), 1.5,
+                                   [geom])
+    assert proof is not None and proof.geoms == ("link1",)
+    for start in ((0.6, 0.5, 0.25), (0.6, 0.0, 0.52), (0.6, 0.0, 0.6)):
+        assert arm_reachability_proof(arm.model, robot, arm.home, _line([start], [(-1.0, 0.0, 0.0)]), 1.5,
+                                      [geom]) is None
+
+
+def test_levers_bound_the_distance_change():
+    """For both sets (joint 1's geoms; joints 1-2's), over random pairs of angles within the joints' ranges and a
+    sphere placed at random near the shoulder, each geom's distance changes by at most sum_j lever_j |dq_j|: the
+    Lipschitz bound the grid's margin uses."""
+    arm, robot, geom = _arm(radius=0.08)
+    rng = np.random.default_rng(2)
+    lo, hi = robot.limits.lower[:2], robot.limits.upper[:2]
+    worst = 0.0
+    for joints in (1, 2):
+        checker = _Checker(arm.model, robot, arm.home, joints, [geom])
+        assert checker.geoms.size == joints  # link1; link1 and link2
+        for _ in range(150):
+            centre = np.array([0.0, 0.0, 0.35]) + rng.uniform(-0.35, 0.35, 3)
+            checker.place([centre], [(1.0, 0.0, 0.0, 0.0)])
+            a = rng.uniform(lo[:joints], hi[:joints])
+            b = np.clip(a + rng.normal(0.0, 0.2, joints), lo[:joints], hi[:joints])
+            change = np.abs(checker.distances(a) - checker.distances(b))
+            bound = checker.lever @ np.abs(a - b)
+            assert np.all(change <= bound + 1e-9)
+            worst = max(worst, float(np.max(change / np.maximum(bound, 1e-12))))
+    assert worst > 0.2  # the bound is not vacuous: some changes come close to it
+
+
+def test_reachable_range_is_an_outer_bound():
+    """Bang-bang motions within the limits (random switch times) never leave the range the proof uses."""
+    rng = np.random.default_rng(4)
+    dt, lower, upper, vmax, amax = 1e-3, -2.9, 1.5, 2.0, 2.0
+    for _ in range(50):
+        q, v, switch = 0.3, 0.0, rng.uniform(0.0, 1.5)
+        sign = rng.choice([-1.0, 1.0])
+        for k in range(1, 1500):
+            a = sign * amax if k * dt < switch else -sign * amax
+            if abs(v + a * dt) > vmax:  # at the speed limit: only as much acceleration as reaches it
+                a = (np.sign(a) * vmax - v) / dt
+            q, v = q + v * dt + 0.5 * a * dt * dt, v + a * dt  # exact for a constant acceleration
+            if not lower <= q <= upper:
+                break
+            low, high = reachable_range(0.3, 0.0, k * dt, lower, upper, vmax, amax)
+            assert low - 1e-9 <= q <= high + 1e-9
+    assert mujoco  # the module's distances are MuJoCo's
