@@ -29,7 +29,8 @@ class GenericLog:
     status: list
 
 
-def run_kinematic(controller: GenericController, path, obstacles, duration: float, q0=None) -> GenericLog:
+def run_kinematic(controller: GenericController, path, obstacles, duration: float, q0=None,
+                  table=None) -> GenericLog:
     """Run ``duration`` [s] in steps of ``controller.params.dt``.
 
     Args:
@@ -37,6 +38,9 @@ def run_kinematic(controller: GenericController, path, obstacles, duration: floa
         obstacles: ``obstacles(t) -> (centres, vel, acc)``, each (K, 3), or for spinning obstacles also their
             orientations (K, 4) and angular velocities (K, 3).
         q0: start pose (default the controller's ``q_home``), at rest.
+        table: ``table(times)``, the same for all the run's times at once (see :func:`timeline`). With the
+            compiled controller (:class:`~sim.mujoco_step.CompiledArmController`) the loop is compiled calls around
+            the solve.
     """
     robot, dt = controller.robot, controller.params.dt
     steps = int(round(duration / dt)) + 1
@@ -47,6 +51,19 @@ def run_kinematic(controller: GenericController, path, obstacles, duration: floa
                      tip=np.zeros((steps, m)), tip_des=np.zeros((steps, m)), min_distance=np.full(steps, np.inf),
                      status=[])
     controller.reset()
+    if _compiled(controller):
+        from armsim.controller.flags import STATUS, STATUS_CODES
+
+        path_rows, obstacle_rows = timeline(path, obstacles, log.t, table)
+        log.tip_des[:] = path_rows[0]
+        target, motion, quats = _step_inputs(controller, path_rows, obstacle_rows, steps)
+        ws, codes = controller.ws, np.zeros(steps, dtype=np.int64)
+        for k in range(steps):
+            controller.step_into(q, dq, target[k], motion[k], quats[k])
+            _record_and_integrate(k, q, dq, ws.x, dt, ws.ee, ws.result[STATUS], ws.avoid, controller.pair_out,
+                                  log.q, log.dq, log.tip, codes, log.min_distance)
+        log.status = [STATUS_CODES[int(c)] for c in codes]
+        return log
     axes = list(robot.tip_axes)
     for k in range(steps):
         t = k * dt
@@ -224,7 +241,7 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
     K = len(mocap)
     pos_all, vel_all, acc_all = (x.reshape(steps, K, 3) for x in (pos_all, vel_all, acc_all))
     log.tip_des[:] = r_all
-    if hasattr(controller, "step_into"):  # the compiled step (sim/mujoco_step.py): the loop's compiled calls
+    if _compiled(controller):  # the compiled step (sim/mujoco_step.py): the loop's compiled calls
         _compiled_loop(controller, model, data, log, (r_all, dr_all, ddr_all),
                        (pos_all, vel_all, acc_all, quat_all, spin_all), mocap, position, velocity, link_geoms,
                        obstacle_geoms, split, substeps)
@@ -286,15 +303,8 @@ def _compiled_loop(controller, model, data, log: PhysicsLog, path_rows, obstacle
     from armsim.controller.flags import STATUS, STATUS_CODES
 
     robot, query, ws, dt = controller.robot, controller.query, controller.ws, controller.params.dt
-    steps, n, K = log.t.size, robot.n, len(mocap)
-    pos, vel, acc, quats, spins = obstacle_rows
-    if quats is None:  # obstacles that do not turn: the query's orientations throughout
-        quats = np.broadcast_to(query.orientation, (steps, K, 4))
-        spins = np.broadcast_to(query.spin, (steps, K, 3))
-    target = np.ascontiguousarray(np.stack(path_rows, axis=1), dtype=float)  # (N, 3, m)
-    motion = np.ascontiguousarray(np.stack([pos, vel, acc, np.reshape(spins, (steps, K, 3))], axis=1),
-                                  dtype=float)  # (N, 4, K, 3)
-    quats = np.ascontiguousarray(np.reshape(quats, (steps, K, 4)), dtype=float)
+    steps, n = log.t.size, robot.n
+    target, motion, quats = _step_inputs(controller, path_rows, obstacle_rows, steps)
     index = np.stack([robot.qpos, robot.dofs]).astype(np.int64)
     mocap = np.asarray(mocap, dtype=np.int64)
     position, velocity = np.asarray(position, dtype=np.int64), np.asarray(velocity, dtype=np.int64)
@@ -318,6 +328,48 @@ def _compiled_loop(controller, model, data, log: PhysicsLog, path_rows, obstacle
         for _ in range(extra):
             mujoco.mj_step(model, data)
     log.status = [STATUS_CODES[int(c)] for c in codes]
+
+
+def _compiled(controller) -> bool:
+    """Whether ``controller`` is the MuJoCo arm's compiled one-step controller (its loop is compiled too)."""
+    from armsim.sim.mujoco_step import CompiledArmController
+
+    return isinstance(controller, CompiledArmController)
+
+
+def _step_inputs(controller, path_rows, obstacle_rows, steps: int):
+    """The compiled step's inputs for every step: ``target`` (N, 3, m), ``motion`` (N, 4, K, 3) and ``quats`` (N,
+    K, 4) (see :meth:`~sim.mujoco_step.CompiledArmController.step_into`); obstacles that do not turn keep the
+    query's orientations."""
+    query = controller.query
+    K = len(query.geoms)
+    pos, vel, acc, quats, spins = obstacle_rows
+    if quats is None:
+        quats = np.broadcast_to(query.orientation, (steps, K, 4))
+        spins = np.broadcast_to(query.spin, (steps, K, 3))
+    pos, vel, acc = (np.reshape(x, (steps, K, 3)) for x in (pos, vel, acc))
+    target = np.ascontiguousarray(np.stack(path_rows, axis=1), dtype=float)
+    motion = np.ascontiguousarray(np.stack([pos, vel, acc, np.reshape(spins, (steps, K, 3))], axis=1), dtype=float)
+    return target, motion, np.ascontiguousarray(np.reshape(quats, (steps, K, 4)), dtype=float)
+
+
+@njit(cache=True)
+def _record_and_integrate(k, q, dq, ddq, dt, ee, status, avoid, out, log_q, log_dq, log_tip, codes,
+                          min_distance):  # pragma: no cover - compiled
+    """Kinematic mode: step ``k``'s log row, then the joints integrate ``ddq`` exactly over ``dt``, in place."""
+    for i in range(q.size):
+        log_q[k, i], log_dq[k, i] = q[i], dq[i]
+    for a in range(ee.size):
+        log_tip[k, a] = ee[a]
+    codes[k] = int(status)
+    if avoid:
+        best = out[0, 0]
+        for p in range(1, out.shape[0]):
+            best = min(best, out[p, 0])
+        min_distance[k] = best
+    for i in range(q.size):
+        q[i] = q[i] + dq[i] * dt + 0.5 * ddq[i] * dt * dt
+        dq[i] = dq[i] + ddq[i] * dt
 
 
 @njit(cache=True)

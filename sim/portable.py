@@ -369,7 +369,7 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
     if mode == "physics":
         log = run_physics(generic, arm.model, scenario.path, scenario.obstacles, length, table=scenario.timeline)
     else:
-        log = run_kinematic(generic, scenario.path, scenario.obstacles, length)
+        log = run_kinematic(generic, scenario.path, scenario.obstacles, length, table=scenario.timeline)
     wall = time.perf_counter() - start
     error = np.linalg.norm(log.tip - log.tip_des, axis=1)
     after = log.t >= 1.0

@@ -201,3 +201,24 @@ def test_compiled_loop_runs_the_numpy_loop():
     assert fast.status == slow.status
     assert not fast.contacts.any() and not slow.contacts.any()
     assert np.max(np.abs(fast.mj_distance - fast.min_distance)) < 1e-9  # MuJoCo's distance is the controller's
+
+
+def test_compiled_kinematic_loop_runs_the_numpy_loop():
+    """run_kinematic with the compiled controller (its compiled loop) and with the numpy one: the same 0.4 s of
+    mixed-obstacles, step for step."""
+    from armsim.sim.generic_run import run_kinematic
+
+    arm, robot, scenario = _scene()
+    names = [f"obstacle{k}" for k in range(len(scenario.plans))]
+    params = Params(safety_distance=0.05)
+    logs = []
+    for compiled in (True, False):
+        own = MujocoRobot(arm.model, DEFAULT_ARM[1])
+        kind = CompiledArmController if compiled else GenericController
+        controller = kind(own, params, make_solver("qp", params), arm.home, MujocoGeomDistance(own, names))
+        logs.append(run_kinematic(controller, scenario.path, scenario.obstacles, 0.4,
+                                  table=scenario.timeline if compiled else None))
+    fast, slow = logs
+    for name in ("q", "dq", "tip", "tip_des", "min_distance"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=0, atol=1e-7, err_msg=name)
+    assert fast.status == slow.status and np.isfinite(fast.min_distance).all()

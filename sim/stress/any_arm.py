@@ -184,6 +184,8 @@ def _prepare(task: ArmEpisodeTask) -> _Prepared:
                 np.zeros((N,) + velocity.shape), spun(times, spin, np.array(base_quats, dtype=float)),
                 np.broadcast_to(spin, (N,) + spin.shape).copy())
 
+    if base_file is not None:  # the file's arm limits (its path and parameters are the run's: _episode)
+        robot = MujocoRobot(model, task.ee, **base_file.robot_limits())
     return _Prepared(model, robot, home, episode, base_file, state, moving, table)
 
 
@@ -198,7 +200,6 @@ def _episode(task: ArmEpisodeTask, planner: dict | None = None):
     from armsim.sim.generic_run import run_physics
     from armsim.sim.mujoco_distance import MujocoGeomDistance
     from armsim.sim.mujoco_plan import arm_controller
-    from armsim.sim.mujoco_robot import MujocoRobot
 
     prepared = _prepare(task)
     model, robot, home, episode, base_file = (prepared.model, prepared.robot, prepared.home, prepared.episode,
@@ -210,7 +211,6 @@ def _episode(task: ArmEpisodeTask, planner: dict | None = None):
         from armsim.sim.scenario_file import build_path
 
         params = base_file.params().replace(avoidance=task.avoidance)
-        robot = MujocoRobot(model, task.ee, **base_file.robot_limits())
         path = build_path(base_file.content["path"], state.tip())
     params = params.for_controller(task.controller)
     query = MujocoGeomDistance(robot, [f"obstacle{k}" for k in range(len(obstacles))])
