@@ -177,23 +177,29 @@ def test_vectorised_inputs_equal_the_pointwise_ones():
             assert np.allclose(got, expected, atol=1e-12)
 
 
+def _both_loops(run, solver: str):
+    """``run(controller, table)`` with the compiled controller (and the scenario's timeline), then the numpy one,
+    on mixed-obstacles: their two logs."""
+    arm, _, scenario = _scene()
+    names = [f"obstacle{k}" for k in range(len(scenario.plans))]
+    params = Params(safety_distance=0.05)
+    logs = []
+    for compiled in (True, False):
+        own = MujocoRobot(arm.model, DEFAULT_ARM[1])
+        kind = CompiledArmController if compiled else GenericController
+        controller = kind(own, params, make_solver(solver, params), arm.home, MujocoGeomDistance(own, names))
+        logs.append(run(controller, arm, scenario, scenario.timeline if compiled else None))
+    return logs
+
+
 def test_compiled_loop_runs_the_numpy_loop():
     """run_physics with the compiled controller (its compiled loop) and with the numpy controller (the Python loop):
     the same physics run of mixed-obstacles' first 0.4 s, step for step (the two QPs differ by rounding only), and
     the same log: joints, tip, distances and MuJoCo's, servo error, solver status, no contact."""
     from armsim.sim.generic_run import run_physics
 
-    arm, robot, scenario = _scene()
-    names = [f"obstacle{k}" for k in range(len(scenario.plans))]
-    params = Params(safety_distance=0.05)
-    logs = []
-    for compiled in (True, False):
-        own = MujocoRobot(arm.model, DEFAULT_ARM[1])
-        query = MujocoGeomDistance(own, names)
-        kind = CompiledArmController if compiled else GenericController
-        controller = kind(own, params, make_solver("rnn", params), arm.home, query)
-        logs.append(run_physics(controller, arm.model, scenario.path, scenario.obstacles, 0.4,
-                                table=scenario.timeline if compiled else None))
+    logs = _both_loops(lambda controller, arm, scenario, table: run_physics(
+        controller, arm.model, scenario.path, scenario.obstacles, 0.4, table=table), "rnn")
     fast, slow = logs
     for name in ("q", "dq", "tip", "tip_des", "min_distance", "mj_distance", "servo_error"):
         np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=0, atol=1e-7, err_msg=name)
@@ -208,16 +214,8 @@ def test_compiled_kinematic_loop_runs_the_numpy_loop():
     mixed-obstacles, step for step."""
     from armsim.sim.generic_run import run_kinematic
 
-    arm, robot, scenario = _scene()
-    names = [f"obstacle{k}" for k in range(len(scenario.plans))]
-    params = Params(safety_distance=0.05)
-    logs = []
-    for compiled in (True, False):
-        own = MujocoRobot(arm.model, DEFAULT_ARM[1])
-        kind = CompiledArmController if compiled else GenericController
-        controller = kind(own, params, make_solver("qp", params), arm.home, MujocoGeomDistance(own, names))
-        logs.append(run_kinematic(controller, scenario.path, scenario.obstacles, 0.4,
-                                  table=scenario.timeline if compiled else None))
+    logs = _both_loops(lambda controller, arm, scenario, table: run_kinematic(
+        controller, scenario.path, scenario.obstacles, 0.4, table=table), "qp")
     fast, slow = logs
     for name in ("q", "dq", "tip", "tip_des", "min_distance"):
         np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=0, atol=1e-7, err_msg=name)

@@ -91,9 +91,8 @@ def call_native(function, result, problem):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _solve(function, result_address, problem_address, exitflag, pristine_sense, sense, x, lo, hi, A, b, G, h, out,
-           result, tolerance):  # pragma: no cover - compiled
-    """``daqp_quadprog`` from the pristine constraint flags; then the answer clipped and scored into ``out``."""
+def _call(function, result_address, problem_address, exitflag, pristine_sense, sense, x):  # pragma: no cover
+    """``daqp_quadprog`` from the pristine constraint flags; whether it found a finite solution ``x``."""
     sense[:] = pristine_sense
     call_int3(function, result_address, problem_address, 0)
     if exitflag[0] <= 0:
@@ -101,13 +100,29 @@ def _solve(function, result_address, problem_address, exitflag, pristine_sense, 
     for i in range(x.size):
         if not np.isfinite(x[i]):
             return False
+    return True
+
+
+@njit(cache=True)
+def _verdict(result, status, tracking, violation):  # pragma: no cover - compiled
+    """The solver's verdict into ``result``: ``status`` (OPTIMAL or RELAXED) and the residuals."""
+    result[STATUS] = status
+    result[IS_RELAXED] = 1.0 if status == RELAXED else 0.0
+    result[IS_INFEASIBLE] = result[IS_FAILED] = 0.0
+    result[TRACKING_RESIDUAL] = tracking
+    result[OBSTACLE_VIOLATION] = violation
+
+
+@njit(cache=True)
+def _solve(function, result_address, problem_address, exitflag, pristine_sense, sense, x, lo, hi, A, b, G, h, out,
+           result, tolerance):  # pragma: no cover - compiled
+    """``daqp_quadprog`` from the pristine constraint flags; then the answer clipped and scored into ``out``."""
+    if not _call(function, result_address, problem_address, exitflag, pristine_sense, sense, x):
+        return False
     tracking, violation = clip_and_score(x, lo, hi, A, b, G, h, out)
     if not tracking <= tolerance:
         return False
-    result[STATUS] = OPTIMAL
-    result[IS_RELAXED] = result[IS_INFEASIBLE] = result[IS_FAILED] = 0.0
-    result[TRACKING_RESIDUAL] = tracking
-    result[OBSTACLE_VIOLATION] = violation
+    _verdict(result, OPTIMAL, tracking, violation)
     return True
 
 
@@ -175,19 +190,10 @@ def _relax_into(H, c, A, b, G, h, lo, hi, weight, H_r, c_r, rows, upper, lower):
 def _solve_relaxed(function, result_address, problem_address, exitflag, pristine_sense, sense, z, lo, hi, A, b, G, h,
                    out, result):  # pragma: no cover - compiled
     """``daqp_quadprog`` on the relaxed QP; its ``x`` part clipped and scored against the hard QP into ``out``."""
-    sense[:] = pristine_sense
-    call_int3(function, result_address, problem_address, 0)
-    if exitflag[0] <= 0:
+    if not _call(function, result_address, problem_address, exitflag, pristine_sense, sense, z):
         return False
-    for i in range(z.size):
-        if not np.isfinite(z[i]):
-            return False
     tracking, violation = clip_and_score(z[:lo.size], lo, hi, A, b, G, h, out)
-    result[STATUS] = RELAXED
-    result[IS_RELAXED] = 1.0
-    result[IS_INFEASIBLE] = result[IS_FAILED] = 0.0
-    result[TRACKING_RESIDUAL] = tracking
-    result[OBSTACLE_VIOLATION] = violation
+    _verdict(result, RELAXED, tracking, violation)
     return True
 
 

@@ -4,9 +4,9 @@ The planar arm's bound (:func:`~sim.stress.certify.reachability_proof`) in 3D, w
 The geoms of the bodies that only the arm's first joint moves (``first = 1``), or only its first two (``first =
 2``), depend on those joints alone. Each joint is a double integrator within its own limits (angle range, speed,
 acceleration: the robot's hard limits, not the controllers' margins), starting at rest at the start pose, so at
-time t its angle lies in :func:`reachable_range` (full acceleration towards each side, then coasting, clipped to
-the range). If at some instant every pose in the box of those ranges has one of those geoms inside an obstacle
-(``mj_geomDistance < 0``: MuJoCo's contact), no motion within the limits escapes.
+time t its angle lies in :func:`~sim.stress.certify.reachable_range` (full acceleration towards each side, then
+coasting, clipped to the range). If at some instant every pose in the box of those ranges has one of those geoms
+inside an obstacle (``mj_geomDistance < 0``: MuJoCo's contact), no motion within the limits escapes.
 
 The box is checked on a grid, each grid point with the margin of a Lipschitz bound, so the proof holds for the
 whole box, not only its grid points: a point of a geom moves at most ``r_j`` per radian of joint j, with ``r_j``
@@ -25,6 +25,7 @@ import mujoco
 import numpy as np
 
 from armsim.sim.mujoco_robot import hangs_from
+from armsim.sim.stress.certify import reachable_range
 
 #: Time step of the check [s], the grid steps of one and of two joints' box [rad or m], the largest two-joint grid
 #: checked, and the random poses tried first at each instant (one that is clear refutes the instant at once).
@@ -33,21 +34,6 @@ GRID_1 = 0.002
 GRID_2 = 0.01
 MAX_POINTS = 20_000
 PROBES = 32
-
-
-def reachable_range(q0: float, dq0: float, t: float, lower: float, upper: float, dq_max: float,
-                    ddq_max: float) -> tuple[float, float]:
-    """An outer bound of the positions one joint can be at after ``t`` [s] from ``q0``, ``dq0``, within its range
-    ``[lower, upper]``, speed ``dq_max`` and acceleration ``ddq_max`` limits (as
-    :func:`~sim.stress.certify.reachable_interval`, with an asymmetric range)."""
-    def farthest(v0: float) -> float:
-        v0 = min(v0, dq_max)
-        rise = max(0.0, (dq_max - v0) / ddq_max)
-        if t <= rise:
-            return v0 * t + 0.5 * ddq_max * t * t
-        return v0 * rise + 0.5 * ddq_max * rise * rise + dq_max * (t - rise)
-
-    return max(lower, q0 - farthest(-dq0)), min(upper, q0 + farthest(dq0))
 
 
 @dataclass(frozen=True)

@@ -77,10 +77,18 @@ class TrueFuture(Predictor):
 
 def reachable_interval(q0: float, dq0: float, t: float, q_max: float, dq_max: float,
                        ddq_max: float) -> tuple[float, float]:
-    """An outer bound of the angles [rad] a joint can be at after ``t`` [s] from ``q0`` [rad], ``dq0`` [rad/s].
+    """An outer bound of the angles [rad] a joint can be at after ``t`` [s] from ``q0`` [rad], ``dq0`` [rad/s]
+    (:func:`reachable_range` with the symmetric range ``[-q_max, q_max]``)."""
+    return reachable_range(q0, dq0, t, -q_max, q_max, dq_max, ddq_max)
+
+
+def reachable_range(q0: float, dq0: float, t: float, lower: float, upper: float, dq_max: float,
+                    ddq_max: float) -> tuple[float, float]:
+    """An outer bound of the positions one joint can be at after ``t`` [s] from ``q0``, ``dq0``, within its range
+    ``[lower, upper]``, speed ``dq_max`` and acceleration ``ddq_max`` limits.
 
     Full acceleration towards a side until the velocity limit, then coasting, sweeps the farthest angle on that
-    side; clipped to the angle limits.
+    side; clipped to the range.
     """
     def farthest(v0: float) -> float:
         v0 = min(v0, dq_max)
@@ -89,7 +97,7 @@ def reachable_interval(q0: float, dq0: float, t: float, q_max: float, dq_max: fl
             return v0 * t + 0.5 * ddq_max * t * t
         return v0 * rise + 0.5 * ddq_max * rise * rise + dq_max * (t - rise)
 
-    return max(-q_max, q0 - farthest(-dq0)), min(q_max, q0 + farthest(dq0))
+    return max(lower, q0 - farthest(-dq0)), min(upper, q0 + farthest(dq0))
 
 
 def _segment_distance(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
