@@ -86,6 +86,13 @@ class HorizonSettings:
             proximal term, and follow whichever of the three keeps the distances best. A sequential QP is local:
             the way out may lie in another basin than the plan that tracks. On the default sweep (seed 0, 200
             episodes, network) the escapes took the collisions from 62 to 47; see docs/safety.md.
+        escape_hold: after an escape is followed, the plans of the next ``escape_hold`` [s] keep the escape's
+            tracking weight: an escape followed for one plan and dropped at the next (whose tracking pulls the arm
+            back towards the obstacles) was often no escape at all.
+        buffer, buffer_weight: a link closer than ``d + buffer`` [m] to a moving obstacle at a knot costs its
+            shortfall times ``buffer_weight`` [1/m^2] (the tracking weight's units: a centimetre of room as much as
+            a centimetre of the path), so that the arm does not ride the safety boundary while a moving obstacle
+            herds it, but keeps room to move away. A static obstacle does not close in, and costs nothing.
     """
 
     horizon: float = 2.0
@@ -114,6 +121,9 @@ class HorizonSettings:
     escape_slack: float = 0.01
     escape_tracking_weight: float = 10.0
     escape_iterations: int = 2
+    escape_hold: float = 1.0
+    buffer: float = 0.05
+    buffer_weight: float = 1e4
 
     def __post_init__(self) -> None:
         check_numbers(self, "horizon setting", positive=("horizon", "blend_time", "softness"),
@@ -121,7 +131,8 @@ class HorizonSettings:
                                     "cornered_tracking_weight", "band_weight", "posture_weight",
                                     "acceleration_weight", "proximal_weight", "terminal_weight",
                                     "distance_scale", "follow_stiffness", "give_up", "give_up_window",
-                                    "escape_slack", "escape_tracking_weight"),
+                                    "escape_slack", "escape_tracking_weight", "escape_hold", "buffer",
+                                    "buffer_weight"),
                       counts=("intervals", "replan_steps", "first_iterations", "iterations", "escape_iterations"))
 
 
@@ -397,10 +408,12 @@ class HorizonPlanner:
                          + settings.terminal_weight * (self._V_end.T @ self._V_end))
         self.previous: Plan | None = None
         self.escapes = 0
+        self._hold_until = -np.inf
 
     def reset(self) -> None:
         self.previous = None
         self.escapes = 0
+        self._hold_until = -np.inf
 
     def _guess(self, t: float) -> np.ndarray:
         """(N, n) accelerations to linearise about: the previous plan's, shifted to ``t`` (zero past it)."""
@@ -426,12 +439,16 @@ class HorizonPlanner:
         guess = self._guess(t)
         fixed = self._fixed(t, q, dq, centres, spread, moving)
         plan = None
+        cap = self.settings.escape_tracking_weight if t < self._hold_until else None
         for _ in range(iterations):
-            plan = self._solve(fixed, guess)
+            plan = self._solve(fixed, guess, tracking_cap=cap)
             if plan.ok:
                 guess = plan.acc
         if self.settings.escape and plan is not None and plan.ok and plan.slack > self.settings.escape_slack:
+            first = plan
             plan = self._escape(fixed, guess, plan)
+            if plan is not first:
+                self._hold_until = t + self.settings.escape_hold
         self.previous = plan
         return plan
 
@@ -505,6 +522,15 @@ class HorizonPlanner:
             G = np.einsum("rn,rnm->rm", g, S3[k_idx])
             bound = (p.safety_distance + s.margin + fx.spread[k_idx, lin.obstacle] - lin.distance
                      + np.einsum("rn,rn->r", g, (qbar - free)[k_idx]))
+            if s.buffer_weight > 0.0:
+                # Room to manoeuvre: a distance below d + buffer costs as much as the tip's distance from the path
+                # at buffer_weight (the linearised shortfall, on the rows short of it about the guess).
+                short = ((lin.distance - fx.spread[k_idx, lin.obstacle] < p.safety_distance + s.margin + s.buffer)
+                         & fx.moving[lin.obstacle])
+                if short.any():
+                    Gs, want = G[short], bound[short] + s.buffer
+                    H = H + s.buffer_weight * (Gs.T @ Gs)
+                    f = f - s.buffer_weight * (Gs.T @ want)
             A = np.vstack([A, s.distance_scale * G])
             blower = np.concatenate([blower, s.distance_scale * bound])
             bupper = np.concatenate([bupper, np.full(G.shape[0], INFINITE_BOUND)])

@@ -22,7 +22,7 @@ from armsim.controller.errors import ArmSimError
 
 
 def _run(job) -> tuple[int, bool]:
-    seed, index, settings, solver, predictor = job
+    seed, index, settings, solver, predictor, obstacles, speed = job
     from armsim.controller import Params
     from armsim.controller.predictive import HorizonSettings
     from armsim.sim.run import run_scenario
@@ -31,6 +31,8 @@ def _run(job) -> tuple[int, bool]:
     from armsim.sim.stress.episodes import StressConfig, make_episode
 
     config = StressConfig()
+    if obstacles or speed:
+        config = StressConfig(obstacles=tuple(obstacles or config.obstacles), speed=tuple(speed or config.speed))
     scenario = make_episode(seed, index, config).scenario
     options = RunOptions(mode="physics", solver=solver, controller="predictive")
     from armsim.controller.predictive import ConstantTurn, Predictor
@@ -54,6 +56,10 @@ def main(argv=None) -> int:
                              "constant turn, or their true future")
     parser.add_argument("--only", default="", help="comma-separated episode numbers to run (default: all)")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--obstacles", type=int, nargs=2, metavar=("MIN", "MAX"),
+                        help="obstacles per episode, as armsim stress --obstacles (default: the sweep's)")
+    parser.add_argument("--speed", type=float, nargs=2, metavar=("MIN", "MAX"),
+                        help="obstacle speeds [m/s], as armsim stress --speed (default: the sweep's)")
     args = parser.parse_args(argv)
     try:
         settings = json.loads(args.settings)
@@ -65,7 +71,7 @@ def main(argv=None) -> int:
         return 2
     start = time.perf_counter()
     indices = [int(i) for i in args.only.split(",")] if args.only else range(args.episodes)
-    jobs = [(args.seed, i, settings, args.solver, args.predictor) for i in indices]
+    jobs = [(args.seed, i, settings, args.solver, args.predictor, args.obstacles, args.speed) for i in indices]
     with ProcessPoolExecutor(args.workers) as pool:
         results = list(pool.map(_run, jobs))
     collided = [index for index, hit in results if hit]

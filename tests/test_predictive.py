@@ -16,6 +16,7 @@ from armsim.controller.predictive import ConstantTurn, HorizonPlanner, HorizonSe
 from armsim.controller.solvers import make_solver
 from armsim.sim.run import run_scenario
 from armsim.sim.scenarios import LinearMotion, Obstacle, RunOptions, get_scenario
+from armsim.sim.stress.certify import contact_distance
 from armsim.sim.stress.episodes import StressConfig, make_episode
 
 
@@ -34,8 +35,9 @@ def test_predictive_keeps_distance_and_limits_in_physics_on_the_papers_moving_ob
     assert s["joint_limit_violations"] == 0
     assert np.abs(result.log["q"]).max() <= Params().q_limit
     # It leaves the path by a few centimetres while the obstacle closes in: with joints near their limits and a
-    # moving obstacle near, the plan trades tracking for a way out (cornered_tracking_weight).
-    assert s["max_tracking_error"] < 0.05
+    # moving obstacle near, the plan trades tracking for a way out (cornered_tracking_weight), and for room from
+    # the obstacle (the buffer): 3.9 cm without the buffer, 4.8 (network) and 5.0 cm (DAQP) with it (docs/safety.md).
+    assert s["max_tracking_error"] < 0.06
     d = s["controller_diagnostics"]
     assert d["plans"] == 376 and d["plans_failed"] == 0  # one plan every 40 steps, every one solved
 
@@ -184,3 +186,25 @@ def test_an_escape_plan_saves_an_episode_the_tracking_plan_loses():
     assert lost["contact_steps"] > 0 and lost["controller_diagnostics"]["plan_escapes"] == 0
     assert saved["contact_steps"] == 0 and saved["joint_limit_violations"] == 0
     assert saved["controller_diagnostics"]["plan_escapes"] > 0
+
+
+def test_room_to_move_and_held_escapes_save_a_slow_obstacle_that_herds_the_arm():
+    """Episode 37 of the one-slow-obstacle sweep (seed 0, one sphere at 0.046 m/s): the sphere slides along the arm
+    for seconds. A plan that lets a link ride the safety boundary (no buffer) and drops each escape at the next plan
+    is herded into the elbow's pocket, its joints near their limits, and hit at 13 s; with the defaults (a buffer of
+    room kept from moving obstacles, escapes held for a second) the arm keeps clear of contact and of its limits."""
+    config = StressConfig(obstacles=(1, 1), speed=(0.01, 0.05))
+    scenario = make_episode(0, 37, config).scenario
+    contact = contact_distance(config)  # the centre-line distance at which a link touches the sphere
+
+    def run(settings: HorizonSettings):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return run_scenario(scenario, RunOptions(controller="predictive", solver="rnn"),
+                                params=Params(safety_distance=config.safety_distance), settings=settings).summary
+
+    herded = run(HorizonSettings(buffer_weight=0.0, escape_hold=0.0))
+    kept = run(HorizonSettings())
+    assert herded["contact_steps"] > 0 and herded["min_distance"] < contact
+    assert kept["contact_steps"] == 0 and kept["joint_limit_violations"] == 0
+    assert kept["min_distance"] > contact + 0.005
