@@ -89,10 +89,11 @@ class HorizonSettings:
         escape_hold: after an escape is followed, the plans of the next ``escape_hold`` [s] keep the escape's
             tracking weight: an escape followed for one plan and dropped at the next (whose tracking pulls the arm
             back towards the obstacles) was often no escape at all.
-        buffer, buffer_weight: a link closer than ``d + buffer`` [m] to a moving obstacle at a knot costs its
-            shortfall times ``buffer_weight`` [1/m^2] (the tracking weight's units: a centimetre of room as much as
-            a centimetre of the path), so that the arm does not ride the safety boundary while a moving obstacle
-            herds it, but keeps room to move away. A static obstacle does not close in, and costs nothing.
+        buffer, buffer_weight: a link closer than ``d + buffer`` [m] to a moving obstacle at a knot costs the
+            square of its shortfall times ``buffer_weight`` [1/m^2] (the tracking weight's units: a centimetre of
+            room as much as a centimetre of the path), so that the arm does not ride the safety boundary while a
+            moving obstacle herds it, but keeps room to move away. A static obstacle does not close in, and costs
+            nothing.
     """
 
     horizon: float = 2.0
@@ -523,8 +524,8 @@ class HorizonPlanner:
             bound = (p.safety_distance + s.margin + fx.spread[k_idx, lin.obstacle] - lin.distance
                      + np.einsum("rn,rn->r", g, (qbar - free)[k_idx]))
             if s.buffer_weight > 0.0:
-                # Room to manoeuvre: a distance below d + buffer costs as much as the tip's distance from the path
-                # at buffer_weight (the linearised shortfall, on the rows short of it about the guess).
+                # Room to manoeuvre: |D - (d + buffer)|^2 weighed as the tip's distance from the path, D linearised,
+                # on the rows short of d + buffer about the guess (a one-sided cost, linearised where it bites).
                 short = ((lin.distance - fx.spread[k_idx, lin.obstacle] < p.safety_distance + s.margin + s.buffer)
                          & fx.moving[lin.obstacle])
                 if short.any():
