@@ -446,10 +446,7 @@ class HorizonPlanner:
             if plan.ok:
                 guess = plan.acc
         if self.settings.escape and plan is not None and plan.ok and plan.slack > self.settings.escape_slack:
-            first = plan
             plan = self._escape(fixed, guess, plan)
-            if plan is not first:
-                self._hold_until = t + self.settings.escape_hold
         self.previous = plan
         return plan
 
@@ -466,7 +463,9 @@ class HorizonPlanner:
                     start = alt.acc
             if alt is not None and alt.ok and alt.slack < plan.slack - 1e-3:
                 plan = alt
-        self.escapes += plan is not first
+        if plan is not first:  # followed: the plans of the next escape_hold seconds keep its tracking weight
+            self.escapes += 1
+            self._hold_until = fixed.t + s.escape_hold
         return plan
 
     def _fixed(self, t, q, dq, centres, spread, moving) -> _Fixed:
