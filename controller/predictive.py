@@ -94,6 +94,11 @@ class HorizonSettings:
             room as much as a centimetre of the path), so that the arm does not ride the safety boundary while a
             moving obstacle herds it, but keeps room to move away. A static obstacle does not close in, and costs
             nothing.
+        route, route_durations, route_weight: a joint-space route for the plan to follow from the run's start
+            (:class:`~controller.routes.Route`: the poses ``route`` [rad] joined by legs of ``route_durations``
+            [s]), each knot's angles drawn to the route's with ``route_weight`` [1/rad^2], tracking weighed as in
+            an escape; the distance rows stay. Empty: none. The certifier's route witness sets it
+            (:mod:`~sim.stress.routes`): a controller does not know the obstacles' future to find one.
     """
 
     horizon: float = 2.0
@@ -125,6 +130,9 @@ class HorizonSettings:
     escape_hold: float = 1.0
     buffer: float = 0.05
     buffer_weight: float = 1e4
+    route: tuple[tuple[float, ...], ...] = ()
+    route_durations: tuple[float, ...] = ()
+    route_weight: float = 1e3
 
     def __post_init__(self) -> None:
         check_numbers(self, "horizon setting", positive=("horizon", "blend_time", "softness"),
@@ -133,8 +141,15 @@ class HorizonSettings:
                                     "acceleration_weight", "proximal_weight", "terminal_weight",
                                     "distance_scale", "follow_stiffness", "give_up", "give_up_window",
                                     "escape_slack", "escape_tracking_weight", "escape_hold", "buffer",
-                                    "buffer_weight"),
+                                    "buffer_weight", "route_weight"),
                       counts=("intervals", "replan_steps", "first_iterations", "iterations", "escape_iterations"))
+        if self.route and (len(self.route_durations) != len(self.route) - 1
+                           or not all(isinstance(t, (int, float)) and math.isfinite(t) and t > 0
+                                      for t in self.route_durations)
+                           or len({len(pose) for pose in self.route}) != 1):
+            raise InvalidParameterError(f"horizon setting route: {len(self.route)} poses of one length and "
+                                        f"{len(self.route) - 1} leg durations > 0 needed, got "
+                                        f"route_durations={self.route_durations!r}")
 
 
 class Predictor:
@@ -410,6 +425,16 @@ class HorizonPlanner:
         self.previous: Plan | None = None
         self.escapes = 0
         self._hold_until = -np.inf
+        self.route = None
+        if settings.route:
+            from armsim.controller.routes import Route
+
+            points = np.asarray(settings.route, dtype=float)
+            if points.shape[1] != n:
+                raise InvalidParameterError(f"horizon setting route: poses of {points.shape[1]} joints for an arm "
+                                            f"of {n}")
+            self.route = Route(0.0, points, np.asarray(settings.route_durations, dtype=float))
+            self._S_inverse = np.linalg.inv(self.S)  # the accelerations that give the knots' angles
 
     def reset(self) -> None:
         self.previous = None
@@ -439,6 +464,11 @@ class HorizonPlanner:
         iterations = self.settings.first_iterations if self.previous is None else self.settings.iterations
         guess = self._guess(t)
         fixed = self._fixed(t, q, dq, centres, spread, moving)
+        if self.route is not None:
+            plan = self._follow(fixed)
+            if plan is not None:
+                self.previous = plan
+                return plan
         plan = None
         cap = self.settings.escape_tracking_weight if t < self._hold_until else None
         for _ in range(iterations):
@@ -468,6 +498,22 @@ class HorizonPlanner:
             self._hold_until = fixed.t + s.escape_hold
         return plan
 
+    def _follow(self, fx: _Fixed) -> Plan | None:
+        """The plan drawn to the route (``route`` of :class:`HorizonSettings`): linearised about it, each knot
+        weighed towards its pose, tracking as in an escape. None if the QP fails."""
+        s, lim, N, n = self.settings, self.limits, self.N, self.n
+        targets = self.route.poses(fx.t + self.ahead)  # (N, n)
+        box = np.tile(lim.acceleration, N)
+        start = np.clip(self._S_inverse @ (targets - fx.free).ravel(), -box, box).reshape(N, n)
+        plan = None
+        for _ in range(s.escape_iterations):
+            plan = self._solve(fx, start, tracking_cap=s.escape_tracking_weight, targets=targets)
+            if not plan.ok:
+                return None
+            start = plan.acc
+        plan.constrained = True  # it leaves the path on purpose: the 1 kHz loop follows its tip
+        return plan
+
     def _fixed(self, t, q, dq, centres, spread, moving) -> _Fixed:
         """What every QP of one plan shares (its linearisations differ only in the point they are taken about)."""
         lim, N = self.limits, self.N
@@ -483,7 +529,7 @@ class HorizonPlanner:
                       free=free, r_des=self.path.trajectory(t + self.ahead)[0], upper=upper, lower=lower,
                       posture=self.S.T @ (free - self.q_home[None, :]).ravel(), terminal=self._V_end.T @ dq)
 
-    def _solve(self, fx: _Fixed, guess, tracking_cap=None, proximal=None) -> Plan:
+    def _solve(self, fx: _Fixed, guess, tracking_cap=None, proximal=None, targets=None) -> Plan:
         s, p, lim = self.settings, self.params, self.limits
         n, N, nv = self.n, self.N, self.nv
         t, q, dq, free = fx.t, fx.q, fx.dq, fx.free
@@ -513,6 +559,10 @@ class HorizonPlanner:
             edge = np.where(high, np.tile(lim.band_upper, N), np.tile(lim.band_lower, N))[beyond]
             H += s.band_weight * (band.T @ band)
             f += s.band_weight * (band.T @ (free.ravel()[beyond] - edge))
+
+        if targets is not None:  # each knot's angles drawn to a route's
+            H = H + s.route_weight * (self.S.T @ self.S)
+            f = f + s.route_weight * (self.S.T @ (free - targets).ravel())
 
         # The constraints: the fixed rows, then the distances, DAQP's soft constraints.
         A, bupper, blower = self._joint_rows, fx.upper, fx.lower

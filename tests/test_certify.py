@@ -147,3 +147,32 @@ def test_stored_certificates_hold_only_for_their_fingerprint(tmp_path):
     assert load_certificates(store, fingerprint) == {}
     store.write_text("{not json")
     assert load_certificates(store, fingerprint) == {}
+
+
+@pytest.mark.slow
+def test_an_episode_every_planner_setting_loses_gets_a_route_certificate(tmp_path):
+    """Episode 85 of seed 4 with one slow obstacle: its sphere slides along the arm into the pocket at the base, and
+    every planner setting collides (a local plan goes round the wrong way). The route witness finds a joint-space
+    route to a pose that keeps clear of the sphere's whole path, and its physics run, kept as a run folder, has
+    zero contacts and keeps the limits."""
+    from armsim.sim.stress.certify import PLANNER_CLEARANCE, contact_distance
+    from armsim.sim.stress.routes import find_route
+
+    config = StressConfig(obstacles=(1, 1), speed=(0.01, 0.05))
+    scenario = make_episode(4, 85, config).scenario
+    contact = contact_distance(config)
+    params = Params(safety_distance=contact + PLANNER_CLEARANCE)
+    route, least = find_route(scenario, params, contact + PLANNER_CLEARANCE + 0.01)
+    assert route is not None and least >= contact + PLANNER_CLEARANCE + 0.01
+    assert np.abs(route.points).max() <= params.q_limit  # within the limits, and so is every pose between them
+    folder = tmp_path / "certificate"
+    result = certify_episode(CertifyTask(4, 85, config, str(folder)))
+    # The detail is the route witness's only if every planner setting failed first.
+    assert result["certificate"] == "avoidable" and result["certificate_detail"].startswith("route witness"), result
+    log, summary = load_log(folder), load_summary(folder)
+    assert int(log["contacts"].sum()) == 0 and summary["joint_limit_violations"] == 0
+    assert log["min_distance"].min() > CONTACT
+    assert np.abs(log["q"]).max() <= params.q_limit
+    # The run followed the route (the same, seeded search) to the pose it waits at.
+    np.testing.assert_allclose(summary["certificate"]["settings"]["route"], route.points)
+    assert np.abs(log["q"][-1] - route.points[-1]).max() < 0.2, (log["q"][-1], route.points[-1])

@@ -12,7 +12,9 @@
   predictor and a safety distance just above contact, tried with a few settings) found a motion within the
   limits, and its run in MuJoCo physics had zero contacts and no joint past its limit by more than the servo
   error. That run is the certificate: it is kept as a run folder (``log.npz``, ``summary.json``), which
-  ``armsim render`` turns into a video.
+  ``armsim render`` turns into a video. Where every planner setting fails, a global search for a joint-space
+  route to a pose that stays clear (:mod:`~sim.stress.routes`) is tried; the run that follows it is the witness
+  then.
 - *undetermined*: neither.
 
 An episode the controller itself ran without contact and within the limits is avoidable by its own run.
@@ -236,6 +238,12 @@ def certify_episode(task: CertifyTask) -> dict:
     # The class is the episode's, whatever ran it: the planner always uses the exact QP.
     options = RunOptions(mode="physics", solver="qp", controller="predictive")
     found, detail = planner_witness(episode.scenario, contact, options, Path(task.folder))
+    if not found:  # the planner is local: a global search for a route to a pose that stays clear
+        from armsim.sim.stress.routes import route_witness
+
+        found, route_detail = route_witness(episode.scenario, contact, options, Path(task.folder),
+                                            clearance=PLANNER_CLEARANCE)
+        detail = route_detail if found else f"{detail}; {route_detail}"
     return {"episode": task.index, "certificate": "avoidable" if found else "undetermined",
             "certificate_detail": detail}
 
