@@ -146,9 +146,11 @@ class HorizonSettings:
         if self.route and (len(self.route_durations) != len(self.route) - 1
                            or not all(isinstance(t, (int, float)) and math.isfinite(t) and t > 0
                                       for t in self.route_durations)
-                           or len({len(pose) for pose in self.route}) != 1):
-            raise InvalidParameterError(f"horizon setting route: {len(self.route)} poses of one length and "
-                                        f"{len(self.route) - 1} leg durations > 0 needed, got "
+                           or len({len(pose) for pose in self.route}) != 1
+                           or not all(isinstance(a, (int, float)) and math.isfinite(a)
+                                      for pose in self.route for a in pose)):
+            raise InvalidParameterError(f"horizon setting route: {len(self.route)} poses of finite angles, all of "
+                                        f"one length, and {len(self.route) - 1} leg durations > 0 needed, got "
                                         f"route_durations={self.route_durations!r}")
 
 

@@ -176,3 +176,34 @@ def test_an_episode_every_planner_setting_loses_gets_a_route_certificate(tmp_pat
     # The run followed the route (the same, seeded search) to the pose it waits at.
     np.testing.assert_allclose(summary["certificate"]["settings"]["route"], route.points)
     assert np.abs(log["q"][-1] - route.points[-1]).max() < 0.2, (log["q"][-1], route.points[-1])
+
+
+def test_a_route_leg_timed_by_move_time_keeps_the_joint_limits_and_bad_routes_are_refused():
+    """Every leg of a route starts and ends at rest, reaches its pose, and timed by move_time keeps each joint's
+    speed and acceleration limits (finite differences of the sampled motion); settings with a malformed route are
+    refused in one line."""
+    from armsim.controller.errors import InvalidParameterError
+    from armsim.controller.predictive import HorizonSettings
+    from armsim.controller.routes import Route, move_time
+
+    rng = np.random.default_rng(3)
+    velocity, acceleration = np.array([2.0, 1.0, 0.5]), np.array([2.0, 4.0, 1.0])
+    points = rng.uniform(-2.0, 2.0, (4, 3))
+    durations = move_time(np.diff(points, axis=0), velocity, acceleration)
+    route = Route(1.0, points, durations)
+    dt = 1e-4
+    times = np.arange(0.5, route.end + 0.5, dt)
+    q = route.poses(times)
+    dq, ddq = np.diff(q, axis=0) / dt, np.diff(q, n=2, axis=0) / dt ** 2
+    assert np.all(np.abs(dq) <= velocity * (1 + 1e-3))
+    assert np.all(np.abs(ddq) <= acceleration * (1 + 1e-2))
+    assert np.abs(dq).max(axis=0).max() > 0.5 * velocity.min()  # it does move, at the pace of the slowest joint
+    starts = 1.0 + np.concatenate([[0.0], np.cumsum(durations)])
+    np.testing.assert_allclose(route.poses(starts), points, atol=1e-12)  # through every pose, then held
+    np.testing.assert_allclose(route.poses([route.end + 5.0])[0], points[-1])
+    for bad in ({"route": ((0.0, 0.0), (1.0, 1.0)), "route_durations": ()},
+                {"route": ((0.0, 0.0), (1.0,)), "route_durations": (1.0,)},
+                {"route": ((0.0, float("nan")), (1.0, 1.0)), "route_durations": (1.0,)},
+                {"route": ((0.0, 0.0), (1.0, 1.0)), "route_durations": (0.0,)}):
+        with pytest.raises(InvalidParameterError, match="route"):
+            HorizonSettings(**bad)
