@@ -193,6 +193,19 @@ def contact_distance(config: StressConfig) -> float:
     return float(load_scene().link_radius.max()) + config.radius
 
 
+def keep_certificate(result, folder: Path | None, detail: str, settings: dict, safety_distance: float) -> None:
+    """Keep a witness's physics run as the certificate's run folder ``folder`` (none: not kept), its summary
+    naming the class, the evidence, the planner's ``settings`` and safety distance [m]."""
+    from armsim.sim.output import save_run
+
+    if folder is None:
+        return
+    folder.mkdir(parents=True, exist_ok=True)
+    result.summary["certificate"] = {"class": "avoidable", "detail": detail, "settings": settings,
+                                     "safety_distance": safety_distance}
+    save_run(result, folder)
+
+
 def planner_witness(scenario: Scenario, contact: float, options: RunOptions, folder: Path | None = None,
                     settings: tuple[dict, ...] = PLANNER_SETTINGS) -> tuple[bool, str]:
     """Run the offline planner (knowing the obstacles' future) with each of ``settings`` until one run in
@@ -201,7 +214,6 @@ def planner_witness(scenario: Scenario, contact: float, options: RunOptions, fol
     Returns:
         (found, detail): whether a witness was found, and what it showed (or the best try).
     """
-    from armsim.sim.output import save_run
     from armsim.sim.run import run_scenario
 
     base = Params(safety_distance=contact + PLANNER_CLEARANCE)
@@ -216,11 +228,7 @@ def planner_witness(scenario: Scenario, contact: float, options: RunOptions, fol
         detail = (f"planner try {number} ({json.dumps(changes, sort_keys=True)}): {s['contact_steps']} contact "
                   f"steps, min clearance {s['min_distance']:.4f} m, max |q| {s['max_abs_q']:.3f} rad")
         if ok:
-            if folder is not None:
-                folder.mkdir(parents=True, exist_ok=True)
-                result.summary["certificate"] = {"class": "avoidable", "detail": detail, "settings": changes,
-                                                 "safety_distance": base.safety_distance}
-                save_run(result, folder)
+            keep_certificate(result, folder, detail, changes, base.safety_distance)
             return True, detail
         if best is None or s["contact_steps"] < best[0]:
             best = (s["contact_steps"], detail)

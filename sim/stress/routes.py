@@ -106,8 +106,8 @@ def find_route(scenario: Scenario, params: Params, clearance: float, seed: int =
     return Route(0.0, points[best], durations[best]), float(clear[best])
 
 
-def route_witness(scenario: Scenario, contact: float, options: RunOptions, folder: Path | None = None,
-                  clearance: float = 0.007) -> tuple[bool, str]:
+def route_witness(scenario: Scenario, contact: float, options: RunOptions, folder: Path | None,
+                  clearance: float) -> tuple[bool, str]:
     """Search a route (:func:`find_route`, keeping ``contact + clearance + ROUTE_MARGIN``) and run the episode in
     physics following it, with the planner's safety distance ``contact + clearance``; the run folder goes to
     ``folder`` if it has zero contacts and keeps the joint limits.
@@ -115,18 +115,16 @@ def route_witness(scenario: Scenario, contact: float, options: RunOptions, folde
     Returns:
         (found, detail): whether the run is a witness, and what it showed.
     """
-    from armsim.sim.output import save_run
     from armsim.sim.run import run_scenario
-    from armsim.sim.stress.certify import TrueFuture
+    from armsim.sim.stress.certify import TrueFuture, keep_certificate
 
     params = Params(safety_distance=contact + clearance)
     route, least = find_route(scenario, params, contact + clearance + ROUTE_MARGIN)
     if route is None:
         return False, f"route witness: no route keeps {contact + clearance + ROUTE_MARGIN:.3f} m (best {least:.4f} m)"
-    changes = {"route": [list(map(float, p)) for p in route.points],
-               "route_durations": [float(t) for t in route.durations]}
     # No band term: the route is the way out, chosen for the whole episode (the band keeps one open locally).
-    changes["band_weight"] = 0.0
+    changes = {"route": [list(map(float, p)) for p in route.points],
+               "route_durations": [float(t) for t in route.durations], "band_weight": 0.0}
     settings = HorizonSettings(route=tuple(map(tuple, changes["route"])),
                                route_durations=tuple(changes["route_durations"]), band_weight=0.0)
     with warnings.catch_warnings():
@@ -138,10 +136,6 @@ def route_witness(scenario: Scenario, contact: float, options: RunOptions, folde
               f"{least:.4f} m): {s['contact_steps']} contact steps, min clearance {s['min_distance']:.4f} m, max |q| "
               f"{s['max_abs_q']:.3f} rad")
     ok = s["contact_steps"] == 0 and s["joint_limit_violations"] == 0
-    if ok and folder is not None:
-        folder.mkdir(parents=True, exist_ok=True)
-        result.summary["certificate"] = {"class": "avoidable", "detail": detail, "settings": changes,
-                                         "safety_distance": params.safety_distance}
-        save_run(result, folder)
+    if ok:
+        keep_certificate(result, folder, detail, changes, params.safety_distance)
     return ok, detail
-
