@@ -320,8 +320,11 @@ class ArmRun:
 
 def simulate(name: str, model_path, ee: str, solver: str = "rnn", qp_solver: str | None = None,
              mode: str = "physics", avoidance: bool = True, duration: float | None = None,
-             controller: str = "reactive", objective: str = "bicriteria", d1: float | None = None) -> ArmRun:
-    """Lay ``name`` out on the arm of ``model_path`` ending at ``ee`` and run it (nothing is written)."""
+             controller: str = "reactive", objective: str = "bicriteria", d1: float | None = None,
+             solver_object=None) -> ArmRun:
+    """Lay ``name`` out on the arm of ``model_path`` ending at ``ee`` and run it (nothing is written).
+    ``solver_object``: a :class:`~controller.solvers.Solver` to run in place of the one ``solver`` names (a
+    diagnostic's variant of it: ``scripts/network_lag.py``); the summary still names ``solver``."""
     from armsim.controller import Params
     from armsim.sim.arm_model import prepare_arm
     from armsim.sim.mujoco_robot import MujocoRobot
@@ -337,7 +340,7 @@ def simulate(name: str, model_path, ee: str, solver: str = "rnn", qp_solver: str
     options = RunOptions(mode=mode, controller=controller, avoidance=avoidance, objective=objective, d1=d1,
                          solver=solver, **({"qp_solver": qp_solver} if qp_solver else {}))
     params = controller_params(options, base=Params(safety_distance=CLEARANCE))
-    return run_arm(arm, robot, scenario, options, params, model_path, duration)
+    return run_arm(arm, robot, scenario, options, params, model_path, duration, solver_object)
 
 
 def check_generic_controller(controller: str) -> None:
@@ -348,9 +351,11 @@ def check_generic_controller(controller: str) -> None:
         raise InvalidParameterError(f"--controller {controller} with --ee: allowed: {', '.join(CONTROLLERS)}")
 
 
-def run_arm(arm, robot, scenario: Portable, options, params, model_path, duration: float | None = None) -> ArmRun:
+def run_arm(arm, robot, scenario: Portable, options, params, model_path, duration: float | None = None,
+            solver_object=None) -> ArmRun:
     """Run ``scenario`` (laid out on ``robot``, the arm of ``arm``, a :class:`~sim.arm_model.PreparedArm`) with the
-    run ``options`` (:class:`~sim.scenarios.RunOptions`) and controller ``params``; nothing is written."""
+    run ``options`` (:class:`~sim.scenarios.RunOptions`) and controller ``params``; nothing is written.
+    ``solver_object``: see :func:`simulate`."""
     import time
 
     from armsim.controller import make_solver
@@ -360,7 +365,7 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
 
     names = [f"obstacle{k}" for k in range(len(scenario.plans))]
     home = arm.home if scenario.home is None else np.asarray(scenario.home, dtype=float)
-    solver = make_solver(options.solver, params, options.qp_solver)
+    solver = solver_object or make_solver(options.solver, params, options.qp_solver)
     generic = arm_controller(options.controller, robot, params, solver, home, MujocoGeomDistance(robot, names),
                              scenario.path)
     length = scenario.duration if duration is None else float(duration)

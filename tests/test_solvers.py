@@ -16,6 +16,7 @@ from armsim.controller import (
     installed_qp_solvers,
     make_solver,
 )
+from armsim.controller.errors import InvalidParameterError
 from armsim.controller.solvers.base import residuals
 
 CIRCLE_Q0 = np.array([np.pi / 2, -np.pi / 3, -np.pi / 4, 0.0])
@@ -61,6 +62,25 @@ def test_network_converges_to_the_exact_qp_on_a_fixed_problem(chain, params):
         result = network.solve(qp)
     np.testing.assert_allclose(result.ddq, exact, atol=1e-6)
     assert np.all(network.lam2 >= -1e-12)  # multipliers of the inequality rows stay non-negative
+
+
+def test_faster_tracking_multipliers_reach_the_same_point_sooner(chain, params):
+    """``tracking_priority`` speeds the tracking multipliers up without moving the network's fixed point (the QP's
+    KKT point); it is capped at one full step per sub-step, and the ``rnn`` solvers keep the paper's rate."""
+    qp = _feasible_qp(chain, params)
+    exact = QPSolver("osqp").solve(qp).ddq
+    default, fast = NeuralDynamicsSolver(), NeuralDynamicsSolver(tracking_priority=8.0)
+    for _ in range(200):  # 0.2 s
+        slow_out, fast_out = default.solve(qp), fast.solve(qp)
+    assert np.abs(fast_out.ddq - exact).max() < 1e-3 < 0.05 < np.abs(slow_out.ddq - exact).max()
+    for _ in range(2800):
+        slow_out, fast_out = default.solve(qp), fast.solve(qp)
+    np.testing.assert_allclose(fast_out.ddq, exact, atol=1e-8)
+    np.testing.assert_allclose(slow_out.ddq, exact, atol=1e-8)
+    assert NeuralDynamicsSolver(tracking_priority=100.0).tracking_priority == 8.0  # 1 ms / 4 sub-steps / 2 ms
+    assert make_solver("rnn", params).tracking_priority == make_solver("rnn-paper", params).tracking_priority == 1.0
+    with pytest.raises(InvalidParameterError, match="tracking_priority"):
+        NeuralDynamicsSolver(tracking_priority=0.0)
 
 
 def test_printed_lam1_sign_diverges_stable_sign_converges(chain, params):

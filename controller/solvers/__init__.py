@@ -34,7 +34,7 @@ def make_solver(kind: str, params: Params, qp_solver: str | None = None) -> Solv
         return NeuralDynamicsSolver(dt=params.dt, eps=params.eps, substeps=params.rnn_substeps)
     if kind == "rnn-paper":
         return NeuralDynamicsSolver(dt=params.dt, eps=params.eps, substeps=PAPER_NETWORK_SUBSTEPS,
-                                    tracking_bound=float("inf"), obstacle_priority=1.0)
+                                    tracking_bound=float("inf"), obstacle_priority=1.0, tracking_priority=1.0)
     if kind == "qp":
         qp_solver = qp_solver or DEFAULT_QP_SOLVER
         if qp_solver == "daqp" and "daqp" in installed_qp_solvers():

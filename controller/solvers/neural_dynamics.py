@@ -29,8 +29,8 @@ class NeuralDynamicsSolver(Solver):
     """State ``(x, lam1, lam2)``, carried over from one control step to the next:
 
     - ``eps dx/dt    = -x + P_box((-c + A^T lam1 - G^T lam2) / s)``  (``H = s I``; ``P_box`` clips to [lo, hi])
-    - ``eps dlam1/dt = b - A x``, ``lam1`` kept in ``[-tracking_bound, tracking_bound]`` (stable sign; the paper
-      prints ``A x - b``, which diverges)
+    - ``eps dlam1/dt = tracking_priority (b - A x)``, ``lam1`` kept in ``[-tracking_bound, tracking_bound]``
+      (stable sign; the paper prints ``A x - b``, which diverges)
     - ``eps dlam2/dt = priority (max(G x - h + lam2, 0) - lam2)``
 
     Safety first (see ``docs/safety.md``): the joint bounds hold by construction (``P_box``). The box on ``lam1``
@@ -53,13 +53,17 @@ class NeuralDynamicsSolver(Solver):
         lam1_sign: ``"stable"`` (``b - A x``) or ``"printed"`` (the paper's ``A x - b``, kept to show it diverges).
         tracking_bound: box on the tracking multipliers (``inf``: the paper's unbounded network).
         obstacle_priority: rate of the obstacle multipliers relative to ``1/eps`` (1: the paper's).
+        tracking_priority: rate of the tracking multipliers relative to ``1/eps`` (1: the paper's, the default),
+            capped like ``obstacle_priority`` at one sub-step's length over ``eps`` being 1. Faster tracking
+            multipliers follow the exact QP more closely where the rows bind, but with a larger ``tracking_bound``
+            they also press harder into the obstacle rows before those multipliers catch up (docs/any_arm.md).
     """
 
     name = "rnn"
 
     def __init__(self, dt: float = 1e-3, eps: float = 0.002, substeps: int = 4,
                  relaxed_tolerance: float = 5e-2, lam1_sign: str = "stable", tracking_bound: float = 50.0,
-                 obstacle_priority: float = 8.0):
+                 obstacle_priority: float = 8.0, tracking_priority: float = 1.0):
         if lam1_sign not in ("stable", "printed"):
             raise InvalidParameterError(f"lam1_sign={lam1_sign!r}; allowed: 'stable', 'printed'")
         if not (dt > 0 and eps > 0 and int(substeps) == substeps and substeps >= 1):
@@ -68,14 +72,15 @@ class NeuralDynamicsSolver(Solver):
         self.eps = eps
         self.substeps = int(substeps)
         self.relaxed_tolerance = relaxed_tolerance
-        if not (tracking_bound > 0 and obstacle_priority > 0):
-            raise InvalidParameterError(f"tracking_bound={tracking_bound!r} and obstacle_priority="
-                                        f"{obstacle_priority!r} must be > 0")
+        if not (tracking_bound > 0 and obstacle_priority > 0 and tracking_priority > 0):
+            raise InvalidParameterError(f"tracking_bound={tracking_bound!r}, obstacle_priority={obstacle_priority!r} "
+                                        f"and tracking_priority={tracking_priority!r} must be > 0")
         self.sign = 1.0 if lam1_sign == "stable" else -1.0
         self.tracking_bound = float(tracking_bound)
         self._gain = dt / self.substeps / eps  # sub-step length over eps
         # The obstacle multipliers' Euler step is at most a full projection step (stable at any sub-step length).
         self.obstacle_priority = min(float(obstacle_priority), 1.0 / self._gain)
+        self.tracking_priority = min(float(tracking_priority), 1.0 / self._gain)
         self._decay = math.exp(-self._gain)
         self.reset()
 
@@ -115,8 +120,8 @@ class NeuralDynamicsSolver(Solver):
         """One control step of the network; its output into ``ddq`` and its verdict into ``result``."""
         self._ensure_state(qp)
         return _network_step(self.x, self.lam1, self.lam2, qp.H[0, 0], qp.c, qp.A, qp.b, qp.G, qp.h, qp.lo, qp.hi,
-                             self._gain, self._decay, self.sign, self.substeps, self.tracking_bound,
-                             self.obstacle_priority, self.relaxed_tolerance, ddq, result)
+                             self._gain, self._decay, self.sign * self.tracking_priority, self.substeps,
+                             self.tracking_bound, self.obstacle_priority, self.relaxed_tolerance, ddq, result)
 
     def _diverged(self, qp: QP) -> SolverResult:
         # Only the printed (diverging) sign gets here; report it rather than hand back NaN.
@@ -127,7 +132,7 @@ class NeuralDynamicsSolver(Solver):
 
 
 @njit(cache=True)
-def _network_step(x, lam1, lam2, h00, c, A, b, G, h, lo, hi, gain, decay, sign, substeps, bound, priority,
+def _network_step(x, lam1, lam2, h00, c, A, b, G, h, lo, hi, gain, decay, lam1_rate, substeps, bound, priority,
                   tolerance, ddq, result):  # pragma: no cover - compiled
     """Integrate the network over one control step; write its output (inside the bounds) and verdict.
 
@@ -135,7 +140,7 @@ def _network_step(x, lam1, lam2, h00, c, A, b, G, h, lo, hi, gain, decay, sign, 
     not written.
     """
     scale = 1.0 / h00
-    _integrate(x, lam1, lam2, -c * scale, A, b, G, h, lo, hi, scale, gain, decay, sign, substeps, bound, priority)
+    _integrate(x, lam1, lam2, -c * scale, A, b, G, h, lo, hi, scale, gain, decay, lam1_rate, substeps, bound, priority)
     for i in range(x.size):
         if not np.isfinite(x[i]):
             return False
@@ -154,9 +159,10 @@ def _network_step(x, lam1, lam2, h00, c, A, b, G, h, lo, hi, gain, decay, sign, 
 
 
 @njit(cache=True)
-def _integrate(x, lam1, lam2, neg_c, A, b, G, h, lo, hi, scale, gain, decay, sign, substeps, bound,
+def _integrate(x, lam1, lam2, neg_c, A, b, G, h, lo, hi, scale, gain, decay, lam1_rate, substeps, bound,
                priority):  # pragma: no cover - compiled
-    """Advance the network state (x, lam1, lam2) in place by ``substeps`` sub-steps of ``gain = step / eps``."""
+    """Advance the network state (x, lam1, lam2) in place by ``substeps`` sub-steps of ``gain = step / eps``;
+    ``lam1_rate``: the tracking multipliers' rate relative to ``1/eps``, with the sign of ``b - A x``."""
     n, m, r = x.size, b.size, h.size
     for _ in range(substeps):
         for i in range(n):
@@ -171,7 +177,7 @@ def _integrate(x, lam1, lam2, neg_c, A, b, G, h, lo, hi, scale, gain, decay, sig
             error = b[j]
             for i in range(n):
                 error -= A[j, i] * x[i]
-            lam1[j] = min(max(lam1[j] + sign * gain * error, -bound), bound)
+            lam1[j] = min(max(lam1[j] + lam1_rate * gain * error, -bound), bound)
         for j in range(r):
             slack = lam2[j] - h[j]
             for i in range(n):

@@ -1,0 +1,115 @@
+"""Where the network lags the exact QP: a portable scenario run with the network, DAQP solving every step's QP on
+the network's own states beside it.
+
+    python scripts/network_lag.py crossing-sphere --foreign --trace 2.0 3.2
+    python scripts/network_lag.py sweeping-bar                      # the seven-joint arm
+    python scripts/network_lag.py crossing-sphere --foreign --tracking-rate 8 --tracking-bound 100
+    python scripts/network_lag.py crossing-sphere --foreign --exact --trace 2.1 2.9   # DAQP's own run
+
+Prints the run's tip error after 1 s, its clearance and contact steps. ``--trace T0 T1`` adds, per 50 ms from T0
+to T1 [s]: the tip error; the tracking residual of DAQP's answer and of the network's on the same QP [m/s^2] (DAQP
+relaxes tracking only where the QP is infeasible: there the rows block the path for the one-step QP); the largest
+tracking and obstacle multipliers; the worst obstacle-row violation of the network's answer [m/s^2]. The network's
+settings (``--eps``, ``--substeps``, ``--tracking-rate``, ``--tracking-bound``) default to the ``rnn`` solver's.
+``--exact`` runs DAQP itself instead (its own states; the network's columns then repeat DAQP's, multipliers 0).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # tests/ (the foreign-style arm)
+
+
+def main(argv=None) -> int:
+    from armsim.controller import Params
+    from armsim.controller.errors import ArmSimError
+    from armsim.controller.solvers import DAQPSolver, NeuralDynamicsSolver
+    from armsim.sim.portable import DEFAULT_ARM, PORTABLE, simulate
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenario", choices=tuple(PORTABLE))
+    parser.add_argument("--foreign", action="store_true", help="the foreign-style arm of the tests")
+    parser.add_argument("--model", help="the arm's MJCF (default: models/seven_dof_arm/scene.xml)")
+    parser.add_argument("--ee", help="its end effector (site or body)")
+    defaults = Params()
+    parser.add_argument("--eps", type=float, default=defaults.eps, help="network time constant [s]")
+    parser.add_argument("--substeps", type=int, default=defaults.rnn_substeps)
+    parser.add_argument("--tracking-rate", type=float, default=1.0, help="tracking multipliers' rate (x 1/eps)")
+    parser.add_argument("--tracking-bound", type=float, default=50.0, help="box on the tracking multipliers")
+    parser.add_argument("--exact", action="store_true", help="run DAQP itself, not the network")
+    parser.add_argument("--trace", nargs=2, type=float, metavar=("T0", "T1"), help="a table from T0 to T1 [s]")
+    args = parser.parse_args(argv)
+    if args.foreign:
+        from tests.test_foreign_arm import FOREIGN
+
+        model, ee = Path("/tmp") / "armsim_network_lag_foreign_arm.xml", "tool_center"
+        model.write_text(FOREIGN)
+    elif args.model and args.ee:
+        model, ee = Path(args.model), args.ee
+    elif args.model or args.ee:
+        print("error: --model and --ee go together", file=sys.stderr)
+        return 2
+    else:
+        model, ee = DEFAULT_ARM
+    trace = []
+
+    class Shadowed(NeuralDynamicsSolver):
+        def solve_into(self, ws):
+            qp = ws.qp
+            exact = self.exact.solve(qp)
+            super().solve_into(ws)
+            rows = qp.G @ ws.x - qp.h if qp.h.size else np.zeros(1)
+            trace.append((exact.tracking_residual, float(np.linalg.norm(qp.A @ ws.x - qp.b, np.inf)),
+                          float(np.abs(self.lam1).max()), float(self.lam2.max()) if self.lam2.size else 0.0,
+                          max(float(rows.max()), 0.0)))
+
+    class Traced(DAQPSolver):
+        def solve_into(self, ws):
+            super().solve_into(ws)
+            qp = ws.qp
+            rows = qp.G @ ws.x - qp.h if qp.h.size else np.zeros(1)
+            residual = float(np.linalg.norm(qp.A @ ws.x - qp.b, np.inf))
+            trace.append((residual, residual, 0.0, 0.0, max(float(rows.max()), 0.0)))
+
+    params = Params()
+    try:
+        if args.exact:
+            solver, name = Traced(relax_weight=params.relax_weight), "qp"
+        else:
+            solver, name = Shadowed(dt=params.dt, eps=args.eps, substeps=args.substeps,
+                                    tracking_bound=args.tracking_bound, tracking_priority=args.tracking_rate), "rnn"
+            solver.exact = DAQPSolver(relax_weight=params.relax_weight)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            run = simulate(args.scenario, model, ee, name, solver_object=solver)
+    except ArmSimError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    s, a = run.summary, run.arrays
+    who = ("DAQP" if args.exact else f"network eps {args.eps:g} s, {args.substeps} sub-steps, tracking rate "
+           f"{solver.tracking_priority:g}, bound {args.tracking_bound:g}")
+    print(f"{args.scenario} on {model} ({ee}), {who}: tip error after 1 s "
+          f"{1000 * s['max_tracking_error_after_1s']:.2f} mm, clearance {s['min_distance']:.4f} m "
+          f"(d = {s['safety_distance']:g}), {s['contact_steps']} contact steps")
+    if args.trace:
+        t, values = a["t"], np.array(trace)
+        error = np.linalg.norm(a["tip"] - a["tip_des"], axis=1)
+        print("| t [s] | tip error | DAQP's tracking residual | network's | max lam1 | max lam2 | row violation |")
+        print("|---|---|---|---|---|---|---|")
+        for start in np.arange(args.trace[0], args.trace[1], 0.05):
+            w = (t >= start - 1e-9) & (t < start + 0.05 - 1e-9)
+            if w.any():
+                v = values[w[:len(values)]].max(axis=0)
+                print(f"| {start:.2f} | {1000 * error[w].max():.2f} mm | {v[0]:.3f} | {v[1]:.3f} | {v[2]:.1f} | "
+                      f"{v[3]:.1f} | {v[4]:.3f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
