@@ -292,12 +292,19 @@ def _wait_for_rows(path, count, process, timeout=240):
     raise AssertionError("the sweep did not get going")
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("how", ["kill", "ctrl-c", "sigterm"])
-def test_interrupted_sweep_keeps_its_rows_and_resume_finishes_it(tmp_path, how):
-    reference = tmp_path / "reference"
+@pytest.fixture(scope="module")
+def reference_sweep(tmp_path_factory):
+    """The sweep that :func:`_start_sweep` runs, uninterrupted (one for every way of interrupting it)."""
+    reference = tmp_path_factory.mktemp("reference")
     stress(reference, SweepOptions(episodes=SWEEP_EPISODES, seed=4, workers=1, videos=0,
                                    config=StressConfig(duration=2.0)), progress=False)
+    return reference
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("how", ["kill", "ctrl-c", "sigterm"])
+def test_interrupted_sweep_keeps_its_rows_and_resume_finishes_it(tmp_path, how, reference_sweep):
+    reference = reference_sweep
     out = tmp_path / "interrupted"
     process = _start_sweep(out)
     _wait_for_rows(out / "episodes.csv", 2, process)
