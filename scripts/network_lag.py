@@ -17,7 +17,9 @@ settings (``--eps``, ``--substeps``, ``--tracking-rate``, ``--tracking-bound``) 
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
+import tempfile
 import warnings
 from pathlib import Path
 
@@ -48,7 +50,7 @@ def main(argv=None) -> int:
     if args.foreign:
         from tests.test_foreign_arm import FOREIGN
 
-        model, ee = Path("/tmp") / "armsim_network_lag_foreign_arm.xml", "tool_center"
+        model, ee = Path(tempfile.mkdtemp(prefix="armsim_network_lag_")) / "foreign_arm.xml", "tool_center"
         model.write_text(FOREIGN)
     elif args.model and args.ee:
         model, ee = Path(args.model), args.ee
@@ -91,10 +93,13 @@ def main(argv=None) -> int:
     except ArmSimError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    finally:
+        if args.foreign:
+            shutil.rmtree(model.parent, ignore_errors=True)
     s, a = run.summary, run.arrays
     who = ("DAQP" if args.exact else f"network eps {args.eps:g} s, {args.substeps} sub-steps, tracking rate "
            f"{solver.tracking_priority:g}, bound {args.tracking_bound:g}")
-    print(f"{args.scenario} on {model} ({ee}), {who}: tip error after 1 s "
+    print(f"{args.scenario} on {'the foreign-style arm' if args.foreign else model} ({ee}), {who}: tip error after 1 s "
           f"{1000 * s['max_tracking_error_after_1s']:.2f} mm, clearance {s['min_distance']:.4f} m "
           f"(d = {s['safety_distance']:g}), {s['contact_steps']} contact steps")
     if args.trace:
