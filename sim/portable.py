@@ -365,7 +365,7 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
 
     names = [f"obstacle{k}" for k in range(len(scenario.plans))]
     home = arm.home if scenario.home is None else np.asarray(scenario.home, dtype=float)
-    solver = solver_object or make_solver(options.solver, params, options.qp_solver)
+    solver = make_solver(options.solver, params, options.qp_solver) if solver_object is None else solver_object
     generic = arm_controller(options.controller, robot, params, solver, home, MujocoGeomDistance(robot, names),
                              scenario.path)
     length = scenario.duration if duration is None else float(duration)
