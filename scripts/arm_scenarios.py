@@ -20,33 +20,50 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # tests/ (the foreign-style arm)
 
 
-def main(argv=None) -> int:
-    from armsim.controller.errors import ArmSimError
-    from armsim.sim.portable import DEFAULT_ARM, PORTABLE, run_portable
-
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", required=True, help="folder for the run folders and table.md")
+def add_arm_options(parser: argparse.ArgumentParser) -> None:
+    """``--model``, ``--ee`` and ``--foreign``: the arm a script runs on (see :func:`chosen_arm`)."""
     parser.add_argument("--model", help="the arm's MJCF (default: models/seven_dof_arm/scene.xml)")
     parser.add_argument("--ee", help="its end effector (site or body)")
     parser.add_argument("--foreign", action="store_true", help="the foreign-style arm of the tests")
+
+
+def chosen_arm(args, folder: Path):
+    """``(model, ee)`` of :func:`add_arm_options`' options: the foreign-style arm (its MJCF written into
+    ``folder``), ``--model`` with ``--ee``, or the seven-joint arm; None, after one line on stderr, if ``--model``
+    or ``--ee`` comes alone."""
+    from armsim.sim.portable import DEFAULT_ARM
+
+    if args.foreign:
+        from tests.test_foreign_arm import FOREIGN
+
+        model = folder / "foreign_arm.xml"
+        model.write_text(FOREIGN)
+        return model, "tool_center"
+    if args.model and args.ee:
+        return Path(args.model), args.ee
+    if args.model or args.ee:
+        print("error: --model and --ee go together", file=sys.stderr)
+        return None
+    return DEFAULT_ARM
+
+
+def main(argv=None) -> int:
+    from armsim.controller.errors import ArmSimError
+    from armsim.sim.portable import PORTABLE, run_portable
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", required=True, help="folder for the run folders and table.md")
+    add_arm_options(parser)
     parser.add_argument("--solver", choices=("qp", "rnn"), default="qp")
     parser.add_argument("--videos", action="store_true", help="an MP4 in every run folder")
     parser.add_argument("--only", nargs="+", choices=tuple(PORTABLE), help="these scenarios only")
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    if args.foreign:
-        from tests.test_foreign_arm import FOREIGN
-
-        model, ee = out / "foreign_arm.xml", "tool_center"
-        model.write_text(FOREIGN)
-    elif args.model and args.ee:
-        model, ee = Path(args.model), args.ee
-    elif args.model or args.ee:
-        print("error: --model and --ee go together", file=sys.stderr)
+    arm = chosen_arm(args, out)
+    if arm is None:
         return 2
-    else:
-        model, ee = DEFAULT_ARM
+    model, ee = arm
     rows = ["| scenario | clearance (d = 0.05 m) | contact steps | steps past a limit | tip error after 1 s | "
             "MuJoCo vs controller | servo error | real time |", "|---|---|---|---|---|---|---|---|"]
     failed = []

@@ -25,20 +25,20 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # tests/ (the foreign-style arm)
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # arm_scenarios (the arm options)
 
 
 def main(argv=None) -> int:
+    from arm_scenarios import add_arm_options, chosen_arm
+
     from armsim.controller import Params
     from armsim.controller.errors import ArmSimError
     from armsim.controller.solvers import DAQPSolver, NeuralDynamicsSolver
-    from armsim.sim.portable import DEFAULT_ARM, PORTABLE, simulate
+    from armsim.sim.portable import PORTABLE, simulate
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scenario", choices=tuple(PORTABLE))
-    parser.add_argument("--foreign", action="store_true", help="the foreign-style arm of the tests")
-    parser.add_argument("--model", help="the arm's MJCF (default: models/seven_dof_arm/scene.xml)")
-    parser.add_argument("--ee", help="its end effector (site or body)")
+    add_arm_options(parser)
     defaults = Params()
     parser.add_argument("--eps", type=float, default=defaults.eps, help="network time constant [s]")
     parser.add_argument("--substeps", type=int, default=defaults.rnn_substeps)
@@ -47,18 +47,12 @@ def main(argv=None) -> int:
     parser.add_argument("--exact", action="store_true", help="run DAQP itself, not the network")
     parser.add_argument("--trace", nargs=2, type=float, metavar=("T0", "T1"), help="a table from T0 to T1 [s]")
     args = parser.parse_args(argv)
-    if args.foreign:
-        from tests.test_foreign_arm import FOREIGN
-
-        model, ee = Path(tempfile.mkdtemp(prefix="armsim_network_lag_")) / "foreign_arm.xml", "tool_center"
-        model.write_text(FOREIGN)
-    elif args.model and args.ee:
-        model, ee = Path(args.model), args.ee
-    elif args.model or args.ee:
-        print("error: --model and --ee go together", file=sys.stderr)
+    scratch = Path(tempfile.mkdtemp(prefix="armsim_network_lag_"))  # the foreign-style arm's MJCF, if asked
+    arm = chosen_arm(args, scratch)
+    if arm is None:
+        shutil.rmtree(scratch, ignore_errors=True)
         return 2
-    else:
-        model, ee = DEFAULT_ARM
+    model, ee = arm
     trace = []
 
     class Shadowed(NeuralDynamicsSolver):
@@ -94,8 +88,7 @@ def main(argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     finally:
-        if args.foreign:
-            shutil.rmtree(model.parent, ignore_errors=True)
+        shutil.rmtree(scratch, ignore_errors=True)
     s, a = run.summary, run.arrays
     who = ("DAQP" if args.exact else f"network eps {args.eps:g} s, {args.substeps} sub-steps, tracking rate "
            f"{solver.tracking_priority:g}, bound {args.tracking_bound:g}")
