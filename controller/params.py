@@ -24,6 +24,19 @@ CONTROLLERS: dict[str, dict] = {"paper": {"joint_limits": "paper", "obstacle_row
                                 "predictive": {"joint_limits": "viable", "obstacle_rows": "brakeable"}}
 DEFAULT_CONTROLLER = "reactive"
 
+#: The network's settings for MJCF arms (the generic path), on top of :class:`Params`: tracking multipliers at the
+#: obstacle multipliers' rate with a box of 100, and obstacle multipliers that take a row's residual 16 times over.
+#: With the paper's settings the network left the path by up to 10.5 mm on 3D runs where its multipliers lag the
+#: exact QP's; with these it keeps 5 mm there, with no clearance lost in the any-arm scenarios. On the paper's arm
+#: they cost its default sweep collisions, so that arm keeps the paper's (docs/any_arm.md, "The network").
+GENERIC_NETWORK: dict[str, float] = {"rnn_tracking_rate": 8.0, "rnn_tracking_bound": 100.0, "rnn_obstacle_step": 16.0}
+
+
+def generic_arm_params(**changes) -> Params:
+    """The :class:`Params` of an MJCF arm: the paper's, with :data:`GENERIC_NETWORK` and ``changes``."""
+    return Params(**{**GENERIC_NETWORK, **changes})
+
+
 #: Link lengths of the paper's planar arm [m] (Table 1; DH a_i, alpha = d = 0).
 PAPER_LINK_LENGTHS = (0.296, 0.296, 0.296, 0.212)
 
@@ -48,7 +61,8 @@ def check_numbers(owner, what: str, positive: tuple[str, ...] = (), non_negative
 
 #: The :class:`Params` fields that must be > 0, and those that must be >= 0 (the scenario file format reads these).
 POSITIVE_PARAMS = ("dt", "safety_distance", "k1", "k2", "kappa1", "kappa2", "q_limit", "dq_limit", "ddq_limit", "eps",
-                   "relax_weight", "braking_gain", "braking_band")
+                   "relax_weight", "braking_gain", "braking_band", "rnn_tracking_rate", "rnn_tracking_bound",
+                   "rnn_obstacle_step")
 NON_NEGATIVE_PARAMS = ("beta", "gamma", "vartheta", "w1", "w2", "d1")
 
 
@@ -70,6 +84,10 @@ class Params:
         d1: repetitive-motion gain in ``eta = d1 (q - q(0))`` [1/s^2].
         eps: time constant of the neural dynamics [s].
         rnn_substeps: explicit sub-steps of the neural dynamics per control step.
+        rnn_tracking_rate: rate of the network's tracking multipliers over ``1/eps`` (1: the paper's).
+        rnn_tracking_bound: box on the network's tracking multipliers.
+        rnn_obstacle_step: scale of an obstacle row's residual in its multiplier's projection (1: the paper's).
+            The three keep the paper's arm's tables and sweeps; MJCF arms take :data:`GENERIC_NETWORK`.
         angle_damping: damping of the angle-limit bound [1/s]: the upper bound becomes
             ``kappa1 (q_max - vartheta - q) - angle_damping max(dq, 0)`` (lower bound likewise). The paper's bound
             (``0``) is an undamped spring once the margin is entered and overshoots the limit itself at speed
@@ -110,6 +128,9 @@ class Params:
     d1: float = 10.0
     eps: float = 0.002
     rnn_substeps: int = 4
+    rnn_tracking_rate: float = 1.0
+    rnn_tracking_bound: float = 50.0
+    rnn_obstacle_step: float = 1.0
     angle_damping: float | None = None
     avoidance: bool = True
     barrier: str = "exact"

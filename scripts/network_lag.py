@@ -3,14 +3,15 @@ the network's own states beside it.
 
     python scripts/network_lag.py crossing-sphere --foreign --trace 2.0 3.2
     python scripts/network_lag.py sweeping-bar                      # the seven-joint arm
-    python scripts/network_lag.py crossing-sphere --foreign --tracking-rate 8 --tracking-bound 100
+    python scripts/network_lag.py crossing-sphere --foreign --tracking-rate 1 --tracking-bound 50 --obstacle-step 1
     python scripts/network_lag.py crossing-sphere --foreign --exact --trace 2.1 2.9   # DAQP's own run
 
 Prints the run's tip error after 1 s, its clearance and contact steps. ``--trace T0 T1`` adds, per 50 ms from T0
 to T1 [s]: the tip error; the tracking residual of DAQP's answer and of the network's on the same QP [m/s^2] (DAQP
 relaxes tracking only where the QP is infeasible: there the rows block the path for the one-step QP); the largest
 tracking and obstacle multipliers; the worst obstacle-row violation of the network's answer [m/s^2]. The network's
-settings (``--eps``, ``--substeps``, ``--tracking-rate``, ``--tracking-bound``) default to the ``rnn`` solver's.
+settings (``--eps``, ``--substeps``, ``--tracking-rate``, ``--tracking-bound``, ``--obstacle-step``) default to the
+``rnn`` solver's on an MJCF arm (``controller.params.GENERIC_NETWORK``; the third line above runs the paper's).
 ``--exact`` runs DAQP itself instead (its own states; the network's columns then repeat DAQP's, multipliers 0).
 """
 
@@ -33,17 +34,22 @@ def main(argv=None) -> int:
 
     from armsim.controller import Params
     from armsim.controller.errors import ArmSimError
+    from armsim.controller.params import generic_arm_params
     from armsim.controller.solvers import DAQPSolver, NeuralDynamicsSolver
     from armsim.sim.portable import PORTABLE, simulate
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scenario", choices=tuple(PORTABLE))
     add_arm_options(parser)
-    defaults = Params()
+    defaults = generic_arm_params()
     parser.add_argument("--eps", type=float, default=defaults.eps, help="network time constant [s]")
     parser.add_argument("--substeps", type=int, default=defaults.rnn_substeps)
-    parser.add_argument("--tracking-rate", type=float, default=1.0, help="tracking multipliers' rate (x 1/eps)")
-    parser.add_argument("--tracking-bound", type=float, default=50.0, help="box on the tracking multipliers")
+    parser.add_argument("--tracking-rate", type=float, default=defaults.rnn_tracking_rate,
+                        help="tracking multipliers' rate (x 1/eps)")
+    parser.add_argument("--tracking-bound", type=float, default=defaults.rnn_tracking_bound,
+                        help="box on the tracking multipliers")
+    parser.add_argument("--obstacle-step", type=float, default=defaults.rnn_obstacle_step,
+                        help="scale of the obstacle rows' residual in their multipliers' projection")
     parser.add_argument("--exact", action="store_true", help="run DAQP itself, not the network")
     parser.add_argument("--trace", nargs=2, type=float, metavar=("T0", "T1"), help="a table from T0 to T1 [s]")
     args = parser.parse_args(argv)
@@ -79,7 +85,8 @@ def main(argv=None) -> int:
             solver, name = Traced(relax_weight=params.relax_weight), "qp"
         else:
             solver, name = Shadowed(dt=params.dt, eps=args.eps, substeps=args.substeps,
-                                    tracking_bound=args.tracking_bound, tracking_priority=args.tracking_rate), "rnn"
+                                    tracking_bound=args.tracking_bound, tracking_priority=args.tracking_rate,
+                                    obstacle_step=args.obstacle_step), "rnn"
             solver.exact = DAQPSolver(relax_weight=params.relax_weight)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -91,7 +98,7 @@ def main(argv=None) -> int:
         shutil.rmtree(scratch, ignore_errors=True)
     s, a = run.summary, run.arrays
     who = ("DAQP" if args.exact else f"network eps {args.eps:g} s, {args.substeps} sub-steps, tracking rate "
-           f"{solver.tracking_priority:g}, bound {args.tracking_bound:g}")
+           f"{solver.tracking_priority:g}, bound {args.tracking_bound:g}, obstacle step {args.obstacle_step:g}")
     print(f"{args.scenario} on {'the foreign-style arm' if args.foreign else model} ({ee}), {who}: tip error after 1 s "
           f"{1000 * s['max_tracking_error_after_1s']:.2f} mm, clearance {s['min_distance']:.4f} m "
           f"(d = {s['safety_distance']:g}), {s['contact_steps']} contact steps")

@@ -11,6 +11,7 @@ and without avoidance into one video with a ghost arm.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -325,7 +326,7 @@ def simulate(name: str, model_path, ee: str, solver: str = "rnn", qp_solver: str
     """Lay ``name`` out on the arm of ``model_path`` ending at ``ee`` and run it (nothing is written).
     ``solver_object``: a :class:`~controller.solvers.Solver` to run in place of the one ``solver`` names (a
     diagnostic's variant of it: ``scripts/network_lag.py``); the summary still names ``solver``."""
-    from armsim.controller import Params
+    from armsim.controller.params import generic_arm_params
     from armsim.sim.arm_model import prepare_arm
     from armsim.sim.mujoco_robot import MujocoRobot
     from armsim.sim.run import controller_params
@@ -339,7 +340,7 @@ def simulate(name: str, model_path, ee: str, solver: str = "rnn", qp_solver: str
     scenario = lay_out(name, arm.model, robot, arm.home)
     options = RunOptions(mode=mode, controller=controller, avoidance=avoidance, objective=objective, d1=d1,
                          solver=solver, **({"qp_solver": qp_solver} if qp_solver else {}))
-    params = controller_params(options, base=Params(safety_distance=CLEARANCE))
+    params = controller_params(options, base=generic_arm_params(safety_distance=CLEARANCE))
     return run_arm(arm, robot, scenario, options, params, model_path, duration, solver_object)
 
 
@@ -389,7 +390,7 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
         "joints": arm.joints, "model_changes": arm.notes, "mode": mode, "solver": options.solver,
         "controller": options.controller, "objective": options.objective, "d1": params.d1,
         "avoidance": avoidance, "duration": length, "safety_distance": params.safety_distance,
-        "distance": "surface to surface (mj_geomDistance)",
+        "params": dataclasses.asdict(params), "distance": "surface to surface (mj_geomDistance)",
         "min_distance": float(np.min(log.min_distance)) if avoidance and names else None,
         "contact_steps": int(np.count_nonzero(getattr(log, "contacts", np.zeros(1)))) if mode == "physics"
         else None,

@@ -123,11 +123,14 @@ class ScenarioFile:
                           d1=c["params"].get("d1"))
 
     def base_params(self):
-        """The paper's :class:`~controller.params.Params` with the file's ``[controller.params]`` (the controller,
+        """The paper's :class:`~controller.params.Params` (on an MJCF arm with
+        :data:`~controller.params.GENERIC_NETWORK`) with the file's ``[controller.params]`` (the controller,
         objective and avoidance change them further: :meth:`params`)."""
         from armsim.controller import Params
+        from armsim.controller.params import generic_arm_params
 
-        return Params().replace(**self.content["controller"]["params"])
+        base = Params() if self.paper else generic_arm_params()
+        return base.replace(**self.content["controller"]["params"])
 
     def params(self):
         """The controller's :class:`~controller.params.Params`: :meth:`base_params` with the controller's changes

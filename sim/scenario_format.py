@@ -272,6 +272,7 @@ def _params_table() -> Table:
     """Every :class:`~controller.params.Params` field, typed and bounded as ``Params`` checks it, described from
     its docstring."""
     from armsim.controller.params import (
+        GENERIC_NETWORK,
         JOINT_LIMIT_MODES,
         NON_NEGATIVE_PARAMS,
         OBSTACLE_ROW_MODES,
@@ -293,6 +294,8 @@ def _params_table() -> Table:
             text += "; MJCF arms: surface to surface (mj_geomDistance)"
         elif f.name == "q_limit":
             text += "; MJCF arms: the joints' ranges instead"
+        elif f.name in GENERIC_NETWORK:
+            text += f"; MJCF arms: {GENERIC_NETWORK[f.name]!r}"
         if f.name in choices:
             spec = String(text, tuple(choices[f.name]))
         elif f.name == "rnn_substeps":

@@ -182,23 +182,25 @@ def test_the_portable_circle_runs_on_a_foreign_arm_in_physics(model_file):
 
 
 @pytest.mark.slow
-def test_faster_tracking_multipliers_take_the_network_within_5_mm_where_it_lags_daqp(model_file):
-    """crossing-sphere: while the sphere's rows bind, the default network builds its multipliers over about 0.2 s
-    and leaves the path by more than DAQP does (10.48 against 2.94 mm when measured). With the tracking multipliers
-    at the obstacle ones' rate and a box of 100 it keeps within 5 mm, with the clearance held and no contact. Not
-    the default: on the paper arm's default sweep that network collided more (docs/any_arm.md)."""
+def test_the_generic_network_keeps_within_5_mm_where_the_paper_s_lags_daqp(model_file):
+    """crossing-sphere: while the sphere's rows bind, the paper's network builds its multipliers over about 0.2 s
+    and leaves the path by more than DAQP does (10.48 against 2.94 mm when measured). The network an MJCF arm gets
+    by default (``GENERIC_NETWORK``: tracking multipliers at the obstacle ones' rate, a box of 100, obstacle rows'
+    residual taken 16 times over) keeps within 5 mm (4.78 mm measured), with the clearance held and no contact.
+    The paper's arm keeps the paper's network: on its default sweep the faster one collided more (docs/any_arm.md)."""
     from armsim.controller import NeuralDynamicsSolver
     from armsim.sim.portable import CLEARANCE, simulate
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        default = simulate("crossing-sphere", model_file, "tool_center", "rnn").summary
-        fast = simulate("crossing-sphere", model_file, "tool_center", "rnn",
-                        solver_object=NeuralDynamicsSolver(tracking_priority=8.0, tracking_bound=100.0)).summary
-    assert fast["max_tracking_error_after_1s"] <= 5e-3 < default["max_tracking_error_after_1s"], (fast, default)
-    for s in (default, fast):
+        generic = simulate("crossing-sphere", model_file, "tool_center", "rnn").summary
+        paper = simulate("crossing-sphere", model_file, "tool_center", "rnn",
+                         solver_object=NeuralDynamicsSolver()).summary
+    assert generic["max_tracking_error_after_1s"] <= 5e-3 < paper["max_tracking_error_after_1s"], (generic, paper)
+    for s in (generic, paper):
         assert s["contact_steps"] == 0 and s["joint_limit_violations"] == 0
         assert CLEARANCE - 2e-3 <= s["min_distance"] < CLEARANCE + 5e-3, s["min_distance"]  # the rows acted
+    assert generic["params"]["rnn_tracking_rate"] == 8.0 and generic["params"]["rnn_obstacle_step"] == 16.0
 
 
 @pytest.mark.slow

@@ -1,5 +1,7 @@
 """Solvers behind one interface: the network converges to the exact QP, the relaxations keep the priorities."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -17,6 +19,7 @@ from armsim.controller import (
     make_solver,
 )
 from armsim.controller.errors import InvalidParameterError
+from armsim.controller.params import generic_arm_params
 from armsim.controller.solvers.base import residuals
 
 CIRCLE_Q0 = np.array([np.pi / 2, -np.pi / 3, -np.pi / 4, 0.0])
@@ -81,6 +84,42 @@ def test_faster_tracking_multipliers_reach_the_same_point_sooner(chain, params):
     assert make_solver("rnn", params).tracking_priority == make_solver("rnn-paper", params).tracking_priority == 1.0
     with pytest.raises(InvalidParameterError, match="tracking_priority"):
         NeuralDynamicsSolver(tracking_priority=0.0)
+
+
+def test_a_larger_obstacle_step_keeps_the_fixed_point_and_releases_a_slack_row_sooner(chain, params):
+    """``obstacle_step`` scales the rows' residual inside the multipliers' projection: the network still settles on
+    the exact QP's answer, and once the rows that held the arm become slack, it returns to the path sooner. MJCF
+    arms take it with faster tracking multipliers (``GENERIC_NETWORK``); ``Params()`` keeps the paper's network."""
+    qp = _feasible_qp(chain, params)
+    exact = QPSolver("osqp").solve(qp).ddq
+    for step in (1.0, 16.0):
+        network = NeuralDynamicsSolver(obstacle_step=step)
+        for _ in range(3000):
+            result = network.solve(qp)
+        np.testing.assert_allclose(result.ddq, exact, atol=1e-8, err_msg=f"obstacle_step {step}")
+    pressed = dataclasses.replace(qp, h=qp.h - 0.5)  # the rows push harder: their multipliers build up
+    free = QPSolver("osqp").solve(dataclasses.replace(qp, h=qp.h + 1e3)).ddq  # no row binds
+    released = dataclasses.replace(qp, h=qp.G @ free + 0.01)  # then every row is slack by 1 cm/s^2 at that answer
+    np.testing.assert_allclose(QPSolver("osqp").solve(released).ddq, free, atol=1e-6)
+    settle = {}
+    for name, network in (("paper", NeuralDynamicsSolver()),
+                          ("fast tracking", NeuralDynamicsSolver(tracking_priority=8.0, tracking_bound=100.0)),
+                          ("generic", make_solver("rnn", generic_arm_params()))):
+        for _ in range(300):
+            network.solve(pressed)
+        assert network.lam2.max() > 40.0
+        settle[name] = next((k for k in range(1, 5001) if np.abs(network.solve(released).ddq - free).max() < 1e-3),
+                            5001)
+    # measured: 2107, 513 and 332 steps (2.1 s, 0.51 s and 0.33 s)
+    assert settle["generic"] < 0.8 * settle["fast tracking"] and settle["fast tracking"] < settle["paper"] / 2, settle
+    generic, paper = make_solver("rnn", generic_arm_params()), make_solver("rnn", params)
+    assert (generic.obstacle_step, generic.tracking_priority, generic.tracking_bound) == (16.0, 8.0, 100.0)
+    assert (paper.obstacle_step, paper.tracking_priority, paper.tracking_bound) == (1.0, 1.0, 50.0)
+    for bad in ({"obstacle_step": 0.0}, {"obstacle_step": -1.0}):
+        with pytest.raises(InvalidParameterError, match="obstacle_step"):
+            NeuralDynamicsSolver(**bad)
+    with pytest.raises(InvalidParameterError, match="rnn_obstacle_step"):
+        params.replace(rnn_obstacle_step=0.0)
 
 
 def test_printed_lam1_sign_diverges_stable_sign_converges(chain, params):

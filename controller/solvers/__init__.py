@@ -31,7 +31,10 @@ def make_solver(kind: str, params: Params, qp_solver: str | None = None) -> Solv
     """A solver by kind (see :data:`SOLVER_KINDS`); ``qp_solver`` is the qpsolvers backend of ``qp`` (default
     :data:`DEFAULT_QP_SOLVER`)."""
     if kind == "rnn":
-        return NeuralDynamicsSolver(dt=params.dt, eps=params.eps, substeps=params.rnn_substeps)
+        return NeuralDynamicsSolver(dt=params.dt, eps=params.eps, substeps=params.rnn_substeps,
+                                    tracking_bound=params.rnn_tracking_bound,
+                                    tracking_priority=params.rnn_tracking_rate,
+                                    obstacle_step=params.rnn_obstacle_step)
     if kind == "rnn-paper":
         return NeuralDynamicsSolver(dt=params.dt, eps=params.eps, substeps=PAPER_NETWORK_SUBSTEPS,
                                     tracking_bound=float("inf"), obstacle_priority=1.0, tracking_priority=1.0)

@@ -31,7 +31,7 @@ class NeuralDynamicsSolver(Solver):
     - ``eps dx/dt    = -x + P_box((-c + A^T lam1 - G^T lam2) / s)``  (``H = s I``; ``P_box`` clips to [lo, hi])
     - ``eps dlam1/dt = tracking_priority (b - A x)``, ``lam1`` kept in ``[-tracking_bound, tracking_bound]``
       (stable sign; the paper prints ``A x - b``, which diverges)
-    - ``eps dlam2/dt = priority (max(G x - h + lam2, 0) - lam2)``
+    - ``eps dlam2/dt = priority (max(step (G x - h) + lam2, 0) - lam2)``
 
     Safety first (see ``docs/safety.md``): the joint bounds hold by construction (``P_box``). The box on ``lam1``
     makes tracking an exact penalty: while its multipliers stay inside (every feasible run of the paper's
@@ -53,6 +53,10 @@ class NeuralDynamicsSolver(Solver):
         lam1_sign: ``"stable"`` (``b - A x``) or ``"printed"`` (the paper's ``A x - b``, kept to show it diverges).
         tracking_bound: box on the tracking multipliers (``inf``: the paper's unbounded network).
         obstacle_priority: rate of the obstacle multipliers relative to ``1/eps`` (1: the paper's).
+        obstacle_step: ``step`` above (1: the paper's, the default). Any ``step > 0`` keeps the fixed points (the
+            projection's are complementarity for every positive scale); a larger one raises an obstacle multiplier
+            faster while its row is violated and releases it faster once the row is slack, where with 1 a
+            multiplier built up in a conflict holds the arm off the path long after the exact QP would track.
         tracking_priority: rate of the tracking multipliers relative to ``1/eps`` (1: the paper's, the default),
             capped like ``obstacle_priority`` at one sub-step's length over ``eps`` being 1. Faster tracking
             multipliers follow the exact QP more closely where the rows bind, but with a larger ``tracking_bound``
@@ -63,7 +67,7 @@ class NeuralDynamicsSolver(Solver):
 
     def __init__(self, dt: float = 1e-3, eps: float = 0.002, substeps: int = 4,
                  relaxed_tolerance: float = 5e-2, lam1_sign: str = "stable", tracking_bound: float = 50.0,
-                 obstacle_priority: float = 8.0, tracking_priority: float = 1.0):
+                 obstacle_priority: float = 8.0, tracking_priority: float = 1.0, obstacle_step: float = 1.0):
         if lam1_sign not in ("stable", "printed"):
             raise InvalidParameterError(f"lam1_sign={lam1_sign!r}; allowed: 'stable', 'printed'")
         if not (dt > 0 and eps > 0 and int(substeps) == substeps and substeps >= 1):
@@ -72,9 +76,11 @@ class NeuralDynamicsSolver(Solver):
         self.eps = eps
         self.substeps = int(substeps)
         self.relaxed_tolerance = relaxed_tolerance
-        if not (tracking_bound > 0 and obstacle_priority > 0 and tracking_priority > 0):
-            raise InvalidParameterError(f"tracking_bound={tracking_bound!r}, obstacle_priority={obstacle_priority!r} "
-                                        f"and tracking_priority={tracking_priority!r} must be > 0")
+        if not (tracking_bound > 0 and obstacle_priority > 0 and tracking_priority > 0 and obstacle_step > 0):
+            raise InvalidParameterError(f"tracking_bound={tracking_bound!r}, obstacle_priority={obstacle_priority!r}, "
+                                        f"tracking_priority={tracking_priority!r} and obstacle_step={obstacle_step!r} "
+                                        "must be > 0")
+        self.obstacle_step = float(obstacle_step)
         self.sign = 1.0 if lam1_sign == "stable" else -1.0
         self.tracking_bound = float(tracking_bound)
         self._gain = dt / self.substeps / eps  # sub-step length over eps
@@ -121,7 +127,8 @@ class NeuralDynamicsSolver(Solver):
         self._ensure_state(qp)
         return _network_step(self.x, self.lam1, self.lam2, qp.H[0, 0], qp.c, qp.A, qp.b, qp.G, qp.h, qp.lo, qp.hi,
                              self._gain, self._decay, self.sign * self.tracking_priority, self.substeps,
-                             self.tracking_bound, self.obstacle_priority, self.relaxed_tolerance, ddq, result)
+                             self.tracking_bound, self.obstacle_priority, self.obstacle_step, self.relaxed_tolerance,
+                             ddq, result)
 
     def _diverged(self, qp: QP) -> SolverResult:
         # Only the printed (diverging) sign gets here; report it rather than hand back NaN.
@@ -133,14 +140,15 @@ class NeuralDynamicsSolver(Solver):
 
 @njit(cache=True)
 def _network_step(x, lam1, lam2, h00, c, A, b, G, h, lo, hi, gain, decay, lam1_rate, substeps, bound, priority,
-                  tolerance, ddq, result):  # pragma: no cover - compiled
+                  step, tolerance, ddq, result):  # pragma: no cover - compiled
     """Integrate the network over one control step; write its output (inside the bounds) and verdict.
 
     Returns False if the state is no longer finite (the printed sign diverging); ``ddq``, ``result`` are then
     not written.
     """
     scale = 1.0 / h00
-    _integrate(x, lam1, lam2, -c * scale, A, b, G, h, lo, hi, scale, gain, decay, lam1_rate, substeps, bound, priority)
+    _integrate(x, lam1, lam2, -c * scale, A, b, G, h, lo, hi, scale, gain, decay, lam1_rate, substeps, bound, priority,
+               step)
     for i in range(x.size):
         if not np.isfinite(x[i]):
             return False
@@ -160,7 +168,7 @@ def _network_step(x, lam1, lam2, h00, c, A, b, G, h, lo, hi, gain, decay, lam1_r
 
 @njit(cache=True)
 def _integrate(x, lam1, lam2, neg_c, A, b, G, h, lo, hi, scale, gain, decay, lam1_rate, substeps, bound,
-               priority):  # pragma: no cover - compiled
+               priority, step):  # pragma: no cover - compiled
     """Advance the network state (x, lam1, lam2) in place by ``substeps`` sub-steps of ``gain = step / eps``;
     ``lam1_rate``: the tracking multipliers' rate relative to ``1/eps``, with the sign of ``b - A x``."""
     n, m, r = x.size, b.size, h.size
@@ -179,7 +187,13 @@ def _integrate(x, lam1, lam2, neg_c, A, b, G, h, lo, hi, scale, gain, decay, lam
                 error -= A[j, i] * x[i]
             lam1[j] = min(max(lam1[j] + lam1_rate * gain * error, -bound), bound)
         for j in range(r):
-            slack = lam2[j] - h[j]
-            for i in range(n):
-                slack += G[j, i] * x[i]
+            if step == 1.0:  # the paper's projection, summed in its own order
+                slack = lam2[j] - h[j]
+                for i in range(n):
+                    slack += G[j, i] * x[i]
+            else:
+                row = -h[j]
+                for i in range(n):
+                    row += G[j, i] * x[i]
+                slack = lam2[j] + step * row
             lam2[j] += gain * priority * (max(slack, 0.0) - lam2[j])

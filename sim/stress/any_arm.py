@@ -196,7 +196,8 @@ def _episode(task: ArmEpisodeTask, planner: dict | None = None):
     :data:`~sim.stress.certify.PLANNER_CLEARANCE` (surface to surface: just clear of contact)."""
     import warnings
 
-    from armsim.controller import Params, make_solver
+    from armsim.controller import make_solver
+    from armsim.controller.params import generic_arm_params
     from armsim.sim.generic_run import run_physics
     from armsim.sim.mujoco_distance import MujocoGeomDistance
     from armsim.sim.mujoco_plan import arm_controller
@@ -206,7 +207,7 @@ def _episode(task: ArmEpisodeTask, planner: dict | None = None):
                                               prepared.base_file)
     state, moving, table = prepared.state, prepared.moving, prepared.table
     obstacles = episode["obstacles"]
-    params, path = Params(safety_distance=CLEARANCE, avoidance=task.avoidance), _path(episode)
+    params, path = generic_arm_params(safety_distance=CLEARANCE, avoidance=task.avoidance), _path(episode)
     if base_file is not None:  # the file's parameters, its arm's limits and its path from this start pose
         from armsim.sim.scenario_file import build_path
 
