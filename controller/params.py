@@ -25,11 +25,12 @@ CONTROLLERS: dict[str, dict] = {"paper": {"joint_limits": "paper", "obstacle_row
 DEFAULT_CONTROLLER = "reactive"
 
 #: The network's settings for MJCF arms (the generic path), on top of :class:`Params`: tracking multipliers at the
-#: obstacle multipliers' rate with a box of 100, and obstacle multipliers that take a row's residual 16 times over.
+#: obstacle multipliers' rate with a box of 75, and obstacle multipliers that take a row's residual 16 times over.
 #: With the paper's settings the network left the path by up to 10.5 mm on 3D runs where its multipliers lag the
-#: exact QP's; with these it keeps 5 mm there, with no clearance lost in the any-arm scenarios. On the paper's arm
-#: they cost its default sweep collisions, so that arm keeps the paper's (docs/any_arm.md, "The network").
-GENERIC_NETWORK: dict[str, float] = {"rnn_tracking_rate": 8.0, "rnn_tracking_bound": 100.0, "rnn_obstacle_step": 16.0}
+#: exact QP's; with these it keeps 5 mm there, with no clearance lost in the any-arm scenarios. The paper's arm keeps
+#: the paper's network, which its tables and every measured figure of docs/safety.md were made with (docs/any_arm.md,
+#: "The network on MJCF arms").
+GENERIC_NETWORK: dict[str, float] = {"rnn_tracking_rate": 8.0, "rnn_tracking_bound": 75.0, "rnn_obstacle_step": 16.0}
 
 
 def generic_arm_params(**changes) -> Params:

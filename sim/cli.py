@@ -573,7 +573,8 @@ def cmd_stress_arm(args, base: str = "") -> int:
           f" of {summary['duration']:g} s): "
           f"{summary['collisions']} collisions, min clearance {summary['min_clearance']:.4f} m (d = "
           f"{summary['safety_distance']:g}, surface to surface), {summary['episodes_past_a_joint_limit']} episodes "
-          f"past a joint limit, {summary['sweep_seconds']:.0f} s -> {args.out}")
+          f"past a joint limit ({summary['episodes_past_a_joint_limit_before_contact']} before a first contact), "
+          f"{summary['sweep_seconds']:.0f} s -> {args.out}")
     if args.baseline:
         s = summary["without_avoidance"]
         print(f"  without avoidance: {s['collisions']} collisions, min clearance {s['min_clearance']:.4f} m")

@@ -185,8 +185,8 @@ def test_the_portable_circle_runs_on_a_foreign_arm_in_physics(model_file):
 def test_the_generic_network_keeps_within_5_mm_where_the_paper_s_lags_daqp(model_file):
     """crossing-sphere: while the sphere's rows bind, the paper's network builds its multipliers over about 0.2 s
     and leaves the path by more than DAQP does (10.48 against 2.94 mm when measured). The network an MJCF arm gets
-    by default (``GENERIC_NETWORK``: tracking multipliers at the obstacle ones' rate, a box of 100, obstacle rows'
-    residual taken 16 times over) keeps within 5 mm (4.78 mm measured), with the clearance held and no contact.
+    by default (``GENERIC_NETWORK``: tracking multipliers at the obstacle ones' rate, a box of 75, obstacle rows'
+    residual taken 16 times over) keeps within 5 mm (4.84 mm measured), with the clearance held and no contact.
     The paper's arm keeps the paper's network: on its default sweep the faster one collided more (docs/any_arm.md)."""
     from armsim.controller import NeuralDynamicsSolver
     from armsim.sim.portable import CLEARANCE, simulate
@@ -310,6 +310,12 @@ def test_armsim_stress_on_a_foreign_arm(model_file, tmp_path, capsys):
                                                                          (1, "True")]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["episodes"] == 2 and summary["episodes_past_a_joint_limit"] == 0
+    assert summary["episodes_past_a_joint_limit_before_contact"] == 0
+    for r in rows:  # the pre_contact_* columns stop at the first contact (no distances without avoidance)
+        before, least = float(r["pre_contact_min_clearance"]), float(r["min_clearance"])
+        if r["avoidance"] == "True":
+            assert before == least if r["collision"] == "False" else before > least, (before, least, r["collision"])
+        assert int(r["pre_contact_limit_violations"]) <= int(r["joint_limit_violations"])
     with_rows = [r for r in rows if r["avoidance"] == "True"]
     assert summary["collisions"] == sum(r["collision"] == "True" for r in with_rows)
     assert summary["without_avoidance"]["collisions"] == sum(r["collision"] == "True" for r in rows
@@ -390,6 +396,19 @@ def test_an_arm_sweep_resumes_where_it_stopped(model_file, tmp_path, capsys):
     assert sorted(int(r["episode"]) for r in rows) == [0, 1, 2] and rows[0] == kept
     summary = json.loads((out / "summary.json").read_text())
     assert summary["episodes_run_now"] == 2 and summary["episodes"] == 3
+    # a sweep of the version before the pre_contact_* columns resumes too; its rows leave them empty
+    with open(out / "episodes.csv", newline="") as handle:
+        reader = csv.DictReader(handle)
+        old = [name for name in reader.fieldnames if not name.startswith("pre_contact_")]
+        old_rows = [{k: r[k] for k in old} for r in reader]
+    with open(out / "episodes.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=old, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(old_rows)
+    assert main([*common, "--episodes", "4", "--resume"]) == 0
+    rows = {int(r["episode"]): r for r in csv.DictReader(open(out / "episodes.csv"))}
+    assert sorted(rows) == [0, 1, 2, 3] and rows[0]["pre_contact_limit_violations"] == ""
+    assert rows[3]["pre_contact_limit_violations"] == "0" and float(rows[3]["pre_contact_min_clearance"]) > 0
     capsys.readouterr()
     assert main([*common, "--episodes", "3", "--resume", "--solver", "qp"]) == 2
     assert "was run with other solver" in capsys.readouterr().err

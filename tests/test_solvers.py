@@ -113,7 +113,7 @@ def test_a_larger_obstacle_step_keeps_the_fixed_point_and_releases_a_slack_row_s
     # measured: 2107, 513 and 332 steps (2.1 s, 0.51 s and 0.33 s)
     assert settle["generic"] < 0.8 * settle["fast tracking"] and settle["fast tracking"] < settle["paper"] / 2, settle
     generic, paper = make_solver("rnn", generic_arm_params()), make_solver("rnn", params)
-    assert (generic.obstacle_step, generic.tracking_priority, generic.tracking_bound) == (16.0, 8.0, 100.0)
+    assert (generic.obstacle_step, generic.tracking_priority, generic.tracking_bound) == (16.0, 8.0, 75.0)
     assert (paper.obstacle_step, paper.tracking_priority, paper.tracking_bound) == (1.0, 1.0, 50.0)
     for bad in ({"obstacle_step": 0.0}, {"obstacle_step": -1.0}):
         with pytest.raises(InvalidParameterError, match="obstacle_step"):

@@ -33,9 +33,11 @@ KINDS = ("sphere", "capsule", "cylinder", "box", "ellipsoid")
 CLEARANCE = 0.05
 COLUMNS = ("episode", "seed", "avoidance", "n_obstacles", "kinds", "speeds", "collision", "contact_steps",
            "first_contact_time", "min_clearance", "max_tracking_error_after_1s", "joint_limit_violations",
-           "max_servo_error", "wall_time", "certificate", "certificate_detail")
-#: The columns before ``--certify`` came to arm sweeps (such a sweep still resumes).
-_OLD_COLUMNS = COLUMNS[:-2]
+           "max_servo_error", "wall_time", "certificate", "certificate_detail", "pre_contact_min_clearance",
+           "pre_contact_limit_violations")
+#: The columns of earlier versions: before ``--certify`` came to arm sweeps, and before the ``pre_contact_*``
+#: columns (such sweeps still resume; their rows leave the new columns empty).
+_OLD_COLUMNS = (COLUMNS[:-4], COLUMNS[:-2])
 
 
 @dataclass(frozen=True)
@@ -232,6 +234,7 @@ def _episode(task: ArmEpisodeTask, planner: dict | None = None):
     error = np.linalg.norm(log.tip - log.tip_des, axis=1)
     touched = np.flatnonzero(log.contacts > 0)
     outside = (log.q < robot.limits.lower) | (log.q > robot.limits.upper)
+    before = slice(0, touched[0] if touched.size else log.t.size)  # up to the first contact, not after it
     row = {
         "episode": task.index, "seed": task.seed, "avoidance": task.avoidance, "n_obstacles": len(obstacles),
         "kinds": ";".join(o["kind"] for o in obstacles),
@@ -243,6 +246,8 @@ def _episode(task: ArmEpisodeTask, planner: dict | None = None):
         "joint_limit_violations": int(np.count_nonzero(outside.any(axis=1))),
         "max_servo_error": float(log.servo_error.max()), "wall_time": round(wall, 3),
         "certificate": "", "certificate_detail": "",
+        "pre_contact_min_clearance": float(np.min(log.mj_distance[before], initial=np.inf)),
+        "pre_contact_limit_violations": int(np.count_nonzero(outside[before].any(axis=1))),
     }
     run = {"model": model, "robot": robot, "log": log, "table": table, "geoms": [model.geom(f"obstacle{k}").id
                                                                             for k in range(len(obstacles))]}
@@ -358,7 +363,12 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
 
 
 #: How each column of episodes.csv reads back.
+def _maybe(kind):
+    return lambda v: kind(v) if v else ""
+
+
 _TYPES = {"episode": int, "seed": int, "n_obstacles": int, "contact_steps": int, "joint_limit_violations": int,
+          "pre_contact_min_clearance": _maybe(float), "pre_contact_limit_violations": _maybe(int),
           "min_clearance": float, "max_servo_error": float, "wall_time": float,
           "avoidance": lambda v: v == "True", "collision": lambda v: v == "True",
           "first_contact_time": lambda v: float(v) if v else "",
@@ -386,7 +396,7 @@ def _resumed_rows(folder: Path, manifest: dict) -> list[dict]:
     drop_partial_line(csv_path)
     with csv_path.open(newline="") as handle:
         reader = csv.DictReader(handle)
-        if reader.fieldnames is not None and tuple(reader.fieldnames) not in (COLUMNS, _OLD_COLUMNS):
+        if reader.fieldnames is not None and tuple(reader.fieldnames) not in (COLUMNS, *_OLD_COLUMNS):
             raise StressError(f"{csv_path} has other columns than this version writes; use a new --out")
         rows = [{**dict.fromkeys(COLUMNS, ""), **{k: _TYPES.get(k, str)(v) for k, v in row.items()}}
                 for row in reader]
@@ -412,7 +422,9 @@ def _counts(rows: list[dict]) -> dict:
     collided = [r for r in rows if r["collision"]]
     return {"collisions": len(collided), "collision_episodes": [r["episode"] for r in collided],
             "min_clearance": min(r["min_clearance"] for r in rows),
-            "episodes_past_a_joint_limit": sum(r["joint_limit_violations"] > 0 for r in rows)}
+            "episodes_past_a_joint_limit": sum(r["joint_limit_violations"] > 0 for r in rows),
+            "episodes_past_a_joint_limit_before_contact": sum(r["pre_contact_limit_violations"] != "" and
+                                                              r["pre_contact_limit_violations"] > 0 for r in rows)}
 
 
 def _episode_video(task: ArmEpisodeTask, folder: Path, safety_distance: float) -> dict:
