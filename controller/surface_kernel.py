@@ -5,7 +5,8 @@ agree on every pair kind it tests.
 Each body's motion is rigid and given as a (5, 3) array ``(origin, velocity, acceleration, omega, alpha)``:
 the velocity of the material point at ``x`` is ``velocity + omega x (x - origin)``, its acceleration
 ``acceleration + alpha x r + omega x (omega x r)`` with ``r = x - origin``. Kinds are indices into
-:data:`~controller.surfaces.KINDS` (sphere, capsule, cylinder, box, ellipsoid); sizes and frames are MuJoCo's.
+:data:`~controller.surfaces.KINDS` (sphere, capsule, cylinder, box, ellipsoid, mesh); sizes and frames are
+MuJoCo's, and a mesh comes with its hull's face planes (empty (0, 4) for the others).
 """
 
 from __future__ import annotations
@@ -13,10 +14,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from armsim.controller.hull import MESH_TOLERANCE, mesh_feature
 from armsim.controller.surfaces import FEATURE_TOLERANCE, KINDS
 
-SPHERE, CAPSULE, CYLINDER, BOX, ELLIPSOID = (KINDS.index(k) for k in
-                                             ("sphere", "capsule", "cylinder", "box", "ellipsoid"))
+SPHERE, CAPSULE, CYLINDER, BOX, ELLIPSOID, MESH = (KINDS.index(k) for k in
+                                                   ("sphere", "capsule", "cylinder", "box", "ellipsoid", "mesh"))
+#: The planes argument of a geom that is not a mesh.
+NO_PLANES = np.zeros((0, 4))
 
 
 @njit(cache=True)
@@ -115,7 +119,7 @@ def _point_motion(motion, x0, x1, x2):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _feature(kind, size, p, d1, d2):  # pragma: no cover - compiled
+def _feature(kind, size, planes, p, d1, d2):  # pragma: no cover - compiled
     """Fill ``d1`` (3, 3) and ``d2`` (3, 3, 3) with the derivatives of the feature's parametrisation at the local
     core point ``p`` (see :func:`~controller.surfaces._feature`); returns its number of free parameters."""
     tol = FEATURE_TOLERANCE
@@ -123,6 +127,8 @@ def _feature(kind, size, p, d1, d2):  # pragma: no cover - compiled
     d2[:] = 0.0
     if kind == SPHERE:
         return 0
+    if kind == MESH:
+        return mesh_feature(planes, p, MESH_TOLERANCE, d1)
     if kind == CAPSULE:
         if abs(p[2]) >= size[1] - tol:
             return 0
@@ -168,10 +174,11 @@ def _feature(kind, size, p, d1, d2):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def pair_rates(kind_a, size_a, pos_a, rot_a, kind_b, size_b, pos_b, rot_b, surface_a, surface_b, motion_a,
-               motion_b, sliding, out, scratch):  # pragma: no cover - compiled
+               motion_b, sliding, out, scratch, planes_a, planes_b):  # pragma: no cover - compiled
     """One pair: writes ``out`` (14,) = ``distance, rate, drift, sliding correction, normal (3), core point of a
     (3), core point of b (3), status`` (status 0, or 1 where the surfaces touch: no rates). ``scratch``: from
-    :func:`pair_scratch`, the sliding correction's working arrays (no allocation per pair)."""
+    :func:`pair_scratch`, the sliding correction's working arrays (no allocation per pair). ``planes_a``,
+    ``planes_b``: a mesh's hull planes (:func:`~controller.hull.hull_planes`), :data:`NO_PLANES` for the others."""
     # Scalar arithmetic throughout the common part: the 1 ms loop calls this for every pair, and small arrays'
     # allocations cost more than the arithmetic.
     for i in range(14):
@@ -203,8 +210,8 @@ def pair_rates(kind_a, size_a, pos_a, rot_a, kind_b, size_b, pos_b, rot_b, surfa
         local_a, local_b, na, nb = scratch[234:237], scratch[237:240], scratch[240:243], scratch[243:246]
         _rotate_back_into(rot_a, a0 - pos_a[0], a1 - pos_a[1], a2 - pos_a[2], local_a)
         _rotate_back_into(rot_b, b0 - pos_b[0], b1 - pos_b[1], b2 - pos_b[2], local_b)
-        ka = _feature(kind_a, size_a, local_a, da1, da2)
-        kb = _feature(kind_b, size_b, local_b, db1, db2)
+        ka = _feature(kind_a, size_a, planes_a, local_a, da1, da2)
+        kb = _feature(kind_b, size_b, planes_b, local_b, db1, db2)
         k = ka + kb
         if k > 0:
             # ds: the core points' derivatives by the features' parameters (a's, then b's negated), world frame;

@@ -2,11 +2,12 @@
 points sliding over both surfaces.
 
 Each primitive is a *core* swept by a ball of radius ``rho``: a sphere is a point (``rho`` its radius), a capsule a
-segment; a box, a cylinder and an ellipsoid are their own core (``rho = 0``). The distance of two primitives is the
-distance of their cores less both radii, so it has the cores' derivatives. At the nearest points each core is on a
-*feature* with ``k`` free parameters ``s``: a point or a segment's end (0), a segment's inside, a box edge or a
-cylinder's rim (1), a box face, a cylinder's side or cap, an ellipsoid (2). With ``f(s, t)`` the distance of the two
-material points named by ``s`` (``s = (s_A, s_B)``), the true distance is ``D(t) = min_s f(s, t)``, and at the
+segment; a box, a cylinder, an ellipsoid and a mesh (its convex hull, as MuJoCo collides it) are their own core
+(``rho = 0``). The distance of two primitives is the distance of their cores less both radii, so it has the cores'
+derivatives. At the nearest points each core is on a *feature* with ``k`` free parameters ``s``: a point, a
+segment's end or a hull's vertex (0), a segment's inside, a box or hull edge or a cylinder's rim (1), a box or hull
+face, a cylinder's side or cap, an ellipsoid (2). With ``f(s, t)`` the distance of the two material points named by
+``s`` (``s = (s_A, s_B)``), the true distance is ``D(t) = min_s f(s, t)``, and at the
 minimum (envelope theorem)::
 
     D' = f_t = n . (v_A - v_B)
@@ -29,10 +30,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from armsim.controller.errors import InvalidParameterError
+from armsim.controller.hull import MESH_TOLERANCE, mesh_feature
 
 #: Kinds of primitive, MuJoCo's sizes: sphere (r), capsule (r, half length), cylinder (r, half height),
-#: box (three half sizes), ellipsoid (three radii). Local frames as MuJoCo's: capsule and cylinder along z.
-KINDS = ("sphere", "capsule", "cylinder", "box", "ellipsoid")
+#: box (three half sizes), ellipsoid (three radii); a mesh by its hull's face planes (``Primitive.planes``). Local
+#: frames as MuJoCo's: capsule and cylinder along z, a mesh in its geom's frame.
+KINDS = ("sphere", "capsule", "cylinder", "box", "ellipsoid", "mesh")
 
 #: A point is on a face, an edge or a rim when within this of it [m] (MuJoCo's nearest points on its analytic
 #: pairs are exact to rounding; on its convex solver to its tolerance).
@@ -42,16 +45,20 @@ FEATURE_TOLERANCE = 1e-6
 @dataclass(frozen=True)
 class Primitive:
     """A primitive of ``kind`` with MuJoCo's ``size``, at ``position`` (3,) with ``rotation`` (3, 3) (columns:
-    local axes in the world)."""
+    local axes in the world); a mesh also has ``planes``, its convex hull's (P, 4) face planes in its local frame
+    (:func:`~controller.hull.hull_planes`)."""
 
     kind: str
     size: tuple
     position: np.ndarray
     rotation: np.ndarray
+    planes: np.ndarray | None = None
 
     def __post_init__(self):
         if self.kind not in KINDS:
             raise InvalidParameterError(f"primitive kind {self.kind!r}; allowed: {', '.join(KINDS)}")
+        if self.kind == "mesh" and (self.planes is None or np.shape(self.planes)[0] < 4):
+            raise InvalidParameterError("a mesh primitive needs the face planes of its hull (at least 4)")
 
     @property
     def rho(self) -> float:
@@ -100,6 +107,10 @@ def _feature(shape: Primitive, core_local: np.ndarray) -> tuple[np.ndarray, np.n
     tol = FEATURE_TOLERANCE
     if kind == "sphere":
         return _NONE
+    if kind == "mesh":  # a face, an edge or a vertex of the hull: flat
+        d1 = np.zeros((3, 2))
+        k = mesh_feature(np.asarray(shape.planes, dtype=float), p, MESH_TOLERANCE, d1)
+        return d1[:, :k], np.zeros((3, k, k))
     if kind == "capsule":  # the segment along z, or one of its ends
         return _NONE if abs(p[2]) >= size[1] - tol else (_AXES[:, 2:], np.zeros((3, 1, 1)))
     if kind == "box":  # free along every axis whose face the point is not on: a face, an edge or a corner

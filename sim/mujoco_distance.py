@@ -14,6 +14,7 @@ from numba import njit
 
 from armsim.controller.distance import DistanceQuery, Pairs
 from armsim.controller.errors import InvalidParameterError
+from armsim.controller.hull import hull_planes
 from armsim.controller.surface_kernel import SCRATCH_SIZE, pair_rates
 from armsim.controller.surfaces import KINDS, Primitive
 from armsim.sim import mjc
@@ -22,21 +23,40 @@ from armsim.sim.mujoco_robot import MujocoRobot, MujocoRobotState
 #: MuJoCo's geom types by this project's primitive names.
 KIND = {int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere", int(mujoco.mjtGeom.mjGEOM_CAPSULE): "capsule",
         int(mujoco.mjtGeom.mjGEOM_CYLINDER): "cylinder", int(mujoco.mjtGeom.mjGEOM_BOX): "box",
-        int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): "ellipsoid"}
+        int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): "ellipsoid", int(mujoco.mjtGeom.mjGEOM_MESH): "mesh"}
 #: Index into :data:`~controller.surfaces.KINDS` of each MuJoCo geom type (-1: not supported).
 KIND_INDEX = np.full(int(mujoco.mjtGeom.mjNGEOMTYPES), -1, dtype=np.int64)
 for _type, _kind in KIND.items():
     KIND_INDEX[_type] = KINDS.index(_kind)
 
 
+def mesh_planes(model, geom: int) -> np.ndarray:
+    """The face planes (P, 4) of the convex hull MuJoCo collides mesh geom ``geom`` as, in the geom's frame (its
+    vertices' frame): :func:`~controller.hull.hull_planes` of the hull MuJoCo computed (``mesh_graph``), or of
+    the mesh's own faces where it keeps no hull."""
+    mesh = int(model.geom_dataid[geom])
+    start = int(model.mesh_vertadr[mesh])
+    vertices = model.mesh_vert[start:start + int(model.mesh_vertnum[mesh])]
+    adr = int(model.mesh_graphadr[mesh])
+    if adr >= 0:  # numvert, numface, vert_edgeadr, vert_globalid, edge_localid (numvert + 3 numface), faces
+        nv, nf = int(model.mesh_graph[adr]), int(model.mesh_graph[adr + 1])
+        first = adr + 2 + 3 * nv + 3 * nf
+        faces = model.mesh_graph[first:first + 3 * nf]
+    else:
+        first = int(model.mesh_faceadr[mesh])
+        faces = model.mesh_face[first:first + int(model.mesh_facenum[mesh])]
+    return hull_planes(vertices, faces)
+
+
 def _primitive(model, data, geom: int) -> Primitive:
     kind = KIND.get(int(model.geom_type[geom]))
     if kind is None:
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, geom)
-        raise InvalidParameterError(f"geom {name!r}: only sphere, capsule, cylinder, box and ellipsoid geoms are "
-                                    "supported as links or obstacles")
+        raise InvalidParameterError(f"geom {name!r}: only sphere, capsule, cylinder, box, ellipsoid and mesh geoms "
+                                    "are supported as links or obstacles")
     return Primitive(kind, tuple(model.geom_size[geom]), data.geom_xpos[geom].copy(),
-                     data.geom_xmat[geom].reshape(3, 3).copy())
+                     data.geom_xmat[geom].reshape(3, 3).copy(),
+                     planes=mesh_planes(model, geom) if kind == "mesh" else None)
 
 
 class MujocoGeomDistance(DistanceQuery):
@@ -68,6 +88,7 @@ class MujocoGeomDistance(DistanceQuery):
         self.spin = np.zeros((len(self.geoms), 3)) if spin is None else np.asarray(spin, dtype=float).reshape(-1, 3)
         self._pairs = np.array([(int(g_link), g, link, k) for link, g_link in enumerate(robot.link_geoms)
                                 for k, g in enumerate(self.geoms)], dtype=np.int64).reshape(-1, 4)
+        self._planes, self._plane_range = geom_planes(model, [*map(int, robot.link_geoms), *self.geoms])
 
     def pairs(self, state: MujocoRobotState, centres, vel, acc) -> Pairs:
         robot = self.robot
@@ -89,7 +110,8 @@ class MujocoGeomDistance(DistanceQuery):
         motions[L:, 0], motions[L:, 1], motions[L:, 2], motions[L:, 3] = centres, vel, acc, self.spin
         out, rows = np.zeros((L * K, 14)), np.zeros((L * K, n))
         _pair_rows(mjc.FUNCTIONS[mjc.GEOM_DISTANCE], *mjc.addresses(m, d), self._pairs, m.geom_type, m.geom_size,
-                   d.geom_xpos, d.geom_xmat, motions, jo, jw, self.detection, out, rows)
+                   d.geom_xpos, d.geom_xmat, self._planes, self._plane_range, motions, jo, jw, self.detection, out,
+                   rows)
         if np.any(out[:, 13]):
             bad = self._pairs[int(np.argmax(out[:, 13]))]
             raise InvalidParameterError(f"link geom {_name(m, int(bad[0]))!r} touches obstacle geom "
@@ -99,16 +121,28 @@ class MujocoGeomDistance(DistanceQuery):
                      drift=out[:, 2].copy(), sliding=out[:, 3].copy(), row=rows)
 
 
+def geom_planes(model, geoms) -> tuple[np.ndarray, np.ndarray]:
+    """The hull planes of the mesh geoms among ``geoms``, stacked (P, 4), and each model geom's ``(start, count)``
+    rows in them (ngeom, 2); count 0 for every other geom."""
+    planes, ranges, start = [], np.zeros((model.ngeom, 2), dtype=np.int64), 0
+    for g in dict.fromkeys(geoms):
+        if int(model.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_MESH):
+            planes.append(mesh_planes(model, g))
+            ranges[g] = start, planes[-1].shape[0]
+            start += planes[-1].shape[0]
+    return (np.concatenate(planes) if planes else np.zeros((0, 4))), ranges
+
+
 def _name(model, geom: int) -> str:
     return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, geom) or f"#{geom}"
 
 
 @njit(cache=True)
-def _pair_rows(function, model, data, pairs, geom_type, geom_size, geom_xpos, geom_xmat, motions, jo, jw, detection,
-               out, rows):  # pragma: no cover - compiled
+def _pair_rows(function, model, data, pairs, geom_type, geom_size, geom_xpos, geom_xmat, planes, plane_range, motions,
+               jo, jw, detection, out, rows):  # pragma: no cover - compiled
     """Every pair ``(link geom, obstacle geom, link, obstacle)`` of ``pairs``: ``mj_geomDistance``, then
     :func:`~controller.surface_kernel.pair_rates` into ``out`` (P, 14), and ``n^T J`` of the link's nearest point
-    into ``rows`` (P, n)."""
+    into ``rows`` (P, n). ``planes``, ``plane_range``: the mesh geoms' hull planes (:func:`geom_planes`)."""
     fromto, scratch = np.zeros(6), np.zeros(SCRATCH_SIZE)
     L = jo.shape[0]
     for p in range(pairs.shape[0]):
@@ -117,7 +151,8 @@ def _pair_rows(function, model, data, pairs, geom_type, geom_size, geom_xpos, ge
         pair_rates(KIND_INDEX[geom_type[ga]], geom_size[ga], geom_xpos[ga], geom_xmat[ga].reshape(3, 3),
                    KIND_INDEX[geom_type[gb]], geom_size[gb], geom_xpos[gb], geom_xmat[gb].reshape(3, 3),
                    fromto[:3], fromto[3:], motions[link], motions[L + k], distance < detection,
-                   out[p], scratch)
+                   out[p], scratch, planes[plane_range[ga, 0]:plane_range[ga, 0] + plane_range[ga, 1]],
+                   planes[plane_range[gb, 0]:plane_range[gb, 0] + plane_range[gb, 1]])
         n0, n1, n2 = out[p, 4], out[p, 5], out[p, 6]
         # n^T (J_o - [r]x J_w) = n^T J_o + (r x n)^T J_w, r from the body's origin to the nearest point
         r0, r1, r2 = out[p, 7] - motions[link, 0, 0], out[p, 8] - motions[link, 0, 1], out[p, 9] - motions[link, 0, 2]

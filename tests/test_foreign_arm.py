@@ -181,6 +181,77 @@ def test_the_portable_circle_runs_on_a_foreign_arm_in_physics(model_file):
     assert log.servo_error.max() < 2e-3, log.servo_error.max()
 
 
+#: The forearm as a mesh: a hexagonal prism tapering from 4 to 2.8 cm (MuJoCo collides a mesh as its hull).
+_FOREARM_BOX = '<geom type="box" size="0.03 0.03 0.17" pos="0 0 0.17" contype="0" conaffinity="0" mass="1.2"/>'
+
+
+def _mesh_forearm_model(tmp_path):
+    corners = np.arange(6) * np.pi / 3
+    ring = [(r * np.cos(a), r * np.sin(a), z) for r, z in ((0.04, 0.0), (0.028, 0.34)) for a in corners]
+    vertices = " ".join(f"{x:.5f} {y:.5f} {z:.5f}" for x, y, z in ring)
+    assert _FOREARM_BOX in FOREIGN
+    xml = FOREIGN.replace(_FOREARM_BOX, '<geom type="mesh" mesh="forearm" contype="0" conaffinity="0" mass="1.2"/>')
+    xml = xml.replace("<worldbody>", f'<asset><mesh name="forearm" vertex="{vertices}"/></asset><worldbody>', 1)
+    path = tmp_path / "mesh_arm.xml"
+    path.write_text(xml)
+    return path
+
+
+def test_a_mesh_link_keeps_its_distance_and_its_compiled_qp_is_the_numpy_one(tmp_path):
+    """The foreign-style arm with its forearm a mesh geom, and a sphere driven at it across the tip circle (in
+    physics, DAQP, MuJoCo's surface distances): the mesh link is the one the sphere comes nearest, the clearance
+    d = 5 cm is held within 2 mm with the rows acting, no contact, MuJoCo's distance is the controller's. Along the
+    run, the compiled step builds the numpy path's QP and pairs within 1e-9."""
+    from armsim.sim.mujoco_step import CompiledArmController
+
+    path_file = _mesh_forearm_model(tmp_path)
+    probe = prepare_arm(path_file, "tool_center")
+    robot0 = MujocoRobot(probe.model, "tool_center")
+    path, across = _circle(robot0.state(probe.home, np.zeros(6)).tip(), np.array([0.0, 0.0, 0.1]))
+    data = mujoco.MjData(probe.model)
+    data.qpos[robot0.qpos] = probe.home
+    mujoco.mj_kinematics(probe.model, data)
+    fore = probe.model.body("fore").id
+    middle = data.xpos[fore] + data.xmat[fore].reshape(3, 3) @ np.array([0.0, 0.0, 0.17])
+    d, speed = 0.05, 0.04
+    start = middle + across * (0.05 + d + 0.05)  # about 2 cm outside d, coming in at 4 cm/s for 4 s
+    arm = prepare_arm(path_file, "tool_center", [("sphere", (0.05, 0, 0), start, (1, 0, 0, 0))])
+    robot = MujocoRobot(arm.model, "tool_center")
+    mesh_link = [int(arm.model.geom_type[g]) for g in robot.link_geoms].index(int(mujoco.mjtGeom.mjGEOM_MESH))
+    params = Params(safety_distance=d)
+    query = MujocoGeomDistance(robot, ["obstacle0"])
+    controller = CompiledArmController(robot, params, make_solver("qp", params), arm.home, query)
+    velocity = -across * speed
+
+    def sphere(t):
+        return (start + velocity * t)[None], velocity[None], np.zeros((1, 3))
+
+    log = run_physics(controller, arm.model, path, sphere, duration=4.0)
+    assert log.contacts.sum() == 0
+    closest = int(np.argmin(log.min_distance))
+    assert d - 2e-3 <= log.min_distance[closest] < d + 2e-3, log.min_distance[closest]  # held, and the rows acted
+    assert int(log.nearest_link[closest]) == mesh_link
+    assert np.max(np.abs(log.mj_distance - log.min_distance)) < 1e-9
+    assert np.all(log.q >= robot.limits.lower) and np.all(log.q <= robot.limits.upper)
+    twin = MujocoRobot(arm.model, "tool_center")
+    slow = GenericController(twin, params, make_solver("qp", params), arm.home, MujocoGeomDistance(twin, ["obstacle0"]))
+    fast = CompiledArmController(robot, params, make_solver("qp", params), arm.home, MujocoGeomDistance(robot,
+                                                                                                       ["obstacle0"]))
+    worst, slid = 0.0, 0
+    for k in range(0, log.t.size, 200):
+        r, dr, ddr = path(log.t[k])
+        centres, vel, acc = sphere(log.t[k])
+        _, _, qp_slow, pairs_slow = slow.step(log.q[k], log.dq[k], r, dr, ddr, centres, vel, acc)
+        _, _, qp_fast, pairs_fast = fast.step(log.q[k], log.dq[k], r, dr, ddr, centres, vel, acc)
+        compared = [(getattr(qp_fast, f), getattr(qp_slow, f)) for f in ("H", "c", "A", "b", "G", "h", "lo", "hi")]
+        compared += [(getattr(pairs_fast, f), getattr(pairs_slow, f)) for f in ("distance", "rate", "drift", "sliding")]
+        for a, b in compared:
+            finite = np.isfinite(b)
+            worst = max(worst, float(np.max(np.abs(a - b)[finite] / np.maximum(1.0, np.abs(b[finite])), initial=0.0)))
+        slid += abs(pairs_slow.sliding[mesh_link]) > 1e-3
+    assert worst < 1e-9 and slid >= 3, (worst, slid)
+
+
 @pytest.mark.slow
 def test_the_generic_network_keeps_within_5_mm_where_the_paper_s_lags_daqp(model_file):
     """crossing-sphere: while the sphere's rows bind, the paper's network builds its multipliers over about 0.2 s

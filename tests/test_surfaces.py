@@ -10,12 +10,19 @@ import pytest
 
 from armsim.controller.errors import InvalidParameterError
 from armsim.controller.surfaces import Primitive, distance_rates, rigid_motion
+from armsim.sim.mujoco_distance import _primitive
 
 SIZES = {"sphere": (0.05, 0.0, 0.0), "capsule": (0.04, 0.12, 0.0), "box": (0.06, 0.1, 0.04),
          "cylinder": (0.05, 0.08, 0.0), "ellipsoid": (0.05, 0.09, 0.07)}
-#: The pairs the any-arm issue names, and the link capsule against the two MuJoCo solves by its convex solver.
+#: An irregular convex polyhedron's vertices [m] (a mesh geom, which MuJoCo collides as its convex hull; the last
+#: vertex is inside it).
+MESH_VERTICES = ((0.06, 0.0, 0.0), (-0.05, 0.01, 0.0), (0.0, 0.07, 0.01), (0.01, -0.06, 0.0), (0.0, 0.0, 0.05),
+                 (0.01, 0.01, -0.08), (0.04, 0.04, 0.03), (-0.03, -0.03, 0.03), (0.03, -0.04, -0.04), (0.0, 0.0, 0.0))
+#: The pairs the any-arm issue names, the link capsule against the two MuJoCo solves by its convex solver, and
+#: meshes (MuJoCo's convex solver too) against a sphere, a capsule and a box.
 PAIRS = [("capsule", "sphere"), ("capsule", "box"), ("capsule", "capsule"), ("box", "sphere"),
-         ("cylinder", "capsule"), ("capsule", "cylinder"), ("capsule", "ellipsoid")]
+         ("cylinder", "capsule"), ("capsule", "cylinder"), ("capsule", "ellipsoid"), ("mesh", "sphere"),
+         ("mesh", "capsule"), ("capsule", "mesh"), ("mesh", "box")]
 
 
 def _expm(w):
@@ -28,11 +35,14 @@ def _expm(w):
 
 def _model(kind_a, kind_b):
     def geom(name, kind):
+        if kind == "mesh":
+            return f'<body name="{name}" mocap="true"><geom name="{name}" type="mesh" mesh="hull"/></body>'
         size = " ".join(str(v) for v in SIZES[kind])
         return f'<body name="{name}" mocap="true"><geom name="{name}" type="{kind}" size="{size}"/></body>'
 
-    m = mujoco.MjModel.from_xml_string(f"<mujoco><worldbody>{geom('a', kind_a)}{geom('b', kind_b)}</worldbody>"
-                                       "</mujoco>")
+    vertices = " ".join(f"{x} {y} {z}" for x, y, z in MESH_VERTICES)
+    m = mujoco.MjModel.from_xml_string(f'<mujoco><asset><mesh name="hull" vertex="{vertices}"/></asset><worldbody>'
+                                       f"{geom('a', kind_a)}{geom('b', kind_b)}</worldbody></mujoco>")
     m.opt.ccd_tolerance, m.opt.ccd_iterations = 1e-12, 500  # the convex solver's pairs, to rounding
     return m
 
@@ -62,7 +72,7 @@ def _trial(model, data, kinds, rng):
     if d0 <= 1e-3:
         return None
     ends = fromto.copy()
-    prims = [Primitive(kinds[i], SIZES[kinds[i]], b[0], b[1]) for i, b in enumerate(bodies)]
+    prims = [_primitive(model, data, i) for i in range(2)]  # at t = 0; a mesh's geom frame is not its body's
     motions = [rigid_motion(p0, v, a, w, alpha) for p0, _, v, a, w, alpha in bodies]
     rates = distance_rates(prims[0], prims[1], ends[:3], ends[3:], motions[0], motions[1])
     _assert_compiled_agrees(prims, [np.array([p0, v, a, w, alpha]) for p0, _, v, a, w, alpha in bodies], ends,
@@ -104,7 +114,7 @@ def test_predicted_second_derivative_equals_mujocos_finite_difference(kinds):
 def _assert_compiled_agrees(prims, motions, ends, rates):
     """The compiled twin (controller/surface_kernel.py) gives the same distance, rates and points, with and
     without the sliding correction."""
-    from armsim.controller.surface_kernel import pair_rates, pair_scratch
+    from armsim.controller.surface_kernel import NO_PLANES, pair_rates, pair_scratch
     from armsim.controller.surfaces import KINDS
 
     for sliding in (True, False):
@@ -112,7 +122,8 @@ def _assert_compiled_agrees(prims, motions, ends, rates):
         a, b = prims
         pair_rates(KINDS.index(a.kind), np.array(a.size, dtype=float), a.position, a.rotation, KINDS.index(b.kind),
                    np.array(b.size, dtype=float), b.position, b.rotation, ends[:3].copy(), ends[3:].copy(),
-                   motions[0], motions[1], sliding, out, pair_scratch())
+                   motions[0], motions[1], sliding, out, pair_scratch(),
+                   NO_PLANES if a.planes is None else a.planes, NO_PLANES if b.planes is None else b.planes)
         ref = rates if sliding else distance_rates(a, b, ends[:3], ends[3:], rigid_motion(*motions[0]),
                                                    rigid_motion(*motions[1]), sliding=False)
         np.testing.assert_allclose(out[:4], [ref.distance, ref.rate, ref.drift, ref.sliding], rtol=1e-9, atol=1e-9)
@@ -150,7 +161,7 @@ def test_mujocos_geom_pair_query_equals_the_python_rates_on_the_seven_joint_arm(
     links' motion from ``MujocoRobotState`` and the rows from its point Jacobians: random arm states, a moving
     sphere, a spinning box and a spinning capsule."""
     from armsim.sim.generic_run import obstacles_scene, quaternion
-    from armsim.sim.mujoco_distance import MujocoGeomDistance, _primitive
+    from armsim.sim.mujoco_distance import MujocoGeomDistance
     from armsim.sim.mujoco_robot import MujocoRobot
     from tests.test_seven_dof_arm import MODEL
 
