@@ -362,17 +362,17 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
     return summary
 
 
-#: How each column of episodes.csv reads back.
 def _maybe(kind):
+    """A column that may be empty: ``kind`` of its text, or ``""``."""
     return lambda v: kind(v) if v else ""
 
 
+#: How each column of episodes.csv reads back.
 _TYPES = {"episode": int, "seed": int, "n_obstacles": int, "contact_steps": int, "joint_limit_violations": int,
           "pre_contact_min_clearance": _maybe(float), "pre_contact_limit_violations": _maybe(int),
           "min_clearance": float, "max_servo_error": float, "wall_time": float,
           "avoidance": lambda v: v == "True", "collision": lambda v: v == "True",
-          "first_contact_time": lambda v: float(v) if v else "",
-          "max_tracking_error_after_1s": lambda v: float(v) if v else ""}
+          "first_contact_time": _maybe(float), "max_tracking_error_after_1s": _maybe(float)}
 
 
 def _resumed_rows(folder: Path, manifest: dict) -> list[dict]:
