@@ -176,6 +176,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="obstacle count range (default 1 5)")
     stress.add_argument("--speed", type=float, nargs=2, metavar=("MIN", "MAX"), default=(0.01, 0.2),
                         help="obstacle speed range [m/s] (default 0.01 0.2)")
+    stress.add_argument("--motions", nargs="+", choices=("line", "circle", "waypoints"), default=None,
+                        help="the obstacles' motion kinds to draw from (default: all three)")
     stress.add_argument("--certify", action="store_true",
                         help="class every collision episode: unavoidable (reachability bound), avoidable (a planner "
                              "that knows the obstacles' future, replayed in physics with 0 contacts; kept in "
@@ -531,7 +533,7 @@ def _base_distance(base: str) -> float:
 def cmd_stress_arm(args, base: str = "") -> int:
     """``armsim stress --model ARM.xml --ee NAME``: random 3D episodes on any arm (the generic path); ``base``: a
     scenario file's resolved text (``--scenario``)."""
-    from armsim.sim.stress.any_arm import arm_sweep
+    from armsim.sim.stress.any_arm import ARM_MOTIONS, arm_sweep
 
     if not args.model:
         raise ArmSimError("--ee needs --model ARM.xml (the arm's MJCF)")
@@ -563,7 +565,8 @@ def cmd_stress_arm(args, base: str = "") -> int:
                             solver=args.solver, qp_solver=args.qp_solver, duration=args.duration, force=args.force,
                             progress=not args.quiet, scenario=base, baseline=args.baseline, videos=args.videos,
                             resume=args.resume, backend=args.backend, address=args.address,
-                            controller=args.controller or DEFAULT_CONTROLLER, certify=args.certify)
+                            controller=args.controller or DEFAULT_CONTROLLER, certify=args.certify,
+                            motions=tuple(args.motions or ARM_MOTIONS))
     except StressInterruptedError as exc:
         from armsim.sim.interrupts import exit_status
 
@@ -623,6 +626,7 @@ def cmd_stress(args) -> int:
     if args.baseline and args.solver in TRACKING_ONLY_SOLVERS:
         raise ArmSimError(f"--baseline with --solver {args.solver}: its runs have no obstacle rows already")
     config = StressConfig(duration=args.duration, obstacles=tuple(args.obstacles), speed=tuple(args.speed),
+                          **({"motions": tuple(args.motions)} if args.motions else {}),
                           **({"scenario": base, "safety_distance": _base_distance(base)} if base else {}))
     options = SweepOptions(episodes=args.episodes, seed=args.seed, workers=args.workers, solver=args.solver,
                            qp_solver=args.qp_solver or DEFAULT_QP_SOLVER, mode=args.mode,

@@ -360,6 +360,35 @@ def test_random_3d_episodes_are_drawn_again_the_same_for_the_same_seed():
     assert kinds == set(KINDS)
 
 
+def test_arm_episodes_draw_lines_circles_and_smooth_paths():
+    """With every motion kind, the obstacles move on lines, circles and smooth paths, each at the drawn speed at
+    most, a circle through its target point a quarter turn after the start and a smooth path through it; shapes,
+    sizes and speeds are the line-only draws', and lines alone are the earlier versions' episodes."""
+    from armsim.sim.stress.any_arm import ARM_MOTIONS, draw_episode
+
+    tip, base = np.array([0.6, 0.2, 0.3]), np.array([0.0, 0.0, 0.1])
+    seen = set()
+    times = np.linspace(0.0, 30.0, 3001)
+    for i in range(30):
+        lines, mixed = draw_episode(1, i, tip, base), draw_episode(1, i, tip, base, ARM_MOTIONS)
+        assert all(o["motion"] == "line" and "law" not in o for o in lines["obstacles"])
+        for old, new in zip(lines["obstacles"], mixed["obstacles"], strict=True):
+            assert new["kind"] == old["kind"] and new["size"] == old["size"]
+            np.testing.assert_array_equal(new["velocity"], old["velocity"])
+            seen.add(new["motion"])
+            if new["motion"] == "line":
+                continue
+            pos, vel, _ = new["law"].trajectory(times)
+            speed = np.linalg.norm(old["velocity"])
+            assert np.linalg.norm(vel, axis=1).max() <= speed * (1 + 1e-4)  # (its top speed sampled at 2000 points)
+            target = old["start"] + 0.35 * old["velocity"] / speed  # the point the line passes
+            assert np.linalg.norm(pos - target, axis=1).min() < 1e-3
+            if new["motion"] == "circle":
+                quarter = np.pi / 2 / abs(new["law"].angular_speed)
+                np.testing.assert_allclose(new["law"].trajectory([quarter])[0][0], target, atol=1e-9)
+    assert seen == set(ARM_MOTIONS)
+
+
 @pytest.mark.slow
 def test_armsim_stress_on_a_foreign_arm(model_file, tmp_path, capsys):
     """Two random 3D episodes (seed 0) of 2 s on the foreign-style arm, each also without avoidance (--baseline):
@@ -467,10 +496,10 @@ def test_an_arm_sweep_resumes_where_it_stopped(model_file, tmp_path, capsys):
     assert sorted(int(r["episode"]) for r in rows) == [0, 1, 2] and rows[0] == kept
     summary = json.loads((out / "summary.json").read_text())
     assert summary["episodes_run_now"] == 2 and summary["episodes"] == 3
-    # a sweep of the version before the pre_contact_* columns resumes too; its rows leave them empty
+    # a sweep of the version before the pre_contact_* and motions columns resumes too; its rows leave them empty
     with open(out / "episodes.csv", newline="") as handle:
         reader = csv.DictReader(handle)
-        old = [name for name in reader.fieldnames if not name.startswith("pre_contact_")]
+        old = [name for name in reader.fieldnames if not name.startswith("pre_contact_") and name != "motions"]
         old_rows = [{k: r[k] for k in old} for r in reader]
     with open(out / "episodes.csv", "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=old, lineterminator="\n")
@@ -483,6 +512,8 @@ def test_an_arm_sweep_resumes_where_it_stopped(model_file, tmp_path, capsys):
     capsys.readouterr()
     assert main([*common, "--episodes", "3", "--resume", "--solver", "qp"]) == 2
     assert "was run with other solver" in capsys.readouterr().err
+    assert main([*common, "--episodes", "3", "--resume", "--motions", "line"]) == 2
+    assert "was run with other motions" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -28,16 +28,17 @@ import numpy as np
 from armsim.controller.predictive import Predictor
 from armsim.sim.generic_run import quaternion, spun
 from armsim.sim.portable import facing_base, tip_circle
+from armsim.sim.scenarios import CirclePath
 
 KINDS = ("sphere", "capsule", "cylinder", "box", "ellipsoid")
 CLEARANCE = 0.05
 COLUMNS = ("episode", "seed", "avoidance", "n_obstacles", "kinds", "speeds", "collision", "contact_steps",
            "first_contact_time", "min_clearance", "max_tracking_error_after_1s", "joint_limit_violations",
            "max_servo_error", "wall_time", "certificate", "certificate_detail", "pre_contact_min_clearance",
-           "pre_contact_limit_violations")
-#: The columns of earlier versions: before ``--certify`` came to arm sweeps, and before the ``pre_contact_*``
-#: columns (such sweeps still resume; their rows leave the new columns empty).
-_OLD_COLUMNS = (COLUMNS[:-4], COLUMNS[:-2])
+           "pre_contact_limit_violations", "motions")
+#: The columns of earlier versions: before ``--certify`` came to arm sweeps, before the ``pre_contact_*`` columns,
+#: and before ``motions`` (such sweeps still resume; their rows leave the new columns empty).
+_OLD_COLUMNS = (COLUMNS[:-5], COLUMNS[:-3], COLUMNS[:-1])
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,9 @@ class ArmEpisodeTask:
     avoidance: bool = True
     #: ``--controller``: ``paper``, ``reactive`` or ``predictive`` (:data:`~controller.params.CONTROLLERS`).
     controller: str = "reactive"
+    #: the obstacles' motion kinds drawn from (:data:`ARM_MOTIONS`); lines alone draw the episodes of the versions
+    #: before circles and waypoints came to arm sweeps.
+    motions: tuple[str, ...] = ("line",)
 
 
 def _size(kind: str, rng) -> tuple[float, float, float]:
@@ -70,9 +74,15 @@ def _size(kind: str, rng) -> tuple[float, float, float]:
     return tuple(rng.uniform(0.02, 0.08, 3)) if kind == "box" else tuple(rng.uniform(0.03, 0.07, 3))
 
 
-def draw_episode(seed: int, index: int, tip: np.ndarray, base: np.ndarray) -> dict:
-    """The random episode ``index`` of ``seed`` for an arm whose start tip is ``tip`` and base ``base`` (3,)."""
+def draw_episode(seed: int, index: int, tip: np.ndarray, base: np.ndarray, motions=("line",)) -> dict:
+    """The random episode ``index`` of ``seed`` for an arm whose start tip is ``tip`` and base ``base`` (3,), its
+    obstacles' motions drawn from ``motions`` (:data:`ARM_MOTIONS`). Each obstacle passes a point within 0.15 m of
+    the circle's centre: a line through it, a circle through it (radius 0.08 to 0.2 m, in a random plane), or a
+    smooth path through it and two more such points (its top speed the drawn speed). The motions come from a
+    stream of their own, so the shapes, sizes, speeds and spins are those of lines alone, which are the episodes of
+    the versions before the other motions."""
     rng = np.random.default_rng([seed, index])
+    other = np.random.default_rng([seed, index, 1])  # the motions' own stream
     out, across = facing_base(tip, base)
     tilt = rng.uniform(-np.pi / 4, np.pi / 4)
     up = np.cos(tilt) * np.array([0.0, 0.0, 1.0]) + np.sin(tilt) * out
@@ -88,9 +98,39 @@ def draw_episode(seed: int, index: int, tip: np.ndarray, base: np.ndarray) -> di
         spin = np.zeros(3) if kind == "sphere" else rng.normal(size=3)
         if kind != "sphere":
             spin *= rng.uniform(0.0, 1.0) / np.linalg.norm(spin)
-        obstacles.append({"kind": kind, "size": _size(kind, rng), "start": target - 0.35 * direction,
-                          "velocity": speed * direction, "orientation": quaternion(rng.normal(size=3)), "spin": spin})
+        obstacle = {"kind": kind, "size": _size(kind, rng), "start": target - 0.35 * direction,
+                    "velocity": speed * direction, "orientation": quaternion(rng.normal(size=3)), "spin": spin,
+                    "motion": "line" if tuple(motions) == ("line",) else str(other.choice(list(motions)))}
+        if obstacle["motion"] == "circle":
+            normal = other.normal(size=3)
+            u = np.cross(normal, direction)
+            u /= np.linalg.norm(u)
+            v = np.cross(u, direction)
+            r = other.uniform(0.08, 0.2)
+            w = speed / r * other.choice([-1.0, 1.0])  # the target (angle pi) a quarter turn after the start
+            obstacle["law"] = CirclePath(tuple(target + r * u), r, w, np.pi - np.sign(w) * np.pi / 2,
+                                         (tuple(u), tuple(v)))
+        elif obstacle["motion"] == "waypoints":
+            points = [obstacle["start"], target] + [centre + other.uniform(-0.15, 0.15, 3) for _ in range(2)]
+            obstacle["law"] = _timed_waypoints(points, speed)
+        obstacles.append(obstacle)
     return {"start": tip, "radius": radius, "across": across, "up": up, "centre": centre, "obstacles": obstacles}
+
+
+#: The motion kinds of arm sweeps' obstacles (``stress --model ... --motions``).
+ARM_MOTIONS = ("line", "circle", "waypoints")
+
+
+def _timed_waypoints(points, speed: float):
+    """A smooth path through ``points`` (3D), timed by chord length at ``speed`` and slowed so that its top speed
+    is ``speed`` [m/s]."""
+    from armsim.sim.scenarios import WaypointMotion
+
+    chords = np.linalg.norm(np.diff(np.asarray(points, dtype=float), axis=0), axis=1)
+    times = np.concatenate([[0.0], np.cumsum(chords / speed)])
+    motion = WaypointMotion(tuple(tuple(p) for p in points), tuple(times))
+    top = np.linalg.norm(motion.trajectory(np.linspace(0.0, times[-1], 2000))[1], axis=1).max()
+    return WaypointMotion(motion.points, tuple(times * top / speed)) if top > speed else motion
 
 
 def _path(episode: dict):
@@ -147,7 +187,7 @@ def _prepare(task: ArmEpisodeTask) -> _Prepared:
         home = np.asarray(base_file.content["arm"]["q0"], dtype=float)
     state = robot0.state(home, np.zeros(robot0.n))
     base = robot0.data.xpos[int(probe.model.jnt_bodyid[robot0.joints[0]])].copy()
-    episode = draw_episode(task.seed, task.index, state.tip(), base)
+    episode = draw_episode(task.seed, task.index, state.tip(), base, task.motions)
     obstacles = episode["obstacles"]
     arm = prepare_arm(task.model, task.ee, [(o["kind"], o["size"], o["start"], o["orientation"]) for o in obstacles])
     model = arm.model
@@ -159,31 +199,55 @@ def _prepare(task: ArmEpisodeTask) -> _Prepared:
     for k, o in enumerate(obstacles):
         geom = model.geom(f"obstacle{k}").id
         body = int(model.body_mocapid[model.geom_bodyid[geom]])
-        step = o["velocity"] / np.linalg.norm(o["velocity"]) * 0.01
+        law = o.get("law")
+        start, heading = (o["start"], o["velocity"]) if law is None else (law.trajectory([0.0])[0][0],
+                                                                          law.trajectory([0.0])[1][0])
+        step = heading / np.linalg.norm(heading) * 0.01
+        o["shift"] = np.zeros(3)  # a circle or a smooth path is moved back whole
         for _ in range(100):
-            data.mocap_pos[body] = o["start"]
+            data.mocap_pos[body] = o["start"] if law is None else start + o["shift"]
             data.mocap_quat[body] = o["orientation"]
             mujoco.mj_kinematics(model, data)
             gap = min(mujoco.mj_geomDistance(model, data, int(g), geom, 10.0, fromto) for g in robot.link_geoms)
             if gap >= CLEARANCE + 0.02:
                 break
-            o["start"] = o["start"] - step
+            if law is None:
+                o["start"] = o["start"] - step
+            else:
+                o["shift"] = o["shift"] - step
     starts = np.array([o["start"] for o in obstacles])
     velocity = np.array([o["velocity"] for o in obstacles])
     spin = np.array([o["spin"] for o in obstacles])
     base_quats = [o["orientation"] for o in obstacles]
+    laws = [o.get("law") for o in obstacles]
+
+    def motion_table(times):  # (N, K, 3) positions, velocities, accelerations
+        N = times.size
+        if not any(laws):  # lines alone: as before
+            return (starts + times[:, None, None] * velocity, np.broadcast_to(velocity, (N,) + velocity.shape).copy(),
+                    np.zeros((N,) + velocity.shape))
+        out = np.zeros((3, N, len(obstacles), 3))
+        for k, (o, law) in enumerate(zip(obstacles, laws, strict=True)):
+            if law is None:
+                out[0, :, k], out[1, :, k] = starts[k] + times[:, None] * velocity[k], velocity[k]
+            else:
+                pos, vel, acc = law.trajectory(times)
+                out[0, :, k], out[1, :, k], out[2, :, k] = pos + o["shift"], vel, acc
+        return out[0], out[1], out[2]
 
     def moving(t):
         quats = np.zeros((len(obstacles), 4))
         for k in range(len(obstacles)):
             mujoco.mju_mulQuat(quats[k], quaternion(spin[k] * t), base_quats[k])
-        return starts + t * velocity, velocity, np.zeros_like(velocity), quats, spin
+        if not any(laws):
+            return starts + t * velocity, velocity, np.zeros_like(velocity), quats, spin
+        pos, vel, acc = motion_table(np.array([float(t)]))
+        return pos[0], vel[0], acc[0], quats, spin
 
     def table(times):  # moving(t) at every time, vectorised (run_physics's inputs)
         times = np.asarray(times, dtype=float)
         N = times.size
-        return (starts + times[:, None, None] * velocity, np.broadcast_to(velocity, (N,) + velocity.shape).copy(),
-                np.zeros((N,) + velocity.shape), spun(times, spin, np.array(base_quats, dtype=float)),
+        return (*motion_table(times), spun(times, spin, np.array(base_quats, dtype=float)),
                 np.broadcast_to(spin, (N,) + spin.shape).copy())
 
     if base_file is not None:  # the file's arm limits (its path and parameters are the run's: _episode)
@@ -239,6 +303,7 @@ def _episode(task: ArmEpisodeTask, planner: dict | None = None):
         "episode": task.index, "seed": task.seed, "avoidance": task.avoidance, "n_obstacles": len(obstacles),
         "kinds": ";".join(o["kind"] for o in obstacles),
         "speeds": ";".join(f"{np.linalg.norm(o['velocity']):.4f}" for o in obstacles),
+        "motions": ";".join(o["motion"] for o in obstacles),
         "collision": bool(touched.size), "contact_steps": int(touched.size),
         "first_contact_time": float(log.t[touched[0]]) if touched.size else "",
         "min_clearance": float(np.min(log.mj_distance)),
@@ -258,14 +323,15 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
               solver: str = "rnn", qp_solver: str | None = None, duration: float = 8.0, force: bool = False,
               progress: bool = True, scenario: str = "", baseline: bool = False, videos: int = 0,
               resume: bool = False, backend: str = "local", address: str | None = None,
-              controller: str = "reactive", certify: bool = False) -> dict:
+              controller: str = "reactive", certify: bool = False, motions=("line",)) -> dict:
     """Run ``episodes`` random episodes on the arm of ``model`` ending at ``ee``, in parallel, into ``out``; with
     ``baseline`` each also without the obstacle rows; then the ``videos`` lowest-clearance episodes with avoidance
     again, into ``videos/episode_<i>/video.mp4``. Every finished episode is on disk as it finishes; interrupted,
     the sweep keeps them and ``resume`` runs the rest (with the same options, ``stress.json``). ``backend``:
     ``local`` (a process pool) or ``ray`` (a Ray cluster at ``address``, or a local Ray), as for the paper's arm.
     ``controller``: as ``--controller`` (:data:`~controller.params.CONTROLLERS`). ``certify``: give every episode
-    with avoidance its class (:func:`certify_arm_rows`).
+    with avoidance its class (:func:`certify_arm_rows`). ``motions``: the obstacles' motion kinds
+    (:data:`ARM_MOTIONS`; the command line draws all three, and lines alone give the earlier versions' episodes).
 
     Raises:
         StressInterruptedError: on Ctrl-C or SIGTERM, with the finished episodes kept.
@@ -294,6 +360,13 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
                 "qp_solver": qp_solver, "duration": float(duration), "baseline": baseline, "scenario": scenario}
     if controller != "reactive":  # (a reactive sweep's manifest stays as it was: older sweeps still resume)
         manifest["controller"] = controller
+    motions = tuple(motions)
+    if not motions or set(motions) - set(ARM_MOTIONS):
+        from armsim.sim.stress.errors import StressError
+
+        raise StressError(f"--motions {' '.join(motions)}: allowed: {', '.join(ARM_MOTIONS)}")
+    if motions != ("line",):  # (lines alone: the manifest of the versions before, which still resume)
+        manifest["motions"] = list(motions)
     folder = Path(out)
     if resume:
         done = _resumed_rows(folder, manifest)
@@ -304,7 +377,8 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
         (folder / "stress.json").write_text(json.dumps(manifest, indent=1) + "\n")
         done = []
     finished = {(r["episode"], r["avoidance"]) for r in done}
-    tasks = [ArmEpisodeTask(seed, i, model, ee, solver, qp_solver, float(duration), scenario, avoidance, controller)
+    tasks = [ArmEpisodeTask(seed, i, model, ee, solver, qp_solver, float(duration), scenario, avoidance, controller,
+                            motions)
              for i in range(episodes) for avoidance in ((True, False) if baseline else (True,))
              if (i, avoidance) not in finished]
     workers = max(1, min(workers or os.cpu_count() or 1, max(1, len(tasks))))
@@ -338,6 +412,7 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
         _write_rows(csv_path, rows)
         certification = certification_summary([{**r, "error": ""} for r in rows])
     summary = {"model": model, "ee": ee, "episodes": episodes, "seed": seed, "solver": solver, "controller": controller,
+               "motions": list(motions),
                "duration": duration, "safety_distance": safety_distance,
                **_counts([r for r in rows if r["avoidance"]])}
     if baseline:
@@ -354,7 +429,7 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
         summary["videos"] = []
         for row in tqdm(worst[:videos], unit="video", desc="videos", disable=not progress):
             task = ArmEpisodeTask(seed, row["episode"], model, ee, solver, qp_solver, float(duration), scenario,
-                                  controller=controller)
+                                  controller=controller, motions=motions)
             summary["videos"].append(_episode_video(task, folder / "videos", safety_distance))
     if scenario:
         summary["base_scenario"] = base.record()
@@ -384,7 +459,8 @@ def _resumed_rows(folder: Path, manifest: dict) -> list[dict]:
     if not path.is_file():
         raise StressError(f"--resume: {str(folder)!r} holds no arm sweep (no stress.json)")
     previous = json.loads(path.read_text())
-    changed = [k for k in manifest if previous.get(k) != json.loads(json.dumps(manifest))[k]]
+    now = json.loads(json.dumps(manifest))
+    changed = [k for k in dict.fromkeys([*now, *previous]) if previous.get(k) != now.get(k)]
     if changed:
         raise StressError(f"--resume: the sweep in {str(folder)!r} was run with other {', '.join(changed)}; resume "
                           "it with the same options or use a new --out")
@@ -478,7 +554,8 @@ def certify_arm_episode(task: ArmEpisodeTask, folder: str) -> dict:
             (out / "certificate.json").write_text(json.dumps(
                 {"class": "avoidable", "detail": detail, "settings": changes, "episode": task.index,
                  "seed": task.seed, "model": task.model, "ee": task.ee, "duration": task.duration,
-                 "scenario": task.scenario, "row": row}, indent=1, default=str) + "\n")
+                 "scenario": task.scenario, "motions": list(task.motions), "row": row}, indent=1,
+                default=str) + "\n")
             return {"episode": task.index, "certificate": "avoidable", "certificate_detail": detail}
         if best is None or row["contact_steps"] < best[0]:
             best = (row["contact_steps"], detail)
@@ -514,7 +591,8 @@ def certify_arm_rows(rows: list[dict], folder: Path, manifest: dict, workers: in
             pending.append(row)
     todo = [row for row in pending if str(row["episode"]) not in known]
     jobs = [(ArmEpisodeTask(manifest["seed"], row["episode"], manifest["model"], manifest["ee"], "qp", None,
-                            manifest["duration"], manifest["scenario"]),
+                            manifest["duration"], manifest["scenario"],
+                            motions=tuple(manifest.get("motions", ("line",)))),
              str(folder / "certificates" / f"episode_{row['episode']:05d}")) for row in todo]
     certify_in_pool(_certify_job, jobs, folder / CERTIFICATES_FILE, fingerprint, known, workers,
                     "certify (any arm)", progress)
@@ -549,7 +627,8 @@ def render_certificate(folder, video, fps: float = 30.0, size: tuple[int, int] =
     except (OSError, ValueError, KeyError, EOFError) as exc:
         raise ArmSimError(f"{str(folder)!r}: log.npz is missing or damaged ({type(exc).__name__})") from None
     task = ArmEpisodeTask(int(record["seed"]), int(record["episode"]), record["model"], record["ee"], "qp", None,
-                          float(record.get("duration", t[-1])), record.get("scenario", ""))
+                          float(record.get("duration", t[-1])), record.get("scenario", ""),
+                          motions=tuple(record.get("motions", ("line",))))
     prepared = _prepare(task)
     if q.shape[1:] != (prepared.robot.n,):
         raise ArmSimError(f"{str(folder)!r}: the log has {q.shape[1]} joints, the model's arm {prepared.robot.n} "
