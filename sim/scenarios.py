@@ -152,6 +152,14 @@ class WaypointMotion:
         return tuple(x[0] for x in self.trajectory([t]))
 
 
+def waypoints_at_speed(points, times, speed: float) -> WaypointMotion:
+    """A :class:`WaypointMotion` through ``points`` at ``times``, its clock slowed where the spline's speed (which
+    overshoots the chords' between waypoints) would pass ``speed`` [m/s], so that its top speed is ``speed``."""
+    motion = WaypointMotion(tuple(tuple(p) for p in points), tuple(times))
+    top = np.linalg.norm(motion.trajectory(np.linspace(0.0, times[-1], 2000))[1], axis=1).max()
+    return WaypointMotion(motion.points, tuple(t * top / speed for t in times)) if top > speed else motion
+
+
 class _FromTrajectory:
     """``sample``, ``state`` and ``path(t)`` of a path or motion that defines ``trajectory(times)``."""
 

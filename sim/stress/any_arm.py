@@ -28,7 +28,7 @@ import numpy as np
 from armsim.controller.predictive import Predictor
 from armsim.sim.generic_run import quaternion, spun
 from armsim.sim.portable import facing_base, tip_circle
-from armsim.sim.scenarios import CirclePath
+from armsim.sim.scenarios import CirclePath, waypoints_at_speed
 
 KINDS = ("sphere", "capsule", "cylinder", "box", "ellipsoid")
 CLEARANCE = 0.05
@@ -112,25 +112,14 @@ def draw_episode(seed: int, index: int, tip: np.ndarray, base: np.ndarray, motio
                                          (tuple(u), tuple(v)))
         elif obstacle["motion"] == "waypoints":
             points = [obstacle["start"], target] + [centre + other.uniform(-0.15, 0.15, 3) for _ in range(2)]
-            obstacle["law"] = _timed_waypoints(points, speed)
+            chords = np.linalg.norm(np.diff(points, axis=0), axis=1)  # timed by chord length, then slowed
+            obstacle["law"] = waypoints_at_speed(points, np.concatenate([[0.0], np.cumsum(chords / speed)]), speed)
         obstacles.append(obstacle)
     return {"start": tip, "radius": radius, "across": across, "up": up, "centre": centre, "obstacles": obstacles}
 
 
 #: The motion kinds of arm sweeps' obstacles (``stress --model ... --motions``).
 ARM_MOTIONS = ("line", "circle", "waypoints")
-
-
-def _timed_waypoints(points, speed: float):
-    """A smooth path through ``points`` (3D), timed by chord length at ``speed`` and slowed so that its top speed
-    is ``speed`` [m/s]."""
-    from armsim.sim.scenarios import WaypointMotion
-
-    chords = np.linalg.norm(np.diff(np.asarray(points, dtype=float), axis=0), axis=1)
-    times = np.concatenate([[0.0], np.cumsum(chords / speed)])
-    motion = WaypointMotion(tuple(tuple(p) for p in points), tuple(times))
-    top = np.linalg.norm(motion.trajectory(np.linspace(0.0, times[-1], 2000))[1], axis=1).max()
-    return WaypointMotion(motion.points, tuple(times * top / speed)) if top > speed else motion
 
 
 def _path(episode: dict):
@@ -200,8 +189,7 @@ def _prepare(task: ArmEpisodeTask) -> _Prepared:
         geom = model.geom(f"obstacle{k}").id
         body = int(model.body_mocapid[model.geom_bodyid[geom]])
         law = o.get("law")
-        start, heading = (o["start"], o["velocity"]) if law is None else (law.trajectory([0.0])[0][0],
-                                                                          law.trajectory([0.0])[1][0])
+        start, heading = (o["start"], o["velocity"]) if law is None else (x[0] for x in law.trajectory([0.0])[:2])
         step = heading / np.linalg.norm(heading) * 0.01
         o["shift"] = np.zeros(3)  # a circle or a smooth path is moved back whole
         for _ in range(100):
@@ -222,11 +210,7 @@ def _prepare(task: ArmEpisodeTask) -> _Prepared:
     laws = [o.get("law") for o in obstacles]
 
     def motion_table(times):  # (N, K, 3) positions, velocities, accelerations
-        N = times.size
-        if not any(laws):  # lines alone: as before
-            return (starts + times[:, None, None] * velocity, np.broadcast_to(velocity, (N,) + velocity.shape).copy(),
-                    np.zeros((N,) + velocity.shape))
-        out = np.zeros((3, N, len(obstacles), 3))
+        out = np.zeros((3, times.size, len(obstacles), 3))
         for k, (o, law) in enumerate(zip(obstacles, laws, strict=True)):
             if law is None:
                 out[0, :, k], out[1, :, k] = starts[k] + times[:, None] * velocity[k], velocity[k]
@@ -239,8 +223,6 @@ def _prepare(task: ArmEpisodeTask) -> _Prepared:
         quats = np.zeros((len(obstacles), 4))
         for k in range(len(obstacles)):
             mujoco.mju_mulQuat(quats[k], quaternion(spin[k] * t), base_quats[k])
-        if not any(laws):
-            return starts + t * velocity, velocity, np.zeros_like(velocity), quats, spin
         pos, vel, acc = motion_table(np.array([float(t)]))
         return pos[0], vel[0], acc[0], quats, spin
 

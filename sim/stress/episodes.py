@@ -16,8 +16,8 @@ from armsim.sim.scenarios import (
     LinearMotion,
     Obstacle,
     Scenario,
-    WaypointMotion,
     circle_path,
+    waypoints_at_speed,
 )
 from armsim.sim.stress.errors import StressError
 
@@ -182,10 +182,7 @@ def _random_motion(rng: np.random.Generator, kind: str, speed: float, crossing: 
             continue
         points.append(nxt)
         times.append(times[-1] + length / speed)
-    # The spline's speed overshoots the chord speed between waypoints: slow its clock so its top speed is ``speed``.
-    motion = WaypointMotion(tuple(tuple(p) for p in points), tuple(times))
-    top = np.linalg.norm(motion.trajectory(np.linspace(0.0, times[-1], 2000))[1], axis=1).max()
-    return WaypointMotion(motion.points, tuple(t * top / speed for t in times)) if top > speed else motion
+    return waypoints_at_speed(points, times, speed)
 
 
 def make_episode(seed: int, index: int, config: StressConfig = StressConfig()) -> Episode:
