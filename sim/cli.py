@@ -699,7 +699,11 @@ def main(argv=None) -> int:
         from armsim.sim.render.gl import check_gl_environment
 
         check_gl_environment()
-        return COMMANDS[args.command](args)
+        status = COMMANDS[args.command](args)
+        if was_terminated():  # a SIGTERM whose exception Python dropped (raised inside a callback): still honoured
+            print("armsim: terminated", file=sys.stderr)
+            return exit_status()
+        return status
     except ArmSimError as exc:
         for line in str(exc).splitlines() or [""]:  # a scenario file's problems: one line each
             print(f"armsim: error: {line}", file=sys.stderr)

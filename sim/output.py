@@ -41,11 +41,19 @@ def prepare_out_dir(path, force: bool = False, keep: tuple[str, ...] = ()) -> Pa
 def new_out_dir(path, force: bool = False, keep_finished: bool = False):
     """:func:`prepare_out_dir` for the block's work. If the block fails or is interrupted, a folder this call
     created is removed again: whole, or with ``keep_finished`` only if nothing was finished in it (the block
-    removes its own unfinished parts). A failed or killed command leaves no empty or half-written folder."""
+    removes its own unfinished parts). A failed or killed command leaves no empty or half-written folder.
+
+    A SIGTERM whose :class:`~sim.interrupts.Terminated` was lost (Python drops an exception raised while it runs a
+    callback it cannot raise from, such as the import lock's) is raised here, at the block's end, so the command
+    still ends as terminated."""
+    from armsim.sim.interrupts import Terminated, was_terminated
+
     existed = Path(path).exists()
     out = prepare_out_dir(path, force=force)
     try:
         yield out
+        if was_terminated():
+            raise Terminated("terminated (SIGTERM, raised where it was lost)")
     except BaseException:
         if not existed:
             if not keep_finished:

@@ -299,6 +299,25 @@ def test_sigterm_during_the_run_leaves_no_folder(tmp_path, delay):
     assert not out.exists()
 
 
+def test_a_sigterm_whose_exception_python_dropped_still_ends_the_command(tmp_path, monkeypatch, capsys):
+    """Python drops an exception raised inside some callbacks (the import lock's: seen once in CI, the run then
+    finished with exit 0 and its folder). The signal is still recorded: the output folder's block raises it at its
+    end (the folder removed), and a command that returns still exits 143."""
+    from armsim.sim import interrupts
+    from armsim.sim.cli import main
+    from armsim.sim.interrupts import Terminated
+    from armsim.sim.output import new_out_dir
+
+    monkeypatch.setitem(interrupts._received, "sigterm", True)  # received, its exception lost
+    out = tmp_path / "run"
+    with pytest.raises(Terminated), new_out_dir(out):
+        (out / "log.npz").write_text("finished")
+    assert not out.exists()
+    monkeypatch.setattr("armsim.sim.cli.COMMANDS", {"show": lambda args: 0})
+    assert main(["show", "circle-static"]) == 143
+    assert capsys.readouterr().err.rstrip().endswith("armsim: terminated")
+
+
 # ----------------------------------------------------------------------------------- first run and defaults
 
 def test_the_first_steps_cost_is_kept_out_of_wall_time_and_real_time_factor():
