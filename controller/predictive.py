@@ -38,8 +38,15 @@ from armsim.controller.errors import InvalidParameterError
 from armsim.controller.geometry import _nearest_points
 from armsim.controller.kinematics import PlanarChain, _forward, point_jacobian_into
 from armsim.controller.params import Params, check_numbers
+from armsim.controller.routes import Route, RouteSearch, search_route
 from armsim.controller.solvers.base import Solver
 from armsim.controller.workspace import INFINITE_BOUND, StepWorkspace, build_step
+
+#: The refuge search's check step along the predicted course [s], the time from which a pose to wait at must keep
+#: clear [s] (at most half the course), and how many of the clearest poses are tried through each via.
+REFUGE_STEP = 0.1
+REFUGE_SETTLE = 2.0
+REFUGE_FAR = 8
 
 
 @dataclass(frozen=True)
@@ -99,6 +106,18 @@ class HorizonSettings:
             [s]), each knot's angles drawn to the route's with ``route_weight`` [1/rad^2], tracking weighed as in
             an escape; the distance rows stay. Empty: none. The certifier's route witness sets it
             (:mod:`~sim.stress.routes`): a controller does not know the obstacles' future to find one.
+        refuge: a global way out, where the plan and its escapes are local. At every plan while an obstacle moves,
+            the plan (then its last pose held) is checked against the obstacles' course predicted
+            ``refuge_horizon`` [s] ahead from their present state (:func:`refuge_course`). If it comes within
+            ``d``, joint space is searched (:func:`~controller.routes.search_route`: ``refuge_ends`` random poses to
+            wait at, besides where braking now would stop and the refuge followed, ``refuge_vias`` to pass through)
+            for a route from the pose now that keeps ``refuge_margin`` [m] more than the plan held does. If one
+            does, and the plan drawn to it keeps the distances over the horizon no worse than the tracking plan,
+            the plans follow it (as they follow ``route``) until ``refuge_hold`` [s] after it arrives, unless their
+            slack rises above ``refuge_slack`` [m]; then the search runs again (the refuge one of its poses), until
+            the tracking plan keeps ``d + refuge_margin`` from the course. Off by default: the check holds the
+            plan's last pose still, and a tracking arm moves on, so it also fires where none is needed (on the
+            paper's circle-dynamic it takes the arm off the path by 1.5 m, for good); see docs/safety.md.
     """
 
     horizon: float = 2.0
@@ -133,16 +152,24 @@ class HorizonSettings:
     route: tuple[tuple[float, ...], ...] = ()
     route_durations: tuple[float, ...] = ()
     route_weight: float = 1e3
+    refuge: bool = False
+    refuge_slack: float = 0.01
+    refuge_horizon: float = 8.0
+    refuge_margin: float = 0.04
+    refuge_hold: float = 1.0
+    refuge_ends: int = 512
+    refuge_vias: int = 64
 
     def __post_init__(self) -> None:
-        check_numbers(self, "horizon setting", positive=("horizon", "blend_time", "softness"),
+        check_numbers(self, "horizon setting", positive=("horizon", "blend_time", "softness", "refuge_horizon"),
                       non_negative=("margin", "spread", "detection", "band", "tracking_weight",
                                     "cornered_tracking_weight", "band_weight", "posture_weight",
                                     "acceleration_weight", "proximal_weight", "terminal_weight",
                                     "distance_scale", "follow_stiffness", "give_up", "give_up_window",
                                     "escape_slack", "escape_tracking_weight", "escape_hold", "buffer",
-                                    "buffer_weight", "route_weight"),
-                      counts=("intervals", "replan_steps", "first_iterations", "iterations", "escape_iterations"))
+                                    "buffer_weight", "route_weight", "refuge_slack", "refuge_margin", "refuge_hold"),
+                      counts=("intervals", "replan_steps", "first_iterations", "iterations", "escape_iterations",
+                              "refuge_ends", "refuge_vias"))
         if self.route and (len(self.route_durations) != len(self.route) - 1
                            or not all(isinstance(t, (int, float)) and math.isfinite(t) and t > 0
                                       for t in self.route_durations)
@@ -174,7 +201,8 @@ class Predictor:
 
 class ConstantTurn(Predictor):
     """Extrapolates each centre along the curve its velocity and acceleration now describe: the tangential
-    acceleration changes its speed (until it stops), the normal one turns its heading at a constant rate.
+    acceleration changes its speed (until it stops), the normal one turns its heading at a constant rate, in the
+    plane of the two (in 2D or 3D).
 
     This is exact for an obstacle moving on a line or on a circle at constant speed, where the quadratic
     extrapolation of :class:`Predictor` leaves the circle within a fraction of a turn (at 0.2 m/s on a circle of
@@ -184,20 +212,34 @@ class ConstantTurn(Predictor):
 
     def predict(self, t: float, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray,
                 ahead: np.ndarray) -> np.ndarray:
-        pos, vel, acc = (np.asarray(a, dtype=float).reshape(-1, 2) for a in (pos, vel, acc))
+        dim = np.asarray(pos).shape[-1] if np.asarray(pos).ndim > 1 else 2
+        pos, vel, acc = (np.asarray(a, dtype=float).reshape(-1, dim) for a in (pos, vel, acc))
         out = super().predict(t, pos, vel, acc, ahead)
         s = np.asarray(ahead, dtype=float)
         for k in range(pos.shape[0]):
-            v0 = float(np.hypot(*vel[k]))
+            v0 = float(np.linalg.norm(vel[k]))
             if v0 < 1e-9:  # at rest: only the acceleration moves it
                 continue
             tangent = vel[k] / v0
-            normal = np.array([-tangent[1], tangent[0]])
-            a_t, omega = float(acc[k] @ tangent), float(acc[k] @ normal) / v0
+            a_t = float(acc[k] @ tangent)
+            across_acc = acc[k] - a_t * tangent
+            a_n = float(np.linalg.norm(across_acc))
+            if dim == 2:  # the turn's sign, about the plane's normal
+                normal = np.array([-tangent[1], tangent[0]])
+                omega = float(acc[k] @ normal) / v0
+            else:
+                normal = across_acc / a_n if a_n > 1e-12 else np.zeros(dim)
+                omega = a_n / v0
             span = np.minimum(s, -v0 / a_t) if a_t < 0 else s  # it stops where its speed would reach 0
             along, across = _turn_integral(v0, a_t, omega, span)
             out[:, k] = pos[k] + along[:, None] * tangent + across[:, None] * normal
         return out
+
+
+def refuge_course(predictor: Predictor) -> Predictor:
+    """What the refuge search predicts the obstacles' course with, seconds ahead: an exact predictor's future, else
+    :class:`ConstantTurn` (the quadratic extrapolation runs off a circle within a fraction of a turn)."""
+    return predictor if predictor.exact else ConstantTurn()
 
 
 def _turn_integral(v0: float, a_t: float, omega: float, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -306,6 +348,32 @@ def _linearize(qbar, lengths, centres, ee, jac_ee, dist, grad):  # pragma: no co
                     grad[k, link, o, j] = normal[link, o, 0] * jac[0, j] + normal[link, o, 1] * jac[1, j]
 
 
+@njit(cache=True)
+def _least_distances(poses, lengths, centres, far, out):  # pragma: no cover - compiled
+    """``out[c]``: the least centre-line distance [m] (at most ``far``) of the planar chain's links, at the angles
+    ``poses[c, t]`` (C, T, n), from the centres ``centres[t]`` (T, K, 2), over all ``t``."""
+    C, T, n = poses.shape
+    K = centres.shape[1]
+    for c in range(C):
+        best = far
+        for t in range(T):
+            phi, x, y = 0.0, 0.0, 0.0
+            for i in range(n):
+                phi += poses[c, t, i]
+                sx, sy = lengths[i] * np.cos(phi), lengths[i] * np.sin(phi)
+                seg_sq = sx * sx + sy * sy
+                for k in range(K):
+                    u = ((centres[t, k, 0] - x) * sx + (centres[t, k, 1] - y) * sy) / seg_sq
+                    u = min(max(u, 0.0), 1.0)
+                    ox, oy = x + u * sx - centres[t, k, 0], y + u * sy - centres[t, k, 1]
+                    dist = np.sqrt(ox * ox + oy * oy)
+                    if dist < best:
+                        best = dist
+                x += sx
+                y += sy
+        out[c] = best
+
+
 @dataclass
 class Linearization:
     """The plan's kinematics about the knots' joint angles ``qbar`` (N, n), from :meth:`Linearizer.linearize`.
@@ -338,6 +406,24 @@ class Linearizer:
         predicted at the knots; distance rows for the pairs closer than ``within`` [m]."""
         raise NotImplementedError
 
+    def least_distances(self, poses: np.ndarray, centres: np.ndarray, far: float = 1.0) -> np.ndarray:
+        """(C,) each motion's least link distance [m] (at most ``far``) from the obstacles: ``poses`` (C, T, n) at
+        the check times, ``centres`` (T, K, dim) the obstacles then. This one batches :meth:`linearize`."""
+        C, T, n = poses.shape
+        out = np.full(C, far)
+        for first in range(0, C, _BATCH):
+            chunk = poses[first:first + _BATCH]
+            c = chunk.shape[0]
+            lin = self.linearize(np.ascontiguousarray(chunk.reshape(c * T, n)),
+                                 np.ascontiguousarray(np.tile(centres, (c, 1, 1))), far)
+            np.minimum.at(out, first + lin.knot // T, lin.distance)
+        return out
+
+
+#: Poses checked in one call of :meth:`Linearizer.linearize` by :meth:`Linearizer.least_distances` (bounds the
+#: arrays' memory).
+_BATCH = 64
+
 
 class PlanarLinearizer(Linearizer):
     """The paper's planar chain against point obstacles (the centre-line distance), compiled."""
@@ -354,6 +440,12 @@ class PlanarLinearizer(Linearizer):
         k_idx, link_idx, o_idx = np.nonzero(dist < within)
         return Linearization(ee, jac, k_idx, link_idx, o_idx, dist[k_idx, link_idx, o_idx],
                              grad[k_idx, link_idx, o_idx])
+
+    def least_distances(self, poses, centres, far=1.0):
+        out = np.empty(poses.shape[0])
+        _least_distances(np.ascontiguousarray(poses, dtype=float), self.chain.link_lengths,
+                         np.ascontiguousarray(centres, dtype=float), float(far), out)
+        return out
 
 
 @dataclass(frozen=True)
@@ -424,24 +516,23 @@ class HorizonPlanner:
         self._V_end = self.V[-n:]
         self._H_fixed = (settings.posture_weight * (self.S.T @ self.S) + settings.acceleration_weight * self._eye
                          + settings.terminal_weight * (self._V_end.T @ self._V_end))
-        self.previous: Plan | None = None
-        self.escapes = 0
-        self._hold_until = -np.inf
+        self.reset()
         self.route = None
+        self._S_inverse = np.linalg.inv(self.S)  # the accelerations that give the knots' angles (to follow a route)
         if settings.route:
-            from armsim.controller.routes import Route
-
             points = np.asarray(settings.route, dtype=float)
             if points.shape[1] != n:
                 raise InvalidParameterError(f"horizon setting route: poses of {points.shape[1]} joints for an arm "
                                             f"of {n}")
             self.route = Route(0.0, points, np.asarray(settings.route_durations, dtype=float))
-            self._S_inverse = np.linalg.inv(self.S)  # the accelerations that give the knots' angles
 
     def reset(self) -> None:
-        self.previous = None
-        self.escapes = 0
+        self.previous: Plan | None = None
+        self.escapes = self.refuges = 0
         self._hold_until = -np.inf
+        self.refuge_route: Route | None = None  # the refuge the plans follow (see HorizonSettings.refuge)
+        self._refuge_until = -np.inf
+        self._rng = np.random.default_rng(0)  # the refuge search's draws: a run is repeatable
 
     def _guess(self, t: float) -> np.ndarray:
         """(N, n) accelerations to linearise about: the previous plan's, shifted to ``t`` (zero past it)."""
@@ -456,10 +547,11 @@ class HorizonPlanner:
         return guess
 
     def plan(self, t: float, q: np.ndarray, dq: np.ndarray, centres: np.ndarray, exact: bool,
-             now: np.ndarray | None = None) -> Plan:
+             now: np.ndarray | None = None, course=None) -> Plan:
         """The plan from the measured ``q, dq`` at ``t`` [s], with the obstacles' centres (N, K, 2) predicted at
         the knots ``t + ahead``; ``now`` (K, 2) their centres at ``t`` (for the prediction's margin; needed unless
-        ``exact``)."""
+        ``exact``); ``course(ahead) -> (T, K, dim)`` their centres predicted at ``t + ahead`` for the refuge search
+        (none: no refuge)."""
         travel = np.zeros(centres.shape[:2]) if now is None else np.linalg.norm(centres - now[None], axis=-1)  # (N, K)
         spread = np.zeros_like(travel) if exact else self.settings.spread * travel
         moving = travel.max(axis=0) > 1e-3 if travel.size else np.zeros(centres.shape[1], dtype=bool)  # (K,)
@@ -467,8 +559,13 @@ class HorizonPlanner:
         guess = self._guess(t)
         fixed = self._fixed(t, q, dq, centres, spread, moving)
         if self.route is not None:
-            plan = self._follow(fixed)
+            plan = self._follow(fixed, self.route)
             if plan is not None:
+                self.previous = plan
+                return plan
+        if self.refuge_route is not None and t < self._refuge_until:
+            plan = self._follow(fixed, self.refuge_route)
+            if plan is not None and plan.slack <= self.settings.refuge_slack:  # on the way: the refuge still keeps
                 self.previous = plan
                 return plan
         plan = None
@@ -479,8 +576,51 @@ class HorizonPlanner:
                 guess = plan.acc
         if self.settings.escape and plan is not None and plan.ok and plan.slack > self.settings.escape_slack:
             plan = self._escape(fixed, guess, plan)
+        if (self.settings.refuge and course is not None and self.params.avoidance and plan is not None and plan.ok
+                and fixed.moving.any()):
+            plan = self._refuge(fixed, course, plan)
         self.previous = plan
         return plan
+
+    def _refuge(self, fx: _Fixed, course, plan: Plan) -> Plan:
+        """``plan``, or the plan that follows a refuge (see ``HorizonSettings.refuge``) if the course closes on
+        ``plan`` (held at its end) and a refuge is found that keeps clear of it."""
+        s, lim = self.settings, self.limits
+        ahead = np.arange(0.0, s.refuge_horizon + 1e-9, REFUGE_STEP)
+        centres = np.asarray(course(ahead), dtype=float)  # (T, K, dim)
+        inside = np.minimum(ahead, self.settings.horizon)
+        stay = np.array([plan.state(fx.t + a)[0] for a in inside])[None]  # the plan, then its last pose held
+        held = float(self.kinematics.least_distances(stay, centres)[0])
+        back = self.params.safety_distance + (s.refuge_margin if self.refuge_route is not None else 0.0)
+        if held >= back:
+            self.refuge_route = None  # the plan keeps clear of the course (by a margin, once in a refuge): back to it
+            return plan
+        clearance = max(held + s.refuge_margin, 0.0)
+        search = RouteSearch(ends=s.refuge_ends, keep=max(1, s.refuge_ends // 16), far=REFUGE_FAR, vias=s.refuge_vias)
+        points, durations, least = search_route(self.kinematics, lim.lower, lim.upper, lim.velocity, lim.acceleration,
+                                                fx.q, fx.t + ahead, centres, min(REFUGE_SETTLE, s.refuge_horizon / 2),
+                                                clearance, self._rng, search, self._refuge_ends(fx))
+        if least < clearance:
+            self.refuge_route = None
+            return plan
+        route = Route(fx.t, points, durations)
+        follow = self._follow(fx, route)
+        if follow is None or follow.slack > plan.slack + 1e-3:
+            self.refuge_route = None
+            return plan
+        self.refuges += self.refuge_route is None
+        self.refuge_route, self._refuge_until = route, route.end + s.refuge_hold
+        return follow
+
+    def _refuge_ends(self, fx: _Fixed) -> np.ndarray:
+        """Poses the refuge search tries besides its random ones: where the arm would stop braking now, and the
+        refuge it follows."""
+        lim = self.limits
+        stop = fx.q + fx.dq * np.abs(fx.dq) / (2.0 * lim.acceleration)
+        ends = [np.clip(stop, lim.lower, lim.upper)]
+        if self.refuge_route is not None:
+            ends.append(self.refuge_route.points[-1])
+        return np.array(ends)
 
     def _escape(self, fixed: _Fixed, guess, plan: Plan) -> Plan:
         """The plan that keeps the distances best, of ``plan`` and two escapes: plans with the tracking weight cut to
@@ -500,11 +640,11 @@ class HorizonPlanner:
             self._hold_until = fixed.t + s.escape_hold
         return plan
 
-    def _follow(self, fx: _Fixed) -> Plan | None:
-        """The plan drawn to the route (``route`` of :class:`HorizonSettings`): linearised about it, each knot
-        weighed towards its pose, tracking as in an escape. None if the QP fails."""
+    def _follow(self, fx: _Fixed, route: Route) -> Plan | None:
+        """The plan drawn to ``route`` (``route`` of :class:`HorizonSettings`, or a refuge): linearised about it,
+        each knot weighed towards its pose, tracking as in an escape. None if the QP fails."""
         s, lim, N, n = self.settings, self.limits, self.N, self.n
-        targets = self.route.poses(fx.t + self.ahead)  # (N, n)
+        targets = route.poses(fx.t + self.ahead)  # (N, n)
         box = np.tile(lim.acceleration, N)
         start = np.clip(self._S_inverse @ (targets - fx.free).ravel(), -box, box).reshape(N, n)
         plan = None
@@ -632,9 +772,10 @@ class _PlanCounts:
 
     def diagnostics(self) -> dict:
         """Counts for the run's summary: plans made, failed, needing slack; steps following the plan's tip; plans
-        replaced by an escape."""
+        replaced by an escape; refuges followed."""
         return {"plans": self.plans, "plans_failed": self.plans_failed, "plans_needing_slack": self.plans_slack,
-                "tracking_given_up_steps": self.gave_up_steps, "plan_escapes": self.planner.escapes}
+                "tracking_given_up_steps": self.gave_up_steps, "plan_escapes": self.planner.escapes,
+                "plan_refuges": self.planner.refuges}
 
 
 def blend_rate(plan: Plan, settings: HorizonSettings, dt: float) -> float:
@@ -664,6 +805,7 @@ class PredictiveController(_PlanCounts, Controller):
         super().__init__(chain, params, solver, q_home)
         self.settings = settings or HorizonSettings()
         self.predictor = predictor or Predictor()
+        self._course = refuge_course(self.predictor)
         self.planner = HorizonPlanner(chain, params, self.settings, path, q_home)
         self.path = path
         stiffness = self.settings.follow_stiffness
@@ -687,7 +829,9 @@ class PredictiveController(_PlanCounts, Controller):
         if self.steps % s.replan_steps == 0:
             centres = self.predictor.predict(t, pos, vel, acc, self.planner.ahead)
             now = np.asarray(pos, dtype=float).reshape(-1, 2)
-            self.plan = self.planner.plan(t, q, dq, centres, self.predictor.exact, now)
+            course = self._course
+            self.plan = self.planner.plan(t, q, dq, centres, self.predictor.exact, now,
+                                          lambda ahead: course.predict(t, pos, vel, acc, ahead))
             self._count(self.plan)
             self._blend_rate = blend_rate(self.plan, s, self.params.dt)
         plan = self.plan
@@ -791,6 +935,7 @@ class GenericPredictiveController(_PlanCounts):
 
             self.settings = dataclasses.replace(self.settings, posture_weight=0.0)
         self.predictor = predictor or Predictor()
+        self._course = refuge_course(self.predictor)
         limits = robot.limits
         self.planner = HorizonPlanner(linearizer, params, self.settings, SampledPath(path), q_home,
                                       PlanLimits.of(limits.lower, limits.upper, limits.velocity, limits.acceleration,
@@ -822,7 +967,10 @@ class GenericPredictiveController(_PlanCounts):
             now = centres.reshape(-1, dim)
             predicted = self.predictor.predict(t, now, np.asarray(vel, dtype=float).reshape(-1, dim),
                                                np.asarray(acc, dtype=float).reshape(-1, dim), self.planner.ahead)
-            self.plan = self.planner.plan(t, q, dq, predicted, self.predictor.exact, now)
+            course, vel_now, acc_now = self._course, np.asarray(vel, dtype=float).reshape(-1, dim), \
+                np.asarray(acc, dtype=float).reshape(-1, dim)
+            self.plan = self.planner.plan(t, q, dq, predicted, self.predictor.exact, now,
+                                          lambda ahead: course.predict(t, now, vel_now, acc_now, ahead))
             self._count(self.plan)
             self._blend_rate = blend_rate(self.plan, s, self.params.dt)
         q_p, dq_p, a_p = self.plan.state(t)

@@ -53,3 +53,77 @@ def move_time(change: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray
     by_speed = 1.5 * change / np.asarray(velocity, dtype=float)[None, :]
     by_acceleration = np.sqrt(6.0 * change / np.asarray(acceleration, dtype=float)[None, :])
     return np.maximum(by_speed, by_acceleration).max(axis=1)
+
+
+@dataclass(frozen=True)
+class RouteSearch:
+    """How many poses :func:`search_route` tries.
+
+    Attributes:
+        ends: random poses within the limits tried as places to wait, ranked by their clearance when held.
+        keep: the clearest ends joined straight to the start.
+        far: the clearest ends joined through each via.
+        vias: random poses to pass through on the way (those whose leg from the start keeps clear).
+        pace: share of the joint speed and acceleration limits every leg is timed at.
+    """
+
+    ends: int = 2000
+    keep: int = 64
+    far: int = 16
+    vias: int = 256
+    pace: float = 0.8
+
+
+def search_route(kinematics, lower, upper, velocity, acceleration, q0, times, centres, settle: float,
+                 clearance: float, rng: np.random.Generator, search: RouteSearch = RouteSearch(),
+                 extra_ends=None) -> tuple[np.ndarray, np.ndarray, float]:
+    """A global search in joint space for a route from ``q0`` (at rest, at ``times[0]``) that stays clear of the
+    obstacles' course ``centres`` (T, K, dim) at ``times`` (T,) [s], the arm's distances from
+    ``kinematics.least_distances`` (a :class:`~controller.predictive.Linearizer`):
+
+    1. ``search.ends`` random poses within ``lower, upper`` [rad], ranked by how far they stay from every obstacle
+       when held from ``times[0] + settle`` [s] on;
+    2. each of the ``search.keep`` clearest joined to ``q0`` straight, and each of the ``search.far`` clearest
+       through each of ``search.vias`` random poses whose leg from ``q0`` keeps ``clearance`` [m], every leg timed
+       within ``search.pace`` of ``velocity`` and ``acceleration``;
+    3. the route whose least distance over ``times`` is largest.
+
+    ``extra_ends`` (E, n) are poses to wait at tried besides the random ones (a controller's pose now, its refuge).
+
+    Returns:
+        (points (P, n), durations (P - 1,), least distance [m]) of the best route found, whether or not it keeps
+        ``clearance``.
+    """
+    lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    q0, times = np.asarray(q0, dtype=float), np.asarray(times, dtype=float)
+    n = q0.size
+    grid = times - times[0]
+    settled = grid >= settle
+    ends = rng.uniform(lower, upper, (search.ends, n))
+    if extra_ends is not None:
+        ends = np.concatenate([np.asarray(extra_ends, dtype=float).reshape(-1, n), ends])
+    held = kinematics.least_distances(np.repeat(ends[:, None, :], int(settled.sum()), axis=1), centres[settled])
+    order = np.argsort(-held)
+    keep, far = ends[order[:search.keep]], ends[order[:search.far]]
+    speed, push = search.pace * np.asarray(velocity, dtype=float), search.pace * np.asarray(acceleration, dtype=float)
+
+    def timed(points: np.ndarray) -> np.ndarray:
+        legs = np.diff(points, axis=1)
+        return np.maximum(move_time(legs.reshape(-1, n), speed, push), 1e-3).reshape(legs.shape[:2])
+
+    vias = rng.uniform(lower, upper, (search.vias, n))
+    first = np.stack([np.repeat(q0[None], search.vias, axis=0), vias], axis=1)
+    first_time = timed(first)
+    on_way = grid[None, :] <= first_time[:, :1]  # (V, T): the leg to the via, while it moves
+    leg = route_poses(first, first_time, grid)
+    leg_clear = np.array([kinematics.least_distances(leg[v:v + 1, on_way[v]], centres[on_way[v]])[0]
+                          for v in range(search.vias)])
+    vias = vias[leg_clear >= clearance]
+    points = np.concatenate([
+        np.stack([np.repeat(q0[None], keep.shape[0], axis=0), keep, keep], axis=1),
+        np.stack([np.repeat(q0[None], vias.shape[0] * far.shape[0], axis=0), np.repeat(vias, far.shape[0], axis=0),
+                  np.tile(far, (vias.shape[0], 1))], axis=1)])
+    durations = timed(points)
+    clear = kinematics.least_distances(route_poses(points, durations, grid), centres)
+    best = int(np.argmax(clear))
+    return points[best], durations[best], float(clear[best])

@@ -22,7 +22,7 @@ from armsim.controller.errors import ArmSimError
 
 
 def _run(job) -> tuple[int, bool]:
-    seed, index, settings, solver, predictor, obstacles, speed = job
+    seed, index, settings, solver, predictor, obstacles, speed, distance = job
     from armsim.controller import Params
     from armsim.controller.predictive import HorizonSettings
     from armsim.sim.run import run_scenario
@@ -40,7 +40,7 @@ def _run(job) -> tuple[int, bool]:
     future = {"true": TrueFuture(scenario.obstacles), "quadratic": Predictor(), "turn": ConstantTurn()}.get(predictor)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = run_scenario(scenario, options, params=Params(safety_distance=config.safety_distance),
+        result = run_scenario(scenario, options, params=Params(safety_distance=distance or config.safety_distance),
                               predictor=future, settings=HorizonSettings(**settings))
     return index, result.summary["contact_steps"] > 0
 
@@ -60,6 +60,8 @@ def main(argv=None) -> int:
                         help="obstacles per episode, as armsim stress --obstacles (default: the sweep's)")
     parser.add_argument("--speed", type=float, nargs=2, metavar=("MIN", "MAX"),
                         help="obstacle speeds [m/s], as armsim stress --speed (default: the sweep's)")
+    parser.add_argument("--safety-distance", type=float, default=None, metavar="D",
+                        help="the controller's safety distance d [m] (default: the sweep's)")
     args = parser.parse_args(argv)
     try:
         settings = json.loads(args.settings)
@@ -71,7 +73,8 @@ def main(argv=None) -> int:
         return 2
     start = time.perf_counter()
     indices = [int(i) for i in args.only.split(",")] if args.only else range(args.episodes)
-    jobs = [(args.seed, i, settings, args.solver, args.predictor, args.obstacles, args.speed) for i in indices]
+    jobs = [(args.seed, i, settings, args.solver, args.predictor, args.obstacles, args.speed,
+             args.safety_distance) for i in indices]
     with ProcessPoolExecutor(args.workers) as pool:
         results = list(pool.map(_run, jobs))
     collided = [index for index, hit in results if hit]

@@ -208,3 +208,61 @@ def test_room_to_move_and_held_escapes_save_a_slow_obstacle_that_herds_the_arm()
     assert herded["contact_steps"] > 0 and herded["min_distance"] < contact
     assert kept["contact_steps"] == 0 and kept["joint_limit_violations"] == 0
     assert kept["min_distance"] > contact + 0.005
+
+
+def test_a_refuge_found_early_saves_the_slow_obstacle_no_local_plan_escapes():
+    """Episode 85 of the one-slow-obstacle sweep (seed 4): the sphere turns at 3.2 s onto a line into the pocket
+    between link 1 and the rest of the arm, and reaches it 11 s later. Every local plan (the tracking plan and its
+    escapes) is hit, with either solver; the way out is a global move (fold, turn joint 1 past the sphere's line
+    while it is far) that only the refuge search finds, from the sphere's course predicted 8 s ahead from its
+    present state. With it the arm keeps clear of contact and of its limits, and its refuges were followed."""
+    config = StressConfig(obstacles=(1, 1), speed=(0.01, 0.05))
+    scenario = make_episode(4, 85, config).scenario
+    contact = contact_distance(config)
+
+    def run(settings: HorizonSettings):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return run_scenario(scenario, RunOptions(controller="predictive", solver="rnn"),
+                                params=Params(safety_distance=config.safety_distance), settings=settings).summary
+
+    local, refuge = run(HorizonSettings()), run(HorizonSettings(refuge=True))
+    assert local["contact_steps"] > 0 and local["min_distance"] < contact
+    assert local["controller_diagnostics"]["plan_refuges"] == 0
+    assert refuge["contact_steps"] == 0 and refuge["joint_limit_violations"] == 0
+    assert refuge["min_distance"] > contact + 0.01
+    assert refuge["controller_diagnostics"]["plan_refuges"] > 0
+
+
+def test_the_refuge_search_finds_a_route_that_keeps_clear_of_the_course_it_is_given():
+    """search_route on the paper's arm: a sphere sweeping across the arm's pose. The route it returns starts at the
+    pose, ends at rest at its last pose, keeps every joint within the limits and the pace it was timed at, and its
+    least distance from the course, checked again on a grid 20 times finer, is at most the one it reports and stays
+    within 2 cm of the clearance asked for between the search's checks; the pose held is hit."""
+    from armsim.controller.predictive import PlanarLinearizer
+    from armsim.controller.routes import Route, RouteSearch, search_route
+
+    chain = PlanarChain([0.4, 0.3, 0.3, 0.2])
+    kinematics = PlanarLinearizer(chain)
+    q0 = np.array([0.3, 0.4, 0.3, 0.2])
+    times = np.arange(0.0, 6.0 + 1e-9, 0.1)
+    start, velocity = np.array([1.2, -0.2]), np.array([-0.2, 0.1])  # crosses where the arm is
+    centres = (start[None] + times[:, None] * velocity[None])[:, None, :]
+    held = kinematics.least_distances(np.repeat(q0[None, None], times.size, axis=1), centres)[0]
+    assert held < 0.05
+    lower, upper, speed, push = -np.full(4, 1.95), np.full(4, 1.95), np.full(4, 2.0), np.full(4, 2.0)
+    points, durations, least = search_route(kinematics, lower, upper, speed, push, q0, times, centres, 2.0, 0.15,
+                                            np.random.default_rng(0), RouteSearch(ends=512, keep=32, far=8, vias=64))
+    assert least > 0.15
+    np.testing.assert_allclose(points[0], q0)
+    assert np.all(points >= lower) and np.all(points <= upper)
+    route = Route(0.0, points, durations)
+    fine = np.arange(0.0, 6.0 + 1e-9, 0.005)
+    poses = route.poses(fine)
+    rates = np.diff(poses, axis=0) / 0.005
+    assert np.abs(rates).max() <= 0.8 * 2.0 + 1e-3  # timed at the search's pace of the limits
+    np.testing.assert_allclose(route.poses([route.end, route.end + 1.0]), points[[-1, -1]])
+    fine_centres = (start[None] + fine[:, None] * velocity[None])[:, None, :]
+    checked = kinematics.least_distances(poses[None], fine_centres)[0]
+    assert checked <= least + 1e-12
+    assert checked > 0.15 - 0.02

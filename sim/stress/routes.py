@@ -6,7 +6,8 @@ while the obstacle is still far, and wait there), none of its settings finds it.
 sweep's seed 4 is one: thousands of poses keep clear of its sphere's whole path (``scripts/refuge_poses.py``), yet
 every planner run collided.
 
-:func:`find_route` searches joint space globally, knowing the obstacles' whole true paths (the certifier may):
+:func:`find_route` searches joint space globally (:func:`~controller.routes.search_route`), knowing the obstacles'
+whole true paths (the certifier may):
 
 1. ``ROUTE_ENDS`` random poses within the joint limits (a seeded generator), ranked by how far they stay from every
    obstacle when held from ``ROUTE_SETTLE`` seconds on;
@@ -29,7 +30,7 @@ import numpy as np
 
 from armsim.controller import Params, PlanarChain
 from armsim.controller.predictive import HorizonSettings, PlanarLinearizer, PlanLimits
-from armsim.controller.routes import Route, move_time, route_poses
+from armsim.controller.routes import Route, RouteSearch, search_route
 from armsim.sim.scenarios import RunOptions, Scenario, obstacle_trajectories
 
 #: Random poses tried as places to wait, and how many of the clearest are joined straight and through a pose.
@@ -45,22 +46,6 @@ ROUTE_SETTLE = 2.0
 ROUTE_PACE = 0.8
 #: Clearance the route keeps beyond the planner's safety distance [m].
 ROUTE_MARGIN = 0.01
-#: Poses checked in one call of the kinematics (bounds the arrays' memory).
-_BATCH = 64
-
-
-def least_distance(kinematics, poses: np.ndarray, centres: np.ndarray, far: float = 1.0) -> np.ndarray:
-    """(C,) each motion's least link distance [m] (at most ``far``) from the obstacles: ``poses`` (C, T, n) at the
-    check times, ``centres`` (T, K, 2) the obstacles then."""
-    C, T, n = poses.shape
-    out = np.full(C, far)
-    for first in range(0, C, _BATCH):
-        chunk = poses[first:first + _BATCH]
-        c = chunk.shape[0]
-        lin = kinematics.linearize(np.ascontiguousarray(chunk.reshape(c * T, n)),
-                                   np.ascontiguousarray(np.tile(centres, (c, 1, 1))), far)
-        np.minimum.at(out, first + lin.knot // T, lin.distance)
-    return out
 
 
 def find_route(scenario: Scenario, params: Params, clearance: float, seed: int = 0) -> tuple[Route | None, float]:
@@ -68,42 +53,16 @@ def find_route(scenario: Scenario, params: Params, clearance: float, seed: int =
     path for the whole episode (see the module's description), and its least distance [m]; None if none keeps
     it (the distance is then the best found)."""
     chain = PlanarChain(scenario.link_lengths)
-    kinematics, n = PlanarLinearizer(chain), chain.n
-    limits = PlanLimits.symmetric(n, params, HorizonSettings())
+    limits = PlanLimits.symmetric(chain.n, params, HorizonSettings())
     grid = np.arange(0.0, scenario.duration + 1e-9, ROUTE_STEP)
     centres = obstacle_trajectories(scenario.obstacles, grid)[0].reshape(grid.size, -1, 2)
-    q0 = np.asarray(scenario.q0, dtype=float)
-    rng = np.random.default_rng(seed)
-    settle = grid >= ROUTE_SETTLE
-
-    ends = rng.uniform(limits.lower, limits.upper, (ROUTE_ENDS, n))
-    held = least_distance(kinematics, np.repeat(ends[:, None, :], int(settle.sum()), axis=1), centres[settle])
-    order = np.argsort(-held)
-    keep, far = ends[order[:ROUTE_KEEP]], ends[order[:ROUTE_FAR]]
-
-    def timed(points: np.ndarray) -> np.ndarray:
-        legs = np.diff(points, axis=1)
-        durations = move_time(legs.reshape(-1, n), ROUTE_PACE * limits.velocity, ROUTE_PACE * limits.acceleration)
-        return np.maximum(durations, 1e-3).reshape(legs.shape[:2])
-
-    vias = rng.uniform(limits.lower, limits.upper, (ROUTE_VIAS, n))
-    first = np.stack([np.repeat(q0[None], ROUTE_VIAS, axis=0), vias], axis=1)
-    first_time = timed(first)
-    on_way = grid[None, :] <= first_time[:, :1]  # (V, T): the leg to the via, while it moves
-    leg = route_poses(first, first_time, grid)
-    leg_clear = np.array([least_distance(kinematics, leg[v:v + 1, on_way[v]], centres[on_way[v]])[0]
-                          for v in range(ROUTE_VIAS)])
-    vias = vias[leg_clear >= clearance]
-    points = np.concatenate([
-        np.stack([np.repeat(q0[None], keep.shape[0], axis=0), keep, keep], axis=1),
-        np.stack([np.repeat(q0[None], vias.shape[0] * far.shape[0], axis=0), np.repeat(vias, far.shape[0], axis=0),
-                  np.tile(far, (vias.shape[0], 1))], axis=1)])
-    durations = timed(points)
-    clear = least_distance(kinematics, route_poses(points, durations, grid), centres)
-    best = int(np.argmax(clear))
-    if clear[best] < clearance:
-        return None, float(clear[best])
-    return Route(0.0, points[best], durations[best]), float(clear[best])
+    points, durations, least = search_route(
+        PlanarLinearizer(chain), limits.lower, limits.upper, limits.velocity, limits.acceleration, scenario.q0, grid,
+        centres, ROUTE_SETTLE, clearance, np.random.default_rng(seed),
+        RouteSearch(ROUTE_ENDS, ROUTE_KEEP, ROUTE_FAR, ROUTE_VIAS, ROUTE_PACE))
+    if least < clearance:
+        return None, least
+    return Route(0.0, points, durations), least
 
 
 def route_witness(scenario: Scenario, contact: float, options: RunOptions, folder: Path | None,
