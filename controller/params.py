@@ -18,10 +18,12 @@ OBSTACLE_ROW_MODES = ("brakeable", "second_order")
 #: controller, whose runs reproduce the paper's tables); ``reactive``: the one-step QP with joint limits that
 #: hold (a discrete-time viability bound) and rows that brake early for a fast approach, with the deceleration the
 #: bounds allow; ``predictive``: the reactive QP following a plan over a horizon of a second
-#: (:mod:`armsim.controller.predictive`).
+#: (:mod:`armsim.controller.predictive`); ``refuge``: the predictive controller with its refuge search
+#: (``HorizonSettings.refuge``: a global way out when the obstacles' course seconds ahead closes on the plan).
 CONTROLLERS: dict[str, dict] = {"paper": {"joint_limits": "paper", "obstacle_rows": "second_order"},
                                 "reactive": {"joint_limits": "viable", "obstacle_rows": "brakeable"},
-                                "predictive": {"joint_limits": "viable", "obstacle_rows": "brakeable"}}
+                                "predictive": {"joint_limits": "viable", "obstacle_rows": "brakeable"},
+                                "refuge": {"joint_limits": "viable", "obstacle_rows": "brakeable"}}
 DEFAULT_CONTROLLER = "reactive"
 
 #: The network's settings for MJCF arms (the generic path), on top of :class:`Params`: tracking multipliers at the

@@ -853,7 +853,16 @@ class PredictiveController(_PlanCounts, Controller):
         return crossed
 
 #: Controllers that plan over a horizon (they need the path, and may take a predictor).
-PREDICTIVE_CONTROLLERS = ("predictive",)
+PREDICTIVE_CONTROLLERS = ("predictive", "refuge")
+
+
+def controller_settings(name: str, settings: HorizonSettings | None) -> HorizonSettings:
+    """The horizon settings of predictive controller ``name``: ``settings`` (default ``HorizonSettings()``), with
+    the refuge search on for ``refuge``."""
+    import dataclasses
+
+    settings = settings or HorizonSettings()
+    return dataclasses.replace(settings, refuge=True) if name == "refuge" else settings
 
 
 def make_controller(name: str, chain: PlanarChain, params: Params, solver: Solver, q_home, path=None,
@@ -867,7 +876,7 @@ def make_controller(name: str, chain: PlanarChain, params: Params, solver: Solve
     if name in PREDICTIVE_CONTROLLERS:
         if path is None:
             raise InvalidParameterError(f"controller {name!r} needs the desired path")
-        settings = settings or HorizonSettings()
+        settings = controller_settings(name, settings)
         if params.w2 == 0:  # minimum acceleration norm alone: the plan has no repetitive-motion term either
             import dataclasses
 

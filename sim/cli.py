@@ -31,7 +31,9 @@ def _add_solver_options(parser, from_scenario: bool = False) -> None:
                         DEFAULT_CONTROLLER,
                         help=f"paper: the paper's fold of the joint limits (reproduces its tables); reactive: joint "
                              f"limits that hold, rows that brake early; predictive: the reactive QP following a 2 s "
-                             f"plan against predicted obstacles (default {default}{DEFAULT_CONTROLLER})")
+                             f"plan against predicted obstacles; refuge: predictive, and a global search for a clear "
+                             f"pose when the obstacles' course 8 s ahead closes on the plan (default "
+                             f"{default}{DEFAULT_CONTROLLER})")
     parser.add_argument("--solver", choices=SOLVER_KINDS, default=None if from_scenario else "rnn",
                         help=f"rnn: neural dynamics (default {default}rnn); rnn-paper: the paper's own network; qp: "
                              "exact QP via qpsolvers; pinv: pseudo-inverse (tracking only: no obstacle rows, no joint "

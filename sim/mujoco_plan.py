@@ -123,7 +123,7 @@ def arm_controller(name: str, robot, params, solver, q_home, query, path, predic
     geom-pair distance build their QP in one compiled call (:class:`~sim.mujoco_step.CompiledArmController`) unless
     ``compiled`` is False (the numpy :class:`~controller.generic.GenericController`, the same QP)."""
     from armsim.controller.generic import GenericController
-    from armsim.controller.predictive import PREDICTIVE_CONTROLLERS, GenericPredictiveController
+    from armsim.controller.predictive import PREDICTIVE_CONTROLLERS, GenericPredictiveController, controller_settings
     from armsim.sim.mujoco_distance import MujocoGeomDistance
 
     fast = compiled and isinstance(query, MujocoGeomDistance)
@@ -133,7 +133,8 @@ def arm_controller(name: str, robot, params, solver, q_home, query, path, predic
         inner = ((lambda follow: CompiledArmController(robot, params, solver, q_home, query, follow=follow)) if fast
                  else None)
         return GenericPredictiveController(robot, params, solver, q_home, path, MujocoLinearizer(robot, query), query,
-                                           settings=settings, predictor=predictor, inner=inner)
+                                           settings=controller_settings(name, settings), predictor=predictor,
+                                           inner=inner)
     if fast:
         return CompiledArmController(robot, params, solver, q_home, query)
     return GenericController(robot, params, solver, q_home, query)

@@ -413,7 +413,9 @@ def _controller_table() -> Table:
 
     return Table({
         "name": (String("paper: the paper's fold and barrier; reactive: joint limits that hold, rows that brake "
-                        "early; predictive: a plan over a horizon (the paper's arm only)", tuple(CONTROLLERS)),
+                        "early; predictive: a plan over a horizon (the paper's arm only); refuge: predictive, and a "
+                        "global search for a clear pose when the obstacles' course closes on the plan",
+                        tuple(CONTROLLERS)),
                  DEFAULT_CONTROLLER),
         "solver": (String("rnn: neural dynamics; rnn-paper: the paper's own network; qp: exact QP; pinv: "
                           "pseudo-inverse (tracking only)", tuple(SOLVER_KINDS)), "rnn"),

@@ -404,7 +404,7 @@ class RunOptions:
             raise InvalidParameterError(f"option d1={self.d1!r} must be >= 0")
         if self.solver in TRACKING_ONLY_SOLVERS:
             object.__setattr__(self, "avoidance", False)
-        if self.d1 is not None and self.controller == "predictive":
+        if self.d1 is not None and self.controller in ("predictive", "refuge"):
             raise InvalidParameterError("option d1 is the one-step QP's repetitive-motion gain; the predictive "
                                         "controller's plan draws the pose home with its own weight "
                                         "(HorizonSettings.posture_weight)")

@@ -138,6 +138,10 @@ def test_bad_controller_requests_are_refused():
         HorizonSettings(intervals=0)
     with pytest.raises(InvalidParameterError, match="horizon setting spread"):
         HorizonSettings(spread=float("nan"))
+    with pytest.raises(InvalidParameterError, match="horizon setting refuge_horizon"):
+        HorizonSettings(refuge_horizon=0.0)
+    with pytest.raises(InvalidParameterError, match="horizon setting refuge_ends"):
+        HorizonSettings(refuge_ends=0)
 
 
 def test_objective_options_act_on_the_plan_or_are_refused():
@@ -155,6 +159,8 @@ def test_objective_options_act_on_the_plan_or_are_refused():
                            scenario.q0, scenario.path).settings.posture_weight > 0
     with pytest.raises(InvalidParameterError, match="option d1"):
         RunOptions(controller="predictive", d1=15.0)
+    with pytest.raises(InvalidParameterError, match="option d1"):
+        RunOptions(controller="refuge", d1=15.0)
 
 
 def test_without_avoidance_the_plan_ignores_obstacles_too():
@@ -227,6 +233,10 @@ def test_a_refuge_found_early_saves_the_slow_obstacle_no_local_plan_escapes():
                                 params=Params(safety_distance=config.safety_distance), settings=settings).summary
 
     local, refuge = run(HorizonSettings()), run(HorizonSettings(refuge=True))
+    chain, params = PlanarChain(scenario.link_lengths), Params()
+    solver = make_solver("rnn", params)
+    for name, searches in (("predictive", False), ("refuge", True)):  # --controller refuge is these settings
+        assert make_controller(name, chain, params, solver, scenario.q0, scenario.path).settings.refuge is searches
     assert local["contact_steps"] > 0 and local["min_distance"] < contact
     assert local["controller_diagnostics"]["plan_refuges"] == 0
     assert refuge["contact_steps"] == 0 and refuge["joint_limit_violations"] == 0
