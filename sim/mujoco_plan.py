@@ -52,6 +52,47 @@ class MujocoLinearizer(Linearizer):
         return Linearization(tip, tip_jac, index[:, 0].copy(), index[:, 1].copy(), index[:, 2].copy(),
                              self._distance[:count].copy(), self._gradient[:count].copy())
 
+    def least_distances(self, poses, centres, far=1.0):
+        """As :meth:`~controller.predictive.Linearizer.least_distances`, in one compiled call: the arm's geom
+        distances only (no tip, no Jacobians)."""
+        f = self._fixed
+        poses = np.ascontiguousarray(poses, dtype=float)
+        out = np.empty(poses.shape[0])
+        centres = np.ascontiguousarray(centres, dtype=float).reshape(poses.shape[1], self._K, 3)
+        _least_distances(poses, centres, np.ascontiguousarray(self.query.orientation, dtype=float), float(far),
+                         f[0], f[1], f[2], f[3], f[4], f[5], f[6], f[7], f[8], f[9], f[15], f[16], f[18], out)
+        return out
+
+
+@njit(cache=True)
+def _least_distances(poses, centres, orientation, far, functions, model, data, qpos, qvel, qpos0, index, mocap_pos,
+                     mocap_quat, mocap, links, obstacles, fromto, out):  # pragma: no cover - compiled
+    """``out[c]``: the least ``mj_geomDistance`` (at most ``far``) of every pair ``(links[0, l], obstacles[o])``
+    over the arm at rest at ``poses[c, t]`` (C, T, n) with the obstacles at ``centres[t]`` (T, K, 3)."""
+    C, T, n = poses.shape
+    for c in range(C):
+        best = far
+        for t in range(T):
+            for i in range(qpos.size):
+                qpos[i] = qpos0[i]
+            for i in range(qvel.size):
+                qvel[i] = 0.0
+            for i in range(n):
+                qpos[index[0, i]] = poses[c, t, i]
+            for o in range(mocap.size):
+                for a in range(3):
+                    mocap_pos[mocap[o], a] = centres[t, o, a]
+                for a in range(4):
+                    mocap_quat[mocap[o], a] = orientation[o, a]
+            mjc.call(functions[mjc.KINEMATICS], model, data)
+            for link in range(links.shape[1]):
+                for o in range(obstacles.size):
+                    distance = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, links[0, link],
+                                                 obstacles[o], best, fromto.ctypes.data)
+                    if distance < best:
+                        best = distance
+        out[c] = best
+
 
 @njit(cache=True)
 def _linearize(qbar, centres, orientation, within, functions, model, data, qpos, qvel, qpos0, index, mocap_pos,

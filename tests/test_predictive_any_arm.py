@@ -48,6 +48,16 @@ def test_the_plan_s_distances_and_gradients_are_mujoco_s():
         mujoco.mj_kinematics(model, data)
         return mujoco.mj_geomDistance(model, data, int(robot.link_geoms[link]), geoms[o], 10.0, None)
 
+    # The refuge search's least distances, one compiled call: MuJoCo's least pair distance over each motion.
+    linearizer = MujocoLinearizer(robot, query)
+    motions = qbar[None].repeat(3, axis=0) + rng.normal(0.0, 0.1, (3, N, robot.n))
+    least = linearizer.least_distances(motions, centres, far=0.4)
+    for c in range(3):
+        each = [distance(motions[c, k], k, link, o) for k in range(N) for link in range(len(robot.link_geoms))
+                for o in range(len(SHAPES))]
+        assert least[c] == pytest.approx(min(min(each), 0.4), abs=1e-12)
+    assert least.min() < 0.4  # some motion comes near: the check means something
+
     h = 1e-6
     for row in range(lin.knot.size):
         k, link, o = int(lin.knot[row]), int(lin.link[row]), int(lin.obstacle[row])
