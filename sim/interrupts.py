@@ -9,6 +9,7 @@ then exits with 143 (128 + SIGTERM) instead of 130 (128 + SIGINT).
 from __future__ import annotations
 
 import signal
+import sys
 
 #: Exit statuses of a command ended by a signal, the shell's convention (128 + signal number).
 EXIT_INTERRUPTED = 128 + signal.SIGINT
@@ -27,9 +28,25 @@ def _raise_terminated(signum, frame) -> None:
     raise Terminated(f"terminated (signal {signum})")
 
 
+def _drop_terminated(unraisable) -> None:
+    """``sys.unraisablehook``: a :class:`Terminated` that Python could not raise (it came inside a callback whose
+    exceptions Python drops, such as the import lock's) is not printed: the handler recorded it, and the command
+    still ends with 143 (:func:`was_terminated`), with its one line. Anything else goes to the hook before."""
+    if isinstance(unraisable.exc_value, Terminated):
+        return
+    _previous_hook["hook"](unraisable)
+
+
+_previous_hook = {"hook": sys.unraisablehook}
+
+
 def terminate_like_interrupt() -> None:
-    """Make SIGTERM raise :class:`Terminated` in the main thread (call from the main thread)."""
+    """Make SIGTERM raise :class:`Terminated` in the main thread (call from the main thread), and keep a dropped one
+    from printing a traceback."""
     signal.signal(signal.SIGTERM, _raise_terminated)
+    if sys.unraisablehook is not _drop_terminated:
+        _previous_hook["hook"] = sys.unraisablehook
+        sys.unraisablehook = _drop_terminated
 
 
 def was_terminated() -> bool:

@@ -316,6 +316,27 @@ def test_a_sigterm_whose_exception_python_dropped_still_ends_the_command(tmp_pat
     monkeypatch.setattr("armsim.sim.cli.COMMANDS", {"show": lambda args: 0})
     assert main(["show", "circle-static"]) == 143
     assert capsys.readouterr().err.rstrip().endswith("armsim: terminated")
+    # Python reports the dropped exception through sys.unraisablehook: a Terminated prints nothing (no
+    # "Exception ignored ... Traceback" before the one line); any other exception is still reported.
+    monkeypatch.setattr(sys, "unraisablehook", sys.__unraisablehook__)
+    interrupts.terminate_like_interrupt()
+
+    class RaisesWhenCollected:  # an exception in __del__ is one Python drops, through sys.unraisablehook
+        def __init__(self, error):
+            self.error = error
+
+        def __del__(self):
+            raise self.error
+
+    try:
+        for error in (Terminated("terminated (signal 15)"), ValueError("a real bug")):
+            RaisesWhenCollected(error)
+        err = capsys.readouterr().err
+        assert "ValueError: a real bug" in err and "Terminated" not in err
+    finally:
+        import signal
+
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 # ----------------------------------------------------------------------------------- first run and defaults

@@ -121,6 +121,13 @@ def test_the_constant_turn_predictor_follows_circles_and_lines_from_the_present_
         assert predicted.shape == (ahead.size, 2, 2)
         np.testing.assert_allclose(predicted[-1, 0], [end, 0.0], atol=1e-12)
         np.testing.assert_allclose(predicted[:, 1], np.repeat(pos[1:], ahead.size, axis=0))
+    # In 3D (an MJCF arm's obstacles): the same circle in a tilted plane, exact too.
+    u, w = np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0), np.array([0.0, 1.0, 0.0])
+    centre3 = np.array([0.4, -0.1, 0.6])
+    truth3 = centre3 + radius * (np.cos(angle)[:, None] * u + np.sin(angle)[:, None] * w)
+    vel3 = radius * omega * (-np.sin(phase) * u + np.cos(phase) * w)[None]
+    acc3 = -radius * omega ** 2 * (np.cos(phase) * u + np.sin(phase) * w)[None]
+    np.testing.assert_allclose(ConstantTurn().predict(0.0, truth3[:1], vel3, acc3, ahead)[:, 0], truth3, atol=1e-12)
     # To second order in the time ahead it is the quadratic extrapolation.
     pos, vel, acc, short = np.array([[0.1, 0.2]]), np.array([[0.1, 0.05]]), np.array([[-0.2, 0.3]]), np.array([1e-3])
     gap = np.abs(ConstantTurn().predict(0.0, pos, vel, acc, short) - Predictor().predict(0.0, pos, vel, acc, short))
