@@ -117,7 +117,7 @@ class HorizonSettings:
             slack rises above ``refuge_slack`` [m]; then the search runs again (the refuge one of its poses), until
             the tracking plan keeps ``d + refuge_margin`` from the course. Off by default: the check holds the
             plan's last pose still, and a tracking arm moves on, so it also fires where none is needed (on the
-            paper's circle-dynamic it takes the arm off the path by 1.5 m, for good); see docs/safety.md.
+            paper's circle-dynamic it takes the arm off the path by 1.5 to 1.6 m, for good); see docs/safety.md.
     """
 
     horizon: float = 2.0
