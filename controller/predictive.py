@@ -115,7 +115,8 @@ class HorizonSettings:
             does, and the plan drawn to it keeps the distances over the horizon no worse than the tracking plan,
             the plans follow it (as they follow ``route``) until ``refuge_hold`` [s] after it arrives, unless their
             slack rises above ``refuge_slack`` [m]; then the search runs again (the refuge one of its poses), until
-            the tracking plan keeps ``d + refuge_margin`` from the course. Off by default: the check holds the
+            the tracking plan keeps ``d + refuge_margin`` from the course. After a search that finds none, the next
+            ``refuge_pause`` [s] search none (0: every plan may search). Off by default: the check holds the
             plan's last pose still, and a tracking arm moves on, so it also fires where none is needed (on the
             paper's circle-dynamic it takes the arm off the path by 1.5 to 1.6 m, for good); see docs/safety.md.
     """
@@ -159,6 +160,7 @@ class HorizonSettings:
     refuge_hold: float = 1.0
     refuge_ends: int = 512
     refuge_vias: int = 64
+    refuge_pause: float = 0.0
 
     def __post_init__(self) -> None:
         check_numbers(self, "horizon setting", positive=("horizon", "blend_time", "softness", "refuge_horizon"),
@@ -167,7 +169,8 @@ class HorizonSettings:
                                     "acceleration_weight", "proximal_weight", "terminal_weight",
                                     "distance_scale", "follow_stiffness", "give_up", "give_up_window",
                                     "escape_slack", "escape_tracking_weight", "escape_hold", "buffer",
-                                    "buffer_weight", "route_weight", "refuge_slack", "refuge_margin", "refuge_hold"),
+                                    "buffer_weight", "route_weight", "refuge_slack", "refuge_margin", "refuge_hold",
+                                    "refuge_pause"),
                       counts=("intervals", "replan_steps", "first_iterations", "iterations", "escape_iterations",
                               "refuge_ends", "refuge_vias"))
         if self.route and (len(self.route_durations) != len(self.route) - 1
@@ -531,7 +534,7 @@ class HorizonPlanner:
         self.escapes = self.refuges = 0
         self._hold_until = -np.inf
         self.refuge_route: Route | None = None  # the refuge the plans follow (see HorizonSettings.refuge)
-        self._refuge_until = -np.inf
+        self._refuge_until = self._search_after = -np.inf
         self._rng = np.random.default_rng(0)  # the refuge search's draws: a run is repeatable
 
     def _guess(self, t: float) -> np.ndarray:
@@ -595,6 +598,8 @@ class HorizonPlanner:
         if held >= back:
             self.refuge_route = None  # the plan keeps clear of the course (by a margin, once in a refuge): back to it
             return plan
+        if fx.t < self._search_after:
+            return plan
         clearance = max(held + s.refuge_margin, 0.0)
         search = RouteSearch(ends=s.refuge_ends, keep=max(1, s.refuge_ends // 16), far=REFUGE_FAR, vias=s.refuge_vias)
         points, durations, least = search_route(self.kinematics, lim.lower, lim.upper, lim.velocity, lim.acceleration,
@@ -602,6 +607,7 @@ class HorizonPlanner:
                                                 clearance, self._rng, search, self._refuge_ends(fx))
         if least < clearance:
             self.refuge_route = None
+            self._search_after = fx.t + s.refuge_pause
             return plan
         route = Route(fx.t, points, durations)
         follow = self._follow(fx, route)

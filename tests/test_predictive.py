@@ -149,6 +149,8 @@ def test_bad_controller_requests_are_refused():
         HorizonSettings(refuge_horizon=0.0)
     with pytest.raises(InvalidParameterError, match="horizon setting refuge_ends"):
         HorizonSettings(refuge_ends=0)
+    with pytest.raises(InvalidParameterError, match="horizon setting refuge_pause"):
+        HorizonSettings(refuge_pause=-1.0)
 
 
 def test_objective_options_act_on_the_plan_or_are_refused():
