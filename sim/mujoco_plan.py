@@ -65,25 +65,34 @@ class MujocoLinearizer(Linearizer):
 
 
 @njit(cache=True)
+def _pose_and_obstacles(q, centres, orientation, qpos, qvel, qpos0, index, mocap_pos, mocap_quat,
+                        mocap):  # pragma: no cover - compiled
+    """The arm at rest at ``q`` (its other joints at ``qpos0``) and the obstacles' mocap bodies at ``centres`` (K, 3)
+    in ``orientation`` (K, 4), into MjData's arrays (``mj_kinematics`` to follow)."""
+    for i in range(qpos.size):
+        qpos[i] = qpos0[i]
+    for i in range(qvel.size):
+        qvel[i] = 0.0
+    for i in range(q.size):
+        qpos[index[0, i]] = q[i]
+    for o in range(mocap.size):
+        for a in range(3):
+            mocap_pos[mocap[o], a] = centres[o, a]
+        for a in range(4):
+            mocap_quat[mocap[o], a] = orientation[o, a]
+
+
+@njit(cache=True)
 def _least_distances(poses, centres, orientation, far, functions, model, data, qpos, qvel, qpos0, index, mocap_pos,
                      mocap_quat, mocap, links, obstacles, fromto, out):  # pragma: no cover - compiled
     """``out[c]``: the least ``mj_geomDistance`` (at most ``far``) of every pair ``(links[0, l], obstacles[o])``
     over the arm at rest at ``poses[c, t]`` (C, T, n) with the obstacles at ``centres[t]`` (T, K, 3)."""
-    C, T, n = poses.shape
+    C, T = poses.shape[:2]
     for c in range(C):
         best = far
         for t in range(T):
-            for i in range(qpos.size):
-                qpos[i] = qpos0[i]
-            for i in range(qvel.size):
-                qvel[i] = 0.0
-            for i in range(n):
-                qpos[index[0, i]] = poses[c, t, i]
-            for o in range(mocap.size):
-                for a in range(3):
-                    mocap_pos[mocap[o], a] = centres[t, o, a]
-                for a in range(4):
-                    mocap_quat[mocap[o], a] = orientation[o, a]
+            _pose_and_obstacles(poses[c, t], centres[t], orientation, qpos, qvel, qpos0, index, mocap_pos,
+                                mocap_quat, mocap)
             mjc.call(functions[mjc.KINEMATICS], model, data)
             for link in range(links.shape[1]):
                 for o in range(obstacles.size):
@@ -108,17 +117,8 @@ def _linearize(qbar, centres, orientation, within, functions, model, data, qpos,
     point = np.zeros(3)
     count = 0
     for k in range(N):
-        for i in range(qpos.size):
-            qpos[i] = qpos0[i]
-        for i in range(qvel.size):
-            qvel[i] = 0.0
-        for i in range(n):
-            qpos[index[0, i]] = qbar[k, i]
-        for o in range(mocap.size):
-            for a in range(3):
-                mocap_pos[mocap[o], a] = centres[k, o, a]
-            for a in range(4):
-                mocap_quat[mocap[o], a] = orientation[o, a]
+        _pose_and_obstacles(qbar[k], centres[k], orientation, qpos, qvel, qpos0, index, mocap_pos, mocap_quat,
+                            mocap)
         mjc.call(functions[mjc.KINEMATICS], model, data)
         mjc.call(functions[mjc.COM_POS], model, data)
         for a in range(3):

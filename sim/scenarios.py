@@ -404,7 +404,9 @@ class RunOptions:
             raise InvalidParameterError(f"option d1={self.d1!r} must be >= 0")
         if self.solver in TRACKING_ONLY_SOLVERS:
             object.__setattr__(self, "avoidance", False)
-        if self.d1 is not None and self.controller in ("predictive", "refuge"):
+        from armsim.controller.predictive import PREDICTIVE_CONTROLLERS
+
+        if self.d1 is not None and self.controller in PREDICTIVE_CONTROLLERS:
             raise InvalidParameterError("option d1 is the one-step QP's repetitive-motion gain; the predictive "
                                         "controller's plan draws the pose home with its own weight "
                                         "(HorizonSettings.posture_weight)")
