@@ -47,6 +47,9 @@ from armsim.controller.workspace import INFINITE_BOUND, StepWorkspace, build_ste
 REFUGE_STEP = 0.1
 REFUGE_SETTLE = 2.0
 REFUGE_FAR = 8
+#: What the refuge's check holds the plan against the course with, past the plan's end: its last pose held, or
+#: the path tracked on from it (:meth:`Linearizer.track`).
+REFUGE_CHECKS = ("held", "tracking")
 
 
 @dataclass(frozen=True)
@@ -116,9 +119,13 @@ class HorizonSettings:
             the plans follow it (as they follow ``route``) until ``refuge_hold`` [s] after it arrives, unless their
             slack rises above ``refuge_slack`` [m]; then the search runs again (the refuge one of its poses), until
             the tracking plan keeps ``d + refuge_margin`` from the course. After a search that finds none, the next
-            ``refuge_pause`` [s] search none (0: every plan may search). Off by default: the check holds the
-            plan's last pose still, and a tracking arm moves on, so it also fires where none is needed (on the
-            paper's circle-dynamic it takes the arm off the path by 1.5 to 1.6 m, for good); see docs/safety.md.
+            ``refuge_pause`` [s] search none (0: every plan may search). Off by default (on in ``--controller
+            refuge``).
+        refuge_check: what the refuge's check continues the plan with past its end (:data:`REFUGE_CHECKS`):
+            ``tracking`` (the default), the path tracked on from its last pose (:meth:`Linearizer.track`: the tip
+            on the path, the redundancy keeping the nearest link ``d + buffer`` away); ``held``, its last pose held
+            still. A tracking arm moves on, so ``held`` also fires where none is needed (on the paper's
+            circle-dynamic it takes the arm off the path by 1.5 to 1.6 m, for good); see docs/safety.md.
     """
 
     horizon: float = 2.0
@@ -161,6 +168,7 @@ class HorizonSettings:
     refuge_ends: int = 512
     refuge_vias: int = 64
     refuge_pause: float = 0.0
+    refuge_check: str = "tracking"
 
     def __post_init__(self) -> None:
         check_numbers(self, "horizon setting", positive=("horizon", "blend_time", "softness", "refuge_horizon"),
@@ -173,6 +181,9 @@ class HorizonSettings:
                                     "refuge_pause"),
                       counts=("intervals", "replan_steps", "first_iterations", "iterations", "escape_iterations",
                               "refuge_ends", "refuge_vias"))
+        if self.refuge_check not in REFUGE_CHECKS:
+            raise InvalidParameterError(f"horizon setting refuge_check: one of {', '.join(REFUGE_CHECKS)}, got "
+                                        f"{self.refuge_check!r}")
         if self.route and (len(self.route_durations) != len(self.route) - 1
                            or not all(isinstance(t, (int, float)) and math.isfinite(t) and t > 0
                                       for t in self.route_durations)
@@ -377,6 +388,95 @@ def _least_distances(poses, lengths, centres, far, out):  # pragma: no cover - c
         out[c] = best
 
 
+@njit(cache=True)
+def _tracking_step(q, error, jac, distance, gradient, want, lower, upper, most):  # pragma: no cover - compiled
+    """The next pose of a tracking arm at ``q`` (n,): the tip's ``error`` (m,) [m] taken out through the damped
+    least-squares inverse of its Jacobian ``jac`` (m, n); then, if the nearest of the rows ``distance`` (R,) [m]
+    (gradients ``gradient`` (R, n)) is short of ``want``, its shortfall made up in the Jacobian's null space.
+    The step is scaled to change no angle by more than ``most`` (n,), and the angles clipped to their limits."""
+    m, n = jac.shape
+    gram = jac @ jac.T + 1e-6 * np.eye(m)
+    chol = _cholesky(gram)
+    step = jac.T @ _cholesky_solve(chol, error)
+    if distance.shape[0]:
+        r = int(np.argmin(distance))
+        short = want - distance[r]
+        if short > 0.0:
+            g = gradient[r]
+            free = g - jac.T @ _cholesky_solve(chol, jac @ g)  # g's part in the null space
+            size = free @ free
+            if size > 1e-12:
+                step = step + free * (short / size)
+    scale = 1.0
+    for j in range(n):
+        if abs(step[j]) * scale > most[j]:
+            scale = most[j] / abs(step[j])
+    out = np.empty(n)
+    for j in range(n):
+        out[j] = min(max(q[j] + scale * step[j], lower[j]), upper[j])
+    return out
+
+
+@njit(cache=True)
+def _cholesky(a):  # pragma: no cover - compiled
+    """The lower Cholesky factor of the small symmetric positive definite ``a`` (no LAPACK needed)."""
+    m = a.shape[0]
+    low = np.zeros((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            total = a[i, j]
+            for k in range(j):
+                total -= low[i, k] * low[j, k]
+            low[i, j] = math.sqrt(max(total, 1e-300)) if i == j else total / low[j, j]
+    return low
+
+
+@njit(cache=True)
+def _cholesky_solve(low, b):  # pragma: no cover - compiled
+    """``x`` with ``low low^T x = b``."""
+    m = low.shape[0]
+    y = np.empty(m)
+    for i in range(m):
+        total = b[i]
+        for k in range(i):
+            total -= low[i, k] * y[k]
+        y[i] = total / low[i, i]
+    x = np.empty(m)
+    for i in range(m - 1, -1, -1):
+        total = y[i]
+        for k in range(i + 1, m):
+            total -= low[k, i] * x[k]
+        x[i] = total / low[i, i]
+    return x
+
+
+@njit(cache=True)
+def _track(q, targets, lengths, centres, want, lower, upper, most, out):  # pragma: no cover - compiled
+    """:meth:`Linearizer.track` for the planar chain: ``out`` (T, n)."""
+    n = q.shape[0]
+    K = centres.shape[1]
+    zero = np.zeros(n)
+    jac_ee = np.empty((2, n))
+    jac = np.empty((2, n))
+    distance = np.empty(n * K)
+    gradient = np.empty((n * K, n))
+    error = np.empty(2)
+    for k in range(targets.shape[0]):
+        _, _, points, _, _ = _forward(q, zero, lengths)
+        point_jacobian_into(points, n - 1, 1.0, jac_ee)
+        error[0], error[1] = targets[k, 0] - points[n, 0], targets[k, 1] - points[n, 1]
+        lam, _, dist, normal = _nearest_points(points, centres[k])
+        for link in range(n):
+            for o in range(K):
+                row = link * K + o
+                distance[row] = dist[link, o]
+                point_jacobian_into(points, link, lam[link, o], jac)
+                for j in range(n):
+                    gradient[row, j] = normal[link, o, 0] * jac[0, j] + normal[link, o, 1] * jac[1, j]
+        q = _tracking_step(q, error, jac_ee, distance, gradient, want, lower, upper, most)
+        out[k] = q
+
+
 @dataclass
 class Linearization:
     """The plan's kinematics about the knots' joint angles ``qbar`` (N, n), from :meth:`Linearizer.linearize`.
@@ -422,6 +522,20 @@ class Linearizer:
             np.minimum.at(out, first + lin.knot // T, lin.distance)
         return out
 
+    def track(self, q: np.ndarray, targets: np.ndarray, centres: np.ndarray, want: float, lower: np.ndarray,
+              upper: np.ndarray, most: np.ndarray) -> np.ndarray:
+        """(T, n) the poses a tracking arm moves through from ``q`` (n,), one step (:func:`_tracking_step`) per
+        target: the tip to ``targets`` (T, m), the redundancy pushing the nearest link towards ``want`` [m] from
+        the obstacles ``centres`` (T, K, dim); each step changes each angle by at most ``most`` (n,) [rad] and
+        keeps it in ``[lower, upper]``. This one linearises each pose with :meth:`linearize`."""
+        out = np.empty((targets.shape[0], q.shape[0]))
+        for k in range(targets.shape[0]):
+            lin = self.linearize(q[None], np.ascontiguousarray(centres[k:k + 1]), want)
+            q = _tracking_step(q, targets[k] - lin.tip[0], lin.tip_jacobian[0], lin.distance, lin.gradient, want,
+                               lower, upper, most)
+            out[k] = q
+        return out
+
 
 #: Poses checked in one call of :meth:`Linearizer.linearize` by :meth:`Linearizer.least_distances` (bounds the
 #: arrays' memory).
@@ -448,6 +562,12 @@ class PlanarLinearizer(Linearizer):
         out = np.empty(poses.shape[0])
         _least_distances(np.ascontiguousarray(poses, dtype=float), self.chain.link_lengths,
                          np.ascontiguousarray(centres, dtype=float), float(far), out)
+        return out
+
+    def track(self, q, targets, centres, want, lower, upper, most):
+        out = np.empty((targets.shape[0], self.n))
+        _track(np.asarray(q, dtype=float), np.ascontiguousarray(targets, dtype=float), self.chain.link_lengths,
+               np.ascontiguousarray(centres, dtype=float), float(want), lower, upper, most, out)
         return out
 
 
@@ -591,9 +711,14 @@ class HorizonPlanner:
         s, lim = self.settings, self.limits
         ahead = np.arange(0.0, s.refuge_horizon + 1e-9, REFUGE_STEP)
         centres = np.asarray(course(ahead), dtype=float)  # (T, K, dim)
-        inside = np.minimum(ahead, self.settings.horizon)
-        stay = np.array([plan.state(fx.t + a)[0] for a in inside])[None]  # the plan, then its last pose held
-        held = float(self.kinematics.least_distances(stay, centres)[0])
+        inside = np.minimum(ahead, s.horizon)
+        stay = np.array([plan.state(fx.t + a)[0] for a in inside])  # the plan, then its last pose held
+        beyond = ahead > s.horizon
+        if s.refuge_check == "tracking" and beyond.any():  # the plan, then the path tracked on from its end
+            stay[beyond] = self.kinematics.track(stay[-1], self.path.trajectory(fx.t + ahead[beyond])[0],
+                                                 centres[beyond], self.params.safety_distance + s.buffer,
+                                                 lim.lower, lim.upper, lim.velocity * REFUGE_STEP)
+        held = float(self.kinematics.least_distances(stay[None], centres)[0])
         back = self.params.safety_distance + (s.refuge_margin if self.refuge_route is not None else 0.0)
         if held >= back:
             self.refuge_route = None  # the plan keeps clear of the course (by a margin, once in a refuge): back to it

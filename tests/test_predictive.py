@@ -285,3 +285,45 @@ def test_the_refuge_search_finds_a_route_that_keeps_clear_of_the_course_it_is_gi
     checked = kinematics.least_distances(poses[None], fine_centres)[0]
     assert checked <= least + 1e-12
     assert checked > 0.15 - 0.02
+
+
+def test_the_tracking_continuation_keeps_the_tip_on_the_path_and_uses_the_redundancy_to_keep_clear():
+    """Linearizer.track on the paper's arm: the tip follows a circle to within a millimetre with no obstacle; with
+    a sphere drifting into the first links, the continuation keeps the nearest link farther than the same
+    continuation with no obstacle does, while the tip still follows; the compiled planar kernel and the generic
+    loop over linearize (what MJCF arms run) give the same poses; every pose keeps the limits and the pace."""
+    from armsim.controller.predictive import Linearizer, PlanarLinearizer
+
+    chain = PlanarChain([0.4, 0.3, 0.3, 0.2])
+    kinematics = PlanarLinearizer(chain)
+    q0 = np.array([1.2, -0.9, -0.6, 0.1])
+    points = _chain_points(chain, q0)
+    tip0 = points[-1]
+    times = np.arange(1, 61) * 0.1
+    centre = tip0 - np.array([0.1, 0.0])
+    targets = centre + 0.1 * np.stack([np.cos(0.5 * times), np.sin(0.5 * times)], axis=1)
+    lower, upper, most = np.full(4, -1.95), np.full(4, 1.95), np.full(4, 0.2)
+    far = np.full((times.size, 1, 2), 10.0)
+    free = kinematics.track(q0, targets, far, 0.25, lower, upper, most)
+    free_tips = np.array([_chain_points(chain, q)[-1] for q in free])
+    assert np.linalg.norm(free_tips[5:] - targets[5:], axis=1).max() < 1e-3
+    start = points[1] + np.array([-0.3, 0.05])  # left of link 1's far end, drifting into it at 5 cm/s
+    course = (start[None] + times[:, None] * np.array([0.05, 0.0])[None])[:, None, :]
+    kept = kinematics.track(q0, targets, course, 0.25, lower, upper, most)
+    kept_tips = np.array([_chain_points(chain, q)[-1] for q in kept])
+    assert np.linalg.norm(kept_tips[5:] - targets[5:], axis=1).max() < 2e-3
+    clear = kinematics.least_distances(kept[None], course)[0]
+    assert clear > kinematics.least_distances(free[None], course)[0] + 0.02
+    assert clear > 0.2
+    np.testing.assert_allclose(Linearizer.track(kinematics, q0, targets, course, 0.25, lower, upper, most), kept,
+                               atol=1e-12)
+    for poses in (free, kept):
+        assert np.all(poses >= lower) and np.all(poses <= upper)
+        assert np.abs(np.diff(np.vstack([q0, poses]), axis=0)).max() <= 0.2 + 1e-12
+
+
+def _chain_points(chain, q):
+    """(n + 1, 2) the planar chain's joint points at ``q``, the tip last."""
+    angles = np.cumsum(q)
+    steps = np.asarray(chain.link_lengths)[:, None] * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    return np.vstack([np.zeros(2), np.cumsum(steps, axis=0)])
