@@ -12,7 +12,7 @@ from armsim.controller.controller import Controller, ControlOutput, build_qp
 from armsim.controller.errors import ArmSimError, InvalidParameterError, SolverError, SolverNotFoundError
 from armsim.controller.geometry import NearestPoints, nearest_points
 from armsim.controller.kinematics import ChainState, PlanarChain
-from armsim.controller.params import CONTROLLERS, DEFAULT_CONTROLLER, PAPER_LINK_LENGTHS, Params
+from armsim.controller.params import CONTROLLERS, DEFAULT_ARM_CONTROLLER, DEFAULT_CONTROLLER, PAPER_LINK_LENGTHS, Params
 from armsim.controller.problem import QP, ObstacleState, PathSample
 from armsim.controller.solvers import (
     SOLVER_KINDS,
@@ -28,7 +28,8 @@ from armsim.controller.solvers import (
 from armsim.controller.workspace import StepWorkspace
 
 __all__ = [
-    "CONTROLLERS", "DEFAULT_CONTROLLER", "PAPER_LINK_LENGTHS", "QP", "SOLVER_KINDS", "ArmSimError", "ChainState",
+    "CONTROLLERS", "DEFAULT_ARM_CONTROLLER", "DEFAULT_CONTROLLER", "PAPER_LINK_LENGTHS", "QP", "SOLVER_KINDS",
+    "ArmSimError", "ChainState",
     "ControlOutput", "Controller", "DAQPSolver", "InvalidParameterError", "NearestPoints", "NeuralDynamicsSolver",
     "ObstacleState", "Params", "PathSample", "PlanarChain", "PseudoInverseSolver", "QPSolver", "Solver",
     "SolverError", "SolverNotFoundError", "SolverResult", "StepWorkspace", "build_qp", "installed_qp_solvers",

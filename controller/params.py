@@ -24,7 +24,14 @@ CONTROLLERS: dict[str, dict] = {"paper": {"joint_limits": "paper", "obstacle_row
                                 "reactive": {"joint_limits": "viable", "obstacle_rows": "brakeable"},
                                 "predictive": {"joint_limits": "viable", "obstacle_rows": "brakeable"},
                                 "refuge": {"joint_limits": "viable", "obstacle_rows": "brakeable"}}
-DEFAULT_CONTROLLER = "reactive"
+#: The default controller of the paper's arm: ``refuge``, the one that keeps the safety goals of docs/safety.md
+#: (one slow obstacle: no collision in 1000 episodes with either solver; the fewest collisions in avoidable
+#: episodes of the default sweep). MJCF arms (the generic path) default to ``reactive``
+#: (:data:`DEFAULT_ARM_CONTROLLER`): on the seven-joint arm's sweeps the plans collided no less (every collision
+#: proven unavoidable) and tracked far worse (median tip error 215 mm predictive, 916 mm refuge, against 82 mm),
+#: at a third and a tenth of the speed (docs/any_arm.md).
+DEFAULT_CONTROLLER = "refuge"
+DEFAULT_ARM_CONTROLLER = "reactive"
 
 #: The network's settings for MJCF arms (the generic path), on top of :class:`Params`: tracking multipliers at the
 #: obstacle multipliers' rate with a box of 75, and obstacle multipliers that take a row's residual 16 times over.

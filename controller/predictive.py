@@ -110,16 +110,18 @@ class HorizonSettings:
             an escape; the distance rows stay. Empty: none. The certifier's route witness sets it
             (:mod:`~sim.stress.routes`): a controller does not know the obstacles' future to find one.
         refuge: a global way out, where the plan and its escapes are local. At every plan while an obstacle moves,
-            the plan (then its last pose held) is checked against the obstacles' course predicted
-            ``refuge_horizon`` [s] ahead from their present state (:func:`refuge_course`). If it comes within
-            ``d``, joint space is searched (:func:`~controller.routes.search_route`: ``refuge_ends`` random poses to
-            wait at, besides where braking now would stop and the refuge followed, ``refuge_vias`` to pass through)
-            for a route from the pose now that keeps ``refuge_margin`` [m] more than the plan held does. If one
-            does, and the plan drawn to it keeps the distances over the horizon no worse than the tracking plan,
+            the plan (then the path tracked on from its last pose: ``refuge_check``) is checked against the
+            obstacles' course predicted ``refuge_horizon`` [s] ahead from their present state
+            (:func:`refuge_course`). If it comes within ``d``, joint space is searched
+            (:func:`~controller.routes.search_route`: ``refuge_ends`` random poses to wait at, besides where braking
+            now would stop and the refuge followed, ``refuge_vias`` to pass through) for a route from the pose now
+            that keeps ``refuge_margin`` [m] more than the plan continued does. If one does, and the plan drawn to it
+            keeps the distances over the horizon no worse than the tracking plan,
             the plans follow it (as they follow ``route``) until ``refuge_hold`` [s] after it arrives, unless their
             slack rises above ``refuge_slack`` [m]; then the search runs again (the refuge one of its poses), until
             the tracking plan keeps ``d + refuge_margin`` from the course. After a search that finds none, the next
-            ``refuge_pause`` [s] search none (0: every plan may search). Off by default (on in ``--controller
+            ``refuge_pause`` [s] search none (0: every plan may search; 0.2 s keeps the slowest five-obstacle
+            episodes above 5x real time, docs/safety.md). Off by default (on in ``--controller
             refuge``).
         refuge_check: what the refuge's check continues the plan with past its end (:data:`REFUGE_CHECKS`):
             ``tracking`` (the default), the path tracked on from its last pose (:meth:`Linearizer.track`: the tip
@@ -167,7 +169,7 @@ class HorizonSettings:
     refuge_hold: float = 1.0
     refuge_ends: int = 512
     refuge_vias: int = 64
-    refuge_pause: float = 0.0
+    refuge_pause: float = 0.2
     refuge_check: str = "tracking"
 
     def __post_init__(self) -> None:

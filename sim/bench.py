@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from armsim.controller import PlanarChain, installed_qp_solvers, make_solver
-from armsim.controller.params import DEFAULT_CONTROLLER
+from armsim.controller.params import DEFAULT_ARM_CONTROLLER, DEFAULT_CONTROLLER
 from armsim.controller.predictive import make_controller
 from armsim.sim.run import controller_params, run_scenario
 from armsim.sim.scenarios import RunOptions, get_scenario, obstacle_states
@@ -81,7 +81,7 @@ def five_obstacle_factors(kind: str, backend: str, controller: str = DEFAULT_CON
 
 
 def arm_factor(kind: str, backend: str, duration: float = 3.0, model=None, ee: str | None = None,
-               mode: str = "physics", controller: str = "reactive") -> float:
+               mode: str = "physics", controller: str = DEFAULT_ARM_CONTROLLER) -> float:
     """Real-time factor of an arm on the generic path (default the seven-joint arm of models/seven_dof_arm): the
     portable ``mixed-obstacles`` scenario (the tilted tip circle, a static sphere, a crossing box, a spinning
     capsule; MuJoCo's Jacobians and geom-pair distances), timed over its first ``duration`` [s] after a short
@@ -139,7 +139,7 @@ def stress_throughput(episodes: int = 40, duration: float = 15.0, workers: int |
 
 
 def arm_bench(model=None, ee: str | None = None, modes: tuple[str, ...] = ("physics",), duration: float = 3.0,
-              controller: str = "reactive") -> list[dict]:
+              controller: str = DEFAULT_ARM_CONTROLLER) -> list[dict]:
     """Print and return the generic path's real-time factors on an arm (default the seven-joint arm)."""
     which = "seven-joint arm (models/seven_dof_arm)" if model is None else f"{model} ({ee})"
     rows = []

@@ -9,7 +9,7 @@ import warnings
 from pathlib import Path
 
 from armsim.controller.errors import ArmSimError
-from armsim.controller.params import CONTROLLERS, DEFAULT_CONTROLLER
+from armsim.controller.params import CONTROLLERS, DEFAULT_ARM_CONTROLLER, DEFAULT_CONTROLLER
 from armsim.controller.solvers import DEFAULT_QP_SOLVER, SOLVER_KINDS, TRACKING_ONLY_SOLVERS
 
 
@@ -33,7 +33,8 @@ def _add_solver_options(parser, from_scenario: bool = False) -> None:
                              f"limits that hold, rows that brake early; predictive: the reactive QP following a 2 s "
                              f"plan against predicted obstacles; refuge: predictive, and a global search for a clear "
                              f"pose when the obstacles' course 8 s ahead closes on the plan (default "
-                             f"{default}{DEFAULT_CONTROLLER})")
+                             f"{default}{DEFAULT_CONTROLLER} on the paper's arm, {DEFAULT_ARM_CONTROLLER} on an MJCF "
+                             f"arm)")
     parser.add_argument("--solver", choices=SOLVER_KINDS, default=None if from_scenario else "rnn",
                         help=f"rnn: neural dynamics (default {default}rnn); rnn-paper: the paper's own network; qp: "
                              "exact QP via qpsolvers; pinv: pseudo-inverse (tracking only: no obstacle rows, no joint "
@@ -193,8 +194,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--modes", nargs="+", default=["kinematic", "physics"], choices=["kinematic", "physics"])
     bench.add_argument("--no-video", action="store_true", help="skip the rendering figure")
     bench.add_argument("--stress-episodes", type=int, default=40, help="episodes of the stress figure (0: skip)")
-    bench.add_argument("--controller", choices=tuple(CONTROLLERS), default=DEFAULT_CONTROLLER,
-                       help=f"the controller whose figures are printed (default {DEFAULT_CONTROLLER})")
+    bench.add_argument("--controller", choices=tuple(CONTROLLERS),
+                       help=f"the controller whose figures are printed (default {DEFAULT_CONTROLLER}; with --model "
+                            f"{DEFAULT_ARM_CONTROLLER})")
     bench.add_argument("--model", help="with --ee: the real-time factors of this arm on the generic path only "
                        "(the mixed-obstacles scenario, its first 3 s, or --duration if shorter)")
     bench.add_argument("--ee", help="the end effector (site or body) of --model's arm")
@@ -298,9 +300,11 @@ def _resolve_arm(args) -> None:
     _check_solver_options(args)
 
 
-def _fill_defaults(args) -> None:
-    """The defaults of the options a scenario file would give, for the portable layout on a user's arm."""
-    for name, value in (("mode", "physics"), ("solver", "rnn"), ("controller", DEFAULT_CONTROLLER),
+def _fill_defaults(args, arm: bool = True) -> None:
+    """The defaults of the options a scenario file would give: for the portable layout on a user's arm, or
+    (``arm`` false) for a sweep of the paper's arm."""
+    for name, value in (("mode", "physics"), ("solver", "rnn"),
+                        ("controller", DEFAULT_ARM_CONTROLLER if arm else DEFAULT_CONTROLLER),
                         ("objective", "bicriteria")):
         if getattr(args, name, None) is None:
             setattr(args, name, value)
@@ -518,11 +522,12 @@ def cmd_bench(args) -> int:
             raise ArmSimError("bench on an arm needs both --model ARM.xml and --ee NAME")
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            arm_bench(args.model, args.ee, tuple(args.modes), min(args.duration, 3.0), args.controller)
+            arm_bench(args.model, args.ee, tuple(args.modes), min(args.duration, 3.0),
+                      args.controller or DEFAULT_ARM_CONTROLLER)
         return 0
 
     run_bench(duration=args.duration, modes=tuple(args.modes), video=not args.no_video,
-              stress_episodes=args.stress_episodes, controller=args.controller)
+              stress_episodes=args.stress_episodes, controller=args.controller or DEFAULT_CONTROLLER)
     return 0
 
 
@@ -567,7 +572,7 @@ def cmd_stress_arm(args, base: str = "") -> int:
                             solver=args.solver, qp_solver=args.qp_solver, duration=args.duration, force=args.force,
                             progress=not args.quiet, scenario=base, baseline=args.baseline, videos=args.videos,
                             resume=args.resume, backend=args.backend, address=args.address,
-                            controller=args.controller or DEFAULT_CONTROLLER, certify=args.certify,
+                            controller=args.controller or DEFAULT_ARM_CONTROLLER, certify=args.certify,
                             motions=tuple(args.motions or ARM_MOTIONS))
     except StressInterruptedError as exc:
         from armsim.sim.interrupts import exit_status
@@ -600,7 +605,7 @@ def _stress_base(args) -> str:
     file's), its arm, solver, controller, mode and duration into ``args``; ``""`` without one."""
     if not args.scenario:
         args.duration = args.duration or 15.0
-        _fill_defaults(args)
+        _fill_defaults(args, arm=bool(args.ee))
         return ""
     from armsim.sim.scenario_format import dump_toml
 

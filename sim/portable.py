@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 
 from armsim.controller.errors import InvalidParameterError
+from armsim.controller.params import DEFAULT_ARM_CONTROLLER
 from armsim.sim.generic_run import quaternion
 
 PORTABLE = {
@@ -321,7 +322,7 @@ class ArmRun:
 
 def simulate(name: str, model_path, ee: str, solver: str = "rnn", qp_solver: str | None = None,
              mode: str = "physics", avoidance: bool = True, duration: float | None = None,
-             controller: str = "reactive", objective: str = "bicriteria", d1: float | None = None,
+             controller: str = DEFAULT_ARM_CONTROLLER, objective: str = "bicriteria", d1: float | None = None,
              solver_object=None) -> ArmRun:
     """Lay ``name`` out on the arm of ``model_path`` ending at ``ee`` and run it (nothing is written).
     ``solver_object``: a :class:`~controller.solvers.Solver` to run in place of the one ``solver`` names (a
@@ -419,7 +420,8 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
 def run_portable(name: str, model_path, ee: str, out, solver: str = "rnn", qp_solver: str | None = None,
                  mode: str = "physics", avoidance: bool = True, duration: float | None = None,
                  force: bool = False, progress: bool = False, video=None, fps: float = 30.0,
-                 size: tuple[int, int] = (640, 480), controller: str = "reactive", objective: str = "bicriteria",
+                 size: tuple[int, int] = (640, 480), controller: str = DEFAULT_ARM_CONTROLLER,
+                 objective: str = "bicriteria",
                  d1: float | None = None, figure: bool = True) -> dict:
     """``armsim run NAME --model ARM.xml --ee EE``: lay ``name`` out on the arm, run it, write ``log.npz``,
     ``summary.json`` and ``figure.png`` (:func:`~sim.figures.arm_run_figure`) to ``out`` (and with ``video`` an

@@ -300,6 +300,11 @@ def load(source, overrides: dict | None = None, solid: bool | None = None) -> Sc
     raw = parse(path)
     if overrides:
         raw = _merge(raw, overrides)
+    arm, controller = raw.get("arm"), raw.get("controller", {})
+    if isinstance(arm, dict) and arm.get("model", "paper") != "paper" and isinstance(controller, dict):
+        from armsim.controller.params import DEFAULT_ARM_CONTROLLER  # an MJCF arm's default controller
+
+        raw = {**raw, "controller": {"name": DEFAULT_ARM_CONTROLLER, **controller}}
     if solid is not None and isinstance(raw.get("obstacles"), list):
         raw["obstacles"] = [{**o, "solid": solid} if isinstance(o, dict) else o for o in raw["obstacles"]]
     problems: list[str] = []

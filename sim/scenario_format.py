@@ -408,14 +408,14 @@ CAMERA = Table({
 
 
 def _controller_table() -> Table:
-    from armsim.controller.params import CONTROLLERS, DEFAULT_CONTROLLER
+    from armsim.controller.params import CONTROLLERS, DEFAULT_ARM_CONTROLLER, DEFAULT_CONTROLLER
     from armsim.controller.solvers import DEFAULT_QP_SOLVER, SOLVER_KINDS
 
     return Table({
         "name": (String("paper: the paper's fold and barrier; reactive: joint limits that hold, rows that brake "
-                        "early; predictive: a plan over a horizon (the paper's arm only); refuge: predictive, and a "
-                        "global search for a clear pose when the obstacles' course closes on the plan",
-                        tuple(CONTROLLERS)),
+                        "early; predictive: a plan over a horizon; refuge: predictive, and a "
+                        "global search for a clear pose when the obstacles' course closes on the plan (the default "
+                        f"on the paper's arm; an MJCF arm's is {DEFAULT_ARM_CONTROLLER})", tuple(CONTROLLERS)),
                  DEFAULT_CONTROLLER),
         "solver": (String("rnn: neural dynamics; rnn-paper: the paper's own network; qp: exact QP; pinv: "
                           "pseudo-inverse (tracking only)", tuple(SOLVER_KINDS)), "rnn"),

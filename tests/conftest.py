@@ -29,10 +29,11 @@ def rng() -> np.random.Generator:
 
 @functools.cache
 def cached_run(scenario: str, **options):
-    """Run a scenario once per test session (runs are deterministic)."""
+    """Run a scenario once per test session (runs are deterministic). The paper's method, the one-step QP
+    (``reactive``), unless ``controller`` is given: these runs check its figures on the paper's scenarios."""
     from armsim.sim.run import run_scenario
     from armsim.sim.scenarios import RunOptions, get_scenario
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return run_scenario(get_scenario(scenario), RunOptions(**options))
+        return run_scenario(get_scenario(scenario), RunOptions(**{"controller": "reactive", **options}))

@@ -133,7 +133,7 @@ def test_three_ring_man_stays_inside_its_limits_in_physics(solver):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         summary = run_scenario(get_scenario("three-ring"), RunOptions(objective="man", d1=15.0, duration=40.0,
-                                                                      solver=solver)).summary
+                                                                      solver=solver, controller="reactive")).summary
     assert summary["max_abs_q"] <= params.q_limit - params.vartheta + summary["max_joint_tracking_error"] + 1e-9
     assert summary["max_tracking_error_after_1s"] < 5e-3  # and it still tracks the path
 

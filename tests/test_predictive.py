@@ -20,15 +20,18 @@ from armsim.sim.stress.certify import contact_distance
 from armsim.sim.stress.episodes import StressConfig, make_episode
 
 
-def _run(scenario, solver="qp", **options):
+def _run(scenario, solver="qp", controller="predictive", **options):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return run_scenario(scenario, RunOptions(controller="predictive", solver=solver, **options))
+        return run_scenario(scenario, RunOptions(controller=controller, solver=solver, **options))
 
 
+@pytest.mark.parametrize("controller", ["predictive", "refuge"])
 @pytest.mark.parametrize("solver", ["rnn", "qp"])
-def test_predictive_keeps_distance_and_limits_in_physics_on_the_papers_moving_obstacle(solver):
-    result = _run(get_scenario("circle-dynamic"), solver)
+def test_predictive_keeps_distance_and_limits_in_physics_on_the_papers_moving_obstacle(solver, controller):
+    """The refuge controller (the default) too: its check tracks the path on past the plan's end, so it does not
+    leave the path for a refuge where the tracking arm keeps clear (its last pose held, it left it by 1.5 m)."""
+    result = _run(get_scenario("circle-dynamic"), solver, controller)
     s = result.summary
     assert s["contact_steps"] == 0
     assert s["min_distance"] >= 0.1 - 5e-4, s["min_distance"]
@@ -40,6 +43,8 @@ def test_predictive_keeps_distance_and_limits_in_physics_on_the_papers_moving_ob
     assert s["max_tracking_error"] < 0.06
     d = s["controller_diagnostics"]
     assert d["plans"] == 376 and d["plans_failed"] == 0  # one plan every 40 steps, every one solved
+    if controller == "refuge":
+        assert d["plan_refuges"] == 0
 
 
 def test_predictive_tracks_exactly_where_no_moving_obstacle_asks_otherwise():

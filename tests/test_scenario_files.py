@@ -395,3 +395,33 @@ def test_an_mjcf_arms_start_pose_is_checked_against_its_joints(tmp_path, capsys)
     assert len(lines) == 1 and "arm.q0: 3 values; the arm has 7 joints (joint1," in lines[0], lines
     lines = _refused(tmp_path, capsys, text.replace("q0 = [0.0, 0.0, 0.0]", "q0 = [0, 0, 0, -1.5, 0, 9, 0]"))
     assert len(lines) == 1 and "arm.q0: outside the range of joint(s) joint6" in lines[0], lines
+
+
+def test_the_default_controller_is_refuge_on_the_papers_arm_and_reactive_on_an_mjcf_arm(tmp_path):
+    """A file that names no controller gets the default of its arm: ``refuge`` on the paper's arm (three-ring names
+    none; circle-dynamic names it), ``reactive`` on an MJCF arm (the seven-joint mixed-obstacles file without its
+    name); the command line's sweeps and runs default the same way."""
+    import argparse
+
+    from armsim.controller.params import DEFAULT_ARM_CONTROLLER, DEFAULT_CONTROLLER
+    from armsim.sim.cli import _fill_defaults, _stress_base
+
+    assert (DEFAULT_CONTROLLER, DEFAULT_ARM_CONTROLLER) == ("refuge", "reactive")
+    assert "controller" not in parse(builtin_path("three-ring"))
+    assert load("three-ring").content["controller"]["name"] == "refuge"
+    assert load("circle-dynamic").content["controller"]["name"] == "refuge"
+    text = builtin_path("mixed-obstacles").read_text()
+    model = (builtin_path("mixed-obstacles").parent / "../../models/seven_dof_arm/scene.xml").resolve()
+    text = text.replace('name = "reactive"\n', "").replace('"../../models/seven_dof_arm/scene.xml"', f'"{model}"')
+    assert "name = " not in text.split("[controller]", 1)[1].split("[", 1)[0]
+    (tmp_path / "mine.toml").write_text(text)
+    assert load(str(tmp_path / "mine.toml")).content["controller"]["name"] == "reactive"
+    assert load(str(tmp_path / "mine.toml"), {"controller": {"name": "refuge"}}).content["controller"]["name"] == \
+        "refuge"
+    for ee, expected in ((None, "refuge"), ("ee", "reactive")):
+        args = argparse.Namespace(scenario=None, duration=None, mode=None, solver=None, controller=None,
+                                  objective=None, model="arm.xml" if ee else None, ee=ee)
+        assert _stress_base(args) == "" and args.controller == expected
+    args = argparse.Namespace(mode=None, solver=None, controller=None, objective=None)
+    _fill_defaults(args)
+    assert args.controller == "reactive"  # the portable layout runs on an MJCF arm

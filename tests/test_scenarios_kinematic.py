@@ -90,7 +90,8 @@ def _shadow_run(objective, eps, substeps, duration=3.0):
     armsim.sim.run.make_solver = lambda *args, **kwargs: shadow
     try:
         armsim.sim.run.run_scenario(get_scenario("circle-static"),
-                             RunOptions(mode="kinematic", avoidance=False, objective=objective, duration=duration))
+                             RunOptions(mode="kinematic", avoidance=False, objective=objective, duration=duration,
+                                        controller="reactive"))  # the one-step QP, the one both solve
     finally:
         armsim.sim.run.make_solver = original
     return np.array(shadow.difference)

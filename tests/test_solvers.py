@@ -216,7 +216,8 @@ def test_native_daqp_call_matches_the_wrapper_along_a_run(chain, params):
     from armsim.sim.scenarios import RunOptions, get_scenario, obstacle_states
 
     scenario = get_scenario("circle-dynamic")
-    log = run_scenario(scenario, RunOptions(mode="kinematic", solver="qp", qp_solver="daqp", duration=0.5)).log
+    log = run_scenario(scenario, RunOptions(mode="kinematic", solver="qp", qp_solver="daqp", duration=0.5,
+                                                controller="reactive")).log
     native, wrapper = DAQPSolver(), DAQPSolver()
     controller = Controller(chain, params, native, scenario.q0)
     ws = controller.workspace(1)

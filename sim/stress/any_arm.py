@@ -25,6 +25,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from armsim.controller.params import DEFAULT_ARM_CONTROLLER
 from armsim.controller.predictive import Predictor
 from armsim.sim.generic_run import quaternion, spun
 from armsim.sim.portable import facing_base, tip_circle
@@ -57,8 +58,9 @@ class ArmEpisodeTask:
     scenario: str = ""
     #: with the obstacle rows (False: the ``--baseline`` run of the same episode, tracking alone).
     avoidance: bool = True
-    #: ``--controller``: ``paper``, ``reactive`` or ``predictive`` (:data:`~controller.params.CONTROLLERS`).
-    controller: str = "reactive"
+    #: ``--controller`` (:data:`~controller.params.CONTROLLERS`; the arms' default
+    #: :data:`~controller.params.DEFAULT_ARM_CONTROLLER`).
+    controller: str = DEFAULT_ARM_CONTROLLER
     #: the obstacles' motion kinds drawn from (:data:`ARM_MOTIONS`); lines alone draw the episodes of the versions
     #: before circles and waypoints came to arm sweeps.
     motions: tuple[str, ...] = ("line",)
@@ -305,7 +307,7 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
               solver: str = "rnn", qp_solver: str | None = None, duration: float = 8.0, force: bool = False,
               progress: bool = True, scenario: str = "", baseline: bool = False, videos: int = 0,
               resume: bool = False, backend: str = "local", address: str | None = None,
-              controller: str = "reactive", certify: bool = False, motions=("line",)) -> dict:
+              controller: str = DEFAULT_ARM_CONTROLLER, certify: bool = False, motions=("line",)) -> dict:
     """Run ``episodes`` random episodes on the arm of ``model`` ending at ``ee``, in parallel, into ``out``; with
     ``baseline`` each also without the obstacle rows; then the ``videos`` lowest-clearance episodes with avoidance
     again, into ``videos/episode_<i>/video.mp4``. Every finished episode is on disk as it finishes; interrupted,
