@@ -91,6 +91,9 @@ class StepWorkspace:
         self.distance = np.zeros((links, n_obstacles))
         self.normal = np.zeros((links, n_obstacles, 2))
         self.qp = QP(H=self.H, c=self.c, A=self.A, b=self.b, G=self.G, h=self.h, lo=self.lo, hi=self.hi)
+        # What the compiled step writes, in the order of its arguments (the arrays above never move).
+        self.built = (self.H, self.c, self.A, self.b, self.G, self.h, self.lo, self.hi, self.rows, self.upper,
+                      self.lower, self.ee, self.lam, self.point, self.distance, self.normal)
 
     def near(self) -> NearestPoints:
         """A copy of this step's nearest points."""
@@ -121,9 +124,7 @@ def build_step(ws: StepWorkspace, q, dq, lengths, q_home, r, dr, ddr, pos, vel, 
     """
     # Flat arguments: numba types a tuple or a named tuple of arrays in Python at every call, which cost the
     # 1 kHz loop 3 us of its 7 per step (measured with the network).
-    return _build_step(q, dq, lengths, q_home, r, dr, ddr, pos, vel, acc, ws.avoid, pvec, ws.H, ws.c, ws.A, ws.b,
-                       ws.G, ws.h, ws.lo, ws.hi, ws.rows, ws.upper, ws.lower, ws.ee, ws.lam, ws.point, ws.distance,
-                       ws.normal)
+    return _build_step(q, dq, lengths, q_home, r, dr, ddr, pos, vel, acc, ws.avoid, pvec, *ws.built)
 
 
 @njit(cache=True)

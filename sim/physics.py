@@ -94,6 +94,7 @@ class MujocoPlant:
             "joint_qpos", "joint_dof", "pos_sensor", "vel_sensor", "pos_actuator", "vel_actuator", "obstacle_mocap")}
         self._plan = np.zeros((self.substeps, 2, self.q_ref.size))  # servo commands of each physics sub-step
         self._address = addresses(self.model, data)
+        self._advance_args = None  # set by extra_columns, with the log's buffers
 
     def sense(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Place every obstacle centre (K, 2) [m] for this step, bring MuJoCo's geometry, contacts and sensors up
@@ -124,6 +125,22 @@ class MujocoPlant:
             self._set_ctrl(self._plan[j, 0], self._plan[j, 1])
             mujoco.mj_step(self.model, self.data)
 
+    def advance(self, log: dict, k: int, ddq: np.ndarray, q: np.ndarray, dq: np.ndarray,
+                positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`record` step ``k``, :meth:`apply` ``ddq`` and :meth:`sense` the next step's obstacle centres
+        ``positions``; returns the next measured ``q, dq``. In physics with one sub-step per control step, one
+        compiled call does the same operations on MuJoCo's data in the same order (a test checks that the run is
+        the same to the bit), without the overhead of three calls from Python."""
+        if self._advance_args is None:
+            self.record(log, k)
+            self.apply(ddq, q, dq)
+            return self.sense(positions)
+        if self.data.ncon:
+            self._col_contacts[k] = self.arm_obstacle_contacts()
+        clamped, q_next, dq_next = _physics_advance(*self._advance_args, k, q, dq, ddq, positions)
+        self.reference_clamp_steps += clamped
+        return q_next, dq_next
+
     def _set_ctrl(self, q_ref: np.ndarray, dq_ref: np.ndarray) -> None:
         self.data.ctrl[self.scene.pos_actuator] = q_ref
         self.data.ctrl[self.scene.vel_actuator] = dq_ref
@@ -149,6 +166,16 @@ class MujocoPlant:
         }
         self._col_q_ref, self._col_dq_ref = columns["q_ref"], columns["dq_ref"]
         self._col_contacts = columns["contacts"]
+        index, (model, data) = self._index, self._address
+        # :meth:`advance`'s kernel arguments that stay the same every step (MuJoCo's buffers never move); none: it
+        # calls the three steps one by one.
+        self._advance_args = None
+        if self.mode == "physics" and self.substeps == 1:
+            self._advance_args = (FUNCTIONS, model, data, self._pairs, self._raw_surface, self._raw_fromto,
+                                  self._col_q_ref, self._col_dq_ref, self.q_ref, self.dq_ref, *self.reference_window,
+                                  self.model.opt.timestep, self.dt, self._plan, self._ctrl, index["pos_actuator"],
+                                  index["vel_actuator"], *self.joint_limits, self._mocap, index["obstacle_mocap"],
+                                  self._sensors, index["pos_sensor"], index["vel_sensor"])
         return columns
 
     def record(self, log: dict, k: int) -> None:
@@ -280,3 +307,20 @@ def centre_line_from_surface(surface: np.ndarray, fromto: np.ndarray, link_radiu
     # MuJoCo's points cross over and the sign flips.
     back = (np.sign(surface) * link_radius[:, None])[..., None]
     return distance, fromto[..., 0:2] - back * toward
+
+
+@njit(cache=True)
+def _physics_advance(functions, model, data, pairs, surface, fromto, q_ref_log, dq_ref_log, q_ref, dq_ref, window_q,
+                     window_dq, h, dt, plan, ctrl, pos_actuator, vel_actuator, q_limit, dq_limit, mocap_pos, mocap,
+                     sensors, pos_sensor, vel_sensor, k, q, dq, ddq, positions):  # pragma: no cover - compiled
+    """:meth:`MujocoPlant.advance` with one physics sub-step: the reference and distances of step ``k`` into the
+    log's rows, :func:`_servo_step`, then :func:`_sense` of the next step; returns ``(clamped, q, dq)``: whether the
+    reference window acted, and the next step's measured angles and velocities."""
+    q_ref_log[k] = q_ref
+    dq_ref_log[k] = dq_ref
+    _distances(functions, model, data, pairs, surface[k].reshape(-1), fromto[k].reshape(-1, 6))
+    clamped = _servo_step(functions, model, data, q_ref, dq_ref, q, dq, ddq, window_q, window_dq, h, dt, plan, ctrl,
+                          pos_actuator, vel_actuator, q_limit, dq_limit)
+    angles, rates = _sense(functions, model, data, True, mocap_pos, mocap, positions, sensors, pos_sensor, sensors,
+                           vel_sensor)
+    return clamped, angles, rates

@@ -59,6 +59,15 @@ class KinematicPlant:
     def record(self, log: dict, k: int) -> None:
         pass
 
+    def advance(self, log: dict, k: int, ddq: np.ndarray, q: np.ndarray, dq: np.ndarray,
+                positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The loop's step between two control steps: :meth:`record` step ``k``, :meth:`apply` ``ddq``, and
+        :meth:`sense` the next step's obstacle centres ``positions``; returns the next measured ``q, dq``. A plant
+        may do the three at once (:meth:`sim.physics.MujocoPlant.advance`)."""
+        self.record(log, k)
+        self.apply(ddq, q, dq)
+        return self.sense(positions)
+
     def finish(self, log: dict) -> None:
         pass
 
@@ -208,12 +217,14 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
     # Each step writes one row of a float trace (the hot path); the trace becomes the log's columns after it.
     trace = np.zeros((n_steps, sum(_row_size(log[name]) for name in TRACE_COLUMNS)))
     ws = controller.workspace(n_obst)
+    recorded = (ws.x, ws.ee, ws.result, ws.G, ws.h, ws.point, ws.distance, ACTIVE_TOLERANCE)  # what each step records
 
     # The first step compiles the kernels (numba, cached on disk once per source version) or loads
     # them: its time is reported on its own (compile_time), not in wall_time or real_time_factor.
     first_start = time.perf_counter()
     notice = _compile_notice(bar) if progress else None
     wall_start = first_start
+    q, dq = plant.sense(obst_pos[0])
     for k in range(n_steps):
         if k == 1:
             wall_start = time.perf_counter()
@@ -223,13 +234,12 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
                 bar.set_description_str(scenario.name)
                 bar.reset(total=n_steps)
         pos = obst_pos[k]
-        q, dq = plant.sense(pos)
         crossed = controller.step_into(ws, q, dq, path_r[k], path_dr[k], path_ddr[k], pos, obst_vel[k], obst_acc[k])
-        _record_step(trace[k], q, dq, ws.x, ws.ee, ws.result, crossed, ws.G, ws.h, ws.point, ws.distance,
-                     ACTIVE_TOLERANCE)
-        plant.record(log, k)
+        _record_step(trace, k, q, dq, crossed, *recorded)
         if k + 1 < n_steps:
-            plant.apply(ws.x, q, dq)
+            q, dq = plant.advance(log, k, ws.x, q, dq, obst_pos[k + 1])
+        else:
+            plant.record(log, k)
         if bar is not None and (k % 500 == 0 or k + 1 == n_steps):
             bar.update(k + 1 - bar.n)
     wall_time = time.perf_counter() - wall_start
@@ -287,9 +297,10 @@ def _row_size(column: np.ndarray) -> int:
 
 
 @njit(cache=True)
-def _record_step(row, q, dq, ddq, ee, result, crossed, G, h, point, distance,
+def _record_step(trace, k, q, dq, crossed, ddq, ee, result, G, h, point, distance,
                  active_tolerance):  # pragma: no cover - compiled
-    """Write one control step into its trace row, in the order of :data:`TRACE_COLUMNS`."""
+    """Write control step ``k`` into its trace row ``trace[k]``, in the order of :data:`TRACE_COLUMNS`."""
+    row = trace[k]
     n = q.size
     row[0:n] = q
     row[n:2 * n] = dq

@@ -187,3 +187,42 @@ def test_compiled_mujoco_calls_match_the_bindings(rng):
                 twin.data.qvel[:] = plant.data.qvel
             np.testing.assert_array_equal(plant.data.qpos, twin.data.qpos)
             np.testing.assert_array_equal(plant.data.qvel, twin.data.qvel)
+
+
+@pytest.mark.parametrize("mode", ["physics", "kinematic"])
+def test_the_loops_fused_advance_is_record_apply_and_sense_to_the_bit(rng, mode):
+    """``MujocoPlant.advance`` (one compiled call in physics) does what ``record``, ``apply`` and ``sense`` do one by
+    one: the same measurements, log rows, reference and reference-window count, with obstacles driven into the arm
+    (contacts) and accelerations that saturate the servos' limits and trip the window."""
+    obstacles = [Obstacle(LinearMotion((0.5, 0.2))), Obstacle(LinearMotion((0.2, 0.6)))]
+    scenario = get_scenario("circle-static").with_changes(obstacles=tuple(obstacles))
+    fused, twin = MujocoPlant(scenario, mode=mode), MujocoPlant(scenario, mode=mode)
+    steps = 400
+    logs = []
+    for plant in (fused, twin):
+        plant.reset(scenario.q0, scenario.dq0, scenario.obstacles)
+        logs.append(plant.extra_columns(steps, 4, 2))
+    assert (fused._advance_args is not None) == (mode == "physics")
+    start = np.array([[0.5, 0.2], [0.2, 0.6]])
+    q, dq = fused.sense(start)
+    q_twin, dq_twin = twin.sense(start)
+    contacts = 0
+    for k in range(steps - 1):
+        centres = start + rng.normal(0.0, 0.05, (2, 2)) + (k / steps) * np.array([[-0.3, 0.1], [0.1, -0.4]])
+        ddq = rng.uniform(-40.0, 40.0, 4)
+        q, dq = fused.advance(logs[0], k, ddq, q, dq, centres)
+        twin.record(logs[1], k)
+        twin.apply(ddq, q_twin, dq_twin)
+        q_twin, dq_twin = twin.sense(centres)
+        np.testing.assert_array_equal(q, q_twin)
+        np.testing.assert_array_equal(dq, dq_twin)
+        np.testing.assert_array_equal(fused.q_ref, twin.q_ref)
+        np.testing.assert_array_equal(fused.dq_ref, twin.dq_ref)
+        contacts += fused.arm_obstacle_contacts()
+    for name in logs[0]:
+        np.testing.assert_array_equal(logs[0][name], logs[1][name], err_msg=name)
+    np.testing.assert_array_equal(fused._raw_surface, twin._raw_surface)
+    np.testing.assert_array_equal(fused._raw_fromto, twin._raw_fromto)
+    assert fused.reference_clamp_steps == twin.reference_clamp_steps
+    if mode == "physics":
+        assert contacts > 0 and fused.reference_clamp_steps > 0  # the test reached contacts and the window
