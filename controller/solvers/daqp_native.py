@@ -67,15 +67,18 @@ class NativeDAQP:
                                  bupper=ws.upper.ctypes.data, blower=ws.lower.ctypes.data,
                                  sense=self.sense.ctypes.data, break_points=None, nh=0, problem_type=0)
         self._addresses = (ctypes.addressof(result), ctypes.addressof(self._problem))
+        self._arguments = None  # :meth:`solve`'s kernel arguments, bound at its first call (the arrays never move)
 
     def solve(self, tolerance: float) -> bool:
         """Solve the workspace's hard QP; on success write ``ws.x`` and ``ws.result`` (optimal) and return True.
 
         False when DAQP found no solution, or one that misses the tracking equalities by more than ``tolerance``.
         """
-        ws = self.ws
-        return _solve(self.function, *self._addresses, self._exitflag, ws.sense, self.sense, self.x, ws.lo, ws.hi,
-                      ws.A, ws.b, ws.G, ws.h, ws.x, ws.result, tolerance)
+        if self._arguments is None:
+            ws = self.ws
+            self._arguments = (self.function, *self._addresses, self._exitflag, ws.sense, self.sense, self.x, ws.lo,
+                               ws.hi, ws.A, ws.b, ws.G, ws.h, ws.x, ws.result)
+        return _solve(*self._arguments, tolerance)
 
     def raw(self) -> np.ndarray | None:
         """Solve and return DAQP's unclipped answer, or None (for the self-check)."""

@@ -94,6 +94,7 @@ class NeuralDynamicsSolver(Solver):
         self.x = None
         self.lam1 = None
         self.lam2 = None
+        self._bound = None  # (qp, the compiled step's arguments for it): the 1 kHz loop solves one QP in place
 
     def _ensure_state(self, qp: QP) -> None:
         n, m, r = qp.c.size, qp.b.size, qp.h.size
@@ -124,11 +125,14 @@ class NeuralDynamicsSolver(Solver):
 
     def _advance(self, qp: QP, ddq: np.ndarray, result: np.ndarray) -> bool:
         """One control step of the network; its output into ``ddq`` and its verdict into ``result``."""
-        self._ensure_state(qp)
-        return _network_step(self.x, self.lam1, self.lam2, qp.H[0, 0], qp.c, qp.A, qp.b, qp.G, qp.h, qp.lo, qp.hi,
-                             self._gain, self._decay, self.sign * self.tracking_priority, self.substeps,
-                             self.tracking_bound, self.obstacle_priority, self.obstacle_step, self.relaxed_tolerance,
-                             ddq, result)
+        bound = self._bound
+        if bound is None or bound[0] is not qp:  # the arguments of a new QP (the loop's stays, rewritten in place)
+            self._ensure_state(qp)
+            bound = self._bound = (qp, (self.x, self.lam1, self.lam2, qp.H, qp.c, qp.A, qp.b, qp.G, qp.h, qp.lo, qp.hi,
+                                        self._gain, self._decay, self.sign * self.tracking_priority, self.substeps,
+                                        self.tracking_bound, self.obstacle_priority, self.obstacle_step,
+                                        self.relaxed_tolerance))
+        return _network_step(*bound[1], ddq, result)
 
     def _diverged(self, qp: QP) -> SolverResult:
         # Only the printed (diverging) sign gets here; report it rather than hand back NaN.
@@ -139,14 +143,14 @@ class NeuralDynamicsSolver(Solver):
 
 
 @njit(cache=True)
-def _network_step(x, lam1, lam2, h00, c, A, b, G, h, lo, hi, gain, decay, lam1_rate, substeps, bound, priority,
+def _network_step(x, lam1, lam2, H, c, A, b, G, h, lo, hi, gain, decay, lam1_rate, substeps, bound, priority,
                   step, tolerance, ddq, result):  # pragma: no cover - compiled
     """Integrate the network over one control step; write its output (inside the bounds) and verdict.
 
     Returns False if the state is no longer finite (the printed sign diverging); ``ddq``, ``result`` are then
     not written.
     """
-    scale = 1.0 / h00
+    scale = 1.0 / H[0, 0]
     _integrate(x, lam1, lam2, -c * scale, A, b, G, h, lo, hi, scale, gain, decay, lam1_rate, substeps, bound, priority,
                step)
     for i in range(x.size):
