@@ -28,8 +28,9 @@ CONTROLLERS: dict[str, dict] = {"paper": {"joint_limits": "paper", "obstacle_row
 #: (one slow obstacle: no collision in 1000 episodes with either solver; the fewest collisions in avoidable
 #: episodes of the default sweep). MJCF arms (the generic path) default to ``reactive``
 #: (:data:`DEFAULT_ARM_CONTROLLER`): on the seven-joint arm's sweeps the plans collided no less (every collision
-#: proven unavoidable) and tracked far worse (median tip error 215 mm predictive, 916 mm refuge, against 82 mm),
-#: at a third and a tenth of the speed (docs/any_arm.md).
+#: proven unavoidable) and tracked far worse (median tip error 215 mm predictive, 916 mm refuge, against 82 mm;
+#: docs/any_arm.md), at about a fifth and a sixth of the speed (mixed-obstacles, network: 4.09x and 3.06x against
+#: 19.83x real time; docs/safety.md, Speed).
 DEFAULT_CONTROLLER = "refuge"
 DEFAULT_ARM_CONTROLLER = "reactive"
 
