@@ -2,11 +2,16 @@
 
     python scripts/horizon_variants.py '{"escape": false}' --episodes 200 --seed 0 --solver rnn
     python scripts/horizon_variants.py '{"escape": false}' --predictor true    # knows the obstacles' future
+    python scripts/horizon_variants.py '{"refuge": true}' --classes runs/*/episodes.csv   # scored as the certifier
 
 The first argument is a JSON object of :class:`~armsim.controller.predictive.HorizonSettings` fields. Each episode
 runs in MuJoCo physics as in ``armsim stress`` (same episodes, same safety distance); a collision is any
 arm-obstacle contact. ``--predictor true`` gives the plan the obstacles' true future (the certifier's predictor),
 to tell a prediction error from a planning one. Prints the collision count and the colliding episodes.
+
+``--classes`` scores the collisions against certified sweeps of the same seed and episodes (``armsim stress
+--certify``): an episode is avoidable if any of their ``episodes.csv`` calls it so (a run with no contact, or a
+certificate, is a witness whichever controller it came from), unavoidable if any proves it so.
 """
 
 from __future__ import annotations
@@ -45,6 +50,26 @@ def _run(job) -> tuple[int, bool]:
     return index, result.summary["contact_steps"] > 0
 
 
+def episode_classes(paths) -> dict[int, str]:
+    """Each episode's class from certified sweeps' ``episodes.csv`` files: avoidable or unavoidable if any file
+    says so (a witness or a proof), else what they say (undetermined)."""
+    import csv
+
+    classes: dict[int, str] = {}
+    for path in paths:
+        with open(path, newline="") as handle:
+            for row in csv.DictReader(handle):
+                episode, certificate = int(row["episode"]), row.get("certificate", "")
+                if certificate in ("avoidable", "unavoidable"):
+                    if classes.get(episode) not in (None, "undetermined", "", certificate):
+                        raise ArmSimError(f"episode {episode} is both {classes[episode]} and {certificate} in "
+                                          f"{', '.join(map(str, paths))}: sweeps of different seeds or episodes?")
+                    classes[episode] = certificate
+                else:
+                    classes.setdefault(episode, certificate or "undetermined")
+    return classes
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("settings", help="JSON object of HorizonSettings fields, e.g. '{\"escape\": false}'")
@@ -62,6 +87,9 @@ def main(argv=None) -> int:
                         help="obstacle speeds [m/s], as armsim stress --speed (default: the sweep's)")
     parser.add_argument("--safety-distance", type=float, default=None, metavar="D",
                         help="the controller's safety distance d [m] (default: the sweep's)")
+    parser.add_argument("--classes", nargs="+", metavar="CSV", default=(),
+                        help="episodes.csv of certified sweeps of the same seed: score the collisions in avoidable "
+                             "episodes")
     args = parser.parse_args(argv)
     try:
         settings = json.loads(args.settings)
@@ -70,6 +98,11 @@ def main(argv=None) -> int:
         HorizonSettings(**settings)
     except (ValueError, TypeError, ArmSimError) as exc:
         print(f"horizon_variants: bad settings {args.settings!r}: {exc}", file=sys.stderr)
+        return 2
+    try:
+        classes = episode_classes(args.classes)
+    except (OSError, ValueError, KeyError, ArmSimError) as exc:
+        print(f"horizon_variants: --classes: {exc}", file=sys.stderr)
         return 2
     start = time.perf_counter()
     indices = [int(i) for i in args.only.split(",")] if args.only else range(args.episodes)
@@ -81,6 +114,14 @@ def main(argv=None) -> int:
     print(f"{json.dumps(settings)} {args.solver} predictor={args.predictor}: collisions in {len(collided)} of "
           f"{len(results)} episodes ({time.perf_counter() - start:.0f} s)")
     print("episodes:", " ".join(map(str, collided)))
+    if classes:
+        ran = {index for index, _ in results}
+        avoidable = sorted(i for i in ran if classes.get(i) == "avoidable")
+        hit = [i for i in collided if classes.get(i) == "avoidable"]
+        share = 100.0 * len(hit) / len(avoidable) if avoidable else 0.0
+        print(f"collisions in avoidable episodes: {len(hit)} of {len(avoidable)} ({share:.1f}%):",
+              " ".join(map(str, hit)))
+        print("unclassed episodes run:", " ".join(str(i) for i in sorted(ran) if i not in classes) or "none")
     return 0
 
 

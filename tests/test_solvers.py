@@ -238,6 +238,39 @@ def test_native_daqp_call_matches_the_wrapper_along_a_run(chain, params):
     assert relaxed > 0, "the run's first steps should exercise the relaxation"
 
 
+def test_native_daqp_fully_relaxed_qp_matches_the_wrapper_while_obstacles_drive_through_the_arm(chain, params):
+    """Where neither the QP nor its relaxed QP has a solution (the obstacle rows cannot all hold: here five solid
+    obstacles drive through the arm), the loop solves the fully relaxed QP through DAQP's C entry point too: the
+    wrapper's answer and status ("infeasible") at every step checked, and the run took that answer."""
+    pytest.importorskip("daqp")
+    from armsim.controller import Controller
+    from armsim.sim.run import run_scenario
+    from armsim.sim.scenarios import RunOptions, obstacle_states
+    from armsim.sim.stress.episodes import StressConfig, make_episode
+
+    scenario = make_episode(0, 1, StressConfig()).scenario
+    assert len(scenario.obstacles) == 5
+    log = run_scenario(scenario, RunOptions(mode="kinematic", solver="qp", qp_solver="daqp", duration=8.0,
+                                            controller="reactive")).log
+    native, wrapper = DAQPSolver(), DAQPSolver()
+    controller = Controller(chain, params, native, scenario.q0)
+    ws = controller.workspace(len(scenario.obstacles))
+    statuses = []
+    for k in range(0, log["t"].size, 7):
+        sample = scenario.path.sample(log["t"][k])
+        obstacles = obstacle_states(scenario.obstacles, log["t"][k])
+        controller.step_into(ws, log["q"][k], log["dq"][k], sample.r, sample.dr, sample.ddr, obstacles.pos,
+                             obstacles.vel, obstacles.acc)
+        assert native._soft is not None  # the fully relaxed QP's native path is bound
+        expected = wrapper.solve(ws.qp)
+        assert ws.status() == expected.status != "failed"
+        assert ws.result.tolist() == list(expected.flags())
+        np.testing.assert_allclose(ws.x, expected.ddq, atol=1e-9, rtol=0)
+        np.testing.assert_allclose(ws.x, log["ddq"][k], atol=1e-12, rtol=0)  # the run took the same path
+        statuses.append(expected.status)
+    assert statuses.count("infeasible") > 50 and statuses.count("optimal") > 50, statuses
+
+
 def test_exact_solvers_return_duals_that_meet_the_optimality_conditions(chain, params):
     """Every exact backend returns the rows' multipliers: on a QP with an active inequality row and active bounds,
     on the paper's arm's feasible QP, on one whose tracking must be relaxed and on one whose obstacle rows cannot

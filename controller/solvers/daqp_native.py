@@ -19,6 +19,7 @@ import numpy as np
 from numba import njit
 
 from armsim.controller.flags import (
+    INFEASIBLE,
     IS_FAILED,
     IS_INFEASIBLE,
     IS_RELAXED,
@@ -108,10 +109,11 @@ def _call(function, result_address, problem_address, exitflag, pristine_sense, s
 
 @njit(cache=True)
 def _verdict(result, status, tracking, violation):  # pragma: no cover - compiled
-    """The solver's verdict into ``result``: ``status`` (OPTIMAL or RELAXED) and the residuals."""
+    """The solver's verdict into ``result``: ``status`` (OPTIMAL, RELAXED or INFEASIBLE) and the residuals."""
     result[STATUS] = status
-    result[IS_RELAXED] = 1.0 if status == RELAXED else 0.0
-    result[IS_INFEASIBLE] = result[IS_FAILED] = 0.0
+    result[IS_RELAXED] = 0.0 if status == OPTIMAL else 1.0
+    result[IS_INFEASIBLE] = 1.0 if status == INFEASIBLE else 0.0
+    result[IS_FAILED] = 0.0
     result[TRACKING_RESIDUAL] = tracking
     result[OBSTACLE_VIOLATION] = violation
 
@@ -132,11 +134,14 @@ def _solve(function, result_address, problem_address, exitflag, pristine_sense, 
 class _RelaxedArrays:
     """The stacked arrays of a workspace's relaxed QP, in a workspace's shape for :class:`NativeDAQP`: variables
     ``[x; s]`` (the ``m`` slacks of the tracking rows), cost ``1/2 x^T H x + c^T x + w/2 |s|^2``, rows ``G x <= h``
-    and ``A x - s = b``, bounds on ``x`` only (what :meth:`~controller.solvers.QPSolver.solve` relaxes to)."""
+    and ``A x - s = b``, bounds on ``x`` only (what :meth:`~controller.solvers.QPSolver.solve` relaxes to).
 
-    def __init__(self, ws: StepWorkspace):
+    With ``soft_rows``, the fully relaxed QP, the solver's last resort: also the ``r`` slacks ``t >= 0`` of the
+    obstacle rows, ``G x - t <= h``, weighed ``obstacle_priority`` times the tracking slacks' weight."""
+
+    def __init__(self, ws: StepWorkspace, soft_rows: bool = False):
         n, r, m = ws.lo.size, ws.h.size, ws.b.size
-        size = n + m
+        size = n + m + (r if soft_rows else 0)
         self.lo = np.zeros(size)
         self.H, self.c = np.zeros((size, size)), np.zeros(size)
         self.rows = np.zeros((r + m, size))
@@ -147,26 +152,35 @@ class _RelaxedArrays:
 
 class NativeRelaxedDAQP:
     """``daqp_quadprog`` on a workspace's relaxed QP (:class:`_RelaxedArrays`, weight ``relax_weight`` on the
-    slacks), the loop's path when the hard QP has no solution; the same problem and answer as the wrapper's."""
+    slacks), the loop's path when the hard QP has no solution; the same problem and answer as the wrapper's.
 
-    def __init__(self, function: int, ws: StepWorkspace, relax_weight: float):
+    With ``obstacle_priority`` (> 0), the fully relaxed QP instead (the obstacle rows' slacks weighed that many times
+    the tracking slacks'), the path when the relaxed QP has no solution either: status infeasible."""
+
+    def __init__(self, function: int, ws: StepWorkspace, relax_weight: float, obstacle_priority: float = 0.0):
         self.ws, self.weight = ws, float(relax_weight)
-        self.arrays = _RelaxedArrays(ws)
+        self.soft_weight = float(relax_weight) * float(obstacle_priority)
+        self.status = INFEASIBLE if obstacle_priority > 0 else RELAXED
+        self.arrays = _RelaxedArrays(ws, soft_rows=obstacle_priority > 0)
         self.native = NativeDAQP(function, self.arrays)
 
     def solve(self) -> bool:
-        """Solve the relaxed QP; on success write ``ws.x`` (clipped to the bounds) and ``ws.result`` (relaxed)."""
+        """Solve the relaxed QP; on success write ``ws.x`` (clipped to the bounds) and ``ws.result``."""
         ws, a, native = self.ws, self.arrays, self.native
-        _relax_into(ws.H, ws.c, ws.A, ws.b, ws.G, ws.h, ws.lo, ws.hi, self.weight, a.H, a.c, a.rows, a.upper, a.lower)
+        _relax_into(ws.H, ws.c, ws.A, ws.b, ws.G, ws.h, ws.lo, ws.hi, self.weight, self.soft_weight, a.H, a.c,
+                    a.rows, a.upper, a.lower)
         return _solve_relaxed(native.function, *native._addresses, native._exitflag, a.sense, native.sense, native.x,
-                              ws.lo, ws.hi, ws.A, ws.b, ws.G, ws.h, ws.x, ws.result)
+                              ws.lo, ws.hi, ws.A, ws.b, ws.G, ws.h, ws.x, ws.result, self.status)
 
 
 @njit(cache=True)
-def _relax_into(H, c, A, b, G, h, lo, hi, weight, H_r, c_r, rows, upper, lower):  # pragma: no cover - compiled
-    """The relaxed QP of ``(H, c, A, b, G, h, lo, hi)`` in DAQP's stacked form (see :class:`_RelaxedArrays`)."""
+def _relax_into(H, c, A, b, G, h, lo, hi, weight, soft_weight, H_r, c_r, rows, upper,
+                lower):  # pragma: no cover - compiled
+    """The relaxed QP of ``(H, c, A, b, G, h, lo, hi)`` in DAQP's stacked form (see :class:`_RelaxedArrays`;
+    fully relaxed if ``rows`` has the obstacle rows' slack columns too)."""
     n, r, m = lo.size, h.size, b.size
-    size = n + m
+    size = c_r.size
+    soft = size > n + m
     H_r[:] = 0.0
     c_r[:] = 0.0
     rows[:] = 0.0
@@ -187,16 +201,20 @@ def _relax_into(H, c, A, b, G, h, lo, hi, weight, H_r, c_r, rows, upper, lower):
         for j in range(n):
             rows[i, j] = G[i, j]
         lower[size + i], upper[size + i] = -INFINITE_BOUND, min(h[i], INFINITE_BOUND)
+        if soft:
+            H_r[n + m + i, n + m + i] = soft_weight
+            lower[n + m + i], upper[n + m + i] = 0.0, INFINITE_BOUND
+            rows[i, n + m + i] = -1.0
 
 
 @njit(cache=True)
 def _solve_relaxed(function, result_address, problem_address, exitflag, pristine_sense, sense, z, lo, hi, A, b, G, h,
-                   out, result):  # pragma: no cover - compiled
+                   out, result, status):  # pragma: no cover - compiled
     """``daqp_quadprog`` on the relaxed QP; its ``x`` part clipped and scored against the hard QP into ``out``."""
     if not _call(function, result_address, problem_address, exitflag, pristine_sense, sense, z):
         return False
     tracking, violation = clip_and_score(z[:lo.size], lo, hi, A, b, G, h, out)
-    _verdict(result, RELAXED, tracking, violation)
+    _verdict(result, status, tracking, violation)
     return True
 
 

@@ -175,20 +175,25 @@ class DAQPSolver(QPSolver):
 
     def reset(self) -> None:
         # DAQP's C entry point bound to the loop's workspace, for its QP and its relaxed QP (daqp_native)
-        self._bound = self._native = self._relaxed = None
+        self._bound = self._native = self._relaxed = self._soft = None
 
     def solve_into(self, ws: StepWorkspace) -> None:
         # The hard QP straight from the workspace's stacked form through DAQP's C entry point, when it passed its
         # self-check; otherwise, and for the relaxations (rare), through solve().
-        # The relaxed QP (no solution with exact tracking) goes the same native way before the wrapper's path,
-        # which then only has the rarer fully relaxed problem (obstacle rows too) left.
+        # The relaxed QP (no solution with exact tracking) and the fully relaxed one (obstacle rows too: an arm
+        # that cannot keep every row, as after a contact) go the same native way; the wrapper's path is left for a
+        # native call that found nothing.
         if self._bound is not ws:
             self._bound, self._native = ws, native_daqp(ws)
-            self._relaxed = (NativeRelaxedDAQP(self._native.function, ws, self.relax_weight)
-                             if self._native is not None and ws.b.size and not self.options else None)
+            native = self._native is not None and ws.b.size and not self.options
+            self._relaxed = NativeRelaxedDAQP(self._native.function, ws, self.relax_weight) if native else None
+            self._soft = (NativeRelaxedDAQP(self._native.function, ws, self.relax_weight, OBSTACLE_PRIORITY)
+                          if native and ws.h.size else None)
         if self._native is not None and self._native.solve(EQUALITY_TOLERANCE):
             return
         if self._relaxed is not None and self._relaxed.solve():
+            return
+        if self._soft is not None and self._soft.solve():
             return
         super().solve_into(ws)
 
