@@ -120,9 +120,9 @@ class HorizonSettings:
             the plans follow it (as they follow ``route``) until ``refuge_hold`` [s] after it arrives, unless their
             slack rises above ``refuge_slack`` [m]; then the search runs again (the refuge one of its poses), until
             the tracking plan keeps ``d + refuge_margin`` from the course. After a search that finds none, the next
-            ``refuge_pause`` [s] search none (0: every plan may search; 0.2 s keeps the slowest five-obstacle
-            episodes above 5x real time, docs/safety.md). Off by default (on in ``--controller
-            refuge``).
+            ``refuge_pause`` [s] search none (0: every plan may search; 0.2 s took the bench's five-obstacle
+            median from 3.8x to above 5x real time, though some such episodes stay below, docs/safety.md). Off by
+            default (on in ``--controller refuge``).
         refuge_check: what the refuge's check continues the plan with past its end (:data:`REFUGE_CHECKS`):
             ``tracking`` (the default), the path tracked on from its last pose (:meth:`Linearizer.track`: the tip
             on the path, the redundancy keeping the nearest link ``d + buffer`` away); ``held``, its last pose held
