@@ -53,20 +53,23 @@ def _run(job) -> tuple[int, bool]:
 def episode_classes(paths) -> dict[int, str]:
     """Each episode's class from certified sweeps' ``episodes.csv`` files: avoidable or unavoidable if any file
     says so (a witness or a proof), else what they say (undetermined)."""
-    import csv
+    from pathlib import Path
+
+    from armsim.sim.stress.store import read_rows
 
     classes: dict[int, str] = {}
-    for path in paths:
-        with open(path, newline="") as handle:
-            for row in csv.DictReader(handle):
-                episode, certificate = int(row["episode"]), row.get("certificate", "")
-                if certificate in ("avoidable", "unavoidable"):
-                    if classes.get(episode) not in (None, "undetermined", "", certificate):
-                        raise ArmSimError(f"episode {episode} is both {classes[episode]} and {certificate} in "
-                                          f"{', '.join(map(str, paths))}: sweeps of different seeds or episodes?")
-                    classes[episode] = certificate
-                else:
-                    classes.setdefault(episode, certificate or "undetermined")
+    for path in map(Path, paths):
+        if not path.is_file():
+            raise ArmSimError(f"{path}: no such episodes.csv")
+        for row in read_rows(path):
+            episode, certificate = int(row["episode"]), row["certificate"]
+            if certificate in ("avoidable", "unavoidable"):
+                if classes.get(episode) not in (None, "undetermined", "", certificate):
+                    raise ArmSimError(f"episode {episode} is both {classes[episode]} and {certificate} in "
+                                      f"{', '.join(map(str, paths))}: sweeps of different seeds or episodes?")
+                classes[episode] = certificate
+            else:
+                classes.setdefault(episode, certificate or "undetermined")
     return classes
 
 
@@ -101,7 +104,7 @@ def main(argv=None) -> int:
         return 2
     try:
         classes = episode_classes(args.classes)
-    except (OSError, ValueError, KeyError, ArmSimError) as exc:
+    except (OSError, ValueError, ArmSimError) as exc:
         print(f"horizon_variants: --classes: {exc}", file=sys.stderr)
         return 2
     start = time.perf_counter()

@@ -1,5 +1,6 @@
 """scripts/horizon_variants.py's scoring against certified sweeps (--classes)."""
 
+import csv
 import importlib.util
 from pathlib import Path
 
@@ -18,8 +19,15 @@ def _script():
 
 
 def _sweep(path: Path, classes: dict[int, str]) -> Path:
-    path.write_text("episode,collision,certificate,certificate_detail\n"
-                    + "".join(f"{e},true,{c},x\n" for e, c in classes.items()))
+    """An episodes.csv (the sweep's own columns) whose episodes have only a class."""
+    from armsim.sim.stress.store import COLUMNS
+
+    rows = ({name: (e if name == "episode" else c if name == "certificate" else "") for name in COLUMNS}
+            for e, c in classes.items())
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
     return path
 
 
