@@ -294,6 +294,12 @@ class Plan:
         accelerations; past its horizon it holds the last velocity)."""
         return _plan_state(self.q, self.dq, self.acc, self.tau, t - self.start)
 
+    def angles(self, times: np.ndarray) -> np.ndarray:
+        """(T, n) the plan's joint angles at ``times`` (T,) [s], as :meth:`state` gives them, in one compiled call."""
+        out = np.empty((np.size(times), self.q.size))
+        _plan_angles(self.q, self.dq, self.acc, self.tau, np.asarray(times, dtype=float) - self.start, out)
+        return out
+
 
 @njit(cache=True)
 def _plan_state(q, dq, acc, tau, s):  # pragma: no cover - compiled
@@ -311,6 +317,12 @@ def _plan_state(q, dq, acc, tau, s):  # pragma: no cover - compiled
             return q, dq, acc[i].copy()
     q += dq * max(s, 0.0)
     return q, dq, np.zeros_like(q)
+
+
+@njit(cache=True)
+def _plan_angles(q, dq, acc, tau, s, out):  # pragma: no cover - compiled
+    for i in range(s.size):
+        out[i] = _plan_state(q, dq, acc, tau, s[i])[0]
 
 
 @njit(cache=True)
@@ -387,6 +399,37 @@ def _least_distances(poses, lengths, centres, far, out):  # pragma: no cover - c
                         best = dist
                 x += sx
                 y += sy
+        out[c] = best
+
+
+@njit(cache=True)
+def _least_distances_held(poses, lengths, centres, far, out):  # pragma: no cover - compiled
+    """As :func:`_least_distances` for poses (C, n) each held at every ``t``: each pose's links are placed once."""
+    C, n = poses.shape
+    T, K = centres.shape[0], centres.shape[1]
+    base = np.empty((n, 2))
+    seg = np.empty((n, 3))
+    for c in range(C):
+        phi, x, y = 0.0, 0.0, 0.0
+        for i in range(n):
+            phi += poses[c, i]
+            sx, sy = lengths[i] * np.cos(phi), lengths[i] * np.sin(phi)
+            base[i, 0], base[i, 1] = x, y
+            seg[i, 0], seg[i, 1], seg[i, 2] = sx, sy, sx * sx + sy * sy
+            x += sx
+            y += sy
+        best = far
+        for t in range(T):
+            for i in range(n):
+                x, y = base[i, 0], base[i, 1]
+                sx, sy, seg_sq = seg[i, 0], seg[i, 1], seg[i, 2]
+                for k in range(K):
+                    u = ((centres[t, k, 0] - x) * sx + (centres[t, k, 1] - y) * sy) / seg_sq
+                    u = min(max(u, 0.0), 1.0)
+                    ox, oy = x + u * sx - centres[t, k, 0], y + u * sy - centres[t, k, 1]
+                    dist = np.sqrt(ox * ox + oy * oy)
+                    if dist < best:
+                        best = dist
         out[c] = best
 
 
@@ -524,6 +567,11 @@ class Linearizer:
             np.minimum.at(out, first + lin.knot // T, lin.distance)
         return out
 
+    def least_distances_held(self, poses: np.ndarray, centres: np.ndarray, far: float = 1.0) -> np.ndarray:
+        """(C,) as :meth:`least_distances`, each of ``poses`` (C, n) held at every check time."""
+        poses = np.asarray(poses, dtype=float)
+        return self.least_distances(np.repeat(poses[:, None, :], centres.shape[0], axis=1), centres, far)
+
     def track(self, q: np.ndarray, targets: np.ndarray, centres: np.ndarray, want: float, lower: np.ndarray,
               upper: np.ndarray, most: np.ndarray) -> np.ndarray:
         """(T, n) the poses a tracking arm moves through from ``q`` (n,), one step (:func:`_tracking_step`) per
@@ -564,6 +612,12 @@ class PlanarLinearizer(Linearizer):
         out = np.empty(poses.shape[0])
         _least_distances(np.ascontiguousarray(poses, dtype=float), self.chain.link_lengths,
                          np.ascontiguousarray(centres, dtype=float), float(far), out)
+        return out
+
+    def least_distances_held(self, poses, centres, far=1.0):
+        out = np.empty(poses.shape[0])
+        _least_distances_held(np.ascontiguousarray(poses, dtype=float), self.chain.link_lengths,
+                              np.ascontiguousarray(centres, dtype=float), float(far), out)
         return out
 
     def track(self, q, targets, centres, want, lower, upper, most):
@@ -632,6 +686,7 @@ class HorizonPlanner:
         # q_k = q + t_k dq + sum_{j<k} tau^2 (k - j - 1/2) a_j; dq_k = dq + sum_{j<k} tau a_j
         s_bar = np.where(interval < knot, self.tau ** 2 * (knot - interval - 0.5), 0.0)
         v_bar = np.where(interval < knot, self.tau, 0.0)
+        self._s_bar = s_bar  # (N knots, N intervals)
         self.S = np.kron(s_bar, np.eye(n))  # (N n, N n)
         self.V = np.kron(v_bar, np.eye(n))
         self.nv = N * n  # the accelerations
@@ -641,6 +696,11 @@ class HorizonPlanner:
         self._V_end = self.V[-n:]
         self._H_fixed = (settings.posture_weight * (self.S.T @ self.S) + settings.acceleration_weight * self._eye
                          + settings.terminal_weight * (self._V_end.T @ self._V_end))
+        lim = self.limits
+        self._band_upper, self._band_lower = np.tile(lim.band_upper, N), np.tile(lim.band_lower, N)
+        self._box = np.tile(lim.acceleration, N)
+        self._angle_upper, self._angle_lower = np.tile(lim.upper, N), np.tile(lim.lower, N)
+        self._speed = np.tile(lim.velocity, N)
         self.reset()
         self.route = None
         self._S_inverse = np.linalg.inv(self.S)  # the accelerations that give the knots' angles (to follow a route)
@@ -714,7 +774,7 @@ class HorizonPlanner:
         ahead = np.arange(0.0, s.refuge_horizon + 1e-9, REFUGE_STEP)
         centres = np.asarray(course(ahead), dtype=float)  # (T, K, dim)
         inside = np.minimum(ahead, s.horizon)
-        stay = np.array([plan.state(fx.t + a)[0] for a in inside])  # the plan, then its last pose held
+        stay = plan.angles(fx.t + inside)  # the plan, then its last pose held
         beyond = ahead > s.horizon
         if s.refuge_check == "tracking" and beyond.any():  # the plan, then the path tracked on from its end
             stay[beyond] = self.kinematics.track(stay[-1], self.path.trajectory(fx.t + ahead[beyond])[0],
@@ -776,10 +836,9 @@ class HorizonPlanner:
     def _follow(self, fx: _Fixed, route: Route) -> Plan | None:
         """The plan drawn to ``route`` (``route`` of :class:`HorizonSettings`, or a refuge): linearised about it,
         each knot weighed towards its pose, tracking as in an escape. None if the QP fails."""
-        s, lim, N, n = self.settings, self.limits, self.N, self.n
+        s, N, n = self.settings, self.N, self.n
         targets = route.poses(fx.t + self.ahead)  # (N, n)
-        box = np.tile(lim.acceleration, N)
-        start = np.clip(self._S_inverse @ (targets - fx.free).ravel(), -box, box).reshape(N, n)
+        start = np.clip(self._S_inverse @ (targets - fx.free).ravel(), -self._box, self._box).reshape(N, n)
         plan = None
         for _ in range(s.escape_iterations):
             plan = self._solve(fx, start, tracking_cap=s.escape_tracking_weight, targets=targets)
@@ -791,14 +850,13 @@ class HorizonPlanner:
 
     def _fixed(self, t, q, dq, centres, spread, moving) -> _Fixed:
         """What every QP of one plan shares (its linearisations differ only in the point they are taken about)."""
-        lim, N = self.limits, self.N
+        N = self.N
         free = q[None, :] + self.ahead[:, None] * dq[None, :]  # (N, n) with no acceleration
         # The box, then the angles and velocities at the knots (hard: braking at the acceleration limit keeps them,
         # from any state the 1 kHz bounds allow; see PlanLimits for the angles).
-        upper = np.concatenate([np.tile(lim.acceleration, N), np.tile(lim.upper, N) - free.ravel(),
-                                np.tile(lim.velocity, N) - np.tile(dq, N)])
-        lower = np.concatenate([-np.tile(lim.acceleration, N), np.tile(lim.lower, N) - free.ravel(),
-                                -np.tile(lim.velocity, N) - np.tile(dq, N)])
+        dq_knots = np.tile(dq, N)
+        upper = np.concatenate([self._box, self._angle_upper - free.ravel(), self._speed - dq_knots])
+        lower = np.concatenate([-self._box, self._angle_lower - free.ravel(), -self._speed - dq_knots])
         upper, lower = np.minimum(upper, INFINITE_BOUND), np.maximum(lower, -INFINITE_BOUND)
         return _Fixed(t=t, q=q, dq=dq, centres=np.ascontiguousarray(centres, dtype=float), spread=spread, moving=moving,
                       free=free, r_des=self.path.trajectory(t + self.ahead)[0], upper=upper, lower=lower,
@@ -811,16 +869,17 @@ class HorizonPlanner:
         qbar = free + (self.S @ guess.ravel()).reshape(N, n)
         within = p.safety_distance + s.detection if p.avoidance else -np.inf
         lin = self.kinematics.linearize(qbar, fx.centres, within)
-        S3 = self.S.reshape(N, n, N * n)
         m = lin.tip.shape[1]
 
         # The cost, 1/2 x^T H x + f^T x: a sum of weighted residuals |M x + m|^2 / 2 over the accelerations x.
-        tip = np.einsum("kan,knm->kam", lin.tip_jacobian, S3).reshape(m * N, N * n)
+        # A knot's angles are S x = sum_j s_bar[k, j] x_j (x_j the interval's n accelerations), so a row J of the
+        # knot's Jacobian gives J S = [s_bar[k, j] J]_j: products only, no sums (S is a Kronecker product).
+        tip = ((lin.tip_jacobian[:, :, None, :] * self._s_bar[:, None, :, None]) + 0.0).reshape(m * N, N * n)
         tip_offset = (lin.tip - fx.r_des - np.einsum("kan,kn->ka", lin.tip_jacobian, qbar - free)).ravel()
         # Joints are pushed out of the band near their limits only while a moving obstacle is near: it is so that
         # the arm keeps a way out, which a static obstacle does not close; and a path may well need a joint there.
         flat = qbar.ravel()
-        high, low = flat > np.tile(lim.band_upper, N), flat < np.tile(lim.band_lower, N)
+        high, low = flat > self._band_upper, flat < self._band_lower
         beyond = (high | low) & bool(fx.moving[lin.obstacle].any())
         tracking = min(s.tracking_weight, s.cornered_tracking_weight) if beyond.any() else s.tracking_weight
         if tracking_cap is not None:
@@ -831,7 +890,7 @@ class HorizonPlanner:
              + s.terminal_weight * fx.terminal)
         if beyond.any():
             band = self.S[beyond]
-            edge = np.where(high, np.tile(lim.band_upper, N), np.tile(lim.band_lower, N))[beyond]
+            edge = np.where(high, self._band_upper, self._band_lower)[beyond]
             H += s.band_weight * (band.T @ band)
             f += s.band_weight * (band.T @ (free.ravel()[beyond] - edge))
 
@@ -844,7 +903,7 @@ class HorizonPlanner:
         joint_rows = 2 * N * n
         if lin.knot.size:
             k_idx, g = lin.knot, lin.gradient  # (R,), (R, n)
-            G = np.einsum("rn,rnm->rm", g, S3[k_idx])
+            G = ((g[:, None, :] * self._s_bar[k_idx][:, :, None]) + 0.0).reshape(k_idx.size, N * n)
             bound = (p.safety_distance + s.margin + fx.spread[k_idx, lin.obstacle] - lin.distance
                      + np.einsum("rn,rn->r", g, (qbar - free)[k_idx]))
             if s.buffer_weight > 0.0:

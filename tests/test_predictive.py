@@ -98,6 +98,34 @@ def test_plan_keeps_joint_limits_and_the_distances_it_predicts():
     assert np.abs(plan.acc).max() <= params.ddq_limit + 1e-9
 
 
+def test_compiled_batch_helpers_give_what_their_one_at_a_time_definitions_give():
+    """The refuge's batched helpers against their definitions, on seeded random states: ``Plan.angles`` is
+    ``Plan.state`` at each time (inside the horizon and past it, bit for bit); the held poses' distances
+    (``least_distances_held``, which places each pose's links once) are ``least_distances`` of the pose repeated
+    (bit for bit) and, for a few of them, the least of ``nearest_points`` (the 1 kHz loop's geometry) over the
+    times, minus nothing: centre-line distances."""
+    from armsim.controller.predictive import Plan, PlanarLinearizer
+
+    rng = np.random.default_rng(7)
+    chain = PlanarChain([0.4, 0.3, 0.3, 0.2])
+    kinematics = PlanarLinearizer(chain)
+    for _ in range(20):
+        plan = Plan(1.3, rng.uniform(-1.5, 1.5, 4), rng.uniform(-1, 1, 4), rng.uniform(-2, 2, (10, 4)), 0.2,
+                    np.zeros(10), 0.0, True)
+        times = 1.3 + np.sort(rng.uniform(-0.1, 3.0, 30))
+        np.testing.assert_array_equal(plan.angles(times), np.array([plan.state(t)[0] for t in times]))
+    poses = rng.uniform(-2.0, 2.0, (50, 4))
+    centres = rng.uniform(-1.0, 1.0, (40, 3, 2))
+    held = kinematics.least_distances_held(poses, centres, far=5.0)
+    np.testing.assert_array_equal(held, kinematics.least_distances(np.repeat(poses[:, None], 40, axis=1), centres,
+                                                                   far=5.0))
+    for c in range(5):
+        points = chain.state(poses[c], np.zeros(4)).points
+        least = min(nearest_points(points, centres[t]).distance.min() for t in range(40))
+        assert abs(held[c] - least) < 1e-12
+    assert np.all(kinematics.least_distances_held(poses, centres, far=0.05) <= 0.05)
+
+
 def test_the_default_predictor_extrapolates_from_the_present_only():
     pos, vel, acc = np.array([[0.1, 0.2]]), np.array([[0.5, 0.0]]), np.array([[0.0, -1.0]])
     ahead = np.array([0.0, 0.5, 1.0])
