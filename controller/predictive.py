@@ -376,12 +376,25 @@ def _linearize(qbar, lengths, centres, ee, jac_ee, dist, grad):  # pragma: no co
                     grad[k, link, o, j] = normal[link, o, 0] * jac[0, j] + normal[link, o, 1] * jac[1, j]
 
 
+@njit(cache=True, inline="always")
+def _nearer(x, y, sx, sy, seg_sq, centres, best):  # pragma: no cover - compiled
+    """The least of ``best`` and the centre-line distances [m] of the link from ``(x, y)`` along ``(sx, sy)``
+    (``seg_sq`` its length squared) to the centres (K, 2)."""
+    for k in range(centres.shape[0]):
+        u = ((centres[k, 0] - x) * sx + (centres[k, 1] - y) * sy) / seg_sq
+        u = min(max(u, 0.0), 1.0)
+        ox, oy = x + u * sx - centres[k, 0], y + u * sy - centres[k, 1]
+        dist = np.sqrt(ox * ox + oy * oy)
+        if dist < best:
+            best = dist
+    return best
+
+
 @njit(cache=True)
 def _least_distances(poses, lengths, centres, far, out):  # pragma: no cover - compiled
     """``out[c]``: the least centre-line distance [m] (at most ``far``) of the planar chain's links, at the angles
     ``poses[c, t]`` (C, T, n), from the centres ``centres[t]`` (T, K, 2), over all ``t``."""
     C, T, n = poses.shape
-    K = centres.shape[1]
     for c in range(C):
         best = far
         for t in range(T):
@@ -389,14 +402,7 @@ def _least_distances(poses, lengths, centres, far, out):  # pragma: no cover - c
             for i in range(n):
                 phi += poses[c, t, i]
                 sx, sy = lengths[i] * np.cos(phi), lengths[i] * np.sin(phi)
-                seg_sq = sx * sx + sy * sy
-                for k in range(K):
-                    u = ((centres[t, k, 0] - x) * sx + (centres[t, k, 1] - y) * sy) / seg_sq
-                    u = min(max(u, 0.0), 1.0)
-                    ox, oy = x + u * sx - centres[t, k, 0], y + u * sy - centres[t, k, 1]
-                    dist = np.sqrt(ox * ox + oy * oy)
-                    if dist < best:
-                        best = dist
+                best = _nearer(x, y, sx, sy, sx * sx + sy * sy, centres[t], best)
                 x += sx
                 y += sy
         out[c] = best
@@ -406,7 +412,7 @@ def _least_distances(poses, lengths, centres, far, out):  # pragma: no cover - c
 def _least_distances_held(poses, lengths, centres, far, out):  # pragma: no cover - compiled
     """As :func:`_least_distances` for poses (C, n) each held at every ``t``: each pose's links are placed once."""
     C, n = poses.shape
-    T, K = centres.shape[0], centres.shape[1]
+    T = centres.shape[0]
     base = np.empty((n, 2))
     seg = np.empty((n, 3))
     for c in range(C):
@@ -421,15 +427,7 @@ def _least_distances_held(poses, lengths, centres, far, out):  # pragma: no cove
         best = far
         for t in range(T):
             for i in range(n):
-                x, y = base[i, 0], base[i, 1]
-                sx, sy, seg_sq = seg[i, 0], seg[i, 1], seg[i, 2]
-                for k in range(K):
-                    u = ((centres[t, k, 0] - x) * sx + (centres[t, k, 1] - y) * sy) / seg_sq
-                    u = min(max(u, 0.0), 1.0)
-                    ox, oy = x + u * sx - centres[t, k, 0], y + u * sy - centres[t, k, 1]
-                    dist = np.sqrt(ox * ox + oy * oy)
-                    if dist < best:
-                        best = dist
+                best = _nearer(base[i, 0], base[i, 1], seg[i, 0], seg[i, 1], seg[i, 2], centres[t], best)
         out[c] = best
 
 
@@ -873,7 +871,8 @@ class HorizonPlanner:
 
         # The cost, 1/2 x^T H x + f^T x: a sum of weighted residuals |M x + m|^2 / 2 over the accelerations x.
         # A knot's angles are S x = sum_j s_bar[k, j] x_j (x_j the interval's n accelerations), so a row J of the
-        # knot's Jacobian gives J S = [s_bar[k, j] J]_j: products only, no sums (S is a Kronecker product).
+        # knot's Jacobian gives J S = [s_bar[k, j] J]_j: products only, no sums (S is a Kronecker product; the
+        # + 0.0 turns -0.0 into 0.0, as the sums over its zeros did).
         tip = ((lin.tip_jacobian[:, :, None, :] * self._s_bar[:, None, :, None]) + 0.0).reshape(m * N, N * n)
         tip_offset = (lin.tip - fx.r_des - np.einsum("kan,kn->ka", lin.tip_jacobian, qbar - free)).ravel()
         # Joints are pushed out of the band near their limits only while a moving obstacle is near: it is so that
