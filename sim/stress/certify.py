@@ -42,7 +42,8 @@ CLASSES = ("unavoidable", "avoidable", "undetermined")
 PLANNER_CLEARANCE = 0.007
 
 #: Settings the certifier's planner tries, in order, until one run has zero contacts. Each is a valid witness on
-#: its own; trying several only finds more of them (measured on seed 0: docs/safety.md).
+#: its own; trying several only finds more of them (measured on seed 0: docs/safety_log.md, Certified:
+#: earlier versions).
 PLANNER_SETTINGS: tuple[dict, ...] = (
     {"tracking_weight": 10.0},
     {"tracking_weight": 10.0, "horizon": 3.0, "intervals": 15},
