@@ -115,7 +115,9 @@ class HorizonSettings:
             (:func:`refuge_course`). If it comes within ``d``, joint space is searched
             (:func:`~controller.routes.search_route`: ``refuge_ends`` random poses to wait at, besides where braking
             now would stop and the refuge followed, ``refuge_vias`` to pass through) for a route from the pose now
-            that keeps ``refuge_margin`` [m] more than the plan continued does. If one does, and the plan drawn to it
+            that keeps ``refuge_margin`` [m] more than the plan continued does; if none does, a wider search joins
+            every one of ``refuge_ends`` new poses straight, and its route must also keep ``d``
+            (:func:`refuge_searches`). If one does, and the plan drawn to it
             keeps the distances over the horizon no worse than the tracking plan,
             the plans follow it (as they follow ``route``) until ``refuge_hold`` [s] after it arrives, unless their
             slack rises above ``refuge_slack`` [m]; then the search runs again (the refuge one of its poses), until
@@ -659,6 +661,19 @@ class PlanLimits:
                       np.full(n, params.ddq_limit), params, settings)
 
 
+def refuge_searches(settings: HorizonSettings, safety_distance: float) -> tuple[tuple[RouteSearch, float], ...]:
+    """The refuge's searches, made in turn until one finds a route, each with the least distance [m] its route must
+    keep besides the refuge's own need: the clearest ``refuge_ends // 16`` waiting poses joined straight and the
+    ``REFUGE_FAR`` clearest through ``refuge_vias`` vias; then, if none keeps clear, every one of ``refuge_ends``
+    new poses joined straight, its route taken only if it keeps ``safety_distance`` (a slow obstacle can hide the
+    clear poses on its near side behind the many clearer ones on its far side, which every straight route crosses
+    it to reach; a route of that wide choice that keeps less than ``d`` led into later traps)."""
+    s = settings
+    return ((RouteSearch(ends=s.refuge_ends, keep=max(1, s.refuge_ends // 16), far=REFUGE_FAR, vias=s.refuge_vias),
+             0.0),
+            (RouteSearch(ends=s.refuge_ends, keep=s.refuge_ends + 2, far=0, vias=0), safety_distance))
+
+
 class HorizonPlanner:
     """Builds and solves the plan's QP (see the module's description) with DAQP.
 
@@ -711,7 +726,7 @@ class HorizonPlanner:
 
     def reset(self) -> None:
         self.previous: Plan | None = None
-        self.escapes = self.refuges = 0
+        self.escapes = self.refuges = self.wide_refuges = 0
         self._hold_until = -np.inf
         self.refuge_route: Route | None = None  # the refuge the plans follow (see HorizonSettings.refuge)
         self._refuge_until = self._search_after = -np.inf
@@ -786,11 +801,15 @@ class HorizonPlanner:
         if fx.t < self._search_after:
             return plan
         clearance = max(held + s.refuge_margin, 0.0)
-        search = RouteSearch(ends=s.refuge_ends, keep=max(1, s.refuge_ends // 16), far=REFUGE_FAR, vias=s.refuge_vias)
-        points, durations, least = search_route(self.kinematics, lim.lower, lim.upper, lim.velocity, lim.acceleration,
-                                                fx.q, fx.t + ahead, centres, min(REFUGE_SETTLE, s.refuge_horizon / 2),
-                                                clearance, self._rng, search, self._refuge_ends(fx))
-        if least < clearance:
+        for attempt, (search, floor) in enumerate(refuge_searches(s, self.params.safety_distance)):
+            need = max(clearance, floor)
+            points, durations, least = search_route(self.kinematics, lim.lower, lim.upper, lim.velocity,
+                                                    lim.acceleration, fx.q, fx.t + ahead, centres,
+                                                    min(REFUGE_SETTLE, s.refuge_horizon / 2), need, self._rng,
+                                                    search, self._refuge_ends(fx))
+            if least >= need:
+                break
+        if least < need:
             self.refuge_route = None
             self._search_after = fx.t + s.refuge_pause
             return plan
@@ -800,6 +819,7 @@ class HorizonPlanner:
             self.refuge_route = None
             return plan
         self.refuges += self.refuge_route is None
+        self.wide_refuges += attempt > 0
         self.refuge_route, self._refuge_until = route, route.end + s.refuge_hold
         return follow
 
@@ -963,10 +983,10 @@ class _PlanCounts:
 
     def diagnostics(self) -> dict:
         """Counts for the run's summary: plans made, failed, needing slack; steps following the plan's tip; plans
-        replaced by an escape; refuges followed."""
+        replaced by an escape; refuges followed, and routes of the refuge's wide search followed."""
         return {"plans": self.plans, "plans_failed": self.plans_failed, "plans_needing_slack": self.plans_slack,
                 "tracking_given_up_steps": self.gave_up_steps, "plan_escapes": self.planner.escapes,
-                "plan_refuges": self.planner.refuges}
+                "plan_refuges": self.planner.refuges, "plan_wide_refuges": self.planner.wide_refuges}
 
 
 def blend_rate(plan: Plan, settings: HorizonSettings, dt: float) -> float:

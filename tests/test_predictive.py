@@ -286,6 +286,66 @@ def test_a_refuge_found_early_saves_the_slow_obstacle_no_local_plan_escapes():
     assert refuge["controller_diagnostics"]["plan_refuges"] > 0
 
 
+def _slow_episode_131(search=None, searches=None):
+    """Episode 131 of the one-slow-obstacle sweep (seed 0) with ``--controller refuge`` and the network: its summary,
+    with ``controller.predictive``'s ``search_route`` and ``refuge_searches`` replaced by ``search`` and
+    ``searches`` if given."""
+    import armsim.controller.predictive as predictive
+
+    config = StressConfig(obstacles=(1, 1), speed=(0.01, 0.05))
+    saved = predictive.search_route, predictive.refuge_searches
+    predictive.search_route = search or saved[0]
+    predictive.refuge_searches = searches or saved[1]
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return run_scenario(make_episode(0, 131, config).scenario, RunOptions(controller="refuge", solver="rnn"),
+                                params=Params(safety_distance=config.safety_distance)).summary
+    finally:
+        predictive.search_route, predictive.refuge_searches = saved
+
+
+@pytest.mark.slow
+def test_the_wide_refuge_search_finds_the_near_side_pose_a_slow_obstacle_hides():
+    """Episode 131 of the one-slow-obstacle sweep (seed 0): a sphere drifts at 0.04 m/s towards the base while the
+    arm is raised above it. The clearest waiting poses are on the sphere's far side, and every straight route to
+    them crosses it; the poses on the near side keep clear but are not among the first search's 32. The wide
+    search joins every pose straight and finds them: the arm keeps clear of contact by more than 2 cm, within its
+    limits, on routes of the wide search."""
+    summary = _slow_episode_131()
+    contact = contact_distance(StressConfig(obstacles=(1, 1), speed=(0.01, 0.05)))
+    assert summary["contact_steps"] == 0 and summary["joint_limit_violations"] == 0
+    assert summary["min_distance"] > contact + 0.02
+    assert summary["controller_diagnostics"]["plan_wide_refuges"] > 0
+
+
+def test_a_route_of_the_wide_search_is_taken_only_if_it_keeps_d():
+    """The wide search's choice is wide enough to lead into later traps (episode 16 of seed 1's one-slow-obstacle
+    sweep, with numpy's AVX2 kernels), so its route must keep ``d`` as well as the refuge's own need. On episode
+    131 (the first search made to find nothing, the wide search's real routes reported a hair under ``d``), no
+    route is taken; with that floor removed, the same reports are taken."""
+    import armsim.controller.predictive as predictive
+
+    d = StressConfig().safety_distance
+    real_search, real_searches = predictive.search_route, predictive.refuge_searches
+    first, wide = real_searches(HorizonSettings(refuge=True), d)
+    assert first[1] == 0.0 and wide[1] == d
+    assert wide[0].vias == 0 and wide[0].keep >= wide[0].ends  # every pose joined straight
+
+    def under_d(*args, **kwargs):
+        points, durations, least = real_search(*args, **kwargs)
+        wide_search = args[11].vias == 0
+        return points, durations, min(least, d - 1e-4) if wide_search else -1.0
+
+    def no_floor(settings, safety_distance):
+        return tuple((search, 0.0) for search, _ in real_searches(settings, safety_distance))
+
+    floored = _slow_episode_131(under_d)["controller_diagnostics"]
+    unfloored = _slow_episode_131(under_d, no_floor)["controller_diagnostics"]
+    assert floored["plan_refuges"] == floored["plan_wide_refuges"] == 0
+    assert unfloored["plan_wide_refuges"] > 0
+
+
 def test_the_refuge_search_finds_a_route_that_keeps_clear_of_the_course_it_is_given():
     """search_route on the paper's arm: a sphere sweeping across the arm's pose. The route it returns starts at the
     pose, ends at rest at its last pose, keeps every joint within the limits and the pace it was timed at, and its
