@@ -731,6 +731,7 @@ class HorizonPlanner:
         self.refuge_route: Route | None = None  # the refuge the plans follow (see HorizonSettings.refuge)
         self._refuge_until = self._search_after = -np.inf
         self._rng = np.random.default_rng(0)  # the refuge search's draws: a run is repeatable
+        self._wide_rng = np.random.default_rng(1)  # the wide search's own: one that finds nothing changes no draw
 
     def _guess(self, t: float) -> np.ndarray:
         """(N, n) accelerations to linearise about: the previous plan's, shifted to ``t`` (zero past it)."""
@@ -805,8 +806,9 @@ class HorizonPlanner:
             need = max(clearance, floor)
             points, durations, least = search_route(self.kinematics, lim.lower, lim.upper, lim.velocity,
                                                     lim.acceleration, fx.q, fx.t + ahead, centres,
-                                                    min(REFUGE_SETTLE, s.refuge_horizon / 2), need, self._rng,
-                                                    search, self._refuge_ends(fx))
+                                                    min(REFUGE_SETTLE, s.refuge_horizon / 2), need,
+                                                    self._wide_rng if attempt else self._rng, search,
+                                                    self._refuge_ends(fx))
             if least >= need:
                 break
         if least < need:
@@ -817,6 +819,8 @@ class HorizonPlanner:
         follow = self._follow(fx, route)
         if follow is None or follow.slack > plan.slack + 1e-3:
             self.refuge_route = None
+            if attempt:  # as if the first search's none were the last word: the wide one changes nothing here
+                self._search_after = fx.t + s.refuge_pause
             return plan
         self.refuges += self.refuge_route is None
         self.wide_refuges += attempt > 0
