@@ -286,10 +286,10 @@ def test_a_refuge_found_early_saves_the_slow_obstacle_no_local_plan_escapes():
     assert refuge["controller_diagnostics"]["plan_refuges"] > 0
 
 
-def _slow_episode_131(search=None, searches=None):
-    """Episode 131 of the one-slow-obstacle sweep (seed 0) with ``--controller refuge`` and the network: its summary,
+def _slow_episode_131(search=None, searches=None, duration=None):
+    """Episode 131 of the one-slow-obstacle sweep (seed 0) with ``--controller refuge`` and the network: its run,
     with ``controller.predictive``'s ``search_route`` and ``refuge_searches`` replaced by ``search`` and
-    ``searches`` if given."""
+    ``searches`` if given, cut to ``duration`` [s] if given."""
     import armsim.controller.predictive as predictive
 
     config = StressConfig(obstacles=(1, 1), speed=(0.01, 0.05))
@@ -299,8 +299,11 @@ def _slow_episode_131(search=None, searches=None):
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            return run_scenario(make_episode(0, 131, config).scenario, RunOptions(controller="refuge", solver="rnn"),
-                                params=Params(safety_distance=config.safety_distance)).summary
+            scenario = make_episode(0, 131, config).scenario
+            if duration is not None:
+                scenario = scenario.with_changes(duration=duration)
+            return run_scenario(scenario, RunOptions(controller="refuge", solver="rnn"),
+                                params=Params(safety_distance=config.safety_distance))
     finally:
         predictive.search_route, predictive.refuge_searches = saved
 
@@ -312,7 +315,7 @@ def test_the_wide_refuge_search_finds_the_near_side_pose_a_slow_obstacle_hides()
     them crosses it; the poses on the near side keep clear but are not among the first search's 32. The wide
     search joins every pose straight and finds them: the arm keeps clear of contact by more than 2 cm, within its
     limits, on routes of the wide search."""
-    summary = _slow_episode_131()
+    summary = _slow_episode_131().summary
     contact = contact_distance(StressConfig(obstacles=(1, 1), speed=(0.01, 0.05)))
     assert summary["contact_steps"] == 0 and summary["joint_limit_violations"] == 0
     assert summary["min_distance"] > contact + 0.02
@@ -340,10 +343,60 @@ def test_a_route_of_the_wide_search_is_taken_only_if_it_keeps_d():
     def no_floor(settings, safety_distance):
         return tuple((search, 0.0) for search, _ in real_searches(settings, safety_distance))
 
-    floored = _slow_episode_131(under_d)["controller_diagnostics"]
-    unfloored = _slow_episode_131(under_d, no_floor)["controller_diagnostics"]
+    floored = _slow_episode_131(under_d).summary["controller_diagnostics"]
+    unfloored = _slow_episode_131(under_d, no_floor).summary["controller_diagnostics"]
     assert floored["plan_refuges"] == floored["plan_wide_refuges"] == 0
     assert unfloored["plan_wide_refuges"] > 0
+
+
+def test_a_wide_search_that_leads_nowhere_leaves_the_run_as_it_was():
+    """The wide search draws from its own generator, and a route of it that is not followed pauses the search as a
+    failed first search does: where it never leads anywhere, the run is the one without it, bit for bit. Episode
+    131's first 8 s (the first search finds nothing from 6.3 s on, so the wide one runs) with every wide route
+    reported as keeping nothing, and with every one found but its plan refused, against the first search alone."""
+    import armsim.controller.predictive as predictive
+
+    real_search, real_searches, real_follow = (predictive.search_route, predictive.refuge_searches,
+                                               predictive.HorizonPlanner._follow)
+    calls = {"wide": 0}
+
+    def wide_finds_nothing(*args, **kwargs):
+        points, durations, least = real_search(*args, **kwargs)
+        if args[11].vias == 0:
+            calls["wide"] += 1
+            return points, durations, -1.0
+        return points, durations, least
+
+    def first_only(settings, safety_distance):
+        return real_searches(settings, safety_distance)[:1]
+
+    alone = _slow_episode_131(searches=first_only, duration=8.0).log
+    nothing = _slow_episode_131(wide_finds_nothing, duration=8.0).log
+    assert calls["wide"] > 0
+    wide_routes, refused = [], []
+
+    def wide_found(*args, **kwargs):
+        out = real_search(*args, **kwargs)
+        if args[11].vias == 0 and out[2] >= args[9]:  # a wide route that keeps what was asked
+            wide_routes.append(out[0])
+        return out
+
+    def refuse_wide(self, fx, route):
+        if any(route.points is points for points in wide_routes):
+            refused.append(route)
+            return None
+        return real_follow(self, fx, route)
+
+    predictive.HorizonPlanner._follow = refuse_wide
+    try:
+        not_followed = _slow_episode_131(wide_found, duration=8.0).log
+    finally:
+        predictive.HorizonPlanner._follow = real_follow
+    assert refused
+    for log in (nothing, not_followed):
+        assert log.keys() == alone.keys()
+        for key in alone:
+            np.testing.assert_array_equal(log[key], alone[key], err_msg=key)
 
 
 def test_the_refuge_search_finds_a_route_that_keeps_clear_of_the_course_it_is_given():
