@@ -671,6 +671,7 @@ def refuge_searches(settings: HorizonSettings, safety_distance: float) -> tuple[
     s = settings
     return ((RouteSearch(ends=s.refuge_ends, keep=max(1, s.refuge_ends // 16), far=REFUGE_FAR, vias=s.refuge_vias),
              0.0),
+            # keep: every random pose and the (at most) two of HorizonPlanner._refuge_ends
             (RouteSearch(ends=s.refuge_ends, keep=s.refuge_ends + 2, far=0, vias=0), safety_distance))
 
 
@@ -802,13 +803,13 @@ class HorizonPlanner:
         if fx.t < self._search_after:
             return plan
         clearance = max(held + s.refuge_margin, 0.0)
+        extra_ends = self._refuge_ends(fx)
         for attempt, (search, floor) in enumerate(refuge_searches(s, self.params.safety_distance)):
             need = max(clearance, floor)
             points, durations, least = search_route(self.kinematics, lim.lower, lim.upper, lim.velocity,
                                                     lim.acceleration, fx.q, fx.t + ahead, centres,
                                                     min(REFUGE_SETTLE, s.refuge_horizon / 2), need,
-                                                    self._wide_rng if attempt else self._rng, search,
-                                                    self._refuge_ends(fx))
+                                                    self._wide_rng if attempt else self._rng, search, extra_ends)
             if least >= need:
                 break
         if least < need:
