@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import warnings
 from pathlib import Path
@@ -11,12 +12,15 @@ from pathlib import Path
 from armsim.controller.errors import ArmSimError
 from armsim.controller.params import CONTROLLERS, DEFAULT_ARM_CONTROLLER, DEFAULT_CONTROLLER
 from armsim.controller.solvers import DEFAULT_QP_SOLVER, SOLVER_KINDS, TRACKING_ONLY_SOLVERS
+from armsim.sim.scenario_format import MAX_DURATION
 
 
 class OneLineParser(argparse.ArgumentParser):
     """argparse, with a usage error in one line (and where to find help) instead of the whole usage first."""
 
     def error(self, message: str):
+        # "argument --seed: '-1' must be >= 0" reads as "--seed -1: must be >= 0", the option as typed.
+        message = re.sub(r"^argument (\S+): '([^']*)' (is|must) ", r"\1 \2 \3 ", message)
         self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
 
 
@@ -61,6 +65,26 @@ def _positive_float(text: str) -> float:
     if not value > 0:
         raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
     return value
+
+
+def _duration(text: str) -> float:
+    value = _positive_float(text)
+    if not value <= MAX_DURATION:
+        raise argparse.ArgumentTypeError(f"{text!r} is too long: at most {MAX_DURATION:g} s")
+    return value
+
+
+def _integer(minimum: int):
+    """An argparse type: an integer >= ``minimum``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{text!r} must be >= {minimum}")
+        return value
+    return parse
 
 
 def _non_negative_float(text: str) -> float:
@@ -112,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--d1", type=_non_negative_float, help="repetitive-motion gain [1/s^2] (default: the "
                      "scenario's, 10)")
     _add_solver_options(run, from_scenario=True)
-    run.add_argument("--duration", type=_positive_float, help="run length [s] (default: the scenario's)")
+    run.add_argument("--duration", type=_duration, help="run length [s] (default: the scenario's)")
     run.add_argument("--obstacles", choices=("solid", "ghost"), dest="obstacle_kind",
                      help="make every obstacle solid (collides) or ghost (distance only); default: the scenario's")
     run.add_argument("--model", help="MJCF scene to load (default: models/four_link_arm/scene.xml); with --ee, "
@@ -137,7 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--mode", choices=("physics", "kinematic"), default=None,
                          help="default: the scenario's (physics)")
     _add_solver_options(compare, from_scenario=True)
-    compare.add_argument("--duration", type=_positive_float, help="run length [s] (default: the scenario's)")
+    compare.add_argument("--duration", type=_duration, help="run length [s] (default: the scenario's)")
     compare.add_argument("--obstacles", choices=("solid", "ghost"), dest="obstacle_kind")
     compare.add_argument("--model", help="with --ee: any arm's MJCF, for a portable scenario (default for those: "
                          "models/seven_dof_arm/scene.xml)")
@@ -149,7 +173,8 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce = sub.add_parser("reproduce", help="every experiment of the paper: videos, figures, report")
     reproduce.add_argument("--out", required=True, help="folder to write (new or empty, or use --force)")
     reproduce.add_argument("--mode", choices=("physics", "kinematic"), default="physics")
-    reproduce.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel runs (default: cores)")
+    reproduce.add_argument("--workers", type=_integer(1), default=os.cpu_count() or 1,
+                           help="parallel runs (default: cores)")
     reproduce.add_argument("--videos", choices=("avoidance", "all", "none"), default="avoidance",
                            help="which runs get a video (default: the avoidance experiment's, plus compare videos)")
     reproduce.add_argument("--fps", type=_positive_float, default=30.0)
@@ -158,9 +183,10 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument("--quiet", action="store_true", help="no progress bar")
 
     stress = sub.add_parser("stress", help="random dynamic-obstacle episodes in parallel: CSV, summary, figures")
-    stress.add_argument("--episodes", type=int, required=True, help="number of random episodes")
-    stress.add_argument("--seed", type=int, default=0, help="sweep seed (same seed, same episodes; default 0)")
-    stress.add_argument("--workers", type=int, help="parallel episodes (default: all cores)")
+    stress.add_argument("--episodes", type=_integer(1), required=True, help="number of random episodes")
+    stress.add_argument("--seed", type=_integer(0), default=0,
+                        help="sweep seed (same seed, same episodes; default 0)")
+    stress.add_argument("--workers", type=_integer(1), help="parallel episodes (default: all cores)")
     stress.add_argument("--out", required=True, help="sweep folder (new or empty; or --resume / --force)")
     _add_solver_options(stress, from_scenario=True)
     stress.add_argument("--mode", choices=("physics", "kinematic"), default=None,
@@ -170,10 +196,11 @@ def build_parser() -> argparse.ArgumentParser:
     stress.add_argument("--backend", default="local", help="local (process pool) or ray")
     stress.add_argument("--address", help="Ray cluster address HOST:PORT (default: start a local Ray)")
     stress.add_argument("--baseline", action="store_true", help="also run every episode without the obstacle rows")
-    stress.add_argument("--videos", type=int, default=3, help="re-run the K lowest-clearance episodes with video")
+    stress.add_argument("--videos", type=_integer(0), default=3,
+                        help="re-run the K lowest-clearance episodes with video")
     stress.add_argument("--resume", action="store_true", help="finish an interrupted sweep in --out")
     stress.add_argument("--force", action="store_true", help="start over in a non-empty --out")
-    stress.add_argument("--duration", type=_positive_float, default=None,
+    stress.add_argument("--duration", type=_duration, default=None,
                         help="episode length [s] (default: --scenario's, else 15)")
     stress.add_argument("--obstacles", type=int, nargs=2, metavar=("MIN", "MAX"), default=(1, 5),
                         help="obstacle count range (default 1 5)")
@@ -190,10 +217,11 @@ def build_parser() -> argparse.ArgumentParser:
     stress.add_argument("--ee", help="the end effector (site or body) of --model's arm")
 
     bench = sub.add_parser("bench", help="print per-step cost of each solver and real-time factors")
-    bench.add_argument("--duration", type=_positive_float, default=15.0, help="simulated seconds per figure")
+    bench.add_argument("--duration", type=_duration, default=15.0, help="simulated seconds per figure")
     bench.add_argument("--modes", nargs="+", default=["kinematic", "physics"], choices=["kinematic", "physics"])
     bench.add_argument("--no-video", action="store_true", help="skip the rendering figure")
-    bench.add_argument("--stress-episodes", type=int, default=40, help="episodes of the stress figure (0: skip)")
+    bench.add_argument("--stress-episodes", type=_integer(0), default=40,
+                       help="episodes of the stress figure (0: skip)")
     bench.add_argument("--controller", choices=tuple(CONTROLLERS),
                        help=f"the controller whose figures are printed (default {DEFAULT_CONTROLLER}; with --model "
                             f"{DEFAULT_ARM_CONTROLLER})")
@@ -502,8 +530,6 @@ def cmd_reproduce(args) -> int:
     from armsim.sim.output import new_out_dir
     from armsim.sim.reproduce import reproduce
 
-    if args.workers < 1:
-        raise ArmSimError(f"--workers {args.workers} must be >= 1")
     # Interrupted or refused (reproduce checks the video request first), the runs that finished are kept; the
     # folder is removed if nothing finished.
     with new_out_dir(args.out, force=args.force, keep_finished=True) as out:
@@ -548,10 +574,6 @@ def cmd_stress_arm(args, base: str = "") -> int:
     if unsupported:
         raise ArmSimError(f"{', '.join(unsupported)} with --ee: not available yet on the generic path "
                           "(docs/any_arm.md)")
-    if args.episodes < 1:
-        raise ArmSimError(f"--episodes {args.episodes}: at least 1")
-    if args.videos < 0:
-        raise ArmSimError(f"--videos {args.videos} must be >= 0")
     _check_solver_options(args)
     if args.videos:
         from armsim.sim.render.gl import check_gl_environment
@@ -697,7 +719,10 @@ COMMANDS = {"show": cmd_show, "run": cmd_run, "render": cmd_render, "compare": c
 def main(argv=None) -> int:
     from armsim.sim.interrupts import exit_status, terminate_like_interrupt, was_terminated
 
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # a usage error (one line, already printed) or --help: its status, as main's
+        return exc.code if isinstance(exc.code, int) else 2
     terminate_like_interrupt()  # SIGTERM ends a command as Ctrl-C does: finished work kept, no partial file
     try:
         if args.command == "list":

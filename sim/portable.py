@@ -364,6 +364,7 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
     from armsim.sim.generic_run import run_kinematic, run_physics
     from armsim.sim.mujoco_distance import MujocoGeomDistance
     from armsim.sim.mujoco_plan import arm_controller
+    from armsim.sim.run import check_run_memory
 
     names = [f"obstacle{k}" for k in range(len(scenario.plans))]
     home = arm.home if scenario.home is None else np.asarray(scenario.home, dtype=float)
@@ -371,6 +372,7 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
     generic = arm_controller(options.controller, robot, params, solver, home, MujocoGeomDistance(robot, names),
                              scenario.path)
     length = scenario.duration if duration is None else float(duration)
+    check_run_memory(length, params.dt, robot.n, len(robot.link_geoms), len(names))
     mode, avoidance = options.mode, params.avoidance
     start = time.perf_counter()
     if mode == "physics":

@@ -186,9 +186,10 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
     """
     params = controller_params(options, params)
     duration = options.duration if options.duration is not None else scenario.duration
-    n_steps = int(round(duration / params.dt)) + 1
     chain = PlanarChain(scenario.link_lengths)
     n, n_links, n_obst = chain.n, chain.n, len(scenario.obstacles)
+    check_run_memory(duration, params.dt, n, n_links, n_obst)  # before the step count: a huge one overflows
+    n_steps = int(round(duration / params.dt)) + 1
     controller = make_controller(options.controller, chain, params,
                                  make_solver(options.solver, params, options.qp_solver), scenario.q0, scenario.path,
                                  predictor=predictor, settings=settings)

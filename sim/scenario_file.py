@@ -73,8 +73,11 @@ def parse(path) -> dict:
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
+    except OSError as exc:
         raise ScenarioFileError(path, [f"cannot read the file ({exc.strerror or type(exc).__name__})"]) from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioFileError(path, [f"not UTF-8 text (byte {exc.start} is {exc.object[exc.start]:#04x}); a scenario "
+                                       "file is TOML, which is UTF-8"]) from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

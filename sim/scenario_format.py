@@ -18,6 +18,9 @@ import re
 FORMAT_VERSION = 1
 #: Marks a key that has no default: it must be given.
 REQUIRED = object()
+#: The longest run or episode [s] a scenario file or a command takes: 1e12 control steps, past what a log can hold
+#: in memory anyway (the memory check then says how long a run can be on the machine).
+MAX_DURATION = 1e9
 
 
 def _show(value) -> str:
@@ -434,7 +437,7 @@ def file_format() -> Table:
                    FORMAT_VERSION),
         "name": (String("the scenario's name (default: the file's name without .toml)"), None),
         "description": (String("one line"), ""),
-        "duration": (Number("run length [s]", exclusive_minimum=0), REQUIRED),
+        "duration": (Number("run length [s]", exclusive_minimum=0, maximum=MAX_DURATION), REQUIRED),
         "mode": (String("physics: MuJoCo in the loop; kinematic: ideal double integrator", ("physics", "kinematic")),
                  "physics"),
         "arm": (ARM, REQUIRED),

@@ -188,6 +188,49 @@ def test_a_run_too_long_for_memory_says_how_long_it_can_be_and_leaves_no_folder(
     assert not (tmp_path / "run").exists()
 
 
+def test_a_duration_too_large_to_count_steps_is_one_line_naming_the_option(tmp_path):
+    """1e308 s overflowed the step count (OverflowError) before the memory check could refuse it."""
+    _refused_before_work(tmp_path, "--duration", "1e308", fragments=("--duration", "too long"))
+
+
+def _circle_file(tmp_path, duration: str) -> Path:
+    text = (Path(__file__).resolve().parent.parent / "sim" / "scenario_files" / "circle-static.toml").read_text()
+    text = re.sub(r"(?m)^duration = .*$", f"duration = {duration}", text)
+    path = tmp_path / "long.toml"
+    path.write_text(text)
+    return path
+
+
+def test_a_file_duration_too_large_to_count_steps_is_one_line_naming_the_key(tmp_path):
+    result = _armsim("run", str(_circle_file(tmp_path, "1e308")), "--out", str(tmp_path / "run"))
+    _one_line_error(result, "long.toml", "duration = 1e+308", "out of range")
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_file_that_is_not_utf8_text_is_one_line(tmp_path):
+    path = tmp_path / "binary.toml"
+    path.write_bytes(b"\xff\xfe\x00duration = 1")
+    result = _armsim("run", str(path), "--out", str(tmp_path / "run"))
+    _one_line_error(result, "binary.toml", "not UTF-8 text")
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("option, value", [("--seed", "-1"), ("--episodes", "0"), ("--workers", "0"),
+                                           ("--videos", "-2")])
+def test_a_stress_option_out_of_range_is_one_line_and_leaves_no_folder(tmp_path, option, value):
+    """--seed -1 reached numpy's generator inside the workers (ValueError) and left its --out behind."""
+    args = {"--episodes": "2", option: value}
+    result = _armsim("stress", "--out", str(tmp_path / "sweep"), *[x for pair in args.items() for x in pair])
+    _one_line_error(result, option, value)
+    assert not (tmp_path / "sweep").exists()
+
+
+def test_a_run_on_an_mjcf_arm_too_long_for_memory_is_refused(tmp_path):
+    result = _armsim("run", "tip-circle-static", "--out", str(tmp_path / "run"), "--duration", "1e8")
+    _one_line_error(result, "--duration 1e+08 s", "at most")
+    assert not (tmp_path / "run").exists()
+
+
 def test_model_that_is_a_folder_says_so(tmp_path):
     _refused_before_work(tmp_path, "--model", str(tmp_path), fragments=("is a folder", "scene.xml"))
 
