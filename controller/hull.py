@@ -19,22 +19,56 @@ MESH_TOLERANCE = 1e-5
 def hull_planes(vertices, faces) -> np.ndarray:
     """The face planes of a convex hull given by its ``vertices`` (V, 3) and triangles ``faces`` (F, 3) (indices
     into ``vertices``): (P, 4) rows ``(n, o)``, ``n`` the unit outward normal and ``o`` the offset, so that the
-    hull is ``n . x <= o`` for every row. Coplanar triangles give one plane."""
+    hull is ``n . x <= o`` for every row. Coplanar triangles give one plane: the first of them, in the order of
+    ``faces``. The triangles' planes are computed at once; the merge of coplanar ones is compiled (a mesh of a
+    few thousand faces takes milliseconds, where a loop in Python took seconds)."""
     v = np.asarray(vertices, dtype=float).reshape(-1, 3)
-    centre = v.mean(axis=0)
-    planes: list[np.ndarray] = []
-    for i, j, k in np.asarray(faces, dtype=int).reshape(-1, 3):
-        n = np.cross(v[j] - v[i], v[k] - v[i])
-        length = np.linalg.norm(n)
-        if length < 1e-12:  # a degenerate triangle
-            continue
-        n = n / length
-        if n @ (centre - v[i]) > 0.0:
-            n = -n
-        plane = np.append(n, n @ v[i])
-        if not any(abs(p[:3] @ n - 1.0) < 1e-9 and abs(p[3] - plane[3]) < 1e-9 for p in planes):
-            planes.append(plane)
-    return np.array(planes).reshape(-1, 4)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if f.size == 0:
+        return np.zeros((0, 4))
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    n = np.cross(b - a, c - a)
+    length = np.linalg.norm(n, axis=1)
+    keep = length >= 1e-12  # degenerate triangles give no plane
+    n, a = n[keep] / length[keep, None], a[keep]
+    inward = np.einsum("ij,ij->i", n, v.mean(axis=0) - a) > 0.0
+    n[inward] = -n[inward]
+    planes = np.column_stack([n, np.einsum("ij,ij->i", n, a)])
+    return planes[_first_of_each_plane(planes)]
+
+
+#: Two triangles lie in one plane when their normals' dot product is within this of 1 and their offsets within
+#: this [m] of each other.
+COPLANAR = 1e-9
+
+
+def _first_of_each_plane(planes: np.ndarray) -> np.ndarray:
+    """Indices of the rows of ``planes`` (F, 4) that match no earlier kept row (:data:`COPLANAR`), in order."""
+    order = np.argsort(planes[:, 3], kind="stable")
+    return _merge_coplanar(planes, order, planes[order, 3])
+
+
+@njit(cache=True)
+def _merge_coplanar(planes, order, sorted_offset):  # pragma: no cover - compiled
+    """:func:`_first_of_each_plane`: each row is compared only with the earlier kept rows whose offsets lie within
+    :data:`COPLANAR` of its own (found in the rows sorted by offset), so a mesh costs about one pass over its
+    triangles, and the result is the one of comparing every row with every kept row before it."""
+    kept = np.zeros(planes.shape[0], dtype=np.bool_)
+    for i in range(planes.shape[0]):
+        o = planes[i, 3]
+        lo = np.searchsorted(sorted_offset, o - COPLANAR, side="left")
+        hi = np.searchsorted(sorted_offset, o + COPLANAR, side="right")
+        new = True
+        for s in range(lo, hi):
+            j = order[s]
+            if j >= i or not kept[j]:
+                continue
+            dot = planes[j, 0] * planes[i, 0] + planes[j, 1] * planes[i, 1] + planes[j, 2] * planes[i, 2]
+            if abs(dot - 1.0) < COPLANAR and abs(planes[j, 3] - o) < COPLANAR:
+                new = False
+                break
+        kept[i] = new
+    return np.nonzero(kept)[0]
 
 
 @njit(cache=True)

@@ -95,6 +95,26 @@ def arm_factor(kind: str, backend: str, duration: float = 3.0, model=None, ee: s
     return simulate("mixed-obstacles", model, ee, duration=duration, **options).summary["real_time_factor"]
 
 
+def arm_preparation_seconds(model=None, ee: str | None = None) -> float:
+    """Seconds to prepare an arm for a run (default the seven-joint arm): the model with its servos and the
+    scenario's obstacles, MuJoCo's robot, the portable layout, and the distance query with its mesh hulls' planes;
+    timed after :func:`arm_factor` (its kernels loaded)."""
+    import time
+
+    from armsim.sim.arm_model import prepare_arm
+    from armsim.sim.mujoco_distance import MujocoGeomDistance
+    from armsim.sim.mujoco_robot import MujocoRobot
+    from armsim.sim.portable import DEFAULT_ARM, lay_out, obstacle_specs
+
+    model, ee = (DEFAULT_ARM[0], DEFAULT_ARM[1]) if model is None else (model, ee)
+    start = time.perf_counter()
+    arm = prepare_arm(model, ee, obstacle_specs("mixed-obstacles"))
+    robot = MujocoRobot(arm.model, ee)
+    scenario = lay_out("mixed-obstacles", arm.model, robot, arm.home)
+    MujocoGeomDistance(robot, [f"obstacle{k}" for k in range(len(scenario.plans))])
+    return time.perf_counter() - start
+
+
 def render_cost(duration: float = 15.0, width: int = 640, height: int = 480, fps: float = 30.0,
                 repeats: int = 3) -> dict:
     """Rendering plus encoding cost per frame [ms] of the paper's circle-dynamic run (15 s, the README's video),
@@ -151,6 +171,9 @@ def arm_bench(model=None, ee: str | None = None, modes: tuple[str, ...] = ("phys
             print(f"  {label:14s} {rtf:8.2f}x real time")
             rows.append({"what": "seven_joint_real_time_factor" if model is None else "arm_real_time_factor",
                          "mode": mode, "solver": label, "factor": rtf})
+    seconds = arm_preparation_seconds(model, ee)
+    print(f"arm preparation, {which}: {seconds:.3f} s (model, servos, layout, distance query with mesh hulls)")
+    rows.append({"what": "arm_preparation_seconds", "seconds": seconds})
     return rows
 
 

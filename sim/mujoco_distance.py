@@ -48,12 +48,18 @@ def mesh_planes(model, geom: int) -> np.ndarray:
     return hull_planes(vertices, faces)
 
 
-def _primitive(model, data, geom: int) -> Primitive:
+def _kind(model, geom: int) -> str:
+    """The primitive name of ``geom``'s type; a type the distance code does not have is refused."""
     kind = KIND.get(int(model.geom_type[geom]))
     if kind is None:
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, geom)
         raise InvalidParameterError(f"geom {name!r}: only sphere, capsule, cylinder, box, ellipsoid and mesh geoms "
                                     "are supported as links or obstacles")
+    return kind
+
+
+def _primitive(model, data, geom: int) -> Primitive:
+    kind = _kind(model, geom)
     return Primitive(kind, tuple(model.geom_size[geom]), data.geom_xpos[geom].copy(),
                      data.geom_xmat[geom].reshape(3, 3).copy(),
                      planes=mesh_planes(model, geom) if kind == "mesh" else None)
@@ -79,10 +85,10 @@ class MujocoGeomDistance(DistanceQuery):
                 raise InvalidParameterError(f"no obstacle geom named {name!r}")
             if model.body_mocapid[model.geom_bodyid[g]] < 0:
                 raise InvalidParameterError(f"obstacle geom {name!r} is not on a mocap body")
-            _primitive(model, robot.data, g)  # a supported kind
+            _kind(model, g)
             self.geoms.append(g)
         for g in robot.link_geoms:
-            _primitive(model, robot.data, int(g))
+            _kind(model, int(g))
         self.mocap = [int(model.body_mocapid[model.geom_bodyid[g]]) for g in self.geoms]
         self.orientation = np.array([model.body_quat[model.geom_bodyid[g]] for g in self.geoms]).reshape(-1, 4)
         self.spin = np.zeros((len(self.geoms), 3)) if spin is None else np.asarray(spin, dtype=float).reshape(-1, 3)

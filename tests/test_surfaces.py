@@ -212,3 +212,73 @@ def _alpha(state, link):
     body = int(r.link_bodies[link])
     mujoco.mj_jacDot(r.model, r.data, None, jacr, r.data.xpos[body], body)
     return jacr[:, r.dofs] @ state.dq
+
+
+# ------------------------------------------------------------------------------------------- hull planes
+
+def _planes_one_by_one(vertices, faces) -> np.ndarray:
+    """The definition of the hull's planes, a triangle at a time: each triangle's outward plane, kept unless a kept
+    plane before it has the same normal and offset (within 1e-9)."""
+    v = np.asarray(vertices, dtype=float).reshape(-1, 3)
+    centre, planes = v.mean(axis=0), []
+    for i, j, k in np.asarray(faces, dtype=int).reshape(-1, 3):
+        n = np.cross(v[j] - v[i], v[k] - v[i])
+        if np.linalg.norm(n) < 1e-12:
+            continue
+        n = n / np.linalg.norm(n)
+        n = -n if n @ (centre - v[i]) > 0.0 else n
+        plane = np.append(n, n @ v[i])
+        if not any(abs(p[:3] @ n - 1.0) < 1e-9 and abs(p[3] - plane[3]) < 1e-9 for p in planes):
+            planes.append(plane)
+    return np.array(planes).reshape(-1, 4)
+
+
+def _mesh_model(vertices) -> mujoco.MjModel:
+    text = " ".join(f"{x:.17g}" for x in np.asarray(vertices).ravel())
+    return mujoco.MjModel.from_xml_string(f'<mujoco><asset><mesh name="m" vertex="{text}"/></asset><worldbody>'
+                                          '<geom name="g" type="mesh" mesh="m"/></worldbody></mujoco>')
+
+
+@pytest.mark.parametrize("points", [300, 1000])
+def test_hull_planes_of_a_many_faced_mesh_are_the_one_by_one_planes(points):
+    """MuJoCo's hull of random points on a sphere (thousands of faces, all distinct planes), and a box whose faces
+    are split into many coplanar triangles: the compiled merge keeps the same planes in the same order."""
+    from armsim.sim.mujoco_distance import mesh_planes
+
+    rng = np.random.default_rng(points)
+    sphere = rng.normal(size=(points, 3))
+    sphere /= np.linalg.norm(sphere, axis=1, keepdims=True)
+    model = _mesh_model(0.05 * sphere)
+    planes = mesh_planes(model, 0)
+    mesh = int(model.geom_dataid[0])
+    adr, nv = int(model.mesh_graphadr[mesh]), int(model.mesh_graph[int(model.mesh_graphadr[mesh])])
+    nf = int(model.mesh_graph[adr + 1])
+    faces = model.mesh_graph[adr + 2 + 3 * nv + 3 * nf:adr + 2 + 3 * nv + 6 * nf]
+    vertices = model.mesh_vert[model.mesh_vertadr[mesh]:model.mesh_vertadr[mesh] + model.mesh_vertnum[mesh]]
+    reference = _planes_one_by_one(vertices, faces)
+    assert planes.shape == reference.shape and planes.shape[0] > points  # a sphere's hull: about 2 V faces
+    np.testing.assert_allclose(planes, reference, rtol=0, atol=1e-14)
+
+
+def test_hull_planes_merge_coplanar_triangles_and_skip_degenerate_ones():
+    from armsim.controller.hull import hull_planes
+
+    grid = np.linspace(-1.0, 1.0, 5)
+    vertices, faces = [], []
+    for axis in range(3):  # each face of the cube [-1, 1]^3 as a 4 x 4 grid of 32 triangles
+        for side in (-1.0, 1.0):
+            first = len(vertices)
+            for u in grid:
+                for w in grid:
+                    p = np.insert(np.array([u, w]), axis, side)
+                    vertices.append(p)
+            for a in range(4):
+                for b in range(4):
+                    i = first + 5 * a + b
+                    faces += [(i, i + 1, i + 6), (i, i + 6, i + 5)]
+    faces.append((0, 0, 1))  # degenerate
+    planes = hull_planes(np.array(vertices), np.array(faces))
+    np.testing.assert_allclose(planes, _planes_one_by_one(vertices, faces), atol=1e-15)
+    assert planes.shape == (6, 4)
+    np.testing.assert_allclose(np.abs(planes[:, :3]).sum(axis=1), 1.0)
+    np.testing.assert_allclose(planes[:, 3], 1.0)  # every face 1 m from the centre, normals outward
