@@ -12,6 +12,8 @@ end effector up to the world. What is changed is reported in ``notes``:
 - a timestep that does not divide the 1 ms control step is replaced by 1 ms, and the integrator by
   ``implicitfast``;
 - gravity is compensated on the arm's bodies (``gravcomp``), as an arm's own controller does;
+- a joint position and a joint velocity sensor are added on every arm joint that has none (the loop measures the
+  arm through them, as the paper arm's scene does: a model's own sensors, with their noise, are read as they are);
 - the arm's link geoms are made to register contacts with obstacles (contype and conaffinity bit
   :data:`OBSTACLE_BIT`), whatever their own collision bits; they still never collide with each other or with the
   rest of the model.
@@ -79,6 +81,29 @@ def joint_servos(model: mujoco.MjModel, joint: int) -> tuple[list[int], list[int
     position = [a for a in on if model.actuator_biasprm[a, 1] < 0 and model.actuator_gainprm[a, 0] > 0]
     velocity = [a for a in on if model.actuator_biasprm[a, 1] == 0 and model.actuator_biasprm[a, 2] < 0]
     return position, velocity
+
+
+def joint_sensors(model: mujoco.MjModel, joint: int) -> tuple[list[int], list[int]]:
+    """The ``sensordata`` addresses of the ``jointpos`` and the ``jointvel`` sensors on ``joint``."""
+    def on(kind) -> list[int]:
+        return [int(model.sensor_adr[s]) for s in range(model.nsensor) if model.sensor_type[s] == int(kind)
+                and model.sensor_objid[s] == joint and model.sensor_objtype[s] == int(mujoco.mjtObj.mjOBJ_JOINT)]
+    return on(mujoco.mjtSensor.mjSENS_JOINTPOS), on(mujoco.mjtSensor.mjSENS_JOINTVEL)
+
+
+def add_joint_sensors(spec: mujoco.MjSpec, model: mujoco.MjModel, names) -> int:
+    """A ``jointpos`` and a ``jointvel`` sensor on each joint of ``names`` that lacks one (``model``: ``spec``
+    compiled); returns how many sensors were added."""
+    added = 0
+    for name in names:
+        position, velocity = joint_sensors(model, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name))
+        for present, kind, suffix in ((position, mujoco.mjtSensor.mjSENS_JOINTPOS, "q"),
+                                      (velocity, mujoco.mjtSensor.mjSENS_JOINTVEL, "dq")):
+            if not present:
+                spec.add_sensor(name=f"armsim_{name}_{suffix}", type=kind, objtype=mujoco.mjtObj.mjOBJ_JOINT,
+                                objname=name)
+                added += 1
+    return added
 
 
 def _inertia_range(model: mujoco.MjModel, joints: list[int], poses: int = 32) -> tuple[np.ndarray, np.ndarray]:
@@ -157,8 +182,12 @@ def prepare_arm(path, ee: str, obstacles=(), hold_others: bool = True) -> Prepar
         spec.option.timestep = CONTROL_STEP
         notes.append(f"timestep {timestep:g} s does not divide the {CONTROL_STEP:g} s control step: set to "
                      f"{CONTROL_STEP:g} s")
-    # Links register contacts with obstacles only.
     model = _compile(spec, f"model {str(path)!r} with servos")
+    added = add_joint_sensors(spec, model, names)
+    if added:
+        model = _compile(spec, f"model {str(path)!r} with joint sensors")
+        notes.append(f"{added} joint position and velocity sensors added (the loop measures the arm through them)")
+    # Links register contacts with obstacles only.
     first = int(model.jnt_bodyid[ids[0]])
     moved = {b for b in range(1, model.nbody) if hangs_from(model, b, first)}  # what the arm's joints move
     compensated = 0

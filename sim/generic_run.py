@@ -13,6 +13,7 @@ from numba import njit
 
 from armsim.controller.generic import GenericController
 from armsim.sim import mjc
+from armsim.sim.servo import REFERENCE_WINDOW, advance_reference, command_servos, integrate_reference
 
 
 @dataclass
@@ -76,8 +77,7 @@ def run_kinematic(controller: GenericController, path, obstacles, duration: floa
         if pairs is not None:
             log.min_distance[k] = float(pairs.distance.min())
         log.status.append(result.status)
-        q = q + dq * dt + 0.5 * ddq * dt * dt
-        dq = dq + ddq * dt
+        q, dq = integrate_reference(q, dq, ddq, dt)
     return log
 
 
@@ -96,12 +96,15 @@ class PhysicsLog(GenericLog):
     """A :class:`GenericLog` of a physics run, plus per step: contacts (N,) between the arm's links and the
     obstacles; nearest_link (N,) the link of the controller's nearest pair, and mj_distance (N,) MuJoCo's distance
     of that pair (``mj_geomDistance``, surface to surface) [m]; servo_error (N,) the largest ``|q - q_ref|``
-    [rad]."""
+    [rad]; reference_clamped (N,) whether the reference window acted (:mod:`sim.servo`, anti-windup); q_ref (N,
+    n) the servo reference at the step's start [rad]."""
 
     contacts: np.ndarray = None
     nearest_link: np.ndarray = None
     mj_distance: np.ndarray = None
     servo_error: np.ndarray = None
+    reference_clamped: np.ndarray = None
+    q_ref: np.ndarray = None
 
 
 def quaternion(axis_angle) -> np.ndarray:
@@ -114,23 +117,37 @@ def quaternion(axis_angle) -> np.ndarray:
     return q
 
 
-def _servos(model, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The position and the velocity servo of each joint (:func:`~sim.arm_model.joint_servos`), one of each."""
+def _one_each(model, joints: np.ndarray, find, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """``find(model, joint) -> (positions, velocities)`` for each joint, exactly one of each, as two index arrays."""
     import mujoco
 
     from armsim.controller.errors import InvalidParameterError
-    from armsim.sim.arm_model import joint_servos
 
     position, velocity = [], []
     for j in joints:
-        pos, vel = joint_servos(model, int(j))
+        pos, vel = find(model, int(j))
         if len(pos) != 1 or len(vel) != 1:
             name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, int(j))
-            raise InvalidParameterError(f"joint {name!r} needs one position and one velocity servo; has "
+            raise InvalidParameterError(f"joint {name!r} needs one position and one velocity {what}; has "
                                         f"{len(pos)} and {len(vel)}")
         position.append(pos[0])
         velocity.append(vel[0])
-    return np.array(position), np.array(velocity)
+    return np.array(position, dtype=np.int64), np.array(velocity, dtype=np.int64)
+
+
+def _servos(model, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The position and the velocity servo of each joint (:func:`~sim.arm_model.joint_servos`), one of each."""
+    from armsim.sim.arm_model import joint_servos
+
+    return _one_each(model, joints, joint_servos, "servo")
+
+
+def _sensors(model, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The ``sensordata`` addresses of each joint's position and velocity sensor
+    (:func:`~sim.arm_model.joint_sensors`; :func:`~sim.arm_model.prepare_arm` adds them)."""
+    from armsim.sim.arm_model import joint_sensors
+
+    return _one_each(model, joints, joint_sensors, "sensor (jointpos, jointvel)")
 
 
 def spheres_scene(path, centres, radius: float):
@@ -143,13 +160,17 @@ def spheres_scene(path, centres, radius: float):
 def obstacles_scene(path, obstacles):
     """The MJCF scene at ``path`` with one mocap body and geom ``obstacle<k>`` per ``(kind, size, position,
     quaternion)`` of ``obstacles`` (kind: sphere, capsule, cylinder, box, ellipsoid; MuJoCo's sizes), colliding
-    with the arm's links (contype 2 / conaffinity 1)."""
+    with the arm's links (contype 2 / conaffinity 1), and a position and velocity sensor on every named joint that
+    has none."""
     import mujoco
 
     types = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
              "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER, "box": mujoco.mjtGeom.mjGEOM_BOX,
              "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID}
+    from armsim.sim.arm_model import add_joint_sensors
+
     spec = mujoco.MjSpec.from_file(str(path))
+    add_joint_sensors(spec, spec.compile(), [j.name for j in spec.joints if j.name])
     for k, (kind, size, position, quaternion) in enumerate(obstacles):
         body = spec.worldbody.add_body(name=f"obstacle{k}", mocap=True, pos=list(position), quat=list(quaternion))
         body.add_geom(name=f"obstacle{k}", type=types[kind], size=list(size), contype=2, conaffinity=1,
@@ -194,17 +215,19 @@ def timeline(path, obstacles, times, table=None):
 
 
 def run_physics(controller: GenericController, model, path, obstacles, duration: float, table=None) -> PhysicsLog:
-    """Run ``duration`` [s] with MuJoCo in the loop: every 1 ms control step reads the arm's measured ``q, dq``,
-    integrates the command into the servo references ``(q_ref, dq_ref)``, moves the mocap obstacles and steps
-    physics. ``obstacles(t)`` gives ``(centres, vel, acc)`` (K, 3), or for spinning obstacles also their
-    orientations (K, 4) and angular velocities (K, 3); ``table(times)``, where given, gives the same for all the
-    run's times at once (see :func:`timeline`). ``model`` is the compiled scene with obstacle geoms named
-    ``obstacle<k>`` on mocap bodies (:func:`spheres_scene`); ``controller.robot`` is a
-    :class:`~sim.mujoco_robot.MujocoRobot` of it.
+    """Run ``duration`` [s] with MuJoCo in the loop: every 1 ms control step moves the mocap obstacles, reads the
+    arm's measured ``q, dq`` from its joint sensors, asks the controller for ``ddq``, advances the servo references
+    ``(q_ref, dq_ref)`` (:func:`~sim.servo.advance_reference`: anti-windup, clipped to the joint limits, one
+    command per physics sub-step) and steps physics. ``obstacles(t)`` gives ``(centres, vel, acc)`` (K, 3), or for
+    spinning obstacles also their orientations (K, 4) and angular velocities (K, 3); ``table(times)``, where given,
+    gives the same for all the run's times at once (see :func:`timeline`). ``model`` is the compiled scene with
+    obstacle geoms named ``obstacle<k>`` on mocap bodies (:func:`obstacles_scene` or
+    :func:`~sim.arm_model.prepare_arm`); ``controller.robot`` is a :class:`~sim.mujoco_robot.MujocoRobot` of it.
 
-    Each step is MuJoCo's first half-step (positions, velocities, collisions: the contacts counted), the controller,
-    then the second half-step with the new servo references (``mj_step1``, ``mj_step2``), and ``mj_step`` for any
-    further physics sub-steps; with the RK4 integrator, which cannot be split, ``mj_forward`` then ``mj_step``.
+    Each step is MuJoCo's first half-step (positions, velocities, sensors, collisions: the contacts counted), the
+    controller, then the second half-step with the new servo references (``mj_step1``, ``mj_step2``), and
+    ``mj_step`` for any further physics sub-steps; with the RK4 integrator, which cannot be split, ``mj_forward``
+    then ``mj_step``.
     """
     import mujoco
 
@@ -215,118 +238,136 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
     if substeps < 1 or abs(substeps * model.opt.timestep - dt) > 1e-12:
         raise InvalidParameterError(f"the model's timestep {model.opt.timestep:g} s does not divide the control "
                                     f"step {dt:g} s")
-    split = model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4
     data = mujoco.MjData(model)
     data.qpos[:] = model.qpos0
     data.qpos[robot.qpos] = controller.q_home
-    position, velocity = _servos(model, robot.joints)
-    obstacle_geoms = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"obstacle{k}")
-                      for k in range(model.nmocap)]
-    mocap = [model.body_mocapid[model.geom_bodyid[g]] for g in obstacle_geoms]
-    link_geoms = np.asarray(robot.link_geoms)
-    q_ref, dq_ref = controller.q_home.copy(), np.zeros(robot.n)
     steps = int(round(duration / dt)) + 1
     m = len(robot.tip_axes)
     log = PhysicsLog(t=np.arange(steps) * dt, q=np.zeros((steps, robot.n)), dq=np.zeros((steps, robot.n)),
                      tip=np.zeros((steps, m)), tip_des=np.zeros((steps, m)), min_distance=np.full(steps, np.inf),
                      status=[], contacts=np.zeros(steps, dtype=int), nearest_link=np.full(steps, -1),
-                     mj_distance=np.full(steps, np.inf), servo_error=np.zeros(steps))
+                     mj_distance=np.full(steps, np.inf), servo_error=np.zeros(steps),
+                     reference_clamped=np.zeros(steps, dtype=bool), q_ref=np.zeros((steps, robot.n)))
     controller.reset()
-    axes = list(robot.tip_axes)
-    fromto = np.zeros(6)
-    query = controller.query
-    turning = hasattr(query, "orientation")
+    plant = _ArmPlant(controller, model, data, substeps)
     (r_all, dr_all, ddr_all), (pos_all, vel_all, acc_all, quat_all, spin_all) = timeline(path, obstacles, log.t,
                                                                                           table)
-    K = len(mocap)
-    pos_all, vel_all, acc_all = (x.reshape(steps, K, 3) for x in (pos_all, vel_all, acc_all))
+    pos_all, vel_all, acc_all = (x.reshape(steps, len(plant.mocap), 3) for x in (pos_all, vel_all, acc_all))
     log.tip_des[:] = r_all
     if _compiled(controller):  # the compiled step (sim/mujoco_step.py): the loop's compiled calls
-        _compiled_loop(controller, model, data, log, (r_all, dr_all, ddr_all),
-                       (pos_all, vel_all, acc_all, quat_all, spin_all), mocap, position, velocity, link_geoms,
-                       obstacle_geoms, split, substeps)
+        _compiled_loop(controller, plant, log, (r_all, dr_all, ddr_all),
+                       (pos_all, vel_all, acc_all, quat_all, spin_all))
         return log
-    mocap_pos, mocap_quat, qpos, qvel, ctrl = data.mocap_pos, data.mocap_quat, data.qpos, data.qvel, data.ctrl
+    query = controller.query
+    turning = hasattr(query, "orientation")
+    fromto = np.zeros(6)
+    mocap_pos, mocap_quat, sensordata = data.mocap_pos, data.mocap_quat, data.sensordata
     for k in range(steps):
         centres, vel, acc = pos_all[k], vel_all[k], acc_all[k]
         if turning and quat_all is not None:
             query.orientation, query.spin = quat_all[k], spin_all[k]
-        for i, body in enumerate(mocap):
+        for i, body in enumerate(plant.mocap):
             mocap_pos[body] = centres[i]
             if turning:
                 mocap_quat[body] = query.orientation[i]
-        if split:
+        if plant.split:
             mujoco.mj_step1(model, data)
         else:
             mujoco.mj_forward(model, data)
-        q, dq = qpos[robot.qpos], qvel[robot.dofs]
+        q, dq = sensordata[plant.sensors[0]], sensordata[plant.sensors[1]]
         ddq, result, _, pairs = controller.step(q, dq, r_all[k], dr_all[k], ddr_all[k], centres, vel, acc)
         log.q[k], log.dq[k] = q, dq
-        log.tip[k] = controller.state.tip()[axes]
-        log.servo_error[k] = float(np.abs(q - q_ref).max())
+        log.tip[k] = controller.state.tip()[list(robot.tip_axes)]
+        log.servo_error[k] = float(np.abs(q - plant.q_ref).max())
+        log.q_ref[k] = plant.q_ref
         if pairs is not None:
             i = int(np.argmin(pairs.distance))
             log.min_distance[k] = float(pairs.distance[i])
             link, obstacle = int(pairs.link[i]), int(pairs.obstacle[i])
             log.nearest_link[k] = link
             log.mj_distance[k] = mujoco.mj_geomDistance(model, data, int(robot.link_geoms[link]),
-                                                        int(obstacle_geoms[obstacle]), 10.0, fromto)
+                                                        int(plant.obstacle_geoms[obstacle]), 10.0, fromto)
         if data.ncon:
-            log.contacts[k] = _arm_obstacle_contacts(data, link_geoms, obstacle_geoms)
+            log.contacts[k] = plant.contacts()
         log.status.append(result.status)
-        q_ref = q_ref + dq_ref * dt + 0.5 * ddq * dt * dt
-        dq_ref = dq_ref + ddq * dt
-        ctrl[position] = q_ref
-        ctrl[velocity] = dq_ref
-        if split:
-            mujoco.mj_step2(model, data)
-        for _ in range(substeps - 1 if split else substeps):
-            mujoco.mj_step(model, data)
+        log.reference_clamped[k] = advance_reference(plant.q_ref, plant.dq_ref, q, dq, ddq, *plant.reference_args)
+        plant.finish_step()
     return log
 
 
-def _arm_obstacle_contacts(data, link_geoms, obstacle_geoms) -> int:
-    """How many of MuJoCo's contacts now are between a link geom and an obstacle geom."""
-    pair = data.contact.geom[:data.ncon]  # (ncon, 2)
-    on_link, on_obstacle = np.isin(pair, link_geoms), np.isin(pair, obstacle_geoms)
-    return int(np.count_nonzero((on_link[:, 0] & on_obstacle[:, 1]) | (on_obstacle[:, 0] & on_link[:, 1])))
+class _ArmPlant:
+    """What :func:`run_physics`'s loops share about the MuJoCo arm: the obstacles' mocap bodies and geoms, the
+    joints' servos and sensors, the servo reference (:mod:`sim.servo`) and the physics sub-steps."""
+
+    def __init__(self, controller, model, data, substeps: int):
+        import mujoco
+
+        robot = controller.robot
+        self.model, self.data, self.substeps = model, data, substeps
+        self.split = model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4
+        self.servos, self.sensors = _servos(model, robot.joints), _sensors(model, robot.joints)
+        self.obstacle_geoms = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"obstacle{k}")
+                                        for k in range(model.nmocap)], dtype=np.int64)
+        self.mocap = np.array([model.body_mocapid[model.geom_bodyid[g]] for g in self.obstacle_geoms], dtype=np.int64)
+        self.link_geoms = np.asarray(robot.link_geoms)
+        self.q_ref, self.dq_ref = controller.q_home.copy(), np.zeros(robot.n)
+        self.plan = np.zeros((substeps, 2, robot.n))  # the servos' command in each physics sub-step
+        limits = robot.limits
+        bounds = (np.asarray(limits.lower, dtype=float), np.asarray(limits.upper, dtype=float),
+                  np.asarray(limits.velocity, dtype=float))
+        self.reference_args = (*REFERENCE_WINDOW, model.opt.timestep, controller.params.dt, self.plan, *bounds)
+
+    def contacts(self) -> int:
+        """How many of MuJoCo's contacts now are between a link geom and an obstacle geom."""
+        pair = self.data.contact.geom[:self.data.ncon]  # (ncon, 2)
+        on_link, on_obstacle = np.isin(pair, self.link_geoms), np.isin(pair, self.obstacle_geoms)
+        return int(np.count_nonzero((on_link[:, 0] & on_obstacle[:, 1]) | (on_obstacle[:, 0] & on_link[:, 1])))
+
+    def finish_step(self, first: int = 0) -> None:
+        """The servos get each sub-step's reference from sub-step ``first`` on, and physics steps (``mj_step2``
+        for the first sub-step of a split step, which the compiled loop has already taken: ``first = 1``)."""
+        import mujoco
+
+        model, data, ctrl = self.model, self.data, self.data.ctrl
+        for j in range(first, self.substeps):
+            command_servos(self.plan, j, ctrl, *self.servos)
+            if j == 0 and self.split:
+                mujoco.mj_step2(model, data)
+            else:
+                mujoco.mj_step(model, data)
 
 
-def _compiled_loop(controller, model, data, log: PhysicsLog, path_rows, obstacle_rows, mocap, position, velocity,
-                   link_geoms, obstacle_geoms, split: bool, substeps: int) -> None:
+def _compiled_loop(controller, plant: _ArmPlant, log: PhysicsLog, path_rows, obstacle_rows) -> None:
     """:func:`run_physics`'s loop for a controller with the compiled ``step_into``
     (:class:`~sim.mujoco_step.CompiledArmController`): the same steps and log, each step three compiled calls
     (MuJoCo's first half-step and the measurement; the controller; the log row, the servo references and the
     second half-step) around the controller's solve."""
-    import mujoco
-
     from armsim.controller.flags import STATUS, STATUS_CODES
 
-    robot, query, ws, dt = controller.robot, controller.query, controller.ws, controller.params.dt
+    robot, query, ws = controller.robot, controller.query, controller.ws
+    model, data = plant.model, plant.data
     steps, n = log.t.size, robot.n
     target, motion, quats = _step_inputs(controller, path_rows, obstacle_rows, steps)
-    index = np.stack([robot.qpos, robot.dofs]).astype(np.int64)
-    mocap = np.asarray(mocap, dtype=np.int64)
-    position, velocity = np.asarray(position, dtype=np.int64), np.asarray(velocity, dtype=np.int64)
+    sensors = np.stack(plant.sensors)
     functions, (model_address, data_address) = mjc.FUNCTIONS, mjc.addresses(model, data)
     q, dq = np.zeros(n), np.zeros(n)
-    q_ref, dq_ref = controller.q_home.copy(), np.zeros(n)
     codes = np.zeros(steps, dtype=np.int64)
     fromto = np.zeros(6)
     out, pairs, result, ee = controller.pair_out, query._pairs, ws.result, ws.ee
-    mocap_pos, mocap_quat, qpos, qvel, ctrl = data.mocap_pos, data.mocap_quat, data.qpos, data.qvel, data.ctrl
-    extra = substeps - 1 if split else substeps
+    split, first = plant.split, 1 if plant.split else 0
+    args = (plant.q_ref, plant.dq_ref, *plant.reference_args, data.ctrl, *plant.servos)
     for k in range(steps):
-        _sense(functions, model_address, data_address, split, mocap_pos, mocap_quat, mocap, motion[k, 0], quats[k],
-               qpos, qvel, index, q, dq)
+        _sense(functions, model_address, data_address, split, data.mocap_pos, data.mocap_quat, plant.mocap,
+               motion[k, 0], quats[k], data.sensordata, sensors, q, dq)
         controller.step_into(q, dq, target[k], motion[k], quats[k])
         if data.ncon:
-            log.contacts[k] = _arm_obstacle_contacts(data, link_geoms, obstacle_geoms)
-        _record_and_actuate(functions, model_address, data_address, split, k, q, dq, q_ref, dq_ref, ws.x, dt, ee,
-                            result[STATUS], ws.avoid, out, pairs, fromto, ctrl, position, velocity, log.q, log.dq,
-                            log.tip, log.servo_error, codes, log.min_distance, log.nearest_link, log.mj_distance)
-        for _ in range(extra):
-            mujoco.mj_step(model, data)
+            log.contacts[k] = plant.contacts()
+        log.reference_clamped[k] = _record_and_actuate(
+            functions, model_address, data_address, split, k, q, dq, ws.x, ee, result[STATUS], ws.avoid, out, pairs,
+            fromto, log.q, log.dq, log.tip, log.servo_error, log.q_ref, codes, log.min_distance, log.nearest_link,
+            log.mj_distance, *args)
+        if plant.substeps > first:
+            plant.finish_step(first)
     log.status = [STATUS_CODES[int(c)] for c in codes]
 
 
@@ -367,16 +408,16 @@ def _record_and_integrate(k, q, dq, ddq, dt, ee, status, avoid, out, log_q, log_
         for p in range(1, out.shape[0]):
             best = min(best, out[p, 0])
         min_distance[k] = best
-    for i in range(q.size):
-        q[i] = q[i] + dq[i] * dt + 0.5 * ddq[i] * dt * dt
-        dq[i] = dq[i] + ddq[i] * dt
+    q_next, dq_next = integrate_reference(q, dq, ddq, dt)
+    q[:] = q_next
+    dq[:] = dq_next
 
 
 @njit(cache=True)
-def _sense(functions, model, data, split, mocap_pos, mocap_quat, mocap, centres, quats, qpos, qvel, index, q,
+def _sense(functions, model, data, split, mocap_pos, mocap_quat, mocap, centres, quats, sensordata, sensors, q,
            dq):  # pragma: no cover - compiled
     """The obstacles' poses into their mocap bodies, MuJoCo's first half-step (``mj_forward`` where the
-    integrator cannot be split), and the arm's measured ``q, dq`` into the outs."""
+    integrator cannot be split), and the arm's measured ``q, dq`` (its joint sensors) into the outs."""
     for k in range(mocap.size):
         for a in range(3):
             mocap_pos[mocap[k], a] = centres[k, a]
@@ -384,19 +425,23 @@ def _sense(functions, model, data, split, mocap_pos, mocap_quat, mocap, centres,
             mocap_quat[mocap[k], a] = quats[k, a]
     mjc.call(functions[mjc.STEP1 if split else mjc.FORWARD], model, data)
     for i in range(q.size):
-        q[i] = qpos[index[0, i]]
-        dq[i] = qvel[index[1, i]]
+        q[i] = sensordata[sensors[0, i]]
+        dq[i] = sensordata[sensors[1, i]]
 
 
 @njit(cache=True)
-def _record_and_actuate(functions, model, data, split, k, q, dq, q_ref, dq_ref, ddq, dt, ee, status, avoid, out,
-                        pairs, fromto, ctrl, position, velocity, log_q, log_dq, log_tip, servo_error, codes,
-                        min_distance, nearest_link, mj_distance):  # pragma: no cover - compiled
+def _record_and_actuate(functions, model, data, split, k, q, dq, ddq, ee, status, avoid, out, pairs, fromto, log_q,
+                        log_dq, log_tip, servo_error, log_q_ref, codes, min_distance, nearest_link, mj_distance, q_ref,
+                        dq_ref,
+                        window_q, window_dq, h, dt, plan, lower, upper, velocity, ctrl, pos_actuator,
+                        vel_actuator):  # pragma: no cover - compiled
     """Step ``k``'s log row (the nearest pair's distance, and MuJoCo's ``mj_geomDistance`` of it); then the servo
-    references integrate ``ddq`` over ``dt`` into the servos, and MuJoCo's second half-step where split."""
+    references advance (:func:`~sim.servo.advance_reference`), the first sub-step's command goes into the servos,
+    and MuJoCo takes its second half-step where split. Returns 1 if the reference window acted."""
     error = 0.0
     for i in range(q.size):
         log_q[k, i], log_dq[k, i] = q[i], dq[i]
+        log_q_ref[k, i] = q_ref[i]
         error = max(error, abs(q[i] - q_ref[i]))
     servo_error[k] = error
     for a in range(ee.size):
@@ -411,10 +456,8 @@ def _record_and_actuate(functions, model, data, split, k, q, dq, q_ref, dq_ref, 
         nearest_link[k] = pairs[best, 2]
         mj_distance[k] = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, np.int32(pairs[best, 0]),
                                            np.int32(pairs[best, 1]), 10.0, fromto.ctypes.data)
-    for i in range(q.size):
-        q_ref[i] = q_ref[i] + dq_ref[i] * dt + 0.5 * ddq[i] * dt * dt
-        dq_ref[i] = dq_ref[i] + ddq[i] * dt
-        ctrl[position[i]] = q_ref[i]
-        ctrl[velocity[i]] = dq_ref[i]
+    clamped = advance_reference(q_ref, dq_ref, q, dq, ddq, window_q, window_dq, h, dt, plan, lower, upper, velocity)
     if split:
+        command_servos(plan, 0, ctrl, pos_actuator, vel_actuator)
         mjc.call(functions[mjc.STEP2], model, data)
+    return clamped

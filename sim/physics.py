@@ -12,7 +12,7 @@ from armsim.controller.params import Params
 from armsim.sim import mjc
 from armsim.sim.mjc import FUNCTIONS, addresses
 from armsim.sim.model import DEFAULT_SCENE, Scene, load_scene
-from armsim.sim.run import integrate_reference
+from armsim.sim.servo import REFERENCE_WINDOW, advance_reference, command_servos, integrate_reference
 
 
 class MujocoPlant:
@@ -40,7 +40,7 @@ class MujocoPlant:
     """
 
     def __init__(self, scenario, mode: str = "physics", dt: float = 1e-3, safety_distance: float = 0.1,
-                 obstacle_kind: str | None = None, scene_path=DEFAULT_SCENE, reference_window=(0.02, 0.5),
+                 obstacle_kind: str | None = None, scene_path=DEFAULT_SCENE, reference_window=REFERENCE_WINDOW,
                  joint_limits=None):
         if mode not in ("physics", "kinematic"):
             raise ArmSimError(f"mode {mode!r}; allowed: 'physics', 'kinematic'")
@@ -93,6 +93,9 @@ class MujocoPlant:
         self._index = {name: np.asarray(getattr(scene, name), dtype=np.int64) for name in (
             "joint_qpos", "joint_dof", "pos_sensor", "vel_sensor", "pos_actuator", "vel_actuator", "obstacle_mocap")}
         self._plan = np.zeros((self.substeps, 2, self.q_ref.size))  # servo commands of each physics sub-step
+        q_limit, dq_limit = self.joint_limits
+        n = self.q_ref.size
+        self._limits = (np.full(n, -q_limit), np.full(n, q_limit), np.full(n, dq_limit))  # lower, upper, velocity
         self._address = addresses(self.model, data)
         self._advance_args = None  # set by extra_columns, with the log's buffers
 
@@ -120,7 +123,7 @@ class MujocoPlant:
         self.reference_clamp_steps += _servo_step(FUNCTIONS, model, data, self.q_ref, self.dq_ref, q, dq, ddq, window_q,
                                                   window_dq, self.model.opt.timestep, self.dt, self._plan,
                                                   self._ctrl, index["pos_actuator"], index["vel_actuator"],
-                                                  *self.joint_limits)
+                                                  *self._limits)
         for j in range(1, self.substeps):
             self._set_ctrl(self._plan[j, 0], self._plan[j, 1])
             mujoco.mj_step(self.model, self.data)
@@ -174,7 +177,7 @@ class MujocoPlant:
             self._advance_args = (FUNCTIONS, model, data, self._pairs, self._raw_surface, self._raw_fromto,
                                   self._col_q_ref, self._col_dq_ref, self.q_ref, self.dq_ref, *self.reference_window,
                                   self.model.opt.timestep, self.dt, self._plan, self._ctrl, index["pos_actuator"],
-                                  index["vel_actuator"], *self.joint_limits, self._mocap, index["obstacle_mocap"],
+                                  index["vel_actuator"], *self._limits, self._mocap, index["obstacle_mocap"],
                                   self._sensors, index["pos_sensor"], index["vel_sensor"])
         return columns
 
@@ -252,36 +255,11 @@ def _advance_joints(qpos, qvel, qpos_index, dof_index, ddq, dt, q_out, dq_out): 
 
 @njit(cache=True)
 def _servo_step(functions, model, data, q_ref, dq_ref, q, dq, ddq, window_q, window_dq, h, dt, plan, ctrl, pos_actuator,
-                vel_actuator, q_limit, dq_limit):  # pragma: no cover - compiled
-    """Physics mode, one control step of the joint reference, in place, then MuJoCo's second half-step.
-
-    The reference is first kept within the window of the measurement (anti-windup), then integrates ``ddq``;
-    ``plan[j]`` is its value at the end of physics sub-step ``j`` (length ``h``); ``plan[0]`` goes into the servos'
-    ``ctrl`` before ``mj_step2``; ``q_ref, dq_ref`` end at the end of the step. Returns 1 if the window acted.
-    The servos are never commanded past the joint limits ``q_limit`` [rad], ``dq_limit`` [rad/s]: the reference is
-    clipped to them (the controller's bounds keep it inside already; the window, following a joint that a contact
-    drives, or the servo's lag, could otherwise carry it out).
-    """
-    clamped = 0
-    for i in range(q.size):
-        start_q = min(max(q_ref[i], q[i] - window_q), q[i] + window_q)
-        start_dq = min(max(dq_ref[i], dq[i] - window_dq), dq[i] + window_dq)
-        if start_q != q_ref[i] or start_dq != dq_ref[i]:
-            clamped = 1
-        q_ref[i] = min(max(start_q, -q_limit), q_limit)
-        dq_ref[i] = min(max(start_dq, -dq_limit), dq_limit)
-    for j in range(plan.shape[0]):
-        plan[j, 0], plan[j, 1] = integrate_reference(q_ref, dq_ref, ddq, (j + 1) * h)
-        for i in range(q.size):
-            plan[j, 0, i] = min(max(plan[j, 0, i], -q_limit), q_limit)
-            plan[j, 1, i] = min(max(plan[j, 1, i], -dq_limit), dq_limit)
-    for i in range(q.size):
-        ctrl[pos_actuator[i]] = plan[0, 0, i]
-        ctrl[vel_actuator[i]] = plan[0, 1, i]
-    end_q, end_dq = integrate_reference(q_ref, dq_ref, ddq, dt)
-    for i in range(q.size):
-        q_ref[i] = min(max(end_q[i], -q_limit), q_limit)
-        dq_ref[i] = min(max(end_dq[i], -dq_limit), dq_limit)
+                vel_actuator, lower, upper, velocity):  # pragma: no cover - compiled
+    """Physics mode, one control step of the joint reference (:func:`~sim.servo.advance_reference`), the first
+    sub-step's command into the servos, then MuJoCo's second half-step. Returns 1 if the reference window acted."""
+    clamped = advance_reference(q_ref, dq_ref, q, dq, ddq, window_q, window_dq, h, dt, plan, lower, upper, velocity)
+    command_servos(plan, 0, ctrl, pos_actuator, vel_actuator)
     mjc.call(functions[mjc.STEP2], model, data)
     return clamped
 
@@ -311,7 +289,7 @@ def centre_line_from_surface(surface: np.ndarray, fromto: np.ndarray, link_radiu
 
 @njit(cache=True)
 def _physics_advance(functions, model, data, pairs, surface, fromto, q_ref_log, dq_ref_log, q_ref, dq_ref, window_q,
-                     window_dq, h, dt, plan, ctrl, pos_actuator, vel_actuator, q_limit, dq_limit, mocap_pos, mocap,
+                     window_dq, h, dt, plan, ctrl, pos_actuator, vel_actuator, lower, upper, velocity, mocap_pos, mocap,
                      sensors, pos_sensor, vel_sensor, k, q, dq, ddq, positions):  # pragma: no cover - compiled
     """:meth:`MujocoPlant.advance` with one physics sub-step: the reference and distances of step ``k`` into the
     log's rows, :func:`_servo_step`, then :func:`_sense` of the next step; returns ``(clamped, q, dq)``: whether the
@@ -320,7 +298,7 @@ def _physics_advance(functions, model, data, pairs, surface, fromto, q_ref_log, 
     dq_ref_log[k] = dq_ref
     _distances(functions, model, data, pairs, surface[k].reshape(-1), fromto[k].reshape(-1, 6))
     clamped = _servo_step(functions, model, data, q_ref, dq_ref, q, dq, ddq, window_q, window_dq, h, dt, plan, ctrl,
-                          pos_actuator, vel_actuator, q_limit, dq_limit)
+                          pos_actuator, vel_actuator, lower, upper, velocity)
     angles, rates = _sense(functions, model, data, True, mocap_pos, mocap, positions, sensors, pos_sensor, sensors,
                            vel_sensor)
     return clamped, angles, rates

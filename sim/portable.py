@@ -400,6 +400,7 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
         "max_tracking_error_after_1s": float(error[after].max()) if after.any() else None,
         "joint_limit_violations": int(np.count_nonzero(outside.any(axis=1))),
         "max_servo_error": float(log.servo_error.max()) if mode == "physics" else None,
+        "reference_clamp_steps": int(np.count_nonzero(log.reference_clamped)) if mode == "physics" else None,
         "max_distance_disagreement": (float(np.max(np.abs(log.mj_distance - log.min_distance)[
             np.isfinite(log.min_distance)], initial=0.0)) if mode == "physics" and avoidance else None),
         "solver_status": {s: log.status.count(s) for s in sorted(set(log.status))},

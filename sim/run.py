@@ -17,13 +17,8 @@ from armsim.controller.flags import IS_INFEASIBLE, IS_RELAXED, OBSTACLE_VIOLATIO
 from armsim.controller.predictive import make_controller
 from armsim.controller.workspace import ACTIVE_TOLERANCE
 from armsim.sim.scenarios import RunOptions, Scenario, obstacle_states, obstacle_trajectories
+from armsim.sim.servo import integrate_reference  # noqa: F401 - the loop's integrator, also imported from here
 from armsim.sim.summary import summarize
-
-
-@njit(cache=True)
-def integrate_reference(q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact double integration of a constant acceleration ``ddq`` over ``dt`` [s]."""
-    return q + dq * dt + 0.5 * ddq * (dt * dt), dq + ddq * dt  # pragma: no cover - compiled
 
 
 class KinematicPlant:

@@ -188,3 +188,56 @@ def test_seven_joint_arm_keeps_clear_of_a_spinning_capsule_in_physics(arm):
     assert log.min_distance.min() < d + 5e-3  # the capsule came close: the barrier acted
     np.testing.assert_allclose(log.mj_distance, log.min_distance, atol=1e-9)
     assert np.all(log.q >= robot.limits.lower) and np.all(log.q <= robot.limits.upper)
+
+
+# ------------------------------------------------------------------------------------- the servo reference
+
+def test_a_contact_that_holds_an_mjcf_arm_back_does_not_wind_its_reference_up():
+    """The crossing sphere hits the seven-joint arm when the obstacle rows are left out. The contact holds the arm
+    back; the reference is kept within 0.02 rad of the measurement (anti-windup, as on the paper's arm), where it
+    ran 0.034 rad ahead before, and up to 3.8 rad on tip-circle-dynamic; and it never leaves the joints' ranges."""
+    import warnings
+
+    from armsim.sim.portable import DEFAULT_ARM, simulate
+    from armsim.sim.servo import REFERENCE_WINDOW
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        run = simulate("crossing-sphere", DEFAULT_ARM[0], DEFAULT_ARM[1], solver="qp", avoidance=False,
+                       controller="reactive")
+    log, limits = run.arrays, run.robot.limits
+    assert log["contacts"].sum() > 100 and log["reference_clamped"].sum() > 10
+    # The window holds the reference at the start of each step; one step's integration may add to it.
+    assert REFERENCE_WINDOW[0] < log["servo_error"].max() < REFERENCE_WINDOW[0] + 2e-3, log["servo_error"].max()
+    assert np.all(log["q_ref"] >= limits.lower) and np.all(log["q_ref"] <= limits.upper)
+    assert not log["reference_clamped"][log["contacts"].cumsum() == 0].any()  # free motion: the window never acts
+
+
+def test_the_servo_reference_is_clipped_to_each_joints_limits_in_every_sub_step():
+    from armsim.sim.servo import advance_reference
+
+    lower, upper, velocity = np.array([-1.0, -0.5]), np.array([1.0, 0.3]), np.array([2.0, 0.4])
+    q_ref, dq_ref = np.array([0.9995, 0.2999]), np.array([1.9, 0.39])
+    plan = np.zeros((4, 2, 2))
+    clamped = advance_reference(q_ref, dq_ref, q_ref.copy(), dq_ref.copy(), np.array([50.0, 50.0]), 0.02, 0.5,
+                                2.5e-4, 1e-3, plan, lower, upper, velocity)
+    assert clamped == 0  # the measurement is the reference: the window does not act
+    assert np.all(plan[:, 0] <= upper) and np.all(plan[:, 1] <= velocity) and np.all(q_ref <= upper)
+    assert plan[-1, 0, 0] == upper[0] and dq_ref[1] == velocity[1]
+    # Held back by 0.1 rad, the reference restarts 0.02 rad from the measurement.
+    q_ref, dq_ref = np.array([0.5, 0.0]), np.zeros(2)
+    assert advance_reference(q_ref, dq_ref, np.array([0.4, 0.0]), np.zeros(2), np.zeros(2), 0.02, 0.5, 1e-3, 1e-3,
+                             plan[:1], lower, upper, velocity) == 1
+    np.testing.assert_allclose(q_ref, [0.42, 0.0])
+
+
+def test_an_mjcf_arm_without_joint_sensors_is_refused_in_one_line(arm):
+    from armsim.sim.generic_run import run_physics
+    from armsim.sim.mujoco_distance import MujocoGeomDistance
+
+    robot, home = arm  # the bare model: its servos, no sensors (prepare_arm and obstacles_scene add them)
+    params = Params(safety_distance=0.05)
+    controller = GenericController(robot, params, make_solver("qp", params), home, MujocoGeomDistance(robot, []))
+    with pytest.raises(InvalidParameterError, match="position and one velocity sensor"):
+        run_physics(controller, robot.model, _circle(robot.state(home, np.zeros(7)).tip()),
+                    lambda t: (np.zeros((0, 3)),) * 3, duration=0.01)
