@@ -202,10 +202,11 @@ def build_parser() -> argparse.ArgumentParser:
     stress.add_argument("--force", action="store_true", help="start over in a non-empty --out")
     stress.add_argument("--duration", type=_duration, default=None,
                         help="episode length [s] (default: --scenario's, else 15)")
-    stress.add_argument("--obstacles", type=int, nargs=2, metavar=("MIN", "MAX"), default=(1, 5),
-                        help="obstacle count range (default 1 5)")
-    stress.add_argument("--speed", type=float, nargs=2, metavar=("MIN", "MAX"), default=(0.01, 0.2),
-                        help="obstacle speed range [m/s] (default 0.01 0.2)")
+    stress.add_argument("--obstacles", type=int, nargs=2, metavar=("MIN", "MAX"), default=None,
+                        help="obstacle count range (default 1 5 on the paper's arm, 1 3 on an MJCF arm)")
+    stress.add_argument("--speed", type=float, nargs=2, metavar=("MIN", "MAX"), default=None,
+                        help="obstacle speed range [m/s] (default 0.01 0.2 on the paper's arm, 0.02 0.1 on an MJCF "
+                             "arm)")
     stress.add_argument("--motions", nargs="+", choices=("line", "circle", "waypoints"), default=None,
                         help="the obstacles' motion kinds to draw from (default: all three)")
     stress.add_argument("--certify", action="store_true",
@@ -566,7 +567,7 @@ def _base_distance(base: str) -> float:
 def cmd_stress_arm(args, base: str = "") -> int:
     """``armsim stress --model ARM.xml --ee NAME``: random 3D episodes on any arm (the generic path); ``base``: a
     scenario file's resolved text (``--scenario``)."""
-    from armsim.sim.stress.any_arm import ARM_MOTIONS, arm_sweep
+    from armsim.sim.stress.any_arm import ARM_MOTIONS, ARM_OBSTACLES, ARM_SPEED, arm_sweep
 
     if not args.model:
         raise ArmSimError("--ee needs --model ARM.xml (the arm's MJCF)")
@@ -595,7 +596,8 @@ def cmd_stress_arm(args, base: str = "") -> int:
                             progress=not args.quiet, scenario=base, baseline=args.baseline, videos=args.videos,
                             resume=args.resume, backend=args.backend, address=args.address,
                             controller=args.controller or DEFAULT_ARM_CONTROLLER, certify=args.certify,
-                            motions=tuple(args.motions or ARM_MOTIONS))
+                            motions=tuple(args.motions or ARM_MOTIONS),
+                            obstacles=tuple(args.obstacles or ARM_OBSTACLES), speed=tuple(args.speed or ARM_SPEED))
     except StressInterruptedError as exc:
         from armsim.sim.interrupts import exit_status
 
@@ -654,7 +656,8 @@ def cmd_stress(args) -> int:
     _check_solver_options(args)
     if args.baseline and args.solver in TRACKING_ONLY_SOLVERS:
         raise ArmSimError(f"--baseline with --solver {args.solver}: its runs have no obstacle rows already")
-    config = StressConfig(duration=args.duration, obstacles=tuple(args.obstacles), speed=tuple(args.speed),
+    config = StressConfig(duration=args.duration, **({"obstacles": tuple(args.obstacles)} if args.obstacles else {}),
+                          **({"speed": tuple(args.speed)} if args.speed else {}),
                           **({"motions": tuple(args.motions)} if args.motions else {}),
                           **({"scenario": base, "safety_distance": _base_distance(base)} if base else {}))
     options = SweepOptions(episodes=args.episodes, seed=args.seed, workers=args.workers, solver=args.solver,

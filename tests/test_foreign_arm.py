@@ -404,22 +404,27 @@ def test_armsim_stress_on_a_foreign_arm(model_file, tmp_path, capsys):
     out = tmp_path / "sweep"
     assert main(["stress", "--model", str(model_file), "--ee", "tool_center", "--episodes", "2", "--seed", "0",
                  "--workers", "2", "--duration", "2", "--out", str(out), "--solver", "qp", "--quiet", "--baseline",
-                 "--videos", "1"]) == 0
+                 "--videos", "1", "--obstacles", "2", "3", "--speed", "0.05", "0.08"]) == 0
     rows = list(csv.DictReader(open(out / "episodes.csv")))
-    assert sorted((int(r["episode"]), r["avoidance"]) for r in rows) == [(0, "False"), (0, "True"), (1, "False"),
-                                                                         (1, "True")]
+    # --obstacles and --speed are honoured (they were ignored on MJCF arms) and recorded for --resume.
+    assert all(2 <= int(r["n_obstacles"]) <= 3 for r in rows)
+    assert all(0.05 <= float(v) <= 0.08 for r in rows for v in r["speeds"].split(";"))
+    manifest = json.loads((out / "stress.json").read_text())
+    assert manifest["obstacles"] == [2, 3] and manifest["speed"] == [0.05, 0.08]
+    assert sorted((int(r["episode"]), r["avoidance"]) for r in rows) == [(0, "false"), (0, "true"), (1, "false"),
+                                                                         (1, "true")]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["episodes"] == 2 and summary["episodes_past_a_joint_limit"] == 0
     assert summary["episodes_past_a_joint_limit_before_contact"] == 0
     for r in rows:  # the pre_contact_* columns stop at the first contact (no distances without avoidance)
         before, least = float(r["pre_contact_min_clearance"]), float(r["min_clearance"])
-        if r["avoidance"] == "True":
-            assert before == least if r["collision"] == "False" else before > least, (before, least, r["collision"])
+        if r["avoidance"] == "true":
+            assert before == least if r["collision"] == "false" else before > least, (before, least, r["collision"])
         assert int(r["pre_contact_limit_violations"]) <= int(r["joint_limit_violations"])
-    with_rows = [r for r in rows if r["avoidance"] == "True"]
-    assert summary["collisions"] == sum(r["collision"] == "True" for r in with_rows)
-    assert summary["without_avoidance"]["collisions"] == sum(r["collision"] == "True" for r in rows
-                                                             if r["avoidance"] == "False")
+    with_rows = [r for r in rows if r["avoidance"] == "true"]
+    assert summary["collisions"] == sum(r["collision"] == "true" for r in with_rows)
+    assert summary["without_avoidance"]["collisions"] == sum(r["collision"] == "true" for r in rows
+                                                             if r["avoidance"] == "false")
     worst = min(with_rows, key=lambda r: float(r["min_clearance"]))
     (video,) = summary["videos"]
     assert video["episode"] == int(worst["episode"]) and video["min_clearance"] == float(worst["min_clearance"])
@@ -580,14 +585,14 @@ def test_an_arm_sweep_certifies_its_episodes(model_file, tmp_path):
     rows = list(csv.DictReader(open(out / "episodes.csv")))
     assert len(rows) == 2 and all(r["certificate"] in ("avoidable", "undetermined") for r in rows)
     for r in rows:
-        if r["collision"] == "False" and int(r["joint_limit_violations"]) == 0:
+        if r["collision"] == "false" and int(r["joint_limit_violations"]) == 0:
             assert r["certificate"] == "avoidable" and r["certificate_detail"].startswith("own run")
     c = json.loads((out / "summary.json").read_text())["certification"]
     assert c["avoidable_episodes"] == sum(r["certificate"] == "avoidable" for r in rows)
     assert c["collision_episodes"]["unavoidable"] == 0
     assert (out / json.loads((out / "summary.json").read_text())["certification_figure"]).stat().st_size > 5_000
     stored = json.loads((out / "certificates.json").read_text())["certificates"]
-    assert set(stored) == {r["episode"] for r in rows if r["collision"] == "True"}  # the planner's, kept
+    assert set(stored) == {r["episode"] for r in rows if r["collision"] == "true"}  # the planner's, kept
     assert main([*args, "--resume"]) == 0  # nothing to run or certify again: the same classes
     assert [r["certificate"] for r in csv.DictReader(open(out / "episodes.csv"))] == [r["certificate"] for r in rows]
     # The planner itself, on episode 0: a witness with zero contacts and the joints in range, kept on disk.
@@ -606,3 +611,37 @@ def test_an_arm_sweep_certifies_its_episodes(model_file, tmp_path):
     with imageio.get_reader(video) as reader:
         frames = [frame for frame in reader]
     assert len(frames) == 31 and frames[15].std() > 10  # 1 s at 30 fps, both ends; not a blank frame
+
+
+def test_arm_episodes_draw_their_obstacle_count_and_speed_from_the_ranges_given():
+    """The defaults draw the episodes of the versions before the ranges were options (1 to 3 obstacles at 0.02 to
+    0.1 m/s); other ranges are honoured over many episodes, their ends reached."""
+    from armsim.sim.stress.any_arm import ARM_OBSTACLES, ARM_SPEED, draw_episode
+
+    tip, base = np.array([0.5, 0.0, 0.5]), np.zeros(3)
+
+    def drawn(index, **ranges):
+        obstacles = draw_episode(7, index, tip, base, ("line", "circle"), **ranges)["obstacles"]
+        return len(obstacles), [float(np.linalg.norm(o["velocity"])) for o in obstacles]
+
+    for index in range(40):
+        assert drawn(index) == drawn(index, count=ARM_OBSTACLES, speed=ARM_SPEED)
+    counts, speeds = zip(*(drawn(index, count=(3, 5), speed=(0.1, 0.3)) for index in range(60)), strict=True)
+    assert set(counts) == {3, 4, 5}
+    assert all(0.1 <= v <= 0.3 for group in speeds for v in group)
+    flat = [v for group in speeds for v in group]
+    assert min(flat) < 0.12 and max(flat) > 0.28
+    default_counts = {drawn(index)[0] for index in range(60)}
+    assert default_counts == {1, 2, 3}
+
+
+def test_an_arm_sweep_refuses_empty_ranges_in_one_line(model_file, tmp_path, capsys):
+    from armsim.sim.cli import main
+
+    for option in (["--obstacles", "3", "1"], ["--speed", "0.2", "0.1"], ["--obstacles", "0", "2"]):
+        out = tmp_path / "sweep"
+        assert main(["stress", "--model", str(model_file), "--ee", "tool_center", "--episodes", "1", "--out",
+                     str(out), "--quiet", *option]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and option[0].lstrip("-") in err[0], err
+        assert not out.exists()

@@ -30,6 +30,8 @@ from armsim.controller.predictive import Predictor
 from armsim.sim.generic_run import quaternion, spun
 from armsim.sim.portable import facing_base, tip_circle
 from armsim.sim.scenarios import CirclePath, waypoints_at_speed
+from armsim.sim.stress.episodes import range_problems
+from armsim.sim.stress.store import csv_bool, csv_text
 
 KINDS = ("sphere", "capsule", "cylinder", "box", "ellipsoid")
 CLEARANCE = 0.05
@@ -64,6 +66,10 @@ class ArmEpisodeTask:
     #: the obstacles' motion kinds drawn from (:data:`ARM_MOTIONS`); lines alone draw the episodes of the versions
     #: before circles and waypoints came to arm sweeps.
     motions: tuple[str, ...] = ("line",)
+    #: ``--obstacles MIN MAX``: how many obstacles an episode draws (:data:`ARM_OBSTACLES` by default).
+    count: tuple[int, int] = (1, 3)
+    #: ``--speed MIN MAX``: the obstacles' speed range [m/s] (:data:`ARM_SPEED` by default).
+    speed: tuple[float, float] = (0.02, 0.1)
 
 
 def _size(kind: str, rng) -> tuple[float, float, float]:
@@ -76,27 +82,34 @@ def _size(kind: str, rng) -> tuple[float, float, float]:
     return tuple(rng.uniform(0.02, 0.08, 3)) if kind == "box" else tuple(rng.uniform(0.03, 0.07, 3))
 
 
-def draw_episode(seed: int, index: int, tip: np.ndarray, base: np.ndarray, motions=("line",)) -> dict:
+#: An arm sweep's default obstacle count range and speed range [m/s] (``stress --model ... --obstacles/--speed``).
+ARM_OBSTACLES, ARM_SPEED = (1, 3), (0.02, 0.1)
+
+
+def draw_episode(seed: int, index: int, tip: np.ndarray, base: np.ndarray, motions=("line",),
+                 count=ARM_OBSTACLES, speed=ARM_SPEED) -> dict:
     """The random episode ``index`` of ``seed`` for an arm whose start tip is ``tip`` and base ``base`` (3,), its
-    obstacles' motions drawn from ``motions`` (:data:`ARM_MOTIONS`). Each obstacle passes a point within 0.15 m of
+    obstacles' motions drawn from ``motions`` (:data:`ARM_MOTIONS`), their number from ``count`` (min, max) and
+    their speeds from ``speed`` (min, max) [m/s]. Each obstacle passes a point within 0.15 m of
     the circle's centre: a line through it, a circle through it (radius 0.08 to 0.2 m, in a random plane), or a
     smooth path through it and two more such points (its top speed the drawn speed). The motions come from a
     stream of their own, so the shapes, sizes, speeds and spins are those of lines alone, which are the episodes of
     the versions before the other motions."""
     rng = np.random.default_rng([seed, index])
     other = np.random.default_rng([seed, index, 1])  # the motions' own stream
+    speeds = tuple(float(v) for v in speed)
     out, across = facing_base(tip, base)
     tilt = rng.uniform(-np.pi / 4, np.pi / 4)
     up = np.cos(tilt) * np.array([0.0, 0.0, 1.0]) + np.sin(tilt) * out
     radius = rng.uniform(0.05, 0.12)
     centre = tip - radius * across
     obstacles = []
-    for _ in range(int(rng.integers(1, 4))):
+    for _ in range(int(rng.integers(count[0], count[1] + 1))):
         kind = str(rng.choice(KINDS))
         target = centre + rng.uniform(-0.15, 0.15, 3)
         direction = rng.normal(size=3)
         direction /= np.linalg.norm(direction)
-        speed = rng.uniform(0.02, 0.1)
+        speed = rng.uniform(*speeds)
         spin = np.zeros(3) if kind == "sphere" else rng.normal(size=3)
         if kind != "sphere":
             spin *= rng.uniform(0.0, 1.0) / np.linalg.norm(spin)
@@ -178,7 +191,7 @@ def _prepare(task: ArmEpisodeTask) -> _Prepared:
         home = np.asarray(base_file.content["arm"]["q0"], dtype=float)
     state = robot0.state(home, np.zeros(robot0.n))
     base = robot0.data.xpos[int(probe.model.jnt_bodyid[robot0.joints[0]])].copy()
-    episode = draw_episode(task.seed, task.index, state.tip(), base, task.motions)
+    episode = draw_episode(task.seed, task.index, state.tip(), base, task.motions, task.count, task.speed)
     obstacles = episode["obstacles"]
     arm = prepare_arm(task.model, task.ee, [(o["kind"], o["size"], o["start"], o["orientation"]) for o in obstacles])
     model = arm.model
@@ -307,7 +320,8 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
               solver: str = "rnn", qp_solver: str | None = None, duration: float = 8.0, force: bool = False,
               progress: bool = True, scenario: str = "", baseline: bool = False, videos: int = 0,
               resume: bool = False, backend: str = "local", address: str | None = None,
-              controller: str = DEFAULT_ARM_CONTROLLER, certify: bool = False, motions=("line",)) -> dict:
+              controller: str = DEFAULT_ARM_CONTROLLER, certify: bool = False, motions=("line",),
+              obstacles=ARM_OBSTACLES, speed=ARM_SPEED) -> dict:
     """Run ``episodes`` random episodes on the arm of ``model`` ending at ``ee``, in parallel, into ``out``; with
     ``baseline`` each also without the obstacle rows; then the ``videos`` lowest-clearance episodes with avoidance
     again, into ``videos/episode_<i>/video.mp4``. Every finished episode is on disk as it finishes; interrupted,
@@ -316,6 +330,7 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
     ``controller``: as ``--controller`` (:data:`~controller.params.CONTROLLERS`). ``certify``: give every episode
     with avoidance its class (:func:`certify_arm_rows`). ``motions``: the obstacles' motion kinds
     (:data:`ARM_MOTIONS`; the command line draws all three, and lines alone give the earlier versions' episodes).
+    ``obstacles``, ``speed``: the (min, max) obstacle count and speed [m/s] episodes draw from.
 
     Raises:
         StressInterruptedError: on Ctrl-C or SIGTERM, with the finished episodes kept.
@@ -351,6 +366,13 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
         raise StressError(f"--motions {' '.join(motions)}: allowed: {', '.join(ARM_MOTIONS)}")
     if motions != ("line",):  # (lines alone: the manifest of the versions before, which still resume)
         manifest["motions"] = list(motions)
+    count, speed = tuple(int(v) for v in obstacles), tuple(float(v) for v in speed)
+    problems = range_problems(count, speed)
+    if problems:
+        from armsim.sim.stress.errors import StressError
+
+        raise StressError("; ".join(problems))
+    manifest["obstacles"], manifest["speed"] = list(count), list(speed)
     folder = Path(out)
     if resume:
         done = _resumed_rows(folder, manifest)
@@ -362,7 +384,7 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
         done = []
     finished = {(r["episode"], r["avoidance"]) for r in done}
     tasks = [ArmEpisodeTask(seed, i, model, ee, solver, qp_solver, float(duration), scenario, avoidance, controller,
-                            motions)
+                            motions, count, speed)
              for i in range(episodes) for avoidance in ((True, False) if baseline else (True,))
              if (i, avoidance) not in finished]
     workers = max(1, min(workers or os.cpu_count() or 1, max(1, len(tasks))))
@@ -378,7 +400,7 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
         results = (_local_results(tasks, workers, run_arm_episode) if backend == "local"
                    else _ray_results(tasks, workers, address, run_arm_episode))
         def write(row):
-            writer.writerow(row)
+            writer.writerow(csv_text(row, COLUMNS))
             handle.flush()
             os.fsync(handle.fileno())
 
@@ -396,7 +418,7 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
         _write_rows(csv_path, rows)
         certification = certification_summary([{**r, "error": ""} for r in rows])
     summary = {"model": model, "ee": ee, "episodes": episodes, "seed": seed, "solver": solver, "controller": controller,
-               "motions": list(motions),
+               "motions": list(motions), "obstacles": list(count), "speed": list(speed),
                "duration": duration, "safety_distance": safety_distance,
                **_counts([r for r in rows if r["avoidance"]])}
     if baseline:
@@ -413,7 +435,7 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
         summary["videos"] = []
         for row in tqdm(worst[:videos], unit="video", desc="videos", disable=not progress):
             task = ArmEpisodeTask(seed, row["episode"], model, ee, solver, qp_solver, float(duration), scenario,
-                                  controller=controller, motions=motions)
+                                  controller=controller, motions=motions, count=count, speed=speed)
             summary["videos"].append(_episode_video(task, folder / "videos", safety_distance))
     if scenario:
         summary["base_scenario"] = base.record()
@@ -430,8 +452,17 @@ def _maybe(kind):
 _TYPES = {"episode": int, "seed": int, "n_obstacles": int, "contact_steps": int, "joint_limit_violations": int,
           "pre_contact_min_clearance": _maybe(float), "pre_contact_limit_violations": _maybe(int),
           "min_clearance": float, "max_servo_error": float, "wall_time": float,
-          "avoidance": lambda v: v == "True", "collision": lambda v: v == "True",
+          "avoidance": csv_bool, "collision": csv_bool,
           "first_contact_time": _maybe(float), "max_tracking_error_after_1s": _maybe(float)}
+
+
+#: What the sweeps written before ``stress.json`` recorded the ranges drew (they resume as such).
+_RANGE_KEYS_BEFORE = {"obstacles": list(ARM_OBSTACLES), "speed": list(ARM_SPEED)}
+
+
+def _ranges(record: dict) -> dict:
+    """The :class:`ArmEpisodeTask` ranges of a sweep's ``stress.json`` or a certificate's record."""
+    return {"count": tuple(record.get("obstacles", ARM_OBSTACLES)), "speed": tuple(record.get("speed", ARM_SPEED))}
 
 
 def _resumed_rows(folder: Path, manifest: dict) -> list[dict]:
@@ -442,7 +473,7 @@ def _resumed_rows(folder: Path, manifest: dict) -> list[dict]:
     path = folder / "stress.json"
     if not path.is_file():
         raise StressError(f"--resume: {str(folder)!r} holds no arm sweep (no stress.json)")
-    previous = json.loads(path.read_text())
+    previous = {**_RANGE_KEYS_BEFORE, **json.loads(path.read_text())}
     now = json.loads(json.dumps(manifest))
     changed = [k for k in dict.fromkeys([*now, *previous]) if previous.get(k) != now.get(k)]
     if changed:
@@ -473,7 +504,7 @@ def _write_rows(path: Path, rows: list[dict]) -> None:
         with open(tmp, "w", newline="") as handle:
             writer = csv.DictWriter(handle, fieldnames=COLUMNS, lineterminator="\n")
             writer.writeheader()
-            writer.writerows({k: row.get(k, "") for k in COLUMNS} for row in rows)
+            writer.writerows(csv_text(row, COLUMNS) for row in rows)
 
     _write_atomically(path, write)
 
@@ -538,7 +569,8 @@ def certify_arm_episode(task: ArmEpisodeTask, folder: str) -> dict:
             (out / "certificate.json").write_text(json.dumps(
                 {"class": "avoidable", "detail": detail, "settings": changes, "episode": task.index,
                  "seed": task.seed, "model": task.model, "ee": task.ee, "duration": task.duration,
-                 "scenario": task.scenario, "motions": list(task.motions), "row": row}, indent=1,
+                 "scenario": task.scenario, "motions": list(task.motions), "obstacles": list(task.count),
+                 "speed": list(task.speed), "row": row}, indent=1,
                 default=str) + "\n")
             return {"episode": task.index, "certificate": "avoidable", "certificate_detail": detail}
         if best is None or row["contact_steps"] < best[0]:
@@ -576,7 +608,7 @@ def certify_arm_rows(rows: list[dict], folder: Path, manifest: dict, workers: in
     todo = [row for row in pending if str(row["episode"]) not in known]
     jobs = [(ArmEpisodeTask(manifest["seed"], row["episode"], manifest["model"], manifest["ee"], "qp", None,
                             manifest["duration"], manifest["scenario"],
-                            motions=tuple(manifest.get("motions", ("line",)))),
+                            motions=tuple(manifest.get("motions", ("line",))), **_ranges(manifest)),
              str(folder / "certificates" / f"episode_{row['episode']:05d}")) for row in todo]
     certify_in_pool(_certify_job, jobs, folder / CERTIFICATES_FILE, fingerprint, known, workers,
                     "certify (any arm)", progress)
@@ -612,7 +644,7 @@ def render_certificate(folder, video, fps: float = 30.0, size: tuple[int, int] =
         raise ArmSimError(f"{str(folder)!r}: log.npz is missing or damaged ({type(exc).__name__})") from None
     task = ArmEpisodeTask(int(record["seed"]), int(record["episode"]), record["model"], record["ee"], "qp", None,
                           float(record.get("duration", t[-1])), record.get("scenario", ""),
-                          motions=tuple(record.get("motions", ("line",))))
+                          motions=tuple(record.get("motions", ("line",))), **_ranges(record))
     prepared = _prepare(task)
     if q.shape[1:] != (prepared.robot.n,):
         raise ArmSimError(f"{str(folder)!r}: the log has {q.shape[1]} joints, the model's arm {prepared.robot.n} "

@@ -27,6 +27,17 @@ PATHS = ("circle", "three-ring", "random-circle")
 
 
 
+def range_problems(obstacles, speed) -> list[str]:
+    """What is wrong with a sweep's ``(min, max)`` obstacle count and ``(min, max)`` speed [m/s] (any arm)."""
+    problems = []
+    lo, hi = obstacles
+    if not (int(lo) == lo and int(hi) == hi and 1 <= lo <= hi):
+        problems.append(f"obstacles={tuple(obstacles)!r} must be whole numbers 1 <= min <= max")
+    if not (0 < speed[0] <= speed[1] and math.isfinite(speed[1])):
+        problems.append(f"speed={tuple(speed)!r} must satisfy 0 < min <= max [m/s]")
+    return problems
+
+
 @dataclass(frozen=True)
 class StressConfig:
     """How random episodes are drawn.
@@ -66,14 +77,10 @@ class StressConfig:
         return base.replace(**base_scenario(self.scenario).content["controller"]["params"]) if self.scenario else base
 
     def __post_init__(self):
-        lo, hi = self.obstacles
         problems = []
         if not (self.duration > 0 and math.isfinite(self.duration)):
             problems.append(f"duration={self.duration!r} must be > 0")
-        if not (int(lo) == lo and int(hi) == hi and 1 <= lo <= hi):
-            problems.append(f"obstacles={self.obstacles!r} must be whole numbers 1 <= min <= max")
-        if not (0 < self.speed[0] <= self.speed[1] and math.isfinite(self.speed[1])):
-            problems.append(f"speed={self.speed!r} must satisfy 0 < min <= max [m/s]")
+        problems += range_problems(self.obstacles, self.speed)
         if not self.motions or set(self.motions) - set(MOTIONS):
             problems.append(f"motions={self.motions!r}; allowed: {', '.join(MOTIONS)}")
         if not self.paths or set(self.paths) - set(PATHS):

@@ -26,9 +26,19 @@ NONDETERMINISTIC = ("wall_time",)
 
 
 
+def csv_text(row: dict, columns=COLUMNS) -> dict:
+    """A row as every sweep's ``episodes.csv`` writes it: booleans as ``true`` and ``false``."""
+    return {name: ("true" if value is True else "false" if value is False else value)
+            for name, value in ((name, row.get(name, "")) for name in columns)}
+
+
+def csv_bool(text: str) -> bool:
+    """A boolean column read back (``true``; ``True`` in arm sweeps written before both sides agreed)."""
+    return text in ("true", "True")
+
+
 def _row_text(row: dict) -> dict:
-    return {name: ("true" if row[name] is True else "false" if row[name] is False else row[name])
-            for name in COLUMNS}
+    return csv_text(row)
 
 
 def drop_partial_line(path: Path) -> None:
@@ -56,7 +66,7 @@ def read_rows(path: Path) -> list[dict]:
 
 def row_key(row: dict) -> tuple[int, bool]:
     avoidance = row["avoidance"]
-    return int(row["episode"]), avoidance if isinstance(avoidance, bool) else avoidance == "true"
+    return int(row["episode"]), avoidance if isinstance(avoidance, bool) else csv_bool(avoidance)
 
 
 class RowWriter:
