@@ -1181,12 +1181,40 @@ class GenericPredictiveController(_PlanCounts):
         self.plan: Plan | None = None
         self._reset_counts()
 
+    @property
+    def ws(self):
+        """The compiled one-step controller's workspace (its loop's fast path; see :meth:`step_into`)."""
+        return self.inner.ws
+
+    @property
+    def pair_out(self):
+        return self.inner.pair_out
+
     def step(self, q, dq, r, dr, ddr, centres, vel, acc):
         """As :meth:`~controller.generic.GenericController.step`, following the plan."""
+        q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
+        r, dr, ddr = self._follow(q, dq, r, dr, ddr, np.asarray(centres, dtype=float), vel, acc)
+        return self.inner.step(q, dq, r, dr, ddr, centres, vel, acc)
+
+    def step_into(self, q, dq, target, motion, orientation) -> None:
+        """The compiled loop's step (an inner one-step controller with ``step_into``,
+        :class:`~sim.mujoco_step.CompiledArmController`): as :meth:`step`, with its inputs in that controller's
+        arrays (``target`` (3, m): r, dr, ddr; ``motion`` (4, K, 3): centres, velocities, accelerations, spins;
+        ``orientation`` (K, 4)); the command is in :attr:`ws`. The query holds this step's orientations and spins,
+        as the loop that calls :meth:`step` sets them, since the plan reads them."""
+        query = self.query
+        query.orientation, query.spin = orientation, motion[3]
+        path_r = target[0]
+        r, dr, ddr = self._follow(q, dq, path_r, target[1], target[2], motion[0], motion[1], motion[2])
+        if r is not path_r:  # blended towards the plan's tip
+            target = np.array((r, dr, ddr), dtype=float)
+        self.inner.step_into(q, dq, target, motion, orientation)
+
+    def _follow(self, q, dq, r, dr, ddr, centres, vel, acc):
+        """Replan when due, set the follow term's target, and return the tracking rows' ``r, dr, ddr`` blended
+        towards the plan's tip (the path's own where the plan is not followed)."""
         s = self.settings
         t = self.steps * self.params.dt
-        q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
-        centres = np.asarray(centres, dtype=float)
         if self.steps % s.replan_steps == 0:
             dim = centres.shape[-1] if centres.size else 3
             now = centres.reshape(-1, dim)
@@ -1212,4 +1240,4 @@ class GenericPredictiveController(_PlanCounts):
         kp, kd = self._gains
         self.follow.target = a_p + kp * (q_p - q) + kd * (dq_p - dq)
         self.steps += 1
-        return self.inner.step(q, dq, r, dr, ddr, centres, vel, acc)
+        return r, dr, ddr

@@ -372,10 +372,11 @@ def _compiled_loop(controller, plant: _ArmPlant, log: PhysicsLog, path_rows, obs
 
 
 def _compiled(controller) -> bool:
-    """Whether ``controller`` is the MuJoCo arm's compiled one-step controller (its loop is compiled too)."""
+    """Whether ``controller`` is the MuJoCo arm's compiled one-step controller, or a predictive controller that
+    follows its plan with one (its ``step_into``): the loop is compiled calls around it."""
     from armsim.sim.mujoco_step import CompiledArmController
 
-    return isinstance(controller, CompiledArmController)
+    return isinstance(getattr(controller, "inner", controller), CompiledArmController)
 
 
 def _step_inputs(controller, path_rows, obstacle_rows, steps: int):

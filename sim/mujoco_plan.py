@@ -60,7 +60,8 @@ class MujocoLinearizer(Linearizer):
         out = np.empty(poses.shape[0])
         centres = np.ascontiguousarray(centres, dtype=float).reshape(poses.shape[1], self._K, 3)
         _least_distances(poses, centres, np.ascontiguousarray(self.query.orientation, dtype=float), float(far),
-                         f[0], f[1], f[2], f[3], f[4], f[5], f[6], f[7], f[8], f[9], f[15], f[16], f[18], out)
+                         f[0], f[1], f[2], f[3], f[4], f[5], f[6], f[7], f[8], f[9], f[15], f[16], f[18],
+                         self.robot.data.geom_xpos, self.robot.model.geom_rbound, out)
         return out
 
 
@@ -84,9 +85,13 @@ def _pose_and_obstacles(q, centres, orientation, qpos, qvel, qpos0, index, mocap
 
 @njit(cache=True)
 def _least_distances(poses, centres, orientation, far, functions, model, data, qpos, qvel, qpos0, index, mocap_pos,
-                     mocap_quat, mocap, links, obstacles, fromto, out):  # pragma: no cover - compiled
+                     mocap_quat, mocap, links, obstacles, fromto, geom_xpos, rbound, out):  # pragma: no cover
     """``out[c]``: the least ``mj_geomDistance`` (at most ``far``) of every pair ``(links[0, l], obstacles[o])``
-    over the arm at rest at ``poses[c, t]`` (C, T, n) with the obstacles at ``centres[t]`` (T, K, 3)."""
+    over the arm at rest at ``poses[c, t]`` (C, T, n) with the obstacles at ``centres[t]`` (T, K, 3).
+
+    A pair whose bounding spheres (``geom_rbound`` about ``geom_xpos``) are already at least the least distance so
+    far apart cannot lower it, and is skipped: the same result, without most of the distance queries once a near
+    pair is found (a plane, ``rbound`` 0, is always queried)."""
     C, T = poses.shape[:2]
     for c in range(C):
         best = far
@@ -95,9 +100,17 @@ def _least_distances(poses, centres, orientation, far, functions, model, data, q
                                 mocap_quat, mocap)
             mjc.call(functions[mjc.KINEMATICS], model, data)
             for link in range(links.shape[1]):
+                a = links[0, link]
                 for o in range(obstacles.size):
-                    distance = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, links[0, link],
-                                                 obstacles[o], best, fromto.ctypes.data)
+                    b = obstacles[o]
+                    if rbound[a] > 0.0 and rbound[b] > 0.0:
+                        g0 = geom_xpos[a, 0] - geom_xpos[b, 0]
+                        g1 = geom_xpos[a, 1] - geom_xpos[b, 1]
+                        g2 = geom_xpos[a, 2] - geom_xpos[b, 2]
+                        if np.sqrt(g0 * g0 + g1 * g1 + g2 * g2) - rbound[a] - rbound[b] >= best:
+                            continue
+                    distance = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, a, b, best,
+                                                 fromto.ctypes.data)
                     if distance < best:
                         best = distance
         out[c] = best

@@ -220,3 +220,38 @@ def test_compiled_kinematic_loop_runs_the_numpy_loop():
     for name in ("q", "dq", "tip", "tip_des", "min_distance"):
         np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=0, atol=1e-7, err_msg=name)
     assert fast.status == slow.status and np.isfinite(fast.min_distance).all()
+
+
+@pytest.mark.parametrize("name, mode", [("predictive", "physics"), ("refuge", "kinematic")])
+def test_the_plan_following_controllers_take_the_compiled_loop_and_run_as_the_python_loop(monkeypatch, name, mode):
+    """``predictive`` and ``refuge`` on a MuJoCo arm take the compiled loop (they fell into the Python loop, at
+    about 3x real time), and give the Python loop's run of the same controller to the bit: mixed-obstacles' first
+    1.5 s, with the plan followed (the tip blended towards it) from early on."""
+    from armsim.controller.predictive import GenericPredictiveController
+    from armsim.sim import generic_run
+    from armsim.sim.mujoco_plan import arm_controller
+
+    arm, _, scenario = _scene()
+    names = [f"obstacle{k}" for k in range(len(scenario.plans))]
+    params = Params(safety_distance=0.05)
+
+    def run():
+        own = MujocoRobot(arm.model, DEFAULT_ARM[1])
+        controller = arm_controller(name, own, params, make_solver("qp", params), arm.home,
+                                    MujocoGeomDistance(own, names), scenario.path)
+        assert isinstance(controller, GenericPredictiveController)
+        if mode == "physics":
+            return controller, generic_run.run_physics(controller, arm.model, scenario.path, scenario.obstacles, 1.5,
+                                                       table=scenario.timeline)
+        return controller, generic_run.run_kinematic(controller, scenario.path, scenario.obstacles, 1.5,
+                                                     table=scenario.timeline)
+
+    fast_controller, fast = run()
+    assert generic_run._compiled(fast_controller)
+    monkeypatch.setattr(generic_run, "_compiled", lambda controller: False)
+    slow_controller, slow = run()
+    assert fast_controller.diagnostics()["tracking_given_up_steps"] > 0  # the blend towards the plan was exercised
+    assert fast_controller.diagnostics() == slow_controller.diagnostics()
+    for field in ("q", "dq", "tip", "min_distance"):
+        assert np.array_equal(getattr(fast, field), getattr(slow, field)), field
+    assert fast.status == slow.status
