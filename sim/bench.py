@@ -13,8 +13,9 @@ import numpy as np
 from armsim.controller import PlanarChain, installed_qp_solvers, make_solver
 from armsim.controller.params import DEFAULT_ARM_CONTROLLER, DEFAULT_CONTROLLER
 from armsim.controller.predictive import make_controller
-from armsim.sim.run import controller_params, run_scenario
-from armsim.sim.scenarios import RunOptions, get_scenario, obstacle_states
+from armsim.sim.builtin import get_scenario
+from armsim.sim.run import run_scenario
+from armsim.sim.scenarios import RunOptions, controller_params, obstacle_states
 
 #: (label, solver kind, qpsolvers backend)
 BENCH_SOLVERS = [("rnn", "rnn", "osqp"), ("pinv", "pinv", "osqp")] + [

@@ -246,9 +246,9 @@ def describe_summary(s: dict) -> str:
 
 
 def cmd_list() -> int:
+    from armsim.sim.builtin import experiments
     from armsim.sim.portable import PORTABLE
     from armsim.sim.scenario_file import builtin_names, builtin_path, parse
-    from armsim.sim.scenarios import experiments
 
     print("scenarios (`armsim show NAME` prints one's file; `armsim run FILE.toml` runs your own):")
     for name in builtin_names():

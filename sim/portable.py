@@ -63,6 +63,13 @@ def obstacle_specs(name: str) -> list:
     return [(kind, size, (0.0, 0.0, -10.0 - k), UNIT) for k, (kind, size) in enumerate(SHAPES[name])]
 
 
+def file_obstacle_specs(content: dict) -> list:
+    """The obstacles of a scenario file's resolved ``content`` as :func:`~sim.arm_model.prepare_arm` takes them,
+    out of the way until the run moves them."""
+    return [(o["shape"], tuple(o["size"]) + (0.0,) * (3 - len(o["size"])), (0.0, 0.0, -10.0 - k),
+             (1.0, 0.0, 0.0, 0.0), o["solid"]) for k, o in enumerate(content["obstacles"])]
+
+
 #: The sphere of the first two scenarios, as :func:`~sim.arm_model.prepare_arm` takes it.
 SPHERE_OBSTACLE = obstacle_specs("tip-circle-static")[0]
 
@@ -330,8 +337,7 @@ def simulate(name: str, model_path, ee: str, solver: str = "rnn", qp_solver: str
     from armsim.controller.params import generic_arm_params
     from armsim.sim.arm_model import prepare_arm
     from armsim.sim.mujoco_robot import MujocoRobot
-    from armsim.sim.run import controller_params
-    from armsim.sim.scenarios import RunOptions
+    from armsim.sim.scenarios import RunOptions, controller_params
 
     if name not in PORTABLE:
         raise InvalidParameterError(f"unknown scenario {name!r} with --ee; portable ones: {', '.join(PORTABLE)}")
@@ -556,11 +562,8 @@ def render_portable(run_dir, video, fps: float = 30.0, size: tuple[int, int] = (
         raise ArmSimError(f"{str(run_dir)!r}: log.npz is missing, damaged or not a portable run's "
                           f"({type(exc).__name__})") from None
     if "scenario_file" in summary:  # a scenario file's run: its obstacles as the file gave them
-        from armsim.sim.scenario_file import ScenarioFile
-
-        file = summary["scenario_file"]
-        record = ScenarioFile(Path(file["source"]), summary["scenario"], file["content"])
-        specs, camera = record.obstacle_specs(), file["content"].get("camera", {})
+        content = summary["scenario_file"]["content"]
+        specs, camera = file_obstacle_specs(content), content.get("camera", {})
     else:
         specs, camera = obstacle_specs(summary["scenario"]), {}
     arm = prepare_arm(summary["model"], summary["ee"], specs)

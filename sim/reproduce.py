@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from armsim.sim.scenarios import RunOptions, experiments, get_scenario
+from armsim.sim.builtin import experiments, get_scenario
+from armsim.sim.scenarios import RunOptions
 
 #: The paper's table times [s]: circle-dynamic, and three-ring.
 CIRCLE_DYNAMIC_TIMES = (1.0, 3.0, 6.0, 9.0, 12.0, 15.0)

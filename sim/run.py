@@ -16,7 +16,7 @@ from armsim.controller.errors import ArmSimError
 from armsim.controller.flags import IS_INFEASIBLE, IS_RELAXED, OBSTACLE_VIOLATION, STATUS, TRACKING_RESIDUAL
 from armsim.controller.predictive import make_controller
 from armsim.controller.workspace import ACTIVE_TOLERANCE
-from armsim.sim.scenarios import RunOptions, Scenario, obstacle_states, obstacle_trajectories
+from armsim.sim.scenarios import RunOptions, Scenario, controller_params, obstacle_states, obstacle_trajectories
 from armsim.sim.servo import integrate_reference  # noqa: F401 - the loop's integrator, also imported from here
 from armsim.sim.summary import summarize
 
@@ -68,17 +68,6 @@ class KinematicPlant:
 
     def close_summary(self) -> dict:
         return {}
-
-
-def controller_params(options: RunOptions, base: Params | None = None) -> Params:
-    """The controller parameters a run uses: the paper's, changed by the run's options."""
-    params = (base or Params()).for_controller(options.controller)
-    changes = {"avoidance": options.avoidance}
-    if options.objective == "man":
-        changes["w2"] = 0.0
-    if options.d1 is not None:
-        changes["d1"] = options.d1
-    return params.replace(**changes)
 
 
 def _log_columns(n_steps: int, n: int, n_links: int, n_obst: int) -> dict[str, np.ndarray]:

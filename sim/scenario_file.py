@@ -138,7 +138,7 @@ class ScenarioFile:
     def params(self):
         """The controller's :class:`~controller.params.Params`: :meth:`base_params` with the controller's changes
         (which a file may not contradict), the objective and avoidance."""
-        from armsim.sim.run import controller_params
+        from armsim.sim.scenarios import controller_params
 
         return controller_params(self.options(), base=self.base_params())
 
@@ -164,8 +164,9 @@ class ScenarioFile:
 
     def obstacle_specs(self) -> list:
         """The obstacles as :func:`~sim.arm_model.prepare_arm` takes them, out of the way until the run moves them."""
-        return [(o["shape"], tuple(o["size"]) + (0.0,) * (3 - len(o["size"])), (0.0, 0.0, -10.0 - k),
-                 (1.0, 0.0, 0.0, 0.0), o["solid"]) for k, o in enumerate(self.content["obstacles"])]
+        from armsim.sim.portable import file_obstacle_specs
+
+        return file_obstacle_specs(self.content)
 
     def robot_limits(self) -> dict:
         """The speed and acceleration limits the file sets (``controller.params`` ``dq_limit``, ``ddq_limit``), as

@@ -31,8 +31,9 @@ def rng() -> np.random.Generator:
 def cached_run(scenario: str, **options):
     """Run a scenario once per test session (runs are deterministic). The paper's method, the one-step QP
     (``reactive``), unless ``controller`` is given: these runs check its figures on the paper's scenarios."""
+    from armsim.sim.builtin import get_scenario
     from armsim.sim.run import run_scenario
-    from armsim.sim.scenarios import RunOptions, get_scenario
+    from armsim.sim.scenarios import RunOptions
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

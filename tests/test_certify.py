@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 
 from armsim.controller import Params
+from armsim.sim.builtin import get_scenario
 from armsim.sim.output import load_log, load_summary
 from armsim.sim.run import run_scenario
-from armsim.sim.scenarios import LinearMotion, Obstacle, RunOptions, get_scenario
+from armsim.sim.scenarios import LinearMotion, Obstacle, RunOptions
 from armsim.sim.stress import StressConfig, SweepOptions, stress
 from armsim.sim.stress.certify import (
     CLASSES,

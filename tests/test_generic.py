@@ -12,9 +12,10 @@ from armsim.controller.errors import InvalidParameterError
 from armsim.controller.generic import build_generic_qp
 from armsim.controller.problem import ObstacleState, PathSample
 from armsim.controller.robot import PlanarRobot
+from armsim.sim.builtin import get_scenario
 from armsim.sim.model import load_scene
 from armsim.sim.mujoco_robot import MujocoRobot
-from armsim.sim.scenarios import get_scenario, obstacle_states
+from armsim.sim.scenarios import obstacle_states
 from tests.conftest import cached_run
 from tests.test_terms import UNEQUAL_PAIRS
 

@@ -126,8 +126,9 @@ def test_the_episode_that_crossed_a_limit_keeps_it_with_the_reactive_controller(
 def test_three_ring_man_stays_inside_its_limits_in_physics(solver):
     """Three-ring with MAN over 40 s drives a joint through its margin (the paper's fold went 0.025 rad past the
     limit before its damping term); the reactive controller holds it in MuJoCo physics, within the servo error."""
+    from armsim.sim.builtin import get_scenario
     from armsim.sim.run import run_scenario
-    from armsim.sim.scenarios import RunOptions, get_scenario
+    from armsim.sim.scenarios import RunOptions
 
     params = Params()
     with warnings.catch_warnings():

@@ -18,7 +18,7 @@ def test_joint_points_and_tip_of_a_known_pose(chain):
 
 
 def test_circle_scenario_starts_on_its_path(chain):
-    from armsim.sim.scenarios import get_scenario
+    from armsim.sim.builtin import get_scenario
 
     for name in ("circle-static", "three-ring"):
         scenario = get_scenario(name)

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from armsim.controller import InvalidParameterError, nearest_points
+from armsim.sim.builtin import get_scenario
 from armsim.sim.model import DEFAULT_SCENE, ModelError, load_scene
 from armsim.sim.physics import MujocoPlant, centre_line_from_surface
-from armsim.sim.scenarios import LinearMotion, Obstacle, get_scenario
+from armsim.sim.scenarios import LinearMotion, Obstacle
 
 ROOT = Path(__file__).resolve().parent.parent
 # The planar loop's scenes (the seven-joint arm has its own tests: tests/test_seven_dof_arm.py).

@@ -387,8 +387,9 @@ def test_a_sigterm_whose_exception_python_dropped_still_ends_the_command(tmp_pat
 def test_the_first_steps_cost_is_kept_out_of_wall_time_and_real_time_factor():
     """A plant whose first step takes 0.4 s (as the kernels' compile does on a fresh install): compile_time holds
     it, wall_time and the real-time factor do not."""
+    from armsim.sim.builtin import get_scenario
     from armsim.sim.run import KinematicPlant, run_scenario
-    from armsim.sim.scenarios import RunOptions, get_scenario
+    from armsim.sim.scenarios import RunOptions
 
     class SlowStart(KinematicPlant):
         first = True
@@ -494,7 +495,8 @@ def test_kernels_are_cached_per_source_version(tmp_path, monkeypatch):
     env.pop("NUMBA_CACHE_DIR", None)
     env.pop("ARMSIM_KERNEL_CACHE", None)
     code = ("import os\nfrom armsim.controller import Params, make_solver\n"
-            "from armsim.sim.run import run_scenario\nfrom armsim.sim.scenarios import RunOptions, get_scenario\n"
+            "from armsim.sim.run import run_scenario\nfrom armsim.sim.scenarios import RunOptions\n"
+            "from armsim.sim.builtin import get_scenario\n"
             "run_scenario(get_scenario('circle-dynamic'), RunOptions(mode='kinematic', duration=0.01),"
             " plant=__import__('armsim.sim.run', fromlist=['KinematicPlant']).KinematicPlant(1e-3))\n"
             "print(os.environ['NUMBA_CACHE_DIR'])\n")
@@ -521,7 +523,7 @@ def test_a_simulation_and_the_video_checks_import_no_video_code():
             "import armsim.sim.cli, armsim.sim.run\n"
             "from armsim.sim.render import check_video_request, check_gl_environment\n"
             "from armsim.sim.run import run_scenario\n"
-            "from armsim.sim.scenarios import RunOptions, get_scenario\n"
+            "from armsim.sim.scenarios import RunOptions\nfrom armsim.sim.builtin import get_scenario\n"
             "run_scenario(get_scenario('circle-dynamic').with_changes(duration=0.05), RunOptions())\n"
             "heavy = [m for m in sys.modules if m.split('.')[0] in ('PIL', 'imageio', 'imageio_ffmpeg')\n"
             "         or m in ('armsim.sim.render.frames', 'armsim.sim.render.overlay', 'armsim.sim.render.video')]\n"

@@ -20,8 +20,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from armsim.sim.builtin import get_scenario
 from armsim.sim.run import run_scenario
-from armsim.sim.scenarios import RunOptions, get_scenario
+from armsim.sim.scenarios import RunOptions
 
 STORE = Path(__file__).resolve().parent / "data" / "paper_trajectories.json"
 SCENARIOS = ("circle-static", "circle-dynamic", "three-ring")

@@ -14,8 +14,9 @@ from armsim.controller.errors import InvalidParameterError
 from armsim.controller.geometry import nearest_points
 from armsim.controller.predictive import ConstantTurn, HorizonPlanner, HorizonSettings, Predictor, make_controller
 from armsim.controller.solvers import make_solver
+from armsim.sim.builtin import get_scenario
 from armsim.sim.run import run_scenario
-from armsim.sim.scenarios import LinearMotion, Obstacle, RunOptions, get_scenario
+from armsim.sim.scenarios import LinearMotion, Obstacle, RunOptions
 from armsim.sim.stress.certify import contact_distance
 from armsim.sim.stress.episodes import StressConfig, make_episode
 
@@ -189,7 +190,7 @@ def test_bad_controller_requests_are_refused():
 def test_objective_options_act_on_the_plan_or_are_refused():
     """MAN (``w2 = 0``) drops the plan's repetitive-motion term too; ``d1``, the one-step QP's gain, is refused
     for the predictive controller rather than silently ignored."""
-    from armsim.sim.run import controller_params
+    from armsim.sim.scenarios import controller_params
 
     scenario = get_scenario("circle-static")
     options = RunOptions(controller="predictive", objective="man")

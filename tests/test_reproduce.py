@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from armsim.sim.builtin import experiments
 from armsim.sim.output import load_log, load_summary
 from armsim.sim.reproduce import CIRCLE_DYNAMIC_TIMES, THREE_RING_TIMES, reproduce, run_slug
-from armsim.sim.scenarios import experiments
 
 pytestmark = pytest.mark.slow
 

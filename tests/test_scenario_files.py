@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from armsim.sim.builtin import SCENARIOS
 from armsim.sim.cli import main
 from armsim.sim.scenario_file import SCHEMA_PATH, ScenarioFileError, builtin_names, builtin_path, load, parse
 from armsim.sim.scenario_format import json_schema, reference_markdown
 from armsim.sim.scenarios import (
-    SCENARIOS,
     CirclePath,
     EpicyclePath,
     InPlane,

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from armsim.controller import NeuralDynamicsSolver, QPSolver, Solver
-from armsim.sim.scenarios import SCENARIOS, RunOptions, UnknownScenarioError, experiments, get_scenario
+from armsim.sim.builtin import SCENARIOS, experiments, get_scenario
+from armsim.sim.scenarios import RunOptions, UnknownScenarioError
 from tests.conftest import cached_run
 
 AVOIDING = {"circle-static": 0.098, "circle-dynamic": 0.098, "three-ring": 0.098}

@@ -26,7 +26,7 @@ CIRCLE_Q0 = np.array([np.pi / 2, -np.pi / 3, -np.pi / 4, 0.0])
 
 
 def _circle_qp(chain, params, t=0.0, q=CIRCLE_Q0, dq=(0.0,) * 4, obstacle_velocity=(0.0, 0.0)):
-    from armsim.sim.scenarios import get_scenario
+    from armsim.sim.builtin import get_scenario
 
     path = get_scenario("circle-static").path
     obstacles = ObstacleState(np.array([[-0.1, 0.3]]), np.array([obstacle_velocity]), np.zeros((1, 2)))
@@ -212,8 +212,9 @@ def test_native_daqp_call_matches_the_wrapper_along_a_run(chain, params):
     pytest.importorskip("daqp")
     from armsim.controller import Controller
     from armsim.controller.solvers.daqp_native import native_daqp
+    from armsim.sim.builtin import get_scenario
     from armsim.sim.run import run_scenario
-    from armsim.sim.scenarios import RunOptions, get_scenario, obstacle_states
+    from armsim.sim.scenarios import RunOptions, obstacle_states
 
     scenario = get_scenario("circle-dynamic")
     log = run_scenario(scenario, RunOptions(mode="kinematic", solver="qp", qp_solver="daqp", duration=0.5,

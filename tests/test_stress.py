@@ -12,8 +12,9 @@ import pytest
 
 from armsim.controller import PAPER_LINK_LENGTHS, ObstacleState, Params, PathSample, PlanarChain, build_qp, make_solver
 from armsim.controller.solvers.qpsolvers_ import minimum_obstacle_violation
+from armsim.sim.builtin import SCENARIOS
 from armsim.sim.cli import main
-from armsim.sim.scenarios import SCENARIOS, Obstacle, RunOptions, WaypointMotion
+from armsim.sim.scenarios import Obstacle, RunOptions, WaypointMotion
 from armsim.sim.stress import (
     COLUMNS,
     NONDETERMINISTIC,

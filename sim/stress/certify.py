@@ -31,10 +31,11 @@ from pathlib import Path
 import numpy as np
 
 from armsim.controller import Params
-from armsim.controller.predictive import HorizonSettings, Predictor
+from armsim.controller.predictive import HorizonSettings
 from armsim.sim.scenarios import RunOptions, Scenario, obstacle_trajectories
 from armsim.sim.stress.episodes import StressConfig, make_episode
-from armsim.sim.stress.report import _flag
+from armsim.sim.stress.routes import TrueFuture, keep_certificate, route_witness
+from armsim.sim.stress.store import csv_flag as _flag
 
 CLASSES = ("unavoidable", "avoidable", "undetermined")
 
@@ -61,18 +62,6 @@ REACH_GRID_2 = 0.01
 REACH_MAX_POINTS = 250_000
 #: Random poses tried first at each instant: one that is clear refutes the instant at once.
 REACH_PROBES = 64
-
-
-class TrueFuture(Predictor):
-    """The obstacles' true future, read from their motion laws: only the certifier's planner may know it."""
-
-    exact = True
-
-    def __init__(self, obstacles):
-        self.obstacles = obstacles
-
-    def predict(self, t, pos, vel, acc, ahead):
-        return obstacle_trajectories(self.obstacles, t + np.asarray(ahead))[0]
 
 
 # ------------------------------------------------------------------------------------------- reachability
@@ -194,19 +183,6 @@ def contact_distance(config: StressConfig) -> float:
     return float(load_scene().link_radius.max()) + config.radius
 
 
-def keep_certificate(result, folder: Path | None, detail: str, settings: dict, safety_distance: float) -> None:
-    """Keep a witness's physics run as the certificate's run folder ``folder`` (none: not kept), its summary
-    naming the class, the evidence, the planner's ``settings`` and safety distance [m]."""
-    from armsim.sim.output import save_run
-
-    if folder is None:
-        return
-    folder.mkdir(parents=True, exist_ok=True)
-    result.summary["certificate"] = {"class": "avoidable", "detail": detail, "settings": settings,
-                                     "safety_distance": safety_distance}
-    save_run(result, folder)
-
-
 def planner_witness(scenario: Scenario, contact: float, options: RunOptions, folder: Path | None = None,
                     settings: tuple[dict, ...] = PLANNER_SETTINGS) -> tuple[bool, str]:
     """Run the offline planner (knowing the obstacles' future) with each of ``settings`` until one run in
@@ -248,7 +224,6 @@ def certify_episode(task: CertifyTask) -> dict:
     options = RunOptions(mode="physics", solver="qp", controller="predictive")
     found, detail = planner_witness(episode.scenario, contact, options, Path(task.folder))
     if not found:  # the planner is local: a global search for a route to a pose that stays clear
-        from armsim.sim.stress.routes import route_witness
 
         found, route_detail = route_witness(episode.scenario, contact, options, Path(task.folder),
                                             clearance=PLANNER_CLEARANCE)

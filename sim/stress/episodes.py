@@ -10,15 +10,8 @@ import numpy as np
 
 from armsim.controller import PlanarChain, nearest_points
 from armsim.controller.errors import InvalidParameterError
-from armsim.sim.scenarios import (
-    SCENARIOS,
-    CircularMotion,
-    LinearMotion,
-    Obstacle,
-    Scenario,
-    circle_path,
-    waypoints_at_speed,
-)
+from armsim.sim.builtin import get_scenario
+from armsim.sim.scenarios import CircularMotion, LinearMotion, Obstacle, Scenario, circle_path, waypoints_at_speed
 from armsim.sim.stress.errors import StressError
 
 MOTIONS = ("line", "circle", "waypoints")
@@ -116,8 +109,6 @@ class Episode:
 
 # ------------------------------------------------------------------------------------------------ generator
 
-_PAPER_CIRCLE = SCENARIOS["circle-static"]
-_PAPER_THREE_RING = SCENARIOS["three-ring"]
 _LIMIT_MARGIN = 1.6  # initial angles of a random path stay within +-1.6 rad (the limits are +-2)
 
 
@@ -140,10 +131,9 @@ def _ik(chain: PlanarChain, target: np.ndarray, q: np.ndarray, iterations: int =
 
 def _random_path(rng: np.random.Generator, chain: PlanarChain, kind: str):
     """(path, q0, dq0) of a desired path of ``kind``; a random circle's start pose by inverse kinematics."""
-    if kind == "circle":
-        return _PAPER_CIRCLE.path, _PAPER_CIRCLE.q0, _PAPER_CIRCLE.dq0
-    if kind == "three-ring":
-        return _PAPER_THREE_RING.path, _PAPER_THREE_RING.q0, _PAPER_THREE_RING.dq0
+    if kind in ("circle", "three-ring"):  # the paper's own (read from their files when first asked for)
+        paper = get_scenario("circle-static" if kind == "circle" else "three-ring")
+        return paper.path, paper.q0, paper.dq0
     reach = float(np.sum(chain.link_lengths))
     for _ in range(100):
         distance, angle = rng.uniform(0.4, 0.75), rng.uniform(-0.3, 0.9)
@@ -154,7 +144,7 @@ def _random_path(rng: np.random.Generator, chain: PlanarChain, kind: str):
             continue
         path = circle_path(tuple(centre), radius, speed)
         start = path.trajectory([0.0])[0][0]
-        seed = np.array(_PAPER_CIRCLE.q0)  # the paper's posture, turned towards the start point
+        seed = np.array(get_scenario("circle-static").q0)  # the paper's posture, turned towards the start point
         seed[0] += math.atan2(start[1], start[0]) - math.atan2(0.3125, 0.747)
         q0 = _ik(chain, start, seed)
         if q0 is not None and np.abs(q0).max() <= _LIMIT_MARGIN:
@@ -195,7 +185,7 @@ def _random_motion(rng: np.random.Generator, kind: str, speed: float, crossing: 
 def make_episode(seed: int, index: int, config: StressConfig = StressConfig()) -> Episode:
     """Episode ``index`` of the sweep with ``seed``: the same on every machine."""
     rng = np.random.default_rng([int(seed), int(index)])
-    lengths = _PAPER_CIRCLE.link_lengths
+    lengths = get_scenario("circle-static").link_lengths
     chain = PlanarChain(lengths)
     path_kind = str(rng.choice(config.paths))
     if config.scenario:  # the base scenario's arm, start pose and path; the obstacles drawn below

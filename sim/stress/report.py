@@ -6,24 +6,17 @@ from __future__ import annotations
 import math
 import warnings
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from armsim.sim.scenarios import RunOptions
 from armsim.sim.stress.episodes import make_episode
-
-if TYPE_CHECKING:
-    from armsim.sim.stress.sweep import SweepOptions
+from armsim.sim.stress.store import csv_flag as _flag
 
 
 def _num(row: dict, key: str) -> float:
     value = row[key]
     return float(value) if value not in ("", None) else math.nan
-
-
-def _flag(row: dict, key: str) -> bool:
-    return row[key] in (True, "true")
 
 
 SPEED_BINS = (0.0, 0.02, 0.05, 0.1, 0.15, 0.2, math.inf)
@@ -44,7 +37,8 @@ def _spread(values: list[float]) -> dict:
             "max_s": float(positive.max()) if positive.size else None}
 
 
-def summarize_sweep(rows: list[dict], options: SweepOptions, seconds: float, workers: int, ran: int) -> dict:
+def summarize_sweep(rows: list[dict], options, seconds: float, workers: int, ran: int) -> dict:
+    # ``options``: the sweep's :class:`~sim.stress.sweep.SweepOptions` (not imported: the sweep imports this)
     """The sweep's ``summary.json``: rates overall, by fastest speed and by obstacle count, with and without
     avoidance; failures; throughput."""
     good = [r for r in rows if not r["error"]]
@@ -154,7 +148,7 @@ def sweep_figures(rows: list[dict], fig_dir: Path, d: float, contact: float | No
     return {name: str(Path(path).relative_to(fig_dir.parent)) for name, path in paths.items()}
 
 
-def worst_videos(rows: list[dict], options: SweepOptions, video_dir: Path, progress: bool = False) -> list[dict]:
+def worst_videos(rows: list[dict], options, video_dir: Path, progress: bool = False) -> list[dict]:
     """Re-run the K episodes with the lowest clearance (with avoidance) and render them; their logs are kept."""
     from armsim.sim.output import save_run
     from armsim.sim.render import check_gl_environment, render_log

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from armsim.controller import Params, PlanarChain
-from armsim.controller.predictive import HorizonSettings, PlanarLinearizer, PlanLimits
+from armsim.controller.predictive import HorizonSettings, PlanarLinearizer, PlanLimits, Predictor
 from armsim.controller.routes import Route, RouteSearch, search_route
 from armsim.sim.scenarios import RunOptions, Scenario, obstacle_trajectories
 
@@ -46,6 +46,31 @@ ROUTE_SETTLE = 2.0
 ROUTE_PACE = 0.8
 #: Clearance the route keeps beyond the planner's safety distance [m].
 ROUTE_MARGIN = 0.01
+
+
+class TrueFuture(Predictor):
+    """The obstacles' true future, read from their motion laws: only the certifier's planner may know it."""
+
+    exact = True
+
+    def __init__(self, obstacles):
+        self.obstacles = obstacles
+
+    def predict(self, t, pos, vel, acc, ahead):
+        return obstacle_trajectories(self.obstacles, t + np.asarray(ahead))[0]
+
+
+def keep_certificate(result, folder: Path | None, detail: str, settings: dict, safety_distance: float) -> None:
+    """Keep a witness's physics run as the certificate's run folder ``folder`` (none: not kept), its summary
+    naming the class, the evidence, the planner's ``settings`` and safety distance [m]."""
+    from armsim.sim.output import save_run
+
+    if folder is None:
+        return
+    folder.mkdir(parents=True, exist_ok=True)
+    result.summary["certificate"] = {"class": "avoidable", "detail": detail, "settings": settings,
+                                     "safety_distance": safety_distance}
+    save_run(result, folder)
 
 
 def find_route(scenario: Scenario, params: Params, clearance: float, seed: int = 0) -> tuple[Route | None, float]:
@@ -75,7 +100,6 @@ def route_witness(scenario: Scenario, contact: float, options: RunOptions, folde
         (found, detail): whether the run is a witness, and what it showed.
     """
     from armsim.sim.run import run_scenario
-    from armsim.sim.stress.certify import TrueFuture, keep_certificate
 
     params = Params(safety_distance=contact + clearance)
     route, least = find_route(scenario, params, contact + clearance + ROUTE_MARGIN)

@@ -58,7 +58,8 @@ def run_episode(task: EpisodeTask) -> dict:
 def scenario_row(scenario: Scenario, options: RunOptions, safety_distance: float = 0.1, base=None) -> dict:
     """Run any scenario as a stress episode: the metric columns of its CSV row (an error is recorded, not raised).
     ``base``: the parameters the controller starts from (default the paper's with ``safety_distance``)."""
-    from armsim.sim.run import controller_params, make_plant, run_scenario
+    from armsim.sim.run import make_plant, run_scenario
+    from armsim.sim.scenarios import controller_params
 
     row = {"avoidance": options.avoidance, "solver": options.solver, "controller": options.controller,
            "mode": options.mode,

@@ -37,6 +37,12 @@ def csv_bool(text: str) -> bool:
     return text in ("true", "True")
 
 
+def csv_flag(row: dict, key: str) -> bool:
+    """A row's boolean column, as written (``True``) or read back (:func:`csv_bool`)."""
+    value = row[key]
+    return value is True or (isinstance(value, str) and csv_bool(value))
+
+
 def _row_text(row: dict) -> dict:
     return csv_text(row)
 
