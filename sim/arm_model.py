@@ -128,10 +128,30 @@ def _inertia_range(model: mujoco.MjModel, joints: list[int], poses: int = 32) ->
     return least, most
 
 
+@dataclass
+class ArmSpec:
+    """An arm made ready for the loop but for its obstacles (:func:`prepare_arm_spec`): its ``MjSpec``, the arm's
+    joint names, the end effector, the model's key poses of the arm and what was changed. A sweep's worker keeps
+    one and adds each episode's obstacles to a copy (:func:`with_obstacles`): one compile per episode."""
+
+    spec: mujoco.MjSpec
+    path: str
+    joints: list[str]
+    ee: str
+    key_poses: dict
+    notes: list[str]
+
+
 def prepare_arm(path, ee: str, obstacles=(), hold_others: bool = True) -> PreparedArm:
     """The arm of the MJCF at ``path`` ending at ``ee`` (a site or body), ready for the loop (see the module's
     description), with ``obstacles``: ``(kind, size, position, quaternion)`` each (and ``solid``, default True;
     a ghost registers no contacts), on mocap bodies named ``obstacle<k>`` (geoms of the same names)."""
+    return with_obstacles(prepare_arm_spec(path, ee, hold_others), obstacles)
+
+
+def prepare_arm_spec(path, ee: str, hold_others: bool = True) -> ArmSpec:
+    """:func:`prepare_arm` up to its obstacles: the servos, sensors, timestep, gravity compensation and collision
+    bits of the arm of the MJCF at ``path`` ending at ``ee``."""
     spec = _load(path)
     model = _compile(spec, f"model {str(path)!r}")
     joints = [int(j) for j in MujocoRobot(model, ee).joints]  # the arm, base first (clear errors for a bad --ee)
@@ -201,6 +221,12 @@ def prepare_arm(path, ee: str, obstacles=(), hold_others: bool = True) -> Prepar
     if compensated:
         notes.append(f"gravity compensated on {compensated} of the arm's bodies (gravcomp), as an arm's own "
                      "controller does: the servos carry the motion's torques only")
+    return ArmSpec(spec, str(path), names, ee, key_poses, notes)
+
+
+def with_obstacles(arm: ArmSpec, obstacles=()) -> PreparedArm:
+    """The compiled arm of ``arm`` (left as it is) with ``obstacles`` (see :func:`prepare_arm`)."""
+    spec, path, names, notes = arm.spec.copy(), arm.path, arm.joints, list(arm.notes)
     for k, (kind, size, position, quaternion, *solid) in enumerate(obstacles):
         if kind not in _TYPES:
             raise InvalidParameterError(f"obstacle {k}: kind {kind!r}; allowed: {', '.join(_TYPES)}")
@@ -210,11 +236,11 @@ def prepare_arm(path, ee: str, obstacles=(), hold_others: bool = True) -> Prepar
                       conaffinity=0, rgba=[0.85, 0.25, 0.2, 1.0] if solid else [0.85, 0.25, 0.2, 0.35])
     model = _compile(spec, f"model {str(path)!r} with obstacles")
     ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
-    home = key_poses.get("home", model.qpos0[model.jnt_qposadr[ids]].copy())
+    home = arm.key_poses.get("home", model.qpos0[model.jnt_qposadr[ids]].copy())
     limited = model.jnt_limited[ids].astype(bool)
     outside = [names[i] for i in range(len(ids)) if limited[i]
                and not model.jnt_range[ids[i], 0] <= home[i] <= model.jnt_range[ids[i], 1]]
     if outside:
         raise InvalidParameterError(f"model {str(path)!r}: the start pose is outside the range of joint(s) "
                                     f"{', '.join(outside)}")
-    return PreparedArm(model=model, joints=names, ee=ee, home=home, notes=notes)
+    return PreparedArm(model=model, joints=list(names), ee=arm.ee, home=home, notes=notes)

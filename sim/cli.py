@@ -413,8 +413,7 @@ def cmd_run(args) -> int:
             result = run_scenario(scenario, options, params=scenario_file.base_params(), plant=plant,
                                   progress=not args.quiet)
         result.summary["scenario_file"] = scenario_file.record()
-        save_run(result, out)
-        (out / "scenario.toml").write_text(scenario_file.text)
+        save_run(result, out, scenario_file.text)
     for message in result.summary.get("initial_intrusion", []):
         print(f"warning: {message}", file=sys.stderr)
     print(f"{scenario.name} ({options.mode}, {options.solver}): {describe_summary(result.summary)} -> {out}")

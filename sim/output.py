@@ -74,11 +74,14 @@ def _write_atomically(path: Path, write) -> None:
         raise
 
 
-def save_run(result, out: Path) -> None:
-    """Write ``log.npz`` and ``summary.json`` into ``out`` (atomically: a temporary name, then a rename)."""
+def save_run(result, out: Path, scenario_text: str | None = None) -> None:
+    """Write a run's ``log.npz`` and ``summary.json`` (``result.log``, ``result.summary``) into ``out``, and with
+    ``scenario_text`` its ``scenario.toml``: each atomically (a temporary name, then a rename), for every arm."""
     _write_atomically(out / "log.npz", lambda tmp: np.savez_compressed(tmp, **result.log))
     _write_atomically(out / "summary.json",
                       lambda tmp: tmp.write_text(json.dumps(result.summary, indent=2) + "\n"))
+    if scenario_text is not None:
+        _write_atomically(out / "scenario.toml", lambda tmp: tmp.write_text(scenario_text))
 
 
 #: Log columns a replay needs (``armsim render``).

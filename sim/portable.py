@@ -326,6 +326,11 @@ class ArmRun:
     arrays: dict
     summary: dict
 
+    @property
+    def log(self) -> dict:
+        """The log's arrays (as :func:`~sim.output.save_run` takes a run's)."""
+        return self.arrays
+
 
 def simulate(name: str, model_path, ee: str, solver: str = "rnn", qp_solver: str | None = None,
              mode: str = "physics", avoidance: bool = True, duration: float | None = None,
@@ -466,14 +471,11 @@ def write_arm_run(simulate_run, out, force: bool = False, video=None, fps: float
                   size: tuple[int, int] = (640, 480), figure: bool = True, scenario_file=None) -> dict:
     """Write the run folder of ``simulate_run()`` (an :class:`ArmRun`): ``log.npz``, ``summary.json``,
     ``figure.png``, with ``scenario_file`` its ``scenario.toml``, and with ``video`` the MP4 (after the run)."""
-    from armsim.sim.output import new_out_dir
+    from armsim.sim.output import new_out_dir, save_run
 
     with new_out_dir(out, force=force) as folder:
         run = simulate_run()
-        np.savez_compressed(folder / "log.npz", **run.arrays)
-        (folder / "summary.json").write_text(json.dumps(run.summary, indent=1) + "\n")
-        if scenario_file is not None:
-            (folder / "scenario.toml").write_text(scenario_file.text)
+        save_run(run, folder, None if scenario_file is None else scenario_file.text)
         if figure:
             from armsim.sim.figures import arm_run_figure
 

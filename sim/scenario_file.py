@@ -176,13 +176,18 @@ class ScenarioFile:
                 if key in given}
 
     def arm_and_robot(self):
-        """``(arm, robot)``: the MJCF arm prepared with the file's obstacles, and its robot with the file's limits."""
+        """``(arm, robot)``: the MJCF arm prepared with the file's obstacles, and its robot with the file's limits
+        (prepared on the first call, the same pair after it)."""
         from armsim.sim.arm_model import prepare_arm
         from armsim.sim.mujoco_robot import MujocoRobot
 
-        arm_table = self.content["arm"]
-        arm = prepare_arm(arm_table["model"], arm_table["ee"], self.obstacle_specs())
-        return arm, MujocoRobot(arm.model, arm_table["ee"], **self.robot_limits())
+        made = self.__dict__.get("_arm_and_robot")  # prepared once: by the file's check, then used by its run
+        if made is None:
+            arm_table = self.content["arm"]
+            arm = prepare_arm(arm_table["model"], arm_table["ee"], self.obstacle_specs())
+            made = self.__dict__["_arm_and_robot"] = (arm, MujocoRobot(arm.model, arm_table["ee"],
+                                                                       **self.robot_limits()))
+        return made
 
     def arm_run(self, arm=None, robot=None):
         """``(arm, robot, scenario, options, params)`` for :func:`~sim.portable.run_arm` (``arm, robot``: those of

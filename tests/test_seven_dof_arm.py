@@ -110,3 +110,24 @@ def test_the_servos_hold_the_home_pose_and_follow_a_brisk_reference(model):
         worst = max(worst, float(np.abs(data.qpos - ref).max()))
     assert worst < 1.5e-3, worst
     assert sum(w.number for w in data.warning) == 0
+
+
+def test_an_arm_is_prepared_once_per_run_and_once_per_sweep_worker(monkeypatch, tmp_path):
+    """A run from a scenario file prepared its arm twice (its check, then its run); a sweep prepared it twice per
+    episode. Now the file's run prepares it once, and a sweep's worker once for all its episodes, which add their
+    obstacles to a copy."""
+    import armsim.sim.arm_model as arm_model
+    from armsim.sim.cli import main
+    from armsim.sim.stress import any_arm
+
+    calls = []
+    original = arm_model.prepare_arm_spec
+    monkeypatch.setattr(arm_model, "prepare_arm_spec", lambda *a, **k: calls.append(a) or original(*a, **k))
+    assert main(["run", "crossing-sphere", "--duration", "0.05", "--out", str(tmp_path / "run"), "--quiet"]) == 0
+    assert len(calls) == 1
+    calls.clear()
+    any_arm._arm_once.cache_clear()
+    for index in range(3):
+        prepared = any_arm._prepare(any_arm.ArmEpisodeTask(0, index, str(MODEL), "ee", "qp", None, 1.0))
+        assert prepared.model.nmocap == len(prepared.episode["obstacles"])
+    assert len(calls) == 1

@@ -17,6 +17,7 @@ Each finished episode is appended to ``episodes.csv``; ``summary.json`` has the 
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import time
 from dataclasses import dataclass
@@ -174,9 +175,21 @@ class _Prepared:
     table: object
 
 
+@functools.lru_cache(maxsize=4)
+def _arm_once(model: str, ee: str):
+    """``(spec, arm, robot)``: the sweep's arm made ready once per worker process (:func:`~sim.arm_model.
+    prepare_arm_spec`), compiled without obstacles, and its robot; each episode adds its obstacles to a copy."""
+    from armsim.sim.arm_model import prepare_arm_spec, with_obstacles
+    from armsim.sim.mujoco_robot import MujocoRobot
+
+    spec = prepare_arm_spec(model, ee)
+    arm = with_obstacles(spec)
+    return spec, arm, MujocoRobot(arm.model, ee)
+
+
 def _prepare(task: ArmEpisodeTask) -> _Prepared:
     """Lay episode ``task`` out on its arm (the scene with its obstacles, each pushed back to start clear)."""
-    from armsim.sim.arm_model import prepare_arm
+    from armsim.sim.arm_model import with_obstacles
     from armsim.sim.mujoco_robot import MujocoRobot
 
     base_file = None
@@ -184,8 +197,7 @@ def _prepare(task: ArmEpisodeTask) -> _Prepared:
         from armsim.sim.stress.episodes import base_scenario
 
         base_file = base_scenario(task.scenario)
-    probe = prepare_arm(task.model, task.ee)
-    robot0 = MujocoRobot(probe.model, task.ee)
+    spec, probe, robot0 = _arm_once(task.model, task.ee)
     home = probe.home
     if base_file is not None and "q0" in base_file.content["arm"]:
         home = np.asarray(base_file.content["arm"]["q0"], dtype=float)
@@ -193,7 +205,7 @@ def _prepare(task: ArmEpisodeTask) -> _Prepared:
     base = robot0.data.xpos[int(probe.model.jnt_bodyid[robot0.joints[0]])].copy()
     episode = draw_episode(task.seed, task.index, state.tip(), base, task.motions, task.count, task.speed)
     obstacles = episode["obstacles"]
-    arm = prepare_arm(task.model, task.ee, [(o["kind"], o["size"], o["start"], o["orientation"]) for o in obstacles])
+    arm = with_obstacles(spec, [(o["kind"], o["size"], o["start"], o["orientation"]) for o in obstacles])
     model = arm.model
     robot = MujocoRobot(model, task.ee)
     # Every obstacle starts at least d + 2 cm from the arm: pushed back along its path until it does.
