@@ -322,10 +322,6 @@ def _resolve_arm(args) -> None:
     if args.scenario not in PORTABLE:
         raise InvalidParameterError(f"scenario {args.scenario!r} with --ee: the portable ones are "
                                     f"{', '.join(PORTABLE)}")
-    unsupported = [flag for flag, given in (("--obstacles", args.obstacle_kind),) if given]
-    if unsupported:
-        raise InvalidParameterError(f"{', '.join(unsupported)} with --ee: not available yet on the generic path "
-                                    "(docs/any_arm.md)")
     _check_solver_options(args)
 
 
@@ -337,6 +333,11 @@ def _fill_defaults(args, arm: bool = True) -> None:
                         ("objective", "bicriteria")):
         if getattr(args, name, None) is None:
             setattr(args, name, value)
+
+
+def _solid(args) -> bool | None:
+    """``--obstacles solid|ghost`` as a portable run takes it (None: the scenario's)."""
+    return None if not args.obstacle_kind else args.obstacle_kind == "solid"
 
 
 def cmd_run_arm(args) -> int:
@@ -354,7 +355,7 @@ def cmd_run_arm(args) -> int:
         s = run_portable(args.scenario, args.model, args.ee, args.out, solver=args.solver, qp_solver=args.qp_solver,
                          mode=args.mode, avoidance=not args.no_avoidance, duration=args.duration, force=args.force,
                          video=args.video, fps=args.fps, size=tuple(args.size), controller=args.controller,
-                         objective=args.objective, d1=args.d1)
+                         objective=args.objective, d1=args.d1, solid=_solid(args))
     _print_arm_run(args.scenario, s, args)
     return 0
 
@@ -472,7 +473,8 @@ def cmd_compare_arm(args) -> int:
         warnings.simplefilter("ignore")
         real, shadow, figure = compare_portable(args.scenario, args.model, args.ee, args.video, args.fps,
                                                 tuple(args.size), solver=args.solver, qp_solver=args.qp_solver,
-                                                mode=args.mode, duration=args.duration, controller=args.controller)
+                                                mode=args.mode, duration=args.duration, controller=args.controller,
+                                                solid=_solid(args))
     _print_arm_compare(real, shadow, figure, args)
     return 0
 

@@ -335,10 +335,11 @@ class ArmRun:
 def simulate(name: str, model_path, ee: str, solver: str = "rnn", qp_solver: str | None = None,
              mode: str = "physics", avoidance: bool = True, duration: float | None = None,
              controller: str = DEFAULT_ARM_CONTROLLER, objective: str = "bicriteria", d1: float | None = None,
-             solver_object=None) -> ArmRun:
+             solver_object=None, solid: bool | None = None) -> ArmRun:
     """Lay ``name`` out on the arm of ``model_path`` ending at ``ee`` and run it (nothing is written).
     ``solver_object``: a :class:`~controller.solvers.Solver` to run in place of the one ``solver`` names (a
-    diagnostic's variant of it: ``scripts/network_lag.py``); the summary still names ``solver``."""
+    diagnostic's variant of it: ``scripts/network_lag.py``); the summary still names ``solver``. ``solid``: every
+    obstacle solid (True, the scenarios' own) or a ghost (False: distance only, no contact), as ``--obstacles``."""
     from armsim.controller.params import generic_arm_params
     from armsim.sim.arm_model import prepare_arm
     from armsim.sim.mujoco_robot import MujocoRobot
@@ -347,9 +348,11 @@ def simulate(name: str, model_path, ee: str, solver: str = "rnn", qp_solver: str
     if name not in PORTABLE:
         raise InvalidParameterError(f"unknown scenario {name!r} with --ee; portable ones: {', '.join(PORTABLE)}")
     check_generic_controller(controller)
-    arm = prepare_arm(model_path, ee, obstacle_specs(name))
+    solid = True if solid is None else bool(solid)
+    arm = prepare_arm(model_path, ee, [(*spec, solid) for spec in obstacle_specs(name)])
     robot = MujocoRobot(arm.model, ee)
     scenario = lay_out(name, arm.model, robot, arm.home)
+    scenario.plans = [dataclasses.replace(plan, solid=solid) for plan in scenario.plans]
     options = RunOptions(mode=mode, controller=controller, avoidance=avoidance, objective=objective, d1=d1,
                          solver=solver, **({"qp_solver": qp_solver} if qp_solver else {}))
     params = controller_params(options, base=generic_arm_params(safety_distance=CLEARANCE))
@@ -436,12 +439,12 @@ def run_portable(name: str, model_path, ee: str, out, solver: str = "rnn", qp_so
                  force: bool = False, progress: bool = False, video=None, fps: float = 30.0,
                  size: tuple[int, int] = (640, 480), controller: str = DEFAULT_ARM_CONTROLLER,
                  objective: str = "bicriteria",
-                 d1: float | None = None, figure: bool = True) -> dict:
+                 d1: float | None = None, figure: bool = True, solid: bool | None = None) -> dict:
     """``armsim run NAME --model ARM.xml --ee EE``: lay ``name`` out on the arm, run it, write ``log.npz``,
     ``summary.json`` and ``figure.png`` (:func:`~sim.figures.arm_run_figure`) to ``out`` (and with ``video`` an
     MP4 there, rendered after the run); returns the summary."""
     return write_arm_run(lambda: simulate(name, model_path, ee, solver, qp_solver, mode, avoidance, duration,
-                                          controller, objective, d1),
+                                          controller, objective, d1, solid=solid),
                          out, force=force, video=video, fps=fps, size=size, figure=figure)
 
 
@@ -566,8 +569,10 @@ def render_portable(run_dir, video, fps: float = 30.0, size: tuple[int, int] = (
     if "scenario_file" in summary:  # a scenario file's run: its obstacles as the file gave them
         content = summary["scenario_file"]["content"]
         specs, camera = file_obstacle_specs(content), content.get("camera", {})
-    else:
-        specs, camera = obstacle_specs(summary["scenario"]), {}
+    else:  # a portable scenario, its obstacles solid or ghosts as the run had them
+        specs = [(*spec, o.get("solid", True)) for spec, o in zip(obstacle_specs(summary["scenario"]),
+                                                                  summary["obstacles"], strict=True)]
+        camera = {}
     arm = prepare_arm(summary["model"], summary["ee"], specs)
     robot = MujocoRobot(arm.model, summary["ee"])
     if log["q"].shape[1:] != (robot.n,):

@@ -131,3 +131,23 @@ def test_an_arm_is_prepared_once_per_run_and_once_per_sweep_worker(monkeypatch, 
         prepared = any_arm._prepare(any_arm.ArmEpisodeTask(0, index, str(MODEL), "ee", "qp", None, 1.0))
         assert prepared.model.nmocap == len(prepared.episode["obstacles"])
     assert len(calls) == 1
+
+
+def test_obstacles_ghost_on_an_mjcf_arm_registers_no_contact(tmp_path):
+    """``--obstacles ghost`` was refused with --ee: the sphere of tip-circle-dynamic now passes through the arm
+    without a contact when the obstacle rows are left out, where the solid one hits it; render replays the ghost."""
+    import json
+
+    from armsim.sim.cli import main
+
+    counts = {}
+    for kind in ("solid", "ghost"):
+        out = tmp_path / kind
+        assert main(["run", "sweeping-bar", "--out", str(out), "--no-avoidance", "--obstacles", kind,
+                     "--duration", "3", "--quiet"]) == 0
+        summary = json.loads((out / "summary.json").read_text())
+        counts[kind] = summary["contact_steps"]
+        assert all(o["solid"] == (kind == "solid") for o in summary["obstacles"])
+    assert counts["solid"] > 100 and counts["ghost"] == 0, counts
+    assert main(["render", str(tmp_path / "ghost"), "--video", str(tmp_path / "ghost.mp4"), "--fps", "5",
+                 "--size", "160x128"]) == 0
