@@ -172,6 +172,17 @@ def _feature(kind, size, planes, p, d1, d2):  # pragma: no cover - compiled
     return 2
 
 
+#: The columns of a pair's row, as :func:`pair_rates` writes it (``PAIR_COLUMNS`` wide): the distance [m], its
+#: rate [m/s], its drift (the second derivative at zero acceleration) [m/s^2], the sliding correction [m/s^2], the
+#: unit normal (3, from b to a), the core points of a and of b (3 each) [m], and whether the surfaces touch.
+PAIR_DISTANCE, PAIR_RATE, PAIR_DRIFT, PAIR_SLIDING, PAIR_NORMAL, PAIR_POINT_A, PAIR_POINT_B, PAIR_TOUCHING = (
+    0, 1, 2, 3, 4, 7, 10, 13)
+PAIR_COLUMNS = 14
+#: The columns of a distance query's pair index (``MujocoGeomDistance._pairs``): the link's geom, the obstacle's
+#: geom, the link, the obstacle.
+PAIR_LINK_GEOM, PAIR_OBSTACLE_GEOM, PAIR_LINK, PAIR_OBSTACLE = 0, 1, 2, 3
+
+
 @njit(cache=True)
 def pair_rates(kind_a, size_a, pos_a, rot_a, kind_b, size_b, pos_b, rot_b, surface_a, surface_b, motion_a,
                motion_b, sliding, out, scratch, planes_a, planes_b):  # pragma: no cover - compiled
@@ -181,12 +192,12 @@ def pair_rates(kind_a, size_a, pos_a, rot_a, kind_b, size_b, pos_b, rot_b, surfa
     ``planes_b``: a mesh's hull planes (:func:`~controller.hull.hull_planes`), :data:`NO_PLANES` for the others."""
     # Scalar arithmetic throughout the common part: the 1 ms loop calls this for every pair, and small arrays'
     # allocations cost more than the arithmetic.
-    for i in range(14):
+    for i in range(PAIR_COLUMNS):
         out[i] = 0.0
     g0, g1, g2 = surface_a[0] - surface_b[0], surface_a[1] - surface_b[1], surface_a[2] - surface_b[2]
     surface = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
     if surface <= 0.0:
-        out[13] = 1.0
+        out[PAIR_TOUCHING] = 1.0
         return
     n0, n1, n2 = g0 / surface, g1 / surface, g2 / surface
     rho_a = size_a[0] if kind_a == SPHERE or kind_a == CAPSULE else 0.0
@@ -200,9 +211,9 @@ def pair_rates(kind_a, size_a, pos_a, rot_a, kind_b, size_b, pos_b, rot_b, surfa
     rate = n0 * dv0 + n1 * dv1 + n2 * dv2
     x0, x1, x2 = dv0 - rate * n0, dv1 - rate * n1, dv2 - rate * n2
     f_tt = n0 * (aa0 - ab0) + n1 * (aa1 - ab1) + n2 * (aa2 - ab2) + (x0 * x0 + x1 * x1 + x2 * x2) / f
-    out[4], out[5], out[6] = n0, n1, n2
-    out[7], out[8], out[9] = a0, a1, a2
-    out[10], out[11], out[12] = b0, b1, b2
+    out[PAIR_NORMAL], out[PAIR_NORMAL + 1], out[PAIR_NORMAL + 2] = n0, n1, n2
+    out[PAIR_POINT_A], out[PAIR_POINT_A + 1], out[PAIR_POINT_A + 2] = a0, a1, a2
+    out[PAIR_POINT_B], out[PAIR_POINT_B + 1], out[PAIR_POINT_B + 2] = b0, b1, b2
     correction = 0.0
     if sliding:
         da1, da2 = scratch[0:9].reshape(3, 3), scratch[9:36].reshape(3, 3, 3)
@@ -247,4 +258,5 @@ def pair_rates(kind_a, size_a, pos_a, rot_a, kind_b, size_b, pos_b, rot_b, surfa
                                  scratch[192:228].reshape(6, 6), x)
             for j in range(k):
                 correction += f_ts[j] * x[j]
-    out[0], out[1], out[2], out[3] = surface, rate, f_tt - correction, correction
+    out[PAIR_DISTANCE], out[PAIR_RATE] = surface, rate
+    out[PAIR_DRIFT], out[PAIR_SLIDING] = f_tt - correction, correction

@@ -12,6 +12,7 @@ import numpy as np
 from numba import njit
 
 from armsim.controller.generic import GenericController
+from armsim.controller.surface_kernel import PAIR_DISTANCE, PAIR_LINK, PAIR_LINK_GEOM, PAIR_OBSTACLE_GEOM
 from armsim.sim import mjc
 from armsim.sim.servo import REFERENCE_WINDOW, advance_reference, command_servos, integrate_reference
 
@@ -405,9 +406,9 @@ def _record_and_integrate(k, q, dq, ddq, dt, ee, status, avoid, out, log_q, log_
         log_tip[k, a] = ee[a]
     codes[k] = int(status)
     if avoid:
-        best = out[0, 0]
+        best = out[0, PAIR_DISTANCE]
         for p in range(1, out.shape[0]):
-            best = min(best, out[p, 0])
+            best = min(best, out[p, PAIR_DISTANCE])
         min_distance[k] = best
     q_next, dq_next = integrate_reference(q, dq, ddq, dt)
     q[:] = q_next
@@ -451,12 +452,13 @@ def _record_and_actuate(functions, model, data, split, k, q, dq, ddq, ee, status
     if avoid:
         best = 0
         for p in range(1, out.shape[0]):
-            if out[p, 0] < out[best, 0]:
+            if out[p, PAIR_DISTANCE] < out[best, PAIR_DISTANCE]:
                 best = p
-        min_distance[k] = out[best, 0]
-        nearest_link[k] = pairs[best, 2]
-        mj_distance[k] = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, np.int32(pairs[best, 0]),
-                                           np.int32(pairs[best, 1]), 10.0, fromto.ctypes.data)
+        min_distance[k] = out[best, PAIR_DISTANCE]
+        nearest_link[k] = pairs[best, PAIR_LINK]
+        mj_distance[k] = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data,
+                                           np.int32(pairs[best, PAIR_LINK_GEOM]),
+                                           np.int32(pairs[best, PAIR_OBSTACLE_GEOM]), 10.0, fromto.ctypes.data)
     clamped = advance_reference(q_ref, dq_ref, q, dq, ddq, window_q, window_dq, h, dt, plan, lower, upper, velocity)
     if split:
         command_servos(plan, 0, ctrl, pos_actuator, vel_actuator)

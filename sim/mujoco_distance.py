@@ -15,7 +15,18 @@ from numba import njit
 from armsim.controller.distance import DistanceQuery, Pairs
 from armsim.controller.errors import InvalidParameterError
 from armsim.controller.hull import hull_planes
-from armsim.controller.surface_kernel import SCRATCH_SIZE, pair_rates
+from armsim.controller.surface_kernel import (
+    PAIR_COLUMNS,
+    PAIR_DISTANCE,
+    PAIR_DRIFT,
+    PAIR_NORMAL,
+    PAIR_POINT_A,
+    PAIR_RATE,
+    PAIR_SLIDING,
+    PAIR_TOUCHING,
+    SCRATCH_SIZE,
+    pair_rates,
+)
 from armsim.controller.surfaces import KINDS, Primitive
 from armsim.sim import mjc
 from armsim.sim.mujoco_robot import MujocoRobot, MujocoRobotState
@@ -114,17 +125,19 @@ class MujocoGeomDistance(DistanceQuery):
             origin, jo[link], jw[link], a_o, alpha, w = state.link_frame(link)
             motions[link] = origin, jo[link] @ state.dq, a_o, w, alpha
         motions[L:, 0], motions[L:, 1], motions[L:, 2], motions[L:, 3] = centres, vel, acc, self.spin
-        out, rows = np.zeros((L * K, 14)), np.zeros((L * K, n))
+        out, rows = np.zeros((L * K, PAIR_COLUMNS)), np.zeros((L * K, n))
         _pair_rows(mjc.FUNCTIONS[mjc.GEOM_DISTANCE], *mjc.addresses(m, d), self._pairs, m.geom_type, m.geom_size,
                    d.geom_xpos, d.geom_xmat, self._planes, self._plane_range, motions, jo, jw, self.detection, out,
                    rows)
-        if np.any(out[:, 13]):
-            bad = self._pairs[int(np.argmax(out[:, 13]))]
+        if np.any(out[:, PAIR_TOUCHING]):
+            bad = self._pairs[int(np.argmax(out[:, PAIR_TOUCHING]))]
             raise InvalidParameterError(f"link geom {_name(m, int(bad[0]))!r} touches obstacle geom "
                                         f"{_name(m, int(bad[1]))!r}: no distance rates")
-        return Pairs(link=np.repeat(np.arange(L), K), obstacle=np.tile(np.arange(K), L), distance=out[:, 0].copy(),
-                     point=out[:, 7:10].copy(), normal=out[:, 4:7].copy(), rate=out[:, 1].copy(),
-                     drift=out[:, 2].copy(), sliding=out[:, 3].copy(), row=rows)
+        return Pairs(link=np.repeat(np.arange(L), K), obstacle=np.tile(np.arange(K), L),
+                     distance=out[:, PAIR_DISTANCE].copy(),
+                     point=out[:, PAIR_POINT_A:PAIR_POINT_A + 3].copy(),
+                     normal=out[:, PAIR_NORMAL:PAIR_NORMAL + 3].copy(), rate=out[:, PAIR_RATE].copy(),
+                     drift=out[:, PAIR_DRIFT].copy(), sliding=out[:, PAIR_SLIDING].copy(), row=rows)
 
 
 def geom_planes(model, geoms) -> tuple[np.ndarray, np.ndarray]:
@@ -147,8 +160,9 @@ def _name(model, geom: int) -> str:
 def _pair_rows(function, model, data, pairs, geom_type, geom_size, geom_xpos, geom_xmat, planes, plane_range, motions,
                jo, jw, detection, out, rows):  # pragma: no cover - compiled
     """Every pair ``(link geom, obstacle geom, link, obstacle)`` of ``pairs``: ``mj_geomDistance``, then
-    :func:`~controller.surface_kernel.pair_rates` into ``out`` (P, 14), and ``n^T J`` of the link's nearest point
-    into ``rows`` (P, n). ``planes``, ``plane_range``: the mesh geoms' hull planes (:func:`geom_planes`)."""
+    :func:`~controller.surface_kernel.pair_rates` into ``out`` (P, ``PAIR_COLUMNS``: its named columns), and
+    ``n^T J`` of the link's nearest point into ``rows`` (P, n). ``planes``, ``plane_range``: the mesh geoms' hull
+    planes (:func:`geom_planes`)."""
     fromto, scratch = np.zeros(6), np.zeros(SCRATCH_SIZE)
     L = jo.shape[0]
     for p in range(pairs.shape[0]):
@@ -159,9 +173,11 @@ def _pair_rows(function, model, data, pairs, geom_type, geom_size, geom_xpos, ge
                    fromto[:3], fromto[3:], motions[link], motions[L + k], distance < detection,
                    out[p], scratch, planes[plane_range[ga, 0]:plane_range[ga, 0] + plane_range[ga, 1]],
                    planes[plane_range[gb, 0]:plane_range[gb, 0] + plane_range[gb, 1]])
-        n0, n1, n2 = out[p, 4], out[p, 5], out[p, 6]
+        n0, n1, n2 = out[p, PAIR_NORMAL], out[p, PAIR_NORMAL + 1], out[p, PAIR_NORMAL + 2]
         # n^T (J_o - [r]x J_w) = n^T J_o + (r x n)^T J_w, r from the body's origin to the nearest point
-        r0, r1, r2 = out[p, 7] - motions[link, 0, 0], out[p, 8] - motions[link, 0, 1], out[p, 9] - motions[link, 0, 2]
+        r0 = out[p, PAIR_POINT_A] - motions[link, 0, 0]
+        r1 = out[p, PAIR_POINT_A + 1] - motions[link, 0, 1]
+        r2 = out[p, PAIR_POINT_A + 2] - motions[link, 0, 2]
         c0, c1, c2 = r1 * n2 - r2 * n1, r2 * n0 - r0 * n2, r0 * n1 - r1 * n0
         for i in range(rows.shape[1]):
             rows[p, i] = (n0 * jo[link, 0, i] + n1 * jo[link, 1, i] + n2 * jo[link, 2, i]

@@ -26,12 +26,16 @@ class MujocoLinearizer(Linearizer):
         model, data = robot.model, robot.data
         L, K = robot.n_links, len(query.geoms)
         # The kernel's fixed arguments (MjData's arrays are views of buffers that stay put).
-        self._fixed = (mjc.FUNCTIONS, *mjc.addresses(model, data), data.qpos, data.qvel, model.qpos0,
+        # The arm and obstacles' placement (_pose_and_obstacles), then what each kernel reads besides.
+        self._scene = (mjc.FUNCTIONS, *mjc.addresses(model, data), data.qpos, data.qvel, model.qpos0,
                        np.stack([robot.qpos, robot.dofs]).astype(np.int64), data.mocap_pos, data.mocap_quat,
-                       np.array(query.mocap, dtype=np.int64), data.xpos, data.site_xpos, int(robot.ee_site),
-                       int(robot.ee_body), np.array(robot.tip_axes, dtype=np.int64),
-                       np.stack([np.asarray(robot.link_geoms), np.asarray(robot.link_bodies)]).astype(np.int32),
-                       np.array(query.geoms, dtype=np.int32), np.zeros((2, 3, model.nv)), np.zeros(6))
+                       np.array(query.mocap, dtype=np.int64))
+        self._links = np.stack([np.asarray(robot.link_geoms), np.asarray(robot.link_bodies)]).astype(np.int32)
+        self._obstacles = np.array(query.geoms, dtype=np.int32)
+        self._fromto = np.zeros(6)
+        self._fixed = (*self._scene, data.xpos, data.site_xpos, int(robot.ee_site), int(robot.ee_body),
+                       np.array(robot.tip_axes, dtype=np.int64), self._links, self._obstacles,
+                       np.zeros((2, 3, model.nv)), self._fromto)
         self._capacity = 0
         self._L, self._K = L, K
 
@@ -55,13 +59,12 @@ class MujocoLinearizer(Linearizer):
     def least_distances(self, poses, centres, far=1.0):
         """As :meth:`~controller.predictive.Linearizer.least_distances`, in one compiled call: the arm's geom
         distances only (no tip, no Jacobians)."""
-        f = self._fixed
         poses = np.ascontiguousarray(poses, dtype=float)
         out = np.empty(poses.shape[0])
         centres = np.ascontiguousarray(centres, dtype=float).reshape(poses.shape[1], self._K, 3)
         _least_distances(poses, centres, np.ascontiguousarray(self.query.orientation, dtype=float), float(far),
-                         f[0], f[1], f[2], f[3], f[4], f[5], f[6], f[7], f[8], f[9], f[15], f[16], f[18],
-                         self.robot.data.geom_xpos, self.robot.model.geom_rbound, out)
+                         *self._scene, self._links, self._obstacles, self._fromto, self.robot.data.geom_xpos,
+                         self.robot.model.geom_rbound, out)
         return out
 
 

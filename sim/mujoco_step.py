@@ -20,7 +20,17 @@ from armsim.controller.distance import Pairs
 from armsim.controller.errors import InvalidParameterError
 from armsim.controller.generic import DEFAULT_TERMS, GenericController
 from armsim.controller.solvers.base import SolverResult
-from armsim.controller.surface_kernel import cross
+from armsim.controller.surface_kernel import (
+    PAIR_COLUMNS,
+    PAIR_DISTANCE,
+    PAIR_DRIFT,
+    PAIR_NORMAL,
+    PAIR_POINT_A,
+    PAIR_RATE,
+    PAIR_SLIDING,
+    PAIR_TOUCHING,
+    cross,
+)
 from armsim.controller.terms.bicriteria import _objective
 from armsim.controller.terms.joint_bounds import _joint_bounds
 from armsim.controller.terms.obstacle import brake_early
@@ -70,7 +80,7 @@ class CompiledArmController(GenericController):
         # One frame per body: every link's body, then the end effector's.
         bodies = list(dict.fromkeys([int(b) for b in robot.link_bodies] + [int(robot.ee_body)]))
         F = len(bodies)
-        self._out, self._rows = np.zeros((L * K, 14)), np.zeros((L * K, n))
+        self._out, self._rows = np.zeros((L * K, PAIR_COLUMNS)), np.zeros((L * K, n))
         self._link_of_pair, self._obstacle_of_pair = np.repeat(np.arange(L), K), np.tile(np.arange(K), L)
         limits = robot.limits
         # Everything the kernel reads or writes but the step's inputs, in its order. MjData's arrays are views of
@@ -96,10 +106,11 @@ class CompiledArmController(GenericController):
 
     def step_into(self, q, dq, target, motion, orientation) -> None:
         """The loop's fast path: the step's QP built and solved in :attr:`ws` (command ``ws.x``, verdict
-        ``ws.result``, tip ``ws.ee``); every pair's distance, rates and nearest points in :attr:`pair_out` (P, 14),
-        as :func:`~controller.surface_kernel.pair_rates` gives them. ``q, dq`` (n,) float arrays; ``target`` (3,
-        m): ``r, dr, ddr`` along the tip axes; ``motion`` (4, K, 3): the obstacles' centres [m], velocities [m/s],
-        accelerations [m/s^2] and angular velocities [rad/s]; ``orientation`` (K, 4) their quaternions."""
+        ``ws.result``, tip ``ws.ee``); every pair's distance, rates and nearest points in :attr:`pair_out` (P,
+        ``PAIR_COLUMNS``), as :func:`~controller.surface_kernel.pair_rates` gives them. ``q, dq`` (n,) float
+        arrays; ``target`` (3, m): ``r, dr, ddr`` along the tip axes; ``motion`` (4, K, 3): the obstacles' centres
+        [m], velocities [m/s], accelerations [m/s^2] and angular velocities [rad/s]; ``orientation`` (K, 4)
+        their quaternions."""
         crossed, touching = _arm_step(q, dq, target, motion, orientation, *self._fixed)
         if touching >= 0:
             m, bad = self.robot.model, self.query._pairs[touching]
@@ -130,9 +141,12 @@ class CompiledArmController(GenericController):
         pairs = None
         if ws.avoid:
             out = self._out
-            pairs = Pairs(link=self._link_of_pair, obstacle=self._obstacle_of_pair, distance=out[:, 0].copy(),
-                          point=out[:, 7:10].copy(), normal=out[:, 4:7].copy(), rate=out[:, 1].copy(),
-                          drift=out[:, 2].copy(), sliding=out[:, 3].copy(), row=self._rows.copy())
+            pairs = Pairs(link=self._link_of_pair, obstacle=self._obstacle_of_pair,
+                          distance=out[:, PAIR_DISTANCE].copy(),
+                          point=out[:, PAIR_POINT_A:PAIR_POINT_A + 3].copy(),
+                          normal=out[:, PAIR_NORMAL:PAIR_NORMAL + 3].copy(), rate=out[:, PAIR_RATE].copy(),
+                          drift=out[:, PAIR_DRIFT].copy(), sliding=out[:, PAIR_SLIDING].copy(),
+                          row=self._rows.copy())
         ddq = ws.x.copy()
         return ddq, SolverResult.from_flags(ddq, ws.result), ws.qp, pairs
 
@@ -238,15 +252,16 @@ def _arm_step(q, dq, target, motion, orientation, functions, model, data, qpos, 
                    planes, plane_range, motions, link_jo, link_jw, detection, out, pair_rows)
         k1, k2, safety = p[K1], p[K2], p[SAFETY_DISTANCE]
         for row in range(out.shape[0]):
-            if out[row, 13] != 0.0 and touching < 0:
+            if out[row, PAIR_TOUCHING] != 0.0 and touching < 0:
                 touching = row
-            rate[row] = out[row, 1]
-            h[row] = (k1 + k2) * out[row, 1] + k1 * k2 * (out[row, 0] - safety) + out[row, 2]
+            rate[row] = out[row, PAIR_RATE]
+            h[row] = ((k1 + k2) * out[row, PAIR_RATE] + k1 * k2 * (out[row, PAIR_DISTANCE] - safety)
+                      + out[row, PAIR_DRIFT])
             if p[SLIDING] < 0.5:  # the paper's barrier: the material points' own second derivative, no sliding
-                h[row] += out[row, 3]
+                h[row] += out[row, PAIR_SLIDING]
             for i in range(n):
                 G[row, i] = -pair_rows[row, i]
         if p[BRAKEABLE] > 0.5:
-            brake_early(G, h, rate, out[:, 0] - safety, lo, hi, k1, k2, p[BRAKING_GAIN], p[BRAKING_BAND])
+            brake_early(G, h, rate, out[:, PAIR_DISTANCE] - safety, lo, hi, k1, k2, p[BRAKING_GAIN], p[BRAKING_BAND])
     stack_constraints(G, h, A, b, lo, hi, rows, upper, lower)
     return crossed, touching

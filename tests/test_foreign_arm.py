@@ -304,7 +304,7 @@ def test_armsim_run_with_ee_refuses_what_it_cannot_do(model_file, tmp_path):
     assert main(base) == 2  # no --model
     assert main(["run", "circle-static", "--model", str(model_file), "--ee", "tool_center",
                  "--out", str(tmp_path / "y")]) == 2
-    assert main([*base, "--model", str(model_file), "--obstacles", "ghost"]) == 2  # a portable layout's are solid
+    assert main([*base, "--model", str(model_file), "--controller", "nosuch"]) == 2
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
 
