@@ -38,6 +38,10 @@ class MujocoLinearizer(Linearizer):
                        np.zeros((2, 3, model.nv)), self._fromto)
         self._capacity = 0
         self._L, self._K = L, K
+        # A held pose's arm is placed once and only its obstacles move: exact where each obstacle geom sits at its
+        # mocap body's origin, unturned (its pose is then the body's, which the plan holds at its orientation now).
+        self._obstacles_at_origin = bool(np.all(model.geom_pos[self._obstacles] == 0.0) and np.all(
+            model.geom_quat[self._obstacles] == np.array([1.0, 0.0, 0.0, 0.0])))
 
     def linearize(self, qbar, centres, within) -> Linearization:
         robot, query = self.robot, self.query
@@ -56,6 +60,19 @@ class MujocoLinearizer(Linearizer):
         return Linearization(tip, tip_jac, index[:, 0].copy(), index[:, 1].copy(), index[:, 2].copy(),
                              self._distance[:count].copy(), self._gradient[:count].copy())
 
+    def least_distances_held(self, poses, centres, far=1.0):
+        """As :meth:`~controller.predictive.Linearizer.least_distances_held`, in one compiled call that places
+        each held pose's arm once (:func:`_least_distances_held`); the same distances as the base class's."""
+        if not self._obstacles_at_origin:
+            return super().least_distances_held(poses, centres, far)
+        poses = np.ascontiguousarray(poses, dtype=float)
+        out = np.empty(poses.shape[0])
+        centres = np.ascontiguousarray(centres, dtype=float).reshape(-1, self._K, 3)
+        _least_distances_held(poses, centres, np.ascontiguousarray(self.query.orientation, dtype=float), float(far),
+                              *self._scene, self._links, self._obstacles, self._fromto, self.robot.data.geom_xpos,
+                              self.robot.model.geom_rbound, out)
+        return out
+
     def least_distances(self, poses, centres, far=1.0):
         """As :meth:`~controller.predictive.Linearizer.least_distances`, in one compiled call: the arm's geom
         distances only (no tip, no Jacobians)."""
@@ -66,6 +83,49 @@ class MujocoLinearizer(Linearizer):
                          *self._scene, self._links, self._obstacles, self._fromto, self.robot.data.geom_xpos,
                          self.robot.model.geom_rbound, out)
         return out
+
+
+@njit(cache=True)
+def _least_distances_held(poses, centres, orientation, far, functions, model, data, qpos, qvel, qpos0, index,
+                          mocap_pos, mocap_quat, mocap, links, obstacles, fromto, geom_xpos, rbound,
+                          out):  # pragma: no cover - compiled
+    """:func:`_least_distances` for poses (C, n) each held at every time of ``centres`` (T, K, 3): each pose's
+    kinematics once, then only the obstacle geoms' positions move (geoms at their mocap bodies' origins, whose
+    orientation the plan holds), so the same distances as placing the whole scene at every time."""
+    T = centres.shape[0]
+    for c in range(poses.shape[0]):
+        best = far
+        _pose_and_obstacles(poses[c], centres[0], orientation, qpos, qvel, qpos0, index, mocap_pos, mocap_quat,
+                            mocap)
+        mjc.call(functions[mjc.KINEMATICS], model, data)
+        for t in range(T):
+            for o in range(obstacles.size):
+                for a in range(3):
+                    geom_xpos[obstacles[o], a] = centres[t, o, a]
+            best = _nearest_pair(functions, model, data, links, obstacles, fromto, geom_xpos, rbound, best)
+        out[c] = best
+
+
+@njit(cache=True)
+def _nearest_pair(functions, model, data, links, obstacles, fromto, geom_xpos, rbound,
+                  best):  # pragma: no cover - compiled
+    """The least of ``best`` and every pair's ``mj_geomDistance`` now; a pair whose bounding spheres (``geom_rbound``
+    about ``geom_xpos``) are at least ``best`` apart cannot lower it and is skipped (a plane, ``rbound`` 0, is
+    always queried)."""
+    for link in range(links.shape[1]):
+        a = links[0, link]
+        for o in range(obstacles.size):
+            b = obstacles[o]
+            if rbound[a] > 0.0 and rbound[b] > 0.0:
+                g0 = geom_xpos[a, 0] - geom_xpos[b, 0]
+                g1 = geom_xpos[a, 1] - geom_xpos[b, 1]
+                g2 = geom_xpos[a, 2] - geom_xpos[b, 2]
+                if np.sqrt(g0 * g0 + g1 * g1 + g2 * g2) - rbound[a] - rbound[b] >= best:
+                    continue
+            distance = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, a, b, best, fromto.ctypes.data)
+            if distance < best:
+                best = distance
+    return best
 
 
 @njit(cache=True)
@@ -92,9 +152,7 @@ def _least_distances(poses, centres, orientation, far, functions, model, data, q
     """``out[c]``: the least ``mj_geomDistance`` (at most ``far``) of every pair ``(links[0, l], obstacles[o])``
     over the arm at rest at ``poses[c, t]`` (C, T, n) with the obstacles at ``centres[t]`` (T, K, 3).
 
-    A pair whose bounding spheres (``geom_rbound`` about ``geom_xpos``) are already at least the least distance so
-    far apart cannot lower it, and is skipped: the same result, without most of the distance queries once a near
-    pair is found (a plane, ``rbound`` 0, is always queried)."""
+    Pairs too far apart to lower the least so far are skipped (:func:`_nearest_pair`): the same result."""
     C, T = poses.shape[:2]
     for c in range(C):
         best = far
@@ -102,20 +160,7 @@ def _least_distances(poses, centres, orientation, far, functions, model, data, q
             _pose_and_obstacles(poses[c, t], centres[t], orientation, qpos, qvel, qpos0, index, mocap_pos,
                                 mocap_quat, mocap)
             mjc.call(functions[mjc.KINEMATICS], model, data)
-            for link in range(links.shape[1]):
-                a = links[0, link]
-                for o in range(obstacles.size):
-                    b = obstacles[o]
-                    if rbound[a] > 0.0 and rbound[b] > 0.0:
-                        g0 = geom_xpos[a, 0] - geom_xpos[b, 0]
-                        g1 = geom_xpos[a, 1] - geom_xpos[b, 1]
-                        g2 = geom_xpos[a, 2] - geom_xpos[b, 2]
-                        if np.sqrt(g0 * g0 + g1 * g1 + g2 * g2) - rbound[a] - rbound[b] >= best:
-                            continue
-                    distance = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, a, b, best,
-                                                 fromto.ctypes.data)
-                    if distance < best:
-                        best = distance
+            best = _nearest_pair(functions, model, data, links, obstacles, fromto, geom_xpos, rbound, best)
         out[c] = best
 
 
