@@ -255,3 +255,28 @@ def test_the_plan_following_controllers_take_the_compiled_loop_and_run_as_the_py
     for field in ("q", "dq", "tip", "min_distance"):
         assert np.array_equal(getattr(fast, field), getattr(slow, field)), field
     assert fast.status == slow.status
+
+
+def test_the_plans_held_and_moving_least_distances_skip_nothing_that_counts():
+    """The plan's least distances on a MuJoCo arm (the refuge search's and the route checks' cost): a held pose's
+    arm placed once and pairs skipped by their bounding spheres give the distances of placing the whole scene at
+    every time and querying every pair, to the bit, over random poses in the limits and obstacle courses."""
+    from armsim.controller.predictive import Linearizer
+    from armsim.sim.mujoco_plan import MujocoLinearizer
+
+    arm, _, scenario = _scene()
+    robot = MujocoRobot(arm.model, DEFAULT_ARM[1])
+    names = [f"obstacle{k}" for k in range(len(scenario.plans))]
+    linearizer = MujocoLinearizer(robot, MujocoGeomDistance(robot, names))
+    rng = np.random.default_rng(11)
+    lower, upper = np.maximum(robot.limits.lower, -3.0), np.minimum(robot.limits.upper, 3.0)
+    poses = rng.uniform(lower, upper, size=(40, robot.n))
+    centres = scenario.timeline(np.linspace(0.0, 4.0, 9))[0].reshape(9, -1, 3)
+    held = linearizer.least_distances_held(poses, centres)
+    reference = Linearizer.least_distances_held(linearizer, poses, centres)  # the base class: every time placed
+    assert np.array_equal(held, reference)
+    assert held.min() < 0.1 < held.max() < 1.0  # near and far poses both came up
+    moving = rng.uniform(lower, upper, size=(12, 9, robot.n))
+    every_pair = np.array([min(linearizer.linearize(moving[c], centres, 1.0).distance, default=1.0)
+                           for c in range(12)])
+    assert np.array_equal(linearizer.least_distances(moving, centres), np.minimum(every_pair, 1.0))
