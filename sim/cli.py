@@ -572,10 +572,6 @@ def cmd_stress_arm(args, base: str = "") -> int:
 
     if not args.model:
         raise ArmSimError("--ee needs --model ARM.xml (the arm's MJCF)")
-    unsupported = [flag for flag, given in (("--mode kinematic", args.mode != "physics"),) if given]
-    if unsupported:
-        raise ArmSimError(f"{', '.join(unsupported)} with --ee: not available yet on the generic path "
-                          "(docs/any_arm.md)")
     _check_solver_options(args)
     if args.videos:
         from armsim.sim.render.gl import check_gl_environment
@@ -598,7 +594,8 @@ def cmd_stress_arm(args, base: str = "") -> int:
                             resume=args.resume, backend=args.backend, address=args.address,
                             controller=args.controller or DEFAULT_ARM_CONTROLLER, certify=args.certify,
                             motions=tuple(args.motions or ARM_MOTIONS),
-                            obstacles=tuple(args.obstacles or ARM_OBSTACLES), speed=tuple(args.speed or ARM_SPEED))
+                            obstacles=tuple(args.obstacles or ARM_OBSTACLES), speed=tuple(args.speed or ARM_SPEED),
+                            mode=args.mode)
     except StressInterruptedError as exc:
         from armsim.sim.interrupts import exit_status
 

@@ -215,7 +215,8 @@ def timeline(path, obstacles, times, table=None):
     return (r, dr, ddr), moving
 
 
-def run_physics(controller: GenericController, model, path, obstacles, duration: float, table=None) -> PhysicsLog:
+def run_physics(controller: GenericController, model, path, obstacles, duration: float, table=None,
+                mode: str = "physics") -> PhysicsLog:
     """Run ``duration`` [s] with MuJoCo in the loop: every 1 ms control step moves the mocap obstacles, reads the
     arm's measured ``q, dq`` from its joint sensors, asks the controller for ``ddq``, advances the servo references
     ``(q_ref, dq_ref)`` (:func:`~sim.servo.advance_reference`: anti-windup, clipped to the joint limits, one
@@ -229,11 +230,21 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
     controller, then the second half-step with the new servo references (``mj_step1``, ``mj_step2``), and
     ``mj_step`` for any further physics sub-steps; with the RK4 integrator, which cannot be split, ``mj_forward``
     then ``mj_step``.
+
+    ``mode="kinematic"``: the paper's ideal double integrator on the same scene, as the paper arm's plant has it:
+    MuJoCo holds the state (the joints integrate ``ddq`` exactly) and measures the geometry each step (kinematics
+    and collision detection: the contacts counted, MuJoCo's distance logged); no servo, no physics. It takes the
+    compiled controllers (every built-in one); a numpy controller's kinematic run is :func:`run_kinematic`.
     """
     import mujoco
 
     from armsim.controller.errors import InvalidParameterError
 
+    if mode not in ("physics", "kinematic"):
+        raise InvalidParameterError(f"mode {mode!r}; allowed: 'physics', 'kinematic'")
+    if mode == "kinematic" and not _compiled(controller):
+        raise InvalidParameterError("a kinematic run on the MuJoCo scene takes a compiled controller; "
+                                    "run_kinematic runs any")
     robot, dt = controller.robot, controller.params.dt
     substeps = int(round(dt / model.opt.timestep))
     if substeps < 1 or abs(substeps * model.opt.timestep - dt) > 1e-12:
@@ -250,7 +261,7 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
                      mj_distance=np.full(steps, np.inf), servo_error=np.zeros(steps),
                      reference_clamped=np.zeros(steps, dtype=bool), q_ref=np.zeros((steps, robot.n)))
     controller.reset()
-    plant = _ArmPlant(controller, model, data, substeps)
+    plant = _ArmPlant(controller, model, data, substeps, mode)
     (r_all, dr_all, ddr_all), (pos_all, vel_all, acc_all, quat_all, spin_all) = timeline(path, obstacles, log.t,
                                                                                           table)
     pos_all, vel_all, acc_all = (x.reshape(steps, len(plant.mocap), 3) for x in (pos_all, vel_all, acc_all))
@@ -300,13 +311,17 @@ class _ArmPlant:
     """What :func:`run_physics`'s loops share about the MuJoCo arm: the obstacles' mocap bodies and geoms, the
     joints' servos and sensors, the servo reference (:mod:`sim.servo`) and the physics sub-steps."""
 
-    def __init__(self, controller, model, data, substeps: int):
+    def __init__(self, controller, model, data, substeps: int, mode: str = "physics"):
         import mujoco
 
         robot = controller.robot
-        self.model, self.data, self.substeps = model, data, substeps
+        self.model, self.data, self.substeps, self.mode = model, data, substeps, mode
         self.split = model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4
-        self.servos, self.sensors = _servos(model, robot.joints), _sensors(model, robot.joints)
+        if mode == "physics":
+            self.servos, self.sensors = _servos(model, robot.joints), _sensors(model, robot.joints)
+            self.measured = (data.sensordata, data.sensordata, np.stack(self.sensors))
+        else:  # the state itself, in MuJoCo's arrays
+            self.measured = (data.qpos, data.qvel, np.stack([robot.qpos, robot.dofs]).astype(np.int64))
         self.obstacle_geoms = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"obstacle{k}")
                                         for k in range(model.nmocap)], dtype=np.int64)
         self.mocap = np.array([model.body_mocapid[model.geom_bodyid[g]] for g in self.obstacle_geoms], dtype=np.int64)
@@ -349,24 +364,31 @@ def _compiled_loop(controller, plant: _ArmPlant, log: PhysicsLog, path_rows, obs
     model, data = plant.model, plant.data
     steps, n = log.t.size, robot.n
     target, motion, quats = _step_inputs(controller, path_rows, obstacle_rows, steps)
-    sensors = np.stack(plant.sensors)
     functions, (model_address, data_address) = mjc.FUNCTIONS, mjc.addresses(model, data)
     q, dq = np.zeros(n), np.zeros(n)
     codes = np.zeros(steps, dtype=np.int64)
     fromto = np.zeros(6)
     out, pairs, result, ee = controller.pair_out, query._pairs, ws.result, ws.ee
+    kinematic = plant.mode == "kinematic"
     split, first = plant.split, 1 if plant.split else 0
-    args = (plant.q_ref, plant.dq_ref, *plant.reference_args, data.ctrl, *plant.servos)
+    stage = KINEMATIC if kinematic else (STEP_SPLIT if split else STEP_WHOLE)
+    row = (log.q, log.dq, log.tip, log.servo_error, log.q_ref, codes, log.min_distance, log.nearest_link,
+           log.mj_distance)
+    if not kinematic:
+        args = (plant.q_ref, plant.dq_ref, *plant.reference_args, data.ctrl, *plant.servos)
     for k in range(steps):
-        _sense(functions, model_address, data_address, split, data.mocap_pos, data.mocap_quat, plant.mocap,
-               motion[k, 0], quats[k], data.sensordata, sensors, q, dq)
+        _sense(functions, model_address, data_address, stage, data.mocap_pos, data.mocap_quat, plant.mocap,
+               motion[k, 0], quats[k], *plant.measured, q, dq)
         controller.step_into(q, dq, target[k], motion[k], quats[k])
         if data.ncon:
             log.contacts[k] = plant.contacts()
+        if kinematic:
+            _record_and_move(functions, model_address, data_address, k, q, dq, ws.x, ee, result[STATUS], ws.avoid,
+                             out, pairs, fromto, *row, controller.params.dt, *plant.measured)
+            continue
         log.reference_clamped[k] = _record_and_actuate(
             functions, model_address, data_address, split, k, q, dq, ws.x, ee, result[STATUS], ws.avoid, out, pairs,
-            fromto, log.q, log.dq, log.tip, log.servo_error, log.q_ref, codes, log.min_distance, log.nearest_link,
-            log.mj_distance, *args)
+            fromto, *row, *args)
         if plant.substeps > first:
             plant.finish_step(first)
     log.status = [STATUS_CODES[int(c)] for c in codes]
@@ -415,20 +437,30 @@ def _record_and_integrate(k, q, dq, ddq, dt, ee, status, avoid, out, log_q, log_
     dq[:] = dq_next
 
 
+#: What :func:`_sense` has MuJoCo compute: the first half-step, the whole forward pass (RK4 cannot be split), or
+#: the kinematics and collision detection alone (kinematic mode).
+STEP_SPLIT, STEP_WHOLE, KINEMATIC = 0, 1, 2
+
+
 @njit(cache=True)
-def _sense(functions, model, data, split, mocap_pos, mocap_quat, mocap, centres, quats, sensordata, sensors, q,
+def _sense(functions, model, data, stage, mocap_pos, mocap_quat, mocap, centres, quats, angles, rates, index, q,
            dq):  # pragma: no cover - compiled
-    """The obstacles' poses into their mocap bodies, MuJoCo's first half-step (``mj_forward`` where the
-    integrator cannot be split), and the arm's measured ``q, dq`` (its joint sensors) into the outs."""
+    """The obstacles' poses into their mocap bodies, MuJoCo's ``stage`` (:data:`STEP_SPLIT` ...), and the arm's
+    measured ``q, dq`` into the outs: ``angles[index[0]]``, ``rates[index[1]]`` (the joint sensors in physics, the
+    state in kinematic mode)."""
     for k in range(mocap.size):
         for a in range(3):
             mocap_pos[mocap[k], a] = centres[k, a]
         for a in range(4):
             mocap_quat[mocap[k], a] = quats[k, a]
-    mjc.call(functions[mjc.STEP1 if split else mjc.FORWARD], model, data)
+    if stage == KINEMATIC:
+        mjc.call(functions[mjc.KINEMATICS], model, data)
+        mjc.call(functions[mjc.COLLISION], model, data)
+    else:
+        mjc.call(functions[mjc.STEP1 if stage == STEP_SPLIT else mjc.FORWARD], model, data)
     for i in range(q.size):
-        q[i] = sensordata[sensors[0, i]]
-        dq[i] = sensordata[sensors[1, i]]
+        q[i] = angles[index[0, i]]
+        dq[i] = rates[index[1, i]]
 
 
 @njit(cache=True)
@@ -437,9 +469,37 @@ def _record_and_actuate(functions, model, data, split, k, q, dq, ddq, ee, status
                         dq_ref,
                         window_q, window_dq, h, dt, plan, lower, upper, velocity, ctrl, pos_actuator,
                         vel_actuator):  # pragma: no cover - compiled
-    """Step ``k``'s log row (the nearest pair's distance, and MuJoCo's ``mj_geomDistance`` of it); then the servo
-    references advance (:func:`~sim.servo.advance_reference`), the first sub-step's command goes into the servos,
-    and MuJoCo takes its second half-step where split. Returns 1 if the reference window acted."""
+    """Step ``k``'s log row (:func:`_record`); then the servo references advance
+    (:func:`~sim.servo.advance_reference`), the first sub-step's command goes into the servos, and MuJoCo takes its
+    second half-step where split. Returns 1 if the reference window acted."""
+    _record(functions, model, data, k, q, dq, q_ref, ee, status, avoid, out, pairs, fromto, log_q, log_dq, log_tip,
+            servo_error, log_q_ref, codes, min_distance, nearest_link, mj_distance)
+    clamped = advance_reference(q_ref, dq_ref, q, dq, ddq, window_q, window_dq, h, dt, plan, lower, upper, velocity)
+    if split:
+        command_servos(plan, 0, ctrl, pos_actuator, vel_actuator)
+        mjc.call(functions[mjc.STEP2], model, data)
+    return clamped
+
+
+@njit(cache=True)
+def _record_and_move(functions, model, data, k, q, dq, ddq, ee, status, avoid, out, pairs, fromto, log_q, log_dq,
+                     log_tip, servo_error, log_q_ref, codes, min_distance, nearest_link, mj_distance, dt, qpos, qvel,
+                     index):  # pragma: no cover - compiled
+    """Kinematic mode: step ``k``'s log row (:func:`_record`, the reference being the state), then the joints
+    integrate ``ddq`` exactly over ``dt`` in MuJoCo's state (``qpos[index[0]]``, ``qvel[index[1]]``)."""
+    _record(functions, model, data, k, q, dq, q, ee, status, avoid, out, pairs, fromto, log_q, log_dq, log_tip,
+            servo_error, log_q_ref, codes, min_distance, nearest_link, mj_distance)
+    q_next, dq_next = integrate_reference(q, dq, ddq, dt)
+    for i in range(q.size):
+        qpos[index[0, i]] = q_next[i]
+        qvel[index[1, i]] = dq_next[i]
+
+
+@njit(cache=True)
+def _record(functions, model, data, k, q, dq, q_ref, ee, status, avoid, out, pairs, fromto, log_q, log_dq, log_tip,
+            servo_error, log_q_ref, codes, min_distance, nearest_link, mj_distance):  # pragma: no cover - compiled
+    """Step ``k``'s log row: the measured state, the reference it tracks and the largest error, the tip, the
+    solver's status, and the nearest pair's distance with MuJoCo's ``mj_geomDistance`` of it."""
     error = 0.0
     for i in range(q.size):
         log_q[k, i], log_dq[k, i] = q[i], dq[i]
@@ -459,8 +519,3 @@ def _record_and_actuate(functions, model, data, split, k, q, dq, ddq, ee, status
         mj_distance[k] = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data,
                                            np.int32(pairs[best, PAIR_LINK_GEOM]),
                                            np.int32(pairs[best, PAIR_OBSTACLE_GEOM]), 10.0, fromto.ctypes.data)
-    clamped = advance_reference(q_ref, dq_ref, q, dq, ddq, window_q, window_dq, h, dt, plan, lower, upper, velocity)
-    if split:
-        command_servos(plan, 0, ctrl, pos_actuator, vel_actuator)
-        mjc.call(functions[mjc.STEP2], model, data)
-    return clamped

@@ -431,9 +431,18 @@ def test_armsim_stress_on_a_foreign_arm(model_file, tmp_path, capsys):
     with imageio.get_reader(out / video["video"]) as reader:
         assert sum(1 for _ in reader) == 61
     assert "collisions" in capsys.readouterr().out
-    assert main(["stress", "--model", str(model_file), "--ee", "tool_center", "--episodes", "2", "--mode",
-                 "kinematic", "--out", str(tmp_path / "other")]) == 2
-    assert not (tmp_path / "other").exists()
+    # --mode kinematic was refused on MJCF arms: the same episodes on the ideal double integrator, MuJoCo still
+    # measuring the geometry (contacts counted) on the same scene.
+    other = tmp_path / "other"
+    assert main(["stress", "--model", str(model_file), "--ee", "tool_center", "--episodes", "2", "--seed", "0",
+                 "--mode", "kinematic", "--duration", "2", "--out", str(other), "--solver", "qp", "--quiet",
+                 "--baseline", "--videos", "0", "--obstacles", "2", "3", "--speed", "0.05", "0.08"]) == 0
+    kinematic = list(csv.DictReader(open(other / "episodes.csv")))
+    assert json.loads((other / "stress.json").read_text())["mode"] == "kinematic"
+    assert json.loads((other / "summary.json").read_text())["mode"] == "kinematic"
+    assert sorted((r["episode"], r["avoidance"], r["kinds"]) for r in kinematic) == sorted(
+        (r["episode"], r["avoidance"], r["kinds"]) for r in rows)  # the same episodes
+    assert all(float(r["max_servo_error"]) == 0.0 for r in kinematic)  # no servo: the state is the command's
 
 
 def test_armsim_compare_on_a_foreign_arm_draws_a_ghost_and_a_figure(model_file, tmp_path, capsys):

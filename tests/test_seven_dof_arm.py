@@ -151,3 +151,31 @@ def test_obstacles_ghost_on_an_mjcf_arm_registers_no_contact(tmp_path):
     assert counts["solid"] > 100 and counts["ghost"] == 0, counts
     assert main(["render", str(tmp_path / "ghost"), "--video", str(tmp_path / "ghost.mp4"), "--fps", "5",
                  "--size", "160x128"]) == 0
+
+
+def test_a_kinematic_run_on_an_mjcf_arm_counts_its_contacts_and_keeps_its_trajectory(tmp_path):
+    """Kinematic mode runs on the MuJoCo scene as the paper arm's does: without the obstacle rows the arm passes
+    into the sweeping bar and the contacts are counted (a kinematic MJCF run counted none before), and with them the
+    trajectory is run_kinematic's (the plant-free double integrator) to the bit, MuJoCo's distance beside it."""
+    import warnings
+
+    from armsim.controller import make_solver
+    from armsim.controller.params import Params
+    from armsim.sim.generic_run import run_kinematic
+    from armsim.sim.mujoco_distance import MujocoGeomDistance
+    from armsim.sim.mujoco_plan import arm_controller
+    from armsim.sim.portable import DEFAULT_ARM, simulate
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        hit = simulate("sweeping-bar", DEFAULT_ARM[0], "ee", mode="kinematic", avoidance=False, solver="qp",
+                       controller="reactive", duration=3.0)
+        kept = simulate("sweeping-bar", DEFAULT_ARM[0], "ee", mode="kinematic", solver="qp", controller="reactive",
+                        duration=3.0)
+    assert hit.summary["contact_steps"] > 100 and kept.summary["contact_steps"] == 0
+    assert kept.summary["max_distance_disagreement"] < 1e-9
+    params = Params(**kept.summary["params"])
+    controller = arm_controller("reactive", kept.robot, params, make_solver("qp", params), kept.arm.home,
+                                MujocoGeomDistance(kept.robot, kept.names), kept.scenario.path)
+    plain = run_kinematic(controller, kept.scenario.path, kept.scenario.obstacles, 3.0, table=kept.scenario.timeline)
+    assert np.array_equal(plain.q, kept.arrays["q"]) and np.array_equal(plain.tip, kept.arrays["tip"])

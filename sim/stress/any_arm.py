@@ -71,6 +71,8 @@ class ArmEpisodeTask:
     count: tuple[int, int] = (1, 3)
     #: ``--speed MIN MAX``: the obstacles' speed range [m/s] (:data:`ARM_SPEED` by default).
     speed: tuple[float, float] = (0.02, 0.1)
+    #: ``--mode``: MuJoCo physics, or the ideal double integrator on the same scene (contacts still counted).
+    mode: str = "physics"
 
 
 def _size(kind: str, rng) -> tuple[float, float, float]:
@@ -302,7 +304,7 @@ def _episode(task: ArmEpisodeTask, planner: dict | None = None):
     start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        log = run_physics(controller, model, path, moving, task.duration, table=table)
+        log = run_physics(controller, model, path, moving, task.duration, table=table, mode=task.mode)
     wall = time.perf_counter() - start
     error = np.linalg.norm(log.tip - log.tip_des, axis=1)
     touched = np.flatnonzero(log.contacts > 0)
@@ -333,7 +335,7 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
               progress: bool = True, scenario: str = "", baseline: bool = False, videos: int = 0,
               resume: bool = False, backend: str = "local", address: str | None = None,
               controller: str = DEFAULT_ARM_CONTROLLER, certify: bool = False, motions=("line",),
-              obstacles=ARM_OBSTACLES, speed=ARM_SPEED) -> dict:
+              obstacles=ARM_OBSTACLES, speed=ARM_SPEED, mode: str = "physics") -> dict:
     """Run ``episodes`` random episodes on the arm of ``model`` ending at ``ee``, in parallel, into ``out``; with
     ``baseline`` each also without the obstacle rows; then the ``videos`` lowest-clearance episodes with avoidance
     again, into ``videos/episode_<i>/video.mp4``. Every finished episode is on disk as it finishes; interrupted,
@@ -342,7 +344,9 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
     ``controller``: as ``--controller`` (:data:`~controller.params.CONTROLLERS`). ``certify``: give every episode
     with avoidance its class (:func:`certify_arm_rows`). ``motions``: the obstacles' motion kinds
     (:data:`ARM_MOTIONS`; the command line draws all three, and lines alone give the earlier versions' episodes).
-    ``obstacles``, ``speed``: the (min, max) obstacle count and speed [m/s] episodes draw from.
+    ``obstacles``, ``speed``: the (min, max) obstacle count and speed [m/s] episodes draw from. ``mode``:
+    ``physics`` or ``kinematic`` (the ideal double integrator on the same scene; a certificate's witness is
+    replayed in physics all the same).
 
     Raises:
         StressInterruptedError: on Ctrl-C or SIGTERM, with the finished episodes kept.
@@ -385,6 +389,12 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
 
         raise StressError("; ".join(problems))
     manifest["obstacles"], manifest["speed"] = list(count), list(speed)
+    if mode not in ("physics", "kinematic"):
+        from armsim.sim.stress.errors import StressError
+
+        raise StressError(f"--mode {mode!r}; allowed: physics, kinematic")
+    if mode != "physics":  # (physics: the manifest of the versions before, which still resume)
+        manifest["mode"] = mode
     folder = Path(out)
     if resume:
         done = _resumed_rows(folder, manifest)
@@ -396,7 +406,7 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
         done = []
     finished = {(r["episode"], r["avoidance"]) for r in done}
     tasks = [ArmEpisodeTask(seed, i, model, ee, solver, qp_solver, float(duration), scenario, avoidance, controller,
-                            motions, count, speed)
+                            motions, count, speed, mode)
              for i in range(episodes) for avoidance in ((True, False) if baseline else (True,))
              if (i, avoidance) not in finished]
     workers = max(1, min(workers or os.cpu_count() or 1, max(1, len(tasks))))
@@ -430,6 +440,7 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
         _write_rows(csv_path, rows)
         certification = certification_summary([{**r, "error": ""} for r in rows])
     summary = {"model": model, "ee": ee, "episodes": episodes, "seed": seed, "solver": solver, "controller": controller,
+               "mode": mode,
                "motions": list(motions), "obstacles": list(count), "speed": list(speed),
                "duration": duration, "safety_distance": safety_distance,
                **_counts([r for r in rows if r["avoidance"]])}
@@ -447,7 +458,7 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
         summary["videos"] = []
         for row in tqdm(worst[:videos], unit="video", desc="videos", disable=not progress):
             task = ArmEpisodeTask(seed, row["episode"], model, ee, solver, qp_solver, float(duration), scenario,
-                                  controller=controller, motions=motions, count=count, speed=speed)
+                                  controller=controller, motions=motions, count=count, speed=speed, mode=mode)
             summary["videos"].append(_episode_video(task, folder / "videos", safety_distance))
     if scenario:
         summary["base_scenario"] = base.record()
