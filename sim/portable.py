@@ -495,7 +495,14 @@ def _render(run: ArmRun, video, fps: float, size, ghost: ArmRun | None = None) -
                           [model.geom(n).id for n in run.names], run.summary["safety_distance"], video, fps, *size,
                           camera=run.scenario.camera,
                           obstacle_quat=run.arrays["obstacle_quat"],
-                          ghost_q=None if ghost is None else ghost.arrays["q"], arm_geoms=run.robot.link_geoms)
+                          ghost_q=None if ghost is None else ghost.arrays["q"], arm_geoms=run.robot.link_geoms,
+                          **video_traces(run.arrays))
+
+
+def video_traces(log) -> dict:
+    """The traced and desired tip paths and the clearance a 3D video draws, from a run's log (where it has them)."""
+    return {name: log[key] for name, key in (("tip", "tip"), ("tip_des", "tip_des"), ("clearance_log", "min_distance"))
+            if key in log}
 
 
 def clearance(run: ArmRun, every: int = 10) -> tuple[np.ndarray, np.ndarray]:
@@ -561,6 +568,7 @@ def render_portable(run_dir, video, fps: float = 30.0, size: tuple[int, int] = (
     try:
         with np.load(Path(run_dir) / "log.npz", allow_pickle=False) as data:
             log = {k: data[k] for k in ("t", "q", "obstacle_pos")}
+            log.update({k: data[k] for k in ("tip", "tip_des", "min_distance") if k in data})
             quat = data["obstacle_quat"] if "obstacle_quat" in data else None
     except (OSError, ValueError, KeyError, EOFError) as exc:
         raise ArmSimError(f"{str(run_dir)!r}: log.npz is missing, damaged or not a portable run's "
@@ -579,7 +587,8 @@ def render_portable(run_dir, video, fps: float = 30.0, size: tuple[int, int] = (
                           "(the model file changed since the run)")
     geoms = [arm.model.geom(f"obstacle{k}").id for k in range(log["obstacle_pos"].shape[1])]
     return render_arm_run(arm.model, robot.qpos, log["t"], log["q"], log["obstacle_pos"], geoms,
-                          summary["safety_distance"], video, fps, *size, obstacle_quat=quat, camera=camera)
+                          summary["safety_distance"], video, fps, *size, obstacle_quat=quat, camera=camera,
+                          **video_traces(log))
 
 
 def joint_drift(t: np.ndarray, q: np.ndarray, period: float) -> list[float]:

@@ -231,3 +231,62 @@ def test_existing_video_is_refused_without_force_and_replaced_with_it(video_run,
     (root / "folder.mp4").mkdir()
     assert main(["render", str(run_dir), "--video", str(root / "folder.mp4"), "--force", "--quiet"]) != 0
     assert "is a folder" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------------------------------ 3D view
+
+def test_the_3d_view_is_framed_on_the_arm_not_on_the_scenery(tmp_path):
+    """A scene with a 5 m floor and a far static body (as a third-party arm's scene may have): the camera frames
+    what the arm and the obstacles sweep, the same as without the scenery (it was framed on every body)."""
+    import mujoco
+
+    from armsim.sim.mujoco_robot import MujocoRobot
+    from armsim.sim.render.arm_video import arm_camera
+    from tests.test_seven_dof_arm import MODEL
+
+    spec = mujoco.MjSpec.from_file(str(MODEL))
+    plain = spec.compile()
+    spec.worldbody.add_geom(name="big_floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[5, 5, 0.1])
+    far = spec.worldbody.add_body(name="shed", pos=[4.0, -3.0, 0.5])
+    far.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.5, 0.5, 0.5])
+    scenery = spec.compile()
+    robot = MujocoRobot(plain, "ee")
+    home = np.array(plain.key("home").qpos)[robot.qpos]
+    poses = [home, home + 0.3]
+    obstacles = [np.array([[0.5, 0.2, 0.4], [0.3, -0.2, 0.6]])]
+    a, b = arm_camera(plain, robot.qpos, poses, obstacles), arm_camera(scenery, robot.qpos, poses, obstacles)
+    assert np.allclose(a.lookat, b.lookat) and a.distance == b.distance
+    assert a.distance < 3.0 and np.linalg.norm(a.lookat) < 1.0
+
+
+def test_the_3d_video_draws_the_paths_and_the_caption(tmp_path):
+    """As the 2D view does: the desired tip path (blue lines), the traced one, and the caption with the time and
+    the clearance in a white box top left; the same frames without them have neither."""
+    import imageio.v2 as imageio
+
+    from armsim.sim.portable import DEFAULT_ARM, simulate
+    from armsim.sim.render.arm_video import render_arm_run
+
+    run = simulate("tip-circle-static", DEFAULT_ARM[0], DEFAULT_ARM[1], solver="qp", controller="reactive",
+                   duration=2.0)
+    model, log = run.arm.model, run.arrays
+    geoms = [model.geom(n).id for n in run.names]
+    frames = {}
+    for drawn in (True, False):
+        video = tmp_path / f"{drawn}.mp4"
+        extra = {"tip": log["tip"], "tip_des": log["tip_des"], "clearance_log": log["min_distance"]} if drawn else {}
+        render_arm_run(model, run.robot.qpos, log["t"], log["q"], log["obstacle_pos"], geoms, 0.05, video, 5.0,
+                       320, 240, obstacle_quat=log["obstacle_quat"], **extra)
+        with imageio.get_reader(video) as reader:
+            frames[drawn] = np.array([np.asarray(f, dtype=int) for f in reader])
+    def blue(frame):  # the desired path's pixels (the traced path is drawn over it as it goes)
+        return int(((frame[..., 2] > 140) & (frame[..., 0] < 120) & (frame[..., 2] - frame[..., 1] > 40)).sum())
+
+    first, last, bare = frames[True][0], frames[True][-1], frames[False][0]
+    assert blue(first) > 8 and blue(bare) == 0, (blue(first), blue(bare))
+    red = (last[..., 0] > 150) & (last[..., 1] < 90) & (last[..., 2] < 90)
+    red_bare = (frames[False][-1][..., 0] > 150) & (frames[False][-1][..., 1] < 90) & (frames[False][-1][..., 2] < 90)
+    assert red.sum() > red_bare.sum() + 10  # the traced path, beside the red obstacle of both
+    box = last[4:20, 4:60]  # the caption's white box, dark glyphs on it
+    assert (box.min(axis=-1) > 200).mean() > 0.5 and box.min() < 100
+    assert not np.array_equal(frames[True][0], frames[True][-1])

@@ -29,7 +29,7 @@ import numpy as np
 from armsim.controller.params import DEFAULT_ARM_CONTROLLER
 from armsim.controller.predictive import Predictor
 from armsim.sim.generic_run import quaternion, spun
-from armsim.sim.portable import facing_base, tip_circle
+from armsim.sim.portable import facing_base, tip_circle, video_traces
 from armsim.sim.scenarios import CirclePath, waypoints_at_speed
 from armsim.sim.stress.episodes import range_problems
 from armsim.sim.stress.store import csv_bool, csv_text
@@ -550,7 +550,7 @@ def _episode_video(task: ArmEpisodeTask, folder: Path, safety_distance: float) -
     poses = run["table"](log.t)
     path = folder / f"episode_{task.index:05d}" / "video.mp4"
     render_arm_run(run["model"], run["robot"].qpos, log.t, log.q, poses[0], run["geoms"], safety_distance, path,
-                   obstacle_quat=poses[3])
+                   obstacle_quat=poses[3], tip=log.tip, tip_des=log.tip_des, clearance_log=log.min_distance)
     return {"episode": task.index, "min_clearance": row["min_clearance"], "video": str(path.relative_to(folder.parent))}
 
 
@@ -663,6 +663,7 @@ def render_certificate(folder, video, fps: float = 30.0, size: tuple[int, int] =
     try:
         with np.load(Path(folder) / "log.npz", allow_pickle=False) as data:
             t, q = data["t"], data["q"]
+            traces = video_traces(data)
     except (OSError, ValueError, KeyError, EOFError) as exc:
         raise ArmSimError(f"{str(folder)!r}: log.npz is missing or damaged ({type(exc).__name__})") from None
     task = ArmEpisodeTask(int(record["seed"]), int(record["episode"]), record["model"], record["ee"], "qp", None,
@@ -675,4 +676,4 @@ def render_certificate(folder, video, fps: float = 30.0, size: tuple[int, int] =
     centres, _, _, quats, _ = prepared.table(t)
     geoms = [prepared.model.geom(f"obstacle{k}").id for k in range(centres.shape[1])]
     return render_arm_run(prepared.model, prepared.robot.qpos, t, q, centres, geoms, CLEARANCE, video, fps, *size,
-                          obstacle_quat=quats)
+                          obstacle_quat=quats, **traces)
