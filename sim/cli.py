@@ -221,8 +221,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--duration", type=_duration, default=15.0, help="simulated seconds per figure")
     bench.add_argument("--modes", nargs="+", default=["kinematic", "physics"], choices=["kinematic", "physics"])
     bench.add_argument("--no-video", action="store_true", help="skip the rendering figure")
-    bench.add_argument("--stress-episodes", type=_integer(0), default=40,
-                       help="episodes of the stress figure (0: skip)")
+    bench.add_argument("--stress-episodes", type=_integer(0), default=None,
+                       help="episodes of the stress figure (default 40; 0: skip)")
     bench.add_argument("--controller", choices=tuple(CONTROLLERS),
                        help=f"the controller whose figures are printed (default {DEFAULT_CONTROLLER}; with --model "
                             f"{DEFAULT_ARM_CONTROLLER})")
@@ -355,7 +355,7 @@ def cmd_run_arm(args) -> int:
         s = run_portable(args.scenario, args.model, args.ee, args.out, solver=args.solver, qp_solver=args.qp_solver,
                          mode=args.mode, avoidance=not args.no_avoidance, duration=args.duration, force=args.force,
                          video=args.video, fps=args.fps, size=tuple(args.size), controller=args.controller,
-                         objective=args.objective, d1=args.d1, solid=_solid(args))
+                         objective=args.objective, d1=args.d1, solid=_solid(args), progress=not args.quiet)
     _print_arm_run(args.scenario, s, args)
     return 0
 
@@ -397,7 +397,7 @@ def cmd_run(args) -> int:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             s = run_file(scenario_file, args.out, force=args.force, video=args.video, fps=args.fps,
-                         size=tuple(args.size))
+                         size=tuple(args.size), progress=not args.quiet)
         _print_arm_run(scenario_file.name, s, args)
         return 0
 
@@ -438,6 +438,9 @@ def cmd_render(args) -> int:
     from armsim.sim.portable import is_portable_run, render_portable
     from armsim.sim.render.encoding import check_video_request
 
+    if args.model and (is_portable_run(args.run_dir) or _is_certificate(args.run_dir)):
+        raise ArmSimError(f"--model with {args.run_dir}: the run names its arm (its summary's model); --model is "
+                          "the paper arm's scene")
     if is_portable_run(args.run_dir):  # a run on any arm (`armsim run ... --ee`)
         check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
         info = render_portable(args.run_dir, args.video, args.fps, tuple(args.size))
@@ -458,6 +461,12 @@ def cmd_render(args) -> int:
     check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
     _write_video(args, log, summary, scene_path=args.model)
     return 0
+
+
+def _is_certificate(folder) -> bool:
+    from armsim.sim.stress.any_arm import is_arm_certificate
+
+    return is_arm_certificate(folder)
 
 
 def cmd_compare_arm(args) -> int:
@@ -548,6 +557,10 @@ def cmd_bench(args) -> int:
     if args.model or args.ee:
         if not (args.model and args.ee):
             raise ArmSimError("bench on an arm needs both --model ARM.xml and --ee NAME")
+        ignored = [flag for flag, given in (("--no-video", args.no_video),
+                                            ("--stress-episodes", args.stress_episodes is not None)) if given]
+        if ignored:
+            raise ArmSimError(f"{', '.join(ignored)} with --model: an arm's bench has no video or stress figure")
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             arm_bench(args.model, args.ee, tuple(args.modes), min(args.duration, 3.0),
@@ -555,7 +568,8 @@ def cmd_bench(args) -> int:
         return 0
 
     run_bench(duration=args.duration, modes=tuple(args.modes), video=not args.no_video,
-              stress_episodes=args.stress_episodes, controller=args.controller or DEFAULT_CONTROLLER)
+              stress_episodes=40 if args.stress_episodes is None else args.stress_episodes,
+              controller=args.controller or DEFAULT_CONTROLLER)
     return 0
 
 

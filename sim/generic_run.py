@@ -6,6 +6,7 @@ function of time, the obstacles move by theirs. The planar arm's full loop (MuJo
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -106,6 +107,8 @@ class PhysicsLog(GenericLog):
     servo_error: np.ndarray = None
     reference_clamped: np.ndarray = None
     q_ref: np.ndarray = None
+    #: the first step's time [s] (it compiles or loads the kernels: a run's summary reports it apart)
+    first_step_seconds: float = 0.0
 
 
 def quaternion(axis_angle) -> np.ndarray:
@@ -216,7 +219,7 @@ def timeline(path, obstacles, times, table=None):
 
 
 def run_physics(controller: GenericController, model, path, obstacles, duration: float, table=None,
-                mode: str = "physics") -> PhysicsLog:
+                mode: str = "physics", progress: str | None = None) -> PhysicsLog:
     """Run ``duration`` [s] with MuJoCo in the loop: every 1 ms control step moves the mocap obstacles, reads the
     arm's measured ``q, dq`` from its joint sensors, asks the controller for ``ddq``, advances the servo references
     ``(q_ref, dq_ref)`` (:func:`~sim.servo.advance_reference`: anti-windup, clipped to the joint limits, one
@@ -235,6 +238,7 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
     MuJoCo holds the state (the joints integrate ``ddq`` exactly) and measures the geometry each step (kinematics
     and collision detection: the contacts counted, MuJoCo's distance logged); no servo, no physics. It takes the
     compiled controllers (every built-in one); a numpy controller's kinematic run is :func:`run_kinematic`.
+    ``progress``: a progress bar on stderr with this label (none by default).
     """
     import mujoco
 
@@ -267,8 +271,12 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
     pos_all, vel_all, acc_all = (x.reshape(steps, len(plant.mocap), 3) for x in (pos_all, vel_all, acc_all))
     log.tip_des[:] = r_all
     if _compiled(controller):  # the compiled step (sim/mujoco_step.py): the loop's compiled calls
-        _compiled_loop(controller, plant, log, (r_all, dr_all, ddr_all),
-                       (pos_all, vel_all, acc_all, quat_all, spin_all))
+        from tqdm import tqdm
+
+        with tqdm(total=steps, unit="step", unit_scale=True, desc=progress, leave=False,
+                  disable=progress is None) as bar:
+            _compiled_loop(controller, plant, log, (r_all, dr_all, ddr_all),
+                           (pos_all, vel_all, acc_all, quat_all, spin_all), bar)
         return log
     query = controller.query
     turning = hasattr(query, "orientation")
@@ -353,7 +361,7 @@ class _ArmPlant:
                 mujoco.mj_step(model, data)
 
 
-def _compiled_loop(controller, plant: _ArmPlant, log: PhysicsLog, path_rows, obstacle_rows) -> None:
+def _compiled_loop(controller, plant: _ArmPlant, log: PhysicsLog, path_rows, obstacle_rows, bar=None) -> None:
     """:func:`run_physics`'s loop for a controller with the compiled ``step_into``
     (:class:`~sim.mujoco_step.CompiledArmController`): the same steps and log, each step three compiled calls
     (MuJoCo's first half-step and the measurement; the controller; the log row, the servo references and the
@@ -371,6 +379,7 @@ def _compiled_loop(controller, plant: _ArmPlant, log: PhysicsLog, path_rows, obs
     out, pairs, result, ee = controller.pair_out, query._pairs, ws.result, ws.ee
     kinematic = plant.mode == "kinematic"
     split, first = plant.split, 1 if plant.split else 0
+    start = time.perf_counter()
     stage = KINEMATIC if kinematic else (STEP_SPLIT if split else STEP_WHOLE)
     row = (log.q, log.dq, log.tip, log.servo_error, log.q_ref, codes, log.min_distance, log.nearest_link,
            log.mj_distance)
@@ -385,12 +394,18 @@ def _compiled_loop(controller, plant: _ArmPlant, log: PhysicsLog, path_rows, obs
         if kinematic:
             _record_and_move(functions, model_address, data_address, k, q, dq, ws.x, ee, result[STATUS], ws.avoid,
                              out, pairs, fromto, *row, controller.params.dt, *plant.measured)
-            continue
-        log.reference_clamped[k] = _record_and_actuate(
-            functions, model_address, data_address, split, k, q, dq, ws.x, ee, result[STATUS], ws.avoid, out, pairs,
-            fromto, *row, *args)
-        if plant.substeps > first:
-            plant.finish_step(first)
+        else:
+            log.reference_clamped[k] = _record_and_actuate(
+                functions, model_address, data_address, split, k, q, dq, ws.x, ee, result[STATUS], ws.avoid, out,
+                pairs, fromto, *row, *args)
+            if plant.substeps > first:
+                plant.finish_step(first)
+        if k == 0:  # the rate and ETA from here on, not from the kernels' compile
+            log.first_step_seconds = time.perf_counter() - start
+            if bar is not None:
+                bar.reset(total=steps)
+        elif bar is not None and k % 500 == 0:
+            bar.update(k + 1 - bar.n)
     log.status = [STATUS_CODES[int(c)] for c in codes]
 
 

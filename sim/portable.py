@@ -335,11 +335,12 @@ class ArmRun:
 def simulate(name: str, model_path, ee: str, solver: str = "rnn", qp_solver: str | None = None,
              mode: str = "physics", avoidance: bool = True, duration: float | None = None,
              controller: str = DEFAULT_ARM_CONTROLLER, objective: str = "bicriteria", d1: float | None = None,
-             solver_object=None, solid: bool | None = None) -> ArmRun:
+             solver_object=None, solid: bool | None = None, progress: bool = False) -> ArmRun:
     """Lay ``name`` out on the arm of ``model_path`` ending at ``ee`` and run it (nothing is written).
     ``solver_object``: a :class:`~controller.solvers.Solver` to run in place of the one ``solver`` names (a
     diagnostic's variant of it: ``scripts/network_lag.py``); the summary still names ``solver``. ``solid``: every
-    obstacle solid (True, the scenarios' own) or a ghost (False: distance only, no contact), as ``--obstacles``."""
+    obstacle solid (True, the scenarios' own) or a ghost (False: distance only, no contact), as ``--obstacles``.
+    ``progress``: a progress bar on stderr."""
     from armsim.controller.params import generic_arm_params
     from armsim.sim.arm_model import prepare_arm
     from armsim.sim.mujoco_robot import MujocoRobot
@@ -356,7 +357,7 @@ def simulate(name: str, model_path, ee: str, solver: str = "rnn", qp_solver: str
     options = RunOptions(mode=mode, controller=controller, avoidance=avoidance, objective=objective, d1=d1,
                          solver=solver, **({"qp_solver": qp_solver} if qp_solver else {}))
     params = controller_params(options, base=generic_arm_params(safety_distance=CLEARANCE))
-    return run_arm(arm, robot, scenario, options, params, model_path, duration, solver_object)
+    return run_arm(arm, robot, scenario, options, params, model_path, duration, solver_object, progress)
 
 
 def check_generic_controller(controller: str) -> None:
@@ -368,7 +369,7 @@ def check_generic_controller(controller: str) -> None:
 
 
 def run_arm(arm, robot, scenario: Portable, options, params, model_path, duration: float | None = None,
-            solver_object=None) -> ArmRun:
+            solver_object=None, progress: bool = False) -> ArmRun:
     """Run ``scenario`` (laid out on ``robot``, the arm of ``arm``, a :class:`~sim.arm_model.PreparedArm`) with the
     run ``options`` (:class:`~sim.scenarios.RunOptions`) and controller ``params``; nothing is written.
     ``solver_object``: see :func:`simulate`."""
@@ -391,12 +392,14 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
     start = time.perf_counter()
     # The MuJoCo plant in either mode (a kinematic run's contacts and MuJoCo distances measured too).
     log = run_physics(generic, arm.model, scenario.path, scenario.obstacles, length, table=scenario.timeline,
-                      mode=mode)
-    wall = time.perf_counter() - start
+                      mode=mode, progress=scenario.name if progress else None)
+    compile_time = getattr(log, "first_step_seconds", 0.0)
+    wall = time.perf_counter() - start - compile_time
     error = np.linalg.norm(log.tip - log.tip_des, axis=1)
     after = log.t >= 1.0
     outside = (log.q < robot.limits.lower) | (log.q > robot.limits.upper)
-    arrays = {k: np.asarray(v) for k, v in vars(log).items() if v is not None and k != "status"}
+    arrays = {k: np.asarray(v) for k, v in vars(log).items()
+              if v is not None and k not in ("status", "first_step_seconds")}
     poses = scenario.timeline(log.t)
     arrays["obstacle_pos"] = poses[0].reshape(log.t.size, -1, 3)  # (N, K, 3)
     arrays["obstacle_quat"] = poses[3].reshape(log.t.size, -1, 4)  # (N, K, 4)
@@ -418,7 +421,7 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
             np.isfinite(log.min_distance)], initial=0.0)) if hasattr(log, "mj_distance") and avoidance else None),
         "solver_status": {s: log.status.count(s) for s in sorted(set(log.status))},
         **({"controller_diagnostics": generic.diagnostics()} if hasattr(generic, "diagnostics") else {}),
-        "wall_time": wall, "real_time_factor": length / wall,
+        "wall_time": wall, "real_time_factor": length / wall, "compile_time": compile_time,
         "sphere_start": scenario.sphere_start.tolist() if scenario.plans else None,
         "sphere_velocity": scenario.sphere_velocity.tolist() if scenario.plans else None,
         "obstacles": [{"kind": p.kind, "size": list(p.size), "start": p.start.tolist(),
@@ -443,20 +446,22 @@ def run_portable(name: str, model_path, ee: str, out, solver: str = "rnn", qp_so
     ``summary.json`` and ``figure.png`` (:func:`~sim.figures.arm_run_figure`) to ``out`` (and with ``video`` an
     MP4 there, rendered after the run); returns the summary."""
     return write_arm_run(lambda: simulate(name, model_path, ee, solver, qp_solver, mode, avoidance, duration,
-                                          controller, objective, d1, solid=solid),
+                                          controller, objective, d1, solid=solid, progress=progress),
                          out, force=force, video=video, fps=fps, size=size, figure=figure)
 
 
 def run_file(scenario_file, out, force: bool = False, video=None, fps: float = 30.0,
-             size: tuple[int, int] = (640, 480), figure: bool = True, avoidance: bool | None = None) -> dict:
+             size: tuple[int, int] = (640, 480), figure: bool = True, avoidance: bool | None = None,
+             progress: bool = False) -> dict:
     """``armsim run FILE.toml`` for a file's MJCF arm (a checked :class:`~sim.scenario_file.ScenarioFile`): the run
     folder of :func:`run_portable`, with the file's resolved content as ``scenario.toml`` and in the summary
     (``scenario_file``: source, sha256, content)."""
-    return write_arm_run(lambda: simulate_file(scenario_file, avoidance), out, force=force, video=video, fps=fps,
+    return write_arm_run(lambda: simulate_file(scenario_file, avoidance, progress), out, force=force, video=video,
+                         fps=fps,
                          size=size, figure=figure, scenario_file=scenario_file)
 
 
-def simulate_file(scenario_file, avoidance: bool | None = None) -> ArmRun:
+def simulate_file(scenario_file, avoidance: bool | None = None, progress: bool = False) -> ArmRun:
     """Run a checked scenario file's MJCF arm (``avoidance``: override the file's); nothing is written."""
     import dataclasses
 
@@ -464,7 +469,7 @@ def simulate_file(scenario_file, avoidance: bool | None = None) -> ArmRun:
     if avoidance is not None:
         options = dataclasses.replace(options, avoidance=avoidance)
         params = params.replace(avoidance=avoidance)
-    run = run_arm(arm, robot, scenario, options, params, scenario_file.content["arm"]["model"])
+    run = run_arm(arm, robot, scenario, options, params, scenario_file.content["arm"]["model"], progress=progress)
     run.summary["scenario_file"] = scenario_file.record()
     return run
 

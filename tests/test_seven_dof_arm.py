@@ -179,3 +179,20 @@ def test_a_kinematic_run_on_an_mjcf_arm_counts_its_contacts_and_keeps_its_trajec
                                 MujocoGeomDistance(kept.robot, kept.names), kept.scenario.path)
     plain = run_kinematic(controller, kept.scenario.path, kept.scenario.obstacles, 3.0, table=kept.scenario.timeline)
     assert np.array_equal(plain.q, kept.arrays["q"]) and np.array_equal(plain.tip, kept.arrays["tip"])
+
+
+def test_options_that_do_not_apply_to_an_mjcf_arm_are_refused_in_one_line(tmp_path, capsys):
+    """They were ignored: bench --model with --no-video or --stress-episodes (an arm's bench has neither figure),
+    and render --model on a run that names its arm."""
+    from armsim.sim.cli import main
+
+    for extra in (["--no-video"], ["--stress-episodes", "5"]):
+        assert main(["bench", "--model", str(MODEL), "--ee", "ee", *extra]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and extra[0] in err[0], err
+    run = tmp_path / "run"
+    assert main(["run", "tip-circle-static", "--duration", "0.05", "--out", str(run), "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["render", str(run), "--model", str(MODEL), "--video", str(tmp_path / "v.mp4")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--model" in err[0] and not (tmp_path / "v.mp4").exists()

@@ -588,7 +588,7 @@ def certify_arm_episode(task: ArmEpisodeTask, folder: str) -> dict:
             out.mkdir(parents=True, exist_ok=True)
             log = run["log"]
             np.savez_compressed(out / "log.npz", **{k: np.asarray(v) for k, v in vars(log).items()
-                                                     if v is not None and k != "status"})
+                                                     if v is not None and k not in ("status", "first_step_seconds")})
             (out / "certificate.json").write_text(json.dumps(
                 {"class": "avoidable", "detail": detail, "settings": changes, "episode": task.index,
                  "seed": task.seed, "model": task.model, "ee": task.ee, "duration": task.duration,
