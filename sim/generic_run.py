@@ -278,11 +278,22 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
             _compiled_loop(controller, plant, log, (r_all, dr_all, ddr_all),
                            (pos_all, vel_all, acc_all, quat_all, spin_all), bar)
         return log
-    query = controller.query
+    _python_loop(controller, plant, log, (r_all, dr_all, ddr_all), (pos_all, vel_all, acc_all, quat_all, spin_all))
+    return log
+
+
+def _python_loop(controller, plant: _ArmPlant, log: PhysicsLog, path_rows, obstacle_rows) -> None:
+    """:func:`run_physics`'s loop (physics mode) for a controller without the compiled ``step_into``: a numpy
+    :class:`~controller.generic.GenericController` (one with terms of a user's own, or another distance query),
+    the reference the compiled loop is tested against; the same steps and log."""
+    import mujoco
+
+    robot, query, model, data = controller.robot, controller.query, plant.model, plant.data
+    (r_all, dr_all, ddr_all), (pos_all, vel_all, acc_all, quat_all, spin_all) = path_rows, obstacle_rows
     turning = hasattr(query, "orientation")
     fromto = np.zeros(6)
     mocap_pos, mocap_quat, sensordata = data.mocap_pos, data.mocap_quat, data.sensordata
-    for k in range(steps):
+    for k in range(log.t.size):
         centres, vel, acc = pos_all[k], vel_all[k], acc_all[k]
         if turning and quat_all is not None:
             query.orientation, query.spin = quat_all[k], spin_all[k]
@@ -312,7 +323,6 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
         log.status.append(result.status)
         log.reference_clamped[k] = advance_reference(plant.q_ref, plant.dq_ref, q, dq, ddq, *plant.reference_args)
         plant.finish_step()
-    return log
 
 
 class _ArmPlant:

@@ -188,51 +188,15 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
     for message in start_warnings:
         warnings.warn(message, stacklevel=2)
 
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=n_steps, unit="step", unit_scale=True, desc=scenario.name, leave=False)
     times = np.arange(n_steps) * params.dt
-    path_r, path_dr, path_ddr = scenario.path.trajectory(times)  # (N, 2) each
-    obst_pos, obst_vel, obst_acc = obstacle_trajectories(scenario.obstacles, times)  # (N, K, 2) each
+    path = scenario.path.trajectory(times)  # r, dr, ddr: (N, 2) each
+    motion = obstacle_trajectories(scenario.obstacles, times)  # positions, velocities, accelerations: (N, K, 2)
     log["t"][:] = times
-    log["ee_des"][:] = path_r
-    log["obstacle_pos"][:] = obst_pos
+    log["ee_des"][:] = path[0]
+    log["obstacle_pos"][:] = motion[0]
     # Each step writes one row of a float trace (the hot path); the trace becomes the log's columns after it.
     trace = np.zeros((n_steps, sum(_row_size(log[name]) for name in TRACE_COLUMNS)))
-    ws = controller.workspace(n_obst)
-    recorded = (ws.x, ws.ee, ws.result, ws.G, ws.h, ws.point, ws.distance, ACTIVE_TOLERANCE)  # what each step records
-
-    # The first step compiles the kernels (numba, cached on disk once per source version) or loads
-    # them: its time is reported on its own (compile_time), not in wall_time or real_time_factor.
-    first_start = time.perf_counter()
-    notice = _compile_notice(bar) if progress else None
-    wall_start = first_start
-    q, dq = plant.sense(obst_pos[0])
-    for k in range(n_steps):
-        if k == 1:
-            wall_start = time.perf_counter()
-            if notice is not None:
-                notice.cancel()
-            if bar is not None:  # the rate and ETA from here on, not from the compile
-                bar.set_description_str(scenario.name)
-                bar.reset(total=n_steps)
-        pos = obst_pos[k]
-        crossed = controller.step_into(ws, q, dq, path_r[k], path_dr[k], path_ddr[k], pos, obst_vel[k], obst_acc[k])
-        _record_step(trace, k, q, dq, crossed, *recorded)
-        if k + 1 < n_steps:
-            q, dq = plant.advance(log, k, ws.x, q, dq, obst_pos[k + 1])
-        else:
-            plant.record(log, k)
-        if bar is not None and (k % 500 == 0 or k + 1 == n_steps):
-            bar.update(k + 1 - bar.n)
-    wall_time = time.perf_counter() - wall_start
-    compile_time = wall_start - first_start
-    if notice is not None:
-        notice.cancel()
-    if bar is not None:
-        bar.close()
+    wall_time, compile_time = _loop(controller, plant, log, trace, path, motion, scenario.name if progress else None)
     _unpack_trace(trace, log)
     plant.finish(log)
     if n_obst:
@@ -248,6 +212,51 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
         summary["controller_diagnostics"] = diagnostics
     summary.update(plant.close_summary())
     return RunResult(log=log, summary=summary)
+
+
+def _loop(controller, plant, log: dict, trace: np.ndarray, path, motion, progress: str | None):
+    """The closed loop of :func:`run_scenario`: each control step the controller's compiled step into its
+    workspace, the step's trace row, and the plant's advance to the next step. Returns ``(wall_time,
+    compile_time)`` [s]: the first step compiles the kernels (numba, cached on disk once per source version) or
+    loads them, and its time is reported on its own, not in wall_time or real_time_factor. ``progress``: a progress
+    bar with this label on stderr."""
+    path_r, path_dr, path_ddr = path
+    obst_pos, obst_vel, obst_acc = motion
+    n_steps = trace.shape[0]
+    ws = controller.workspace(obst_pos.shape[1])
+    recorded = (ws.x, ws.ee, ws.result, ws.G, ws.h, ws.point, ws.distance, ACTIVE_TOLERANCE)  # what each step records
+    bar = None
+    if progress is not None:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_steps, unit="step", unit_scale=True, desc=progress, leave=False)
+    first_start = time.perf_counter()
+    notice = _compile_notice(bar) if progress is not None else None
+    wall_start = first_start
+    q, dq = plant.sense(obst_pos[0])
+    for k in range(n_steps):
+        if k == 1:
+            wall_start = time.perf_counter()
+            if notice is not None:
+                notice.cancel()
+            if bar is not None:  # the rate and ETA from here on, not from the compile
+                bar.set_description_str(progress)
+                bar.reset(total=n_steps)
+        crossed = controller.step_into(ws, q, dq, path_r[k], path_dr[k], path_ddr[k], obst_pos[k], obst_vel[k],
+                                       obst_acc[k])
+        _record_step(trace, k, q, dq, crossed, *recorded)
+        if k + 1 < n_steps:
+            q, dq = plant.advance(log, k, ws.x, q, dq, obst_pos[k + 1])
+        else:
+            plant.record(log, k)
+        if bar is not None and (k % 500 == 0 or k + 1 == n_steps):
+            bar.update(k + 1 - bar.n)
+    wall_time = time.perf_counter() - wall_start
+    if notice is not None:
+        notice.cancel()
+    if bar is not None:
+        bar.close()
+    return wall_time, wall_start - first_start
 
 
 #: After this long in the first control step [s], say that the kernels are being compiled.

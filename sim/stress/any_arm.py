@@ -32,6 +32,7 @@ from armsim.sim.generic_run import quaternion, spun
 from armsim.sim.portable import facing_base, tip_circle, video_traces
 from armsim.sim.scenarios import CirclePath, waypoints_at_speed
 from armsim.sim.stress.episodes import range_problems
+from armsim.sim.stress.errors import StressError
 from armsim.sim.stress.store import csv_bool, csv_text
 
 KINDS = ("sphere", "capsule", "cylinder", "box", "ellipsoid")
@@ -353,11 +354,9 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
     """
     import os
 
-    from tqdm import tqdm
-
     from armsim.sim.arm_model import prepare_arm
     from armsim.sim.output import prepare_out_dir
-    from armsim.sim.stress.executors import _check_ray_address, _import_ray, _local_results, _ray_results, collect
+    from armsim.sim.stress.executors import _check_ray_address, _import_ray
 
     model = str(Path(model).resolve())
     prepare_arm(model, ee)  # a bad model or end effector is refused before anything is written
@@ -371,30 +370,9 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
 
         base = base_scenario(scenario)
         safety_distance = base.params().safety_distance
-    manifest = {"model": model, "ee": ee, "seed": seed, "solver": solver,
-                "qp_solver": qp_solver, "duration": float(duration), "baseline": baseline, "scenario": scenario}
-    if controller != "reactive":  # (a reactive sweep's manifest stays as it was: older sweeps still resume)
-        manifest["controller"] = controller
-    motions = tuple(motions)
-    if not motions or set(motions) - set(ARM_MOTIONS):
-        from armsim.sim.stress.errors import StressError
-
-        raise StressError(f"--motions {' '.join(motions)}: allowed: {', '.join(ARM_MOTIONS)}")
-    if motions != ("line",):  # (lines alone: the manifest of the versions before, which still resume)
-        manifest["motions"] = list(motions)
-    count, speed = tuple(int(v) for v in obstacles), tuple(float(v) for v in speed)
-    problems = range_problems(count, speed)
-    if problems:
-        from armsim.sim.stress.errors import StressError
-
-        raise StressError("; ".join(problems))
-    manifest["obstacles"], manifest["speed"] = list(count), list(speed)
-    if mode not in ("physics", "kinematic"):
-        from armsim.sim.stress.errors import StressError
-
-        raise StressError(f"--mode {mode!r}; allowed: physics, kinematic")
-    if mode != "physics":  # (physics: the manifest of the versions before, which still resume)
-        manifest["mode"] = mode
+    motions, count, speed = tuple(motions), tuple(int(v) for v in obstacles), tuple(float(v) for v in speed)
+    manifest = _arm_manifest(model, ee, seed, solver, qp_solver, float(duration), baseline, scenario, controller,
+                             motions, count, speed, mode)
     folder = Path(out)
     if resume:
         done = _resumed_rows(folder, manifest)
@@ -411,27 +389,8 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
              if (i, avoidance) not in finished]
     workers = max(1, min(workers or os.cpu_count() or 1, max(1, len(tasks))))
     start = time.perf_counter()
-    rows = list(done)
     csv_path = folder / "episodes.csv"
-    new_file = not csv_path.exists() or csv_path.stat().st_size == 0
-    with open(csv_path, "a", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=COLUMNS, lineterminator="\n")
-        if new_file:
-            writer.writeheader()
-        bar = tqdm(total=len(tasks), unit="episode", desc="stress (any arm)", disable=not progress)
-        results = (_local_results(tasks, workers, run_arm_episode) if backend == "local"
-                   else _ray_results(tasks, workers, address, run_arm_episode))
-        def write(row):
-            writer.writerow(csv_text(row, COLUMNS))
-            handle.flush()
-            os.fsync(handle.fileno())
-
-        total = len(done) + len(tasks)
-        try:
-            collect(results, write, bar, rows, lambda kept: f"{kept} of {total} episodes kept in {csv_path}")
-        finally:
-            bar.close()
-    rows.sort(key=lambda r: (r["episode"], not r["avoidance"]))
+    rows = _run_tasks(tasks, done, csv_path, workers, backend, address, progress)
     certification = None
     if certify:
         from armsim.sim.stress.certify import certification_figure, certification_summary
@@ -454,16 +413,82 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
             certification, folder / "figures" / "certification.png")).relative_to(folder))
     summary["episodes_run_now"] = len(tasks)
     if videos:
-        worst = sorted((r for r in rows if r["avoidance"]), key=lambda r: (r["min_clearance"], r["episode"]))
-        summary["videos"] = []
-        for row in tqdm(worst[:videos], unit="video", desc="videos", disable=not progress):
-            task = ArmEpisodeTask(seed, row["episode"], model, ee, solver, qp_solver, float(duration), scenario,
-                                  controller=controller, motions=motions, count=count, speed=speed, mode=mode)
-            summary["videos"].append(_episode_video(task, folder / "videos", safety_distance))
+        summary["videos"] = _worst_videos(rows, videos, lambda episode: ArmEpisodeTask(
+            seed, episode, model, ee, solver, qp_solver, float(duration), scenario, controller=controller,
+            motions=motions, count=count, speed=speed, mode=mode), folder / "videos", safety_distance, progress)
     if scenario:
         summary["base_scenario"] = base.record()
     (folder / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     return summary
+
+
+def _worst_videos(rows: list[dict], videos: int, task_of, folder: Path, safety_distance: float,
+                  progress: bool) -> list[dict]:
+    """The ``videos`` lowest-clearance episodes with avoidance run again with video (``task_of(episode)``: its
+    task), into ``folder/episode_<i>/video.mp4``."""
+    from tqdm import tqdm
+
+    worst = sorted((r for r in rows if r["avoidance"]), key=lambda r: (r["min_clearance"], r["episode"]))
+    return [_episode_video(task_of(row["episode"]), folder, safety_distance)
+            for row in tqdm(worst[:videos], unit="video", desc="videos", disable=not progress)]
+
+
+def _arm_manifest(model: str, ee: str, seed: int, solver: str, qp_solver, duration: float, baseline: bool,
+                  scenario: str, controller: str, motions: tuple, count: tuple, speed: tuple, mode: str) -> dict:
+    """What makes an arm sweep's rows what they are (``stress.json``; a resumed sweep must match it), its options
+    checked. Options at the values of the versions before they were recorded are left out, so that older sweeps
+    still resume (but the obstacle ranges: :data:`_RANGE_KEYS_BEFORE`)."""
+    if not motions or set(motions) - set(ARM_MOTIONS):
+        raise StressError(f"--motions {' '.join(motions)}: allowed: {', '.join(ARM_MOTIONS)}")
+    problems = range_problems(count, speed)
+    if problems:
+        raise StressError("; ".join(problems))
+    if mode not in ("physics", "kinematic"):
+        raise StressError(f"--mode {mode!r}; allowed: physics, kinematic")
+    manifest = {"model": model, "ee": ee, "seed": seed, "solver": solver, "qp_solver": qp_solver,
+                "duration": duration, "baseline": baseline, "scenario": scenario}
+    if controller != "reactive":
+        manifest["controller"] = controller
+    if motions != ("line",):
+        manifest["motions"] = list(motions)
+    manifest["obstacles"], manifest["speed"] = list(count), list(speed)
+    if mode != "physics":
+        manifest["mode"] = mode
+    return manifest
+
+
+def _run_tasks(tasks: list, done: list[dict], csv_path: Path, workers: int, backend: str, address: str | None,
+               progress: bool) -> list[dict]:
+    """Run ``tasks`` on the ``backend``'s workers, each row appended to ``csv_path`` (and synced) as it comes; the
+    rows of ``done`` and the new ones, by episode then with avoidance first."""
+    import os
+
+    from tqdm import tqdm
+
+    from armsim.sim.stress.executors import _local_results, _ray_results, collect
+
+    rows = list(done)
+    new_file = not csv_path.exists() or csv_path.stat().st_size == 0
+    with open(csv_path, "a", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=COLUMNS, lineterminator="\n")
+        if new_file:
+            writer.writeheader()
+        bar = tqdm(total=len(tasks), unit="episode", desc="stress (any arm)", disable=not progress)
+        results = (_local_results(tasks, workers, run_arm_episode) if backend == "local"
+                   else _ray_results(tasks, workers, address, run_arm_episode))
+
+        def write(row):
+            writer.writerow(csv_text(row, COLUMNS))
+            handle.flush()
+            os.fsync(handle.fileno())
+
+        total = len(done) + len(tasks)
+        try:
+            collect(results, write, bar, rows, lambda kept: f"{kept} of {total} episodes kept in {csv_path}")
+        finally:
+            bar.close()
+    rows.sort(key=lambda r: (r["episode"], not r["avoidance"]))
+    return rows
 
 
 def _maybe(kind):
