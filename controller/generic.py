@@ -251,3 +251,34 @@ class GenericController:
                                         self.query, self.terms)
         result = self.solver.solve(qp)
         return result.ddq, result, qp, pairs
+
+    def loop_buffers(self, n_obstacles: int):
+        """``(ws, pair_out)``: where :meth:`step_into` leaves each step's command, tip and verdict (``ws.x``,
+        ``ws.ee``, ``ws.result``, ``ws.avoid``) and every pair's distance (``pair_out[:, 0]``, link-major), for
+        ``n_obstacles`` obstacles. A loop asks for them once, before its first step."""
+        from armsim.controller.surface_kernel import PAIR_COLUMNS
+        from armsim.controller.workspace import StepWorkspace
+
+        robot = self.robot
+        self.ws = StepWorkspace(robot.n, n_obstacles, self.params.avoidance, tracking=len(robot.tip_axes),
+                                links=robot.n_links)
+        self._pair_out = np.full((robot.n_links * n_obstacles, PAIR_COLUMNS), np.inf)
+        return self.ws, self._pair_out
+
+    def step_into(self, q, dq, target, motion, orientation) -> None:
+        """The loops' step (as a compiled controller's, :class:`~sim.mujoco_step.CompiledArmController`): :meth:`step`
+        with ``target`` (3, m) its ``r, dr, ddr`` and ``motion`` (4, K, 3) the obstacles' centres, velocities,
+        accelerations and spins, ``orientation`` (K, 4) their quaternions (given to a query that knows them); the
+        outputs into :meth:`loop_buffers`'."""
+        from armsim.controller.surface_kernel import PAIR_DISTANCE
+
+        query = self.query
+        if hasattr(query, "orientation"):
+            query.orientation, query.spin = orientation, motion[3]
+        ddq, result, _, pairs = self.step(q, dq, target[0], target[1], target[2], motion[0], motion[1], motion[2])
+        ws = self.ws
+        ws.x[:] = ddq
+        ws.ee[:] = self.state.tip()[list(self.robot.tip_axes)]
+        ws.result[:] = result.flags()
+        if pairs is not None:
+            self._pair_out[:, PAIR_DISTANCE] = pairs.distance

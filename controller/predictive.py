@@ -1190,6 +1190,10 @@ class GenericPredictiveController(_PlanCounts):
     def pair_out(self):
         return self.inner.pair_out
 
+    def loop_buffers(self, n_obstacles: int):
+        """The one-step controller's (:meth:`~controller.generic.GenericController.loop_buffers`)."""
+        return self.inner.loop_buffers(n_obstacles)
+
     def step(self, q, dq, r, dr, ddr, centres, vel, acc):
         """As :meth:`~controller.generic.GenericController.step`, following the plan."""
         q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)

@@ -41,9 +41,10 @@ def run_kinematic(controller: GenericController, path, obstacles, duration: floa
         obstacles: ``obstacles(t) -> (centres, vel, acc)``, each (K, 3), or for spinning obstacles also their
             orientations (K, 4) and angular velocities (K, 3).
         q0: start pose (default the controller's ``q_home``), at rest.
-        table: ``table(times)``, the same for all the run's times at once (see :func:`timeline`). With the
-            compiled controller (:class:`~sim.mujoco_step.CompiledArmController`) the loop is compiled calls around
-            the solve.
+        table: ``table(times)``, the same for all the run's times at once (see :func:`timeline`).
+
+    Every controller takes the same loop (its ``step_into``): a compiled one's step is compiled calls around the
+    solve, a numpy one's (:meth:`~controller.generic.GenericController.step_into`) its ``step``.
     """
     robot, dt = controller.robot, controller.params.dt
     steps = int(round(duration / dt)) + 1
@@ -54,43 +55,19 @@ def run_kinematic(controller: GenericController, path, obstacles, duration: floa
                      tip=np.zeros((steps, m)), tip_des=np.zeros((steps, m)), min_distance=np.full(steps, np.inf),
                      status=[])
     controller.reset()
-    if _compiled(controller):
-        from armsim.controller.flags import STATUS, STATUS_CODES
+    from armsim.controller.flags import STATUS, STATUS_CODES
 
-        path_rows, obstacle_rows = timeline(path, obstacles, log.t, table)
-        log.tip_des[:] = path_rows[0]
-        target, motion, quats = _step_inputs(controller, path_rows, obstacle_rows, steps)
-        ws, codes = controller.ws, np.zeros(steps, dtype=np.int64)
-        for k in range(steps):
-            controller.step_into(q, dq, target[k], motion[k], quats[k])
-            _record_and_integrate(k, q, dq, ws.x, dt, ws.ee, ws.result[STATUS], ws.avoid, controller.pair_out,
-                                  log.q, log.dq, log.tip, codes, log.min_distance)
-        log.status = [STATUS_CODES[int(c)] for c in codes]
-        return log
-    axes = list(robot.tip_axes)
+    path_rows, obstacle_rows = timeline(path, obstacles, log.t, table)
+    log.tip_des[:] = path_rows[0]
+    target, motion, quats = _step_inputs(controller, path_rows, obstacle_rows, steps)
+    ws, out = controller.loop_buffers(motion.shape[2])
+    codes = np.zeros(steps, dtype=np.int64)
     for k in range(steps):
-        t = k * dt
-        r, dr, ddr = path(t)
-        centres, vel, acc = _obstacles_now(controller, obstacles, t)
-        ddq, result, _, pairs = controller.step(q, dq, r, dr, ddr, centres, vel, acc)
-        log.q[k], log.dq[k] = q, dq
-        log.tip[k] = controller.state.tip()[axes]
-        log.tip_des[k] = r
-        if pairs is not None:
-            log.min_distance[k] = float(pairs.distance.min())
-        log.status.append(result.status)
-        q, dq = integrate_reference(q, dq, ddq, dt)
+        controller.step_into(q, dq, target[k], motion[k], quats[k])
+        _record_and_integrate(k, q, dq, ws.x, dt, ws.ee, ws.result[STATUS], ws.avoid, out, log.q, log.dq, log.tip,
+                              codes, log.min_distance)
+    log.status = [STATUS_CODES[int(c)] for c in codes]
     return log
-
-
-def _obstacles_now(controller: GenericController, obstacles, t: float):
-    """``(centres, vel, acc)`` of ``obstacles(t)``; where it also gives orientations (K, 4) and angular velocities
-    (K, 3), they are handed to the controller's distance query (one that knows the obstacles' shapes)."""
-    centres, vel, acc, *turning = obstacles(t)
-    query = controller.query
-    if turning and hasattr(query, "orientation"):
-        query.orientation, query.spin = (np.asarray(x, dtype=float) for x in turning)
-    return centres, vel, acc
 
 
 @dataclass
@@ -237,7 +214,7 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
     ``mode="kinematic"``: the paper's ideal double integrator on the same scene, as the paper arm's plant has it:
     MuJoCo holds the state (the joints integrate ``ddq`` exactly) and measures the geometry each step (kinematics
     and collision detection: the contacts counted, MuJoCo's distance logged); no servo, no physics. It takes the
-    compiled controllers (every built-in one); a numpy controller's kinematic run is :func:`run_kinematic`.
+    controller's ``step_into`` (every controller has one: a numpy one's runs its ``step``).
     ``progress``: a progress bar on stderr with this label (none by default).
     """
     import mujoco
@@ -246,9 +223,6 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
 
     if mode not in ("physics", "kinematic"):
         raise InvalidParameterError(f"mode {mode!r}; allowed: 'physics', 'kinematic'")
-    if mode == "kinematic" and not _compiled(controller):
-        raise InvalidParameterError("a kinematic run on the MuJoCo scene takes a compiled controller; "
-                                    "run_kinematic runs any")
     robot, dt = controller.robot, controller.params.dt
     substeps = int(round(dt / model.opt.timestep))
     if substeps < 1 or abs(substeps * model.opt.timestep - dt) > 1e-12:
@@ -270,59 +244,12 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
                                                                                           table)
     pos_all, vel_all, acc_all = (x.reshape(steps, len(plant.mocap), 3) for x in (pos_all, vel_all, acc_all))
     log.tip_des[:] = r_all
-    if _compiled(controller):  # the compiled step (sim/mujoco_step.py): the loop's compiled calls
-        from tqdm import tqdm
+    from tqdm import tqdm
 
-        with tqdm(total=steps, unit="step", unit_scale=True, desc=progress, leave=False,
-                  disable=progress is None) as bar:
-            _compiled_loop(controller, plant, log, (r_all, dr_all, ddr_all),
-                           (pos_all, vel_all, acc_all, quat_all, spin_all), bar)
-        return log
-    _python_loop(controller, plant, log, (r_all, dr_all, ddr_all), (pos_all, vel_all, acc_all, quat_all, spin_all))
+    with tqdm(total=steps, unit="step", unit_scale=True, desc=progress, leave=False, disable=progress is None) as bar:
+        _plant_loop(controller, plant, log, (r_all, dr_all, ddr_all), (pos_all, vel_all, acc_all, quat_all,
+                                                                           spin_all), bar)
     return log
-
-
-def _python_loop(controller, plant: _ArmPlant, log: PhysicsLog, path_rows, obstacle_rows) -> None:
-    """:func:`run_physics`'s loop (physics mode) for a controller without the compiled ``step_into``: a numpy
-    :class:`~controller.generic.GenericController` (one with terms of a user's own, or another distance query),
-    the reference the compiled loop is tested against; the same steps and log."""
-    import mujoco
-
-    robot, query, model, data = controller.robot, controller.query, plant.model, plant.data
-    (r_all, dr_all, ddr_all), (pos_all, vel_all, acc_all, quat_all, spin_all) = path_rows, obstacle_rows
-    turning = hasattr(query, "orientation")
-    fromto = np.zeros(6)
-    mocap_pos, mocap_quat, sensordata = data.mocap_pos, data.mocap_quat, data.sensordata
-    for k in range(log.t.size):
-        centres, vel, acc = pos_all[k], vel_all[k], acc_all[k]
-        if turning and quat_all is not None:
-            query.orientation, query.spin = quat_all[k], spin_all[k]
-        for i, body in enumerate(plant.mocap):
-            mocap_pos[body] = centres[i]
-            if turning:
-                mocap_quat[body] = query.orientation[i]
-        if plant.split:
-            mujoco.mj_step1(model, data)
-        else:
-            mujoco.mj_forward(model, data)
-        q, dq = sensordata[plant.sensors[0]], sensordata[plant.sensors[1]]
-        ddq, result, _, pairs = controller.step(q, dq, r_all[k], dr_all[k], ddr_all[k], centres, vel, acc)
-        log.q[k], log.dq[k] = q, dq
-        log.tip[k] = controller.state.tip()[list(robot.tip_axes)]
-        log.servo_error[k] = float(np.abs(q - plant.q_ref).max())
-        log.q_ref[k] = plant.q_ref
-        if pairs is not None:
-            i = int(np.argmin(pairs.distance))
-            log.min_distance[k] = float(pairs.distance[i])
-            link, obstacle = int(pairs.link[i]), int(pairs.obstacle[i])
-            log.nearest_link[k] = link
-            log.mj_distance[k] = mujoco.mj_geomDistance(model, data, int(robot.link_geoms[link]),
-                                                        int(plant.obstacle_geoms[obstacle]), 10.0, fromto)
-        if data.ncon:
-            log.contacts[k] = plant.contacts()
-        log.status.append(result.status)
-        log.reference_clamped[k] = advance_reference(plant.q_ref, plant.dq_ref, q, dq, ddq, *plant.reference_args)
-        plant.finish_step()
 
 
 class _ArmPlant:
@@ -344,6 +271,9 @@ class _ArmPlant:
                                         for k in range(model.nmocap)], dtype=np.int64)
         self.mocap = np.array([model.body_mocapid[model.geom_bodyid[g]] for g in self.obstacle_geoms], dtype=np.int64)
         self.link_geoms = np.asarray(robot.link_geoms)
+        # Every (link geom, obstacle geom, link, obstacle), link-major as the controllers' pairs.
+        self.pairs = np.array([(int(g), int(o), link, k) for link, g in enumerate(self.link_geoms)
+                               for k, o in enumerate(self.obstacle_geoms)], dtype=np.int64).reshape(-1, 4)
         self.q_ref, self.dq_ref = controller.q_home.copy(), np.zeros(robot.n)
         self.plan = np.zeros((substeps, 2, robot.n))  # the servos' command in each physics sub-step
         limits = robot.limits
@@ -371,14 +301,14 @@ class _ArmPlant:
                 mujoco.mj_step(model, data)
 
 
-def _compiled_loop(controller, plant: _ArmPlant, log: PhysicsLog, path_rows, obstacle_rows, bar=None) -> None:
-    """:func:`run_physics`'s loop for a controller with the compiled ``step_into``
-    (:class:`~sim.mujoco_step.CompiledArmController`): the same steps and log, each step three compiled calls
-    (MuJoCo's first half-step and the measurement; the controller; the log row, the servo references and the
-    second half-step) around the controller's solve."""
+def _plant_loop(controller, plant: _ArmPlant, log: PhysicsLog, path_rows, obstacle_rows, bar=None) -> None:
+    """:func:`run_physics`'s loop, for every controller (its ``step_into``): each step three compiled calls
+    (MuJoCo's first half-step or kinematics and the measurement; the controller, compiled but for its solve where
+    it is :class:`~sim.mujoco_step.CompiledArmController`; the log row with the servo references and the second
+    half-step, or the exact integration in kinematic mode)."""
     from armsim.controller.flags import STATUS, STATUS_CODES
 
-    robot, query, ws = controller.robot, controller.query, controller.ws
+    robot = controller.robot
     model, data = plant.model, plant.data
     steps, n = log.t.size, robot.n
     target, motion, quats = _step_inputs(controller, path_rows, obstacle_rows, steps)
@@ -386,7 +316,8 @@ def _compiled_loop(controller, plant: _ArmPlant, log: PhysicsLog, path_rows, obs
     q, dq = np.zeros(n), np.zeros(n)
     codes = np.zeros(steps, dtype=np.int64)
     fromto = np.zeros(6)
-    out, pairs, result, ee = controller.pair_out, query._pairs, ws.result, ws.ee
+    ws, out = controller.loop_buffers(len(plant.mocap))
+    pairs, result, ee = plant.pairs, ws.result, ws.ee
     kinematic = plant.mode == "kinematic"
     split, first = plant.split, 1 if plant.split else 0
     start = time.perf_counter()
@@ -419,24 +350,16 @@ def _compiled_loop(controller, plant: _ArmPlant, log: PhysicsLog, path_rows, obs
     log.status = [STATUS_CODES[int(c)] for c in codes]
 
 
-def _compiled(controller) -> bool:
-    """Whether ``controller`` is the MuJoCo arm's compiled one-step controller, or a predictive controller that
-    follows its plan with one (its ``step_into``): the loop is compiled calls around it."""
-    from armsim.sim.mujoco_step import CompiledArmController
-
-    return isinstance(getattr(controller, "inner", controller), CompiledArmController)
-
-
 def _step_inputs(controller, path_rows, obstacle_rows, steps: int):
     """The compiled step's inputs for every step: ``target`` (N, 3, m), ``motion`` (N, 4, K, 3) and ``quats`` (N,
     K, 4) (see :meth:`~sim.mujoco_step.CompiledArmController.step_into`); obstacles that do not turn keep the
     query's orientations."""
     query = controller.query
-    K = len(query.geoms)
     pos, vel, acc, quats, spins = obstacle_rows
-    if quats is None:
-        quats = np.broadcast_to(query.orientation, (steps, K, 4))
-        spins = np.broadcast_to(query.spin, (steps, K, 3))
+    K = np.reshape(pos, (steps, -1, 3)).shape[1]
+    if quats is None:  # the query's orientations (unturned where it has none)
+        quats = np.broadcast_to(getattr(query, "orientation", np.array([1.0, 0.0, 0.0, 0.0])), (steps, K, 4))
+        spins = np.broadcast_to(getattr(query, "spin", np.zeros(3)), (steps, K, 3))
     pos, vel, acc = (np.reshape(x, (steps, K, 3)) for x in (pos, vel, acc))
     target = np.ascontiguousarray(np.stack(path_rows, axis=1), dtype=float)
     motion = np.ascontiguousarray(np.stack([pos, vel, acc, np.reshape(spins, (steps, K, 3))], axis=1), dtype=float)

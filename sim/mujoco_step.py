@@ -126,6 +126,10 @@ class CompiledArmController(GenericController):
     def pair_out(self) -> np.ndarray:
         return self._out
 
+    def loop_buffers(self, n_obstacles: int):
+        """``(ws, pair_out)``, this controller's own (see :meth:`GenericController.loop_buffers`)."""
+        return self.ws, self._out
+
     def step(self, q, dq, r, dr, ddr, centres, vel, acc):
         """(ddq, result, qp, pairs), as :meth:`GenericController.step`."""
         robot, query, ws = self.robot, self.query, self.ws

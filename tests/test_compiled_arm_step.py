@@ -192,10 +192,11 @@ def _both_loops(run, solver: str):
     return logs
 
 
-def test_compiled_loop_runs_the_numpy_loop():
-    """run_physics with the compiled controller (its compiled loop) and with the numpy controller (the Python loop):
-    the same physics run of mixed-obstacles' first 0.4 s, step for step (the two QPs differ by rounding only), and
-    the same log: joints, tip, distances and MuJoCo's, servo error, solver status, no contact."""
+def test_the_compiled_controller_runs_as_the_numpy_one_in_the_physics_loop():
+    """run_physics with the compiled controller and with the numpy controller (its ``step`` behind ``step_into``,
+    in the same loop): the same physics run of mixed-obstacles' first 0.4 s, step for step (the two QPs differ by
+    rounding only), and the same log: joints, tip, distances and MuJoCo's, servo error, solver status, no
+    contact."""
     from armsim.sim.generic_run import run_physics
 
     logs = _both_loops(lambda controller, arm, scenario, table: run_physics(
@@ -209,9 +210,9 @@ def test_compiled_loop_runs_the_numpy_loop():
     assert np.max(np.abs(fast.mj_distance - fast.min_distance)) < 1e-9  # MuJoCo's distance is the controller's
 
 
-def test_compiled_kinematic_loop_runs_the_numpy_loop():
-    """run_kinematic with the compiled controller (its compiled loop) and with the numpy one: the same 0.4 s of
-    mixed-obstacles, step for step."""
+def test_the_compiled_controller_runs_as_the_numpy_one_in_the_kinematic_loop():
+    """run_kinematic with the compiled controller and with the numpy one: the same 0.4 s of mixed-obstacles, step
+    for step."""
     from armsim.sim.generic_run import run_kinematic
 
     logs = _both_loops(lambda controller, arm, scenario, table: run_kinematic(
@@ -223,10 +224,11 @@ def test_compiled_kinematic_loop_runs_the_numpy_loop():
 
 
 @pytest.mark.parametrize("name, mode", [("predictive", "physics"), ("refuge", "kinematic")])
-def test_the_plan_following_controllers_take_the_compiled_loop_and_run_as_the_python_loop(monkeypatch, name, mode):
-    """``predictive`` and ``refuge`` on a MuJoCo arm take the compiled loop (they fell into the Python loop, at
-    about 3x real time), and give the Python loop's run of the same controller to the bit: mixed-obstacles' first
-    1.5 s, with the plan followed (the tip blended towards it) from early on."""
+def test_the_plan_following_controllers_run_as_with_the_numpy_one_step_controller(name, mode):
+    """``predictive`` and ``refuge`` on a MuJoCo arm follow their plan with the compiled one-step controller (they
+    fell into a Python loop, at about 3x real time); the one loop runs them, and with the numpy one-step controller
+    (``compiled=False``, its ``step`` behind ``step_into``) the same: mixed-obstacles' first 1.5 s, with the plan
+    followed (the tip blended towards it) from early on, equal but for the two QPs' rounding."""
     from armsim.controller.predictive import GenericPredictiveController
     from armsim.sim import generic_run
     from armsim.sim.mujoco_plan import arm_controller
@@ -235,25 +237,23 @@ def test_the_plan_following_controllers_take_the_compiled_loop_and_run_as_the_py
     names = [f"obstacle{k}" for k in range(len(scenario.plans))]
     params = Params(safety_distance=0.05)
 
-    def run():
+    def run(compiled):
         own = MujocoRobot(arm.model, DEFAULT_ARM[1])
         controller = arm_controller(name, own, params, make_solver("qp", params), arm.home,
-                                    MujocoGeomDistance(own, names), scenario.path)
+                                    MujocoGeomDistance(own, names), scenario.path, compiled=compiled)
         assert isinstance(controller, GenericPredictiveController)
-        if mode == "physics":
-            return controller, generic_run.run_physics(controller, arm.model, scenario.path, scenario.obstacles, 1.5,
-                                                       table=scenario.timeline)
+        run = generic_run.run_physics if mode == "physics" else None
+        if run is not None:
+            return controller, run(controller, arm.model, scenario.path, scenario.obstacles, 1.5,
+                                   table=scenario.timeline)
         return controller, generic_run.run_kinematic(controller, scenario.path, scenario.obstacles, 1.5,
                                                      table=scenario.timeline)
 
-    fast_controller, fast = run()
-    assert generic_run._compiled(fast_controller)
-    monkeypatch.setattr(generic_run, "_compiled", lambda controller: False)
-    slow_controller, slow = run()
+    (fast_controller, fast), (slow_controller, slow) = run(True), run(False)
     assert fast_controller.diagnostics()["tracking_given_up_steps"] > 0  # the blend towards the plan was exercised
     assert fast_controller.diagnostics() == slow_controller.diagnostics()
     for field in ("q", "dq", "tip", "min_distance"):
-        assert np.array_equal(getattr(fast, field), getattr(slow, field)), field
+        np.testing.assert_allclose(getattr(fast, field), getattr(slow, field), rtol=0, atol=1e-6, err_msg=field)
     assert fast.status == slow.status
 
 
