@@ -133,11 +133,16 @@ class MujocoGeomDistance(DistanceQuery):
             bad = self._pairs[int(np.argmax(out[:, PAIR_TOUCHING]))]
             raise InvalidParameterError(f"link geom {_name(m, int(bad[0]))!r} touches obstacle geom "
                                         f"{_name(m, int(bad[1]))!r}: no distance rates")
-        return Pairs(link=np.repeat(np.arange(L), K), obstacle=np.tile(np.arange(K), L),
-                     distance=out[:, PAIR_DISTANCE].copy(),
-                     point=out[:, PAIR_POINT_A:PAIR_POINT_A + 3].copy(),
-                     normal=out[:, PAIR_NORMAL:PAIR_NORMAL + 3].copy(), rate=out[:, PAIR_RATE].copy(),
-                     drift=out[:, PAIR_DRIFT].copy(), sliding=out[:, PAIR_SLIDING].copy(), row=rows)
+        return pairs_of(out, rows, np.repeat(np.arange(L), K), np.tile(np.arange(K), L))
+
+
+def pairs_of(out: np.ndarray, rows: np.ndarray, link: np.ndarray, obstacle: np.ndarray) -> Pairs:
+    """The :class:`~controller.distance.Pairs` of pair rows ``out`` (P, ``PAIR_COLUMNS``) and their ``n^T J``
+    ``rows`` (P, n), copied (the buffers are reused next step)."""
+    return Pairs(link=link, obstacle=obstacle, distance=out[:, PAIR_DISTANCE].copy(),
+                 point=out[:, PAIR_POINT_A:PAIR_POINT_A + 3].copy(), normal=out[:, PAIR_NORMAL:PAIR_NORMAL + 3].copy(),
+                 rate=out[:, PAIR_RATE].copy(), drift=out[:, PAIR_DRIFT].copy(), sliding=out[:, PAIR_SLIDING].copy(),
+                 row=rows.copy())
 
 
 def geom_planes(model, geoms) -> tuple[np.ndarray, np.ndarray]:

@@ -16,7 +16,6 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from armsim.controller.distance import Pairs
 from armsim.controller.errors import InvalidParameterError
 from armsim.controller.generic import DEFAULT_TERMS, GenericController
 from armsim.controller.solvers.base import SolverResult
@@ -24,8 +23,6 @@ from armsim.controller.surface_kernel import (
     PAIR_COLUMNS,
     PAIR_DISTANCE,
     PAIR_DRIFT,
-    PAIR_NORMAL,
-    PAIR_POINT_A,
     PAIR_RATE,
     PAIR_SLIDING,
     PAIR_TOUCHING,
@@ -58,7 +55,7 @@ from armsim.controller.workspace import (
     stack_constraints,
 )
 from armsim.sim import mjc
-from armsim.sim.mujoco_distance import MujocoGeomDistance, _name, _pair_rows
+from armsim.sim.mujoco_distance import MujocoGeomDistance, _name, _pair_rows, pairs_of
 from armsim.sim.mujoco_robot import MujocoRobot, MujocoRobotState
 
 
@@ -145,12 +142,7 @@ class CompiledArmController(GenericController):
         pairs = None
         if ws.avoid:
             out = self._out
-            pairs = Pairs(link=self._link_of_pair, obstacle=self._obstacle_of_pair,
-                          distance=out[:, PAIR_DISTANCE].copy(),
-                          point=out[:, PAIR_POINT_A:PAIR_POINT_A + 3].copy(),
-                          normal=out[:, PAIR_NORMAL:PAIR_NORMAL + 3].copy(), rate=out[:, PAIR_RATE].copy(),
-                          drift=out[:, PAIR_DRIFT].copy(), sliding=out[:, PAIR_SLIDING].copy(),
-                          row=self._rows.copy())
+            pairs = pairs_of(out, self._rows, self._link_of_pair, self._obstacle_of_pair)
         ddq = ws.x.copy()
         return ddq, SolverResult.from_flags(ddq, ws.result), ws.qp, pairs
 
