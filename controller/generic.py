@@ -26,6 +26,7 @@ from armsim.controller.distance import DistanceQuery, Pairs
 from armsim.controller.params import Params
 from armsim.controller.problem import QP
 from armsim.controller.robot import Robot, RobotState
+from armsim.controller.surface_kernel import PAIR_COLUMNS, PAIR_DISTANCE
 from armsim.controller.terms.bicriteria import bicriteria_objective
 from armsim.controller.terms.joint_bounds import joint_acceleration_bounds
 from armsim.controller.terms.obstacle import brake_early
@@ -256,13 +257,13 @@ class GenericController:
         """``(ws, pair_out)``: where :meth:`step_into` leaves each step's command, tip and verdict (``ws.x``,
         ``ws.ee``, ``ws.result``, ``ws.avoid``) and every pair's distance (``pair_out[:, 0]``, link-major), for
         ``n_obstacles`` obstacles. A loop asks for them once, before its first step."""
-        from armsim.controller.surface_kernel import PAIR_COLUMNS
         from armsim.controller.workspace import StepWorkspace
 
         robot = self.robot
         self.ws = StepWorkspace(robot.n, n_obstacles, self.params.avoidance, tracking=len(robot.tip_axes),
                                 links=robot.n_links)
         self._pair_out = np.full((robot.n_links * n_obstacles, PAIR_COLUMNS), np.inf)
+        self._tip_axes = list(robot.tip_axes)
         return self.ws, self._pair_out
 
     def step_into(self, q, dq, target, motion, orientation) -> None:
@@ -270,15 +271,13 @@ class GenericController:
         with ``target`` (3, m) its ``r, dr, ddr`` and ``motion`` (4, K, 3) the obstacles' centres, velocities,
         accelerations and spins, ``orientation`` (K, 4) their quaternions (given to a query that knows them); the
         outputs into :meth:`loop_buffers`'."""
-        from armsim.controller.surface_kernel import PAIR_DISTANCE
-
         query = self.query
         if hasattr(query, "orientation"):
             query.orientation, query.spin = orientation, motion[3]
         ddq, result, _, pairs = self.step(q, dq, target[0], target[1], target[2], motion[0], motion[1], motion[2])
         ws = self.ws
         ws.x[:] = ddq
-        ws.ee[:] = self.state.tip()[list(self.robot.tip_axes)]
+        ws.ee[:] = self.state.tip()[self._tip_axes]
         ws.result[:] = result.flags()
         if pairs is not None:
             self._pair_out[:, PAIR_DISTANCE] = pairs.distance

@@ -1181,15 +1181,6 @@ class GenericPredictiveController(_PlanCounts):
         self.plan: Plan | None = None
         self._reset_counts()
 
-    @property
-    def ws(self):
-        """The compiled one-step controller's workspace (its loop's fast path; see :meth:`step_into`)."""
-        return self.inner.ws
-
-    @property
-    def pair_out(self):
-        return self.inner.pair_out
-
     def loop_buffers(self, n_obstacles: int):
         """The one-step controller's (:meth:`~controller.generic.GenericController.loop_buffers`)."""
         return self.inner.loop_buffers(n_obstacles)
@@ -1201,11 +1192,10 @@ class GenericPredictiveController(_PlanCounts):
         return self.inner.step(q, dq, r, dr, ddr, centres, vel, acc)
 
     def step_into(self, q, dq, target, motion, orientation) -> None:
-        """The compiled loop's step (an inner one-step controller with ``step_into``,
-        :class:`~sim.mujoco_step.CompiledArmController`): as :meth:`step`, with its inputs in that controller's
-        arrays (``target`` (3, m): r, dr, ddr; ``motion`` (4, K, 3): centres, velocities, accelerations, spins;
-        ``orientation`` (K, 4)); the command is in :attr:`ws`. The query holds this step's orientations and spins,
-        as the loop that calls :meth:`step` sets them, since the plan reads them."""
+        """The loops' step: as :meth:`step`, with its inputs in the one-step controller's arrays (``target`` (3,
+        m): r, dr, ddr; ``motion`` (4, K, 3): centres, velocities, accelerations, spins; ``orientation`` (K, 4)),
+        and the command in its :meth:`loop_buffers`. The query holds this step's orientations and spins, since the
+        plan reads them."""
         query = self.query
         query.orientation, query.spin = orientation, motion[3]
         path_r = target[0]

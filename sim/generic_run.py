@@ -253,7 +253,7 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
 
 
 class _ArmPlant:
-    """What :func:`run_physics`'s loops share about the MuJoCo arm: the obstacles' mocap bodies and geoms, the
+    """What :func:`run_physics`'s loop needs of the MuJoCo arm: the obstacles' mocap bodies and geoms, the
     joints' servos and sensors, the servo reference (:mod:`sim.servo`) and the physics sub-steps."""
 
     def __init__(self, controller, model, data, substeps: int, mode: str = "physics"):
@@ -414,8 +414,7 @@ def _sense(functions, model, data, stage, mocap_pos, mocap_quat, mocap, centres,
 @njit(cache=True)
 def _record_and_actuate(functions, model, data, split, k, q, dq, ddq, ee, status, avoid, out, pairs, fromto, log_q,
                         log_dq, log_tip, servo_error, log_q_ref, codes, min_distance, nearest_link, mj_distance, q_ref,
-                        dq_ref,
-                        window_q, window_dq, h, dt, plan, lower, upper, velocity, ctrl, pos_actuator,
+                        dq_ref, window_q, window_dq, h, dt, plan, lower, upper, velocity, ctrl, pos_actuator,
                         vel_actuator):  # pragma: no cover - compiled
     """Step ``k``'s log row (:func:`_record`); then the servo references advance
     (:func:`~sim.servo.advance_reference`), the first sub-step's command goes into the servos, and MuJoCo takes its

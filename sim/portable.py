@@ -393,7 +393,7 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
     # The MuJoCo plant in either mode (a kinematic run's contacts and MuJoCo distances measured too).
     log = run_physics(generic, arm.model, scenario.path, scenario.obstacles, length, table=scenario.timeline,
                       mode=mode, progress=scenario.name if progress else None)
-    compile_time = getattr(log, "first_step_seconds", 0.0)
+    compile_time = log.first_step_seconds
     wall = time.perf_counter() - start - compile_time
     error = np.linalg.norm(log.tip - log.tip_des, axis=1)
     after = log.t >= 1.0
@@ -411,14 +411,13 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
         "avoidance": avoidance, "duration": length, "safety_distance": params.safety_distance,
         "params": dataclasses.asdict(params), "distance": "surface to surface (mj_geomDistance)",
         "min_distance": float(np.min(log.min_distance)) if avoidance and names else None,
-        "contact_steps": (int(np.count_nonzero(log.contacts)) if getattr(log, "contacts", None) is not None
-                          else None),
+        "contact_steps": int(np.count_nonzero(log.contacts)),
         "max_tracking_error_after_1s": float(error[after].max()) if after.any() else None,
         "joint_limit_violations": int(np.count_nonzero(outside.any(axis=1))),
         "max_servo_error": float(log.servo_error.max()) if mode == "physics" else None,
         "reference_clamp_steps": int(np.count_nonzero(log.reference_clamped)) if mode == "physics" else None,
         "max_distance_disagreement": (float(np.max(np.abs(log.mj_distance - log.min_distance)[
-            np.isfinite(log.min_distance)], initial=0.0)) if hasattr(log, "mj_distance") and avoidance else None),
+            np.isfinite(log.min_distance)], initial=0.0)) if avoidance else None),
         "solver_status": {s: log.status.count(s) for s in sorted(set(log.status))},
         **({"controller_diagnostics": generic.diagnostics()} if hasattr(generic, "diagnostics") else {}),
         "wall_time": wall, "real_time_factor": length / wall, "compile_time": compile_time,

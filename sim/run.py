@@ -172,14 +172,13 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
     duration = options.duration if options.duration is not None else scenario.duration
     chain = PlanarChain(scenario.link_lengths)
     n, n_links, n_obst = chain.n, chain.n, len(scenario.obstacles)
-    check_run_memory(duration, params.dt, n, n_links, n_obst)  # before the step count: a huge one overflows
-    n_steps = int(round(duration / params.dt)) + 1
     controller = make_controller(options.controller, chain, params,
                                  make_solver(options.solver, params, options.qp_solver), scenario.q0, scenario.path,
                                  predictor=predictor, settings=settings)
     if plant is None:
         plant = make_plant(scenario, options, params, scene_path)
-    check_run_memory(duration, params.dt, n, n_links, n_obst, plant)
+    check_run_memory(duration, params.dt, n, n_links, n_obst, plant)  # before the step count: a huge one overflows
+    n_steps = int(round(duration / params.dt)) + 1
     plant.reset(scenario.q0, scenario.dq0, scenario.obstacles)
 
     log = _log_columns(n_steps, n, n_links, n_obst)

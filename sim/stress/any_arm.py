@@ -46,6 +46,10 @@ COLUMNS = ("episode", "seed", "avoidance", "n_obstacles", "kinds", "speeds", "co
 _OLD_COLUMNS = (COLUMNS[:-5], COLUMNS[:-3], COLUMNS[:-1])
 
 
+#: An arm sweep's default obstacle count range and speed range [m/s] (``stress --model ... --obstacles/--speed``).
+ARM_OBSTACLES, ARM_SPEED = (1, 3), (0.02, 0.1)
+
+
 @dataclass(frozen=True)
 class ArmEpisodeTask:
     """One episode to run (small and picklable: the episode is drawn again from it in the worker)."""
@@ -69,9 +73,9 @@ class ArmEpisodeTask:
     #: before circles and waypoints came to arm sweeps.
     motions: tuple[str, ...] = ("line",)
     #: ``--obstacles MIN MAX``: how many obstacles an episode draws (:data:`ARM_OBSTACLES` by default).
-    count: tuple[int, int] = (1, 3)
+    count: tuple[int, int] = ARM_OBSTACLES
     #: ``--speed MIN MAX``: the obstacles' speed range [m/s] (:data:`ARM_SPEED` by default).
-    speed: tuple[float, float] = (0.02, 0.1)
+    speed: tuple[float, float] = ARM_SPEED
     #: ``--mode``: MuJoCo physics, or the ideal double integrator on the same scene (contacts still counted).
     mode: str = "physics"
 
@@ -84,10 +88,6 @@ def _size(kind: str, rng) -> tuple[float, float, float]:
     if kind == "cylinder":
         return (rng.uniform(0.03, 0.05), rng.uniform(0.03, 0.1), 0.0)
     return tuple(rng.uniform(0.02, 0.08, 3)) if kind == "box" else tuple(rng.uniform(0.03, 0.07, 3))
-
-
-#: An arm sweep's default obstacle count range and speed range [m/s] (``stress --model ... --obstacles/--speed``).
-ARM_OBSTACLES, ARM_SPEED = (1, 3), (0.02, 0.1)
 
 
 def draw_episode(seed: int, index: int, tip: np.ndarray, base: np.ndarray, motions=("line",),
