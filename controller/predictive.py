@@ -554,9 +554,18 @@ class Linearizer:
         predicted at the knots; distance rows for the pairs closer than ``within`` [m]."""
         raise NotImplementedError
 
-    def least_distances(self, poses: np.ndarray, centres: np.ndarray, far: float = 1.0) -> np.ndarray:
+    def tip_motion(self, q: np.ndarray, dq: np.ndarray):
+        """``(tip (m,), J (m, n), Jdot dq (m,))`` of the arm at ``(q, dq)`` along its tip axes, or None where this
+        linearizer has no kinematics of its own for it (the caller then asks its robot)."""
+        return None
+
+    def least_distances(self, poses: np.ndarray, centres: np.ndarray, far: float = 1.0, floor: float = -np.inf,
+                        rising: bool = False) -> np.ndarray:
         """(C,) each motion's least link distance [m] (at most ``far``) from the obstacles: ``poses`` (C, T, n) at
-        the check times, ``centres`` (T, K, dim) the obstacles then. This one batches :meth:`linearize`."""
+        the check times, ``centres`` (T, K, dim) the obstacles then. A value below ``floor`` [m] need only be below
+        it (a motion nearer than the floor may be dropped early); with ``rising`` the floor rises to each motion's
+        distance in turn, so that only the clearest motion (and any as clear) is exact: enough for an argmax. This
+        one batches :meth:`linearize`, every value exact."""
         C, T, n = poses.shape
         out = np.full(C, far)
         for first in range(0, C, _BATCH):
@@ -608,7 +617,7 @@ class PlanarLinearizer(Linearizer):
         return Linearization(ee, jac, k_idx, link_idx, o_idx, dist[k_idx, link_idx, o_idx],
                              grad[k_idx, link_idx, o_idx])
 
-    def least_distances(self, poses, centres, far=1.0):
+    def least_distances(self, poses, centres, far=1.0, floor=-np.inf, rising=False):  # every value exact
         out = np.empty(poses.shape[0])
         _least_distances(np.ascontiguousarray(poses, dtype=float), self.chain.link_lengths,
                          np.ascontiguousarray(centres, dtype=float), float(far), out)
@@ -1204,6 +1213,16 @@ class GenericPredictiveController(_PlanCounts):
             target = np.array((r, dr, ddr), dtype=float)
         self.inner.step_into(q, dq, target, motion, orientation)
 
+    def _tip_motion(self, q, dq):
+        """The tip, its Jacobian and ``Jdot dq`` along the robot's tip axes at ``(q, dq)``: the plan's kinematics'
+        own where it has them (a MuJoCo arm's, compiled), else the robot's."""
+        motion = self.planner.kinematics.tip_motion(q, dq)
+        if motion is None:
+            axes = list(self.robot.tip_axes)
+            planned = self.robot.state(q, dq)
+            motion = planned.tip()[axes], planned.tip_jacobian()[axes], planned.tip_jdot_dq()[axes]
+        return motion
+
     def _follow(self, q, dq, r, dr, ddr, centres, vel, acc):
         """Replan when due, set the follow term's target, and return the tracking rows' ``r, dr, ddr`` blended
         towards the plan's tip (the path's own where the plan is not followed)."""
@@ -1224,13 +1243,11 @@ class GenericPredictiveController(_PlanCounts):
         self.blend = min(1.0, max(0.0, self.blend + self._blend_rate))
         if self.blend > 0.0:
             self.gave_up_steps += 1
-            axes = list(self.robot.tip_axes)
-            planned = self.robot.state(q_p, dq_p)
-            jac = planned.tip_jacobian()[axes]
+            tip, jac, jdot_dq = self._tip_motion(q_p, dq_p)
             w = self.blend
-            r = (1 - w) * np.asarray(r, dtype=float) + w * planned.tip()[axes]
+            r = (1 - w) * np.asarray(r, dtype=float) + w * tip
             dr = (1 - w) * np.asarray(dr, dtype=float) + w * (jac @ dq_p)
-            ddr = (1 - w) * np.asarray(ddr, dtype=float) + w * (jac @ a_p + planned.tip_jdot_dq()[axes])
+            ddr = (1 - w) * np.asarray(ddr, dtype=float) + w * (jac @ a_p + jdot_dq)
         kp, kd = self._gains
         self.follow.target = a_p + kp * (q_p - q) + kd * (dq_p - dq)
         self.steps += 1

@@ -116,14 +116,14 @@ def search_route(kinematics, lower, upper, velocity, acceleration, q0, times, ce
     first_time = timed(first)
     on_way = grid[None, :] <= first_time[:, :1]  # (V, T): the leg to the via, while it moves
     leg = route_poses(first, first_time, grid)
-    leg_clear = np.array([kinematics.least_distances(leg[v:v + 1, on_way[v]], centres[on_way[v]])[0]
-                          for v in range(search.vias)])
+    leg_clear = np.array([kinematics.least_distances(leg[v:v + 1, on_way[v]], centres[on_way[v]],
+                                                     floor=clearance)[0] for v in range(search.vias)])
     vias = vias[leg_clear >= clearance]
     points = np.concatenate([
         np.stack([np.repeat(q0[None], keep.shape[0], axis=0), keep, keep], axis=1),
         np.stack([np.repeat(q0[None], vias.shape[0] * far.shape[0], axis=0), np.repeat(vias, far.shape[0], axis=0),
                   np.tile(far, (vias.shape[0], 1))], axis=1)])
     durations = timed(points)
-    clear = kinematics.least_distances(route_poses(points, durations, grid), centres)
+    clear = kinematics.least_distances(route_poses(points, durations, grid), centres, rising=True)
     best = int(np.argmax(clear))
     return points[best], durations[best], float(clear[best])

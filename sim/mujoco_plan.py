@@ -33,9 +33,13 @@ class MujocoLinearizer(Linearizer):
         self._links = np.stack([np.asarray(robot.link_geoms), np.asarray(robot.link_bodies)]).astype(np.int32)
         self._obstacles = np.array(query.geoms, dtype=np.int32)
         self._fromto = np.zeros(6)
-        self._fixed = (*self._scene, data.xpos, data.site_xpos, int(robot.ee_site), int(robot.ee_body),
-                       np.array(robot.tip_axes, dtype=np.int64), self._links, self._obstacles,
-                       np.zeros((2, 3, model.nv)), self._fromto)
+        # The tip: where it is read, on which body, along which axes, and the Jacobians' buffer.
+        self._tip_frame = (data.xpos, data.site_xpos, int(robot.ee_site), int(robot.ee_body),
+                           np.array(robot.tip_axes, dtype=np.int64))
+        jac = np.zeros((2, 3, model.nv))
+        self._fixed = (*self._scene, *self._tip_frame, self._links, self._obstacles, jac, self._fromto)
+        m = len(robot.tip_axes)
+        self._tip_args = (*self._scene, *self._tip_frame, jac, np.empty(m), np.empty((m, robot.n)), np.empty(m))
         self._capacity = 0
         self._L, self._K = L, K
         # A held pose's arm is placed once and only its obstacles move: exact where each obstacle geom sits at its
@@ -60,6 +64,13 @@ class MujocoLinearizer(Linearizer):
         return Linearization(tip, tip_jac, index[:, 0].copy(), index[:, 1].copy(), index[:, 2].copy(),
                              self._distance[:count].copy(), self._gradient[:count].copy())
 
+    def tip_motion(self, q, dq):
+        """As :meth:`~controller.predictive.Linearizer.tip_motion`, in one compiled call (:func:`_tip_motion`):
+        ``mj_kinematics``, ``mj_comPos``, ``mj_comVel``, then ``mj_jac`` and ``mj_jacDot`` at the tip. The arrays
+        are reused by the next call."""
+        _tip_motion(np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(dq, dtype=float), *self._tip_args)
+        return self._tip_args[-3:]
+
     def least_distances_held(self, poses, centres, far=1.0):
         """As :meth:`~controller.predictive.Linearizer.least_distances_held`, in one compiled call that places
         each held pose's arm once (:func:`_least_distances_held`); the same distances as the base class's."""
@@ -73,14 +84,14 @@ class MujocoLinearizer(Linearizer):
                               self.robot.model.geom_rbound, out)
         return out
 
-    def least_distances(self, poses, centres, far=1.0):
+    def least_distances(self, poses, centres, far=1.0, floor=-np.inf, rising=False):
         """As :meth:`~controller.predictive.Linearizer.least_distances`, in one compiled call: the arm's geom
-        distances only (no tip, no Jacobians)."""
+        distances only (no tip, no Jacobians); a motion is left at its first time nearer than the floor."""
         poses = np.ascontiguousarray(poses, dtype=float)
         out = np.empty(poses.shape[0])
         centres = np.ascontiguousarray(centres, dtype=float).reshape(poses.shape[1], self._K, 3)
         _least_distances(poses, centres, np.ascontiguousarray(self.query.orientation, dtype=float), float(far),
-                         *self._scene, self._links, self._obstacles, self._fromto, self.robot.data.geom_xpos,
+                         float(floor), bool(rising), *self._scene, self._links, self._obstacles, self._fromto, self.robot.data.geom_xpos,
                          self.robot.model.geom_rbound, out)
         return out
 
@@ -147,10 +158,47 @@ def _pose_and_obstacles(q, centres, orientation, qpos, qvel, qpos0, index, mocap
 
 
 @njit(cache=True)
-def _least_distances(poses, centres, orientation, far, functions, model, data, qpos, qvel, qpos0, index, mocap_pos,
-                     mocap_quat, mocap, links, obstacles, fromto, geom_xpos, rbound, out):  # pragma: no cover
+def _tip_motion(q, dq, functions, model, data, qpos, qvel, qpos0, index, mocap_pos, mocap_quat, mocap, xpos,
+                site_xpos, ee_site, ee_body, axes, jac, tip, tip_jac, tip_jdot_dq):  # pragma: no cover - compiled
+    """The arm at ``(q, dq)`` (its other joints at ``qpos0``, at rest): the tip, its Jacobian and ``Jdot dq`` along
+    ``axes``, into ``tip``, ``tip_jac`` and ``tip_jdot_dq``."""
+    for i in range(qpos.size):
+        qpos[i] = qpos0[i]
+    for i in range(qvel.size):
+        qvel[i] = 0.0
+    for i in range(q.size):
+        qpos[index[0, i]] = q[i]
+        qvel[index[1, i]] = dq[i]
+    mjc.call(functions[mjc.KINEMATICS], model, data)
+    mjc.call(functions[mjc.COM_POS], model, data)
+    mjc.call(functions[mjc.COM_VEL], model, data)
+    point = np.empty(3)
+    for a in range(3):
+        point[a] = site_xpos[ee_site, a] if ee_site >= 0 else xpos[ee_body, a]
+    jacp, jacr = jac[0], jac[1]
+    mjc.jacobian(functions[mjc.JAC], model, data, jacp.ctypes.data, jacr.ctypes.data, point.ctypes.data,
+                 np.int32(ee_body))
+    for row in range(axes.size):
+        tip[row] = point[axes[row]]
+        for i in range(q.size):
+            tip_jac[row, i] = jacp[axes[row], index[1, i]]
+    mjc.jacobian(functions[mjc.JAC_DOT], model, data, jacp.ctypes.data, jacr.ctypes.data, point.ctypes.data,
+                 np.int32(ee_body))
+    for row in range(axes.size):
+        total = 0.0
+        for i in range(q.size):
+            total += jacp[axes[row], index[1, i]] * dq[i]
+        tip_jdot_dq[row] = total
+
+
+@njit(cache=True)
+def _least_distances(poses, centres, orientation, far, floor, rising, functions, model, data, qpos, qvel, qpos0,
+                     index, mocap_pos, mocap_quat, mocap, links, obstacles, fromto, geom_xpos, rbound,
+                     out):  # pragma: no cover - compiled
     """``out[c]``: the least ``mj_geomDistance`` (at most ``far``) of every pair ``(links[0, l], obstacles[o])``
-    over the arm at rest at ``poses[c, t]`` (C, T, n) with the obstacles at ``centres[t]`` (T, K, 3).
+    over the arm at rest at ``poses[c, t]`` (C, T, n) with the obstacles at ``centres[t]`` (T, K, 3); a motion is
+    left at its first time nearer than ``floor`` (its ``out`` then below the floor), and with ``rising`` the floor
+    rises to each motion's least distance above it.
 
     Pairs too far apart to lower the least so far are skipped (:func:`_nearest_pair`): the same result."""
     C, T = poses.shape[:2]
@@ -161,7 +209,11 @@ def _least_distances(poses, centres, orientation, far, functions, model, data, q
                                 mocap_quat, mocap)
             mjc.call(functions[mjc.KINEMATICS], model, data)
             best = _nearest_pair(functions, model, data, links, obstacles, fromto, geom_xpos, rbound, best)
+            if best < floor:
+                break
         out[c] = best
+        if rising and best > floor:
+            floor = best
 
 
 @njit(cache=True)

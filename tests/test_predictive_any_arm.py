@@ -57,6 +57,23 @@ def test_the_plan_s_distances_and_gradients_are_mujoco_s():
                 for o in range(len(SHAPES))]
         assert least[c] == pytest.approx(min(min(each), 0.4), abs=1e-12)
     assert least.min() < 0.4  # some motion comes near: the check means something
+    # With a floor, the values at or above it are exact and the rest below it; with a rising floor the argmax and
+    # its value are exact (the refuge search's uses). The obstacles come in from 1 m away over 30 times, so a motion
+    # left early has not yet come as near as it will.
+    T = 30
+    come = np.linspace(1.0, 0.0, T)[:, None, None]
+    coming = centres[-1][None] + come * np.array([0.0, 0.0, 1.0])
+    many = arm.home[None, None] + rng.normal(0.0, 0.3, (40, 1, robot.n)) * np.ones((1, T, 1))
+    exact = linearizer.least_distances(many, coming, far=2.0)
+    floor = float(np.median(exact))
+    cut = linearizer.least_distances(many, coming, far=2.0, floor=floor)
+    above = exact >= floor
+    assert 0 < above.sum() < 40
+    np.testing.assert_array_equal(cut[above], exact[above])
+    assert np.all(cut[~above] < floor)
+    rising = linearizer.least_distances(many, coming, far=2.0, rising=True)
+    assert np.argmax(rising) == np.argmax(exact) and rising.max() == exact.max()
+    assert np.all(rising >= exact) and np.any(rising > exact)  # some motions were left early
 
     h = 1e-6
     for row in range(lin.knot.size):
@@ -75,6 +92,27 @@ def test_the_plan_s_distances_and_gradients_are_mujoco_s():
         plus = robot.state(qbar[k] + h * e, np.zeros(robot.n)).tip()
         minus = robot.state(qbar[k] - h * e, np.zeros(robot.n)).tip()
         np.testing.assert_allclose(lin.tip_jacobian[k][:, 2], (plus - minus) / (2 * h), atol=1e-6)
+
+
+
+def test_the_plan_s_tip_motion_is_mujoco_s_and_its_derivatives():
+    """The blend's tip, Jacobian and ``Jdot dq`` from one compiled call: the robot's own (mj_jac and mj_jacDot
+    through Python), and ``Jdot dq`` the rate of ``J dq`` along the motion (central differences)."""
+    arm = prepare_arm(DEFAULT_ARM[0], DEFAULT_ARM[1], [("sphere", (0.05, 0.0, 0.0), (1.0, 1.0, 1.0), (1.0, 0.0, 0.0, 0.0))])
+    robot = MujocoRobot(arm.model, DEFAULT_ARM[1])
+    linearizer = MujocoLinearizer(robot, MujocoGeomDistance(robot, ["obstacle0"]))
+    rng = np.random.default_rng(5)
+    h = 1e-6
+    for _ in range(4):
+        q, dq = arm.home + rng.normal(0.0, 0.4, robot.n), rng.normal(0.0, 1.0, robot.n)
+        tip, jac, jdot_dq = (a.copy() for a in linearizer.tip_motion(q, dq))
+        state = robot.state(q, dq)
+        np.testing.assert_allclose(tip, state.tip(), atol=1e-12)
+        np.testing.assert_allclose(jac, state.tip_jacobian(), atol=1e-12)
+        np.testing.assert_allclose(jdot_dq, state.tip_jdot_dq(), atol=1e-12)
+        ahead, behind = (linearizer.tip_motion(q + sign * h * dq, dq)[1] @ dq for sign in (1.0, -1.0))
+        np.testing.assert_allclose(jdot_dq, (ahead - behind) / (2 * h), atol=1e-5)
+        assert np.linalg.norm(jdot_dq) > 1e-3  # a motion whose Jacobian changes: the check means something
 
 
 @pytest.mark.slow
