@@ -32,12 +32,6 @@ class ObstacleState:
     vel: np.ndarray
     acc: np.ndarray
 
-    @staticmethod
-    def none() -> ObstacleState:
-        """No obstacles."""
-        empty = np.zeros((0, 2))
-        return ObstacleState(empty, empty, empty)
-
 
 @dataclass
 class QP:

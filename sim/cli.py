@@ -579,63 +579,6 @@ def _base_distance(base: str) -> float:
     return base_scenario(base).params().safety_distance
 
 
-def cmd_stress_arm(args, base: str = "") -> int:
-    """``armsim stress --model ARM.xml --ee NAME``: random 3D episodes on any arm (the generic path); ``base``: a
-    scenario file's resolved text (``--scenario``)."""
-    from armsim.sim.stress.any_arm import ARM_MOTIONS, ARM_OBSTACLES, ARM_SPEED, arm_sweep
-
-    if not args.model:
-        raise ArmSimError("--ee needs --model ARM.xml (the arm's MJCF)")
-    _check_solver_options(args)
-    if args.videos:
-        from armsim.sim.render.gl import check_gl_environment
-
-        check_gl_environment()
-    if args.resume and args.force:
-        raise ArmSimError("--resume and --force exclude each other")
-    from armsim.sim.stress import StressInterruptedError
-    from armsim.sim.stress.executors import BACKENDS
-
-    if args.backend not in BACKENDS:
-        raise ArmSimError(f"--backend {args.backend!r}; allowed: {', '.join(BACKENDS)}")
-    if args.address and args.backend != "ray":
-        raise ArmSimError("--address is for --backend ray")
-
-    try:
-        summary = arm_sweep(args.out, args.model, args.ee, args.episodes, seed=args.seed, workers=args.workers,
-                            solver=args.solver, qp_solver=args.qp_solver, duration=args.duration, force=args.force,
-                            progress=not args.quiet, scenario=base, baseline=args.baseline, videos=args.videos,
-                            resume=args.resume, backend=args.backend, address=args.address,
-                            controller=args.controller or DEFAULT_ARM_CONTROLLER, certify=args.certify,
-                            motions=tuple(args.motions or ARM_MOTIONS),
-                            obstacles=tuple(args.obstacles or ARM_OBSTACLES), speed=tuple(args.speed or ARM_SPEED),
-                            mode=args.mode)
-    except StressInterruptedError as exc:
-        from armsim.sim.interrupts import exit_status
-
-        print(f"armsim: {exc}", file=sys.stderr)
-        return exit_status()
-    print(f"stress on {args.model} ({args.solver}, {summary['controller']}, {summary['episodes']} episodes"
-          f" of {summary['duration']:g} s): "
-          f"{summary['collisions']} collisions, min clearance {summary['min_clearance']:.4f} m (d = "
-          f"{summary['safety_distance']:g}, surface to surface), {summary['episodes_past_a_joint_limit']} episodes "
-          f"past a joint limit ({summary['episodes_past_a_joint_limit_before_contact']} before a first contact), "
-          f"{summary['sweep_seconds']:.0f} s -> {args.out}")
-    if args.baseline:
-        s = summary["without_avoidance"]
-        print(f"  without avoidance: {s['collisions']} collisions, min clearance {s['min_clearance']:.4f} m")
-    certification = summary.get("certification")
-    if certification:
-        c, rate = certification, certification["collision_rate_in_avoidable_episodes"]
-        print(f"  certified: collisions in avoidable episodes {c['collisions_in_avoidable_episodes']} of "
-              f"{c['avoidable_episodes']}" + (f" ({100 * rate:.1f}%)" if rate is not None else "") +
-              "; collision episodes " + ", ".join(f"{k} {v}" for k, v in c["collision_episodes"].items()))
-    for video in summary.get("videos", []):
-        print(f"  video of episode {video['episode']} (min clearance {video['min_clearance']:.4f} m) -> "
-              f"{Path(args.out) / video['video']}")
-    return 0
-
-
 def _stress_base(args) -> str:
     """``stress --scenario``: the file's resolved content as the sweep's base (the command line's options over the
     file's), its arm, solver, controller, mode and duration into ``args``; ``""`` without one."""
@@ -657,15 +600,28 @@ def _stress_base(args) -> str:
     return dump_toml(base.content)
 
 
-def cmd_stress(args) -> int:
-    base = _stress_base(args)
-    if args.ee:
-        return cmd_stress_arm(args, base)
-    from armsim.sim.stress import StressConfig, StressInterruptedError, SweepOptions, stress
+def _arm_sweep(args, base: str):
+    """``stress --model ARM.xml --ee NAME``: random 3D episodes on any arm; ``base``: a scenario file's resolved
+    text (``--scenario``)."""
+    from armsim.sim.stress.any_arm import ARM_MOTIONS, ARM_OBSTACLES, ARM_SPEED, ArmSweep
 
-    if args.resume and args.force:
-        raise ArmSimError("--resume and --force exclude each other")
-    _check_solver_options(args)
+    if not args.model:
+        raise ArmSimError("--ee needs --model ARM.xml (the arm's MJCF)")
+    return ArmSweep.of(args.model, args.ee, args.episodes, seed=args.seed, workers=args.workers, solver=args.solver,
+                       qp_solver=args.qp_solver, duration=args.duration, scenario=base, baseline=args.baseline,
+                       videos=args.videos, backend=args.backend, address=args.address,
+                       controller=args.controller or DEFAULT_ARM_CONTROLLER, certify=args.certify,
+                       motions=tuple(args.motions or ARM_MOTIONS), obstacles=tuple(args.obstacles or ARM_OBSTACLES),
+                       speed=tuple(args.speed or ARM_SPEED), mode=args.mode)
+
+
+def _paper_sweep(args, base: str):
+    """``stress`` on the paper's arm: random 2D episodes (:class:`~sim.stress.sweep.SweepOptions`)."""
+    from armsim.controller import Params, PlanarChain
+    from armsim.controller.params import PAPER_LINK_LENGTHS
+    from armsim.sim.run import check_run_memory
+    from armsim.sim.stress import StressConfig, SweepOptions
+
     if args.baseline and args.solver in TRACKING_ONLY_SOLVERS:
         raise ArmSimError(f"--baseline with --solver {args.solver}: its runs have no obstacle rows already")
     config = StressConfig(duration=args.duration, **({"obstacles": tuple(args.obstacles)} if args.obstacles else {}),
@@ -677,26 +633,59 @@ def cmd_stress(args) -> int:
                            controller=args.controller, backend=args.backend,
                            address=args.address, baseline=args.baseline, videos=args.videos, certify=args.certify,
                            config=config)
-    from armsim.controller import Params, PlanarChain
-    from armsim.controller.params import PAPER_LINK_LENGTHS
-    from armsim.sim.run import check_run_memory
-
     n = PlanarChain(PAPER_LINK_LENGTHS).n  # the stress episodes' arm; each worker runs one episode at a time
     check_run_memory(config.duration, Params().dt, n, n, config.obstacles[1],
                      runs_at_once=args.workers or os.cpu_count() or 1)
-    if options.videos:
+    return options
+
+
+def cmd_stress(args) -> int:
+    """``armsim stress``: a sweep on the paper's arm, or with ``--model/--ee`` on any arm; one run
+    (:func:`~sim.stress.sweep.run_sweep`) for both."""
+    from armsim.sim.stress import StressInterruptedError
+    from armsim.sim.stress.sweep import run_sweep
+
+    base = _stress_base(args)
+    if args.resume and args.force:
+        raise ArmSimError("--resume and --force exclude each other")
+    _check_solver_options(args)
+    sweep = _arm_sweep(args, base) if args.ee else _paper_sweep(args, base)
+    if sweep.videos:
         from armsim.sim.render.gl import check_gl_environment
 
         check_gl_environment()
     try:
-        summary = stress(args.out, options, resume=args.resume, force=args.force, progress=not args.quiet)
+        summary = run_sweep(args.out, sweep, resume=args.resume, force=args.force, progress=not args.quiet)
     except StressInterruptedError as exc:
         from armsim.sim.interrupts import exit_status
 
         print(f"armsim: {exc}", file=sys.stderr)
         return exit_status()
-    print(describe_sweep(summary, args.out))
+    print(describe_arm_sweep(summary, args.out) if args.ee else describe_sweep(summary, args.out))
     return 0
+
+
+def describe_arm_sweep(summary: dict, out) -> str:
+    """An arm sweep's summary in a few lines."""
+    lines = [f"stress on {summary['model']} ({summary['solver']}, {summary['controller']}, {summary['episodes']} "
+             f"episodes of {summary['duration']:g} s): {summary['collisions']} collisions, min clearance "
+             f"{summary['min_clearance']:.4f} m (d = {summary['safety_distance']:g}, surface to surface), "
+             f"{summary['episodes_past_a_joint_limit']} episodes past a joint limit "
+             f"({summary['episodes_past_a_joint_limit_before_contact']} before a first contact), "
+             f"{summary['sweep_seconds']:.0f} s -> {out}"]
+    if "without_avoidance" in summary:
+        s = summary["without_avoidance"]
+        lines.append(f"  without avoidance: {s['collisions']} collisions, min clearance {s['min_clearance']:.4f} m")
+    certification = summary.get("certification")
+    if certification:
+        c, rate = certification, certification["collision_rate_in_avoidable_episodes"]
+        lines.append(f"  certified: collisions in avoidable episodes {c['collisions_in_avoidable_episodes']} of "
+                     f"{c['avoidable_episodes']}" + (f" ({100 * rate:.1f}%)" if rate is not None else "") +
+                     "; collision episodes " + ", ".join(f"{k} {v}" for k, v in c["collision_episodes"].items()))
+    for video in summary.get("videos", []):
+        lines.append(f"  video of episode {video['episode']} (min clearance {video['min_clearance']:.4f} m) -> "
+                     f"{Path(out) / video['video']}")
+    return "\n".join(lines)
 
 
 def describe_sweep(summary: dict, out) -> str:

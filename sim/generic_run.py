@@ -74,7 +74,8 @@ def run_kinematic(controller: GenericController, path, obstacles, duration: floa
 class PhysicsLog(GenericLog):
     """A :class:`GenericLog` of a physics run, plus per step: contacts (N,) between the arm's links and the
     obstacles; nearest_link (N,) the link of the controller's nearest pair, and mj_distance (N,) MuJoCo's distance
-    of that pair (``mj_geomDistance``, surface to surface) [m]; servo_error (N,) the largest ``|q - q_ref|``
+    of that pair (``mj_geomDistance``, surface to surface) [m] (without obstacle rows, MuJoCo's least distance and
+    its link over every pair); servo_error (N,) the largest ``|q - q_ref|``
     [rad]; reference_clamped (N,) whether the reference window acted (:mod:`sim.servo`, anti-windup); q_ref (N,
     n) the servo reference at the step's start [rad]."""
 
@@ -466,3 +467,10 @@ def _record(functions, model, data, k, q, dq, q_ref, ee, status, avoid, out, pai
         mj_distance[k] = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data,
                                            np.int32(pairs[best, PAIR_LINK_GEOM]),
                                            np.int32(pairs[best, PAIR_OBSTACLE_GEOM]), 10.0, fromto.ctypes.data)
+    else:  # the controller measured nothing (no obstacle rows): MuJoCo's least distance over every pair, so that a
+        # run without avoidance has its clearance as one with it has
+        for p in range(pairs.shape[0]):
+            distance = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, np.int32(pairs[p, PAIR_LINK_GEOM]),
+                                         np.int32(pairs[p, PAIR_OBSTACLE_GEOM]), 10.0, fromto.ctypes.data)
+            if distance < mj_distance[k]:
+                mj_distance[k], nearest_link[k] = distance, pairs[p, PAIR_LINK]

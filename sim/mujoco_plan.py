@@ -91,8 +91,8 @@ class MujocoLinearizer(Linearizer):
         out = np.empty(poses.shape[0])
         centres = np.ascontiguousarray(centres, dtype=float).reshape(poses.shape[1], self._K, 3)
         _least_distances(poses, centres, np.ascontiguousarray(self.query.orientation, dtype=float), float(far),
-                         float(floor), bool(rising), *self._scene, self._links, self._obstacles, self._fromto, self.robot.data.geom_xpos,
-                         self.robot.model.geom_rbound, out)
+                         float(floor), bool(rising), *self._scene, self._links, self._obstacles, self._fromto,
+                         self.robot.data.geom_xpos, self.robot.model.geom_rbound, out)
         return out
 
 

@@ -70,8 +70,7 @@ def file_obstacle_specs(content: dict) -> list:
              (1.0, 0.0, 0.0, 0.0), o["solid"]) for k, o in enumerate(content["obstacles"])]
 
 
-#: The sphere of the first two scenarios, as :func:`~sim.arm_model.prepare_arm` takes it.
-SPHERE_OBSTACLE = obstacle_specs("tip-circle-static")[0]
+
 
 
 @dataclass
@@ -410,7 +409,8 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
         "controller": options.controller, "objective": options.objective, "d1": params.d1,
         "avoidance": avoidance, "duration": length, "safety_distance": params.safety_distance,
         "params": dataclasses.asdict(params), "distance": "surface to surface (mj_geomDistance)",
-        "min_distance": float(np.min(log.min_distance)) if avoidance and names else None,
+        # the controller's nearest pair; without avoidance MuJoCo's least distance over every pair
+        "min_distance": float(np.min(log.min_distance if avoidance else log.mj_distance)) if names else None,
         "contact_steps": int(np.count_nonzero(log.contacts)),
         "max_tracking_error_after_1s": float(error[after].max()) if after.any() else None,
         "joint_limit_violations": int(np.count_nonzero(outside.any(axis=1))),
@@ -509,25 +509,6 @@ def video_traces(log) -> dict:
             if key in log}
 
 
-def clearance(run: ArmRun, every: int = 10) -> tuple[np.ndarray, np.ndarray]:
-    """``(t, clearance)``: MuJoCo's smallest link-obstacle distance at every ``every``-th logged step of ``run``
-    (for a run without avoidance, whose controller computes none) [s], [m]."""
-    model, robot = run.arm.model, run.robot
-    data = mujoco.MjData(model)
-    geoms = [model.geom(n).id for n in run.names]
-    mocap = [int(model.body_mocapid[model.geom_bodyid[g]]) for g in geoms]
-    rows = np.arange(0, run.arrays["t"].size, every)
-    fromto, out = np.zeros(6), np.zeros(rows.size)
-    for i, row in enumerate(rows):
-        data.qpos[robot.qpos] = run.arrays["q"][row]
-        data.mocap_pos[mocap] = run.arrays["obstacle_pos"][row]
-        data.mocap_quat[mocap] = run.arrays["obstacle_quat"][row]
-        mujoco.mj_kinematics(model, data)
-        out[i] = min(mujoco.mj_geomDistance(model, data, int(a), b, 10.0, fromto)
-                     for a in robot.link_geoms for b in geoms)
-    return run.arrays["t"][rows], out
-
-
 def compare_portable(name: str, model_path, ee: str, video, fps: float = 30.0, size=(640, 480),
                      **options) -> tuple[dict, dict, Path]:
     """``armsim compare NAME [--model ARM.xml --ee EE] --video FILE.mp4``: the run with avoidance, and without it
@@ -542,8 +523,7 @@ def compare_runs(real: ArmRun, shadow: ArmRun, video, fps: float = 30.0, size=(6
     """The video and figure of :func:`compare_portable` for two runs of one scenario, with and without avoidance."""
     from armsim.sim.figures import arm_run_figure
 
-    t, gap = clearance(shadow)
-    shadow.summary["min_distance"] = float(gap.min())
+    t, gap = shadow.arrays["t"], shadow.arrays["mj_distance"]  # MuJoCo's least distance: it has no rows
     figure = Path(video).with_suffix(".png")
     arm_run_figure(real.arrays, real.summary, figure, baseline={**shadow.arrays, "clearance": gap,
                                                                   "clearance_t": t})

@@ -354,10 +354,3 @@ def _initial_intrusion(scenario: Scenario, chain: PlanarChain, params: Params) -
             f"obstacle {k} ({scenario.obstacles[k].name}) starts {near.distance[link, k]:.4f} m from link {link}, "
             f"inside the safety distance {params.safety_distance} m; the barrier will push it out")
     return messages
-
-
-def period_times(period: float | None, duration: float) -> list[float]:
-    """Times ``k T`` (k >= 1) of the full periods within ``duration``."""
-    if not period or not math.isfinite(period):
-        return []
-    return [k * period for k in range(1, int(duration / period + 1e-9) + 1)]

@@ -7,9 +7,10 @@ from __future__ import annotations
 
 import warnings
 
+import mujoco
 import pytest
 
-from armsim.sim.portable import CLEARANCE, DEFAULT_ARM, clearance, simulate
+from armsim.sim.portable import CLEARANCE, DEFAULT_ARM, simulate
 
 MOVING = ["crossing-sphere", "sweeping-bar", "spinning-capsule"]
 
@@ -40,8 +41,20 @@ def test_a_seven_joint_scenario_keeps_its_clearance_in_physics(name, solver):
 def test_without_avoidance_the_scenario_comes_inside_d(name):
     """Tracking alone (kinematic, no rows) takes the arm at least 1 cm inside d: each scenario tests the rows."""
     run = _run(name, solver="qp", mode="kinematic", avoidance=False)
-    _, gaps = clearance(run)
-    assert gaps.min() < CLEARANCE - 0.01, gaps.min()
+    assert run.summary["min_distance"] < CLEARANCE - 0.01, run.summary["min_distance"]
+    # The log's clearance without rows is MuJoCo's least pair distance, measured again here step by step.
+    model, robot = run.arm.model, run.robot
+    data = mujoco.MjData(model)
+    geoms = [model.geom(n).id for n in run.names]
+    mocap = [int(model.body_mocapid[model.geom_bodyid[g]]) for g in geoms]
+    for row in range(0, run.arrays["t"].size, 97):
+        data.qpos[robot.qpos] = run.arrays["q"][row]
+        data.mocap_pos[mocap] = run.arrays["obstacle_pos"][row]
+        data.mocap_quat[mocap] = run.arrays["obstacle_quat"][row]
+        mujoco.mj_kinematics(model, data)
+        least = min(mujoco.mj_geomDistance(model, data, int(a), b, 10.0, None) for a in robot.link_geoms for b in geoms)
+        assert run.arrays["mj_distance"][row] == pytest.approx(least, abs=1e-9), row
+    assert run.summary["min_distance"] == pytest.approx(run.arrays["mj_distance"].min())
 
 
 @pytest.mark.slow

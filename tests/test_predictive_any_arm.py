@@ -98,7 +98,8 @@ def test_the_plan_s_distances_and_gradients_are_mujoco_s():
 def test_the_plan_s_tip_motion_is_mujoco_s_and_its_derivatives():
     """The blend's tip, Jacobian and ``Jdot dq`` from one compiled call: the robot's own (mj_jac and mj_jacDot
     through Python), and ``Jdot dq`` the rate of ``J dq`` along the motion (central differences)."""
-    arm = prepare_arm(DEFAULT_ARM[0], DEFAULT_ARM[1], [("sphere", (0.05, 0.0, 0.0), (1.0, 1.0, 1.0), (1.0, 0.0, 0.0, 0.0))])
+    sphere = ("sphere", (0.05, 0.0, 0.0), (1.0, 1.0, 1.0), (1.0, 0.0, 0.0, 0.0))
+    arm = prepare_arm(DEFAULT_ARM[0], DEFAULT_ARM[1], [sphere])
     robot = MujocoRobot(arm.model, DEFAULT_ARM[1])
     linearizer = MujocoLinearizer(robot, MujocoGeomDistance(robot, ["obstacle0"]))
     rng = np.random.default_rng(5)

@@ -33,7 +33,8 @@ from armsim.sim.portable import facing_base, tip_circle, video_traces
 from armsim.sim.scenarios import CirclePath, waypoints_at_speed
 from armsim.sim.stress.episodes import range_problems
 from armsim.sim.stress.errors import StressError
-from armsim.sim.stress.store import csv_bool, csv_text
+from armsim.sim.stress.store import csv_bool, write_sorted
+from armsim.sim.stress.sweep import Sweep, run_sweep
 
 KINDS = ("sphere", "capsule", "cylinder", "box", "ellipsoid")
 CLEARANCE = 0.05
@@ -78,6 +79,10 @@ class ArmEpisodeTask:
     speed: tuple[float, float] = ARM_SPEED
     #: ``--mode``: MuJoCo physics, or the ideal double integrator on the same scene (contacts still counted).
     mode: str = "physics"
+
+    @property
+    def key(self) -> tuple[int, bool]:
+        return self.index, self.avoidance
 
 
 def _size(kind: str, rng) -> tuple[float, float, float]:
@@ -337,89 +342,157 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
               resume: bool = False, backend: str = "local", address: str | None = None,
               controller: str = DEFAULT_ARM_CONTROLLER, certify: bool = False, motions=("line",),
               obstacles=ARM_OBSTACLES, speed=ARM_SPEED, mode: str = "physics") -> dict:
-    """Run ``episodes`` random episodes on the arm of ``model`` ending at ``ee``, in parallel, into ``out``; with
-    ``baseline`` each also without the obstacle rows; then the ``videos`` lowest-clearance episodes with avoidance
-    again, into ``videos/episode_<i>/video.mp4``. Every finished episode is on disk as it finishes; interrupted,
-    the sweep keeps them and ``resume`` runs the rest (with the same options, ``stress.json``). ``backend``:
-    ``local`` (a process pool) or ``ray`` (a Ray cluster at ``address``, or a local Ray), as for the paper's arm.
-    ``controller``: as ``--controller`` (:data:`~controller.params.CONTROLLERS`). ``certify``: give every episode
-    with avoidance its class (:func:`certify_arm_rows`). ``motions``: the obstacles' motion kinds
-    (:data:`ARM_MOTIONS`; the command line draws all three, and lines alone give the earlier versions' episodes).
-    ``obstacles``, ``speed``: the (min, max) obstacle count and speed [m/s] episodes draw from. ``mode``:
-    ``physics`` or ``kinematic`` (the ideal double integrator on the same scene; a certificate's witness is
-    replayed in physics all the same).
+    """Run ``episodes`` random episodes on the arm of ``model`` ending at ``ee``, in parallel, into ``out``
+    (:func:`~sim.stress.sweep.run_sweep`, as for the paper's arm); with ``baseline`` each also without the obstacle
+    rows; then the ``videos`` lowest-clearance episodes with avoidance again, into ``videos/episode_<i>/video.mp4``.
+    Every finished episode is on disk as it finishes; interrupted, the sweep keeps them and ``resume`` runs the rest
+    (with the same options, ``stress.json``). ``backend``: ``local`` (a process pool) or ``ray`` (a Ray cluster at
+    ``address``, or a local Ray). ``controller``: as ``--controller`` (:data:`~controller.params.CONTROLLERS`).
+    ``certify``: give every episode with avoidance its class (:func:`certify_arm_rows`). ``motions``: the
+    obstacles' motion kinds (:data:`ARM_MOTIONS`; the command line draws all three, and lines alone give the
+    earlier versions' episodes). ``obstacles``, ``speed``: the (min, max) obstacle count and speed [m/s] episodes
+    draw from. ``mode``: ``physics`` or ``kinematic`` (the ideal double integrator on the same scene; a
+    certificate's witness is replayed in physics all the same).
 
     Raises:
         StressInterruptedError: on Ctrl-C or SIGTERM, with the finished episodes kept.
     """
-    import os
+    sweep = ArmSweep.of(model, ee, episodes, seed, workers, solver, qp_solver, duration, scenario, baseline, videos,
+                        backend, address, controller, certify, motions, obstacles, speed, mode)
+    return run_sweep(out, sweep, resume=resume, force=force, progress=progress)
 
-    from armsim.sim.arm_model import prepare_arm
-    from armsim.sim.output import prepare_out_dir
-    from armsim.sim.stress.executors import _check_ray_address, _import_ray
 
-    model = str(Path(model).resolve())
-    prepare_arm(model, ee)  # a bad model or end effector is refused before anything is written
-    if backend == "ray":  # refused before any file is written
-        _import_ray()
-        if address:
-            _check_ray_address(address)
-    safety_distance = CLEARANCE
-    if scenario:
-        from armsim.sim.stress.episodes import base_scenario
+@dataclass
+class ArmSweep(Sweep):
+    """A sweep on any MJCF arm (:func:`arm_sweep`'s options)."""
 
-        base = base_scenario(scenario)
-        safety_distance = base.params().safety_distance
-    motions, count, speed = tuple(motions), tuple(int(v) for v in obstacles), tuple(float(v) for v in speed)
-    manifest = _arm_manifest(model, ee, seed, solver, qp_solver, float(duration), baseline, scenario, controller,
-                             motions, count, speed, mode)
-    folder = Path(out)
-    if resume:
-        done = _resumed_rows(folder, manifest)
-    else:
-        prepare_out_dir(folder, force=force)
-        for name in ("episodes.csv", "summary.json"):
-            (folder / name).unlink(missing_ok=True)
-        (folder / "stress.json").write_text(json.dumps(manifest, indent=1) + "\n")
-        done = []
-    finished = {(r["episode"], r["avoidance"]) for r in done}
-    tasks = [ArmEpisodeTask(seed, i, model, ee, solver, qp_solver, float(duration), scenario, avoidance, controller,
-                            motions, count, speed, mode)
-             for i in range(episodes) for avoidance in ((True, False) if baseline else (True,))
-             if (i, avoidance) not in finished]
-    workers = max(1, min(workers or os.cpu_count() or 1, max(1, len(tasks))))
-    start = time.perf_counter()
-    csv_path = folder / "episodes.csv"
-    rows = _run_tasks(tasks, done, csv_path, workers, backend, address, progress)
-    certification = None
-    if certify:
+    model: str
+    ee: str
+    episodes: int
+    seed: int
+    workers: int | None
+    solver: str
+    qp_solver: str | None
+    duration: float
+    scenario: str
+    baseline: bool
+    videos: int
+    backend: str
+    address: str | None
+    controller: str
+    certify: bool
+    motions: tuple
+    count: tuple
+    speed: tuple
+    mode: str
+
+    label = "stress (any arm)"
+    columns = COLUMNS
+    run = staticmethod(run_arm_episode)
+
+    def __post_init__(self):
+        self.check()
+        self.manifest()  # the arm's own options checked too
+
+    @classmethod
+    def of(cls, model, ee: str, episodes: int, seed: int = 0, workers: int | None = None, solver: str = "rnn",
+           qp_solver: str | None = None, duration: float = 8.0, scenario: str = "", baseline: bool = False,
+           videos: int = 0, backend: str = "local", address: str | None = None,
+           controller: str = DEFAULT_ARM_CONTROLLER, certify: bool = False, motions=("line",),
+           obstacles=ARM_OBSTACLES, speed=ARM_SPEED, mode: str = "physics") -> ArmSweep:
+        """The sweep of :func:`arm_sweep`'s options, checked: a bad option, model or end effector is refused in
+        one line before anything is written."""
+        from armsim.sim.arm_model import prepare_arm
+
+        model = str(Path(model).resolve())
+        prepare_arm(model, ee)
+        return cls(model, ee, episodes, seed, workers, solver, qp_solver, float(duration), scenario, baseline,
+                   videos, backend, address, controller, certify, tuple(motions), tuple(int(v) for v in obstacles),
+                   tuple(float(v) for v in speed), mode)
+
+    def task(self, episode: int, avoidance: bool = True) -> ArmEpisodeTask:
+        return ArmEpisodeTask(self.seed, episode, self.model, self.ee, self.solver, self.qp_solver, self.duration,
+                              self.scenario, avoidance, self.controller, self.motions, self.count, self.speed,
+                              self.mode)
+
+    def tasks(self) -> list[ArmEpisodeTask]:
+        return [self.task(i, avoidance) for i in range(self.episodes)
+                for avoidance in ((True, False) if self.baseline else (True,))]
+
+    def manifest(self) -> dict:
+        """Options at the values of the versions before they were recorded are left out, so that older sweeps
+        still resume (but the obstacle ranges: :data:`_RANGE_KEYS_BEFORE`); the options are checked."""
+        if not self.motions or set(self.motions) - set(ARM_MOTIONS):
+            raise StressError(f"--motions {' '.join(self.motions)}: allowed: {', '.join(ARM_MOTIONS)}")
+        problems = range_problems(self.count, self.speed)
+        if problems:
+            raise StressError("; ".join(problems))
+        if self.mode not in ("physics", "kinematic"):
+            raise StressError(f"--mode {self.mode!r}; allowed: physics, kinematic")
+        manifest = {"model": self.model, "ee": self.ee, "seed": self.seed, "solver": self.solver,
+                    "qp_solver": self.qp_solver, "duration": self.duration, "baseline": self.baseline,
+                    "scenario": self.scenario}
+        if self.controller != "reactive":
+            manifest["controller"] = self.controller
+        if self.motions != ("line",):
+            manifest["motions"] = list(self.motions)
+        manifest["obstacles"], manifest["speed"] = list(self.count), list(self.speed)
+        if self.mode != "physics":
+            manifest["mode"] = self.mode
+        return manifest
+
+    def recorded(self, manifest: dict) -> dict:
+        return {**_RANGE_KEYS_BEFORE, **manifest}
+
+    def read_rows(self, path: Path) -> list[dict]:
+        """The rows with their types (:data:`_TYPES`); a file of an earlier version's columns is rewritten with
+        this version's before new rows are appended."""
+        if not path.exists():
+            return []
+        with path.open(newline="") as handle:
+            reader = csv.DictReader(handle)
+            if reader.fieldnames is not None and tuple(reader.fieldnames) not in (COLUMNS, *_OLD_COLUMNS):
+                raise StressError(f"{path} has other columns than this version writes; use a new --out")
+            rows = [{**dict.fromkeys(COLUMNS, ""), **{k: _TYPES.get(k, str)(v) for k, v in row.items()}}
+                    for row in reader]
+        if reader.fieldnames is not None and tuple(reader.fieldnames) != COLUMNS:
+            write_sorted(path, rows, COLUMNS)
+        return rows
+
+    def certify_rows(self, rows, out, workers, progress):
+        certify_arm_rows(rows, out, self.manifest(), workers, progress)
+        return rows
+
+    def report(self, rows, out, seconds, workers, ran, progress):
         from armsim.sim.stress.certify import certification_figure, certification_summary
 
-        certify_arm_rows(rows, folder, manifest, workers, progress)
-        _write_rows(csv_path, rows)
-        certification = certification_summary([{**r, "error": ""} for r in rows])
-    summary = {"model": model, "ee": ee, "episodes": episodes, "seed": seed, "solver": solver, "controller": controller,
-               "mode": mode,
-               "motions": list(motions), "obstacles": list(count), "speed": list(speed),
-               "duration": duration, "safety_distance": safety_distance,
-               **_counts([r for r in rows if r["avoidance"]])}
-    if baseline:
-        summary["without_avoidance"] = _counts([r for r in rows if not r["avoidance"]])
-    summary["sweep_seconds"] = time.perf_counter() - start
-    if certification:
-        summary["certification"] = certification
-        (folder / "figures").mkdir(exist_ok=True)
-        summary["certification_figure"] = str(Path(certification_figure(
-            certification, folder / "figures" / "certification.png")).relative_to(folder))
-    summary["episodes_run_now"] = len(tasks)
-    if videos:
-        summary["videos"] = _worst_videos(rows, videos, lambda episode: ArmEpisodeTask(
-            seed, episode, model, ee, solver, qp_solver, float(duration), scenario, controller=controller,
-            motions=motions, count=count, speed=speed, mode=mode), folder / "videos", safety_distance, progress)
-    if scenario:
-        summary["base_scenario"] = base.record()
-    (folder / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    return summary
+        safety_distance = CLEARANCE
+        if self.scenario:
+            from armsim.sim.stress.episodes import base_scenario
+
+            base = base_scenario(self.scenario)
+            safety_distance = base.params().safety_distance
+        summary = {"model": self.model, "ee": self.ee, "episodes": self.episodes, "seed": self.seed,
+                   "solver": self.solver, "controller": self.controller, "mode": self.mode,
+                   "motions": list(self.motions), "obstacles": list(self.count), "speed": list(self.speed),
+                   "duration": self.duration, "safety_distance": safety_distance,
+                   **_counts([r for r in rows if r["avoidance"]])}
+        if self.baseline:
+            summary["without_avoidance"] = _counts([r for r in rows if not r["avoidance"]])
+        summary["sweep_seconds"] = seconds
+        certification = certification_summary([{**r, "error": ""} for r in rows]) if self.certify else None
+        if certification:
+            summary["certification"] = certification
+            (out / "figures").mkdir(exist_ok=True)
+            summary["certification_figure"] = str(Path(certification_figure(
+                certification, out / "figures" / "certification.png")).relative_to(out))
+        summary["episodes_run_now"] = ran
+        if self.videos:
+            summary["videos"] = _worst_videos(rows, self.videos, self.task, out / "videos", safety_distance,
+                                              progress)
+        if self.scenario:
+            summary["base_scenario"] = base.record()
+        return summary
 
 
 def _worst_videos(rows: list[dict], videos: int, task_of, folder: Path, safety_distance: float,
@@ -431,64 +504,6 @@ def _worst_videos(rows: list[dict], videos: int, task_of, folder: Path, safety_d
     worst = sorted((r for r in rows if r["avoidance"]), key=lambda r: (r["min_clearance"], r["episode"]))
     return [_episode_video(task_of(row["episode"]), folder, safety_distance)
             for row in tqdm(worst[:videos], unit="video", desc="videos", disable=not progress)]
-
-
-def _arm_manifest(model: str, ee: str, seed: int, solver: str, qp_solver, duration: float, baseline: bool,
-                  scenario: str, controller: str, motions: tuple, count: tuple, speed: tuple, mode: str) -> dict:
-    """What makes an arm sweep's rows what they are (``stress.json``; a resumed sweep must match it), its options
-    checked. Options at the values of the versions before they were recorded are left out, so that older sweeps
-    still resume (but the obstacle ranges: :data:`_RANGE_KEYS_BEFORE`)."""
-    if not motions or set(motions) - set(ARM_MOTIONS):
-        raise StressError(f"--motions {' '.join(motions)}: allowed: {', '.join(ARM_MOTIONS)}")
-    problems = range_problems(count, speed)
-    if problems:
-        raise StressError("; ".join(problems))
-    if mode not in ("physics", "kinematic"):
-        raise StressError(f"--mode {mode!r}; allowed: physics, kinematic")
-    manifest = {"model": model, "ee": ee, "seed": seed, "solver": solver, "qp_solver": qp_solver,
-                "duration": duration, "baseline": baseline, "scenario": scenario}
-    if controller != "reactive":
-        manifest["controller"] = controller
-    if motions != ("line",):
-        manifest["motions"] = list(motions)
-    manifest["obstacles"], manifest["speed"] = list(count), list(speed)
-    if mode != "physics":
-        manifest["mode"] = mode
-    return manifest
-
-
-def _run_tasks(tasks: list, done: list[dict], csv_path: Path, workers: int, backend: str, address: str | None,
-               progress: bool) -> list[dict]:
-    """Run ``tasks`` on the ``backend``'s workers, each row appended to ``csv_path`` (and synced) as it comes; the
-    rows of ``done`` and the new ones, by episode then with avoidance first."""
-    import os
-
-    from tqdm import tqdm
-
-    from armsim.sim.stress.executors import _local_results, _ray_results, collect
-
-    rows = list(done)
-    new_file = not csv_path.exists() or csv_path.stat().st_size == 0
-    with open(csv_path, "a", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=COLUMNS, lineterminator="\n")
-        if new_file:
-            writer.writeheader()
-        bar = tqdm(total=len(tasks), unit="episode", desc="stress (any arm)", disable=not progress)
-        results = (_local_results(tasks, workers, run_arm_episode) if backend == "local"
-                   else _ray_results(tasks, workers, address, run_arm_episode))
-
-        def write(row):
-            writer.writerow(csv_text(row, COLUMNS))
-            handle.flush()
-            os.fsync(handle.fileno())
-
-        total = len(done) + len(tasks)
-        try:
-            collect(results, write, bar, rows, lambda kept: f"{kept} of {total} episodes kept in {csv_path}")
-        finally:
-            bar.close()
-    rows.sort(key=lambda r: (r["episode"], not r["avoidance"]))
-    return rows
 
 
 def _maybe(kind):
@@ -511,50 +526,6 @@ _RANGE_KEYS_BEFORE = {"obstacles": list(ARM_OBSTACLES), "speed": list(ARM_SPEED)
 def _ranges(record: dict) -> dict:
     """The :class:`ArmEpisodeTask` ranges of a sweep's ``stress.json`` or a certificate's record."""
     return {"count": tuple(record.get("obstacles", ARM_OBSTACLES)), "speed": tuple(record.get("speed", ARM_SPEED))}
-
-
-def _resumed_rows(folder: Path, manifest: dict) -> list[dict]:
-    """The finished rows of an arm sweep in ``folder`` run with ``manifest``'s options (a line cut short by a kill
-    is dropped)."""
-    from armsim.sim.stress.errors import StressError
-
-    path = folder / "stress.json"
-    if not path.is_file():
-        raise StressError(f"--resume: {str(folder)!r} holds no arm sweep (no stress.json)")
-    previous = {**_RANGE_KEYS_BEFORE, **json.loads(path.read_text())}
-    now = json.loads(json.dumps(manifest))
-    changed = [k for k in dict.fromkeys([*now, *previous]) if previous.get(k) != now.get(k)]
-    if changed:
-        raise StressError(f"--resume: the sweep in {str(folder)!r} was run with other {', '.join(changed)}; resume "
-                          "it with the same options or use a new --out")
-    from armsim.sim.stress.store import drop_partial_line
-
-    csv_path = folder / "episodes.csv"
-    if not csv_path.exists():
-        return []
-    drop_partial_line(csv_path)
-    with csv_path.open(newline="") as handle:
-        reader = csv.DictReader(handle)
-        if reader.fieldnames is not None and tuple(reader.fieldnames) not in (COLUMNS, *_OLD_COLUMNS):
-            raise StressError(f"{csv_path} has other columns than this version writes; use a new --out")
-        rows = [{**dict.fromkeys(COLUMNS, ""), **{k: _TYPES.get(k, str)(v) for k, v in row.items()}}
-                for row in reader]
-    if reader.fieldnames is not None and tuple(reader.fieldnames) != COLUMNS:
-        _write_rows(csv_path, rows)  # the new columns, before new rows are appended
-    return rows
-
-
-def _write_rows(path: Path, rows: list[dict]) -> None:
-    """``episodes.csv`` with every row, in one replace (a kill leaves the old file or the new one)."""
-    from armsim.sim.output import _write_atomically
-
-    def write(tmp):
-        with open(tmp, "w", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=COLUMNS, lineterminator="\n")
-            writer.writeheader()
-            writer.writerows(csv_text(row, COLUMNS) for row in rows)
-
-    _write_atomically(path, write)
 
 
 def _counts(rows: list[dict]) -> dict:

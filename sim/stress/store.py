@@ -43,10 +43,6 @@ def csv_flag(row: dict, key: str) -> bool:
     return value is True or (isinstance(value, str) and csv_bool(value))
 
 
-def _row_text(row: dict) -> dict:
-    return csv_text(row)
-
-
 def drop_partial_line(path: Path) -> None:
     """Cut a last line a kill left short from the CSV at ``path``, so that rows appended next start on a new line."""
     if path.exists():
@@ -76,13 +72,13 @@ def row_key(row: dict) -> tuple[int, bool]:
 
 
 class RowWriter:
-    """Appends rows to ``episodes.csv`` as episodes finish, each flushed and synced to disk."""
+    """Appends rows of ``columns`` to ``episodes.csv`` as episodes finish, each flushed and synced to disk."""
 
-    def __init__(self, path: Path):
-        self.path = path
+    def __init__(self, path: Path, columns=COLUMNS):
+        self.path, self.columns = path, columns
         new = not path.exists() or path.stat().st_size == 0
         self.handle = path.open("a", newline="")
-        self.writer = csv.DictWriter(self.handle, fieldnames=COLUMNS, lineterminator="\n")
+        self.writer = csv.DictWriter(self.handle, fieldnames=columns, lineterminator="\n")
         if new:
             self.writer.writeheader()
             self._sync()
@@ -92,19 +88,20 @@ class RowWriter:
         os.fsync(self.handle.fileno())
 
     def write(self, row: dict) -> None:
-        self.writer.writerow(_row_text(row))
+        self.writer.writerow(csv_text(row, self.columns))
         self._sync()
 
     def close(self) -> None:
         self.handle.close()
 
 
-def write_sorted(path: Path, rows: list[dict]) -> None:
-    """Rewrite ``episodes.csv`` in episode order (atomically)."""
+def write_sorted(path: Path, rows: list[dict], columns=COLUMNS) -> None:
+    """Rewrite ``episodes.csv`` in episode order, with avoidance first (atomically: a kill leaves the old file or
+    the new one)."""
     tmp = path.with_name(path.name + ".tmp")
     with tmp.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=COLUMNS, lineterminator="\n")
+        writer = csv.DictWriter(handle, fieldnames=columns, lineterminator="\n")
         writer.writeheader()
         for row in sorted(rows, key=lambda r: (row_key(r)[0], not row_key(r)[1])):
-            writer.writerow(_row_text(row))
+            writer.writerow(csv_text(row, columns))
     tmp.replace(path)

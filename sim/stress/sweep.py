@@ -1,4 +1,6 @@
-"""A sweep: its options, its folder (new, resumed or forced), and the run of its episodes."""
+"""A sweep: its folder (new, resumed or forced), the run of its episodes, its certification and report; one
+:func:`run_sweep` for every arm family, each a :class:`Sweep` (the paper's arm: :class:`SweepOptions`; any MJCF
+arm: :class:`~sim.stress.any_arm.ArmSweep`)."""
 
 from __future__ import annotations
 
@@ -23,13 +25,63 @@ from armsim.sim.stress.executors import (
     collect,
 )
 from armsim.sim.stress.report import summarize_sweep, sweep_figures, worst_videos
-from armsim.sim.stress.runner import EpisodeTask
-from armsim.sim.stress.store import RowWriter, drop_partial_line, read_rows, row_key, write_sorted
+from armsim.sim.stress.runner import EpisodeTask, run_episode
+from armsim.sim.stress.store import COLUMNS, RowWriter, drop_partial_line, read_rows, row_key, write_sorted
+
+
+class Sweep:
+    """What :func:`run_sweep` needs of one family of episodes: its options (``episodes``, ``seed``, ``workers``,
+    ``backend``, ``address``, ``videos``, ``controller``, ``certify``), the ``columns`` of its ``episodes.csv``,
+    the picklable ``run(task) -> row`` its workers call, and the methods below."""
+
+    label = "stress"
+    columns = COLUMNS
+    run = staticmethod(run_episode)
+
+    def check(self) -> None:
+        """The options every sweep has, checked (a bad one is refused in one line)."""
+        if int(self.episodes) != self.episodes or self.episodes < 1:
+            raise StressError(f"--episodes {self.episodes} must be a whole number >= 1")
+        if self.backend not in BACKENDS:
+            raise StressError(f"--backend {self.backend!r}; allowed: {', '.join(BACKENDS)}")
+        if self.workers is not None and self.workers < 1:
+            raise StressError(f"--workers {self.workers} must be >= 1")
+        if self.videos < 0:
+            raise StressError(f"--videos {self.videos} must be >= 0")
+        if self.address and self.backend != "ray":
+            raise StressError("--address is for --backend ray")
+        if self.controller not in CONTROLLERS:
+            raise StressError(f"--controller {self.controller!r}; allowed: {', '.join(CONTROLLERS)}")
+
+    def manifest(self) -> dict:
+        """What makes the sweep's rows what they are (``stress.json``; a resumed sweep must match it)."""
+        raise NotImplementedError
+
+    def tasks(self) -> list:
+        """Every episode's task (each with a ``key``, ``(episode, avoidance)``)."""
+        raise NotImplementedError
+
+    def recorded(self, manifest: dict) -> dict:
+        """A resumed sweep's ``stress.json`` as this version reads it (older sweeps left out some defaults)."""
+        return manifest
+
+    def read_rows(self, path: Path) -> list[dict]:
+        """The complete rows of ``episodes.csv`` at ``path``."""
+        return read_rows(path)
+
+    def certify_rows(self, rows: list[dict], out: Path, workers: int, progress: bool) -> list[dict]:
+        """``rows`` with every episode's class (``--certify``)."""
+        raise NotImplementedError
+
+    def report(self, rows: list[dict], out: Path, seconds: float, workers: int, ran: int, progress: bool) -> dict:
+        """``summary.json``: the figures of ``rows`` (``ran`` episodes run now in ``seconds`` on ``workers``), with
+        its figures and videos written into ``out``."""
+        raise NotImplementedError
 
 
 @dataclass
-class SweepOptions:
-    """``armsim stress`` options (see :func:`stress`)."""
+class SweepOptions(Sweep):
+    """``armsim stress`` options on the paper's arm (see :func:`stress`)."""
 
     episodes: int
     seed: int = 0
@@ -46,18 +98,7 @@ class SweepOptions:
     config: StressConfig = field(default_factory=StressConfig)
 
     def __post_init__(self):
-        if int(self.episodes) != self.episodes or self.episodes < 1:
-            raise StressError(f"--episodes {self.episodes} must be a whole number >= 1")
-        if self.backend not in BACKENDS:
-            raise StressError(f"--backend {self.backend!r}; allowed: {', '.join(BACKENDS)}")
-        if self.workers is not None and self.workers < 1:
-            raise StressError(f"--workers {self.workers} must be >= 1")
-        if self.videos < 0:
-            raise StressError(f"--videos {self.videos} must be >= 0")
-        if self.address and self.backend != "ray":
-            raise StressError("--address is for --backend ray")
-        if self.controller not in CONTROLLERS:
-            raise StressError(f"--controller {self.controller!r}; allowed: {', '.join(CONTROLLERS)}")
+        self.check()
 
     def manifest(self) -> dict:
         """What makes a sweep's rows what they are (a resumed sweep must match it)."""
@@ -73,88 +114,104 @@ class SweepOptions:
                             self.controller) for i in range(self.episodes) for avoidance in arms]
 
 
-def _prepare(out: Path, options: SweepOptions, resume: bool, force: bool) -> list[dict]:
+    def certify_rows(self, rows, out, workers, progress):
+        from armsim.sim.stress.certify import certify_rows
+
+        return certify_rows(rows, out, self.seed, self.config, workers, progress=progress)
+
+    def report(self, rows, out, seconds, workers, ran, progress):
+        from armsim.sim.stress.certify import certification_figure, certification_summary, contact_distance
+
+        summary = summarize_sweep(rows, self, seconds, workers, ran=ran)
+        summary["figures"] = sweep_figures(rows, out / "figures", self.config.safety_distance,
+                                           contact_distance(self.config))
+        if self.certify:
+            summary["certification"] = certification_summary(rows)
+            if summary["certification"]:
+                figure = certification_figure(summary["certification"], out / "figures" / "certification.png")
+                summary["figures"]["certification"] = str(Path(figure).relative_to(out))
+        summary["videos"] = worst_videos(rows, self, out / "videos", progress=progress)
+        return summary
+
+
+def _prepare(out: Path, sweep: Sweep, resume: bool, force: bool) -> list[dict]:
     """Check or create the sweep folder; the rows already there (``resume``)."""
     from armsim.sim.output import prepare_out_dir
 
     manifest_path = out / "stress.json"
     if resume:
-        if not manifest_path.exists():
+        if not manifest_path.is_file():
             raise StressError(f"--resume: {str(out)!r} holds no sweep (no stress.json)")
-        previous = json.loads(manifest_path.read_text())
-        mine = json.loads(json.dumps(options.manifest()))
-        changed = [k for k in mine if previous.get(k) != mine[k]]
+        previous = sweep.recorded(json.loads(manifest_path.read_text()))
+        mine = json.loads(json.dumps(sweep.manifest()))
+        changed = [k for k in dict.fromkeys([*mine, *previous]) if previous.get(k) != mine.get(k)]
         if changed:
             raise StressError(f"--resume: the sweep in {str(out)!r} was run with other {', '.join(changed)}; "
                               f"resume it with the same options or use a new --out")
         csv_path = out / "episodes.csv"
         drop_partial_line(csv_path)
-        return read_rows(csv_path)
+        return sweep.read_rows(csv_path)
     prepare_out_dir(out, force=force)
     if force:
         for name in ("episodes.csv", "summary.json"):
             (out / name).unlink(missing_ok=True)
-    manifest_path.write_text(json.dumps(options.manifest(), indent=2) + "\n")
+    manifest_path.write_text(json.dumps(sweep.manifest(), indent=2) + "\n")
     return []
 
 
 def stress(out_dir, options: SweepOptions, resume: bool = False, force: bool = False,
            progress: bool = True) -> dict:
-    """Run (or finish) a sweep into ``out_dir``: ``episodes.csv``, ``summary.json``, figures, worst-K videos.
+    """A sweep on the paper's arm (:func:`run_sweep`)."""
+    return run_sweep(out_dir, options, resume=resume, force=force, progress=progress)
+
+
+def run_sweep(out_dir, sweep: Sweep, resume: bool = False, force: bool = False, progress: bool = True) -> dict:
+    """Run (or finish) ``sweep`` into ``out_dir``: ``episodes.csv`` (each row appended and synced as its episode
+    finishes), then with ``certify`` every episode's class, then ``summary.json`` with the report's figures and
+    videos.
 
     Raises:
-        StressInterruptedError: on Ctrl-C; every finished episode is on disk and ``resume=True`` finishes the rest.
+        StressInterruptedError: on Ctrl-C or SIGTERM; every finished episode (and certificate) is on disk and
+            ``resume=True`` finishes the rest.
     """
     from tqdm import tqdm
 
     out = Path(out_dir)
-    workers = options.workers or os.cpu_count() or 1
-    if options.backend == "ray":  # refused before any file is written
+    if sweep.backend == "ray":  # refused before any file is written
         _import_ray()
-        if options.address:
-            _check_ray_address(options.address)
-    done = _prepare(out, options, resume, force)
+        if sweep.address:
+            _check_ray_address(sweep.address)
+    done = _prepare(out, sweep, resume, force)
     done_keys = {row_key(row) for row in done}
-    wanted = {task.key for task in options.tasks()}
-    todo = [task for task in options.tasks() if task.key not in done_keys]
+    every = sweep.tasks()
+    wanted = {task.key for task in every}
+    todo = [task for task in every if task.key not in done_keys]
     rows = [row for row in done if row_key(row) in wanted]
-    total = len(options.tasks())
+    workers = max(1, min(sweep.workers or os.cpu_count() or 1, max(1, len(todo))))
     start = time.perf_counter()
-    writer = RowWriter(out / "episodes.csv")
-    bar = tqdm(total=total, initial=total - len(todo), unit="episode", desc="stress", disable=not progress,
-               smoothing=0.1)
-    results = _local_results(todo, workers) if options.backend == "local" else _ray_results(
-        todo, workers, options.address)
+    csv_path = out / "episodes.csv"
+    writer = RowWriter(csv_path, sweep.columns)
+    bar = tqdm(total=len(every), initial=len(every) - len(todo), unit="episode", desc=sweep.label,
+               disable=not progress, smoothing=0.1)
+    results = (_local_results(todo, workers, sweep.run) if sweep.backend == "local"
+               else _ray_results(todo, workers, sweep.address, sweep.run))
     try:
-        collect(results, writer.write, bar, rows, lambda kept: f"{kept} of {total} episodes kept in "
-                                                               f"{out / 'episodes.csv'}")
+        collect(results, writer.write, bar, rows, lambda kept: f"{kept} of {len(every)} episodes kept in {csv_path}")
     finally:
         writer.close()
         bar.close()
-    sweep_seconds = time.perf_counter() - start
-    write_sorted(out / "episodes.csv", rows)
-    rows = read_rows(out / "episodes.csv")
-    if options.certify:
-        from armsim.sim.stress.certify import certify_rows
-
+    seconds = time.perf_counter() - start
+    write_sorted(csv_path, rows, sweep.columns)
+    rows = sweep.read_rows(csv_path)
+    if sweep.certify:
         try:
-            rows = certify_rows(rows, out, options.seed, options.config, workers, progress=progress)
+            rows = sweep.certify_rows(rows, out, workers, progress)
         except BaseException as exc:
             if not (isinstance(exc, KeyboardInterrupt) or was_terminated()):
                 raise
             raise StressInterruptedError(f"interrupted while certifying: the certificates so far are kept in "
                                          f"{out / 'certificates.json'}; run again with --resume --certify") from None
-        write_sorted(out / "episodes.csv", rows)
-    summary = summarize_sweep(rows, options, sweep_seconds, workers, ran=len(todo))
-    from armsim.sim.stress.certify import certification_figure, certification_summary, contact_distance
-
-    summary["figures"] = sweep_figures(rows, out / "figures", options.config.safety_distance,
-                                       contact_distance(options.config))
-    if options.certify:
-        summary["certification"] = certification_summary(rows)
-        if summary["certification"]:
-            figure = certification_figure(summary["certification"], out / "figures" / "certification.png")
-            summary["figures"]["certification"] = str(Path(figure).relative_to(out))
-    summary["videos"] = worst_videos(rows, options, out / "videos", progress=progress)
+        write_sorted(csv_path, rows, sweep.columns)
+    summary = sweep.report(rows, out, seconds, workers, len(todo), progress)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
