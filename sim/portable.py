@@ -446,7 +446,7 @@ def run_portable(name: str, model_path, ee: str, out, solver: str = "rnn", qp_so
     MP4 there, rendered after the run); returns the summary."""
     return write_arm_run(lambda: simulate(name, model_path, ee, solver, qp_solver, mode, avoidance, duration,
                                           controller, objective, d1, solid=solid, progress=progress),
-                         out, force=force, video=video, fps=fps, size=size, figure=figure)
+                         out, force=force, video=video, fps=fps, size=size, figure=figure, progress=progress)
 
 
 def run_file(scenario_file, out, force: bool = False, video=None, fps: float = 30.0,
@@ -456,8 +456,7 @@ def run_file(scenario_file, out, force: bool = False, video=None, fps: float = 3
     folder of :func:`run_portable`, with the file's resolved content as ``scenario.toml`` and in the summary
     (``scenario_file``: source, sha256, content)."""
     return write_arm_run(lambda: simulate_file(scenario_file, avoidance, progress), out, force=force, video=video,
-                         fps=fps,
-                         size=size, figure=figure, scenario_file=scenario_file)
+                         fps=fps, size=size, figure=figure, scenario_file=scenario_file, progress=progress)
 
 
 def simulate_file(scenario_file, avoidance: bool | None = None, progress: bool = False) -> ArmRun:
@@ -474,9 +473,11 @@ def simulate_file(scenario_file, avoidance: bool | None = None, progress: bool =
 
 
 def write_arm_run(simulate_run, out, force: bool = False, video=None, fps: float = 30.0,
-                  size: tuple[int, int] = (640, 480), figure: bool = True, scenario_file=None) -> dict:
+                  size: tuple[int, int] = (640, 480), figure: bool = True, scenario_file=None,
+                  progress: bool = False) -> dict:
     """Write the run folder of ``simulate_run()`` (an :class:`ArmRun`): ``log.npz``, ``summary.json``,
-    ``figure.png``, with ``scenario_file`` its ``scenario.toml``, and with ``video`` the MP4 (after the run)."""
+    ``figure.png``, with ``scenario_file`` its ``scenario.toml``, and with ``video`` the MP4 (after the run;
+    ``progress``: its progress bar)."""
     from armsim.sim.output import new_out_dir, save_run
 
     with new_out_dir(out, force=force) as folder:
@@ -487,11 +488,11 @@ def write_arm_run(simulate_run, out, force: bool = False, video=None, fps: float
 
             arm_run_figure(run.arrays, run.summary, folder / "figure.png")
     if video:
-        run.summary["video"] = _render(run, video, fps, size)
+        run.summary["video"] = _render(run, video, fps, size, progress=progress)
     return run.summary
 
 
-def _render(run: ArmRun, video, fps: float, size, ghost: ArmRun | None = None) -> dict:
+def _render(run: ArmRun, video, fps: float, size, ghost: ArmRun | None = None, progress: bool = False) -> dict:
     from armsim.sim.render.arm_video import render_arm_run
 
     model = run.arm.model
@@ -500,7 +501,7 @@ def _render(run: ArmRun, video, fps: float, size, ghost: ArmRun | None = None) -
                           camera=run.scenario.camera,
                           obstacle_quat=run.arrays["obstacle_quat"],
                           ghost_q=None if ghost is None else ghost.arrays["q"], arm_geoms=run.robot.link_geoms,
-                          **video_traces(run.arrays))
+                          progress=progress, **video_traces(run.arrays))
 
 
 def video_traces(log) -> dict:

@@ -5,23 +5,16 @@ traced one, and a caption with the time and the current clearance."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import mujoco
 import numpy as np
 
 from armsim.sim.mujoco_robot import hangs_from
-from armsim.sim.render.encoding import check_video_request
+from armsim.sim.render.encoding import check_video_request, write_video
+from armsim.sim.render.frames import frame_indices
 from armsim.sim.render.gl import make_renderer
 from armsim.sim.render.overlay import _Caption, _polyline
 
 SHELL_RGBA = np.array([1.0, 0.55, 0.1, 0.25], dtype=np.float32)
-
-
-def _frame_rows(t: np.ndarray, fps: float) -> np.ndarray:
-    dt = float(t[1] - t[0]) if t.size > 1 else 1.0
-    frames = int(np.floor((t[-1] - t[0]) * fps + 1e-9)) + 1
-    return np.minimum(np.round(np.arange(frames) / fps / dt).astype(int), t.size - 1)
 
 
 def _shell(scene, model, data, geom: int, clearance: float) -> None:
@@ -117,7 +110,8 @@ def render_arm_run(model, qpos: np.ndarray, log_t: np.ndarray, log_q: np.ndarray
                    obstacle_geoms, clearance: float, video_path, fps: float = 30.0, width: int = 640,
                    height: int = 480, obstacle_quat: np.ndarray | None = None, ghost_q: np.ndarray | None = None,
                    arm_geoms=None, camera: dict | None = None, tip: np.ndarray | None = None,
-                   tip_des: np.ndarray | None = None, clearance_log: np.ndarray | None = None) -> dict:
+                   tip_des: np.ndarray | None = None, clearance_log: np.ndarray | None = None,
+                   progress: bool = False) -> dict:
     """Render the run (``log_q`` (N, n) at the joints' ``qpos`` addresses, obstacle centres (N, K, 3) and
     orientations ``obstacle_quat`` (N, K, 4, default the model's) on their mocap bodies) to an MP4 at
     ``video_path``, written under a temporary name and renamed when complete. ``ghost_q`` (N, n), another run of
@@ -126,13 +120,12 @@ def render_arm_run(model, qpos: np.ndarray, log_t: np.ndarray, log_q: np.ndarray
     and ``lookat`` (3,) [m] (default: a three-quarter view framed on what the run sweeps: the bodies the arm's
     joints move, and the obstacles' paths). ``tip``, ``tip_des`` (N, 3): the traced and the desired tip path,
     drawn as lines (the traced one up to each frame's time); ``clearance_log`` (N,): the clearance [m] the caption
-    shows beside the time (``inf``: none, as without obstacle rows)."""
-    import imageio_ffmpeg
-
+    shows beside the time (``inf``: none, as without obstacle rows). Written by
+    :func:`~sim.render.encoding.write_video`, as the 2D view's videos (``progress``: its progress bar)."""
     video_path = check_video_request(video_path, fps, width, height, probe_gl=False, overwrite=True)
     data = mujoco.MjData(model)
     mocap = [int(model.body_mocapid[model.geom_bodyid[g]]) for g in obstacle_geoms]
-    rows = _frame_rows(log_t, fps)
+    rows = frame_indices(log_t, fps)
 
     def pose(row):
         data.qpos[qpos] = log_q[row]
@@ -162,13 +155,7 @@ def render_arm_run(model, qpos: np.ndarray, log_t: np.ndarray, log_q: np.ndarray
     arm = set(int(g) for g in (arm_geoms if arm_geoms is not None else []))
     option = mujoco.MjvOption()
     option.geomgroup[:] = 1
-    video_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = video_path.with_name(video_path.name + ".part.mp4")
-    writer = imageio_ffmpeg.write_frames(str(tmp), (width, height), pix_fmt_in="rgb24", pix_fmt_out="yuv420p",
-                                         fps=fps, codec="libx264", quality=None, macro_block_size=16,
-                                         ffmpeg_log_level="error", output_params=["-preset", "ultrafast"])
-    writer.send(None)
-    try:
+    def frames():
         for row in rows:
             pose(row)
             renderer.update_scene(data, camera=view, scene_option=option)
@@ -184,13 +171,9 @@ def render_arm_run(model, qpos: np.ndarray, log_t: np.ndarray, log_q: np.ndarray
                 value = float(clearance_log[row])
                 _caption_into(frame, caption, f"t = {log_t[row]:5.2f} s   clearance = " + (
                     f"{value * 1000:6.1f} mm" if np.isfinite(value) else "n/a"))
-            writer.send(np.ascontiguousarray(frame))
-        writer.close()
-        tmp.replace(video_path)
-    except BaseException:
-        writer.close()
-        Path(tmp).unlink(missing_ok=True)
-        raise
+            yield np.ascontiguousarray(frame)
+
+    try:
+        return write_video(video_path, frames(), rows.size, width, height, fps, pixels="rgb24", progress=progress)
     finally:
         renderer.close()
-    return {"frames": int(rows.size), "fps": fps, "width": width, "height": height}

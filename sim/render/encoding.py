@@ -130,13 +130,14 @@ class _Background:
 
 
 class _Encoder:
-    """ffmpeg, through imageio-ffmpeg's binary and pipe, encoding planar YUV 4:2:0 frames to H.264 in an MP4."""
+    """ffmpeg, through imageio-ffmpeg's binary and pipe, encoding frames to H.264 in an MP4: planar YUV 4:2:0
+    (``pixels="yuv420p"``) or packed RGB (``"rgb24"``)."""
 
-    def __init__(self, path: Path, width: int, height: int, fps: float):
+    def __init__(self, path: Path, width: int, height: int, fps: float, pixels: str = "yuv420p"):
         import imageio_ffmpeg
 
         self._frames = imageio_ffmpeg.write_frames(
-            str(path), (width, height), pix_fmt_in="yuv420p", pix_fmt_out="yuv420p", fps=fps, codec="libx264",
+            str(path), (width, height), pix_fmt_in=pixels, pix_fmt_out="yuv420p", fps=fps, codec="libx264",
             quality=None, macro_block_size=16, ffmpeg_log_level="error", output_params=ENCODER_OPTIONS)
         self._frames.send(None)  # starts ffmpeg
 
@@ -150,3 +151,42 @@ class _Encoder:
         self._frames.close()  # ffmpeg finishes the file and exits
 
 
+
+
+def write_video(video_path, frames, count: int, width: int, height: int, fps: float, pixels: str = "yuv420p",
+                progress: bool = False) -> dict:
+    """The one writer of every video: the ``count`` frames that ``frames`` yields (rendered while ffmpeg encodes
+    the one before on the other core) to an MP4 at ``video_path``, under a temporary name renamed when complete
+    (replacing a file already there; the command line refuses that without ``--force``): a failure leaves no
+    partial MP4. ``progress``: a progress bar over the frames.
+
+    Returns:
+        ``{"frames", "fps", "width", "height", "render_seconds", "ms_per_frame"}``.
+    """
+    import time
+
+    video_path = Path(video_path)
+    video_path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = video_path.with_name(video_path.name + ".part.mp4")
+    start = time.perf_counter()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=count, unit="frame", desc=f"video {video_path.name}", leave=False)
+    try:
+        with _Encoder(tmp, width, height, fps, pixels) as encoder, _Background(encoder) as append:
+            for frame in frames:
+                append(frame)
+                if bar is not None:
+                    bar.update(1)
+        tmp.replace(video_path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    seconds = time.perf_counter() - start
+    return {"frames": int(count), "fps": fps, "width": width, "height": height, "render_seconds": seconds,
+            "ms_per_frame": 1000 * seconds / max(count, 1)}

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from armsim.sim.render.encoding import _Background, _Encoder, check_video_request
+from armsim.sim.render.encoding import check_video_request, write_video
 from armsim.sim.render.frames import FrameRenderer, frame_indices, obstacles_from_summary
 from armsim.sim.render.overlay import frame_caption, frame_trace
 
@@ -12,14 +12,8 @@ def render_log(log: dict, summary: dict, video_path, fps: float = 30.0, width: i
                ghost_log: dict | None = None, scene_path=None, progress: bool = False) -> dict:
     """Render a run's log to an MP4 at ``video_path``; with ``ghost_log``, that run's arm as a translucent ghost.
 
-    Written under a temporary name and renamed when complete (replacing a file already there; the command line
-    refuses that without ``--force``): a failure leaves no partial MP4.
-
-    Returns:
-        ``{"frames", "fps", "width", "height", "render_seconds", "ms_per_frame"}``.
+    Written by :func:`~sim.render.encoding.write_video` (atomically; its figures returned).
     """
-    import time
-
     from armsim.sim.model import DEFAULT_SCENE, load_scene
 
     # GL is not probed here: the renderer below fails with the same clear error.
@@ -31,32 +25,14 @@ def render_log(log: dict, summary: dict, video_path, fps: float = 30.0, width: i
     renderer = FrameRenderer(scene, width, height, log["ee_des"], link_lengths=summary.get("link_lengths"),
                              camera=camera)
     rows = frame_indices(log["t"], fps)
-    video_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = video_path.with_name(video_path.name + ".part.mp4")
-    start = time.perf_counter()
-    bar = None
-    if progress:
-        from tqdm import tqdm
 
-        bar = tqdm(total=rows.size, unit="frame", desc=f"video {video_path.name}", leave=False)
+    def frames():
+        for row in rows:
+            ghost_q = ghost_log["q"][min(row, ghost_log["q"].shape[0] - 1)] if ghost_log is not None else None
+            yield renderer.frame_yuv420(log["q"][row], log["obstacle_pos"][row], frame_trace(log, row),
+                                        frame_caption(log, row), ghost_q=ghost_q)
+
     try:
-        with _Encoder(tmp, width, height, fps) as encoder, _Background(encoder) as append:
-            for row in rows:
-                ghost_q = ghost_log["q"][min(row, ghost_log["q"].shape[0] - 1)] if ghost_log is not None else None
-                # Encoded by ffmpeg, on the other core, while the next frame renders.
-                append(renderer.frame_yuv420(log["q"][row], log["obstacle_pos"][row],
-                                             frame_trace(log, row), frame_caption(log, row),
-                                             ghost_q=ghost_q))
-                if bar is not None:
-                    bar.update(1)
-        tmp.replace(video_path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+        return write_video(video_path, frames(), rows.size, width, height, fps, progress=progress)
     finally:
         renderer.close()
-        if bar is not None:
-            bar.close()
-    seconds = time.perf_counter() - start
-    return {"frames": int(rows.size), "fps": fps, "width": width, "height": height, "render_seconds": seconds,
-            "ms_per_frame": 1000 * seconds / max(rows.size, 1)}
