@@ -480,7 +480,7 @@ class ArmSweep(Sweep):
         if self.baseline:
             summary["without_avoidance"] = _counts([r for r in rows if not r["avoidance"]])
         summary["sweep_seconds"] = seconds
-        certification = certification_summary([{**r, "error": ""} for r in rows]) if self.certify else None
+        certification = certification_summary(rows) if self.certify else None
         if certification:
             summary["certification"] = certification
             (out / "figures").mkdir(exist_ok=True)
@@ -602,37 +602,24 @@ def _certify_job(job) -> dict:
 
 
 def certify_arm_rows(rows: list[dict], folder: Path, manifest: dict, workers: int, progress: bool = True) -> None:
-    """Give every row with avoidance its class, in place: ``avoidable`` by its own run (no contact, every joint in
-    its range), else by :func:`certify_arm_episode`, in parallel. ``certificates.json`` keeps them under a
-    fingerprint of the code, the model and the sweep's options, so a rerun or a resume does not redo them."""
+    """:func:`~sim.stress.certify.certify_sweep_rows` for an arm sweep (:func:`certify_arm_episode`), in place; the
+    certificates are kept under a fingerprint of the code, the model and the sweep's options."""
     import hashlib
 
     from armsim.controller.kernel_cache import source_hash
-    from armsim.sim.stress.certify import CERTIFICATES_FILE, certify_in_pool, load_certificates, own_run_certificate
+    from armsim.sim.stress.certify import certify_sweep_rows
 
     digest = hashlib.sha256(source_hash().encode())
     digest.update(Path(manifest["model"]).read_bytes())
     digest.update(json.dumps(manifest, sort_keys=True).encode())
-    fingerprint = digest.hexdigest()[:16]
-    known = load_certificates(folder / CERTIFICATES_FILE, fingerprint)
-    pending = []
-    for row in rows:
-        if not row["avoidance"]:
-            continue
-        own = own_run_certificate({**row, "error": ""})
-        if own is not None:
-            row["certificate"], row["certificate_detail"] = own
-        else:
-            pending.append(row)
-    todo = [row for row in pending if str(row["episode"]) not in known]
-    jobs = [(ArmEpisodeTask(manifest["seed"], row["episode"], manifest["model"], manifest["ee"], "qp", None,
-                            manifest["duration"], manifest["scenario"],
-                            motions=tuple(manifest.get("motions", ("line",))), **_ranges(manifest)),
-             str(folder / "certificates" / f"episode_{row['episode']:05d}")) for row in todo]
-    certify_in_pool(_certify_job, jobs, folder / CERTIFICATES_FILE, fingerprint, known, workers,
-                    "certify (any arm)", progress)
-    for row in pending:
-        row["certificate"], row["certificate_detail"] = known[str(row["episode"])]
+
+    def job(episode: int, out: str):
+        return (ArmEpisodeTask(manifest["seed"], episode, manifest["model"], manifest["ee"], "qp", None,
+                               manifest["duration"], manifest["scenario"],
+                               motions=tuple(manifest.get("motions", ("line",))), **_ranges(manifest)), out)
+
+    certify_sweep_rows(rows, folder, digest.hexdigest()[:16], _certify_job, job, workers, "certify (any arm)",
+                       progress)
 
 
 # ---------------------------------------------------------------------------------------------- replay

@@ -270,7 +270,7 @@ def load_certificates(store: Path, fingerprint: str) -> dict:
 
 def own_run_certificate(row: dict) -> tuple[str, str] | None:
     """A collision-free episode that kept the joint limits is avoidable by the controller's own run."""
-    if row["error"] or not _flag(row, "avoidance") or _flag(row, "collision"):
+    if row.get("error") or not _flag(row, "avoidance") or _flag(row, "collision"):
         return None
     if int(row["joint_limit_violations"] or 0) > 0:
         return "undetermined", "own run: no contact, but a joint past its limit"
@@ -279,25 +279,30 @@ def own_run_certificate(row: dict) -> tuple[str, str] | None:
 
 def certify_rows(rows: list[dict], out: Path, seed: int, config: StressConfig, workers: int,
                  progress: bool = True) -> list[dict]:
-    """Give every row with avoidance its class (``certificate``, ``certificate_detail``); the collision episodes
-    are certified in parallel, each once (``certificates.json`` in the sweep folder keeps them, under the
-    :func:`certificate_fingerprint` they hold for)."""
+    """:func:`certify_sweep_rows` for a sweep of the paper's arm (:func:`certify_episode`)."""
+    return certify_sweep_rows(rows, out, certificate_fingerprint(seed, config), certify_episode,
+                              lambda episode, folder: CertifyTask(seed, episode, config, folder), workers, "certify",
+                              progress)
 
 
+def certify_sweep_rows(rows: list[dict], out: Path, fingerprint: str, function, job_of, workers: int, desc: str,
+                       progress: bool = True) -> list[dict]:
+    """Give every row with avoidance its class (``certificate``, ``certificate_detail``), in place: ``avoidable``
+    by its own run (:func:`own_run_certificate`), else by ``function(job_of(episode, folder))`` in parallel, each
+    episode once: ``certificates.json`` in the sweep folder ``out`` keeps them, under the ``fingerprint`` they hold
+    for (:func:`certify_in_pool`). Every arm family's sweep certifies through this."""
     store = out / CERTIFICATES_FILE
-    fingerprint = certificate_fingerprint(seed, config)
     known = load_certificates(store, fingerprint)
     pending = []  # collision episodes, each certified once
     for row in rows:
         own = own_run_certificate(row)
         if own is not None:
             row["certificate"], row["certificate_detail"] = own
-        elif not row["error"] and _flag(row, "avoidance"):
+        elif not row.get("error") and _flag(row, "avoidance"):
             pending.append(row)
-    todo = [CertifyTask(seed, int(row["episode"]), config,
-                        str(out / "certificates" / f"episode_{int(row['episode']):05d}"))
+    todo = [job_of(int(row["episode"]), str(out / "certificates" / f"episode_{int(row['episode']):05d}"))
             for row in pending if str(int(row["episode"])) not in known]
-    certify_in_pool(certify_episode, todo, store, fingerprint, known, workers, "certify", progress)
+    certify_in_pool(function, todo, store, fingerprint, known, workers, desc, progress)
     for row in pending:
         row["certificate"], row["certificate_detail"] = known[str(int(row["episode"]))]
     return rows
@@ -335,7 +340,7 @@ def certify_in_pool(function, jobs: list, store: Path, fingerprint: str, known: 
 
 def certification_summary(rows: list[dict]) -> dict | None:
     """The sweep's headline: collisions in the episodes the certifier calls avoidable; and every class."""
-    arm = [r for r in rows if not r["error"] and _flag(r, "avoidance") and r.get("certificate")]
+    arm = [r for r in rows if not r.get("error") and _flag(r, "avoidance") and r.get("certificate")]
     if not arm:
         return None
     collided = [r for r in arm if _flag(r, "collision")]
