@@ -985,7 +985,9 @@ class _Fixed:
 
 
 class _PlanCounts:
-    """What both predictive controllers count of their plans and report in the run's summary."""
+    """What both predictive controllers share: the plan made when due and the blend towards its tip, and what they
+    count of their plans and report in the run's summary. Each has ``settings``, ``predictor``, ``planner``,
+    ``params``, ``steps``, ``blend`` and the refuge's ``_course``."""
 
     def _reset_counts(self) -> None:
         self.plans = self.plans_failed = self.plans_slack = self.gave_up_steps = 0
@@ -994,6 +996,24 @@ class _PlanCounts:
         self.plans += 1
         self.plans_failed += not plan.ok
         self.plans_slack += plan.ok and plan.slack > 1e-4
+
+    def _plan_and_blend(self, t: float, q, dq, pos, vel, acc) -> Plan:
+        """The plan from ``(q, dq)`` at ``t`` [s] when one is due (every ``replan_steps``), the obstacles' centres
+        ``pos`` (K, dim) predicted from them and their velocities and accelerations; the blend moved by one step.
+        Returns the plan followed now."""
+        s = self.settings
+        if self.steps % s.replan_steps == 0:
+            dim = pos.shape[-1] if pos.ndim > 1 else 3
+            now, vel, acc = (np.asarray(a, dtype=float).reshape(-1, dim) for a in (pos, vel, acc))
+            course = self._course
+            self.plan = self.planner.plan(t, q, dq, self.predictor.predict(t, now, vel, acc, self.planner.ahead),
+                                          self.predictor.exact, now,
+                                          lambda ahead: course.predict(t, now, vel, acc, ahead))
+            self._count(self.plan)
+            self._blend_rate = blend_rate(self.plan, s, self.params.dt)
+        self.blend = min(1.0, max(0.0, self.blend + self._blend_rate))
+        self.gave_up_steps += self.blend > 0.0
+        return self.plan
 
     def diagnostics(self) -> dict:
         """Counts for the run's summary: plans made, failed, needing slack; steps following the plan's tip; plans
@@ -1050,18 +1070,7 @@ class PredictiveController(_PlanCounts, Controller):
 
     def step_into(self, ws: StepWorkspace, q, dq, r, dr, ddr, pos, vel, acc) -> bool:
         t = self.steps * self.params.dt
-        s = self.settings
-        if self.steps % s.replan_steps == 0:
-            centres = self.predictor.predict(t, pos, vel, acc, self.planner.ahead)
-            now = np.asarray(pos, dtype=float).reshape(-1, 2)
-            course = self._course
-            self.plan = self.planner.plan(t, q, dq, centres, self.predictor.exact, now,
-                                          lambda ahead: course.predict(t, pos, vel, acc, ahead))
-            self._count(self.plan)
-            self._blend_rate = blend_rate(self.plan, s, self.params.dt)
-        plan = self.plan
-        self.blend = min(1.0, max(0.0, self.blend + self._blend_rate))
-        self.gave_up_steps += self.blend > 0.0
+        plan = self._plan_and_blend(t, q, dq, np.asarray(pos, dtype=float), vel, acc)
         # One compiled call: the plan's state now, the tracking rows' target blended towards its tip, and the pull
         # towards it (in Python these small array operations cost the 1 kHz loop about 150 us a step).
         follow = self._follow
@@ -1226,23 +1235,9 @@ class GenericPredictiveController(_PlanCounts):
     def _follow(self, q, dq, r, dr, ddr, centres, vel, acc):
         """Replan when due, set the follow term's target, and return the tracking rows' ``r, dr, ddr`` blended
         towards the plan's tip (the path's own where the plan is not followed)."""
-        s = self.settings
         t = self.steps * self.params.dt
-        if self.steps % s.replan_steps == 0:
-            dim = centres.shape[-1] if centres.size else 3
-            now = centres.reshape(-1, dim)
-            predicted = self.predictor.predict(t, now, np.asarray(vel, dtype=float).reshape(-1, dim),
-                                               np.asarray(acc, dtype=float).reshape(-1, dim), self.planner.ahead)
-            course, vel_now, acc_now = self._course, np.asarray(vel, dtype=float).reshape(-1, dim), \
-                np.asarray(acc, dtype=float).reshape(-1, dim)
-            self.plan = self.planner.plan(t, q, dq, predicted, self.predictor.exact, now,
-                                          lambda ahead: course.predict(t, now, vel_now, acc_now, ahead))
-            self._count(self.plan)
-            self._blend_rate = blend_rate(self.plan, s, self.params.dt)
-        q_p, dq_p, a_p = self.plan.state(t)
-        self.blend = min(1.0, max(0.0, self.blend + self._blend_rate))
+        q_p, dq_p, a_p = self._plan_and_blend(t, q, dq, centres, vel, acc).state(t)
         if self.blend > 0.0:
-            self.gave_up_steps += 1
             tip, jac, jdot_dq = self._tip_motion(q_p, dq_p)
             w = self.blend
             r = (1 - w) * np.asarray(r, dtype=float) + w * tip
