@@ -676,16 +676,23 @@ def describe_arm_sweep(summary: dict, out) -> str:
     if "without_avoidance" in summary:
         s = summary["without_avoidance"]
         lines.append(f"  without avoidance: {s['collisions']} collisions, min clearance {s['min_clearance']:.4f} m")
-    certification = summary.get("certification")
-    if certification:
-        c, rate = certification, certification["collision_rate_in_avoidable_episodes"]
-        lines.append(f"  certified: collisions in avoidable episodes {c['collisions_in_avoidable_episodes']} of "
-                     f"{c['avoidable_episodes']}" + (f" ({100 * rate:.1f}%)" if rate is not None else "") +
-                     "; collision episodes " + ", ".join(f"{k} {v}" for k, v in c["collision_episodes"].items()))
+    lines += _describe_certification(summary.get("certification"))
     for video in summary.get("videos", []):
         lines.append(f"  video of episode {video['episode']} (min clearance {video['min_clearance']:.4f} m) -> "
                      f"{Path(out) / video['video']}")
     return "\n".join(lines)
+
+
+def _describe_certification(certification: dict | None) -> list[str]:
+    """The certified safety figure's lines: with avoidance, and without it (``--baseline``)."""
+    from armsim.sim.stress.certify import describe_bounds
+
+    if not certification:
+        return []
+    lines = [f"  certified with avoidance: {describe_bounds(certification)}"]
+    if "without_avoidance" in certification:
+        lines.append(f"  certified without avoidance: {describe_bounds(certification['without_avoidance'])}")
+    return lines
 
 
 def describe_sweep(summary: dict, out) -> str:
@@ -703,13 +710,7 @@ def describe_sweep(summary: dict, out) -> str:
                          f"{s['pre_contact_min_clearance']:.4f} m, {s['pre_contact_limit_crossings']} limit crossings")
             if causes:
                 lines.append(f"    causes: {causes}")
-    cert = summary.get("certification")
-    if cert:
-        rate = cert["collision_rate_in_avoidable_episodes"]
-        classes = ", ".join(f"{name} {count}" for name, count in cert["collision_episodes"].items())
-        lines.append(f"  collisions in avoidable episodes: {cert['collisions_in_avoidable_episodes']} of "
-                     f"{cert['avoidable_episodes']}" + (f" ({100 * rate:.1f}%)" if rate is not None else "")
-                     + f"; collision episodes: {classes}")
+    lines += _describe_certification(summary.get("certification"))
     if summary.get("episode_steps_per_second_per_core"):
         lines.append(f"  {summary['episodes_run_now']} episodes in {summary['sweep_seconds']:.1f} s: "
                      f"{summary['episode_steps_per_second_per_core']:.0f} episode-steps/s per core")

@@ -124,6 +124,12 @@ def test_sweep_with_certify_classes_every_episode_and_reports_the_headline(tmp_p
     assert sum(cert["collision_episodes"].values()) == len(collided)
     assert cert["avoidable_episodes"] == sum(r["certificate"] == "avoidable" for r in rows)
     assert cert["collisions_in_avoidable_episodes"] == cert["collision_episodes"]["avoidable"]
+    # The headline counts every collision: the undetermined ones in the upper bound, over every episode but the
+    # proven unavoidable ones.
+    open_episodes = sum(r["certificate"] != "unavoidable" for r in rows)
+    assert cert["episodes_not_proven_unavoidable"] == open_episodes
+    assert cert["collision_rate_upper_bound"] == pytest.approx(
+        sum(r["certificate"] != "unavoidable" for r in collided) / open_episodes)
     assert (out / summary["figures"]["certification"]).is_file()
     stored = json.loads((out / "certificates.json").read_text())
     assert stored["fingerprint"] == certificate_fingerprint(5, StressConfig(duration=4.0))
@@ -208,3 +214,60 @@ def test_a_route_leg_timed_by_move_time_keeps_the_joint_limits_and_bad_routes_ar
                 {"route": ((0.0, 0.0), (1.0, 1.0)), "route_durations": (0.0,)}):
         with pytest.raises(InvalidParameterError, match="route"):
             HorizonSettings(**bad)
+
+
+def _row(episode: int, avoidance: bool, collision: bool, limits: int = 0) -> dict:
+    return {"episode": str(episode), "avoidance": "true" if avoidance else "false",
+            "collision": "true" if collision else "false", "joint_limit_violations": str(limits), "error": "",
+            "certificate": "", "certificate_detail": ""}
+
+
+def test_the_headline_counts_every_collision_and_the_baseline_takes_its_episode_s_class(tmp_path):
+    """Own-run classes, stored certificates, the --baseline rows classed as their episodes; the two bounds over the
+    episodes not proven unavoidable, the undetermined collisions in the upper one."""
+    from armsim.sim.stress.certify import CERTIFICATES_FILE, certification_summary, certify_sweep_rows
+
+    rows = [_row(0, True, False), _row(1, True, True), _row(2, True, True), _row(3, True, True),
+            _row(4, True, False, limits=3)] + [_row(k, False, True) for k in range(5)]
+    known = {"1": ["avoidable", "a witness"], "2": ["undetermined", "none found"], "3": ["unavoidable", "a proof"]}
+    (tmp_path / CERTIFICATES_FILE).write_text(json.dumps({"fingerprint": "fp", "certificates": known}))
+    certify_sweep_rows(rows, tmp_path, "fp", None, None, workers=1, desc="certify", progress=False)
+    assert [r["certificate"] for r in rows] == ["avoidable", "avoidable", "undetermined", "unavoidable",
+                                                "undetermined"] * 2
+    assert all(r["certificate_detail"].startswith("the episode's") for r in rows[5:])
+    c = certification_summary(rows)
+    assert c["collision_episodes"] == {"unavoidable": 1, "avoidable": 1, "undetermined": 1}
+    assert c["episodes_not_proven_unavoidable"] == 4
+    assert (c["collision_rate_lower_bound"], c["collision_rate_upper_bound"]) == (0.25, 0.5)
+    assert c["collision_rate_in_avoidable_episodes"] == 0.5  # the older headline: 1 of the 2 avoidable
+    b = c["without_avoidance"]
+    assert b["collision_episodes"] == {"unavoidable": 1, "avoidable": 2, "undetermined": 2}
+    assert (b["collision_rate_lower_bound"], b["collision_rate_upper_bound"]) == (0.5, 1.0)
+
+
+def test_the_upper_bound_never_improves_when_the_certifier_gets_weaker():
+    """Over random classed sweeps, every weakening of the certifier (a witness lost: avoidable to undetermined; a
+    proof lost: unavoidable to undetermined) leaves the upper bound where it was or raises it, and a lost witness
+    never raises the lower bound."""
+    from armsim.sim.stress.certify import collision_bounds
+
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        rows = []
+        for k in range(int(rng.integers(1, 30))):
+            collision = bool(rng.random() < 0.4)
+            name = str(rng.choice(CLASSES)) if collision else "avoidable"
+            rows.append({**_row(k, True, collision), "certificate": name})
+        before = collision_bounds(rows)
+        weaker = [dict(r) for r in rows]
+        for r in weaker:
+            if r["certificate"] != "undetermined" and rng.random() < 0.3:
+                r["certificate"] = "undetermined"
+        after = collision_bounds(weaker)
+        if before["collision_rate_upper_bound"] is None:
+            continue
+        assert after["collision_rate_upper_bound"] >= before["collision_rate_upper_bound"] - 1e-12
+        lost_proofs = any(a["certificate"] == "unavoidable" and b["certificate"] != "unavoidable"
+                          for a, b in zip(rows, weaker, strict=True))
+        if not lost_proofs:
+            assert after["collision_rate_lower_bound"] <= before["collision_rate_lower_bound"] + 1e-12

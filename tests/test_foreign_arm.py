@@ -599,6 +599,8 @@ def test_an_arm_sweep_certifies_its_episodes(model_file, tmp_path):
     c = json.loads((out / "summary.json").read_text())["certification"]
     assert c["avoidable_episodes"] == sum(r["certificate"] == "avoidable" for r in rows)
     assert c["collision_episodes"]["unavoidable"] == 0
+    assert c["episodes_not_proven_unavoidable"] == 2 and c["collisions_with_a_witness_or_undetermined"] == sum(
+        r["collision"] == "true" for r in rows)
     assert (out / json.loads((out / "summary.json").read_text())["certification_figure"]).stat().st_size > 5_000
     stored = json.loads((out / "certificates.json").read_text())["certificates"]
     assert set(stored) == {r["episode"] for r in rows if r["collision"] == "true"}  # the planner's, kept

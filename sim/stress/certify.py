@@ -305,6 +305,14 @@ def certify_sweep_rows(rows: list[dict], out: Path, fingerprint: str, function, 
     certify_in_pool(function, todo, store, fingerprint, known, workers, desc, progress)
     for row in pending:
         row["certificate"], row["certificate_detail"] = known[str(int(row["episode"]))]
+    # A run without avoidance (--baseline) has its episode's class: the class is the episode's, whatever ran it (a
+    # collision-free run with avoidance is a witness for both).
+    classed = {int(r["episode"]): r for r in rows if _flag(r, "avoidance") and r.get("certificate")}
+    for row in rows:
+        episode = classed.get(int(row["episode"]))
+        if not _flag(row, "avoidance") and episode is not None:
+            row["certificate"] = episode["certificate"]
+            row["certificate_detail"] = f"the episode's, from its run with avoidance: {episode['certificate_detail']}"
     return rows
 
 
@@ -339,21 +347,55 @@ def certify_in_pool(function, jobs: list, store: Path, fingerprint: str, known: 
 
 
 def certification_summary(rows: list[dict]) -> dict | None:
-    """The sweep's headline: collisions in the episodes the certifier calls avoidable; and every class."""
+    """The sweep's safety figures by the certifier's classes, for the runs with avoidance (and under
+    ``without_avoidance`` the ``--baseline`` runs): :func:`collision_bounds`, and the older headline, collisions in
+    the episodes classed avoidable (``collisions_in_avoidable_episodes``, ``collision_rate_in_avoidable_episodes``:
+    it leaves the undetermined collisions out of both counts, so a weaker certifier flatters it; kept for the
+    sweeps that read it)."""
     arm = [r for r in rows if not r.get("error") and _flag(r, "avoidance") and r.get("certificate")]
     if not arm:
         return None
-    collided = [r for r in arm if _flag(r, "collision")]
     avoidable = [r for r in arm if r["certificate"] == "avoidable"]
     hit = [r for r in avoidable if _flag(r, "collision")]
-    return {
-        "collision_episodes": {name: sum(r["certificate"] == name for r in collided) for name in CLASSES},
+    summary = {
+        **collision_bounds(arm),
         "avoidable_episodes": len(avoidable),
         "avoidable_by_own_run": sum(not _flag(r, "collision") for r in avoidable),
         "collisions_in_avoidable_episodes": len(hit),
         "collision_rate_in_avoidable_episodes": len(hit) / len(avoidable) if avoidable else None,
         "unavoidable_episodes": sum(r["certificate"] == "unavoidable" for r in arm),
     }
+    baseline = [r for r in rows if not r.get("error") and not _flag(r, "avoidance") and r.get("certificate")]
+    if baseline:
+        summary["without_avoidance"] = collision_bounds(baseline)
+    return summary
+
+
+def collision_bounds(rows: list[dict]) -> dict:
+    """The safety figure that cannot flatter, over classed ``rows`` of one controller: its collision episodes by
+    class, and two collision rates over the episodes not proven unavoidable (where a way out may exist): the lower
+    bound counts the collisions with a witness (avoidable), the upper bound those and the undetermined ones. A
+    collision the certifier cannot class raises the upper bound; it never leaves both counts."""
+    collided = [r for r in rows if _flag(r, "collision")]
+    counts = {name: sum(r["certificate"] == name for r in collided) for name in CLASSES}
+    episodes = sum(r["certificate"] != "unavoidable" for r in rows)
+    lower, upper = counts["avoidable"], counts["avoidable"] + counts["undetermined"]
+    return {"episodes": len(rows), "collision_episodes": counts, "episodes_not_proven_unavoidable": episodes,
+            "collisions_with_a_witness": lower, "collisions_with_a_witness_or_undetermined": upper,
+            "collision_rate_lower_bound": lower / episodes if episodes else None,
+            "collision_rate_upper_bound": upper / episodes if episodes else None}
+
+
+def describe_bounds(bounds: dict) -> str:
+    """:func:`collision_bounds` in one line: the classes and the two rates."""
+    c, n = bounds["collision_episodes"], bounds["episodes_not_proven_unavoidable"]
+    line = (f"collisions: avoidable {c['avoidable']}, undetermined {c['undetermined']}, unavoidable "
+            f"{c['unavoidable']}; of the {n} episodes not proven unavoidable, {bounds['collisions_with_a_witness']} "
+            f"to {bounds['collisions_with_a_witness_or_undetermined']} collide")
+    if n:
+        line += (f" ({100 * bounds['collision_rate_lower_bound']:.1f}% to "
+                 f"{100 * bounds['collision_rate_upper_bound']:.1f}%)")
+    return line
 
 
 def certification_figure(summary: dict, path: Path) -> str:
@@ -369,10 +411,11 @@ def certification_figure(summary: dict, path: Path) -> str:
     ax.bar(labels, counts, color=["tab:green", "tab:red", "tab:gray", "k"])
     for x, c in enumerate(counts):
         ax.text(x, c, str(c), ha="center", va="bottom")
-    rate = summary["collision_rate_in_avoidable_episodes"]
-    ax.set_title(f"collisions in avoidable episodes: {summary['collisions_in_avoidable_episodes']} of "
-                 f"{summary['avoidable_episodes']}" + (f" ({100 * rate:.1f}%)" if rate is not None else ""),
-                 fontsize=9)
+    n, low, high = (summary["episodes_not_proven_unavoidable"], summary["collision_rate_lower_bound"],
+                    summary["collision_rate_upper_bound"])
+    ax.set_title(f"collision rate where a way out may exist ({n} episodes not proven unavoidable): "
+                 + (f"{100 * low:.1f}% to {100 * high:.1f}%" if n else "-")
+                 + "\n(lower: collisions with a witness; upper: with the undetermined ones)", fontsize=8)
     ax.set_ylabel("episodes")
     ax.set_ylim(0, 1.15 * max(max(counts), 1))
     return _save(fig, path)
