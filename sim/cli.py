@@ -673,6 +673,7 @@ def describe_arm_sweep(summary: dict, out) -> str:
              f"{summary['episodes_past_a_joint_limit']} episodes past a joint limit "
              f"({summary['episodes_past_a_joint_limit_before_contact']} before a first contact), "
              f"{summary['sweep_seconds']:.0f} s -> {out}"]
+    lines += _describe_task(summary["task"], "  ")
     if "without_avoidance" in summary:
         s = summary["without_avoidance"]
         lines.append(f"  without avoidance: {s['collisions']} collisions, min clearance {s['min_clearance']:.4f} m")
@@ -681,6 +682,17 @@ def describe_arm_sweep(summary: dict, out) -> str:
         lines.append(f"  video of episode {video['episode']} (min clearance {video['min_clearance']:.4f} m) -> "
                      f"{Path(out) / video['video']}")
     return "\n".join(lines)
+
+
+def _describe_task(task: dict, indent: str) -> list[str]:
+    """The task beside the safety: the collision-free episodes' median on-path share and RMS error."""
+    from armsim.sim.stress.store import ON_PATH
+
+    if not task["collision_free_episodes"]:
+        return []
+    return [f"{indent}task over the {task['collision_free_episodes']} collision-free episodes: median "
+            f"{100 * task['on_path_fraction_median']:.1f}% of the time within {1000 * ON_PATH:g} mm of the path, "
+            f"median RMS error {1000 * task['rms_tracking_error_median']:.1f} mm"]
 
 
 def _describe_certification(certification: dict | None) -> list[str]:
@@ -710,6 +722,7 @@ def describe_sweep(summary: dict, out) -> str:
                          f"{s['pre_contact_min_clearance']:.4f} m, {s['pre_contact_limit_crossings']} limit crossings")
             if causes:
                 lines.append(f"    causes: {causes}")
+            lines += _describe_task(s["task"], "    ")
     lines += _describe_certification(summary.get("certification"))
     if summary.get("episode_steps_per_second_per_core"):
         lines.append(f"  {summary['episodes_run_now']} episodes in {summary['sweep_seconds']:.1f} s: "

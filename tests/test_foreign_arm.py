@@ -510,10 +510,12 @@ def test_an_arm_sweep_resumes_where_it_stopped(model_file, tmp_path, capsys):
     assert sorted(int(r["episode"]) for r in rows) == [0, 1, 2] and rows[0] == kept
     summary = json.loads((out / "summary.json").read_text())
     assert summary["episodes_run_now"] == 2 and summary["episodes"] == 3
-    # a sweep of the version before the pre_contact_* and motions columns resumes too; its rows leave them empty
+    # a sweep of the version before the pre_contact_*, motions and task columns resumes too; its rows leave them
+    # empty
     with open(out / "episodes.csv", newline="") as handle:
         reader = csv.DictReader(handle)
-        old = [name for name in reader.fieldnames if not name.startswith("pre_contact_") and name != "motions"]
+        old = [name for name in reader.fieldnames if not name.startswith("pre_contact_")
+               and name not in ("motions", "on_path_fraction", "rms_tracking_error")]
         old_rows = [{k: r[k] for k in old} for r in reader]
     with open(out / "episodes.csv", "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=old, lineterminator="\n")
@@ -523,6 +525,11 @@ def test_an_arm_sweep_resumes_where_it_stopped(model_file, tmp_path, capsys):
     rows = {int(r["episode"]): r for r in csv.DictReader(open(out / "episodes.csv"))}
     assert sorted(rows) == [0, 1, 2, 3] and rows[0]["pre_contact_limit_violations"] == ""
     assert rows[3]["pre_contact_limit_violations"] == "0" and float(rows[3]["pre_contact_min_clearance"]) > 0
+    assert rows[0]["on_path_fraction"] == "" and 0.0 <= float(rows[3]["on_path_fraction"]) <= 1.0
+    assert float(rows[3]["rms_tracking_error"]) > 0.0
+    task = json.loads((out / "summary.json").read_text())["task"]
+    assert task["collision_free_episodes"] == sum(r["collision"] == "false" and r["on_path_fraction"] != ""
+                                                  for r in rows.values())
     capsys.readouterr()
     assert main([*common, "--episodes", "3", "--resume", "--solver", "qp"]) == 2
     assert "was run with other solver" in capsys.readouterr().err

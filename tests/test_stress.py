@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from armsim.controller import PAPER_LINK_LENGTHS, ObstacleState, Params, PathSam
 from armsim.controller.solvers.qpsolvers_ import minimum_obstacle_violation
 from armsim.sim.builtin import SCENARIOS
 from armsim.sim.cli import main
+from armsim.sim.run import run_scenario
 from armsim.sim.scenarios import Obstacle, RunOptions, WaypointMotion
 from armsim.sim.stress import (
     COLUMNS,
@@ -405,3 +407,39 @@ def test_resume_drops_a_row_cut_short_and_redoes_only_that_episode(tmp_path):
                      progress=False)
     assert summary["episodes_run_now"] == 1
     assert _deterministic(read_rows(out / "episodes.csv")) == _deterministic(read_rows(reference / "episodes.csv"))
+
+
+def test_a_sweep_of_the_older_columns_resumes_and_gains_the_task_figures(tmp_path):
+    """A sweep written before ``on_path_fraction`` resumes: its rows are kept with the new column empty, the file
+    gets this version's header before rows are appended, and the episodes run now have the figure (the share of
+    steps with the tip within 5 mm of its path, which a run's own log gives again)."""
+    import csv
+
+    from armsim.sim.stress.store import COLUMNS, ON_PATH
+
+    config = StressConfig(duration=0.3)
+    out = tmp_path / "old"
+    stress(out, SweepOptions(episodes=3, seed=2, workers=1, videos=0, config=config), progress=False)
+    rows = list(csv.DictReader(open(out / "episodes.csv")))
+    assert all(0.0 <= float(r["on_path_fraction"]) <= 1.0 for r in rows)
+    with open(out / "episodes.csv", "w", newline="") as handle:  # as the earlier version wrote it, one row short
+        writer = csv.DictWriter(handle, fieldnames=COLUMNS[:-1], lineterminator="\n", extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows[:2])
+    summary = stress(out, SweepOptions(episodes=3, seed=2, workers=1, videos=0, config=config), resume=True,
+                     progress=False)
+    assert summary["episodes_run_now"] == 1
+    again = list(csv.DictReader(open(out / "episodes.csv")))
+    assert tuple(again[0]) == COLUMNS
+    assert [r["on_path_fraction"] for r in again] == ["", "", rows[2]["on_path_fraction"]]
+    # The figure from the episode's own run: the share of its steps within ON_PATH of the path.
+    from armsim.sim.stress.episodes import make_episode
+
+    episode = make_episode(2, 2, config)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        log = run_scenario(episode.scenario, RunOptions(controller=SweepOptions(episodes=1).controller),
+                           params=config.controller_params()).log
+    error = np.linalg.norm(log["ee"] - log["ee_des"], axis=1)
+    assert float(again[2]["on_path_fraction"]) == pytest.approx(np.mean(error <= ON_PATH), abs=1e-6)
+    assert summary["with_avoidance"]["task"]["collision_free_episodes"] <= 1  # only the row that has the figure

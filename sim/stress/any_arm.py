@@ -16,7 +16,6 @@ Each finished episode is appended to ``episodes.csv``; ``summary.json`` has the 
 
 from __future__ import annotations
 
-import csv
 import functools
 import json
 import time
@@ -33,7 +32,7 @@ from armsim.sim.portable import facing_base, tip_circle, video_traces
 from armsim.sim.scenarios import CirclePath, waypoints_at_speed
 from armsim.sim.stress.episodes import range_problems
 from armsim.sim.stress.errors import StressError
-from armsim.sim.stress.store import csv_bool, write_sorted
+from armsim.sim.stress.store import csv_bool, read_rows, task_figures, task_summary
 from armsim.sim.stress.sweep import Sweep, run_sweep
 
 KINDS = ("sphere", "capsule", "cylinder", "box", "ellipsoid")
@@ -41,10 +40,11 @@ CLEARANCE = 0.05
 COLUMNS = ("episode", "seed", "avoidance", "n_obstacles", "kinds", "speeds", "collision", "contact_steps",
            "first_contact_time", "min_clearance", "max_tracking_error_after_1s", "joint_limit_violations",
            "max_servo_error", "wall_time", "certificate", "certificate_detail", "pre_contact_min_clearance",
-           "pre_contact_limit_violations", "motions")
+           "pre_contact_limit_violations", "motions", "on_path_fraction", "rms_tracking_error")
 #: The columns of earlier versions: before ``--certify`` came to arm sweeps, before the ``pre_contact_*`` columns,
-#: and before ``motions`` (such sweeps still resume; their rows leave the new columns empty).
-_OLD_COLUMNS = (COLUMNS[:-5], COLUMNS[:-3], COLUMNS[:-1])
+#: before ``motions``, and before the task figures (such sweeps still resume; their rows leave the new columns
+#: empty).
+_OLD_COLUMNS = (COLUMNS[:-7], COLUMNS[:-5], COLUMNS[:-3], COLUMNS[:-2])
 
 
 #: An arm sweep's default obstacle count range and speed range [m/s] (``stress --model ... --obstacles/--speed``).
@@ -330,6 +330,7 @@ def _episode(task: ArmEpisodeTask, planner: dict | None = None):
         "certificate": "", "certificate_detail": "",
         "pre_contact_min_clearance": float(np.min(log.mj_distance[before], initial=np.inf)),
         "pre_contact_limit_violations": int(np.count_nonzero(outside[before].any(axis=1))),
+        **task_figures(error),
     }
     run = {"model": model, "robot": robot, "log": log, "table": table, "geoms": [model.geom(f"obstacle{k}").id
                                                                             for k in range(len(obstacles))]}
@@ -445,19 +446,8 @@ class ArmSweep(Sweep):
         return {**_RANGE_KEYS_BEFORE, **manifest}
 
     def read_rows(self, path: Path) -> list[dict]:
-        """The rows with their types (:data:`_TYPES`); a file of an earlier version's columns is rewritten with
-        this version's before new rows are appended."""
-        if not path.exists():
-            return []
-        with path.open(newline="") as handle:
-            reader = csv.DictReader(handle)
-            if reader.fieldnames is not None and tuple(reader.fieldnames) not in (COLUMNS, *_OLD_COLUMNS):
-                raise StressError(f"{path} has other columns than this version writes; use a new --out")
-            rows = [{**dict.fromkeys(COLUMNS, ""), **{k: _TYPES.get(k, str)(v) for k, v in row.items()}}
-                    for row in reader]
-        if reader.fieldnames is not None and tuple(reader.fieldnames) != COLUMNS:
-            write_sorted(path, rows, COLUMNS)
-        return rows
+        """The rows with their types (:data:`_TYPES`; an earlier version's columns read as for the paper's arm)."""
+        return [{k: _TYPES.get(k, str)(v) for k, v in row.items()} for row in read_rows(path, COLUMNS, _OLD_COLUMNS)]
 
     def certify_rows(self, rows, out, workers, progress):
         certify_arm_rows(rows, out, self.manifest(), workers, progress)
@@ -516,7 +506,8 @@ _TYPES = {"episode": int, "seed": int, "n_obstacles": int, "contact_steps": int,
           "pre_contact_min_clearance": _maybe(float), "pre_contact_limit_violations": _maybe(int),
           "min_clearance": float, "max_servo_error": float, "wall_time": float,
           "avoidance": csv_bool, "collision": csv_bool,
-          "first_contact_time": _maybe(float), "max_tracking_error_after_1s": _maybe(float)}
+          "first_contact_time": _maybe(float), "max_tracking_error_after_1s": _maybe(float),
+          "on_path_fraction": _maybe(float), "rms_tracking_error": _maybe(float)}
 
 
 #: What the sweeps written before ``stress.json`` recorded the ranges drew (they resume as such).
@@ -531,6 +522,7 @@ def _ranges(record: dict) -> dict:
 def _counts(rows: list[dict]) -> dict:
     collided = [r for r in rows if r["collision"]]
     return {"collisions": len(collided), "collision_episodes": [r["episode"] for r in collided],
+            "task": task_summary(rows),
             "min_clearance": min(r["min_clearance"] for r in rows),
             "episodes_past_a_joint_limit": sum(r["joint_limit_violations"] > 0 for r in rows),
             "episodes_past_a_joint_limit_before_contact": sum(r["pre_contact_limit_violations"] != "" and

@@ -6,6 +6,7 @@ import numpy as np
 
 from armsim.controller import Params, PlanarChain
 from armsim.sim.scenarios import Scenario
+from armsim.sim.stress.store import task_figures
 
 #: How far back from the first contact the cause looks [s].
 CAUSE_WINDOW = 0.02
@@ -166,7 +167,7 @@ def episode_metrics(scenario: Scenario, log: dict, summary: dict, params: Params
         "intrusion": round(max(0.0, d - summary["min_distance"]), 9),
         "intrusion_steps": int((log["min_distance"] < d - 1e-9).sum()),
         "max_tracking_error": round(summary["max_tracking_error"], 9),
-        "rms_tracking_error": round(float(np.sqrt(np.mean(err**2))), 9),
+        **task_figures(err),
         "relaxed_steps": summary["relaxed_steps"],
         "infeasible_steps": summary["infeasible_steps"],
         "max_obstacle_violation": round(summary["max_obstacle_violation"], 9),

@@ -12,6 +12,7 @@ import numpy as np
 from armsim.sim.scenarios import RunOptions
 from armsim.sim.stress.episodes import make_episode
 from armsim.sim.stress.store import csv_flag as _flag
+from armsim.sim.stress.store import task_summary
 
 
 def _num(row: dict, key: str) -> float:
@@ -77,6 +78,7 @@ def summarize_sweep(rows: list[dict], options, seconds: float, workers: int, ran
             "saturated_before_contact": _spread([_num(r, "saturated_since") for r in collided]),
             "min_clearance": float(clearance.min()), "median_min_clearance": float(np.median(clearance)),
             "max_tracking_error_median": float(np.median([_num(r, "max_tracking_error") for r in arm])),
+            "task": task_summary(arm),
             "relaxed_steps": int(sum(int(r["relaxed_steps"]) for r in arm)),
             "infeasible_steps": int(sum(int(r["infeasible_steps"]) for r in arm)),
             "solver_failures": int(sum(int(r["solver_failures"]) for r in arm)),

@@ -6,6 +6,8 @@ import csv
 import os
 from pathlib import Path
 
+import numpy as np
+
 from armsim.sim.stress.errors import StressError
 
 #: The columns of ``episodes.csv``, in order.
@@ -20,7 +22,32 @@ COLUMNS = (
     "pre_contact_min_clearance", "pre_contact_intrusion", "pre_contact_joint_limit_margin", "stratum",
     # With --certify (armsim.sim.stress.certify): unavoidable, avoidable or undetermined, and its evidence.
     "certificate", "certificate_detail",
+    # The task beside the safety: the share of the episode's steps with the tip within ON_PATH of its path.
+    "on_path_fraction",
 )
+#: The columns of earlier versions (their sweeps still resume: the new columns are left empty in their rows).
+OLD_COLUMNS = (COLUMNS[:-1],)
+#: How near its path the tip counts as on it [m] (``on_path_fraction``).
+ON_PATH = 0.005
+
+
+def task_figures(error) -> dict:
+    """The task figures of an episode from its tip's distance from the path at every step ``error`` [m]: the
+    share of steps on the path (within :data:`ON_PATH`), and the RMS error [m]."""
+    error = np.asarray(error, dtype=float)
+    return {"on_path_fraction": round(float(np.mean(error <= ON_PATH)), 6),
+            "rms_tracking_error": round(float(np.sqrt(np.mean(error ** 2))), 9)}
+
+
+def task_summary(rows: list[dict]) -> dict:
+    """The task over the collision-free ``rows`` (those that have the task figures): how many, and the medians of
+    the on-path share and the RMS error [m]."""
+    kept = [r for r in rows if not csv_flag(r, "collision") and r.get("on_path_fraction") not in ("", None)]
+    on_path = [float(r["on_path_fraction"]) for r in kept]
+    rms = [float(r["rms_tracking_error"]) for r in kept]
+    return {"collision_free_episodes": len(kept),
+            "on_path_fraction_median": float(np.median(on_path)) if kept else None,
+            "rms_tracking_error_median": float(np.median(rms)) if kept else None}
 #: Columns that are not deterministic (left out when sweeps are compared).
 NONDETERMINISTIC = ("wall_time",)
 
@@ -52,8 +79,10 @@ def drop_partial_line(path: Path) -> None:
                 handle.truncate(data.rfind(b"\n") + 1)
 
 
-def read_rows(path: Path) -> list[dict]:
-    """Complete rows of an ``episodes.csv`` as strings (a line cut short by a kill is dropped)."""
+def read_rows(path: Path, columns=COLUMNS, old=OLD_COLUMNS) -> list[dict]:
+    """Complete rows of an ``episodes.csv`` of ``columns`` as strings (a line cut short by a kill is dropped). A
+    file of an earlier version's columns (one of ``old``) is read with the new columns empty, and rewritten with
+    this version's, so that rows appended next match its header."""
     if not path.exists():
         return []
     with path.open(newline="") as handle:
@@ -61,9 +90,13 @@ def read_rows(path: Path) -> list[dict]:
     if text and not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]  # a partial last line
     reader = csv.DictReader(text.splitlines())
-    if reader.fieldnames is not None and tuple(reader.fieldnames) != COLUMNS:
+    header = None if reader.fieldnames is None else tuple(reader.fieldnames)
+    if header is not None and header != columns and header not in old:
         raise StressError(f"{path} has other columns than this version writes; use a new --out")
-    return [row for row in reader if None not in row and None not in row.values()]
+    rows = [{**dict.fromkeys(columns, ""), **row} for row in reader if None not in row and None not in row.values()]
+    if header is not None and header != columns:
+        write_sorted(path, rows, columns)
+    return rows
 
 
 def row_key(row: dict) -> tuple[int, bool]:
