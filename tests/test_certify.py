@@ -68,8 +68,8 @@ def _thrown_sphere(speed: float = 3.0, arrival: float = 0.1):
 
 def test_constructed_unavoidable_episode_is_proven_and_every_controller_hits_it():
     scenario = _thrown_sphere()
-    proof = reachability_proof(scenario, Params(), CONTACT)
-    assert proof is not None and proof.links == 1 and proof.time <= 0.1
+    proof = reachability_proof(scenario, Params())
+    assert proof is not None and proof.links == (1,) and proof.time <= 0.1
     assert "link 1" in proof.text()
     # The proof's claim, tried: no controller escapes it.
     for controller in ("reactive", "predictive"):
@@ -82,9 +82,87 @@ def test_constructed_unavoidable_episode_is_proven_and_every_controller_hits_it(
 def test_no_proof_where_an_escape_exists():
     """The paper's moving obstacle, which every controller here avoids, and a thrown sphere that arrives late
     enough to dodge: no proof."""
-    assert reachability_proof(get_scenario("circle-dynamic"), Params(), CONTACT) is None
+    assert reachability_proof(get_scenario("circle-dynamic"), Params()) is None
     late = _thrown_sphere(speed=0.5, arrival=1.5).with_changes(duration=2.0)
-    assert reachability_proof(late, Params(), CONTACT) is None
+    assert reachability_proof(late, Params()) is None
+
+
+def _thrown_at(link: int, arrival: float, speed: float = 3.0, radius: float = 0.06):
+    """A sphere thrown across the middle of link ``link`` (1-based) of the circle start, arriving after
+    ``arrival`` [s]."""
+    base = get_scenario("circle-static")
+    angles = np.cumsum(base.q0)
+    lengths = np.asarray(base.link_lengths)
+    joints = np.vstack([np.zeros(2), np.cumsum(lengths[:, None] * np.stack([np.cos(angles), np.sin(angles)], 1), 0)])
+    middle = 0.5 * (joints[link - 1] + joints[link])
+    velocity = speed * np.array([math.cos(angles[link - 1] + math.pi / 2), math.sin(angles[link - 1] + math.pi / 2)])
+    return base.with_changes(obstacles=(Obstacle(LinearMotion(tuple(middle - arrival * velocity), tuple(velocity)),
+                                                 radius=radius),), duration=0.8)
+
+
+def _least_surface_distance(scenario, q: np.ndarray, t: float) -> np.ndarray:
+    """(P,) each pose's least capsule-sphere surface distance at ``t`` [m], in plain numpy."""
+    from armsim.sim.model import load_scene
+    from armsim.sim.scenarios import obstacle_trajectories
+
+    radii = load_scene().link_radius
+    centres = obstacle_trajectories(scenario.obstacles, np.array([t]))[0][0]  # (K, 2)
+    angles = np.cumsum(q, axis=1)
+    steps = np.asarray(scenario.link_lengths)[None, :, None] * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+    ends = np.cumsum(steps, axis=1)
+    starts = ends - steps
+    least = np.full(q.shape[0], np.inf)
+    for i in range(q.shape[1]):
+        a, b = starts[:, i, None, :], ends[:, i, None, :]
+        u = np.clip(np.sum((centres - a) * (b - a), -1) / np.sum((b - a) ** 2, -1), 0.0, 1.0)[..., None]
+        gap = np.linalg.norm(a + u * (b - a) - centres, axis=-1) - radii[i] - np.array(
+            [o.radius for o in scenario.obstacles])
+        least = np.minimum(least, gap.min(axis=1))
+    return least
+
+
+@pytest.mark.parametrize("link", [1, 2, 3, 4])
+def test_the_whole_chain_bound_proves_a_sphere_thrown_at_any_link_and_every_reachable_pose_touches(link):
+    """A sphere thrown across any link, the distal ones too (which a bound on links 1-2 cannot see), is proven
+    unavoidable; the proof is tried hard: 20,000 random poses of the box of reachable angles at its instant, its
+    corners and its faces' centres, each touches (a plain numpy distance, not the proof's); and a sphere arriving
+    late enough to dodge is not proven."""
+    from armsim.sim.stress.certify import reachable_interval
+
+    params, scenario = Params(), _thrown_at(link, 0.1)
+    proof = reachability_proof(scenario, params)
+    assert proof is not None and proof.links == (link,) and proof.time <= 0.1, proof
+    box = np.array([reachable_interval(q, dq, proof.time, params.q_limit, params.dq_limit, params.ddq_limit)
+                    for q, dq in zip(scenario.q0, scenario.dq0, strict=True)])
+    rng = np.random.default_rng(link)
+    corners = np.array(np.meshgrid(*box, indexing="ij")).reshape(len(box), -1).T
+    faces = np.repeat(box.mean(axis=1)[None], 2 * len(box), axis=0)
+    for j in range(len(box)):
+        faces[2 * j, j], faces[2 * j + 1, j] = box[j]
+    poses = np.vstack([rng.uniform(box[:, 0], box[:, 1], (20_000, len(box))), corners, faces])
+    assert np.all(_least_surface_distance(scenario, poses, proof.time) < 0.0)
+    assert reachability_proof(_thrown_at(link, 1.5, speed=0.5).with_changes(duration=2.0), params) is None
+
+
+def test_the_reachable_box_holds_every_motion_within_the_limits():
+    """Random bang-bang motions of the paper's arm within its acceleration and speed limits (from the circle start,
+    at rest): at every time their angles lie in the box the proof splits."""
+    from armsim.sim.stress.certify import reachable_interval
+
+    params, q0 = Params(), np.asarray(get_scenario("circle-static").q0)
+    rng, dt = np.random.default_rng(4), 1e-3
+    q, dq = np.repeat(q0[None], 500, axis=0), np.zeros((500, q0.size))
+    sign = rng.choice([-1.0, 1.0], size=q.shape)
+    for k in range(1, 801):
+        flip = rng.random(q.shape) < 0.005
+        sign[flip] = -sign[flip]
+        faster = np.clip(dq + sign * params.ddq_limit * dt, -params.dq_limit, params.dq_limit)
+        q, dq = q + 0.5 * (dq + faster) * dt, faster  # exact for a constant acceleration within the step
+        if k % 100 == 0:
+            for j in range(q0.size):
+                lo, hi = reachable_interval(q0[j], 0.0, k * dt, params.q_limit, params.dq_limit, params.ddq_limit)
+                inside = (q[:, j] >= lo - 1e-9) & (q[:, j] <= hi + 1e-9)
+                assert inside[np.abs(q[:, j]) <= params.q_limit].all()
 
 
 @pytest.mark.slow

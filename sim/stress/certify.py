@@ -1,13 +1,14 @@
 """The certifier: each collision episode of a sweep gets a class, with its evidence.
 
-- *unavoidable*: a reachability bound proves that, at some instant, every pose of the first link (or of the
-  first two) that the joint limits let the arm reach from its start touches an obstacle. The bound is an outer
-  one: each joint is a double integrator with ``|ddq| <= ddq_max``, ``|dq| <= dq_max``, ``|q| <= q_max`` (the
-  hard limits, not the controllers' margins), and its reachable angles at time t lie in the interval that full
-  acceleration towards each side would sweep. The first links' poses depend on their own joints only, so a pose
-  outside the box of those intervals is unreachable. The box is checked on a grid, each grid point with the
-  margin of a Lipschitz bound (a link's points move at most ``sum of lengths x angle change``), so the proof
-  holds for the whole box, not the grid points alone.
+- *unavoidable*: a reachability bound proves that, at some instant, every pose of the whole chain that the joint
+  limits let the arm reach from its start has some link touching an obstacle. The bound is an outer one: each
+  joint is a double integrator with ``|ddq| <= ddq_max``, ``|dq| <= dq_max``, ``|q| <= q_max`` (the hard limits,
+  not the controllers' margins), and its reachable angles at time t lie in the interval that full acceleration
+  towards each side would sweep, so every reachable pose lies in the box of those intervals. The box is split
+  (branch and bound, :func:`_box_in_contact`) until every part is proven in contact: a part is, when at its
+  centre some link's surface distance to an obstacle is below minus the Lipschitz margin of the part (a point of
+  link i moves at most ``sum over j <= i of (the chain's length from joint j to link i's end) x half-width j``),
+  so the proof holds for every pose of the part, not its centre alone. One pose found clear ends the instant.
 - *avoidable*: an offline planner that knows the obstacles' true future (the predictive controller with an exact
   predictor and a safety distance just above contact, tried with a few settings) found a motion within the
   limits, and its run in MuJoCo physics had zero contacts and no joint past its limit by more than the servo
@@ -23,12 +24,12 @@ An episode the controller itself ran without contact and within the limits is av
 from __future__ import annotations
 
 import json
-import math
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from armsim.controller import Params
 from armsim.controller.predictive import HorizonSettings
@@ -54,13 +55,11 @@ PLANNER_SETTINGS: tuple[dict, ...] = (
     {"tracking_weight": 10.0, "horizon": 3.0, "intervals": 15, "proximal_weight": 0.0},
 )
 
-#: Time step of the reachability check [s] and grid steps of its joint angles [rad].
+#: Time step of the reachability check [s].
 REACH_DT = 0.01
-REACH_GRID_1 = 0.002
-REACH_GRID_2 = 0.01
-#: The two-link check runs only while the box of reachable angles has at most this many grid points.
-REACH_MAX_POINTS = 250_000
-#: Random poses tried first at each instant: one that is clear refutes the instant at once.
+#: Parts of the box split at one instant before the check gives that instant up.
+REACH_BUDGET = 20_000
+#: Random poses tried first at each instant: one that is clear ends the instant at once.
 REACH_PROBES = 64
 
 
@@ -92,75 +91,136 @@ def reachable_range(q0: float, dq0: float, t: float, lower: float, upper: float,
     return max(lower, q0 - farthest(-dq0)), min(upper, q0 + farthest(dq0))
 
 
-def _segment_distance(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Distance from points ``p`` (..., 2) to segments ``a -> b`` (..., 2), broadcast."""
-    ab = b - a
-    t = np.clip(np.sum((p - a) * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), 1e-18), 0.0, 1.0)
-    return np.linalg.norm(a + t[..., None] * ab - p, axis=-1)
-
-
 @dataclass(frozen=True)
 class ReachProof:
-    """A proof of unavoidability: at ``time`` [s] every reachable pose of links ``1..links`` is in contact."""
+    """A proof of unavoidability: at ``time`` [s] every reachable pose of the chain has a link in contact;
+    ``links``: the links the contacts were found on (1-based), ``parts``: how many parts of the box it took."""
 
     time: float
-    links: int
+    links: tuple[int, ...]
+    parts: int = 1
 
     def text(self) -> str:
-        which = "link 1" if self.links == 1 else f"links 1-{self.links}"
-        return f"reachability: at t = {self.time:.2f} s every pose of {which} within the limits touches an obstacle"
+        which = ", ".join(str(k) for k in self.links)
+        return (f"reachability: at t = {self.time:.2f} s every pose of the chain within the limits touches an "
+                f"obstacle (with link {which}; {self.parts} parts of the box of reachable angles)")
 
 
-def reachability_proof(scenario: Scenario, params: Params, contact: float,
-                       until: float | None = None) -> ReachProof | None:
-    """A proof that every motion within the limits collides (see the module's description), or None.
+def reachability_proof(scenario: Scenario, params: Params, until: float | None = None,
+                       link_radius=None) -> ReachProof | None:
+    """A proof that every motion within the limits collides (see the module's description), or None. A link is in
+    contact with a sphere where their surfaces overlap (centre-line distance below the capsule's radius plus the
+    sphere's).
 
     Args:
-        contact: centre-line distance below which a link touches an obstacle (link radius + sphere radius) [m].
         until: look up to this time [s] (default: the episode's end).
+        link_radius: (n,) the links' capsule radii [m] (default: the paper arm's model).
     """
+    from armsim.sim.model import load_scene
+
     lengths = np.asarray(scenario.link_lengths, dtype=float)
+    radii = np.asarray(load_scene().link_radius if link_radius is None else link_radius, dtype=float)
+    obstacle_radii = np.array([o.radius for o in scenario.obstacles], dtype=float)
     q0, dq0 = np.asarray(scenario.q0, dtype=float), np.asarray(scenario.dq0, dtype=float)
     end = scenario.duration if until is None else min(until, scenario.duration)
     times = np.arange(0.0, end + 1e-9, REACH_DT)
-    centres = obstacle_trajectories(scenario.obstacles, times)[0]  # (T, K, 2)
+    centres = np.ascontiguousarray(obstacle_trajectories(scenario.obstacles, times)[0])  # (T, K, 2)
     limits = (params.q_limit, params.dq_limit, params.ddq_limit)
-    rng = np.random.default_rng(0)
-    probe = rng.uniform(size=(REACH_PROBES, 2))
+    probes = np.random.default_rng(0).uniform(size=(REACH_PROBES, q0.size))
+    lo, hi, links = np.empty(q0.size), np.empty(q0.size), np.zeros(q0.size, dtype=np.int64)
     for k, t in enumerate(times):
-        box = [reachable_interval(q0[j], dq0[j], t, *limits) for j in range(2)]
-        p = centres[k]  # (K, 2)
-        # A quick refutation first: one reachable pose of links 1-2 clear of every obstacle ends this instant.
-        a = box[0][0] + probe[:, 0] * (box[0][1] - box[0][0])
-        b = box[1][0] + probe[:, 1] * (box[1][1] - box[1][0])
-        elbow = lengths[0] * np.stack([np.cos(a), np.sin(a)], axis=-1)
-        wrist = elbow + lengths[1] * np.stack([np.cos(a + b), np.sin(a + b)], axis=-1)
-        clear1 = _segment_distance(np.zeros(2), elbow[:, None, :], p[None]).min(axis=1) >= contact
-        clear2 = _segment_distance(elbow[:, None, :], wrist[:, None, :], p[None]).min(axis=1) >= contact
-        if np.any(clear1 & clear2):
-            continue
-        # Link 1 alone: the segment from the base turned to every angle of the first interval.
-        grid = np.linspace(box[0][0], box[0][1], max(2, int(math.ceil((box[0][1] - box[0][0]) / REACH_GRID_1)) + 1))
-        step = grid[1] - grid[0] if grid.size > 1 else 0.0
-        tip = lengths[0] * np.stack([np.cos(grid), np.sin(grid)], axis=-1)  # (G, 2)
-        d1 = _segment_distance(np.zeros(2), tip[:, None, :], p[None, :, :]).min(axis=1)  # (G,)
-        if np.all(d1 < contact - lengths[0] * step / 2):
-            return ReachProof(float(t), 1)
-        # Links 1 and 2: the box of both intervals.
-        g2 = np.linspace(box[1][0], box[1][1], max(2, int(math.ceil((box[1][1] - box[1][0]) / REACH_GRID_2)) + 1))
-        g1 = np.linspace(box[0][0], box[0][1], max(2, int(math.ceil((box[0][1] - box[0][0]) / REACH_GRID_2)) + 1))
-        if g1.size * g2.size > REACH_MAX_POINTS:
-            continue
-        h1, h2 = g1[1] - g1[0], g2[1] - g2[0]
-        a, b = np.meshgrid(g1, g2, indexing="ij")
-        elbow = lengths[0] * np.stack([np.cos(a), np.sin(a)], axis=-1)  # (G1, G2, 2)
-        wrist = elbow + lengths[1] * np.stack([np.cos(a + b), np.sin(a + b)], axis=-1)
-        first = _segment_distance(np.zeros(2), elbow[..., None, :], p).min(axis=-1)
-        second = _segment_distance(elbow[..., None, :], wrist[..., None, :], p).min(axis=-1)
-        margin = ((lengths[0] + lengths[1]) * h1 + lengths[1] * h2) / 2
-        if np.all(np.minimum(first, second) < contact - margin):
-            return ReachProof(float(t), 2)
+        for j in range(q0.size):
+            lo[j], hi[j] = reachable_interval(q0[j], dq0[j], t, *limits)
+        links[:] = 0
+        parts = _box_in_contact(lo, hi, lengths, radii, centres[k], obstacle_radii, probes, REACH_BUDGET, links)
+        if parts > 0:
+            return ReachProof(float(t), tuple(int(i) + 1 for i in np.flatnonzero(links)), int(parts))
     return None
+
+
+@njit(cache=True)
+def _link_distances(q, lengths, radii, centres, obstacle_radii, out):  # pragma: no cover - compiled
+    """``out[i]``: the least surface distance [m] of link i (a capsule of ``radii[i]`` about the segment of the
+    planar chain at ``q``) to the spheres at ``centres`` (K, 2) of ``obstacle_radii``."""
+    theta, ax, ay = 0.0, 0.0, 0.0
+    for i in range(q.size):
+        theta += q[i]
+        bx, by = ax + lengths[i] * np.cos(theta), ay + lengths[i] * np.sin(theta)
+        ex, ey = bx - ax, by - ay
+        length2 = max(ex * ex + ey * ey, 1e-18)
+        least = np.inf
+        for o in range(centres.shape[0]):
+            u = min(1.0, max(0.0, ((centres[o, 0] - ax) * ex + (centres[o, 1] - ay) * ey) / length2))
+            dx, dy = ax + u * ex - centres[o, 0], ay + u * ey - centres[o, 1]
+            least = min(least, np.sqrt(dx * dx + dy * dy) - radii[i] - obstacle_radii[o])
+        out[i] = least
+        ax, ay = bx, by
+
+
+@njit(cache=True)
+def _box_in_contact(lo, hi, lengths, radii, centres, obstacle_radii, probes, budget,
+                    links):  # pragma: no cover - compiled
+    """Whether every pose in the box ``[lo, hi]`` of joint angles has a link in contact (surface distance < 0)
+    with a sphere: the number of parts it was split into to show it (``links[i]`` set for each link a part was
+    proven on), or 0 if a pose of the box is clear, or the box needs more than ``budget`` parts.
+
+    A part is proven when at its centre ``c`` some link i has ``distance_i(c) + M_i < 0``, ``M_i = sum over j <= i
+    of (lengths[j] + ... + lengths[i]) x half-width_j``: every point of link i is within ``M_i`` of where it is at
+    ``c`` for every pose of the part (each joint turns what follows it about itself), and a point's distance to a
+    sphere changes no faster than the point moves. Parts are split in two across the joint whose half-width moves
+    the chain most."""
+    n = lo.size
+    distance, q = np.empty(n), np.empty(n)
+    reach = np.empty(n)  # the chain's length from joint j to its end
+    total = 0.0
+    for j in range(n - 1, -1, -1):
+        total += lengths[j]
+        reach[j] = total
+    for p in range(probes.shape[0]):  # one clear pose ends it at once
+        for j in range(n):
+            q[j] = lo[j] + probes[p, j] * (hi[j] - lo[j])
+        _link_distances(q, lengths, radii, centres, obstacle_radii, distance)
+        if distance.min() >= 0.0:
+            return 0
+    stack_lo, stack_hi = np.empty((budget + 1, n)), np.empty((budget + 1, n))
+    stack_lo[0], stack_hi[0] = lo, hi
+    top, parts = 1, 0
+    while top > 0:
+        top -= 1
+        parts += 1
+        if parts > budget:
+            return 0
+        part_lo, part_hi = stack_lo[top].copy(), stack_hi[top].copy()
+        for j in range(n):
+            q[j] = 0.5 * (part_lo[j] + part_hi[j])
+        _link_distances(q, lengths, radii, centres, obstacle_radii, distance)
+        if distance.min() >= 0.0:
+            return 0  # its centre is a clear pose
+        proven = False
+        for i in range(n):
+            margin = 0.0
+            for j in range(i + 1):
+                margin += (reach[j] - reach[i] + lengths[i]) * 0.5 * (part_hi[j] - part_lo[j])
+            if distance[i] + margin < 0.0:
+                links[i] = 1
+                proven = True
+                break
+        if proven:
+            continue
+        split, widest = 0, -1.0
+        for j in range(n):
+            weight = reach[j] * (part_hi[j] - part_lo[j])
+            if weight > widest:
+                split, widest = j, weight
+        middle = 0.5 * (part_lo[split] + part_hi[split])
+        if top + 2 > budget:
+            return 0
+        stack_lo[top], stack_hi[top] = part_lo, part_hi
+        stack_hi[top, split] = middle
+        stack_lo[top + 1], stack_hi[top + 1] = part_lo, part_hi
+        stack_lo[top + 1, split] = middle
+        top += 2
+    return parts
 
 
 # ------------------------------------------------------------------------------------------------ planner
@@ -217,7 +277,7 @@ def certify_episode(task: CertifyTask) -> dict:
     episode = make_episode(task.seed, task.index, task.config)
     contact = contact_distance(task.config)
     params = task.config.controller_params()
-    proof = reachability_proof(episode.scenario, params, contact)
+    proof = reachability_proof(episode.scenario, params)
     if proof is not None:
         return {"episode": task.index, "certificate": "unavoidable", "certificate_detail": proof.text()}
     # The class is the episode's, whatever ran it: the planner always uses the exact QP.
