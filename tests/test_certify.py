@@ -349,3 +349,36 @@ def test_the_upper_bound_never_improves_when_the_certifier_gets_weaker():
                           for a, b in zip(rows, weaker, strict=True))
         if not lost_proofs:
             assert after["collision_rate_lower_bound"] <= before["collision_rate_lower_bound"] + 1e-12
+
+
+def test_a_timed_route_with_waits_keeps_clear_where_no_single_route_does():
+    """Episode 92 of the default sweep's seed 0: no one route to a pose held to the end keeps the route witness's
+    clearance (the search of find_route), but legs and waits searched in time do: the route starts at the start
+    pose at rest, keeps the clearance at every time it was checked at, stays within the joint limits and keeps
+    each leg within the speed and acceleration limits (its replay in physics had 0 contacts: the note of issue
+    38)."""
+    from armsim.controller import PlanarChain
+    from armsim.controller.predictive import HorizonSettings, PlanarLinearizer, PlanLimits
+    from armsim.controller.routes import move_time
+    from armsim.sim.scenarios import obstacle_trajectories
+    from armsim.sim.stress.certify import PLANNER_CLEARANCE, contact_distance
+    from armsim.sim.stress.routes import ROUTE_MARGIN, ROUTE_STEP, find_route, first_contact, timed_route
+
+    config = StressConfig()
+    scenario = make_episode(0, 92, config).scenario
+    params = Params(safety_distance=contact_distance(config) + PLANNER_CLEARANCE)
+    keep = params.safety_distance + ROUTE_MARGIN
+    assert find_route(scenario, params, keep)[0] is None
+    route = timed_route(scenario, params, keep)
+    assert route is not None and route.start == 0.0 and route.end == pytest.approx(scenario.duration)
+    np.testing.assert_array_equal(route.points[0], scenario.q0)
+    grid = np.arange(0.0, scenario.duration + 1e-9, ROUTE_STEP)
+    poses = route.poses(grid)
+    centres = obstacle_trajectories(scenario.obstacles, grid)[0]
+    chain = PlanarChain(scenario.link_lengths)
+    assert first_contact(PlanarLinearizer(chain), poses, centres, keep) == grid.size
+    limits = PlanLimits.symmetric(chain.n, params, HorizonSettings())
+    assert np.all(poses >= limits.lower - 1e-12) and np.all(poses <= limits.upper + 1e-12)
+    legs = np.diff(route.points, axis=0)
+    assert np.all(route.durations + 1e-9 >= move_time(legs, limits.velocity, limits.acceleration))
+    assert len(route.points) > 3  # more than one leg and its wait: a way out in time

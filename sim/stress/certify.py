@@ -14,8 +14,8 @@
   limits, and its run in MuJoCo physics had zero contacts and no joint past its limit by more than the servo
   error. That run is the certificate: it is kept as a run folder (``log.npz``, ``summary.json``), which
   ``armsim render`` turns into a video. Where every planner setting fails, a global search for a joint-space
-  route to a pose that stays clear (:mod:`~sim.stress.routes`) is tried; the run that follows it is the witness
-  then.
+  route to a pose that stays clear, then for legs and waits in time (:mod:`~sim.stress.routes`), is tried; the
+  run that follows it is the witness then.
 - *undetermined*: neither.
 
 An episode the controller itself ran without contact and within the limits is avoidable by its own run.
