@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+import pytest
 
 from armsim.sim.arm_model import prepare_arm
 from armsim.sim.mujoco_robot import MujocoRobot
@@ -96,3 +97,43 @@ def test_reachable_range_is_an_outer_bound():
             low, high = reachable_range(0.3, 0.0, k * dt, lower, upper, vmax, amax)
             assert low - 1e-9 <= q <= high + 1e-9
     assert mujoco  # the module's distances are MuJoCo's
+
+
+def test_an_arm_episode_s_timed_route_keeps_clear_and_its_physics_replay_has_no_contact():
+    """The any-arm certifier's last witness: legs and waits searched in time against the obstacles' true paths (3
+    obstacles at 0.2 to 0.3 m/s on the seven-joint arm). The route starts at the start pose and keeps the
+    planner's clearance plus the route's margin at every checked time, by MuJoCo's own distance computed here again;
+    the planner drawn to it in physics has 0 contacts, keeps every joint in its range and ends at its last pose."""
+    import dataclasses
+    import warnings
+
+    from armsim.sim.stress.any_arm import ArmEpisodeTask, _episode, _prepare, _timed_route
+    from armsim.sim.stress.certify import PLANNER_CLEARANCE
+    from armsim.sim.stress.routes import ROUTE_MARGIN, ROUTE_STEP
+
+    task = ArmEpisodeTask(0, 3, str(DEFAULT_ARM[0]), DEFAULT_ARM[1], "qp", None, 4.0, count=(3, 3),
+                          speed=(0.2, 0.3), motions=("line", "circle", "waypoints"))
+    prepared = _prepare(task)
+    route = _timed_route(prepared, task.duration)
+    assert route is not None and route.end == pytest.approx(task.duration)
+    np.testing.assert_array_equal(route.points[0], prepared.home)
+    grid = np.arange(0.0, task.duration + 1e-9, ROUTE_STEP)
+    centres, _, _, quats, _ = prepared.table(grid)
+    model, robot = prepared.model, prepared.robot
+    data = mujoco.MjData(model)
+    geoms = [model.geom(f"obstacle{k}").id for k in range(centres.shape[1])]
+    mocap = [int(model.body_mocapid[model.geom_bodyid[g]]) for g in geoms]
+    for k, pose in enumerate(route.poses(grid)):
+        data.qpos[:] = model.qpos0
+        data.qpos[robot.qpos] = pose
+        data.mocap_pos[mocap], data.mocap_quat[mocap] = centres[k], quats[0]
+        mujoco.mj_kinematics(model, data)
+        least = min(mujoco.mj_geomDistance(model, data, int(a), b, 10.0, None) for a in robot.link_geoms for b in geoms)
+        assert least >= PLANNER_CLEARANCE + ROUTE_MARGIN - 1e-9, (k, least)
+    changes = {"route": tuple(map(tuple, route.points.tolist())), "route_durations": tuple(route.durations.tolist()),
+               "band_weight": 0.0}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        row, run = _episode(dataclasses.replace(task, controller="predictive"), planner=changes)
+    assert row["contact_steps"] == 0 and row["joint_limit_violations"] == 0
+    assert np.abs(run["log"].q[-1] - route.points[-1]).max() < 0.01

@@ -32,6 +32,7 @@ from armsim.sim.portable import facing_base, tip_circle, video_traces
 from armsim.sim.scenarios import CirclePath, waypoints_at_speed
 from armsim.sim.stress.episodes import range_problems
 from armsim.sim.stress.errors import StressError
+from armsim.sim.stress.routes import TIMED_TRIES
 from armsim.sim.stress.store import csv_bool, read_rows, task_figures, task_summary
 from armsim.sim.stress.sweep import Sweep, run_sweep
 
@@ -551,7 +552,8 @@ def certify_arm_episode(task: ArmEpisodeTask, folder: str) -> dict:
     run has zero contacts and keeps every joint in its range (``avoidable``; that run's log and settings go to
     ``folder``), else ``undetermined``; but first the arm's reachability bound
     (:func:`~sim.stress.arm_reach.arm_reachability_proof`): ``unavoidable`` where it proves that no motion within
-    the limits escapes."""
+    the limits escapes; and where every setting loses, a timed route (:func:`_timed_route`) followed by the same
+    planner is tried last."""
     import dataclasses
 
     from armsim.sim.stress.arm_reach import arm_reachability_proof
@@ -566,11 +568,19 @@ def certify_arm_episode(task: ArmEpisodeTask, folder: str) -> dict:
 
     planner_task = dataclasses.replace(task, solver="qp", qp_solver=None, controller="predictive", avoidance=True)
     best = None
-    for number, changes in enumerate(PLANNER_SETTINGS, 1):
+    for number, changes in enumerate((*PLANNER_SETTINGS, None), 1):
+        what = f"planner try {number} ({json.dumps(changes, sort_keys=True)})"
+        if changes is None:  # every setting lost: legs and waits searched in time, the plan drawn to them
+            route = _timed_route(prepared, task.duration)
+            if route is None:
+                best = (best[0], f"{best[1]}; no timed route keeps clear in {TIMED_TRIES} legs")
+                break
+            changes = {"route": tuple(map(tuple, route.points.tolist())),
+                       "route_durations": tuple(route.durations.tolist()), "band_weight": 0.0}
+            what = f"timed route witness (through {len(route.points) - 1} legs, {route.end:.2f} s)"
         row, run = _episode(planner_task, planner=changes)
-        detail = (f"planner try {number} ({json.dumps(changes, sort_keys=True)}): {row['contact_steps']} contact "
-                  f"steps, min clearance {row['min_clearance']:.4f} m, {row['joint_limit_violations']} steps past "
-                  "a joint limit")
+        detail = (f"{what}: {row['contact_steps']} contact steps, min clearance {row['min_clearance']:.4f} m, "
+                  f"{row['joint_limit_violations']} steps past a joint limit")
         if row["contact_steps"] == 0 and row["joint_limit_violations"] == 0:
             out = Path(folder)
             out.mkdir(parents=True, exist_ok=True)
@@ -587,6 +597,28 @@ def certify_arm_episode(task: ArmEpisodeTask, folder: str) -> dict:
         if best is None or row["contact_steps"] < best[0]:
             best = (row["contact_steps"], detail)
     return {"episode": task.index, "certificate": "undetermined", "certificate_detail": best[1]}
+
+
+def _timed_route(prepared: _Prepared, duration: float):
+    """:func:`~sim.stress.routes.find_timed_route` on a laid-out arm episode: from its start pose at rest, against
+    the obstacles' true paths (each held at its orientation at the start: the physics replay checks the rest),
+    keeping the planner's clearance and the route's margin (surface to surface), within the arm's limits (a joint
+    without a range turns within +-pi)."""
+    from armsim.sim.mujoco_distance import MujocoGeomDistance
+    from armsim.sim.mujoco_plan import MujocoLinearizer
+    from armsim.sim.stress.certify import PLANNER_CLEARANCE
+    from armsim.sim.stress.routes import ROUTE_MARGIN, ROUTE_STEP, find_timed_route
+
+    robot = prepared.robot
+    query = MujocoGeomDistance(robot, [f"obstacle{k}" for k in range(len(prepared.episode["obstacles"]))])
+    grid = np.arange(0.0, duration + 1e-9, ROUTE_STEP)
+    centres, _, _, quats, _ = prepared.table(grid)
+    query.orientation = np.ascontiguousarray(quats[0])
+    limits = robot.limits
+    lower, upper = np.maximum(limits.lower, -np.pi), np.minimum(limits.upper, np.pi)
+    return find_timed_route(MujocoLinearizer(robot, query), lower, upper, limits.velocity, limits.acceleration,
+                            prepared.home, grid, np.ascontiguousarray(centres), PLANNER_CLEARANCE + ROUTE_MARGIN,
+                            np.random.default_rng(0))
 
 
 def _certify_job(job) -> dict:
