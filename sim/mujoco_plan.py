@@ -140,16 +140,22 @@ def _nearest_pair(functions, model, data, links, obstacles, fromto, geom_xpos, r
 
 
 @njit(cache=True)
-def _pose_and_obstacles(q, centres, orientation, qpos, qvel, qpos0, index, mocap_pos, mocap_quat,
-                        mocap):  # pragma: no cover - compiled
-    """The arm at rest at ``q`` (its other joints at ``qpos0``) and the obstacles' mocap bodies at ``centres`` (K, 3)
-    in ``orientation`` (K, 4), into MjData's arrays (``mj_kinematics`` to follow)."""
+def _pose(q, qpos, qvel, qpos0, index):  # pragma: no cover - compiled
+    """The arm at rest at ``q`` (its other joints at ``qpos0``), into MjData's ``qpos`` and ``qvel``."""
     for i in range(qpos.size):
         qpos[i] = qpos0[i]
     for i in range(qvel.size):
         qvel[i] = 0.0
     for i in range(q.size):
         qpos[index[0, i]] = q[i]
+
+
+@njit(cache=True)
+def _pose_and_obstacles(q, centres, orientation, qpos, qvel, qpos0, index, mocap_pos, mocap_quat,
+                        mocap):  # pragma: no cover - compiled
+    """The arm at rest at ``q`` (its other joints at ``qpos0``) and the obstacles' mocap bodies at ``centres`` (K, 3)
+    in ``orientation`` (K, 4), into MjData's arrays (``mj_kinematics`` to follow)."""
+    _pose(q, qpos, qvel, qpos0, index)
     for o in range(mocap.size):
         for a in range(3):
             mocap_pos[mocap[o], a] = centres[o, a]
@@ -162,12 +168,8 @@ def _tip_motion(q, dq, functions, model, data, qpos, qvel, qpos0, index, mocap_p
                 site_xpos, ee_site, ee_body, axes, jac, tip, tip_jac, tip_jdot_dq):  # pragma: no cover - compiled
     """The arm at ``(q, dq)`` (its other joints at ``qpos0``, at rest): the tip, its Jacobian and ``Jdot dq`` along
     ``axes``, into ``tip``, ``tip_jac`` and ``tip_jdot_dq``."""
-    for i in range(qpos.size):
-        qpos[i] = qpos0[i]
-    for i in range(qvel.size):
-        qvel[i] = 0.0
+    _pose(q, qpos, qvel, qpos0, index)
     for i in range(q.size):
-        qpos[index[0, i]] = q[i]
         qvel[index[1, i]] = dq[i]
     mjc.call(functions[mjc.KINEMATICS], model, data)
     mjc.call(functions[mjc.COM_POS], model, data)
