@@ -335,91 +335,155 @@ def _fill_defaults(args, arm: bool = True) -> None:
             setattr(args, name, value)
 
 
-def _solid(args) -> bool | None:
-    """``--obstacles solid|ghost`` as a portable run takes it (None: the scenario's)."""
-    return None if not args.obstacle_kind else args.obstacle_kind == "solid"
+class _PaperJob:
+    """``run``/``compare`` of a scenario on the paper's arm (a built-in or a file without an arm of its own)."""
+
+    def __init__(self, args, scenario_file):
+        self.args, self.file, self.text = args, scenario_file, scenario_file.text
+        self.scenario, self.options, _ = scenario_file.paper_run()
+        self.label = self.scenario.name
+        _note_tracking_only(self.options.solver)
+
+    def simulate(self, avoidance: bool | None = None, obstacles: str | None = None):
+        """The run (``avoidance``, ``obstacles``: over the file's and the command line's, where given)."""
+        import dataclasses
+
+        from armsim.sim.run import run_scenario
+
+        options = self.options
+        if avoidance is not None:
+            options = dataclasses.replace(options, avoidance=avoidance)
+        if obstacles is not None:
+            options = dataclasses.replace(options, obstacle_kind=obstacles)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # backend chatter (OSQP status lines, sparse conversions)
+            result = run_scenario(self.scenario, options, params=self.file.base_params(), progress=not self.args.quiet,
+                                  scene_path=self.args.model)
+        result.summary["scenario_file"] = self.file.record()
+        return result
+
+    def save(self, result, out) -> None:
+        from armsim.sim.output import save_run
+
+        save_run(result, out, self.text)
+
+    def describe(self, summary: dict) -> str:
+        for message in summary.get("initial_intrusion", []):
+            print(f"warning: {message}", file=sys.stderr)
+        options = summary["options"]
+        return f"({options['mode']}, {options['solver']}): {describe_summary(summary)}"
+
+    def video(self, real, ghost=None) -> None:
+        _write_video(self.args, real.log, real.summary, scene_path=self.args.model,
+                     **({} if ghost is None else {"ghost_log": ghost.log}))
 
 
-def cmd_run_arm(args) -> int:
-    """``armsim run NAME --model ARM.xml --ee EE``: a portable scenario on any arm (the generic path)."""
-    from armsim.sim.portable import run_portable
+class _ArmJob:
+    """``run``/``compare`` on an MJCF arm: a scenario file naming its arm, or a portable scenario laid out on
+    ``--model/--ee`` (default the seven-joint arm)."""
 
-    _fill_defaults(args)
-    _resolve_arm(args)
-    if args.video:
-        from armsim.sim.render.encoding import check_video_request
+    def __init__(self, args, scenario_file=None):
+        self.args, self.file = args, scenario_file
+        self.text = None if scenario_file is None else scenario_file.text
+        self.label = args.scenario if scenario_file is None else scenario_file.name
+        if scenario_file is None:
+            _fill_defaults(args)
+            _resolve_arm(args)
 
-        check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        s = run_portable(args.scenario, args.model, args.ee, args.out, solver=args.solver, qp_solver=args.qp_solver,
-                         mode=args.mode, avoidance=not args.no_avoidance, duration=args.duration, force=args.force,
-                         video=args.video, fps=args.fps, size=tuple(args.size), controller=args.controller,
-                         objective=args.objective, d1=args.d1, solid=_solid(args), progress=not args.quiet)
-    _print_arm_run(args.scenario, s, args)
-    return 0
+    def simulate(self, avoidance: bool | None = None, obstacles: str | None = None):
+        """The run (``avoidance``: over the file's or ``--no-avoidance``, where given; ``obstacles``: a portable
+        scenario's ``--obstacles``, which a file had applied when it was loaded)."""
+        from armsim.sim.portable import simulate, simulate_file
+
+        a = self.args
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            if self.file is not None:
+                return simulate_file(self.file, avoidance, progress=not a.quiet)
+            if avoidance is None:
+                avoidance = not getattr(a, "no_avoidance", False)
+            return simulate(a.scenario, a.model, a.ee, a.solver, a.qp_solver, a.mode, avoidance, a.duration,
+                            a.controller, a.objective, getattr(a, "d1", None), progress=not a.quiet,
+                            solid=None if obstacles is None else obstacles == "solid")
+
+    def save(self, run, out) -> None:
+        from armsim.sim.portable import save_arm_run
+
+        save_arm_run(run, out, self.text)
+
+    def describe(self, s: dict) -> str:
+        for note in s["model_changes"]:
+            print(f"model: {note}", file=sys.stderr)
+        parts = [f"{s['duration']:g} s"]
+        if s["min_distance"] is not None:
+            parts.append(f"min clearance {s['min_distance']:.4f} m (d = {s['safety_distance']:g}, surface to "
+                         "surface)")
+        if s["contact_steps"] is not None:
+            parts.append(f"{s['contact_steps']} contact steps")
+        if s["max_tracking_error_after_1s"] is not None:
+            parts.append(f"tracking error after 1 s {1000 * s['max_tracking_error_after_1s']:.2f} mm")
+        parts.append(f"{s['joint_limit_violations']} steps past a joint limit")
+        parts.append(f"{s['real_time_factor']:.2f}x real time")
+        return f"on {s['model']} ({s['mode']}, {s['controller']}, {s['solver']}): {', '.join(parts)}"
+
+    def video(self, real, ghost=None) -> None:
+        from armsim.sim.portable import _render, compare_runs
+
+        a = self.args
+        if ghost is None:
+            info = _render(real, a.video, a.fps, tuple(a.size), progress=not a.quiet)
+            print(f"video: {info['frames']} frames at {info['fps']:g} fps -> {a.video}")
+            return
+        _, _, figure = compare_runs(real, ghost, a.video, a.fps, tuple(a.size))
+        print(f"video: {real.summary['video']['frames']} frames at {real.summary['video']['fps']:g} fps -> "
+              f"{a.video}; figure -> {figure}")
 
 
-def _print_arm_run(label: str, s: dict, args) -> None:
-    for note in s["model_changes"]:
-        print(f"model: {note}", file=sys.stderr)
-    parts = [f"{s['duration']:g} s"]
-    if s["min_distance"] is not None:
-        parts.append(f"min clearance {s['min_distance']:.4f} m (d = {s['safety_distance']:g}, surface to surface)")
-    if s["contact_steps"] is not None:
-        parts.append(f"{s['contact_steps']} contact steps")
-    if s["max_tracking_error_after_1s"] is not None:
-        parts.append(f"tracking error after 1 s {1000 * s['max_tracking_error_after_1s']:.2f} mm")
-    parts.append(f"{s['joint_limit_violations']} steps past a joint limit")
-    parts.append(f"{s['real_time_factor']:.2f}x real time")
-    print(f"{label} on {s['model']} ({s['mode']}, {s['controller']}, {s['solver']}): {', '.join(parts)} "
-          f"-> {args.out}")
-    if args.video:
-        info = s["video"]
-        print(f"video: {info['frames']} frames at {info['fps']:g} fps -> {args.video}")
-
-
-def cmd_run(args) -> int:
+def _job(args):
+    """The ``run``/``compare`` request of ``args``, checked before anything is written: a portable scenario on an
+    MJCF arm (``--ee``, or ``--model`` with a portable scenario's name), else the scenario file (a built-in's name or
+    FILE.toml) on its arm."""
     from armsim.sim.portable import PORTABLE
     from armsim.sim.scenario_file import is_scenario_file
 
     if args.ee or (args.model and args.scenario in PORTABLE and not is_scenario_file(args.scenario)):
-        return cmd_run_arm(args)  # a portable scenario laid out on the user's arm
-    scenario_file = load_scenario(args)
-    # Everything that can be refused is checked before anything is written.
-    if args.video:
-        from armsim.sim.render.encoding import check_video_request
+        return _ArmJob(args)
+    scenario_file = load_scenario(args)  # --obstacles solid|ghost sets every obstacle of the file
+    return _PaperJob(args, scenario_file) if scenario_file.paper else _ArmJob(args, scenario_file)
 
+
+def cmd_run(args) -> int:
+    """``armsim run``: one scenario on its arm, to a run folder (log, summary; a figure on an MJCF arm), and with
+    ``--video`` its MP4."""
+    from armsim.sim.output import new_out_dir
+    from armsim.sim.render.encoding import check_video_request
+
+    job = _job(args)
+    if args.video:  # everything that can be refused is checked before anything is written
         check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
-    if not scenario_file.paper:
-        from armsim.sim.portable import run_file
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            s = run_file(scenario_file, args.out, force=args.force, video=args.video, fps=args.fps,
-                         size=tuple(args.size), progress=not args.quiet)
-        _print_arm_run(scenario_file.name, s, args)
-        return 0
-
-    from armsim.sim.output import new_out_dir, save_run
-    from armsim.sim.run import make_plant, run_scenario
-
-    scenario, options, params = scenario_file.paper_run()
-    plant = make_plant(scenario, options, params, args.model)
-    if options.solver in TRACKING_ONLY_SOLVERS:
-        _note_tracking_only(options.solver)
     with new_out_dir(args.out, force=args.force) as out:  # removed again if the run fails or is interrupted
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # backend chatter (OSQP status lines, sparse conversions)
-            result = run_scenario(scenario, options, params=scenario_file.base_params(), plant=plant,
-                                  progress=not args.quiet)
-        result.summary["scenario_file"] = scenario_file.record()
-        save_run(result, out, scenario_file.text)
-    for message in result.summary.get("initial_intrusion", []):
-        print(f"warning: {message}", file=sys.stderr)
-    print(f"{scenario.name} ({options.mode}, {options.solver}): {describe_summary(result.summary)} -> {out}")
+        result = job.simulate(obstacles=getattr(args, "obstacle_kind", None))
+        job.save(result, out)
+    print(f"{job.label} {job.describe(result.summary)} -> {out}")
     if args.video:
-        _write_video(args, result.log, result.summary, scene_path=args.model)
+        job.video(result)
+    return 0
+
+
+def cmd_compare(args) -> int:
+    """``armsim compare``: a scenario with and without avoidance (the second as a ghost arm, passing through the
+    obstacles as the paper's virtual shadow does unless ``--obstacles`` says otherwise) in one video."""
+    from armsim.sim.render.encoding import check_video_request
+
+    job = _job(args)
+    check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
+    kind = getattr(args, "obstacle_kind", None)
+    real = job.simulate(True, kind)
+    # The paper's shadow passes through the obstacle as its virtual shadow does (a ghost) unless told otherwise.
+    shadow = job.simulate(False, kind or ("ghost" if isinstance(job, _PaperJob) else None))
+    print(f"with avoidance:    {job.describe(real.summary)}")
+    print(f"without avoidance: {job.describe(shadow.summary)}")
+    job.video(real, shadow)
     return 0
 
 
@@ -467,74 +531,6 @@ def _is_certificate(folder) -> bool:
     from armsim.sim.stress.any_arm import is_arm_certificate
 
     return is_arm_certificate(folder)
-
-
-def cmd_compare_arm(args) -> int:
-    """``armsim compare NAME --model ARM.xml --ee EE --video FILE``: a portable scenario laid out on the user's arm,
-    with and without avoidance (a ghost arm), and their figure beside the video."""
-    from armsim.sim.portable import compare_portable
-    from armsim.sim.render.encoding import check_video_request
-
-    _fill_defaults(args)
-    _resolve_arm(args)
-    check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        real, shadow, figure = compare_portable(args.scenario, args.model, args.ee, args.video, args.fps,
-                                                tuple(args.size), solver=args.solver, qp_solver=args.qp_solver,
-                                                mode=args.mode, duration=args.duration, controller=args.controller,
-                                                solid=_solid(args))
-    _print_arm_compare(real, shadow, figure, args)
-    return 0
-
-
-def _print_arm_compare(real: dict, shadow: dict, figure, args) -> None:
-    for label, s in (("with avoidance:   ", real), ("without avoidance:", shadow)):
-        print(f"{label} min clearance {s['min_distance']:.4f} m (d = {s['safety_distance']:g}), "
-              f"{s['contact_steps'] if s['contact_steps'] is not None else '-'} contact steps, tracking error "
-              f"after 1 s {1000 * s['max_tracking_error_after_1s']:.2f} mm, {s['joint_limit_violations']} steps "
-              "past a joint limit")
-    print(f"video: {real['video']['frames']} frames at {real['video']['fps']:g} fps -> {args.video}; "
-          f"figure -> {figure}")
-
-
-def cmd_compare(args) -> int:
-    import dataclasses
-
-    from armsim.sim.portable import PORTABLE
-    from armsim.sim.render.encoding import check_video_request
-    from armsim.sim.run import run_scenario
-    from armsim.sim.scenario_file import is_scenario_file
-
-    if args.ee or (args.model and args.scenario in PORTABLE and not is_scenario_file(args.scenario)):
-        return cmd_compare_arm(args)
-    scenario_file = load_scenario(args)  # --obstacles solid|ghost sets every obstacle of the file
-    check_video_request(args.video, args.fps, *args.size, overwrite=args.force)
-    if not scenario_file.paper:
-        from armsim.sim.portable import compare_runs, simulate_file
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            real, shadow, figure = compare_runs(simulate_file(scenario_file, True),
-                                                simulate_file(scenario_file, False), args.video, args.fps,
-                                                tuple(args.size))
-        _print_arm_compare(real, shadow, figure, args)
-        return 0
-    scenario, options, _ = scenario_file.paper_run()
-    real_options = dataclasses.replace(options, obstacle_kind=args.obstacle_kind)
-    # The shadow passes through the obstacle as the paper's virtual shadow does (a ghost) unless told otherwise.
-    shadow_options = dataclasses.replace(options, avoidance=False, obstacle_kind=args.obstacle_kind or "ghost")
-    _note_tracking_only(options.solver)
-    base = scenario_file.base_params()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        real = run_scenario(scenario, real_options, params=base, progress=not args.quiet, scene_path=args.model)
-        shadow = run_scenario(scenario, shadow_options, params=base, progress=not args.quiet,
-                              scene_path=args.model)
-    print(f"with avoidance:    {describe_summary(real.summary)}")
-    print(f"without avoidance: {describe_summary(shadow.summary)}")
-    _write_video(args, real.log, real.summary, ghost_log=shadow.log)
-    return 0
 
 
 def cmd_reproduce(args) -> int:

@@ -5,8 +5,8 @@ the horizontal direction ``out`` from the base to the tip and ``across`` it. Mov
 their path (or their whole turn) comes :data:`INTRUSION` inside ``d`` of the start pose.
 
 Distances are MuJoCo's, surface to surface, and ``d`` is a clearance between surfaces (:data:`CLEARANCE`).
-:func:`simulate` runs a scenario, :func:`run_portable` writes its run folder, :func:`compare_portable` runs it with
-and without avoidance into one video with a ghost arm.
+:func:`simulate` runs a scenario, :func:`run_portable` writes its run folder, :func:`compare_runs` puts a run with
+and one without avoidance into one video with a ghost arm.
 """
 
 from __future__ import annotations
@@ -449,16 +449,6 @@ def run_portable(name: str, model_path, ee: str, out, solver: str = "rnn", qp_so
                          out, force=force, video=video, fps=fps, size=size, figure=figure, progress=progress)
 
 
-def run_file(scenario_file, out, force: bool = False, video=None, fps: float = 30.0,
-             size: tuple[int, int] = (640, 480), figure: bool = True, avoidance: bool | None = None,
-             progress: bool = False) -> dict:
-    """``armsim run FILE.toml`` for a file's MJCF arm (a checked :class:`~sim.scenario_file.ScenarioFile`): the run
-    folder of :func:`run_portable`, with the file's resolved content as ``scenario.toml`` and in the summary
-    (``scenario_file``: source, sha256, content)."""
-    return write_arm_run(lambda: simulate_file(scenario_file, avoidance, progress), out, force=force, video=video,
-                         fps=fps, size=size, figure=figure, scenario_file=scenario_file, progress=progress)
-
-
 def simulate_file(scenario_file, avoidance: bool | None = None, progress: bool = False) -> ArmRun:
     """Run a checked scenario file's MJCF arm (``avoidance``: override the file's); nothing is written."""
     import dataclasses
@@ -478,18 +468,26 @@ def write_arm_run(simulate_run, out, force: bool = False, video=None, fps: float
     """Write the run folder of ``simulate_run()`` (an :class:`ArmRun`): ``log.npz``, ``summary.json``,
     ``figure.png``, with ``scenario_file`` its ``scenario.toml``, and with ``video`` the MP4 (after the run;
     ``progress``: its progress bar)."""
-    from armsim.sim.output import new_out_dir, save_run
+    from armsim.sim.output import new_out_dir
 
     with new_out_dir(out, force=force) as folder:
         run = simulate_run()
-        save_run(run, folder, None if scenario_file is None else scenario_file.text)
-        if figure:
-            from armsim.sim.figures import arm_run_figure
-
-            arm_run_figure(run.arrays, run.summary, folder / "figure.png")
+        save_arm_run(run, folder, None if scenario_file is None else scenario_file.text, figure)
     if video:
         run.summary["video"] = _render(run, video, fps, size, progress=progress)
     return run.summary
+
+
+def save_arm_run(run: ArmRun, folder: Path, scenario_text: str | None = None, figure: bool = True) -> None:
+    """An arm run's folder: ``log.npz``, ``summary.json`` (:func:`~sim.output.save_run`), with ``scenario_text`` its
+    ``scenario.toml``, and ``figure.png`` (:func:`~sim.figures.arm_run_figure`)."""
+    from armsim.sim.output import save_run
+
+    save_run(run, folder, scenario_text)
+    if figure:
+        from armsim.sim.figures import arm_run_figure
+
+        arm_run_figure(run.arrays, run.summary, folder / "figure.png")
 
 
 def _render(run: ArmRun, video, fps: float, size, ghost: ArmRun | None = None, progress: bool = False) -> dict:
@@ -510,18 +508,10 @@ def video_traces(log) -> dict:
             if key in log}
 
 
-def compare_portable(name: str, model_path, ee: str, video, fps: float = 30.0, size=(640, 480),
-                     **options) -> tuple[dict, dict, Path]:
-    """``armsim compare NAME [--model ARM.xml --ee EE] --video FILE.mp4``: the run with avoidance, and without it
-    as a translucent ghost arm, in one video; and their figure (:func:`~sim.figures.arm_run_figure`, the run
-    without avoidance dashed) beside it as ``FILE.png``. Returns both summaries and the figure's path."""
-    real = simulate(name, model_path, ee, avoidance=True, **options)
-    shadow = simulate(name, model_path, ee, avoidance=False, **options)
-    return compare_runs(real, shadow, video, fps, size)
-
-
 def compare_runs(real: ArmRun, shadow: ArmRun, video, fps: float = 30.0, size=(640, 480)) -> tuple[dict, dict, Path]:
-    """The video and figure of :func:`compare_portable` for two runs of one scenario, with and without avoidance."""
+    """``armsim compare`` on an MJCF arm: the video of two runs of one scenario, with and without avoidance (a
+    translucent ghost arm), and their figure (:func:`~sim.figures.arm_run_figure`, the run without avoidance
+    dashed) beside it as ``FILE.png``. Returns both summaries and the figure's path."""
     from armsim.sim.figures import arm_run_figure
 
     t, gap = shadow.arrays["t"], shadow.arrays["mj_distance"]  # MuJoCo's least distance: it has no rows
