@@ -682,7 +682,7 @@ def describe_arm_sweep(summary: dict, out) -> str:
 
 def _describe_task(task: dict, indent: str) -> list[str]:
     """The task beside the safety: the collision-free episodes' median on-path share and RMS error."""
-    from armsim.sim.stress.store import ON_PATH
+    from armsim.sim.stress.metrics import ON_PATH
 
     if not task["collision_free_episodes"]:
         return []

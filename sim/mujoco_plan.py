@@ -27,9 +27,9 @@ class MujocoLinearizer(Linearizer):
         L, K = robot.n_links, len(query.geoms)
         # The kernel's fixed arguments (MjData's arrays are views of buffers that stay put).
         # The arm and obstacles' placement (_pose_and_obstacles), then what each kernel reads besides.
-        self._scene = (mjc.FUNCTIONS, *mjc.addresses(model, data), data.qpos, data.qvel, model.qpos0,
-                       np.stack([robot.qpos, robot.dofs]).astype(np.int64), data.mocap_pos, data.mocap_quat,
-                       np.array(query.mocap, dtype=np.int64))
+        arm = (mjc.FUNCTIONS, *mjc.addresses(model, data), data.qpos, data.qvel, model.qpos0,
+               np.stack([robot.qpos, robot.dofs]).astype(np.int64))
+        self._scene = (*arm, data.mocap_pos, data.mocap_quat, np.array(query.mocap, dtype=np.int64))
         self._links = np.stack([np.asarray(robot.link_geoms), np.asarray(robot.link_bodies)]).astype(np.int32)
         self._obstacles = np.array(query.geoms, dtype=np.int32)
         self._fromto = np.zeros(6)
@@ -39,7 +39,7 @@ class MujocoLinearizer(Linearizer):
         jac = np.zeros((2, 3, model.nv))
         self._fixed = (*self._scene, *self._tip_frame, self._links, self._obstacles, jac, self._fromto)
         m = len(robot.tip_axes)
-        self._tip_args = (*self._scene, *self._tip_frame, jac, np.empty(m), np.empty((m, robot.n)), np.empty(m))
+        self._tip_args = (*arm, *self._tip_frame, jac, np.empty(m), np.empty((m, robot.n)), np.empty(m))
         self._capacity = 0
         self._L, self._K = L, K
         # A held pose's arm is placed once and only its obstacles move: exact where each obstacle geom sits at its
@@ -164,8 +164,8 @@ def _pose_and_obstacles(q, centres, orientation, qpos, qvel, qpos0, index, mocap
 
 
 @njit(cache=True)
-def _tip_motion(q, dq, functions, model, data, qpos, qvel, qpos0, index, mocap_pos, mocap_quat, mocap, xpos,
-                site_xpos, ee_site, ee_body, axes, jac, tip, tip_jac, tip_jdot_dq):  # pragma: no cover - compiled
+def _tip_motion(q, dq, functions, model, data, qpos, qvel, qpos0, index, xpos, site_xpos, ee_site, ee_body, axes, jac,
+                tip, tip_jac, tip_jdot_dq):  # pragma: no cover - compiled
     """The arm at ``(q, dq)`` (its other joints at ``qpos0``, at rest): the tip, its Jacobian and ``Jdot dq`` along
     ``axes``, into ``tip``, ``tip_jac`` and ``tip_jdot_dq``."""
     _pose(q, qpos, qvel, qpos0, index)
@@ -175,15 +175,9 @@ def _tip_motion(q, dq, functions, model, data, qpos, qvel, qpos0, index, mocap_p
     mjc.call(functions[mjc.COM_POS], model, data)
     mjc.call(functions[mjc.COM_VEL], model, data)
     point = np.empty(3)
-    for a in range(3):
-        point[a] = site_xpos[ee_site, a] if ee_site >= 0 else xpos[ee_body, a]
+    _tip_and_jacobian(functions, model, data, xpos, site_xpos, ee_site, ee_body, axes, index, jac, point, tip,
+                      tip_jac)
     jacp, jacr = jac[0], jac[1]
-    mjc.jacobian(functions[mjc.JAC], model, data, jacp.ctypes.data, jacr.ctypes.data, point.ctypes.data,
-                 np.int32(ee_body))
-    for row in range(axes.size):
-        tip[row] = point[axes[row]]
-        for i in range(q.size):
-            tip_jac[row, i] = jacp[axes[row], index[1, i]]
     mjc.jacobian(functions[mjc.JAC_DOT], model, data, jacp.ctypes.data, jacr.ctypes.data, point.ctypes.data,
                  np.int32(ee_body))
     for row in range(axes.size):
@@ -191,6 +185,22 @@ def _tip_motion(q, dq, functions, model, data, qpos, qvel, qpos0, index, mocap_p
         for i in range(q.size):
             total += jacp[axes[row], index[1, i]] * dq[i]
         tip_jdot_dq[row] = total
+
+
+@njit(cache=True)
+def _tip_and_jacobian(functions, model, data, xpos, site_xpos, ee_site, ee_body, axes, index, jac, point, tip,
+                      tip_jac):  # pragma: no cover - compiled
+    """The tip now (the end-effector site's position, else its body's) into ``point`` (3,), and along ``axes`` into
+    ``tip`` (m,), with its Jacobian in the arm's joints (``mj_jac``, into ``jac``) into ``tip_jac`` (m, n)."""
+    for a in range(3):
+        point[a] = site_xpos[ee_site, a] if ee_site >= 0 else xpos[ee_body, a]
+    jacp, jacr = jac[0], jac[1]
+    mjc.jacobian(functions[mjc.JAC], model, data, jacp.ctypes.data, jacr.ctypes.data, point.ctypes.data,
+                 np.int32(ee_body))
+    for row in range(axes.size):
+        tip[row] = point[axes[row]]
+        for i in range(tip_jac.shape[1]):
+            tip_jac[row, i] = jacp[axes[row], index[1, i]]
 
 
 @njit(cache=True)
@@ -236,14 +246,8 @@ def _linearize(qbar, centres, orientation, within, functions, model, data, qpos,
                             mocap)
         mjc.call(functions[mjc.KINEMATICS], model, data)
         mjc.call(functions[mjc.COM_POS], model, data)
-        for a in range(3):
-            point[a] = site_xpos[ee_site, a] if ee_site >= 0 else xpos[ee_body, a]
-        mjc.jacobian(functions[mjc.JAC], model, data, jacp.ctypes.data, jacr.ctypes.data, point.ctypes.data,
-                     np.int32(ee_body))
-        for row in range(axes.size):
-            tip[k, row] = point[axes[row]]
-            for i in range(n):
-                tip_jac[k, row, i] = jacp[axes[row], index[1, i]]
+        _tip_and_jacobian(functions, model, data, xpos, site_xpos, ee_site, ee_body, axes, index, jac, point, tip[k],
+                          tip_jac[k])
         if not np.isfinite(within):
             continue
         for link in range(links.shape[1]):

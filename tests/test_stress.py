@@ -415,7 +415,8 @@ def test_a_sweep_of_the_older_columns_resumes_and_gains_the_task_figures(tmp_pat
     steps with the tip within 5 mm of its path, which a run's own log gives again)."""
     import csv
 
-    from armsim.sim.stress.store import COLUMNS, ON_PATH
+    from armsim.sim.stress.metrics import ON_PATH
+    from armsim.sim.stress.store import COLUMNS
 
     config = StressConfig(duration=0.3)
     out = tmp_path / "old"

@@ -32,8 +32,9 @@ from armsim.sim.portable import facing_base, tip_circle, video_traces
 from armsim.sim.scenarios import CirclePath, waypoints_at_speed
 from armsim.sim.stress.episodes import range_problems
 from armsim.sim.stress.errors import StressError
+from armsim.sim.stress.metrics import task_figures, task_summary
 from armsim.sim.stress.routes import TIMED_TRIES
-from armsim.sim.stress.store import csv_bool, read_rows, task_figures, task_summary
+from armsim.sim.stress.store import csv_bool, read_rows
 from armsim.sim.stress.sweep import Sweep, run_sweep
 
 KINDS = ("sphere", "capsule", "cylinder", "box", "ellipsoid")

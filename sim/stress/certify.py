@@ -23,6 +23,7 @@ An episode the controller itself ran without contact and within the limits is av
 
 from __future__ import annotations
 
+import functools
 import json
 import warnings
 from dataclasses import dataclass
@@ -32,6 +33,8 @@ import numpy as np
 from numba import njit
 
 from armsim.controller import Params
+from armsim.controller.geometry import _nearest_points
+from armsim.controller.kinematics import _forward
 from armsim.controller.predictive import HorizonSettings
 from armsim.sim.scenarios import RunOptions, Scenario, obstacle_trajectories
 from armsim.sim.stress.episodes import StressConfig, make_episode
@@ -116,10 +119,8 @@ def reachability_proof(scenario: Scenario, params: Params, until: float | None =
         until: look up to this time [s] (default: the episode's end).
         link_radius: (n,) the links' capsule radii [m] (default: the paper arm's model).
     """
-    from armsim.sim.model import load_scene
-
     lengths = np.asarray(scenario.link_lengths, dtype=float)
-    radii = np.asarray(load_scene().link_radius if link_radius is None else link_radius, dtype=float)
+    radii = np.asarray(paper_link_radius() if link_radius is None else link_radius, dtype=float)
     obstacle_radii = np.array([o.radius for o in scenario.obstacles], dtype=float)
     q0, dq0 = np.asarray(scenario.q0, dtype=float), np.asarray(scenario.dq0, dtype=float)
     end = scenario.duration if until is None else min(until, scenario.duration)
@@ -141,20 +142,15 @@ def reachability_proof(scenario: Scenario, params: Params, until: float | None =
 @njit(cache=True)
 def _link_distances(q, lengths, radii, centres, obstacle_radii, out):  # pragma: no cover - compiled
     """``out[i]``: the least surface distance [m] of link i (a capsule of ``radii[i]`` about the segment of the
-    planar chain at ``q``) to the spheres at ``centres`` (K, 2) of ``obstacle_radii``."""
-    theta, ax, ay = 0.0, 0.0, 0.0
+    planar chain at ``q``) to the spheres at ``centres`` (K, 2) of ``obstacle_radii``: the controllers' own
+    kinematics and nearest points (:mod:`~controller.kinematics`, :mod:`~controller.geometry`)."""
+    points = _forward(q, np.zeros_like(q), lengths)[2]
+    distance = _nearest_points(points, centres)[2]  # (n, K), centre line to centre
     for i in range(q.size):
-        theta += q[i]
-        bx, by = ax + lengths[i] * np.cos(theta), ay + lengths[i] * np.sin(theta)
-        ex, ey = bx - ax, by - ay
-        length2 = max(ex * ex + ey * ey, 1e-18)
         least = np.inf
         for o in range(centres.shape[0]):
-            u = min(1.0, max(0.0, ((centres[o, 0] - ax) * ex + (centres[o, 1] - ay) * ey) / length2))
-            dx, dy = ax + u * ex - centres[o, 0], ay + u * ey - centres[o, 1]
-            least = min(least, np.sqrt(dx * dx + dy * dy) - radii[i] - obstacle_radii[o])
+            least = min(least, distance[i, o] - radii[i] - obstacle_radii[o])
         out[i] = least
-        ax, ay = bx, by
 
 
 @njit(cache=True)
@@ -236,11 +232,17 @@ class CertifyTask:
     folder: str
 
 
-def contact_distance(config: StressConfig) -> float:
-    """Centre-line distance below which a link touches a sphere of ``config``: link radius + sphere radius [m]."""
+@functools.cache
+def paper_link_radius() -> np.ndarray:
+    """(n,) the capsule radii of the paper arm's links in its model [m], read once."""
     from armsim.sim.model import load_scene
 
-    return float(load_scene().link_radius.max()) + config.radius
+    return load_scene().link_radius.copy()
+
+
+def contact_distance(config: StressConfig) -> float:
+    """Centre-line distance below which a link touches a sphere of ``config``: link radius + sphere radius [m]."""
+    return float(paper_link_radius().max()) + config.radius
 
 
 def planner_witness(scenario: Scenario, contact: float, options: RunOptions, folder: Path | None = None,

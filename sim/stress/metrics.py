@@ -6,7 +6,30 @@ import numpy as np
 
 from armsim.controller import Params, PlanarChain
 from armsim.sim.scenarios import Scenario
-from armsim.sim.stress.store import task_figures
+from armsim.sim.stress.store import csv_flag
+
+#: How near its path the tip counts as on it [m] (``on_path_fraction``).
+ON_PATH = 0.005
+
+
+def task_figures(error) -> dict:
+    """The task figures of an episode from its tip's distance from the path at every step ``error`` [m]: the
+    share of steps on the path (within :data:`ON_PATH`), and the RMS error [m]."""
+    error = np.asarray(error, dtype=float)
+    return {"on_path_fraction": round(float(np.mean(error <= ON_PATH)), 6),
+            "rms_tracking_error": round(float(np.sqrt(np.mean(error ** 2))), 9)}
+
+
+def task_summary(rows: list[dict]) -> dict:
+    """The task over the collision-free ``rows`` (those that have the task figures): how many, and the medians of
+    the on-path share and the RMS error [m]."""
+    kept = [r for r in rows if not csv_flag(r, "collision") and r.get("on_path_fraction") not in ("", None)]
+    on_path = [float(r["on_path_fraction"]) for r in kept]
+    rms = [float(r["rms_tracking_error"]) for r in kept]
+    return {"collision_free_episodes": len(kept),
+            "on_path_fraction_median": float(np.median(on_path)) if kept else None,
+            "rms_tracking_error_median": float(np.median(rms)) if kept else None}
+
 
 #: How far back from the first contact the cause looks [s].
 CAUSE_WINDOW = 0.02

@@ -11,8 +11,8 @@ import numpy as np
 
 from armsim.sim.scenarios import RunOptions
 from armsim.sim.stress.episodes import make_episode
+from armsim.sim.stress.metrics import task_summary
 from armsim.sim.stress.store import csv_flag as _flag
-from armsim.sim.stress.store import task_summary
 
 
 def _num(row: dict, key: str) -> float:

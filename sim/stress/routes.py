@@ -81,12 +81,9 @@ def find_route(scenario: Scenario, params: Params, clearance: float, seed: int =
     """The clearest route from the episode's start pose that keeps ``clearance`` [m] from every obstacle's true
     path for the whole episode (see the module's description), and its least distance [m]; None if none keeps
     it (the distance is then the best found)."""
-    chain = PlanarChain(scenario.link_lengths)
-    limits = PlanLimits.symmetric(chain.n, params, HorizonSettings())
-    grid = np.arange(0.0, scenario.duration + 1e-9, ROUTE_STEP)
-    centres = obstacle_trajectories(scenario.obstacles, grid)[0].reshape(grid.size, -1, 2)
+    kinematics, limits, grid, centres = _search_space(scenario, params)
     points, durations, least = search_route(
-        PlanarLinearizer(chain), limits.lower, limits.upper, limits.velocity, limits.acceleration, scenario.q0, grid,
+        kinematics, limits.lower, limits.upper, limits.velocity, limits.acceleration, scenario.q0, grid,
         centres, ROUTE_SETTLE, clearance, np.random.default_rng(seed),
         RouteSearch(ROUTE_ENDS, ROUTE_KEEP, ROUTE_FAR, ROUTE_VIAS, ROUTE_PACE))
     if least < clearance:
@@ -97,12 +94,19 @@ def find_route(scenario: Scenario, params: Params, clearance: float, seed: int =
 def timed_route(scenario: Scenario, params: Params, clearance: float, seed: int = 0) -> Route | None:
     """:func:`find_timed_route` on an episode of the paper's arm: from its start pose, against its obstacles' true
     paths, keeping ``clearance`` [m] within the plan's limits."""
+    kinematics, limits, grid, centres = _search_space(scenario, params)
+    return find_timed_route(kinematics, limits.lower, limits.upper, limits.velocity, limits.acceleration,
+                            scenario.q0, grid, centres, clearance, np.random.default_rng(seed))
+
+
+def _search_space(scenario: Scenario, params: Params):
+    """What the route searches on the paper's arm search in: its kinematics, the plan's limits, the check times of
+    the episode and the obstacles' true centres then (T, K, 2)."""
     chain = PlanarChain(scenario.link_lengths)
     limits = PlanLimits.symmetric(chain.n, params, HorizonSettings())
     grid = np.arange(0.0, scenario.duration + 1e-9, ROUTE_STEP)
     centres = obstacle_trajectories(scenario.obstacles, grid)[0].reshape(grid.size, -1, 2)
-    return find_timed_route(PlanarLinearizer(chain), limits.lower, limits.upper, limits.velocity, limits.acceleration,
-                            scenario.q0, grid, centres, clearance, np.random.default_rng(seed))
+    return PlanarLinearizer(chain), limits, grid, centres
 
 
 #: Legs the timed search tries before it gives up, and the share of them aimed at a random pose anywhere within
@@ -141,12 +145,12 @@ def find_timed_route(kinematics, lower, upper, velocity, acceleration, q0, grid,
     nodes = [(0, q0, hold, -1, 0.0, 0)]  # (arrival index, pose, hold end, parent, leg duration, departure index)
     if hold >= T:
         return Route(float(grid[0]), np.stack([q0, q0]), np.array([max(float(grid[-1] - grid[0]), 1e-3)]))
+    if hold == 0:  # the start pose itself is too near: no leg can leave it clear
+        return None
     best = 0
     for _ in range(tries):
         parent = best if rng.random() < 0.5 else int(rng.integers(len(nodes)))
-        arrival, q, until = nodes[parent][0], nodes[parent][1], nodes[parent][2]
-        if until <= arrival:
-            continue
+        arrival, q, until = nodes[parent][0], nodes[parent][1], nodes[parent][2]  # clear from arrival to until
         leave = int(rng.integers(arrival, until))
         if rng.random() < TIMED_GLOBAL:
             target = rng.uniform(lower, upper)
@@ -159,18 +163,18 @@ def find_timed_route(kinematics, lower, upper, velocity, acceleration, q0, grid,
             continue
         if end >= T:  # the leg itself reaches the end clear
             nodes.append((T, target, T, parent, duration, leave))
-            return _timed_route(nodes, len(nodes) - 1, grid, step)
+            return _timed_route(nodes, len(nodes) - 1, grid)
         held = end - 1 + first_contact(kinematics, np.repeat(target[None], T - end + 1, axis=0), centres[end - 1:],
                                        clearance)
         nodes.append((end - 1, target, held, parent, duration, leave))
         if held > nodes[best][2]:
             best = len(nodes) - 1
         if held >= T:
-            return _timed_route(nodes, len(nodes) - 1, grid, step)
+            return _timed_route(nodes, len(nodes) - 1, grid)
     return None
 
 
-def _timed_route(nodes: list, last: int, grid: np.ndarray, step: float) -> Route:
+def _timed_route(nodes: list, last: int, grid: np.ndarray) -> Route:
     """The route of :func:`find_timed_route`'s nodes from the first to ``last``: each wait, then each leg."""
     chain = []
     while last > 0:
