@@ -30,18 +30,12 @@ import mujoco
 import numpy as np
 
 from armsim.controller.errors import InvalidParameterError
-from armsim.sim.model import ModelError
+from armsim.sim.model import OBSTACLE_BIT, ModelError, add_obstacles
 from armsim.sim.mujoco_robot import MujocoRobot, hangs_from
 
 #: The servos' natural frequency [Hz]: at 1 ms steps ``omega h`` = 0.31, inside ``implicitfast``'s stable range.
 SERVO_HZ = 50.0
-#: The collision bit shared by the arm's links (conaffinity) and the obstacles (contype).
-OBSTACLE_BIT = 1 << 5
 CONTROL_STEP = 1e-3
-
-_TYPES = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
-          "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER, "box": mujoco.mjtGeom.mjGEOM_BOX,
-          "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID}
 
 
 @dataclass
@@ -227,13 +221,9 @@ def prepare_arm_spec(path, ee: str, hold_others: bool = True) -> ArmSpec:
 def with_obstacles(arm: ArmSpec, obstacles=()) -> PreparedArm:
     """The compiled arm of ``arm`` (left as it is) with ``obstacles`` (see :func:`prepare_arm`)."""
     spec, path, names, notes = arm.spec.copy(), arm.path, arm.joints, list(arm.notes)
-    for k, (kind, size, position, quaternion, *solid) in enumerate(obstacles):
-        if kind not in _TYPES:
-            raise InvalidParameterError(f"obstacle {k}: kind {kind!r}; allowed: {', '.join(_TYPES)}")
-        solid = solid[0] if solid else True  # a ghost registers no contact: distance only
-        body = spec.worldbody.add_body(name=f"obstacle{k}", mocap=True, pos=list(position), quat=list(quaternion))
-        body.add_geom(name=f"obstacle{k}", type=_TYPES[kind], size=list(size), contype=OBSTACLE_BIT if solid else 0,
-                      conaffinity=0, rgba=[0.85, 0.25, 0.2, 1.0] if solid else [0.85, 0.25, 0.2, 0.35])
+    # a ghost (solid False; default True) registers no contact: distance only
+    add_obstacles(spec, [(f"obstacle{k}", kind, size, position, quaternion, solid[0] if solid else True)
+                         for k, (kind, size, position, quaternion, *solid) in enumerate(obstacles)])
     model = _compile(spec, f"model {str(path)!r} with obstacles")
     ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
     home = arm.key_poses.get("home", model.qpos0[model.jnt_qposadr[ids]].copy())

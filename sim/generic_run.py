@@ -1,12 +1,12 @@
-"""A kinematic run of any :class:`~controller.robot.Robot` under the :class:`~controller.generic.GenericController`:
-the joints integrate the commanded acceleration exactly (a double integrator), the tip follows a path given as a
-function of time, the obstacles move by theirs. The planar arm's full loop (MuJoCo physics, logs, video) is
-``armsim.sim.run``; this is the generic path's first loop, kept small until it joins that one.
+"""A run of any MJCF arm (:class:`~sim.mujoco_robot.MujocoRobot`) under its controller, on the one plant
+(:class:`~sim.physics.ServoPlant`) and the one loop (:func:`~sim.loop.closed_loop`) the paper arm's runs take too:
+the tip follows a path given as a function of time, the obstacles move by theirs (:func:`timeline` computes both
+for the whole run before it). :func:`run_physics` runs MuJoCo in the loop (physics or kinematic mode) and logs the
+arm's own columns (:class:`PhysicsLog`); :func:`run_kinematic` is its plant-free reference (a double integrator).
 """
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,7 +15,9 @@ from numba import njit
 from armsim.controller.generic import GenericController
 from armsim.controller.surface_kernel import PAIR_DISTANCE, PAIR_LINK, PAIR_LINK_GEOM, PAIR_OBSTACLE_GEOM
 from armsim.sim import mjc
-from armsim.sim.servo import REFERENCE_WINDOW, advance_reference, command_servos, integrate_reference
+from armsim.sim.loop import closed_loop
+from armsim.sim.physics import KINEMATIC, STEP_SPLIT, STEP_WHOLE, ServoPlant, actuate, sense
+from armsim.sim.servo import integrate_reference
 
 
 @dataclass
@@ -43,8 +45,10 @@ def run_kinematic(controller: GenericController, path, obstacles, duration: floa
         q0: start pose (default the controller's ``q_home``), at rest.
         table: ``table(times)``, the same for all the run's times at once (see :func:`timeline`).
 
-    Every controller takes the same loop (its ``step_into``): a compiled one's step is compiled calls around the
-    solve, a numpy one's (:meth:`~controller.generic.GenericController.step_into`) its ``step``.
+    Every controller takes the same loop (:func:`~sim.loop.closed_loop`, with its ``step_into``): a compiled
+    one's step is compiled calls around the solve, a numpy one's
+    (:meth:`~controller.generic.GenericController.step_into`) its ``step``. The plant-free reference of
+    :func:`run_physics` in kinematic mode (a test holds the two to the bit).
     """
     robot, dt = controller.robot, controller.params.dt
     steps = int(round(duration / dt)) + 1
@@ -62,10 +66,15 @@ def run_kinematic(controller: GenericController, path, obstacles, duration: floa
     target, motion, quats = _step_inputs(controller, path_rows, obstacle_rows, steps)
     ws, out = controller.loop_buffers(motion.shape[2])
     codes = np.zeros(steps, dtype=np.int64)
-    for k in range(steps):
+
+    def step(k: int) -> None:
         controller.step_into(q, dq, target[k], motion[k], quats[k])
+
+    def advance(k: int) -> None:
         _record_and_integrate(k, q, dq, ws.x, dt, ws.ee, ws.result[STATUS], ws.avoid, out, log.q, log.dq, log.tip,
                               codes, log.min_distance)
+
+    closed_loop(steps, lambda: None, step, advance)
     log.status = [STATUS_CODES[int(c)] for c in codes]
     return log
 
@@ -87,6 +96,13 @@ class PhysicsLog(GenericLog):
     q_ref: np.ndarray = None
     #: the first step's time [s] (it compiles or loads the kernels: a run's summary reports it apart)
     first_step_seconds: float = 0.0
+    #: the loop's time from the second step on [s] (:func:`~sim.loop.closed_loop`'s wall time)
+    wall_seconds: float = 0.0
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The per-step columns, as a run folder's ``log.npz`` holds them."""
+        return {k: np.asarray(v) for k, v in vars(self).items()
+                if v is not None and k not in ("status", "first_step_seconds", "wall_seconds")}
 
 
 def quaternion(axis_angle) -> np.ndarray:
@@ -99,64 +115,24 @@ def quaternion(axis_angle) -> np.ndarray:
     return q
 
 
-def _one_each(model, joints: np.ndarray, find, what: str) -> tuple[np.ndarray, np.ndarray]:
-    """``find(model, joint) -> (positions, velocities)`` for each joint, exactly one of each, as two index arrays."""
-    import mujoco
-
-    from armsim.controller.errors import InvalidParameterError
-
-    position, velocity = [], []
-    for j in joints:
-        pos, vel = find(model, int(j))
-        if len(pos) != 1 or len(vel) != 1:
-            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, int(j))
-            raise InvalidParameterError(f"joint {name!r} needs one position and one velocity {what}; has "
-                                        f"{len(pos)} and {len(vel)}")
-        position.append(pos[0])
-        velocity.append(vel[0])
-    return np.array(position, dtype=np.int64), np.array(velocity, dtype=np.int64)
-
-
-def _servos(model, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The position and the velocity servo of each joint (:func:`~sim.arm_model.joint_servos`), one of each."""
-    from armsim.sim.arm_model import joint_servos
-
-    return _one_each(model, joints, joint_servos, "servo")
-
-
-def _sensors(model, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The ``sensordata`` addresses of each joint's position and velocity sensor
-    (:func:`~sim.arm_model.joint_sensors`; :func:`~sim.arm_model.prepare_arm` adds them)."""
-    from armsim.sim.arm_model import joint_sensors
-
-    return _one_each(model, joints, joint_sensors, "sensor (jointpos, jointvel)")
-
-
 def spheres_scene(path, centres, radius: float):
-    """The MJCF scene at ``path`` with one mocap sphere of ``radius`` [m] at each of ``centres`` (K, 3),
-    colliding with the arm's links (contype 2 / conaffinity 1)."""
+    """The MJCF scene at ``path`` with one solid mocap sphere of ``radius`` [m] at each of ``centres`` (K, 3)."""
     return obstacles_scene(path, [("sphere", (radius, 0.0, 0.0), centre, (1.0, 0.0, 0.0, 0.0))
                                   for centre in np.asarray(centres, dtype=float).reshape(-1, 3)])
 
 
 def obstacles_scene(path, obstacles):
-    """The MJCF scene at ``path`` with one mocap body and geom ``obstacle<k>`` per ``(kind, size, position,
-    quaternion)`` of ``obstacles`` (kind: sphere, capsule, cylinder, box, ellipsoid; MuJoCo's sizes), colliding
-    with the arm's links (contype 2 / conaffinity 1), and a position and velocity sensor on every named joint that
-    has none."""
+    """The MJCF scene at ``path`` as it is, with one solid mocap body and geom ``obstacle<k>`` per ``(kind, size,
+    position, quaternion)`` of ``obstacles`` (:func:`~sim.model.add_obstacles`), and a position and velocity
+    sensor on every named joint that has none."""
     import mujoco
 
-    types = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
-             "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER, "box": mujoco.mjtGeom.mjGEOM_BOX,
-             "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID}
     from armsim.sim.arm_model import add_joint_sensors
+    from armsim.sim.model import add_obstacles
 
     spec = mujoco.MjSpec.from_file(str(path))
     add_joint_sensors(spec, spec.compile(), [j.name for j in spec.joints if j.name])
-    for k, (kind, size, position, quaternion) in enumerate(obstacles):
-        body = spec.worldbody.add_body(name=f"obstacle{k}", mocap=True, pos=list(position), quat=list(quaternion))
-        body.add_geom(name=f"obstacle{k}", type=types[kind], size=list(size), contype=2, conaffinity=1,
-                      rgba=[0.85, 0.25, 0.2, 1.0])
+    add_obstacles(spec, [(f"obstacle{k}", *obstacle, True) for k, obstacle in enumerate(obstacles)])
     return spec.compile()
 
 
@@ -220,18 +196,11 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
     """
     import mujoco
 
-    from armsim.controller.errors import InvalidParameterError
-
-    if mode not in ("physics", "kinematic"):
-        raise InvalidParameterError(f"mode {mode!r}; allowed: 'physics', 'kinematic'")
     robot, dt = controller.robot, controller.params.dt
-    substeps = int(round(dt / model.opt.timestep))
-    if substeps < 1 or abs(substeps * model.opt.timestep - dt) > 1e-12:
-        raise InvalidParameterError(f"the model's timestep {model.opt.timestep:g} s does not divide the control "
-                                    f"step {dt:g} s")
-    data = mujoco.MjData(model)
-    data.qpos[:] = model.qpos0
-    data.qpos[robot.qpos] = controller.q_home
+    obstacle_geoms = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"obstacle{k}") for k in range(model.nmocap)]
+    limits = robot.limits
+    plant = ServoPlant(model, robot.joints, robot.link_geoms, obstacle_geoms,
+                       (limits.lower, limits.upper, limits.velocity), mode, dt)
     steps = int(round(duration / dt)) + 1
     m = len(robot.tip_axes)
     log = PhysicsLog(t=np.arange(steps) * dt, q=np.zeros((steps, robot.n)), dq=np.zeros((steps, robot.n)),
@@ -240,78 +209,27 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
                      mj_distance=np.full(steps, np.inf), servo_error=np.zeros(steps),
                      reference_clamped=np.zeros(steps, dtype=bool), q_ref=np.zeros((steps, robot.n)))
     controller.reset()
-    plant = _ArmPlant(controller, model, data, substeps, mode)
+    plant.reset(controller.q_home, np.zeros(robot.n))
     (r_all, dr_all, ddr_all), (pos_all, vel_all, acc_all, quat_all, spin_all) = timeline(path, obstacles, log.t,
                                                                                           table)
     pos_all, vel_all, acc_all = (x.reshape(steps, len(plant.mocap), 3) for x in (pos_all, vel_all, acc_all))
     log.tip_des[:] = r_all
-    from tqdm import tqdm
-
-    with tqdm(total=steps, unit="step", unit_scale=True, desc=progress, leave=False, disable=progress is None) as bar:
-        _plant_loop(controller, plant, log, (r_all, dr_all, ddr_all), (pos_all, vel_all, acc_all, quat_all,
-                                                                           spin_all), bar)
+    _plant_loop(controller, plant, log, (r_all, dr_all, ddr_all), (pos_all, vel_all, acc_all, quat_all, spin_all),
+                progress)
     return log
 
 
-class _ArmPlant:
-    """What :func:`run_physics`'s loop needs of the MuJoCo arm: the obstacles' mocap bodies and geoms, the
-    joints' servos and sensors, the servo reference (:mod:`sim.servo`) and the physics sub-steps."""
-
-    def __init__(self, controller, model, data, substeps: int, mode: str = "physics"):
-        import mujoco
-
-        robot = controller.robot
-        self.model, self.data, self.substeps, self.mode = model, data, substeps, mode
-        self.split = model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4
-        if mode == "physics":
-            self.servos, self.sensors = _servos(model, robot.joints), _sensors(model, robot.joints)
-            self.measured = (data.sensordata, data.sensordata, np.stack(self.sensors))
-        else:  # the state itself, in MuJoCo's arrays
-            self.measured = (data.qpos, data.qvel, np.stack([robot.qpos, robot.dofs]).astype(np.int64))
-        self.obstacle_geoms = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"obstacle{k}")
-                                        for k in range(model.nmocap)], dtype=np.int64)
-        self.mocap = np.array([model.body_mocapid[model.geom_bodyid[g]] for g in self.obstacle_geoms], dtype=np.int64)
-        self.link_geoms = np.asarray(robot.link_geoms)
-        # Every (link geom, obstacle geom, link, obstacle), link-major as the controllers' pairs.
-        self.pairs = np.array([(int(g), int(o), link, k) for link, g in enumerate(self.link_geoms)
-                               for k, o in enumerate(self.obstacle_geoms)], dtype=np.int64).reshape(-1, 4)
-        self.q_ref, self.dq_ref = controller.q_home.copy(), np.zeros(robot.n)
-        self.plan = np.zeros((substeps, 2, robot.n))  # the servos' command in each physics sub-step
-        limits = robot.limits
-        bounds = (np.asarray(limits.lower, dtype=float), np.asarray(limits.upper, dtype=float),
-                  np.asarray(limits.velocity, dtype=float))
-        self.reference_args = (*REFERENCE_WINDOW, model.opt.timestep, controller.params.dt, self.plan, *bounds)
-
-    def contacts(self) -> int:
-        """How many of MuJoCo's contacts now are between a link geom and an obstacle geom."""
-        pair = self.data.contact.geom[:self.data.ncon]  # (ncon, 2)
-        on_link, on_obstacle = np.isin(pair, self.link_geoms), np.isin(pair, self.obstacle_geoms)
-        return int(np.count_nonzero((on_link[:, 0] & on_obstacle[:, 1]) | (on_obstacle[:, 0] & on_link[:, 1])))
-
-    def finish_step(self, first: int = 0) -> None:
-        """The servos get each sub-step's reference from sub-step ``first`` on, and physics steps (``mj_step2``
-        for the first sub-step of a split step, which the compiled loop has already taken: ``first = 1``)."""
-        import mujoco
-
-        model, data, ctrl = self.model, self.data, self.data.ctrl
-        for j in range(first, self.substeps):
-            command_servos(self.plan, j, ctrl, *self.servos)
-            if j == 0 and self.split:
-                mujoco.mj_step2(model, data)
-            else:
-                mujoco.mj_step(model, data)
-
-
-def _plant_loop(controller, plant: _ArmPlant, log: PhysicsLog, path_rows, obstacle_rows, bar=None) -> None:
-    """:func:`run_physics`'s loop, for every controller (its ``step_into``): each step three compiled calls
-    (MuJoCo's first half-step or kinematics and the measurement; the controller, compiled but for its solve where
-    it is :class:`~sim.mujoco_step.CompiledArmController`; the log row with the servo references and the second
-    half-step, or the exact integration in kinematic mode)."""
+def _plant_loop(controller, plant: ServoPlant, log: PhysicsLog, path_rows, obstacle_rows,
+                progress: str | None = None) -> None:
+    """:func:`run_physics`'s loop (:func:`~sim.loop.closed_loop`), for every controller (its ``step_into``): each
+    step three compiled calls (the controller, compiled but for its solve where it is
+    :class:`~sim.mujoco_step.CompiledArmController`; the log row with the servo references and the second
+    half-step, or the exact integration in kinematic mode; MuJoCo's first half-step of the next step, or its
+    kinematics, and the measurement)."""
     from armsim.controller.flags import STATUS, STATUS_CODES
 
-    robot = controller.robot
     model, data = plant.model, plant.data
-    steps, n = log.t.size, robot.n
+    steps, n = log.t.size, controller.robot.n
     target, motion, quats = _step_inputs(controller, path_rows, obstacle_rows, steps)
     functions, (model_address, data_address) = mjc.FUNCTIONS, mjc.addresses(model, data)
     q, dq = np.zeros(n), np.zeros(n)
@@ -321,16 +239,19 @@ def _plant_loop(controller, plant: _ArmPlant, log: PhysicsLog, path_rows, obstac
     pairs, result, ee = plant.pairs, ws.result, ws.ee
     kinematic = plant.mode == "kinematic"
     split, first = plant.split, 1 if plant.split else 0
-    start = time.perf_counter()
     stage = KINEMATIC if kinematic else (STEP_SPLIT if split else STEP_WHOLE)
     row = (log.q, log.dq, log.tip, log.servo_error, log.q_ref, codes, log.min_distance, log.nearest_link,
            log.mj_distance)
-    if not kinematic:
-        args = (plant.q_ref, plant.dq_ref, *plant.reference_args, data.ctrl, *plant.servos)
-    for k in range(steps):
-        _sense(functions, model_address, data_address, stage, data.mocap_pos, data.mocap_quat, plant.mocap,
-               motion[k, 0], quats[k], *plant.measured, q, dq)
+    args = (plant.q_ref, plant.dq_ref, *plant.reference_args)
+    sensed = (data.mocap_pos, data.mocap_quat, plant.mocap)
+
+    def measure(k: int) -> None:
+        sense(functions, model_address, data_address, stage, *sensed, motion[k, 0], quats[k], *plant.measured, q, dq)
+
+    def step(k: int) -> None:
         controller.step_into(q, dq, target[k], motion[k], quats[k])
+
+    def advance(k: int) -> None:
         if data.ncon:
             log.contacts[k] = plant.contacts()
         if kinematic:
@@ -342,12 +263,10 @@ def _plant_loop(controller, plant: _ArmPlant, log: PhysicsLog, path_rows, obstac
                 pairs, fromto, *row, *args)
             if plant.substeps > first:
                 plant.finish_step(first)
-        if k == 0:  # the rate and ETA from here on, not from the kernels' compile
-            log.first_step_seconds = time.perf_counter() - start
-            if bar is not None:
-                bar.reset(total=steps)
-        elif bar is not None and k % 500 == 0:
-            bar.update(k + 1 - bar.n)
+        if k + 1 < steps:
+            measure(k + 1)
+
+    log.wall_seconds, log.first_step_seconds = closed_loop(steps, lambda: measure(0), step, advance, progress)
     log.status = [STATUS_CODES[int(c)] for c in codes]
 
 
@@ -386,32 +305,6 @@ def _record_and_integrate(k, q, dq, ddq, dt, ee, status, avoid, out, log_q, log_
     dq[:] = dq_next
 
 
-#: What :func:`_sense` has MuJoCo compute: the first half-step, the whole forward pass (RK4 cannot be split), or
-#: the kinematics and collision detection alone (kinematic mode).
-STEP_SPLIT, STEP_WHOLE, KINEMATIC = 0, 1, 2
-
-
-@njit(cache=True)
-def _sense(functions, model, data, stage, mocap_pos, mocap_quat, mocap, centres, quats, angles, rates, index, q,
-           dq):  # pragma: no cover - compiled
-    """The obstacles' poses into their mocap bodies, MuJoCo's ``stage`` (:data:`STEP_SPLIT` ...), and the arm's
-    measured ``q, dq`` into the outs: ``angles[index[0]]``, ``rates[index[1]]`` (the joint sensors in physics, the
-    state in kinematic mode)."""
-    for k in range(mocap.size):
-        for a in range(3):
-            mocap_pos[mocap[k], a] = centres[k, a]
-        for a in range(4):
-            mocap_quat[mocap[k], a] = quats[k, a]
-    if stage == KINEMATIC:
-        mjc.call(functions[mjc.KINEMATICS], model, data)
-        mjc.call(functions[mjc.COLLISION], model, data)
-    else:
-        mjc.call(functions[mjc.STEP1 if stage == STEP_SPLIT else mjc.FORWARD], model, data)
-    for i in range(q.size):
-        q[i] = angles[index[0, i]]
-        dq[i] = rates[index[1, i]]
-
-
 @njit(cache=True)
 def _record_and_actuate(functions, model, data, split, k, q, dq, ddq, ee, status, avoid, out, pairs, fromto, log_q,
                         log_dq, log_tip, servo_error, log_q_ref, codes, min_distance, nearest_link, mj_distance, q_ref,
@@ -422,11 +315,8 @@ def _record_and_actuate(functions, model, data, split, k, q, dq, ddq, ee, status
     second half-step where split. Returns 1 if the reference window acted."""
     _record(functions, model, data, k, q, dq, q_ref, ee, status, avoid, out, pairs, fromto, log_q, log_dq, log_tip,
             servo_error, log_q_ref, codes, min_distance, nearest_link, mj_distance)
-    clamped = advance_reference(q_ref, dq_ref, q, dq, ddq, window_q, window_dq, h, dt, plan, lower, upper, velocity)
-    if split:
-        command_servos(plan, 0, ctrl, pos_actuator, vel_actuator)
-        mjc.call(functions[mjc.STEP2], model, data)
-    return clamped
+    return actuate(functions, model, data, split, q_ref, dq_ref, q, dq, ddq, window_q, window_dq, h, dt, plan, lower,
+                   upper, velocity, ctrl, pos_actuator, vel_actuator)
 
 
 @njit(cache=True)

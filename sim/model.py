@@ -1,4 +1,6 @@
-"""Loading the MJCF scene, adding the scenario's obstacles as mocap bodies, and checking what the loop needs."""
+"""The MuJoCo scene: loading the paper arm's MJCF and checking what its loop needs, and the one builder of every
+arm's obstacles (:func:`add_obstacles`: mocap bodies of any primitive shape, one set of collision bits and
+colours)."""
 
 from __future__ import annotations
 
@@ -27,10 +29,17 @@ _OBJ = {"joint": mujoco.mjtObj.mjOBJ_JOINT, "geom": mujoco.mjtObj.mjOBJ_GEOM, "s
         "sensor": mujoco.mjtObj.mjOBJ_SENSOR, "actuator": mujoco.mjtObj.mjOBJ_ACTUATOR,
         "body": mujoco.mjtObj.mjOBJ_BODY}
 
-#: Colours of solid and ghost obstacles, and of the translucent safety disc drawn around each centre.
+#: Colours of solid and ghost obstacles, and of the translucent safety disc drawn around a planar obstacle.
 SOLID_RGBA = (0.85, 0.25, 0.2, 1.0)
 GHOST_RGBA = (0.85, 0.25, 0.2, 0.35)
 DISC_RGBA = (1.0, 0.55, 0.1, 0.3)
+#: The collision bit of every arm's obstacles (their contype) and of the links that meet them (conaffinity):
+#: the paper arm's links carry it in their MJCF, :func:`~sim.arm_model.prepare_arm_spec` sets it on any arm's.
+OBSTACLE_BIT = 1 << 5
+#: The obstacles' shapes, as MuJoCo's geom types.
+GEOM_TYPES = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
+              "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER, "box": mujoco.mjtGeom.mjGEOM_BOX,
+              "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID}
 
 
 class ModelError(ArmSimError):
@@ -43,28 +52,20 @@ class Scene:
 
     Attributes:
         model: the compiled MjModel (obstacles included).
-        joint_qpos, joint_dof: (4,) qpos / dof addresses of the arm's joints.
+        joints: (4,) the arm's joint ids, base first (the plant finds their servos and sensors).
         link_geoms: (4,) geom ids of the link capsules. link_radius: (4,) their radii [m].
         obstacle_geoms: (K,) geom ids of the obstacle spheres. obstacle_radius: (K,) [m].
-        obstacle_mocap: (K,) mocap ids. obstacle_solid: (K,) collides with the links.
-        pos_sensor, vel_sensor: (4,) sensordata addresses of joint position / velocity sensors.
-        pos_actuator, vel_actuator: (4,) actuator ids. joint_sites: (4,) site ids, ee_site: tip site id.
+        obstacle_mocap: (K,) mocap ids. joint_sites: (4,) site ids, ee_site: tip site id.
         plane_z: height of the arm's plane of motion [m].
     """
 
     model: mujoco.MjModel
-    joint_qpos: np.ndarray
-    joint_dof: np.ndarray
+    joints: np.ndarray
     link_geoms: np.ndarray
     link_radius: np.ndarray
     obstacle_geoms: np.ndarray
     obstacle_radius: np.ndarray
     obstacle_mocap: np.ndarray
-    obstacle_solid: np.ndarray
-    pos_sensor: np.ndarray
-    vel_sensor: np.ndarray
-    pos_actuator: np.ndarray
-    vel_actuator: np.ndarray
     joint_sites: np.ndarray
     ee_site: int
     plane_z: float
@@ -94,6 +95,24 @@ def check_model(model: mujoco.MjModel) -> None:
         raise ModelError(f"model lacks what the loop needs: {', '.join(missing)}")
 
 
+def add_obstacles(spec: mujoco.MjSpec, obstacles, shell: float | None = None) -> None:
+    """Add each of ``obstacles``, ``(name, kind, size, position, quaternion, solid)``, to ``spec`` as a geom of that
+    name on a mocap body of that name: ``kind`` one of :data:`GEOM_TYPES`, ``size`` MuJoCo's [m]; a solid one
+    meets the links (contype :data:`OBSTACLE_BIT`), a ghost registers no contact (distance only). ``shell``: the
+    safety distance ``d`` [m], drawn as a translucent disc around each centre (the planar arm's top view; never
+    collides, never measured)."""
+    for name, kind, size, position, quaternion, solid in obstacles:
+        if kind not in GEOM_TYPES:
+            raise InvalidParameterError(f"obstacle {name!r}: kind {kind!r}; allowed: {', '.join(GEOM_TYPES)}")
+        body = spec.worldbody.add_body(name=name, mocap=True, pos=list(position), quat=list(quaternion))
+        body.add_geom(name=name, type=GEOM_TYPES[kind], size=list(size) + [0.0] * (3 - len(size)),
+                      contype=OBSTACLE_BIT if solid else 0, conaffinity=0,
+                      rgba=list(SOLID_RGBA if solid else GHOST_RGBA), group=1)
+        if shell is not None:
+            body.add_geom(name=f"{name}_safety", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[shell, 0.0005, 0],
+                          pos=[0, 0, -0.012], contype=0, conaffinity=0, rgba=list(DISC_RGBA), group=2)
+
+
 def load_scene(obstacles=(), path=DEFAULT_SCENE, safety_distance: float = 0.1,
                obstacle_kind: str | None = None) -> Scene:
     """Compile the scene at ``path`` with one mocap sphere per obstacle.
@@ -116,7 +135,7 @@ def load_scene(obstacles=(), path=DEFAULT_SCENE, safety_distance: float = 0.1,
     mujoco.mj_kinematics(base_model, data)
     plane_z = float(data.site_xpos[_ids(base_model, "site", ["joint1_site"])[0]][2])
 
-    names = set()
+    names, placed = set(), []
     for k, obstacle in enumerate(obstacles):
         radius = float(obstacle.radius)
         name = f"{obstacle.name}{k}"
@@ -131,14 +150,8 @@ def load_scene(obstacles=(), path=DEFAULT_SCENE, safety_distance: float = 0.1,
                 f"{link_radius.max() + radius:g} m must stay below the safety distance d = {safety_distance:g} m")
         solid = obstacle.solid if obstacle_kind is None else obstacle_kind == "solid"
         pos, _, _ = obstacle.motion.state(0.0)
-        body = spec.worldbody.add_body(name=name, mocap=True, pos=[pos[0], pos[1], plane_z])
-        body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[radius, 0, 0],
-                      contype=2 if solid else 0, conaffinity=1 if solid else 0,
-                      rgba=list(SOLID_RGBA if solid else GHOST_RGBA), group=1)
-        # The safety distance d around the centre, drawn only (never collides, never measured).
-        body.add_geom(name=f"{name}_safety", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-                      size=[safety_distance, 0.0005, 0], pos=[0, 0, -0.012], contype=0, conaffinity=0,
-                      rgba=list(DISC_RGBA), group=2)
+        placed.append((name, "sphere", (radius,), (pos[0], pos[1], plane_z), (1.0, 0.0, 0.0, 0.0), solid))
+    add_obstacles(spec, placed, shell=safety_distance)
     try:
         model = spec.compile()
     except Exception as exc:  # noqa: BLE001
@@ -147,21 +160,14 @@ def load_scene(obstacles=(), path=DEFAULT_SCENE, safety_distance: float = 0.1,
     obstacle_names = [f"{o.name}{k}" for k, o in enumerate(obstacles)]
     obstacle_geoms = _ids(model, "geom", obstacle_names)
     obstacle_bodies = _ids(model, "body", obstacle_names)
-    sensor_adr = model.sensor_adr
     return Scene(
         model=model,
-        joint_qpos=model.jnt_qposadr[_ids(model, "joint", REQUIRED["joint"])].copy(),
-        joint_dof=model.jnt_dofadr[_ids(model, "joint", REQUIRED["joint"])].copy(),
+        joints=_ids(model, "joint", REQUIRED["joint"]),
         link_geoms=_ids(model, "geom", REQUIRED["geom"]),
         link_radius=link_radius,
         obstacle_geoms=obstacle_geoms,
         obstacle_radius=model.geom_size[obstacle_geoms, 0].copy() if len(obstacles) else np.zeros(0),
         obstacle_mocap=model.body_mocapid[obstacle_bodies].copy() if len(obstacles) else np.zeros(0, dtype=int),
-        obstacle_solid=np.array([model.geom_contype[g] != 0 for g in obstacle_geoms], dtype=bool),
-        pos_sensor=sensor_adr[_ids(model, "sensor", REQUIRED["sensor"][:N_JOINTS])].copy(),
-        vel_sensor=sensor_adr[_ids(model, "sensor", REQUIRED["sensor"][N_JOINTS:])].copy(),
-        pos_actuator=_ids(model, "actuator", REQUIRED["actuator"][:N_JOINTS]),
-        vel_actuator=_ids(model, "actuator", REQUIRED["actuator"][N_JOINTS:]),
         joint_sites=_ids(model, "site", REQUIRED["site"][:N_JOINTS]),
         ee_site=int(_ids(model, "site", ["ee"])[0]),
         plane_z=plane_z,

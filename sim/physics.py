@@ -1,5 +1,7 @@
-"""MuJoCo in the loop: the arm driven through joint position/velocity servos, obstacles on mocap bodies, and
-MuJoCo's distance queries cross-checking the controller's nearest-point geometry every step."""
+"""MuJoCo in the loop: one plant for every arm (:class:`ServoPlant`: the arm driven through joint position/velocity
+servos, obstacles on mocap bodies, measured through its joint sensors), and the paper arm's plant on it
+(:class:`MujocoPlant`: its scene, and MuJoCo's distance queries cross-checking the controller's nearest-point
+geometry every step)."""
 
 from __future__ import annotations
 
@@ -7,25 +9,161 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from armsim.controller.errors import ArmSimError
+from armsim.controller.errors import ArmSimError, InvalidParameterError
 from armsim.controller.params import Params
 from armsim.sim import mjc
+from armsim.sim.arm_model import joint_sensors, joint_servos
 from armsim.sim.mjc import FUNCTIONS, addresses
 from armsim.sim.model import DEFAULT_SCENE, Scene, load_scene
 from armsim.sim.servo import REFERENCE_WINDOW, advance_reference, command_servos, integrate_reference
 
+#: What :func:`sense` has MuJoCo compute: the first half-step, the whole forward pass (RK4 cannot be split), or
+#: the kinematics and collision detection alone (kinematic mode).
+STEP_SPLIT, STEP_WHOLE, KINEMATIC = 0, 1, 2
 
-class MujocoPlant:
-    """The simulated arm. Two modes on the same MuJoCo scene:
 
-    - ``"physics"``: each control step the commanded ``ddq`` advances a joint reference ``(q_ref, dq_ref)`` (its
-      own integrator, never re-seeded from the measurement); joint position and velocity actuators track the
-      reference, interpolated at every physics sub-step; the measured ``q, dq`` come from MuJoCo's sensors.
+def _one_each(model, joints, find, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """``find(model, joint) -> (positions, velocities)`` for each joint, exactly one of each, as two index arrays."""
+    position, velocity = [], []
+    for j in joints:
+        pos, vel = find(model, int(j))
+        if len(pos) != 1 or len(vel) != 1:
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, int(j))
+            raise InvalidParameterError(f"joint {name!r} needs one position and one velocity {what}; has {len(pos)} "
+                                        f"and {len(vel)}")
+        position.append(pos[0])
+        velocity.append(vel[0])
+    return np.array(position, dtype=np.int64), np.array(velocity, dtype=np.int64)
+
+
+class ServoPlant:
+    """The simulated arm, for every arm: its joints ``joints`` (ids, base first) driven by one position and one
+    velocity servo each (:func:`~sim.arm_model.joint_servos`), the obstacle geoms ``obstacle_geoms`` on mocap
+    bodies, the link geoms ``link_geoms`` that meet them. Two modes on the same scene:
+
+    - ``"physics"``: each control step the commanded ``ddq`` advances a joint reference ``(q_ref, dq_ref)``
+      (:func:`~sim.servo.advance_reference`: its own integrator, never re-seeded from the measurement, kept within
+      ``reference_window`` of the measurement (anti-windup), clipped to the joint limits ``lower, upper,
+      velocity``, one command per physics sub-step); the measured ``q, dq`` come from the joint sensors
+      (:func:`~sim.arm_model.joint_sensors`). The step is MuJoCo's first half-step (:func:`sense`), the
+      controller, then the second (``mj_step1``, ``mj_step2``), and ``mj_step`` for further sub-steps; with the
+      RK4 integrator, which cannot be split, ``mj_forward`` then ``mj_step``.
     - ``"kinematic"``: the paper's ideal double integrator; MuJoCo only holds the state and measures geometry.
 
-    Anti-windup: when something holds the arm back (a contact), the reference would run on without bound. Before
-    each step it is therefore kept within ``reference_window`` of the measurement (angle [rad], velocity [rad/s]);
-    in free motion the servo error is far smaller (about 4e-4 rad) and the window never acts.
+    Anti-windup: when something holds the arm back (a contact), the reference would run on without bound; in free
+    motion the servo error is far smaller than the window (about 4e-4 rad) and the window never acts.
+    """
+
+    def __init__(self, model, joints, link_geoms, obstacle_geoms, limits, mode: str = "physics", dt: float = 1e-3,
+                 reference_window=REFERENCE_WINDOW):
+        if mode not in ("physics", "kinematic"):
+            raise InvalidParameterError(f"mode {mode!r}; allowed: 'physics', 'kinematic'")
+        substeps = dt / model.opt.timestep
+        if abs(substeps - round(substeps)) > 1e-9 or round(substeps) < 1:
+            raise InvalidParameterError(f"control step {dt:g} s is not a whole number of model timesteps "
+                              f"({model.opt.timestep:g} s)")
+        joints = np.asarray(joints, dtype=np.int64)
+        self.model, self.data, self.mode, self.dt = model, mujoco.MjData(model), mode, dt
+        self.substeps, self.reference_window = int(round(substeps)), tuple(reference_window)
+        self.split = model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4
+        data = self.data
+        self.qpos, self.dofs = model.jnt_qposadr[joints].astype(np.int64), model.jnt_dofadr[joints].astype(np.int64)
+        self.servos = _one_each(model, joints, joint_servos, "servo")
+        if mode == "physics":
+            self.measured = (data.sensordata, data.sensordata,
+                             np.stack(_one_each(model, joints, joint_sensors, "sensor (jointpos, jointvel)")))
+        else:  # the state itself, in MuJoCo's arrays
+            self.measured = (data.qpos, data.qvel, np.stack([self.qpos, self.dofs]))
+        self.link_geoms = np.asarray(link_geoms, dtype=np.int64)
+        self.obstacle_geoms = np.asarray(obstacle_geoms, dtype=np.int64)
+        self.mocap = model.body_mocapid[model.geom_bodyid[self.obstacle_geoms]].astype(np.int64)
+        # Every (link geom, obstacle geom, link, obstacle), link-major as the controllers' pairs and the log's
+        # (L, K) columns.
+        self.pairs = np.array([(int(g), int(o), link, k) for link, g in enumerate(self.link_geoms)
+                               for k, o in enumerate(self.obstacle_geoms)], dtype=np.int64).reshape(-1, 4)
+        n = joints.size
+        self.q_ref, self.dq_ref = np.zeros(n), np.zeros(n)
+        self.plan = np.zeros((self.substeps, 2, n))  # the servos' command in each physics sub-step
+        self.limits = tuple(np.asarray(bound, dtype=float) for bound in limits)  # lower, upper [rad], velocity
+        # advance_reference's and the servos' arguments after the state and ddq (their buffers never move)
+        self.reference_args = (*self.reference_window, model.opt.timestep, dt, self.plan, *self.limits, data.ctrl,
+                               *self.servos)
+        self.reference_clamp_steps = 0
+
+    def reset(self, q0, dq0) -> None:
+        """Start at ``q0`` [rad], ``dq0`` [rad/s], the rest of the model at its reference pose; the reference
+        starts there too."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[self.qpos] = q0
+        self.data.qvel[self.dofs] = dq0
+        self.q_ref[:], self.dq_ref[:] = q0, dq0
+        self.plan[0] = self.q_ref, self.dq_ref
+        command_servos(self.plan, 0, self.data.ctrl, *self.servos)
+        self.reference_clamp_steps = 0
+
+    def contacts(self) -> int:
+        """How many of MuJoCo's contacts now are between a link geom and an obstacle geom (a ghost has none)."""
+        pair = self.data.contact.geom[:self.data.ncon]  # (ncon, 2)
+        on_link, on_obstacle = np.isin(pair, self.link_geoms), np.isin(pair, self.obstacle_geoms)
+        return int(np.count_nonzero((on_link[:, 0] & on_obstacle[:, 1]) | (on_obstacle[:, 0] & on_link[:, 1])))
+
+    def finish_step(self, first: int = 0) -> None:
+        """The servos get each sub-step's reference from sub-step ``first`` on, and physics steps (``mj_step2``
+        for the first sub-step of a split step, which :func:`actuate` has already taken: ``first = 1``)."""
+        model, data, ctrl = self.model, self.data, self.data.ctrl
+        for j in range(first, self.substeps):
+            command_servos(self.plan, j, ctrl, *self.servos)
+            if j == 0 and self.split:
+                mujoco.mj_step2(model, data)
+            else:
+                mujoco.mj_step(model, data)
+
+    def close_summary(self) -> dict:
+        return {"mujoco_warnings": int(sum(w.number for w in self.data.warning)),
+                "reference_clamp_steps": self.reference_clamp_steps,
+                "physics_timestep": self.model.opt.timestep, "physics_substeps": self.substeps}
+
+
+@njit(cache=True)
+def sense(functions, model, data, stage, mocap_pos, mocap_quat, mocap, centres, quats, angles, rates, index, q,
+          dq):  # pragma: no cover - compiled
+    """The obstacles' poses into their mocap bodies (``centres`` (K, 2) or (K, 3): a planar arm's keep their
+    height; ``quats`` (K, 4), or none), MuJoCo's ``stage`` (:data:`STEP_SPLIT` ...), and the arm's measured ``q,
+    dq`` into the outs: ``angles[index[0]]``, ``rates[index[1]]`` (the joint sensors in physics, the state in
+    kinematic mode)."""
+    for k in range(mocap.size):
+        for a in range(centres.shape[1]):
+            mocap_pos[mocap[k], a] = centres[k, a]
+        for a in range(4 if quats.shape[0] else 0):
+            mocap_quat[mocap[k], a] = quats[k, a]
+    if stage == KINEMATIC:
+        mjc.call(functions[mjc.KINEMATICS], model, data)
+        mjc.call(functions[mjc.COLLISION], model, data)
+    else:
+        mjc.call(functions[mjc.STEP1 if stage == STEP_SPLIT else mjc.FORWARD], model, data)
+    for i in range(q.size):
+        q[i] = angles[index[0, i]]
+        dq[i] = rates[index[1, i]]
+
+
+@njit(cache=True)
+def actuate(functions, model, data, split, q_ref, dq_ref, q, dq, ddq, window_q, window_dq, h, dt, plan, lower, upper,
+            velocity, ctrl, pos_actuator, vel_actuator):  # pragma: no cover - compiled
+    """Physics mode, after the controller: the servo references advance (:func:`~sim.servo.advance_reference`),
+    the first sub-step's command goes into the servos, and MuJoCo takes its second half-step where split. Returns
+    1 if the reference window acted."""
+    clamped = advance_reference(q_ref, dq_ref, q, dq, ddq, window_q, window_dq, h, dt, plan, lower, upper, velocity)
+    if split:
+        command_servos(plan, 0, ctrl, pos_actuator, vel_actuator)
+        mjc.call(functions[mjc.STEP2], model, data)
+    return clamped
+
+
+class MujocoPlant(ServoPlant):
+    """The paper arm's plant: :class:`ServoPlant` on its scene (:func:`~sim.model.load_scene`, the scenario's
+    obstacles on the arm's plane), with the interface :func:`~sim.run.run_scenario`'s loop takes (``reset``,
+    ``sense``, ``apply``, ``advance``, ``record``, ``finish``), and MuJoCo's distance of every (link, obstacle)
+    pair logged each step.
 
     Args:
         scenario: supplies the obstacles and link lengths (checked against the model).
@@ -42,29 +180,21 @@ class MujocoPlant:
     def __init__(self, scenario, mode: str = "physics", dt: float = 1e-3, safety_distance: float = 0.1,
                  obstacle_kind: str | None = None, scene_path=DEFAULT_SCENE, reference_window=REFERENCE_WINDOW,
                  joint_limits=None):
-        if mode not in ("physics", "kinematic"):
-            raise ArmSimError(f"mode {mode!r}; allowed: 'physics', 'kinematic'")
-        self.mode = mode
         if joint_limits is None:
             joint_limits = (Params().q_limit, Params().dq_limit)
         self.joint_limits = tuple(float(v) for v in joint_limits)  # (q_limit [rad], dq_limit [rad/s]) of the servos
-        self.dt = dt
-        self.reference_window = reference_window
         self.scene: Scene = load_scene(scenario.obstacles, scene_path, safety_distance, obstacle_kind)
-        self.model = self.scene.model
-        self.data = mujoco.MjData(self.model)
-        substeps = dt / self.model.opt.timestep
-        if abs(substeps - round(substeps)) > 1e-9 or round(substeps) < 1:
-            raise ArmSimError(f"control step {dt} s is not a whole number of model timesteps "
-                              f"({self.model.opt.timestep} s)")
-        self.substeps = int(round(substeps))
+        q_limit, dq_limit = self.joint_limits
+        n = self.scene.joints.size
+        super().__init__(self.scene.model, self.scene.joints, self.scene.link_geoms, self.scene.obstacle_geoms,
+                         (np.full(n, -q_limit), np.full(n, q_limit), np.full(n, dq_limit)), mode, dt,
+                         reference_window)
         self._check_link_lengths(scenario.link_lengths)
         self.n_obstacles = len(scenario.obstacles)
-        # (link geom, obstacle geom) of every link and obstacle, link-major as the log's (L, K) columns.
-        self._pairs = np.array([(g, o) for g in self.scene.link_geoms for o in self.scene.obstacle_geoms],
-                               dtype=np.int32).reshape(-1, 2)
-        self._solid_geoms = set(self.scene.obstacle_geoms[self.scene.obstacle_solid].tolist())
-        self._link_geoms = set(self.scene.link_geoms.tolist())
+        self._stage = STEP_SPLIT if mode == "physics" else KINEMATIC
+        self._no_quats = np.zeros((0, 4))  # the planar obstacles never turn
+        self._address = addresses(self.model, self.data)
+        self._advance_args = None  # set by extra_columns, with the log's buffers
 
     def _check_link_lengths(self, link_lengths) -> None:
         mujoco.mj_kinematics(self.model, self.data)
@@ -76,77 +206,49 @@ class MujocoPlant:
 
     # --------------------------------------------------------------------------------------- the loop's calls
 
-    def reset(self, q0, dq0, obstacles) -> None:
+    def reset(self, q0, dq0, obstacles=None) -> None:
         """Start at ``q0`` [rad], ``dq0`` [rad/s]; the reference starts there too."""
-        mujoco.mj_resetData(self.model, self.data)
-        scene, data = self.scene, self.data
-        data.qpos[scene.joint_qpos] = q0
-        data.qvel[scene.joint_dof] = dq0
-        self.q_ref = np.array(q0, dtype=float)
-        self.dq_ref = np.array(dq0, dtype=float)
-        self._set_ctrl(self.q_ref, self.dq_ref)
-        data.mocap_pos[:, 2] = scene.plane_z
-        self.reference_clamp_steps = 0
-        # The loop's calls work on MuJoCo's arrays through these views (its buffers never move) and indices.
-        self._qpos, self._qvel, self._ctrl = data.qpos, data.qvel, data.ctrl
-        self._sensors, self._mocap = data.sensordata, data.mocap_pos
-        self._index = {name: np.asarray(getattr(scene, name), dtype=np.int64) for name in (
-            "joint_qpos", "joint_dof", "pos_sensor", "vel_sensor", "pos_actuator", "vel_actuator", "obstacle_mocap")}
-        self._plan = np.zeros((self.substeps, 2, self.q_ref.size))  # servo commands of each physics sub-step
-        q_limit, dq_limit = self.joint_limits
-        n = self.q_ref.size
-        self._limits = (np.full(n, -q_limit), np.full(n, q_limit), np.full(n, dq_limit))  # lower, upper, velocity
-        self._address = addresses(self.model, data)
-        self._advance_args = None  # set by extra_columns, with the log's buffers
+        super().reset(q0, dq0)
+        self.data.mocap_pos[:, 2] = self.scene.plane_z
 
     def sense(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Place every obstacle centre (K, 2) [m] for this step, bring MuJoCo's geometry, contacts and sensors up
         to date, and return the measured joint angles [rad] and velocities [rad/s] (the sensors in physics mode)."""
-        index = self._index
         model, data = self._address
-        if self.mode == "physics":
-            return _sense(FUNCTIONS, model, data, True, self._mocap, index["obstacle_mocap"], positions, self._sensors,
-                          index["pos_sensor"], self._sensors, index["vel_sensor"])
-        return _sense(FUNCTIONS, model, data, False, self._mocap, index["obstacle_mocap"], positions, self._qpos,
-                      index["joint_qpos"], self._qvel, index["joint_dof"])
+        q, dq = np.empty(self.q_ref.size), np.empty(self.q_ref.size)
+        sense(FUNCTIONS, model, data, self._stage, self.data.mocap_pos, self.data.mocap_quat, self.mocap, positions,
+              self._no_quats, *self.measured, q, dq)
+        return q, dq
 
     def apply(self, ddq: np.ndarray, q: np.ndarray, dq: np.ndarray) -> None:
         """Advance one control step under the commanded ``ddq`` [rad/s^2], from this step's measured ``q, dq``."""
-        index = self._index
         if self.mode == "kinematic":
-            _advance_joints(self._qpos, self._qvel, index["joint_qpos"], index["joint_dof"], ddq, self.dt,
-                            self.q_ref, self.dq_ref)
+            _advance_joints(self.data.qpos, self.data.qvel, self.qpos, self.dofs, ddq, self.dt, self.q_ref,
+                            self.dq_ref)
             self.data.time += self.dt
             return
         model, data = self._address
-        window_q, window_dq = self.reference_window
-        self.reference_clamp_steps += _servo_step(FUNCTIONS, model, data, self.q_ref, self.dq_ref, q, dq, ddq, window_q,
-                                                  window_dq, self.model.opt.timestep, self.dt, self._plan,
-                                                  self._ctrl, index["pos_actuator"], index["vel_actuator"],
-                                                  *self._limits)
-        for j in range(1, self.substeps):
-            self._set_ctrl(self._plan[j, 0], self._plan[j, 1])
-            mujoco.mj_step(self.model, self.data)
+        self.reference_clamp_steps += actuate(FUNCTIONS, model, data, self.split, self.q_ref, self.dq_ref, q, dq,
+                                              ddq, *self.reference_args)
+        first = 1 if self.split else 0
+        if self.substeps > first:
+            self.finish_step(first)
 
     def advance(self, log: dict, k: int, ddq: np.ndarray, q: np.ndarray, dq: np.ndarray,
                 positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`record` step ``k``, :meth:`apply` ``ddq`` and :meth:`sense` the next step's obstacle centres
-        ``positions``; returns the next measured ``q, dq``. In physics with one sub-step per control step, one
-        compiled call does the same operations on MuJoCo's data in the same order (a test checks that the run is
-        the same to the bit), without the overhead of three calls from Python."""
+        ``positions``; returns the next measured ``q, dq``. In physics with one split sub-step per control step,
+        one compiled call does the same operations on MuJoCo's data in the same order (a test checks that the run
+        is the same to the bit), without the overhead of three calls from Python."""
         if self._advance_args is None:
             self.record(log, k)
             self.apply(ddq, q, dq)
             return self.sense(positions)
         if self.data.ncon:
-            self._col_contacts[k] = self.arm_obstacle_contacts()
+            self._col_contacts[k] = self.contacts()
         clamped, q_next, dq_next = _physics_advance(*self._advance_args, k, q, dq, ddq, positions)
         self.reference_clamp_steps += clamped
         return q_next, dq_next
-
-    def _set_ctrl(self, q_ref: np.ndarray, dq_ref: np.ndarray) -> None:
-        self.data.ctrl[self.scene.pos_actuator] = q_ref
-        self.data.ctrl[self.scene.vel_actuator] = dq_ref
 
     # ---------------------------------------------------------------------------------------------- logging
 
@@ -169,16 +271,15 @@ class MujocoPlant:
         }
         self._col_q_ref, self._col_dq_ref = columns["q_ref"], columns["dq_ref"]
         self._col_contacts = columns["contacts"]
-        index, (model, data) = self._index, self._address
+        model, data = self._address
         # :meth:`advance`'s kernel arguments that stay the same every step (MuJoCo's buffers never move); none: it
         # calls the three steps one by one.
         self._advance_args = None
-        if self.mode == "physics" and self.substeps == 1:
-            self._advance_args = (FUNCTIONS, model, data, self._pairs, self._raw_surface, self._raw_fromto,
-                                  self._col_q_ref, self._col_dq_ref, self.q_ref, self.dq_ref, *self.reference_window,
-                                  self.model.opt.timestep, self.dt, self._plan, self._ctrl, index["pos_actuator"],
-                                  index["vel_actuator"], *self._limits, self._mocap, index["obstacle_mocap"],
-                                  self._sensors, index["pos_sensor"], index["vel_sensor"])
+        if self.mode == "physics" and self.substeps == 1 and self.split:
+            self._advance_args = (FUNCTIONS, model, data, self.pairs, self._raw_surface, self._raw_fromto,
+                                  self._col_q_ref, self._col_dq_ref, self.q_ref, self.dq_ref, *self.reference_args,
+                                  self.data.mocap_pos, self.data.mocap_quat, self.mocap, self._no_quats,
+                                  *self.measured)
         return columns
 
     def record(self, log: dict, k: int) -> None:
@@ -186,9 +287,9 @@ class MujocoPlant:
         self._col_q_ref[k] = self.q_ref
         self._col_dq_ref[k] = self.dq_ref
         if self.data.ncon:
-            self._col_contacts[k] = self.arm_obstacle_contacts()
+            self._col_contacts[k] = self.contacts()
         model, data = self._address
-        _distances(FUNCTIONS, model, data, self._pairs, self._raw_surface[k].reshape(-1),
+        _distances(FUNCTIONS, model, data, self.pairs, self._raw_surface[k].reshape(-1),
                    self._raw_fromto[k].reshape(-1, 6))
 
     def finish(self, log: dict) -> None:
@@ -199,47 +300,14 @@ class MujocoPlant:
         log["mj_distance"][:] = distance
         log["mj_nearest_point"][:] = nearest
 
-    def arm_obstacle_contacts(self) -> int:
-        """Number of active contacts between a link and a solid obstacle."""
-        data = self.data
-        if data.ncon == 0 or not self._solid_geoms:
-            return 0
-        count = 0
-        for g1, g2 in data.contact.geom[: data.ncon]:
-            if (g1 in self._link_geoms and g2 in self._solid_geoms) or (g2 in self._link_geoms
-                                                                        and g1 in self._solid_geoms):
-                count += 1
-        return count
-
-    def close_summary(self) -> dict:
-        return {"mujoco_warnings": int(sum(w.number for w in self.data.warning)),
-                "reference_clamp_steps": self.reference_clamp_steps,
-                "physics_timestep": self.model.opt.timestep, "physics_substeps": self.substeps}
-
-
-@njit(cache=True)
-def _sense(functions, model, data, physics, mocap_pos, mocap, positions, angles, angle_index, rates,
-           rate_index):  # pragma: no cover - compiled
-    """Obstacle centres (K, 2) into the mocap bodies ``mocap`` (x and y; z stays on the plane); then MuJoCo's
-    first half-step (physics) or its kinematics and collision detection; returns new arrays
-    ``(angles[angle_index], rates[rate_index])``."""
-    for k in range(mocap.size):
-        mocap_pos[mocap[k], 0] = positions[k, 0]
-        mocap_pos[mocap[k], 1] = positions[k, 1]
-    if physics:
-        mjc.call(functions[mjc.STEP1], model, data)  # positions, velocities, collisions, sensors
-    else:
-        mjc.call(functions[mjc.KINEMATICS], model, data)
-        mjc.call(functions[mjc.COLLISION], model, data)
-    return angles[angle_index], rates[rate_index]
-
 
 @njit(cache=True)
 def _distances(functions, model, data, pairs, surface, fromto):  # pragma: no cover - compiled
-    """``mj_geomDistance`` of every (link, obstacle) geom pair: surface to surface [m] and its ``fromto``."""
+    """``mj_geomDistance`` of every (link geom, obstacle geom, ...) pair: surface to surface [m] and its
+    ``fromto``."""
     for p in range(pairs.shape[0]):
-        surface[p] = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, pairs[p, 0], pairs[p, 1], 10.0,
-                                       fromto[p].ctypes.data)
+        surface[p] = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, np.int32(pairs[p, 0]),
+                                       np.int32(pairs[p, 1]), 10.0, fromto[p].ctypes.data)
 
 
 @njit(cache=True)
@@ -251,17 +319,6 @@ def _advance_joints(qpos, qvel, qpos_index, dof_index, ddq, dt, q_out, dq_out): 
         qvel[dof_index[i]] = dq[i]
         q_out[i] = q[i]
         dq_out[i] = dq[i]
-
-
-@njit(cache=True)
-def _servo_step(functions, model, data, q_ref, dq_ref, q, dq, ddq, window_q, window_dq, h, dt, plan, ctrl, pos_actuator,
-                vel_actuator, lower, upper, velocity):  # pragma: no cover - compiled
-    """Physics mode, one control step of the joint reference (:func:`~sim.servo.advance_reference`), the first
-    sub-step's command into the servos, then MuJoCo's second half-step. Returns 1 if the reference window acted."""
-    clamped = advance_reference(q_ref, dq_ref, q, dq, ddq, window_q, window_dq, h, dt, plan, lower, upper, velocity)
-    command_servos(plan, 0, ctrl, pos_actuator, vel_actuator)
-    mjc.call(functions[mjc.STEP2], model, data)
-    return clamped
 
 
 def centre_line_from_surface(surface: np.ndarray, fromto: np.ndarray, link_radius: np.ndarray,
@@ -289,16 +346,18 @@ def centre_line_from_surface(surface: np.ndarray, fromto: np.ndarray, link_radiu
 
 @njit(cache=True)
 def _physics_advance(functions, model, data, pairs, surface, fromto, q_ref_log, dq_ref_log, q_ref, dq_ref, window_q,
-                     window_dq, h, dt, plan, ctrl, pos_actuator, vel_actuator, lower, upper, velocity, mocap_pos, mocap,
-                     sensors, pos_sensor, vel_sensor, k, q, dq, ddq, positions):  # pragma: no cover - compiled
-    """:meth:`MujocoPlant.advance` with one physics sub-step: the reference and distances of step ``k`` into the
-    log's rows, :func:`_servo_step`, then :func:`_sense` of the next step; returns ``(clamped, q, dq)``: whether the
-    reference window acted, and the next step's measured angles and velocities."""
+                     window_dq, h, dt, plan, lower, upper, velocity, ctrl, pos_actuator, vel_actuator, mocap_pos,
+                     mocap_quat, mocap, quats, angles, rates, index, k, q, dq, ddq,
+                     positions):  # pragma: no cover - compiled
+    """:meth:`MujocoPlant.advance` with one split physics sub-step: the reference and distances of step ``k`` into
+    the log's rows, :func:`actuate`, then :func:`sense` of the next step; returns ``(clamped, q, dq)``: whether
+    the reference window acted, and the next step's measured angles and velocities."""
     q_ref_log[k] = q_ref
     dq_ref_log[k] = dq_ref
     _distances(functions, model, data, pairs, surface[k].reshape(-1), fromto[k].reshape(-1, 6))
-    clamped = _servo_step(functions, model, data, q_ref, dq_ref, q, dq, ddq, window_q, window_dq, h, dt, plan, ctrl,
-                          pos_actuator, vel_actuator, lower, upper, velocity)
-    angles, rates = _sense(functions, model, data, True, mocap_pos, mocap, positions, sensors, pos_sensor, sensors,
-                           vel_sensor)
-    return clamped, angles, rates
+    clamped = actuate(functions, model, data, True, q_ref, dq_ref, q, dq, ddq, window_q, window_dq, h, dt, plan, lower,
+                      upper, velocity, ctrl, pos_actuator, vel_actuator)
+    q_next, dq_next = np.empty(q.size), np.empty(q.size)
+    sense(functions, model, data, STEP_SPLIT, mocap_pos, mocap_quat, mocap, positions, quats, angles, rates, index,
+          q_next, dq_next)
+    return clamped, q_next, dq_next

@@ -372,7 +372,6 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
     """Run ``scenario`` (laid out on ``robot``, the arm of ``arm``, a :class:`~sim.arm_model.PreparedArm`) with the
     run ``options`` (:class:`~sim.scenarios.RunOptions`) and controller ``params``; nothing is written.
     ``solver_object``: see :func:`simulate`."""
-    import time
 
     from armsim.controller import make_solver
     from armsim.sim.generic_run import run_physics
@@ -388,17 +387,14 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
     length = scenario.duration if duration is None else float(duration)
     check_run_memory(length, params.dt, robot.n, len(robot.link_geoms), len(names))
     mode, avoidance = options.mode, params.avoidance
-    start = time.perf_counter()
     # The MuJoCo plant in either mode (a kinematic run's contacts and MuJoCo distances measured too).
     log = run_physics(generic, arm.model, scenario.path, scenario.obstacles, length, table=scenario.timeline,
                       mode=mode, progress=scenario.name if progress else None)
-    compile_time = log.first_step_seconds
-    wall = time.perf_counter() - start - compile_time
+    compile_time, wall = log.first_step_seconds, log.wall_seconds
     error = np.linalg.norm(log.tip - log.tip_des, axis=1)
     after = log.t >= 1.0
     outside = (log.q < robot.limits.lower) | (log.q > robot.limits.upper)
-    arrays = {k: np.asarray(v) for k, v in vars(log).items()
-              if v is not None and k not in ("status", "first_step_seconds")}
+    arrays = log.arrays()
     poses = scenario.timeline(log.t)
     arrays["obstacle_pos"] = poses[0].reshape(log.t.size, -1, 3)  # (N, K, 3)
     arrays["obstacle_quat"] = poses[3].reshape(log.t.size, -1, 4)  # (N, K, 4)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import os
-import time
 import warnings
 from dataclasses import dataclass
 
@@ -16,6 +15,7 @@ from armsim.controller.errors import ArmSimError
 from armsim.controller.flags import IS_INFEASIBLE, IS_RELAXED, OBSTACLE_VIOLATION, STATUS, TRACKING_RESIDUAL
 from armsim.controller.predictive import make_controller
 from armsim.controller.workspace import ACTIVE_TOLERANCE
+from armsim.sim.loop import closed_loop
 from armsim.sim.scenarios import RunOptions, Scenario, controller_params, obstacle_states, obstacle_trajectories
 from armsim.sim.servo import integrate_reference  # noqa: F401 - the loop's integrator, also imported from here
 from armsim.sim.summary import summarize
@@ -214,70 +214,32 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
 
 
 def _loop(controller, plant, log: dict, trace: np.ndarray, path, motion, progress: str | None):
-    """The closed loop of :func:`run_scenario`: each control step the controller's compiled step into its
-    workspace, the step's trace row, and the plant's advance to the next step. Returns ``(wall_time,
-    compile_time)`` [s]: the first step compiles the kernels (numba, cached on disk once per source version) or
-    loads them, and its time is reported on its own, not in wall_time or real_time_factor. ``progress``: a progress
-    bar with this label on stderr."""
+    """The closed loop of :func:`run_scenario` (:func:`~sim.loop.closed_loop`): each control step the
+    controller's compiled step into its workspace and the step's trace row, then the plant's advance to the next
+    step. Returns ``(wall_time, compile_time)`` [s]."""
     path_r, path_dr, path_ddr = path
     obst_pos, obst_vel, obst_acc = motion
     n_steps = trace.shape[0]
     ws = controller.workspace(obst_pos.shape[1])
     recorded = (ws.x, ws.ee, ws.result, ws.G, ws.h, ws.point, ws.distance, ACTIVE_TOLERANCE)  # what each step records
-    bar = None
-    if progress is not None:
-        from tqdm import tqdm
+    state = [None, None]  # this step's measured q, dq
 
-        bar = tqdm(total=n_steps, unit="step", unit_scale=True, desc=progress, leave=False)
-    first_start = time.perf_counter()
-    notice = _compile_notice(bar) if progress is not None else None
-    wall_start = first_start
-    q, dq = plant.sense(obst_pos[0])
-    for k in range(n_steps):
-        if k == 1:
-            wall_start = time.perf_counter()
-            if notice is not None:
-                notice.cancel()
-            if bar is not None:  # the rate and ETA from here on, not from the compile
-                bar.set_description_str(progress)
-                bar.reset(total=n_steps)
+    def begin() -> None:
+        state[:] = plant.sense(obst_pos[0])
+
+    def step(k: int) -> None:
+        q, dq = state
         crossed = controller.step_into(ws, q, dq, path_r[k], path_dr[k], path_ddr[k], obst_pos[k], obst_vel[k],
                                        obst_acc[k])
         _record_step(trace, k, q, dq, crossed, *recorded)
+
+    def advance(k: int) -> None:
         if k + 1 < n_steps:
-            q, dq = plant.advance(log, k, ws.x, q, dq, obst_pos[k + 1])
+            state[:] = plant.advance(log, k, ws.x, state[0], state[1], obst_pos[k + 1])
         else:
             plant.record(log, k)
-        if bar is not None and (k % 500 == 0 or k + 1 == n_steps):
-            bar.update(k + 1 - bar.n)
-    wall_time = time.perf_counter() - wall_start
-    if notice is not None:
-        notice.cancel()
-    if bar is not None:
-        bar.close()
-    return wall_time, wall_start - first_start
 
-
-#: After this long in the first control step [s], say that the kernels are being compiled.
-COMPILE_NOTICE_SECONDS = 1.0
-
-
-def _compile_notice(bar):
-    """A timer that, if the first step is still running after :data:`COMPILE_NOTICE_SECONDS`, says why."""
-    import sys
-    import threading
-
-    def say() -> None:
-        message = "compiling kernels (once per version of the code; cached on disk after it) ..."
-        if bar is not None:
-            bar.set_description_str(message)
-        else:
-            print(message, file=sys.stderr, flush=True)
-
-    timer = threading.Timer(COMPILE_NOTICE_SECONDS, say)
-    timer.daemon = True
-    timer.start()
-    return timer
+    return closed_loop(n_steps, begin, step, advance, progress)
 
 
 #: The log columns each control step writes, in the order of its trace row (see :func:`_record_step`).

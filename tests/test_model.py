@@ -9,7 +9,7 @@ import pytest
 
 from armsim.controller import InvalidParameterError, nearest_points
 from armsim.sim.builtin import get_scenario
-from armsim.sim.model import DEFAULT_SCENE, ModelError, load_scene
+from armsim.sim.model import DEFAULT_SCENE, REQUIRED, ModelError, load_scene
 from armsim.sim.physics import MujocoPlant, centre_line_from_surface
 from armsim.sim.scenarios import LinearMotion, Obstacle
 
@@ -34,15 +34,15 @@ def test_every_scene_compiles_and_steps_without_warnings(path, rng):
             data.ctrl[:] = rng.uniform(low, high)
         mujoco.mj_step(model, data)
     assert sum(w.number for w in data.warning) == 0
-    assert np.all(np.isfinite(data.qpos)) and np.all(np.abs(data.qpos[scene.joint_qpos]) <= 2.0 + 1e-3)
+    assert np.all(np.isfinite(data.qpos)) and np.all(np.abs(data.qpos[model.jnt_qposadr[scene.joints]]) <= 2.0 + 1e-3)
 
 
 def test_the_servos_have_the_gains_and_ranges_the_models_readme_gives():
     """kp = 10000 N m/rad within +-2.5 rad, kv = 200 N m s/rad within +-3 rad/s, both within +-40 N m (a velocity
     default in the same class as the position one once overwrote kp with 1)."""
-    scene = load_scene()
-    m = scene.model
-    for ids, gain, bias_index, ctrl in ((scene.pos_actuator, 10000.0, 1, 2.5), (scene.vel_actuator, 200.0, 2, 3.0)):
+    plant = MujocoPlant(get_scenario("circle-static"))
+    m = plant.model
+    for ids, gain, bias_index, ctrl in ((plant.servos[0], 10000.0, 1, 2.5), (plant.servos[1], 200.0, 2, 3.0)):
         np.testing.assert_array_equal(m.actuator_gainprm[ids, 0], gain)
         np.testing.assert_array_equal(m.actuator_biasprm[ids, bias_index], -gain)
         np.testing.assert_array_equal(m.actuator_ctrlrange[ids], np.tile([-ctrl, ctrl], (len(ids), 1)))
@@ -51,8 +51,8 @@ def test_the_servos_have_the_gains_and_ranges_the_models_readme_gives():
 
 def _random_state(plant, rng):
     q, dq = rng.uniform(-2, 2, 4), rng.uniform(-2, 2, 4)
-    plant.data.qpos[plant.scene.joint_qpos] = q
-    plant.data.qvel[plant.scene.joint_dof] = dq
+    plant.data.qpos[plant.qpos] = q
+    plant.data.qvel[plant.dofs] = dq
     mujoco.mj_forward(plant.model, plant.data)
     return q, dq
 
@@ -83,11 +83,11 @@ def test_point_jacobian_and_jdot_match_mj_jac_and_mj_jacdot(plant, chain, rng):
         mujoco.mj_jac(model, data, jacp, None, point, body)
         mujoco.mj_jacDot(model, data, jacp_dot, None, point, body)
         ours = state.point_jacobian([link], [lam])[0]
-        np.testing.assert_allclose(ours, jacp[:2, scene.joint_dof], atol=1e-12)
+        np.testing.assert_allclose(ours, jacp[:2, scene.model.jnt_dofadr[scene.joints]], atol=1e-12)
         assert np.allclose(jacp[2], 0.0)
         # mj_jacDot is dJ/dt of the point fixed in the body: our Jdot_dq at the same material point.
-        np.testing.assert_allclose(state.point_jdot_dq([link], [lam])[0], jacp_dot[:2, scene.joint_dof] @ dq,
-                                   atol=1e-10)
+        dofs = scene.model.jnt_dofadr[scene.joints]
+        np.testing.assert_allclose(state.point_jdot_dq([link], [lam])[0], jacp_dot[:2, dofs] @ dq, atol=1e-10)
 
 
 def test_mj_geom_distance_agrees_with_our_nearest_points(rng):
@@ -143,8 +143,11 @@ def test_bad_obstacle_radius_names_the_numbers(radius, fragment):
 
 def test_solid_and_ghost_obstacles(rng):
     scene = load_scene([Obstacle(LinearMotion((0.3, 0.3))), Obstacle(LinearMotion((0.5, 0.1)), solid=False)])
-    assert scene.obstacle_solid.tolist() == [True, False]
-    assert load_scene([Obstacle(LinearMotion((0.3, 0.3)))], obstacle_kind="ghost").obstacle_solid.tolist() == [False]
+    def solid(scene):
+        return (scene.model.geom_contype[scene.obstacle_geoms] != 0).tolist()
+
+    assert solid(scene) == [True, False]
+    assert solid(load_scene([Obstacle(LinearMotion((0.3, 0.3)))], obstacle_kind="ghost")) == [False]
 
 
 def test_compiled_mujoco_calls_match_the_bindings(rng):
@@ -162,11 +165,13 @@ def test_compiled_mujoco_calls_match_the_bindings(rng):
             twin.data.mocap_pos[twin.scene.obstacle_mocap, :2] = centres
             if mode == "physics":
                 mujoco.mj_step1(twin.model, twin.data)
-                expected = (twin.data.sensordata[twin.scene.pos_sensor], twin.data.sensordata[twin.scene.vel_sensor])
+                address = twin.model.sensor_adr[[mujoco.mj_name2id(twin.model, mujoco.mjtObj.mjOBJ_SENSOR, name) for
+                                                 name in REQUIRED["sensor"]]]
+                expected = (twin.data.sensordata[address[:4]], twin.data.sensordata[address[4:]])
             else:
                 mujoco.mj_kinematics(twin.model, twin.data)
                 mujoco.mj_collision(twin.model, twin.data)
-                expected = (twin.data.qpos[twin.scene.joint_qpos], twin.data.qvel[twin.scene.joint_dof])
+                expected = (twin.data.qpos[twin.qpos], twin.data.qvel[twin.dofs])
             np.testing.assert_array_equal(q, expected[0])
             np.testing.assert_array_equal(dq, expected[1])
             np.testing.assert_array_equal(plant.data.geom_xpos, twin.data.geom_xpos)
@@ -180,8 +185,10 @@ def test_compiled_mujoco_calls_match_the_bindings(rng):
             ddq = rng.uniform(-2, 2, 4)
             plant.apply(ddq, q, dq)
             if mode == "physics":  # the twin through the bindings: same servo command, then the second half-step
-                twin.data.ctrl[twin.scene.pos_actuator] = plant.data.ctrl[plant.scene.pos_actuator]
-                twin.data.ctrl[twin.scene.vel_actuator] = plant.data.ctrl[plant.scene.vel_actuator]
+                servos = np.concatenate(plant.servos)  # the actuators found by their kind and joint
+                assert sorted(servos.tolist()) == sorted(mujoco.mj_name2id(twin.model, mujoco.mjtObj.mjOBJ_ACTUATOR,
+                                                                           name) for name in REQUIRED["actuator"])
+                twin.data.ctrl[servos] = plant.data.ctrl[servos]
                 mujoco.mj_step2(twin.model, twin.data)
             else:
                 twin.data.qpos[:] = plant.data.qpos
@@ -219,7 +226,7 @@ def test_the_loops_fused_advance_is_record_apply_and_sense_to_the_bit(rng, mode)
         np.testing.assert_array_equal(dq, dq_twin)
         np.testing.assert_array_equal(fused.q_ref, twin.q_ref)
         np.testing.assert_array_equal(fused.dq_ref, twin.dq_ref)
-        contacts += fused.arm_obstacle_contacts()
+        contacts += fused.contacts()
     for name in logs[0]:
         np.testing.assert_array_equal(logs[0][name], logs[1][name], err_msg=name)
     np.testing.assert_array_equal(fused._raw_surface, twin._raw_surface)

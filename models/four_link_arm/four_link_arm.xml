@@ -23,8 +23,9 @@
         <geom type="capsule" contype="0" conaffinity="0" group="2" rgba="0.25 0.45 0.8 1"/>
       </default>
       <default class="collision">
-        <!-- Links collide only with obstacles (contype 1 meets obstacle conaffinity 1), never with each other. -->
-        <geom type="capsule" size="0.025" contype="1" conaffinity="2" group="3" rgba="0.25 0.45 0.8 1"/>
+        <!-- Links collide only with obstacles (conaffinity 32 meets the obstacles' contype 32), never with each
+             other (contype 0). -->
+        <geom type="capsule" size="0.025" contype="0" conaffinity="32" group="3" rgba="0.25 0.45 0.8 1"/>
       </default>
     </default>
   </default>

@@ -21,7 +21,8 @@
   <default>
     <default class="arm">
       <joint type="hinge" axis="0 0 1" damping="1" armature="0.1"/>
-      <geom type="capsule" contype="1" conaffinity="2" group="3" rgba="0.92 0.92 0.95 1"/>
+      <!-- Links collide only with obstacles (conaffinity 32 meets the obstacles' contype 32), never with each other. -->
+      <geom type="capsule" contype="0" conaffinity="32" group="3" rgba="0.92 0.92 0.95 1"/>
       <default class="wrist">
         <joint damping="0.2" armature="0.02"/>
       </default>

@@ -157,7 +157,7 @@ class FrameRenderer:
     def draw(self, q: np.ndarray, obstacle_pos: np.ndarray, ghost_q: np.ndarray | None = None) -> None:
         """Render the scene by GL at ``q``, the obstacles at ``obstacle_pos``, into :attr:`pixels`."""
         mujoco, data, scene = self.mujoco, self.data, self.scene
-        data.qpos[scene.joint_qpos] = q
+        data.qpos[self.model.jnt_qposadr[scene.joints]] = q
         if len(obstacle_pos):
             data.mocap_pos[scene.obstacle_mocap, :2] = obstacle_pos
             data.mocap_pos[scene.obstacle_mocap, 2] = scene.plane_z

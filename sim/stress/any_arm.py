@@ -586,8 +586,7 @@ def certify_arm_episode(task: ArmEpisodeTask, folder: str) -> dict:
             out = Path(folder)
             out.mkdir(parents=True, exist_ok=True)
             log = run["log"]
-            np.savez_compressed(out / "log.npz", **{k: np.asarray(v) for k, v in vars(log).items()
-                                                     if v is not None and k not in ("status", "first_step_seconds")})
+            np.savez_compressed(out / "log.npz", **log.arrays())
             (out / "certificate.json").write_text(json.dumps(
                 {"class": "avoidable", "detail": detail, "settings": changes, "episode": task.index,
                  "seed": task.seed, "model": task.model, "ee": task.ee, "duration": task.duration,
