@@ -22,7 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from armsim.controller.distance import DistanceQuery, Pairs
+from armsim.controller.distance import DistanceQuery, Pairs, SegmentPointDistance
+from armsim.controller.errors import InvalidParameterError
 from armsim.controller.params import Params
 from armsim.controller.problem import QP
 from armsim.controller.robot import Robot, RobotState
@@ -30,6 +31,7 @@ from armsim.controller.surface_kernel import PAIR_COLUMNS, PAIR_DISTANCE
 from armsim.controller.terms.bicriteria import bicriteria_objective
 from armsim.controller.terms.joint_bounds import joint_acceleration_bounds
 from armsim.controller.terms.obstacle import brake_early
+from armsim.controller.workspace import StepWorkspace
 
 
 def tracking_rows(robot: Robot, state: RobotState, r, dr, ddr, params: Params) -> tuple[np.ndarray, np.ndarray]:
@@ -227,8 +229,6 @@ class GenericController:
 
     def __init__(self, robot: Robot, params: Params, solver, q_home, query: DistanceQuery | None = None,
                  terms=DEFAULT_TERMS):
-        from armsim.controller.distance import SegmentPointDistance
-        from armsim.controller.errors import InvalidParameterError
 
         self.robot, self.params, self.solver = robot, params, solver
         self.q_home = np.asarray(q_home, dtype=float)
@@ -257,7 +257,6 @@ class GenericController:
         """``(ws, pair_out)``: where :meth:`step_into` leaves each step's command, tip and verdict (``ws.x``,
         ``ws.ee``, ``ws.result``, ``ws.avoid``) and every pair's distance (``pair_out[:, 0]``, link-major), for
         ``n_obstacles`` obstacles. A loop asks for them once, before its first step."""
-        from armsim.controller.workspace import StepWorkspace
 
         robot = self.robot
         self.ws = StepWorkspace(robot.n, n_obstacles, self.params.avoidance, tracking=len(robot.tip_axes),

@@ -35,11 +35,13 @@ from numba import njit
 
 from armsim.controller.controller import Controller
 from armsim.controller.errors import InvalidParameterError
+from armsim.controller.generic import BarrierTerm, GenericController, JointLimitTerm, TrackingTerm
 from armsim.controller.geometry import _nearest_points
 from armsim.controller.kinematics import PlanarChain, _forward, point_jacobian_into
-from armsim.controller.params import Params, check_numbers
+from armsim.controller.params import CONTROLLERS, Params, check_numbers
 from armsim.controller.routes import Route, RouteSearch, search_route
 from armsim.controller.solvers.base import Solver
+from armsim.controller.terms.bicriteria import bicriteria_objective
 from armsim.controller.workspace import INFINITE_BOUND, StepWorkspace, build_step
 
 #: The refuge search's check step along the predicted course [s], the time from which a pose to wait at must keep
@@ -1103,7 +1105,6 @@ def make_controller(name: str, chain: PlanarChain, params: Params, solver: Solve
                     predictor: Predictor | None = None, settings: HorizonSettings | None = None) -> Controller:
     """The controller called ``name`` (``--controller``; see :data:`~controller.params.CONTROLLERS`), with
     ``params`` already changed for it (:meth:`~controller.params.Params.for_controller`)."""
-    from armsim.controller.params import CONTROLLERS
 
     if name not in CONTROLLERS:
         raise InvalidParameterError(f"unknown controller {name!r}; valid: {', '.join(CONTROLLERS)}")
@@ -1139,7 +1140,6 @@ class FollowPlanTerm:
         self.target = None
 
     def add_to(self, stack, ctx) -> None:
-        from armsim.controller.terms.bicriteria import bicriteria_objective
 
         H, _ = bicriteria_objective(ctx.state.q, ctx.q_home, ctx.params)
         stack.objective(H, -H[0, 0] * self.target)
@@ -1162,7 +1162,6 @@ class GenericPredictiveController(_PlanCounts):
 
     def __init__(self, robot, params: Params, solver: Solver, q_home, path, linearizer: Linearizer, query=None,
                  settings: HorizonSettings | None = None, predictor: Predictor | None = None, inner=None):
-        from armsim.controller.generic import BarrierTerm, GenericController, JointLimitTerm, TrackingTerm
 
         self.follow = FollowPlanTerm()
         if inner is None:

@@ -13,9 +13,17 @@ import numpy as np
 from armsim.controller import PlanarChain, installed_qp_solvers, make_solver
 from armsim.controller.params import DEFAULT_ARM_CONTROLLER, DEFAULT_CONTROLLER
 from armsim.controller.predictive import make_controller
+from armsim.sim.arm_model import prepare_arm
 from armsim.sim.builtin import get_scenario
+from armsim.sim.model import load_scene
+from armsim.sim.mujoco_distance import MujocoGeomDistance
+from armsim.sim.mujoco_robot import MujocoRobot
+from armsim.sim.portable import DEFAULT_ARM, lay_out, obstacle_specs, simulate
+from armsim.sim.render import FrameRenderer, check_gl_environment, frame_indices, obstacles_from_summary, render_log
 from armsim.sim.run import run_scenario
 from armsim.sim.scenarios import RunOptions, controller_params, obstacle_states
+from armsim.sim.stress import SweepOptions, stress
+from armsim.sim.stress.episodes import StressConfig, make_episode
 
 #: (label, solver kind, qpsolvers backend)
 BENCH_SOLVERS = [("rnn", "rnn", "osqp"), ("pinv", "pinv", "osqp")] + [
@@ -68,7 +76,6 @@ def real_time_factor(scenario_name: str, mode: str, kind: str, backend: str, dur
 def five_obstacle_factors(kind: str, backend: str, controller: str = DEFAULT_CONTROLLER, episodes: int = 3,
                           mode: str = "physics") -> list[float]:
     """Real-time factors of the first ``episodes`` five-obstacle episodes of the default stress sweep (seed 0)."""
-    from armsim.sim.stress.episodes import StressConfig, make_episode
 
     config, factors, index = StressConfig(), [], 0
     options = RunOptions(mode=mode, solver=kind, qp_solver=backend, controller=controller)
@@ -87,7 +94,6 @@ def arm_factor(kind: str, backend: str, duration: float = 3.0, model=None, ee: s
     portable ``mixed-obstacles`` scenario (the tilted tip circle, a static sphere, a crossing box, a spinning
     capsule; MuJoCo's Jacobians and geom-pair distances), timed over its first ``duration`` [s] after a short
     warm-up run (the compiled kernels load)."""
-    from armsim.sim.portable import DEFAULT_ARM, simulate
 
     model, ee = (DEFAULT_ARM[0], DEFAULT_ARM[1]) if model is None else (model, ee)
     options = {"solver": kind, "qp_solver": backend if kind == "qp" else None, "mode": mode,
@@ -102,10 +108,6 @@ def arm_preparation_seconds(model=None, ee: str | None = None) -> float:
     timed after :func:`arm_factor` (its kernels loaded)."""
     import time
 
-    from armsim.sim.arm_model import prepare_arm
-    from armsim.sim.mujoco_distance import MujocoGeomDistance
-    from armsim.sim.mujoco_robot import MujocoRobot
-    from armsim.sim.portable import DEFAULT_ARM, lay_out, obstacle_specs
 
     model, ee = (DEFAULT_ARM[0], DEFAULT_ARM[1]) if model is None else (model, ee)
     start = time.perf_counter()
@@ -120,8 +122,6 @@ def render_cost(duration: float = 15.0, width: int = 640, height: int = 480, fps
                 repeats: int = 3) -> dict:
     """Rendering plus encoding cost per frame [ms] of the paper's circle-dynamic run (15 s, the README's video),
     each of ``repeats`` videos timed whole (ffmpeg's start and finish included), and the GL render alone."""
-    from armsim.sim.model import load_scene
-    from armsim.sim.render import FrameRenderer, check_gl_environment, frame_indices, obstacles_from_summary, render_log
 
     check_gl_environment()
     result = run_scenario(get_scenario("circle-dynamic"), RunOptions(mode="kinematic", duration=duration))
@@ -145,7 +145,6 @@ def render_cost(duration: float = 15.0, width: int = 640, height: int = 480, fps
 def stress_throughput(episodes: int = 40, duration: float = 15.0, workers: int | None = None,
                       solver: str = "rnn", controller: str = DEFAULT_CONTROLLER) -> dict:
     """A real stress sweep (default episodes, physics) in a temporary folder: its throughput."""
-    from armsim.sim.stress import StressConfig, SweepOptions, stress
 
     workers = workers or os.cpu_count() or 1
     with tempfile.TemporaryDirectory() as tmp:

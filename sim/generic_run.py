@@ -12,10 +12,13 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from armsim.controller.flags import STATUS, STATUS_CODES
 from armsim.controller.generic import GenericController
 from armsim.controller.surface_kernel import PAIR_DISTANCE, PAIR_LINK, PAIR_LINK_GEOM, PAIR_OBSTACLE_GEOM
 from armsim.sim import mjc
+from armsim.sim.arm_model import add_joint_sensors
 from armsim.sim.loop import closed_loop
+from armsim.sim.model import add_obstacles
 from armsim.sim.physics import KINEMATIC, STEP_SPLIT, STEP_WHOLE, ServoPlant, actuate, sense
 from armsim.sim.servo import integrate_reference
 
@@ -59,7 +62,6 @@ def run_kinematic(controller: GenericController, path, obstacles, duration: floa
                      tip=np.zeros((steps, m)), tip_des=np.zeros((steps, m)), min_distance=np.full(steps, np.inf),
                      status=[])
     controller.reset()
-    from armsim.controller.flags import STATUS, STATUS_CODES
 
     path_rows, obstacle_rows = timeline(path, obstacles, log.t, table)
     log.tip_des[:] = path_rows[0]
@@ -127,8 +129,6 @@ def obstacles_scene(path, obstacles):
     sensor on every named joint that has none."""
     import mujoco
 
-    from armsim.sim.arm_model import add_joint_sensors
-    from armsim.sim.model import add_obstacles
 
     spec = mujoco.MjSpec.from_file(str(path))
     add_joint_sensors(spec, spec.compile(), [j.name for j in spec.joints if j.name])
@@ -226,7 +226,6 @@ def _plant_loop(controller, plant: ServoPlant, log: PhysicsLog, path_rows, obsta
     :class:`~sim.mujoco_step.CompiledArmController`; the log row with the servo references and the second
     half-step, or the exact integration in kinematic mode; MuJoCo's first half-step of the next step, or its
     kinematics, and the measurement)."""
-    from armsim.controller.flags import STATUS, STATUS_CODES
 
     model, data = plant.model, plant.data
     steps, n = log.t.size, controller.robot.n

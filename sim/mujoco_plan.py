@@ -13,8 +13,17 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from armsim.controller.predictive import Linearization, Linearizer
+from armsim.controller.generic import GenericController
+from armsim.controller.predictive import (
+    PREDICTIVE_CONTROLLERS,
+    GenericPredictiveController,
+    Linearization,
+    Linearizer,
+    controller_settings,
+)
 from armsim.sim import mjc
+from armsim.sim.mujoco_distance import MujocoGeomDistance
+from armsim.sim.mujoco_step import CompiledArmController
 
 
 class MujocoLinearizer(Linearizer):
@@ -282,13 +291,7 @@ def arm_controller(name: str, robot, params, solver, q_home, query, path, predic
     ``predictor`` and horizon ``settings`` given, else its defaults). The one-step controllers with MuJoCo's
     geom-pair distance build their QP in one compiled call (:class:`~sim.mujoco_step.CompiledArmController`) unless
     ``compiled`` is False (the numpy :class:`~controller.generic.GenericController`, the same QP)."""
-    from armsim.controller.generic import GenericController
-    from armsim.controller.predictive import PREDICTIVE_CONTROLLERS, GenericPredictiveController, controller_settings
-    from armsim.sim.mujoco_distance import MujocoGeomDistance
-
     fast = compiled and isinstance(query, MujocoGeomDistance)
-    if fast:
-        from armsim.sim.mujoco_step import CompiledArmController
     if name in PREDICTIVE_CONTROLLERS:
         inner = ((lambda follow: CompiledArmController(robot, params, solver, q_home, query, follow=follow)) if fast
                  else None)

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from armsim.controller.errors import ArmSimError
+from armsim.sim.interrupts import Terminated, was_terminated
 
 
 class OutputDirError(ArmSimError):
@@ -46,7 +47,6 @@ def new_out_dir(path, force: bool = False, keep_finished: bool = False):
     A SIGTERM whose :class:`~sim.interrupts.Terminated` was lost (Python drops an exception raised while it runs a
     callback it cannot raise from, such as the import lock's) is raised here, at the block's end, so the command
     still ends as terminated."""
-    from armsim.sim.interrupts import Terminated, was_terminated
 
     existed = Path(path).exists()
     out = prepare_out_dir(path, force=force)

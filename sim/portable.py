@@ -19,9 +19,19 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from armsim.controller.errors import InvalidParameterError
-from armsim.controller.params import DEFAULT_ARM_CONTROLLER
-from armsim.sim.generic_run import quaternion
+from armsim.controller import make_solver
+from armsim.controller.errors import ArmSimError, InvalidParameterError
+from armsim.controller.params import CONTROLLERS, DEFAULT_ARM_CONTROLLER, generic_arm_params
+from armsim.sim import render  # its frame code loads on first use (render/__init__), when a video is written
+from armsim.sim.arm_model import prepare_arm
+from armsim.sim.figures import arm_run_figure
+from armsim.sim.generic_run import quaternion, run_physics, spun
+from armsim.sim.mujoco_distance import MujocoGeomDistance
+from armsim.sim.mujoco_plan import arm_controller
+from armsim.sim.mujoco_robot import MujocoRobot
+from armsim.sim.output import new_out_dir, save_run
+from armsim.sim.run import check_run_memory
+from armsim.sim.scenarios import CirclePath, RunOptions, controller_params
 
 PORTABLE = {
     "tip-circle-static": "0.1 m tip circle through the start tip, a static sphere beside the arm's middle",
@@ -141,7 +151,6 @@ class Portable:
     def timeline(self, times):
         """:meth:`obstacles` at every time of ``times`` (N,), vectorised: (N, K, 3) three times, (N, K, 4), (N, K,
         3)."""
-        from armsim.sim.generic_run import spun
 
         times = np.asarray(times, dtype=float)
         tracks = [p.track(times) for p in self.plans]
@@ -163,7 +172,6 @@ def tip_circle(start, u, v, radius: float = RADIUS, period: float = PERIOD):
     """A tip circle of ``radius`` [m] through ``start``, in the plane of the unit vectors ``u`` (from the centre to
     ``start``) and ``v``, one turn per ``period`` [s]: ``(path, centre)``, ``path`` a
     :class:`~sim.scenarios.CirclePath` (``path(t) -> (r, dr, ddr)``)."""
-    from armsim.sim.scenarios import CirclePath
 
     start, u, v = (np.asarray(x, dtype=float) for x in (start, u, v))
     centre = start - radius * u
@@ -340,10 +348,6 @@ def simulate(name: str, model_path, ee: str, solver: str = "rnn", qp_solver: str
     diagnostic's variant of it: ``scripts/network_lag.py``); the summary still names ``solver``. ``solid``: every
     obstacle solid (True, the scenarios' own) or a ghost (False: distance only, no contact), as ``--obstacles``.
     ``progress``: a progress bar on stderr."""
-    from armsim.controller.params import generic_arm_params
-    from armsim.sim.arm_model import prepare_arm
-    from armsim.sim.mujoco_robot import MujocoRobot
-    from armsim.sim.scenarios import RunOptions, controller_params
 
     if name not in PORTABLE:
         raise InvalidParameterError(f"unknown scenario {name!r} with --ee; portable ones: {', '.join(PORTABLE)}")
@@ -361,7 +365,6 @@ def simulate(name: str, model_path, ee: str, solver: str = "rnn", qp_solver: str
 
 def check_generic_controller(controller: str) -> None:
     """Refuse a controller the generic path does not have."""
-    from armsim.controller.params import CONTROLLERS
 
     if controller not in CONTROLLERS:
         raise InvalidParameterError(f"--controller {controller} with --ee: allowed: {', '.join(CONTROLLERS)}")
@@ -373,11 +376,6 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
     run ``options`` (:class:`~sim.scenarios.RunOptions`) and controller ``params``; nothing is written.
     ``solver_object``: see :func:`simulate`."""
 
-    from armsim.controller import make_solver
-    from armsim.sim.generic_run import run_physics
-    from armsim.sim.mujoco_distance import MujocoGeomDistance
-    from armsim.sim.mujoco_plan import arm_controller
-    from armsim.sim.run import check_run_memory
 
     names = [f"obstacle{k}" for k in range(len(scenario.plans))]
     home = arm.home if scenario.home is None else np.asarray(scenario.home, dtype=float)
@@ -464,7 +462,6 @@ def write_arm_run(simulate_run, out, force: bool = False, video=None, fps: float
     """Write the run folder of ``simulate_run()`` (an :class:`ArmRun`): ``log.npz``, ``summary.json``,
     ``figure.png``, with ``scenario_file`` its ``scenario.toml``, and with ``video`` the MP4 (after the run;
     ``progress``: its progress bar)."""
-    from armsim.sim.output import new_out_dir
 
     with new_out_dir(out, force=force) as folder:
         run = simulate_run()
@@ -477,25 +474,21 @@ def write_arm_run(simulate_run, out, force: bool = False, video=None, fps: float
 def save_arm_run(run: ArmRun, folder: Path, scenario_text: str | None = None, figure: bool = True) -> None:
     """An arm run's folder: ``log.npz``, ``summary.json`` (:func:`~sim.output.save_run`), with ``scenario_text`` its
     ``scenario.toml``, and ``figure.png`` (:func:`~sim.figures.arm_run_figure`)."""
-    from armsim.sim.output import save_run
 
     save_run(run, folder, scenario_text)
     if figure:
-        from armsim.sim.figures import arm_run_figure
 
         arm_run_figure(run.arrays, run.summary, folder / "figure.png")
 
 
 def _render(run: ArmRun, video, fps: float, size, ghost: ArmRun | None = None, progress: bool = False) -> dict:
-    from armsim.sim.render.arm_video import render_arm_run
 
     model = run.arm.model
-    return render_arm_run(model, run.robot.qpos, run.arrays["t"], run.arrays["q"], run.arrays["obstacle_pos"],
-                          [model.geom(n).id for n in run.names], run.summary["safety_distance"], video, fps, *size,
-                          camera=run.scenario.camera,
-                          obstacle_quat=run.arrays["obstacle_quat"],
-                          ghost_q=None if ghost is None else ghost.arrays["q"], arm_geoms=run.robot.link_geoms,
-                          progress=progress, **video_traces(run.arrays))
+    return render.render_arm_run(model, run.robot.qpos, run.arrays["t"], run.arrays["q"], run.arrays["obstacle_pos"],
+                                 [model.geom(n).id for n in run.names], run.summary["safety_distance"], video, fps,
+                                 *size, camera=run.scenario.camera, obstacle_quat=run.arrays["obstacle_quat"],
+                                 ghost_q=None if ghost is None else ghost.arrays["q"], arm_geoms=run.robot.link_geoms,
+                                 progress=progress, **video_traces(run.arrays))
 
 
 def video_traces(log) -> dict:
@@ -508,7 +501,6 @@ def compare_runs(real: ArmRun, shadow: ArmRun, video, fps: float = 30.0, size=(6
     """``armsim compare`` on an MJCF arm: the video of two runs of one scenario, with and without avoidance (a
     translucent ghost arm), and their figure (:func:`~sim.figures.arm_run_figure`, the run without avoidance
     dashed) beside it as ``FILE.png``. Returns both summaries and the figure's path."""
-    from armsim.sim.figures import arm_run_figure
 
     t, gap = shadow.arrays["t"], shadow.arrays["mj_distance"]  # MuJoCo's least distance: it has no rows
     figure = Path(video).with_suffix(".png")
@@ -530,10 +522,6 @@ def is_portable_run(run_dir) -> bool:
 def render_portable(run_dir, video, fps: float = 30.0, size: tuple[int, int] = (640, 480)) -> dict:
     """``armsim render DIR --video FILE.mp4`` for a run folder of :func:`run_portable`: its arm prepared again
     from the model the summary names, its log replayed."""
-    from armsim.controller.errors import ArmSimError
-    from armsim.sim.arm_model import prepare_arm
-    from armsim.sim.mujoco_robot import MujocoRobot
-    from armsim.sim.render.arm_video import render_arm_run
 
     summary = json.loads((Path(run_dir) / "summary.json").read_text())
     try:
@@ -557,9 +545,9 @@ def render_portable(run_dir, video, fps: float = 30.0, size: tuple[int, int] = (
         raise ArmSimError(f"{str(run_dir)!r}: the log has {log['q'].shape[1]} joints, the model's arm {robot.n} "
                           "(the model file changed since the run)")
     geoms = [arm.model.geom(f"obstacle{k}").id for k in range(log["obstacle_pos"].shape[1])]
-    return render_arm_run(arm.model, robot.qpos, log["t"], log["q"], log["obstacle_pos"], geoms,
-                          summary["safety_distance"], video, fps, *size, obstacle_quat=quat, camera=camera,
-                          **video_traces(log))
+    return render.render_arm_run(arm.model, robot.qpos, log["t"], log["q"], log["obstacle_pos"], geoms,
+                                 summary["safety_distance"], video, fps, *size, obstacle_quat=quat, camera=camera,
+                                 **video_traces(log))
 
 
 def joint_drift(t: np.ndarray, q: np.ndarray, period: float) -> list[float]:

@@ -13,8 +13,14 @@ from pathlib import Path
 
 import numpy as np
 
+from armsim.sim import render  # its frame code loads on first use (render/__init__), when a video is written
 from armsim.sim.builtin import experiments, get_scenario
+from armsim.sim.figures import pair_figure, run_figures
+from armsim.sim.output import load_log, load_summary, save_run
+from armsim.sim.render.encoding import check_video_request
+from armsim.sim.run import run_scenario
 from armsim.sim.scenarios import RunOptions
+from armsim.sim.workers import completed, process_pool, stop_pool
 
 #: The paper's table times [s]: circle-dynamic, and three-ring.
 CIRCLE_DYNAMIC_TIMES = (1.0, 3.0, 6.0, 9.0, 12.0, 15.0)
@@ -77,10 +83,6 @@ def run_slug(scenario: str, options: RunOptions) -> str:
 
 def _run_task(scenario_name: str, options: RunOptions, run_dir: str, video: dict | None) -> dict:
     """Worker: one run to its folder (log, summary, figures, optional video)."""
-    from armsim.sim.figures import run_figures
-    from armsim.sim.output import save_run
-    from armsim.sim.render.video import render_log
-    from armsim.sim.run import run_scenario
 
     start = time.perf_counter()
     out = Path(run_dir)
@@ -92,18 +94,16 @@ def _run_task(scenario_name: str, options: RunOptions, run_dir: str, video: dict
     run_figures(result.log, result.summary, out)
     video_info = None
     if video is not None:
-        video_info = render_log(result.log, result.summary, out / "video.mp4", **video)
+        video_info = render.render_log(result.log, result.summary, out / "video.mp4", **video)
     return {"dir": str(out), "summary": result.summary, "video": video_info, "seconds": time.perf_counter() - start}
 
 
 def _compare_task(scenario_name: str, with_dir: str, without_dir: str, video_path: str, video: dict) -> dict:
     """Worker: the "real vs virtual shadow" video of one scenario from two finished runs."""
-    from armsim.sim.output import load_log, load_summary
-    from armsim.sim.render.video import render_log
 
     start = time.perf_counter()
-    info = render_log(load_log(with_dir), load_summary(with_dir), video_path, ghost_log=load_log(without_dir),
-                      **video)
+    info = render.render_log(load_log(with_dir), load_summary(with_dir), video_path, ghost_log=load_log(without_dir),
+                             **video)
     return {"video": info, "seconds": time.perf_counter() - start, "scenario": scenario_name}
 
 
@@ -122,10 +122,6 @@ def reproduce(out_dir, mode: str = "physics", workers: int = 2, videos: str = "a
     """Run every experiment into ``out_dir``; write ``report.md`` and ``report.html``. Returns the report data."""
     from tqdm import tqdm
 
-    from armsim.sim.figures import pair_figure
-    from armsim.sim.output import load_log
-    from armsim.sim.render.encoding import check_video_request
-    from armsim.sim.workers import completed, process_pool, stop_pool
 
     if videos not in VIDEO_CHOICES:
         raise ValueError(f"videos={videos!r}; allowed: {VIDEO_CHOICES}")

@@ -13,9 +13,12 @@ from numba import njit
 from armsim.controller import Params, PlanarChain, make_solver
 from armsim.controller.errors import ArmSimError
 from armsim.controller.flags import IS_INFEASIBLE, IS_RELAXED, OBSTACLE_VIOLATION, STATUS, TRACKING_RESIDUAL
+from armsim.controller.geometry import nearest_points
 from armsim.controller.predictive import make_controller
 from armsim.controller.workspace import ACTIVE_TOLERANCE
 from armsim.sim.loop import closed_loop
+from armsim.sim.model import DEFAULT_SCENE
+from armsim.sim.physics import MujocoPlant
 from armsim.sim.scenarios import RunOptions, Scenario, controller_params, obstacle_states, obstacle_trajectories
 from armsim.sim.servo import integrate_reference  # noqa: F401 - the loop's integrator, also imported from here
 from armsim.sim.summary import summarize
@@ -294,8 +297,6 @@ def _unpack_trace(trace: np.ndarray, log: dict) -> None:
 
 def make_plant(scenario: Scenario, options: RunOptions, params: Params, scene_path=None):
     """The MuJoCo plant for ``options.mode`` (``physics`` or ``kinematic``) on the scene at ``scene_path``."""
-    from armsim.sim.model import DEFAULT_SCENE
-    from armsim.sim.physics import MujocoPlant
 
     return MujocoPlant(scenario, mode=options.mode, dt=params.dt, safety_distance=params.safety_distance,
                        obstacle_kind=options.obstacle_kind, scene_path=scene_path or DEFAULT_SCENE,
@@ -304,7 +305,6 @@ def make_plant(scenario: Scenario, options: RunOptions, params: Params, scene_pa
 
 def _initial_intrusion(scenario: Scenario, chain: PlanarChain, params: Params) -> list[str]:
     """Warnings for obstacles already inside the safety distance at t = 0."""
-    from armsim.controller.geometry import nearest_points
 
     if not scenario.obstacles:
         return []

@@ -19,8 +19,33 @@ from pathlib import Path
 
 import numpy as np
 
+from armsim.controller import Params, PlanarChain, make_solver
 from armsim.controller.errors import ArmSimError
+from armsim.controller.geometry import nearest_points
+from armsim.controller.params import CONTROLLERS, DEFAULT_ARM_CONTROLLER, PAPER_LINK_LENGTHS, generic_arm_params
+from armsim.controller.solvers import TRACKING_ONLY_SOLVERS
+from armsim.sim.arm_model import prepare_arm
+from armsim.sim.model import DEFAULT_SCENE
+from armsim.sim.mujoco_robot import MujocoRobot
+from armsim.sim.portable import ObstaclePlan, Portable, _Layout, check_generic_controller, file_obstacle_specs
 from armsim.sim.scenario_format import SIZE_COUNT, dump_toml, file_format
+from armsim.sim.scenarios import (
+    CirclePath,
+    CircularMotion,
+    EpicyclePath,
+    InPlane,
+    LinearMotion,
+    LissajousPath,
+    Obstacle,
+    RunOptions,
+    Scenario,
+    UnknownScenarioError,
+    WaypointMotion,
+    WaypointPath,
+    circle_path,
+    controller_params,
+    obstacle_states,
+)
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -55,7 +80,6 @@ def builtin_path(name: str) -> Path:
     """The file of built-in scenario ``name``."""
     path = BUILTIN_DIR / f"{name}.toml"
     if not path.is_file():
-        from armsim.sim.scenarios import UnknownScenarioError
 
         raise UnknownScenarioError(f"unknown scenario {name!r}; built-in: {', '.join(builtin_names())} "
                                    "(or a FILE.toml)")
@@ -118,7 +142,6 @@ class ScenarioFile:
 
     def options(self):
         """The run's :class:`~sim.scenarios.RunOptions`."""
-        from armsim.sim.scenarios import RunOptions
 
         c = self.content["controller"]
         return RunOptions(mode=self.content["mode"], avoidance=c["avoidance"], objective=c["objective"],
@@ -129,8 +152,6 @@ class ScenarioFile:
         """The paper's :class:`~controller.params.Params` (on an MJCF arm with
         :data:`~controller.params.GENERIC_NETWORK`) with the file's ``[controller.params]`` (the controller,
         objective and avoidance change them further: :meth:`params`)."""
-        from armsim.controller import Params
-        from armsim.controller.params import generic_arm_params
 
         base = Params() if self.paper else generic_arm_params()
         return base.replace(**self.content["controller"]["params"])
@@ -138,7 +159,6 @@ class ScenarioFile:
     def params(self):
         """The controller's :class:`~controller.params.Params`: :meth:`base_params` with the controller's changes
         (which a file may not contradict), the objective and avoidance."""
-        from armsim.sim.scenarios import controller_params
 
         return controller_params(self.options(), base=self.base_params())
 
@@ -146,8 +166,6 @@ class ScenarioFile:
 
     def paper_run(self):
         """``(scenario, options, params)`` for :func:`~sim.run.run_scenario`."""
-        from armsim.controller.params import PAPER_LINK_LENGTHS
-        from armsim.sim.scenarios import Obstacle, Scenario
 
         arm = self.content["arm"]
         lengths = tuple(arm.get("link_lengths", PAPER_LINK_LENGTHS))
@@ -164,7 +182,6 @@ class ScenarioFile:
 
     def obstacle_specs(self) -> list:
         """The obstacles as :func:`~sim.arm_model.prepare_arm` takes them, out of the way until the run moves them."""
-        from armsim.sim.portable import file_obstacle_specs
 
         return file_obstacle_specs(self.content)
 
@@ -178,8 +195,6 @@ class ScenarioFile:
     def arm_and_robot(self):
         """``(arm, robot)``: the MJCF arm prepared with the file's obstacles, and its robot with the file's limits
         (prepared on the first call, the same pair after it)."""
-        from armsim.sim.arm_model import prepare_arm
-        from armsim.sim.mujoco_robot import MujocoRobot
 
         made = self.__dict__.get("_arm_and_robot")  # prepared once: by the file's check, then used by its run
         if made is None:
@@ -199,7 +214,6 @@ class ScenarioFile:
         return arm, robot, self._portable(robot, home), self.options(), self.params()
 
     def _portable(self, robot, home):
-        from armsim.sim.portable import ObstaclePlan, Portable
 
         tip = robot.state(np.asarray(home, dtype=float), np.zeros(robot.n)).tip()
         plans = []
@@ -245,7 +259,6 @@ def _axes(table: dict):
 
 def build_path(table: dict, tip):
     """The tip path of a checked ``[path]`` table (``tip``: the start tip, for ``frame = "start-tip"``)."""
-    from armsim.sim.scenarios import CirclePath, EpicyclePath, InPlane, LissajousPath, WaypointPath, circle_path
 
     t = _offset(table, tip, "centre", "points")
     kind = t["kind"]
@@ -267,7 +280,6 @@ def build_path(table: dict, tip):
 
 def _motion(table: dict, tip):
     """An obstacle's motion law of a checked ``motion`` table."""
-    from armsim.sim.scenarios import CirclePath, CircularMotion, LinearMotion, WaypointMotion
 
     t = _offset(table, tip, "position", "start", "centre", "points")
     kind = t["kind"]
@@ -311,7 +323,6 @@ def load(source, overrides: dict | None = None, solid: bool | None = None) -> Sc
         raw = _merge(raw, overrides)
     arm, controller = raw.get("arm"), raw.get("controller", {})
     if isinstance(arm, dict) and arm.get("model", "paper") != "paper" and isinstance(controller, dict):
-        from armsim.controller.params import DEFAULT_ARM_CONTROLLER  # an MJCF arm's default controller
 
         raw = {**raw, "controller": {"name": DEFAULT_ARM_CONTROLLER, **controller}}
     if solid is not None and isinstance(raw.get("obstacles"), list):
@@ -365,7 +376,6 @@ def _check_consistency(content: dict, path: Path, problems: list[str]) -> None:
 
 
 def _check_arm(content: dict, arm: dict, paper: bool, path: Path, problems: list[str]) -> None:
-    from armsim.sim.portable import check_generic_controller
 
     if "model" not in arm:
         return
@@ -453,12 +463,9 @@ def _check_camera(camera: dict, paper: bool, problems: list[str]) -> None:
 
 
 def _check_controller(c: dict, problems: list[str]) -> None:
-    from armsim.controller.params import CONTROLLERS
-    from armsim.controller.solvers import TRACKING_ONLY_SOLVERS
 
     if c.get("solver") == "qp" and "qp_solver" in c:
         try:
-            from armsim.controller import Params, make_solver
 
             make_solver("qp", Params(), c["qp_solver"])
         except ArmSimError as exc:
@@ -472,8 +479,6 @@ def _check_controller(c: dict, problems: list[str]) -> None:
             problems.append(f"controller.params.{key} = {c['params'][key]!r}: controller.name = {c['name']!r} sets "
                             f"it to {value!r}; allowed: {value!r} (or another controller.name)")
     try:
-        from armsim.controller import Params
-        from armsim.sim.scenarios import RunOptions
 
         Params().for_controller(c["name"]).replace(**c["params"])
         RunOptions(controller=c["name"], d1=c["params"].get("d1"), solver=c.get("solver", "rnn"))
@@ -490,9 +495,6 @@ def _check_against_arm(scenario: ScenarioFile, problems: list[str]) -> None:
     horizon = min(content["duration"], period) if period else content["duration"]
     times = np.linspace(0.0, horizon, int(min(MAX_SAMPLES, horizon / REACH_SAMPLE)) + 1)
     if scenario.paper:
-        from armsim.controller import PlanarChain
-        from armsim.controller.geometry import nearest_points
-        from armsim.sim.scenarios import obstacle_states
 
         built, _, params = scenario.paper_run()
         base, reach = np.zeros(2), float(sum(built.link_lengths))
@@ -526,7 +528,6 @@ def _check_against_arm(scenario: ScenarioFile, problems: list[str]) -> None:
         except ArmSimError as exc:
             problems.append(f"[arm]: {exc}")
             return
-        from armsim.sim.portable import _Layout
 
         base, reach = _reach(arm.model, robot, built.home)
         path = np.array([built.path(float(t))[0] for t in times])
@@ -537,7 +538,6 @@ def _check_against_arm(scenario: ScenarioFile, problems: list[str]) -> None:
     if camera:
         import mujoco
 
-        from armsim.sim.model import DEFAULT_SCENE
 
         model = mujoco.MjModel.from_xml_path(str(DEFAULT_SCENE)) if scenario.paper else arm.model
         if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:

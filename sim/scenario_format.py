@@ -14,6 +14,19 @@ import json
 import math
 import re
 
+from armsim.controller.params import (
+    CONTROLLERS,
+    DEFAULT_ARM_CONTROLLER,
+    DEFAULT_CONTROLLER,
+    GENERIC_NETWORK,
+    JOINT_LIMIT_MODES,
+    NON_NEGATIVE_PARAMS,
+    OBSTACLE_ROW_MODES,
+    POSITIVE_PARAMS,
+    Params,
+)
+from armsim.controller.solvers import DEFAULT_QP_SOLVER, SOLVER_KINDS
+
 #: The version of the format this code reads (the ``format`` key).
 FORMAT_VERSION = 1
 #: Marks a key that has no default: it must be given.
@@ -274,14 +287,6 @@ def _copy(value):
 def _params_table() -> Table:
     """Every :class:`~controller.params.Params` field, typed and bounded as ``Params`` checks it, described from
     its docstring."""
-    from armsim.controller.params import (
-        GENERIC_NETWORK,
-        JOINT_LIMIT_MODES,
-        NON_NEGATIVE_PARAMS,
-        OBSTACLE_ROW_MODES,
-        POSITIVE_PARAMS,
-        Params,
-    )
 
     described = _attribute_descriptions(Params.__doc__ or "")
     choices = {"barrier": ("exact", "paper"), "joint_limits": JOINT_LIMIT_MODES,
@@ -411,8 +416,6 @@ CAMERA = Table({
 
 
 def _controller_table() -> Table:
-    from armsim.controller.params import CONTROLLERS, DEFAULT_ARM_CONTROLLER, DEFAULT_CONTROLLER
-    from armsim.controller.solvers import DEFAULT_QP_SOLVER, SOLVER_KINDS
 
     return Table({
         "name": (String("paper: the paper's fold and barrier; reactive: joint limits that hold, rows that brake "

@@ -10,7 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from armsim.controller.errors import ArmSimError, InvalidParameterError
-from armsim.controller.params import CONTROLLERS, DEFAULT_CONTROLLER
+from armsim.controller.params import CONTROLLERS, DEFAULT_CONTROLLER, Params
+from armsim.controller.predictive import PREDICTIVE_CONTROLLERS
 from armsim.controller.problem import ObstacleState, PathSample
 from armsim.controller.solvers import DEFAULT_QP_SOLVER, SOLVER_KINDS, TRACKING_ONLY_SOLVERS
 
@@ -395,7 +396,6 @@ class RunOptions:
             raise InvalidParameterError(f"option d1={self.d1!r} must be >= 0")
         if self.solver in TRACKING_ONLY_SOLVERS:
             object.__setattr__(self, "avoidance", False)
-        from armsim.controller.predictive import PREDICTIVE_CONTROLLERS
 
         if self.d1 is not None and self.controller in PREDICTIVE_CONTROLLERS:
             raise InvalidParameterError("option d1 is the one-step QP's repetitive-motion gain; the predictive "
@@ -406,7 +406,6 @@ class RunOptions:
 def controller_params(options: RunOptions, base=None):
     """The controller parameters a run uses: ``base`` (default the paper's :class:`~controller.params.Params`),
     changed by the run's ``options``."""
-    from armsim.controller.params import Params
 
     params = (base or Params()).for_controller(options.controller)
     changes = {"avoidance": options.avoidance}

@@ -16,6 +16,8 @@ import threading
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
+from armsim.sim.interrupts import Terminated
+
 #: How often a worker checks that its parent is still alive [s] (the fallback to the parent-death signal).
 PARENT_POLL_SECONDS = 0.5
 #: How long a stopped pool's workers get to clean up after SIGTERM before they are killed [s].
@@ -51,7 +53,6 @@ _busy = {"task": False}
 def _on_sigterm(signum, frame) -> None:
     """In a worker: SIGTERM during a task raises (the task cleans up what it was writing); when idle, just exit."""
     if _busy["task"]:
-        from armsim.sim.interrupts import Terminated
 
         raise Terminated(f"terminated (signal {signum})")
     os._exit(128 + signum)

@@ -122,7 +122,9 @@ def test_an_arm_is_prepared_once_per_run_and_once_per_sweep_worker(monkeypatch, 
 
     calls = []
     original = arm_model.prepare_arm_spec
-    monkeypatch.setattr(arm_model, "prepare_arm_spec", lambda *a, **k: calls.append(a) or original(*a, **k))
+    counted = lambda *a, **k: calls.append(a) or original(*a, **k)  # noqa: E731
+    for module in (arm_model, any_arm):  # every module that calls it
+        monkeypatch.setattr(module, "prepare_arm_spec", counted)
     assert main(["run", "crossing-sphere", "--duration", "0.05", "--out", str(tmp_path / "run"), "--quiet"]) == 0
     assert len(calls) == 1
     calls.clear()

@@ -9,6 +9,7 @@ from armsim.controller.geometry import NearestPoints
 from armsim.controller.kinematics import ChainState, point_jacobian_into, point_jdot_dq
 from armsim.controller.params import Params
 from armsim.controller.problem import ObstacleState
+from armsim.controller.terms.joint_bounds import acceleration_bounds
 
 
 def obstacle_rows(state: ChainState, near: NearestPoints, obstacles: ObstacleState,
@@ -39,7 +40,6 @@ def obstacle_rows(state: ChainState, near: NearestPoints, obstacles: ObstacleSta
                                near.normal, near.distance, obstacles.vel, obstacles.acc, params.safety_distance,
                                params.k1, params.k2, params.barrier == "exact")
     if params.obstacle_rows == "brakeable":  # with the step's acceleration bounds, as the builder does
-        from armsim.controller.terms.joint_bounds import acceleration_bounds
 
         lo, hi, _ = acceleration_bounds(state.q, state.dq, params)
         brake_early(G, h, rate, (near.distance - params.safety_distance).ravel(), lo, hi, params.k1, params.k2,

@@ -18,7 +18,7 @@ _HOMES = {
     "ENCODER_OPTIONS": "encoding", "MAX_FPS": "encoding", "H264_MAX_MACROBLOCKS": "encoding",
     "H264_MAX_SIDE": "encoding", "check_video_size": "encoding", "check_writable_folder": "encoding",
     "check_video_request": "encoding",
-    "render_log": "video",
+    "render_log": "video", "render_arm_run": "arm_video",
 }
 
 __all__ = sorted(_HOMES)

@@ -5,9 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from armsim.controller import PlanarChain
+from armsim.controller.errors import ArmSimError
 from armsim.sim.pixels import OPAQUE, pack_rgb, rgb_to_rgba, rgba_to_rgb, rgba_to_yuv420, stroke_into
 from armsim.sim.render.gl import make_renderer
 from armsim.sim.render.overlay import _Caption, _polyline
+from armsim.sim.scenarios import LinearMotion, Obstacle
 
 
 class FrameRenderer:
@@ -30,7 +33,6 @@ class FrameRenderer:
                  camera: str = "top"):
         import mujoco
 
-        from armsim.controller.errors import ArmSimError
 
         self.mujoco = mujoco
         self.scene = scene
@@ -73,7 +75,6 @@ class FrameRenderer:
         self.renderer.close()
 
     def _add_ghost_arm(self, q: np.ndarray) -> None:
-        from armsim.controller import PlanarChain
 
         mujoco, scn = self.mujoco, self.renderer.scene
         points = PlanarChain(self.link_lengths).state(q, np.zeros_like(q)).points
@@ -213,7 +214,6 @@ def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
 
 def obstacles_from_summary(summary: dict, log: dict):
     """Scene obstacles of a run, rebuilt from its summary (radius, kind) and log (positions)."""
-    from armsim.sim.scenarios import LinearMotion, Obstacle
 
     start = log["obstacle_pos"][0] if log["obstacle_pos"].size else np.zeros((0, 2))
     return tuple(Obstacle(LinearMotion(tuple(start[k])), radius=spec["radius"], solid=spec["kind"] == "solid",

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from armsim.sim.model import DEFAULT_SCENE, load_scene
 from armsim.sim.render.encoding import check_video_request, write_video
 from armsim.sim.render.frames import FrameRenderer, frame_indices, obstacles_from_summary
 from armsim.sim.render.overlay import frame_caption, frame_trace
@@ -14,7 +15,6 @@ def render_log(log: dict, summary: dict, video_path, fps: float = 30.0, width: i
 
     Written by :func:`~sim.render.encoding.write_video` (atomically; its figures returned).
     """
-    from armsim.sim.model import DEFAULT_SCENE, load_scene
 
     # GL is not probed here: the renderer below fails with the same clear error.
     video_path = check_video_request(video_path, fps, width, height, probe_gl=False, overwrite=True)

@@ -25,20 +25,36 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from armsim.controller.params import DEFAULT_ARM_CONTROLLER
-from armsim.controller.predictive import Predictor
-from armsim.sim.generic_run import quaternion, spun
-from armsim.sim.portable import facing_base, tip_circle, video_traces
+from armsim.controller import make_solver
+from armsim.controller.errors import ArmSimError
+from armsim.controller.kernel_cache import source_hash
+from armsim.controller.params import DEFAULT_ARM_CONTROLLER, generic_arm_params
+from armsim.controller.predictive import HorizonSettings, Predictor
+from armsim.sim import render  # its frame code loads on first use (render/__init__), when a video is written
+from armsim.sim.arm_model import prepare_arm, prepare_arm_spec, with_obstacles
+from armsim.sim.generic_run import quaternion, run_physics, spun
+from armsim.sim.mujoco_distance import MujocoGeomDistance
+from armsim.sim.mujoco_plan import MujocoLinearizer, arm_controller
+from armsim.sim.mujoco_robot import MujocoRobot
+from armsim.sim.portable import CLEARANCE, facing_base, tip_circle, video_traces  # the sweep keeps the portable one
+from armsim.sim.scenario_file import build_path
 from armsim.sim.scenarios import CirclePath, waypoints_at_speed
-from armsim.sim.stress.episodes import range_problems
+from armsim.sim.stress.arm_reach import arm_reachability_proof
+from armsim.sim.stress.certify import (
+    PLANNER_CLEARANCE,
+    PLANNER_SETTINGS,
+    certification_figure,
+    certification_summary,
+    certify_sweep_rows,
+)
+from armsim.sim.stress.episodes import base_scenario, range_problems
 from armsim.sim.stress.errors import StressError
 from armsim.sim.stress.metrics import task_figures, task_summary
-from armsim.sim.stress.routes import TIMED_TRIES
+from armsim.sim.stress.routes import ROUTE_MARGIN, ROUTE_STEP, TIMED_TRIES, find_timed_route
 from armsim.sim.stress.store import csv_bool, read_rows
 from armsim.sim.stress.sweep import Sweep, run_sweep
 
 KINDS = ("sphere", "capsule", "cylinder", "box", "ellipsoid")
-CLEARANCE = 0.05
 COLUMNS = ("episode", "seed", "avoidance", "n_obstacles", "kinds", "speeds", "collision", "contact_steps",
            "first_contact_time", "min_clearance", "max_tracking_error_after_1s", "joint_limit_violations",
            "max_servo_error", "wall_time", "certificate", "certificate_detail", "pre_contact_min_clearance",
@@ -189,8 +205,6 @@ class _Prepared:
 def _arm_once(model: str, ee: str):
     """``(spec, arm, robot)``: the sweep's arm made ready once per worker process (:func:`~sim.arm_model.
     prepare_arm_spec`), compiled without obstacles, and its robot; each episode adds its obstacles to a copy."""
-    from armsim.sim.arm_model import prepare_arm_spec, with_obstacles
-    from armsim.sim.mujoco_robot import MujocoRobot
 
     spec = prepare_arm_spec(model, ee)
     arm = with_obstacles(spec)
@@ -199,12 +213,9 @@ def _arm_once(model: str, ee: str):
 
 def _prepare(task: ArmEpisodeTask) -> _Prepared:
     """Lay episode ``task`` out on its arm (the scene with its obstacles, each pushed back to start clear)."""
-    from armsim.sim.arm_model import with_obstacles
-    from armsim.sim.mujoco_robot import MujocoRobot
 
     base_file = None
     if task.scenario:
-        from armsim.sim.stress.episodes import base_scenario
 
         base_file = base_scenario(task.scenario)
     spec, probe, robot0 = _arm_once(task.model, task.ee)
@@ -281,11 +292,6 @@ def _episode(task: ArmEpisodeTask, planner: dict | None = None):
     :data:`~sim.stress.certify.PLANNER_CLEARANCE` (surface to surface: just clear of contact)."""
     import warnings
 
-    from armsim.controller import make_solver
-    from armsim.controller.params import generic_arm_params
-    from armsim.sim.generic_run import run_physics
-    from armsim.sim.mujoco_distance import MujocoGeomDistance
-    from armsim.sim.mujoco_plan import arm_controller
 
     prepared = _prepare(task)
     model, robot, home, episode, base_file = (prepared.model, prepared.robot, prepared.home, prepared.episode,
@@ -294,7 +300,6 @@ def _episode(task: ArmEpisodeTask, planner: dict | None = None):
     obstacles = episode["obstacles"]
     params, path = generic_arm_params(safety_distance=CLEARANCE, avoidance=task.avoidance), _path(episode)
     if base_file is not None:  # the file's parameters, its arm's limits and its path from this start pose
-        from armsim.sim.scenario_file import build_path
 
         params = base_file.params().replace(avoidance=task.avoidance)
         path = build_path(base_file.content["path"], state.tip())
@@ -302,8 +307,6 @@ def _episode(task: ArmEpisodeTask, planner: dict | None = None):
     query = MujocoGeomDistance(robot, [f"obstacle{k}" for k in range(len(obstacles))])
     extra = {}
     if planner is not None:
-        from armsim.controller.predictive import HorizonSettings
-        from armsim.sim.stress.certify import PLANNER_CLEARANCE
 
         params = params.replace(safety_distance=PLANNER_CLEARANCE, avoidance=True)
         extra = {"predictor": ArmTrueFuture(moving), "settings": HorizonSettings(**planner)}
@@ -405,7 +408,6 @@ class ArmSweep(Sweep):
            obstacles=ARM_OBSTACLES, speed=ARM_SPEED, mode: str = "physics") -> ArmSweep:
         """The sweep of :func:`arm_sweep`'s options, checked: a bad option, model or end effector is refused in
         one line before anything is written."""
-        from armsim.sim.arm_model import prepare_arm
 
         model = str(Path(model).resolve())
         prepare_arm(model, ee)
@@ -456,11 +458,9 @@ class ArmSweep(Sweep):
         return rows
 
     def report(self, rows, out, seconds, workers, ran, progress):
-        from armsim.sim.stress.certify import certification_figure, certification_summary
 
         safety_distance = CLEARANCE
         if self.scenario:
-            from armsim.sim.stress.episodes import base_scenario
 
             base = base_scenario(self.scenario)
             safety_distance = base.params().safety_distance
@@ -533,14 +533,13 @@ def _counts(rows: list[dict]) -> dict:
 
 def _episode_video(task: ArmEpisodeTask, folder: Path, safety_distance: float) -> dict:
     """Run ``task`` again and render it (3D, the obstacles' shells of ``d``) to ``folder/episode_<i>/video.mp4``."""
-    from armsim.sim.render.arm_video import render_arm_run
 
     row, run = _episode(task)
     log = run["log"]
     poses = run["table"](log.t)
     path = folder / f"episode_{task.index:05d}" / "video.mp4"
-    render_arm_run(run["model"], run["robot"].qpos, log.t, log.q, poses[0], run["geoms"], safety_distance, path,
-                   obstacle_quat=poses[3], tip=log.tip, tip_des=log.tip_des, clearance_log=log.min_distance)
+    render.render_arm_run(run["model"], run["robot"].qpos, log.t, log.q, poses[0], run["geoms"], safety_distance, path,
+                          obstacle_quat=poses[3], tip=log.tip, tip_des=log.tip_des, clearance_log=log.min_distance)
     return {"episode": task.index, "min_clearance": row["min_clearance"], "video": str(path.relative_to(folder.parent))}
 
 
@@ -557,8 +556,6 @@ def certify_arm_episode(task: ArmEpisodeTask, folder: str) -> dict:
     planner is tried last."""
     import dataclasses
 
-    from armsim.sim.stress.arm_reach import arm_reachability_proof
-    from armsim.sim.stress.certify import PLANNER_SETTINGS
 
     prepared = _prepare(task)
     obstacle_geoms = [prepared.model.geom(f"obstacle{k}").id for k in range(len(prepared.episode["obstacles"]))]
@@ -604,10 +601,6 @@ def _timed_route(prepared: _Prepared, duration: float):
     the obstacles' true paths (each held at its orientation at the start: the physics replay checks the rest),
     keeping the planner's clearance and the route's margin (surface to surface), within the arm's limits (a joint
     without a range turns within +-pi)."""
-    from armsim.sim.mujoco_distance import MujocoGeomDistance
-    from armsim.sim.mujoco_plan import MujocoLinearizer
-    from armsim.sim.stress.certify import PLANNER_CLEARANCE
-    from armsim.sim.stress.routes import ROUTE_MARGIN, ROUTE_STEP, find_timed_route
 
     robot = prepared.robot
     query = MujocoGeomDistance(robot, [f"obstacle{k}" for k in range(len(prepared.episode["obstacles"]))])
@@ -630,8 +623,6 @@ def certify_arm_rows(rows: list[dict], folder: Path, manifest: dict, workers: in
     certificates are kept under a fingerprint of the code, the model and the sweep's options."""
     import hashlib
 
-    from armsim.controller.kernel_cache import source_hash
-    from armsim.sim.stress.certify import certify_sweep_rows
 
     digest = hashlib.sha256(source_hash().encode())
     digest.update(Path(manifest["model"]).read_bytes())
@@ -662,10 +653,6 @@ def render_certificate(folder, video, fps: float = 30.0, size: tuple[int, int] =
     """``armsim render DIR --video FILE.mp4`` for an arm certificate's folder: the episode laid out again from its
     seed, index and model (the obstacles' motion), the witness's joints replayed from its ``log.npz``; the shells
     at the sweep's safety distance."""
-    from armsim.controller.errors import ArmSimError
-    from armsim.sim.portable import CLEARANCE
-    from armsim.sim.render.arm_video import render_arm_run
-
     record = json.loads((Path(folder) / "certificate.json").read_text())
     try:
         with np.load(Path(folder) / "log.npz", allow_pickle=False) as data:
@@ -682,5 +669,5 @@ def render_certificate(folder, video, fps: float = 30.0, size: tuple[int, int] =
                           "(the model file changed since the certificate)")
     centres, _, _, quats, _ = prepared.table(t)
     geoms = [prepared.model.geom(f"obstacle{k}").id for k in range(centres.shape[1])]
-    return render_arm_run(prepared.model, prepared.robot.qpos, t, q, centres, geoms, CLEARANCE, video, fps, *size,
-                          obstacle_quat=quats, **traces)
+    return render.render_arm_run(prepared.model, prepared.robot.qpos, t, q, centres, geoms, CLEARANCE, video, fps,
+                                 *size, obstacle_quat=quats, **traces)

@@ -34,12 +34,18 @@ from numba import njit
 
 from armsim.controller import Params
 from armsim.controller.geometry import _nearest_points
+from armsim.controller.kernel_cache import source_hash
 from armsim.controller.kinematics import _forward
 from armsim.controller.predictive import HorizonSettings
+from armsim.sim.figures import _pyplot, _save
+from armsim.sim.model import DEFAULT_SCENE, load_scene
+from armsim.sim.output import _write_atomically
+from armsim.sim.run import run_scenario
 from armsim.sim.scenarios import RunOptions, Scenario, obstacle_trajectories
 from armsim.sim.stress.episodes import StressConfig, make_episode
 from armsim.sim.stress.routes import TrueFuture, keep_certificate, route_witness
 from armsim.sim.stress.store import csv_flag as _flag
+from armsim.sim.workers import completed, process_pool
 
 CLASSES = ("unavoidable", "avoidable", "undetermined")
 
@@ -235,7 +241,6 @@ class CertifyTask:
 @functools.cache
 def paper_link_radius() -> np.ndarray:
     """(n,) the capsule radii of the paper arm's links in its model [m], read once."""
-    from armsim.sim.model import load_scene
 
     return load_scene().link_radius.copy()
 
@@ -253,7 +258,6 @@ def planner_witness(scenario: Scenario, contact: float, options: RunOptions, fol
     Returns:
         (found, detail): whether a witness was found, and what it showed (or the best try).
     """
-    from armsim.sim.run import run_scenario
 
     base = Params(safety_distance=contact + PLANNER_CLEARANCE)
     best = None
@@ -307,8 +311,6 @@ def certificate_fingerprint(seed: int, config: StressConfig) -> str:
     into a collision)."""
     import hashlib
 
-    from armsim.controller.kernel_cache import source_hash
-    from armsim.sim.model import DEFAULT_SCENE
 
     digest = hashlib.sha256(source_hash().encode())
     for path in sorted(DEFAULT_SCENE.parent.glob("*.xml")):
@@ -385,8 +387,6 @@ def certify_in_pool(function, jobs: list, store: Path, fingerprint: str, known: 
     so an interrupted certification keeps what it found. ``store`` is written even when there is nothing to run."""
     from tqdm import tqdm
 
-    from armsim.sim.output import _write_atomically
-    from armsim.sim.workers import completed, process_pool
 
     def save() -> None:
         text = json.dumps({"fingerprint": fingerprint, "certificates": known}, indent=1, sort_keys=True) + "\n"
@@ -463,7 +463,6 @@ def describe_bounds(bounds: dict) -> str:
 def certification_figure(summary: dict, path: Path) -> str:
     """Bars: the collision episodes by class, beside the collision-free ones (``summary`` from
     :func:`certification_summary`)."""
-    from armsim.sim.figures import _pyplot, _save
 
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 3.2))

@@ -8,9 +8,10 @@ from functools import lru_cache
 
 import numpy as np
 
-from armsim.controller import PlanarChain, nearest_points
+from armsim.controller import Params, PlanarChain, nearest_points
 from armsim.controller.errors import InvalidParameterError
 from armsim.sim.builtin import get_scenario
+from armsim.sim.scenario_file import from_text
 from armsim.sim.scenarios import CircularMotion, LinearMotion, Obstacle, Scenario, circle_path, waypoints_at_speed
 from armsim.sim.stress.errors import StressError
 
@@ -64,7 +65,6 @@ class StressConfig:
     def controller_params(self):
         """The parameters a sweep's controller starts from: the paper's with ``d``, and the base scenario file's
         ``[controller.params]`` (the run's controller and options change them further)."""
-        from armsim.controller import Params
 
         base = Params(safety_distance=self.safety_distance)
         return base.replace(**base_scenario(self.scenario).content["controller"]["params"]) if self.scenario else base
@@ -90,7 +90,6 @@ class StressConfig:
 @lru_cache(maxsize=8)
 def base_scenario(text: str):
     """The :class:`~sim.scenario_file.ScenarioFile` of a sweep's base scenario text (read once per process)."""
-    from armsim.sim.scenario_file import from_text
 
     return from_text(text, "the sweep's base scenario")
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from armsim.sim.interrupts import was_terminated
 from armsim.sim.stress.errors import StressError, StressInterruptedError
 from armsim.sim.stress.runner import EpisodeTask, run_episode
+from armsim.sim.workers import completed, process_pool
 
 BACKENDS = ("local", "ray")
 #: Seconds to wait for a Ray head before giving up.
@@ -18,7 +19,6 @@ def _local_results(tasks: list[EpisodeTask], workers: int, run=run_episode):
     On an interrupt, what has not started is dropped and what runs is stopped (its rows are not needed; resume
     redoes it).
     """
-    from armsim.sim.workers import completed, process_pool
 
     with process_pool(workers) as pool:
         futures = [pool.submit(run, task) for task in tasks]

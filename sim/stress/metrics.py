@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from armsim.controller import Params, PlanarChain
-from armsim.sim.scenarios import Scenario
+from armsim.controller import Params, PlanarChain, build_qp
+from armsim.controller.solvers.qpsolvers_ import minimum_obstacle_violation
+from armsim.controller.terms import acceleration_bounds
+from armsim.sim.scenarios import Scenario, obstacle_states
 from armsim.sim.stress.store import csv_flag
 
 #: How near its path the tip counts as on it [m] (``on_path_fraction``).
@@ -52,7 +54,6 @@ def stratum(n_obstacles: int, max_speed: float) -> str:
 
 def _saturated(log: dict, rows: range, params: Params) -> np.ndarray:
     """Per step of ``rows``: whether some joint's commanded acceleration sat at its bound."""
-    from armsim.controller.terms import acceleration_bounds
 
     flags = np.zeros(len(rows), dtype=bool)
     for i, j in enumerate(rows):
@@ -140,9 +141,6 @@ def collision_cause(log: dict, k: int, params: Params, avoidance: bool, rows_inf
 
 def _rows_infeasible_at(scenario: Scenario, log: dict, k: int, params: Params) -> bool:
     """Whether, at step ``k``, the obstacle rows and the joint bounds admit no common acceleration."""
-    from armsim.controller import build_qp
-    from armsim.controller.solvers.qpsolvers_ import minimum_obstacle_violation
-    from armsim.sim.scenarios import obstacle_states
 
     if not params.avoidance:
         return False

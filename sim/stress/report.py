@@ -9,6 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
+from armsim.sim import render  # its frame code loads on first use (render/__init__), when a video is written
+from armsim.sim.figures import _pyplot, _save
+from armsim.sim.output import save_run
+from armsim.sim.run import run_scenario
 from armsim.sim.scenarios import RunOptions
 from armsim.sim.stress.episodes import make_episode
 from armsim.sim.stress.metrics import task_summary
@@ -93,7 +97,6 @@ def summarize_sweep(rows: list[dict], options, seconds: float, workers: int, ran
 def sweep_figures(rows: list[dict], fig_dir: Path, d: float, contact: float | None = None) -> dict[str, str]:
     """Clearance histogram; collision and intrusion rates against fastest speed and obstacle count (with and
     without avoidance); tracking error against speed. Returns name -> path relative to the sweep folder."""
-    from armsim.sim.figures import _pyplot, _save
 
     plt = _pyplot()
     fig_dir.mkdir(parents=True, exist_ok=True)
@@ -152,15 +155,12 @@ def sweep_figures(rows: list[dict], fig_dir: Path, d: float, contact: float | No
 
 def worst_videos(rows: list[dict], options, video_dir: Path, progress: bool = False) -> list[dict]:
     """Re-run the K episodes with the lowest clearance (with avoidance) and render them; their logs are kept."""
-    from armsim.sim.output import save_run
-    from armsim.sim.render import check_gl_environment, render_log
-    from armsim.sim.run import run_scenario
 
     candidates = [r for r in rows if not r["error"] and _flag(r, "avoidance")]
     worst = sorted(candidates, key=lambda r: (_num(r, "min_clearance"), int(r["episode"])))[: options.videos]
     if not worst:
         return []
-    check_gl_environment()
+    render.check_gl_environment()
     made = []
     for row in worst:
         index = int(row["episode"])
@@ -173,7 +173,7 @@ def worst_videos(rows: list[dict], options, video_dir: Path, progress: bool = Fa
         folder = video_dir / f"episode_{index:05d}"
         folder.mkdir(parents=True, exist_ok=True)
         save_run(result, folder)
-        render_log(result.log, result.summary, folder / "video.mp4", progress=progress)
+        render.render_log(result.log, result.summary, folder / "video.mp4", progress=progress)
         made.append({"episode": index, "min_clearance": _num(row, "min_clearance"),
                      "video": str((folder / "video.mp4").relative_to(video_dir.parent))})
     return made

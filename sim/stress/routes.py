@@ -34,7 +34,9 @@ import numpy as np
 
 from armsim.controller import Params, PlanarChain
 from armsim.controller.predictive import HorizonSettings, PlanarLinearizer, PlanLimits, Predictor
-from armsim.controller.routes import Route, RouteSearch, search_route
+from armsim.controller.routes import Route, RouteSearch, move_time, route_poses, search_route
+from armsim.sim.output import save_run
+from armsim.sim.run import run_scenario
 from armsim.sim.scenarios import RunOptions, Scenario, obstacle_trajectories
 
 #: Random poses tried as places to wait, and how many of the clearest are joined straight and through a pose.
@@ -67,7 +69,6 @@ class TrueFuture(Predictor):
 def keep_certificate(result, folder: Path | None, detail: str, settings: dict, safety_distance: float) -> None:
     """Keep a witness's physics run as the certificate's run folder ``folder`` (none: not kept), its summary
     naming the class, the evidence, the planner's ``settings`` and safety distance [m]."""
-    from armsim.sim.output import save_run
 
     if folder is None:
         return
@@ -136,7 +137,6 @@ def find_timed_route(kinematics, lower, upper, velocity, acceleration, q0, grid,
     its hold, for a random pose anywhere within the limits or a step aside, and makes a new node if every pose of
     the leg and its arrival keep clear. A node held clear to the grid's end ends the search.
     """
-    from armsim.controller.routes import move_time, route_poses
 
     q0, lower, upper = (np.asarray(a, dtype=float) for a in (q0, lower, upper))
     speed, push = pace * np.asarray(velocity, dtype=float), pace * np.asarray(acceleration, dtype=float)
@@ -204,7 +204,6 @@ def route_witness(scenario: Scenario, contact: float, options: RunOptions, folde
     Returns:
         (found, detail): whether the run is a witness, and what it showed.
     """
-    from armsim.sim.run import run_scenario
 
     params = Params(safety_distance=contact + clearance)
     keep = contact + clearance + ROUTE_MARGIN

@@ -10,7 +10,8 @@ from armsim.controller import Params
 from armsim.controller.errors import ArmSimError
 from armsim.controller.params import DEFAULT_CONTROLLER
 from armsim.controller.solvers import DEFAULT_QP_SOLVER
-from armsim.sim.scenarios import RunOptions, Scenario
+from armsim.sim.run import make_plant, run_scenario
+from armsim.sim.scenarios import RunOptions, Scenario, controller_params
 from armsim.sim.stress.episodes import StressConfig, make_episode
 from armsim.sim.stress.metrics import episode_metrics, stratum
 from armsim.sim.stress.store import COLUMNS
@@ -58,8 +59,6 @@ def run_episode(task: EpisodeTask) -> dict:
 def scenario_row(scenario: Scenario, options: RunOptions, safety_distance: float = 0.1, base=None) -> dict:
     """Run any scenario as a stress episode: the metric columns of its CSV row (an error is recorded, not raised).
     ``base``: the parameters the controller starts from (default the paper's with ``safety_distance``)."""
-    from armsim.sim.run import make_plant, run_scenario
-    from armsim.sim.scenarios import controller_params
 
     row = {"avoidance": options.avoidance, "solver": options.solver, "controller": options.controller,
            "mode": options.mode,

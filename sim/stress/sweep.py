@@ -14,6 +14,8 @@ from pathlib import Path
 from armsim.controller.params import CONTROLLERS, DEFAULT_CONTROLLER
 from armsim.controller.solvers import DEFAULT_QP_SOLVER
 from armsim.sim.interrupts import was_terminated
+from armsim.sim.output import prepare_out_dir
+from armsim.sim.stress.certify import certification_figure, certification_summary, certify_rows, contact_distance
 from armsim.sim.stress.episodes import StressConfig
 from armsim.sim.stress.errors import StressError, StressInterruptedError
 from armsim.sim.stress.executors import (
@@ -115,12 +117,10 @@ class SweepOptions(Sweep):
 
 
     def certify_rows(self, rows, out, workers, progress):
-        from armsim.sim.stress.certify import certify_rows
 
         return certify_rows(rows, out, self.seed, self.config, workers, progress=progress)
 
     def report(self, rows, out, seconds, workers, ran, progress):
-        from armsim.sim.stress.certify import certification_figure, certification_summary, contact_distance
 
         summary = summarize_sweep(rows, self, seconds, workers, ran=ran)
         summary["figures"] = sweep_figures(rows, out / "figures", self.config.safety_distance,
@@ -136,7 +136,6 @@ class SweepOptions(Sweep):
 
 def _prepare(out: Path, sweep: Sweep, resume: bool, force: bool) -> list[dict]:
     """Check or create the sweep folder; the rows already there (``resume``)."""
-    from armsim.sim.output import prepare_out_dir
 
     manifest_path = out / "stress.json"
     if resume:
