@@ -35,7 +35,7 @@ def arm_scenario_content(name: str) -> dict:
     laid = lay_out(name, arm.model, robot, arm.home)
     path = laid.path
     obstacles = []
-    for plan in laid.plans:
+    for plan in laid.obstacles:
         size = [float(x) for x in plan.size]
         size = size[:{"sphere": 1, "capsule": 2, "cylinder": 2}.get(plan.kind, 3)]
         moving = bool(np.any(np.asarray(plan.velocity) != 0))

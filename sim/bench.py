@@ -114,7 +114,7 @@ def arm_preparation_seconds(model=None, ee: str | None = None) -> float:
     arm = prepare_arm(model, ee, obstacle_specs("mixed-obstacles"))
     robot = MujocoRobot(arm.model, ee)
     scenario = lay_out("mixed-obstacles", arm.model, robot, arm.home)
-    MujocoGeomDistance(robot, [f"obstacle{k}" for k in range(len(scenario.plans))])
+    MujocoGeomDistance(robot, [f"obstacle{k}" for k in range(len(scenario.obstacles))])
     return time.perf_counter() - start
 
 

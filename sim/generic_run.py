@@ -136,22 +136,6 @@ def obstacles_scene(path, obstacles):
     return spec.compile()
 
 
-def spun(times, spin, orientation) -> np.ndarray:
-    """(N, K, 4): each obstacle's quaternion at ``times`` (N,) [s], turned from ``orientation`` (K, 4) at the
-    constant world-frame ``spin`` (K, 3) [rad/s] (``quaternion(spin t) * orientation``), vectorised."""
-    times = np.asarray(times, dtype=float).reshape(-1, 1, 1)
-    spin, base = np.asarray(spin, dtype=float).reshape(1, -1, 3), np.asarray(orientation, dtype=float).reshape(1, -1, 4)
-    rate = np.linalg.norm(spin, axis=-1, keepdims=True)  # (1, K, 1)
-    axis = np.where(rate > 0, spin / np.where(rate > 0, rate, 1.0), np.array([1.0, 0.0, 0.0]))
-    half = 0.5 * rate * times  # (N, K, 1)
-    w, v = np.cos(half), np.sin(half) * axis  # the turn so far, (N, K, 1) and (N, K, 3)
-    b0, bv = base[..., :1], base[..., 1:]
-    out = np.empty(np.broadcast_shapes(w.shape[:-1], base.shape[:-1]) + (4,))
-    out[..., :1] = w * b0 - np.sum(v * bv, axis=-1, keepdims=True)
-    out[..., 1:] = w * bv + b0 * v + np.cross(v, bv)
-    return out
-
-
 def timeline(path, obstacles, times, table=None):
     """The run's inputs at every control step, computed before the loop: ``(r, dr, ddr)`` (N, m) of ``path``
     (its ``trajectory(times)`` where it has one) and the obstacles' ``(centres, vel, acc, quats, spins)``, (N, K,

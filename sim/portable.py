@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
@@ -25,13 +25,13 @@ from armsim.controller.params import CONTROLLERS, DEFAULT_ARM_CONTROLLER, generi
 from armsim.sim import render  # its frame code loads on first use (render/__init__), when a video is written
 from armsim.sim.arm_model import prepare_arm
 from armsim.sim.figures import arm_run_figure
-from armsim.sim.generic_run import quaternion, run_physics, spun
+from armsim.sim.generic_run import quaternion, run_physics
 from armsim.sim.mujoco_distance import MujocoGeomDistance
 from armsim.sim.mujoco_plan import arm_controller
 from armsim.sim.mujoco_robot import MujocoRobot
 from armsim.sim.output import new_out_dir, save_run
 from armsim.sim.run import check_run_memory
-from armsim.sim.scenarios import CirclePath, RunOptions, controller_params
+from armsim.sim.scenarios import CirclePath, LinearMotion, Obstacle, RunOptions, Scenario, controller_params
 
 PORTABLE = {
     "tip-circle-static": "0.1 m tip circle through the start tip, a static sphere beside the arm's middle",
@@ -83,89 +83,23 @@ def file_obstacle_specs(content: dict) -> list:
 
 
 
-@dataclass
-class ObstaclePlan:
-    """One obstacle's motion: from ``start`` [m] along a line at ``velocity`` [m/s], turning from ``orientation``
-    (w, x, y, z) at ``spin`` (3,) [rad/s, world frame] about its centre."""
-
-    kind: str
-    size: tuple
-    start: np.ndarray
-    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    orientation: np.ndarray = field(default_factory=lambda: np.array(UNIT))
-    spin: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    #: another motion of the centre (``state(t) -> (pos, vel, acc)``) instead of the line.
-    motion: object = None
-    solid: bool = True
-    name: str = ""
-
-    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Centre [m], velocity [m/s], acceleration [m/s^2] at ``t`` [s]."""
-        if self.motion is not None:
-            return self.motion.state(t)
-        return self.start + t * self.velocity, np.asarray(self.velocity, dtype=float), np.zeros(3)
-
-    def track(self, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`state` at every time of ``times`` (N,): each (N, 3)."""
-        times = np.asarray(times, dtype=float)
-        if self.motion is None:
-            velocity = np.broadcast_to(np.asarray(self.velocity, dtype=float), (times.size, 3))
-            return self.start + times[:, None] * velocity, velocity.copy(), np.zeros((times.size, 3))
-        trajectory = getattr(self.motion, "trajectory", None)
-        if trajectory is not None:
-            return tuple(np.asarray(x, dtype=float).reshape(times.size, 3) for x in trajectory(times))
-        rows = [self.motion.state(float(t)) for t in times]
-        return tuple(np.array([row[i] for row in rows], dtype=float) for i in range(3))
-
-    def quaternion(self, t: float) -> np.ndarray:
-        turn = np.zeros(4)
-        mujoco.mju_mulQuat(turn, quaternion(self.spin * t), np.asarray(self.orientation, dtype=float))
-        return turn
+def laid_obstacle(kind: str, size, start, velocity=None, orientation=UNIT, spin=(0.0, 0.0, 0.0), motion=None,
+                  solid: bool = True, name: str = "obstacle") -> Obstacle:
+    """An MJCF arm's :class:`~sim.scenarios.Obstacle`: ``kind`` of MuJoCo's ``size``, from ``start`` [m] along a
+    line at ``velocity`` [m/s] (or by ``motion``), turning from ``orientation`` (w, x, y, z) at ``spin`` (3,)
+    [rad/s, world frame]."""
+    if motion is None:
+        motion = LinearMotion(tuple(float(x) for x in start),
+                              None if velocity is None else tuple(float(x) for x in velocity))
+    return Obstacle(motion, float(size[0]), solid, name, kind, tuple(size), tuple(float(x) for x in orientation),
+                    tuple(float(x) for x in spin))
 
 
-@dataclass
-class Portable:
-    """A portable scenario laid out on one arm: the tip path, the obstacles' motions, the duration [s] and the
-    path's period [s]."""
-
-    name: str
-    path: object
-    plans: list
-    duration: float
-    period: float | None = PERIOD
-    description: str = ""
-    #: the start pose [rad] (None: the model's, :attr:`~sim.arm_model.PreparedArm.home`).
-    home: object = None
-    #: the video's camera: ``name`` (a camera of the model) or free-camera ``azimuth``, ``elevation``, ``distance``,
-    #: ``lookat`` (each optional).
-    camera: dict = field(default_factory=dict)
-
-    @property
-    def sphere_start(self) -> np.ndarray:
-        return self.plans[0].start
-
-    @property
-    def sphere_velocity(self) -> np.ndarray:
-        return self.plans[0].velocity
-
-    def timeline(self, times):
-        """:meth:`obstacles` at every time of ``times`` (N,), vectorised: (N, K, 3) three times, (N, K, 4), (N, K,
-        3)."""
-
-        times = np.asarray(times, dtype=float)
-        tracks = [p.track(times) for p in self.plans]
-        pos, vel, acc = (np.stack([track[i] for track in tracks], axis=1).reshape(times.size, -1, 3)
-                         for i in range(3))
-        spins = np.array([p.spin for p in self.plans], dtype=float).reshape(-1, 3)
-        quats = spun(times, spins, np.array([p.orientation for p in self.plans], dtype=float).reshape(-1, 4))
-        return pos, vel, acc, quats, np.broadcast_to(spins, (times.size,) + spins.shape).copy()
-
-    def obstacles(self, t: float):
-        """``(centres, vel, acc, orientations, spins)``: (K, 3), (K, 3), (K, 3), (K, 4), (K, 3)."""
-        states = [p.state(t) for p in self.plans]
-        return (np.array([x[0] for x in states]).reshape(-1, 3), np.array([x[1] for x in states]).reshape(-1, 3),
-                np.array([x[2] for x in states]).reshape(-1, 3), np.array([p.quaternion(t) for p in self.plans]),
-                np.array([p.spin for p in self.plans], dtype=float))
+def laid_out(name: str, path, obstacles, duration: float, period: float | None = PERIOD, description: str = "",
+             q0=None, camera=None) -> Scenario:
+    """A scenario on an MJCF arm (no link lengths; ``q0`` None: the arm's start pose)."""
+    return Scenario(name, description, path, tuple(obstacles), None if q0 is None else tuple(q0), None,
+                    float(duration), link_lengths=None, period=period, camera=dict(camera or {}))
 
 
 def tip_circle(start, u, v, radius: float = RADIUS, period: float = PERIOD):
@@ -233,7 +167,7 @@ class _Layout:
         return best[1]
 
 
-def lay_out(name: str, model, robot, home, clearance: float = CLEARANCE) -> Portable:
+def lay_out(name: str, model, robot, home, clearance: float = CLEARANCE) -> Scenario:
     """Scenario ``name`` on ``robot`` (a :class:`~sim.mujoco_robot.MujocoRobot` of ``model``, which has the
     obstacles of :func:`obstacle_specs` as ``obstacle<k>``) starting at ``home``."""
     if name not in PORTABLE:
@@ -245,29 +179,29 @@ def lay_out(name: str, model, robot, home, clearance: float = CLEARANCE) -> Port
         if name == "tip-circle-static":
             start = at.first_clear(lambda x: at.gap(0, x), [(at.middle, at.across), (at.middle, -at.across)],
                                    clearance + 0.03, "sphere beside the arm's middle")
-            return Portable(name, path, [ObstaclePlan(kind, size, start)], PERIOD)
+            return laid_out(name, path, [laid_obstacle(kind, size, start)], PERIOD)
         start = centre + REACH * at.across
         if at.gap(0, start) < clearance + 0.03:
             raise InvalidParameterError("the crossing sphere's start is within d + 3 cm of the arm")
-        return Portable(name, path, [ObstaclePlan(kind, size, start, -SPEED * at.across)], 2 * REACH / SPEED)
+        return laid_out(name, path, [laid_obstacle(kind, size, start, -SPEED * at.across)], 2 * REACH / SPEED)
     # The tilted circle: in the plane of ``across`` and the vertical tilted 30 degrees towards the base.
     path, centre = tip_circle(at.tip, at.across, np.cos(TILT) * at.up - np.sin(TILT) * at.out)
     near = clearance - INTRUSION  # where tracking alone would take the arm: INTRUSION inside d
     forearm = 0.5 * (at.middle + at.tip)
     if name in ("elbow-sphere", "periodic-circle"):
         turns = 3 if name == "periodic-circle" else 1
-        return Portable(name, path, [_elbow_sphere(at, 0, kind, size, clearance)], turns * PERIOD)
+        return laid_out(name, path, [_elbow_sphere(at, 0, kind, size, clearance)], turns * PERIOD)
     if name == "crossing-sphere":
-        return Portable(name, path, [_crossing(at, 0, kind, size, forearm, 0.3, 0.75, near)], 2 * 0.75 / 0.3)
+        return laid_out(name, path, [_crossing(at, 0, kind, size, forearm, 0.3, 0.75, near)], 2 * 0.75 / 0.3)
     if name == "spinning-capsule":
-        return Portable(name, path, [_spinning(at, 0, kind, size, forearm, 1.0, near, (at.across, -at.across))],
+        return laid_out(name, path, [_spinning(at, 0, kind, size, forearm, 1.0, near, (at.across, -at.across))],
                         PERIOD)
     if name == "mixed-obstacles":
         sphere = _elbow_sphere(at, 0, *SHAPES[name][0], clearance)
         side = np.sign((sphere.start - at.middle) @ at.across) * at.across  # the capsule on the other side
         plans = [sphere, _crossing(at, 1, *SHAPES[name][1], forearm, 0.1, 0.4, near),
                  _spinning(at, 2, *SHAPES[name][2], forearm, 0.5, near, (-side,))]
-        return Portable(name, path, plans, PERIOD)
+        return laid_out(name, path, plans, PERIOD)
     # sweeping-bar: a bar along ``across``, over the arm, sweeping from beyond the tip to the base at 0.1 m/s
     speed = 0.1
     bar = quaternion(np.arctan2(-at.across[0], at.across[1]) * at.up)  # the bar's long axis (y) onto across
@@ -282,27 +216,27 @@ def lay_out(name: str, model, robot, home, clearance: float = CLEARANCE) -> Port
     height = at.first_clear(lowest, [(low * at.up, at.up)], near, "sweeping bar")
     start = begin + (height @ at.up) * at.up
     velocity = speed * (end - begin) / np.linalg.norm(end - begin)
-    return Portable(name, path, [ObstaclePlan(kind, size, start, velocity, bar)],
+    return laid_out(name, path, [laid_obstacle(kind, size, start, velocity, bar)],
                     float(np.linalg.norm(end - begin)) / speed)
 
 
-def _elbow_sphere(at: _Layout, k: int, kind, size, clearance: float) -> ObstaclePlan:
+def _elbow_sphere(at: _Layout, k: int, kind, size, clearance: float) -> Obstacle:
     """Obstacle ``k`` static beside the middle joint, ``d + 1 cm`` from the start pose."""
     start = at.first_clear(lambda x: at.gap(k, x), [(at.middle, at.across), (at.middle, -at.across)],
                            clearance + 0.01, "sphere near the elbow")
-    return ObstaclePlan(kind, size, start)
+    return laid_obstacle(kind, size, start)
 
 
-def _crossing(at: _Layout, k: int, kind, size, over, speed: float, reach: float, near: float) -> ObstaclePlan:
+def _crossing(at: _Layout, k: int, kind, size, over, speed: float, reach: float, near: float) -> Obstacle:
     """Obstacle ``k`` crossing along ``across`` at ``speed`` [m/s] above ``over``, from ``reach`` [m] to one side
     to ``reach`` to the other, as low as keeps it ``near`` [m] from the start pose."""
     line = np.linspace(-reach, reach, 31)
     above = at.first_clear(lambda x: min(at.gap(k, x + s * at.across) for s in line), [(over, at.up)], near,
                            f"crossing {kind}")
-    return ObstaclePlan(kind, size, above + reach * at.across, -speed * at.across)
+    return laid_obstacle(kind, size, above + reach * at.across, -speed * at.across)
 
 
-def _spinning(at: _Layout, k: int, kind, size, beside, rate: float, near: float, sides) -> ObstaclePlan:
+def _spinning(at: _Layout, k: int, kind, size, beside, rate: float, near: float, sides) -> Obstacle:
     """Obstacle ``k`` lying along ``out`` beside ``beside``, turning about the vertical at ``rate`` [rad/s], as
     near as keeps it ``near`` [m] from the start pose over a whole turn."""
     spin = rate * at.up
@@ -318,7 +252,7 @@ def _spinning(at: _Layout, k: int, kind, size, beside, rate: float, near: float,
         return min(gaps)
 
     start = at.first_clear(swept, [(beside, side) for side in sides], near, f"spinning {kind}")
-    return ObstaclePlan(kind, size, start, np.zeros(3), lying, spin)
+    return laid_obstacle(kind, size, start, np.zeros(3), lying, spin)
 
 
 @dataclass
@@ -328,7 +262,7 @@ class ArmRun:
 
     arm: object
     robot: object
-    scenario: Portable
+    scenario: Scenario
     names: list
     arrays: dict
     summary: dict
@@ -356,7 +290,7 @@ def simulate(name: str, model_path, ee: str, solver: str = "rnn", qp_solver: str
     arm = prepare_arm(model_path, ee, [(*spec, solid) for spec in obstacle_specs(name)])
     robot = MujocoRobot(arm.model, ee)
     scenario = lay_out(name, arm.model, robot, arm.home)
-    scenario.plans = [dataclasses.replace(plan, solid=solid) for plan in scenario.plans]
+    scenario = scenario.with_changes(obstacles=tuple(dataclasses.replace(o, solid=solid) for o in scenario.obstacles))
     options = RunOptions(mode=mode, controller=controller, avoidance=avoidance, objective=objective, d1=d1,
                          solver=solver, **({"qp_solver": qp_solver} if qp_solver else {}))
     params = controller_params(options, base=generic_arm_params(safety_distance=CLEARANCE))
@@ -370,15 +304,15 @@ def check_generic_controller(controller: str) -> None:
         raise InvalidParameterError(f"--controller {controller} with --ee: allowed: {', '.join(CONTROLLERS)}")
 
 
-def run_arm(arm, robot, scenario: Portable, options, params, model_path, duration: float | None = None,
+def run_arm(arm, robot, scenario: Scenario, options, params, model_path, duration: float | None = None,
             solver_object=None, progress: bool = False) -> ArmRun:
     """Run ``scenario`` (laid out on ``robot``, the arm of ``arm``, a :class:`~sim.arm_model.PreparedArm`) with the
     run ``options`` (:class:`~sim.scenarios.RunOptions`) and controller ``params``; nothing is written.
     ``solver_object``: see :func:`simulate`."""
 
 
-    names = [f"obstacle{k}" for k in range(len(scenario.plans))]
-    home = arm.home if scenario.home is None else np.asarray(scenario.home, dtype=float)
+    names = [f"obstacle{k}" for k in range(len(scenario.obstacles))]
+    home = arm.home if scenario.q0 is None else np.asarray(scenario.q0, dtype=float)
     solver = make_solver(options.solver, params, options.qp_solver) if solver_object is None else solver_object
     generic = arm_controller(options.controller, robot, params, solver, home, MujocoGeomDistance(robot, names),
                              scenario.path)
@@ -386,7 +320,7 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
     check_run_memory(length, params.dt, robot.n, len(robot.link_geoms), len(names))
     mode, avoidance = options.mode, params.avoidance
     # The MuJoCo plant in either mode (a kinematic run's contacts and MuJoCo distances measured too).
-    log = run_physics(generic, arm.model, scenario.path, scenario.obstacles, length, table=scenario.timeline,
+    log = run_physics(generic, arm.model, scenario.path, scenario.poses, length, table=scenario.timeline,
                       mode=mode, progress=scenario.name if progress else None)
     compile_time, wall = log.first_step_seconds, log.wall_seconds
     error = np.linalg.norm(log.tip - log.tip_des, axis=1)
@@ -415,12 +349,12 @@ def run_arm(arm, robot, scenario: Portable, options, params, model_path, duratio
         "solver_status": {s: log.status.count(s) for s in sorted(set(log.status))},
         **({"controller_diagnostics": generic.diagnostics()} if hasattr(generic, "diagnostics") else {}),
         "wall_time": wall, "real_time_factor": length / wall, "compile_time": compile_time,
-        "sphere_start": scenario.sphere_start.tolist() if scenario.plans else None,
-        "sphere_velocity": scenario.sphere_velocity.tolist() if scenario.plans else None,
+        "sphere_start": scenario.obstacles[0].start.tolist() if scenario.obstacles else None,
+        "sphere_velocity": scenario.obstacles[0].velocity.tolist() if scenario.obstacles else None,
         "obstacles": [{"kind": p.kind, "size": list(p.size), "start": p.start.tolist(),
                        "velocity": np.asarray(p.velocity).tolist(), "spin": np.asarray(p.spin).tolist(),
                        "orientation": np.asarray(p.orientation).tolist(), "solid": p.solid, "name": p.name}
-                      for p in scenario.plans],
+                      for p in scenario.obstacles],
         "period": scenario.period,
         "joint_drift": joint_drift(log.t, log.q, scenario.period) if scenario.period else [],
         "joint_lower": [float(x) if np.isfinite(x) else None for x in robot.limits.lower],

@@ -27,7 +27,7 @@ from armsim.controller.solvers import TRACKING_ONLY_SOLVERS
 from armsim.sim.arm_model import prepare_arm
 from armsim.sim.model import DEFAULT_SCENE
 from armsim.sim.mujoco_robot import MujocoRobot
-from armsim.sim.portable import ObstaclePlan, Portable, _Layout, check_generic_controller, file_obstacle_specs
+from armsim.sim.portable import UNIT, _Layout, check_generic_controller, file_obstacle_specs, laid_obstacle, laid_out
 from armsim.sim.scenario_format import SIZE_COUNT, dump_toml, file_format
 from armsim.sim.scenarios import (
     CirclePath,
@@ -213,26 +213,15 @@ class ScenarioFile:
         home = np.asarray(arm_table["q0"], dtype=float) if "q0" in arm_table else arm.home
         return arm, robot, self._portable(robot, home), self.options(), self.params()
 
-    def _portable(self, robot, home):
-
+    def _portable(self, robot, home) -> Scenario:
         tip = robot.state(np.asarray(home, dtype=float), np.zeros(robot.n)).tip()
-        plans = []
-        for o in self.content["obstacles"]:
-            motion = _motion(o["motion"], tip)
-            kind = o["motion"]["kind"]
-            orientation = np.asarray(o.get("orientation", (1.0, 0.0, 0.0, 0.0)), dtype=float)
-            spin = np.asarray(o.get("spin", (0.0, 0.0, 0.0)), dtype=float)
-            if kind in ("static", "line"):  # the generic loop's own line: start + t velocity
-                plans.append(ObstaclePlan(o["shape"], tuple(o["size"]), np.asarray(motion.start, dtype=float),
-                                          np.asarray(motion.velocity, dtype=float), orientation, spin,
-                                          solid=o["solid"], name=o.get("name", "")))
-            else:
-                start, velocity, _ = motion.state(0.0)
-                plans.append(ObstaclePlan(o["shape"], tuple(o["size"]), start, velocity, orientation, spin, motion,
-                                          o["solid"], o.get("name", "")))
+        obstacles = [laid_obstacle(o["shape"], tuple(o["size"]), None, orientation=o.get("orientation", UNIT),
+                                   spin=o.get("spin", (0.0, 0.0, 0.0)), motion=_motion(o["motion"], tip),
+                                   solid=o["solid"], name=o.get("name", "obstacle"))
+                     for o in self.content["obstacles"]]
         path = build_path(self.content["path"], tip)
-        return Portable(self.name, path, plans, self.content["duration"], getattr(path, "period", None),
-                        self.content["description"], np.asarray(home, dtype=float), dict(self.content["camera"]))
+        return laid_out(self.name, path, obstacles, self.content["duration"], getattr(path, "period", None),
+                        self.content["description"], np.asarray(home, dtype=float), self.content["camera"])
 
 
 def _planar_tip(lengths, q0) -> np.ndarray:
@@ -529,10 +518,10 @@ def _check_against_arm(scenario: ScenarioFile, problems: list[str]) -> None:
             problems.append(f"[arm]: {exc}")
             return
 
-        base, reach = _reach(arm.model, robot, built.home)
+        base, reach = _reach(arm.model, robot, built.q0)
         path = np.array([built.path(float(t))[0] for t in times])
-        at = _Layout(arm.model, robot, built.home)
-        gaps = [(k, at.gap(k, plan.state(0.0)[0], plan.quaternion(0.0))) for k, plan in enumerate(built.plans)]
+        at = _Layout(arm.model, robot, built.q0)
+        gaps = [(k, at.gap(k, plan.state(0.0)[0], plan.quaternion(0.0))) for k, plan in enumerate(built.obstacles)]
         convention = "surface to surface"
     camera = content["camera"].get("name")
     if camera:

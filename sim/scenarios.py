@@ -4,8 +4,9 @@ experiments are :mod:`sim.builtin`'s."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -64,13 +65,18 @@ def circle_path(centre, radius: float, angular_speed: float) -> EpicyclePath:
 
 @dataclass(frozen=True)
 class LinearMotion:
-    """``B(t) = start + velocity t`` (static when the velocity is zero). start [m], velocity [m/s]."""
+    """``B(t) = start + velocity t`` (static when the velocity is zero), in 2D or 3D. start [m], velocity [m/s]
+    (zero by default)."""
 
-    start: tuple[float, float]
-    velocity: tuple[float, float] = (0.0, 0.0)
+    start: tuple[float, ...]
+    velocity: tuple[float, ...] | None = None
+
+    def __post_init__(self):
+        if self.velocity is None:
+            object.__setattr__(self, "velocity", (0.0,) * len(self.start))
 
     def trajectory(self, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Positions [m], velocities [m/s], accelerations [m/s^2], each (N, 2), at ``times`` (N,) [s]."""
+        """Positions [m], velocities [m/s], accelerations [m/s^2], each (N, 2) or (N, 3), at ``times`` (N,) [s]."""
         times = np.atleast_1d(np.asarray(times, dtype=float))
         v = np.array(self.velocity, dtype=float)
         pos = np.asarray(self.start, dtype=float) + times[:, None] * v
@@ -294,19 +300,71 @@ class InPlane(_FromTrajectory):
 
 @dataclass(frozen=True)
 class Obstacle:
-    """A sphere obstacle.
+    """An obstacle of any arm: a MuJoCo primitive on a mocap body, moving by its motion law and turning at a
+    constant rate.
 
     Attributes:
-        motion: its motion law (``state(t) -> (pos, vel, acc)``).
-        radius: sphere radius in the MuJoCo scene [m]; the controller treats the centre as the paper's point.
+        motion: its centre's motion law (``trajectory(times)`` and ``state(t) -> (pos, vel, acc)``; 2D for the
+            planar arm, 3D for an MJCF arm).
+        radius: a sphere's radius [m] (the planar arm's obstacles are spheres: the controller treats the centre
+            as the paper's point).
         solid: collides with the links in physics (``False``: a ghost, distance only).
         name: body name in the scene.
+        kind: MuJoCo's shape (sphere, capsule, cylinder, box, ellipsoid). size: MuJoCo's sizes [m] (a sphere
+            without one: ``(radius,)``).
+        orientation: (w, x, y, z) at t = 0. spin: (3,) its turn rate [rad/s, world frame] about its centre.
     """
 
     motion: LinearMotion | CircularMotion | WaypointMotion
     radius: float = 0.06
     solid: bool = True
     name: str = "obstacle"
+    kind: str = "sphere"
+    size: tuple = ()
+    orientation: tuple = (1.0, 0.0, 0.0, 0.0)
+    spin: tuple = (0.0, 0.0, 0.0)
+
+    @property
+    def start(self) -> np.ndarray:
+        """The centre at t = 0 [m]."""
+        return self.state(0.0)[0]
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """The centre's velocity at t = 0 [m/s]."""
+        return self.state(0.0)[1]
+
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Centre [m], velocity [m/s], acceleration [m/s^2] at ``t`` [s]."""
+        return self.motion.state(t)
+
+    def track(self, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`state` at every time of ``times`` (N,): each (N, dim)."""
+        times = np.asarray(times, dtype=float)
+        if hasattr(self.motion, "trajectory"):
+            return tuple(np.asarray(x, dtype=float).reshape(times.size, -1) for x in self.motion.trajectory(times))
+        rows = [self.motion.state(float(t)) for t in times]
+        return tuple(np.array([row[i] for row in rows], dtype=float) for i in range(3))
+
+    def quaternion(self, t: float) -> np.ndarray:
+        """Its orientation (w, x, y, z) at ``t`` [s]."""
+        return spun([t], np.reshape(self.spin, (1, 3)), np.reshape(self.orientation, (1, 4)))[0, 0]
+
+
+def spun(times, spin, orientation) -> np.ndarray:
+    """(N, K, 4): each obstacle's quaternion at ``times`` (N,) [s], turned from ``orientation`` (K, 4) at the
+    constant world-frame ``spin`` (K, 3) [rad/s] (``quaternion(spin t) * orientation``), vectorised."""
+    times = np.asarray(times, dtype=float).reshape(-1, 1, 1)
+    spin, base = np.asarray(spin, dtype=float).reshape(1, -1, 3), np.asarray(orientation, dtype=float).reshape(1, -1, 4)
+    rate = np.linalg.norm(spin, axis=-1, keepdims=True)  # (1, K, 1)
+    axis = np.where(rate > 0, spin / np.where(rate > 0, rate, 1.0), np.array([1.0, 0.0, 0.0]))
+    half = 0.5 * rate * times  # (N, K, 1)
+    w, v = np.cos(half), np.sin(half) * axis  # the turn so far, (N, K, 1) and (N, K, 3)
+    b0, bv = base[..., :1], base[..., 1:]
+    out = np.empty(np.broadcast_shapes(w.shape[:-1], base.shape[:-1]) + (4,))
+    out[..., :1] = w * b0 - np.sum(v * bv, axis=-1, keepdims=True)
+    out[..., 1:] = w * bv + b0 * v + np.cross(v, bv)
+    return out
 
 
 def obstacle_trajectories(obstacles, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -329,28 +387,53 @@ def obstacle_states(obstacles, t: float) -> ObstacleState:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A desired path, obstacles, an initial state and a duration.
+    """A desired path, obstacles, an initial state and a duration, for any arm.
 
     Attributes:
         name: identifier (``armsim run NAME``). description: one line.
-        path: desired tip path. obstacles: tuple of :class:`Obstacle`.
-        q0: (n,) initial angles [rad]. dq0: (n,) initial velocities [rad/s]. duration: [s].
+        path: desired tip path (``trajectory(times) -> (r, dr, ddr)``, 2D or 3D; ``path(t)`` the same at one
+            time). obstacles: tuple of :class:`Obstacle`.
+        q0: (n,) initial angles [rad] (None: the MJCF arm's start pose). dq0: (n,) initial velocities [rad/s]
+            (None: at rest). duration: [s].
+        link_lengths: the planar arm's [m] (None on an MJCF arm).
+        period: the path's period [s], where it has one (joint drift is measured per period).
+        camera: the 3D video's camera: ``name`` (a camera of the model) or free-camera ``azimuth``,
+            ``elevation``, ``distance``, ``lookat`` (each optional).
     """
 
     name: str
     description: str
-    path: EpicyclePath
+    path: object
     obstacles: tuple[Obstacle, ...]
-    q0: tuple[float, ...]
-    dq0: tuple[float, ...]
+    q0: tuple[float, ...] | None
+    dq0: tuple[float, ...] | None
     duration: float
-    link_lengths: tuple[float, ...] = (0.296, 0.296, 0.296, 0.212)
+    link_lengths: tuple[float, ...] | None = (0.296, 0.296, 0.296, 0.212)
+    period: float | None = None
+    camera: dict = field(default_factory=dict)
 
     def with_changes(self, **changes) -> Scenario:
         """A copy with some fields changed."""
-        import dataclasses
-
         return dataclasses.replace(self, **changes)
+
+    def timeline(self, times):
+        """The obstacles at every time of ``times`` (N,), vectorised: centres, velocities, accelerations (N, K,
+        3), orientations (N, K, 4), spins (N, K, 3) (3D arms)."""
+        times = np.asarray(times, dtype=float)
+        tracks = [o.track(times) for o in self.obstacles]
+        pos, vel, acc = (np.stack([track[i] for track in tracks], axis=1).reshape(times.size, -1, 3)
+                         for i in range(3))
+        spins = np.array([o.spin for o in self.obstacles], dtype=float).reshape(-1, 3)
+        quats = spun(times, spins, np.array([o.orientation for o in self.obstacles], dtype=float).reshape(-1, 4))
+        return pos, vel, acc, quats, np.broadcast_to(spins, (times.size,) + spins.shape).copy()
+
+    def poses(self, t: float):
+        """The obstacles at ``t`` [s], one by one (:meth:`timeline` gives the same for many times at once):
+        ``(centres, vel, acc, orientations, spins)``: (K, 3), (K, 3), (K, 3), (K, 4), (K, 3) (3D arms)."""
+        states = [o.state(t) for o in self.obstacles]
+        return (*(np.array([x[i] for x in states], dtype=float).reshape(-1, 3) for i in range(3)),
+                np.array([o.quaternion(t) for o in self.obstacles]).reshape(-1, 4),
+                np.array([o.spin for o in self.obstacles], dtype=float).reshape(-1, 3))
 
 
 # --------------------------------------------------------------------------------------------- experiments

@@ -12,11 +12,12 @@ from armsim.controller.errors import InvalidParameterError
 from armsim.controller.generic import GenericController
 from armsim.controller.surface_kernel import symmetric_lstsq
 from armsim.sim.arm_model import prepare_arm
-from armsim.sim.generic_run import quaternion, spun
+from armsim.sim.generic_run import quaternion
 from armsim.sim.mujoco_distance import MujocoGeomDistance
 from armsim.sim.mujoco_robot import MujocoRobot
 from armsim.sim.mujoco_step import CompiledArmController
 from armsim.sim.portable import DEFAULT_ARM, lay_out, obstacle_specs
+from armsim.sim.scenarios import spun
 
 FIELDS = ("H", "c", "A", "b", "G", "h", "lo", "hi")
 
@@ -42,7 +43,7 @@ def test_compiled_step_builds_the_numpy_qp(params):
     start pose: every array of the QP and every pair's distance, rates and row agree within 1e-9 (relative to
     max(1, |value|))."""
     arm, robot, scenario = _scene()
-    names = [f"obstacle{k}" for k in range(len(scenario.plans))]
+    names = [f"obstacle{k}" for k in range(len(scenario.obstacles))]
     twin = MujocoRobot(arm.model, DEFAULT_ARM[1])
     fast_query, slow_query = MujocoGeomDistance(robot, names), MujocoGeomDistance(twin, names)
     fast = CompiledArmController(robot, params, make_solver("qp", params), arm.home, fast_query)
@@ -54,7 +55,7 @@ def test_compiled_step_builds_the_numpy_qp(params):
         q = np.clip(q, robot.limits.lower + 0.01, robot.limits.upper - 0.01)
         dq = rng.normal(0.0, 0.6, robot.n)
         r, dr, ddr = scenario.path(t)
-        centres, vel, acc, quats, spins = scenario.obstacles(t)
+        centres, vel, acc, quats, spins = scenario.poses(t)
         for query in (fast_query, slow_query):
             query.orientation, query.spin = quats, spins
         try:
@@ -109,7 +110,7 @@ def test_compiled_step_with_the_follow_term_builds_the_numpy_qp():
     from armsim.controller.predictive import FollowPlanTerm
 
     arm, robot, scenario = _scene()
-    names = [f"obstacle{k}" for k in range(len(scenario.plans))]
+    names = [f"obstacle{k}" for k in range(len(scenario.obstacles))]
     params = Params(safety_distance=0.05, **UNEQUAL)
     twin = MujocoRobot(arm.model, DEFAULT_ARM[1])
     follow = FollowPlanTerm()
@@ -122,7 +123,7 @@ def test_compiled_step_with_the_follow_term_builds_the_numpy_qp():
         q, dq = arm.home + rng.normal(0.0, 0.1, robot.n), rng.normal(0.0, 0.3, robot.n)
         follow.target = rng.normal(0.0, 1.0, robot.n)
         r, dr, ddr = scenario.path(t)
-        centres, vel, acc, quats, spins = scenario.obstacles(t)
+        centres, vel, acc, quats, spins = scenario.poses(t)
         for controller in (fast, slow):
             controller.query.orientation, controller.query.spin = quats, spins
         qp_fast, qp_slow = fast.step(q, dq, r, dr, ddr, centres, vel, acc)[2], slow.step(q, dq, r, dr, ddr, centres,
@@ -155,7 +156,7 @@ def test_symmetric_lstsq_is_lstsq():
 
 def test_vectorised_inputs_equal_the_pointwise_ones():
     """The loop's precomputed inputs: the spun quaternions equal MuJoCo's product of quaternions, and a portable
-    scenario's timeline equals its obstacles(t) and path(t) at every time."""
+    scenario's timeline equals its poses(t) and path(t) at every time."""
     rng = np.random.default_rng(5)
     spin, base = rng.normal(size=(3, 3)), rng.normal(size=(3, 4))
     spin[1] = 0.0  # one that does not turn
@@ -171,7 +172,7 @@ def test_vectorised_inputs_equal_the_pointwise_ones():
     pos, vel, acc, quats, spins = scenario.timeline(times)
     r, dr, ddr = scenario.path.trajectory(times)
     for i, t in enumerate(times):
-        for got, expected in zip((pos[i], vel[i], acc[i], quats[i], spins[i]), scenario.obstacles(t), strict=True):
+        for got, expected in zip((pos[i], vel[i], acc[i], quats[i], spins[i]), scenario.poses(t), strict=True):
             assert np.allclose(got, expected, atol=1e-12)
         for got, expected in zip((r[i], dr[i], ddr[i]), scenario.path(t), strict=True):
             assert np.allclose(got, expected, atol=1e-12)
@@ -181,7 +182,7 @@ def _both_loops(run, solver: str):
     """``run(controller, table)`` with the compiled controller (and the scenario's timeline), then the numpy one,
     on mixed-obstacles: their two logs."""
     arm, _, scenario = _scene()
-    names = [f"obstacle{k}" for k in range(len(scenario.plans))]
+    names = [f"obstacle{k}" for k in range(len(scenario.obstacles))]
     params = Params(safety_distance=0.05)
     logs = []
     for compiled in (True, False):
@@ -200,7 +201,7 @@ def test_the_compiled_controller_runs_as_the_numpy_one_in_the_physics_loop():
     from armsim.sim.generic_run import run_physics
 
     logs = _both_loops(lambda controller, arm, scenario, table: run_physics(
-        controller, arm.model, scenario.path, scenario.obstacles, 0.4, table=table), "rnn")
+        controller, arm.model, scenario.path, scenario.poses, 0.4, table=table), "rnn")
     fast, slow = logs
     for name in ("q", "dq", "tip", "tip_des", "min_distance", "mj_distance", "servo_error"):
         np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=0, atol=1e-7, err_msg=name)
@@ -216,7 +217,7 @@ def test_the_compiled_controller_runs_as_the_numpy_one_in_the_kinematic_loop():
     from armsim.sim.generic_run import run_kinematic
 
     logs = _both_loops(lambda controller, arm, scenario, table: run_kinematic(
-        controller, scenario.path, scenario.obstacles, 0.4, table=table), "qp")
+        controller, scenario.path, scenario.poses, 0.4, table=table), "qp")
     fast, slow = logs
     for name in ("q", "dq", "tip", "tip_des", "min_distance"):
         np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=0, atol=1e-7, err_msg=name)
@@ -234,7 +235,7 @@ def test_the_plan_following_controllers_run_as_with_the_numpy_one_step_controlle
     from armsim.sim.mujoco_plan import arm_controller
 
     arm, _, scenario = _scene()
-    names = [f"obstacle{k}" for k in range(len(scenario.plans))]
+    names = [f"obstacle{k}" for k in range(len(scenario.obstacles))]
     params = Params(safety_distance=0.05)
 
     def run(compiled):
@@ -244,9 +245,9 @@ def test_the_plan_following_controllers_run_as_with_the_numpy_one_step_controlle
         assert isinstance(controller, GenericPredictiveController)
         run = generic_run.run_physics if mode == "physics" else None
         if run is not None:
-            return controller, run(controller, arm.model, scenario.path, scenario.obstacles, 1.5,
+            return controller, run(controller, arm.model, scenario.path, scenario.poses, 1.5,
                                    table=scenario.timeline)
-        return controller, generic_run.run_kinematic(controller, scenario.path, scenario.obstacles, 1.5,
+        return controller, generic_run.run_kinematic(controller, scenario.path, scenario.poses, 1.5,
                                                      table=scenario.timeline)
 
     (fast_controller, fast), (slow_controller, slow) = run(True), run(False)
@@ -266,7 +267,7 @@ def test_the_plans_held_and_moving_least_distances_skip_nothing_that_counts():
 
     arm, _, scenario = _scene()
     robot = MujocoRobot(arm.model, DEFAULT_ARM[1])
-    names = [f"obstacle{k}" for k in range(len(scenario.plans))]
+    names = [f"obstacle{k}" for k in range(len(scenario.obstacles))]
     linearizer = MujocoLinearizer(robot, MujocoGeomDistance(robot, names))
     rng = np.random.default_rng(11)
     lower, upper = np.maximum(robot.limits.lower, -3.0), np.minimum(robot.limits.upper, 3.0)

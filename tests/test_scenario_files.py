@@ -101,8 +101,8 @@ def test_the_seven_joint_files_are_the_layout_and_run_the_same_log():
         laid = lay_out(name, arm.model, MujocoRobot(arm.model, DEFAULT_ARM[1]), arm.home)
         _, _, from_file, _, _ = load(name).arm_run()
         assert from_file.path == laid.path and from_file.duration == laid.duration, name
-        assert len(from_file.plans) == len(laid.plans), name
-        for a, b in zip(from_file.plans, laid.plans, strict=True):
+        assert len(from_file.obstacles) == len(laid.obstacles), name
+        for a, b in zip(from_file.obstacles, laid.obstacles, strict=True):
             assert a.kind == b.kind and np.array_equal(np.pad(a.size, (0, 3 - len(a.size))), b.size), name
             for field in ("start", "velocity", "orientation", "spin"):
                 assert np.array_equal(getattr(a, field), getattr(b, field)), (name, field)

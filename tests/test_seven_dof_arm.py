@@ -179,7 +179,7 @@ def test_a_kinematic_run_on_an_mjcf_arm_counts_its_contacts_and_keeps_its_trajec
     params = Params(**kept.summary["params"])
     controller = arm_controller("reactive", kept.robot, params, make_solver("qp", params), kept.arm.home,
                                 MujocoGeomDistance(kept.robot, kept.names), kept.scenario.path)
-    plain = run_kinematic(controller, kept.scenario.path, kept.scenario.obstacles, 3.0, table=kept.scenario.timeline)
+    plain = run_kinematic(controller, kept.scenario.path, kept.scenario.poses, 3.0, table=kept.scenario.timeline)
     assert np.array_equal(plain.q, kept.arrays["q"]) and np.array_equal(plain.tip, kept.arrays["tip"])
 
 

@@ -32,13 +32,13 @@ from armsim.controller.params import DEFAULT_ARM_CONTROLLER, generic_arm_params
 from armsim.controller.predictive import HorizonSettings, Predictor
 from armsim.sim import render  # its frame code loads on first use (render/__init__), when a video is written
 from armsim.sim.arm_model import prepare_arm, prepare_arm_spec, with_obstacles
-from armsim.sim.generic_run import quaternion, run_physics, spun
+from armsim.sim.generic_run import quaternion, run_physics
 from armsim.sim.mujoco_distance import MujocoGeomDistance
 from armsim.sim.mujoco_plan import MujocoLinearizer, arm_controller
 from armsim.sim.mujoco_robot import MujocoRobot
 from armsim.sim.portable import CLEARANCE, facing_base, tip_circle, video_traces  # the sweep keeps the portable one
 from armsim.sim.scenario_file import build_path
-from armsim.sim.scenarios import CirclePath, waypoints_at_speed
+from armsim.sim.scenarios import CirclePath, spun, waypoints_at_speed
 from armsim.sim.stress.arm_reach import arm_reachability_proof
 from armsim.sim.stress.certify import (
     PLANNER_CLEARANCE,
