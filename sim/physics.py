@@ -77,6 +77,7 @@ class ServoPlant:
         self.link_geoms = np.asarray(link_geoms, dtype=np.int64)
         self.obstacle_geoms = np.asarray(obstacle_geoms, dtype=np.int64)
         self.mocap = model.body_mocapid[model.geom_bodyid[self.obstacle_geoms]].astype(np.int64)
+        self._link_set, self._obstacle_set = set(self.link_geoms.tolist()), set(self.obstacle_geoms.tolist())
         # Every (link geom, obstacle geom, link, obstacle), link-major as the controllers' pairs and the log's
         # (L, K) columns.
         self.pairs = np.array([(int(g), int(o), link, k) for link, g in enumerate(self.link_geoms)
@@ -102,10 +103,14 @@ class ServoPlant:
         self.reference_clamp_steps = 0
 
     def contacts(self) -> int:
-        """How many of MuJoCo's contacts now are between a link geom and an obstacle geom (a ghost has none)."""
-        pair = self.data.contact.geom[:self.data.ncon]  # (ncon, 2)
-        on_link, on_obstacle = np.isin(pair, self.link_geoms), np.isin(pair, self.obstacle_geoms)
-        return int(np.count_nonzero((on_link[:, 0] & on_obstacle[:, 1]) | (on_obstacle[:, 0] & on_link[:, 1])))
+        """How many of MuJoCo's contacts now are between a link geom and an obstacle geom (a ghost has none). A
+        loop over the few contacts with two sets: ``np.isin`` costs about ten times as much per step."""
+        links, obstacles = self._link_set, self._obstacle_set
+        count = 0
+        for g1, g2 in self.data.contact.geom[:self.data.ncon].tolist():
+            if (g1 in links and g2 in obstacles) or (g2 in links and g1 in obstacles):
+                count += 1
+        return count
 
     def finish_step(self, first: int = 0) -> None:
         """The servos get each sub-step's reference from sub-step ``first`` on, and physics steps (``mj_step2``
