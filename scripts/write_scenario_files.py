@@ -26,7 +26,7 @@ DOCS = Path(__file__).resolve().parent.parent / "docs" / "scenario_files.md"
 
 def arm_scenario_content(name: str) -> dict:
     """Portable scenario ``name`` laid out on the seven-joint arm, as the tables of a scenario file."""
-    from armsim.sim.arm_model import prepare_arm
+    from armsim.sim.model import prepare_arm
     from armsim.sim.mujoco_robot import MujocoRobot
 
     model, ee = DEFAULT_ARM

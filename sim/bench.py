@@ -13,9 +13,8 @@ import numpy as np
 from armsim.controller import PlanarChain, installed_qp_solvers, make_solver
 from armsim.controller.params import DEFAULT_ARM_CONTROLLER, DEFAULT_CONTROLLER
 from armsim.controller.predictive import make_controller
-from armsim.sim.arm_model import prepare_arm
 from armsim.sim.builtin import get_scenario
-from armsim.sim.model import load_scene
+from armsim.sim.model import load_scene, prepare_arm
 from armsim.sim.mujoco_distance import MujocoGeomDistance
 from armsim.sim.mujoco_robot import MujocoRobot
 from armsim.sim.portable import DEFAULT_ARM, lay_out, obstacle_specs, simulate

@@ -16,9 +16,8 @@ from armsim.controller.flags import STATUS, STATUS_CODES
 from armsim.controller.generic import GenericController
 from armsim.controller.surface_kernel import PAIR_DISTANCE, PAIR_LINK, PAIR_LINK_GEOM, PAIR_OBSTACLE_GEOM
 from armsim.sim import mjc
-from armsim.sim.arm_model import add_joint_sensors
 from armsim.sim.loop import closed_loop
-from armsim.sim.model import add_obstacles
+from armsim.sim.model import add_joint_sensors, add_obstacles
 from armsim.sim.physics import KINEMATIC, STEP_SPLIT, STEP_WHOLE, ServoPlant, actuate, sense
 from armsim.sim.servo import integrate_reference
 
@@ -165,7 +164,7 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
     spinning obstacles also their orientations (K, 4) and angular velocities (K, 3); ``table(times)``, where given,
     gives the same for all the run's times at once (see :func:`timeline`). ``model`` is the compiled scene with
     obstacle geoms named ``obstacle<k>`` on mocap bodies (:func:`obstacles_scene` or
-    :func:`~sim.arm_model.prepare_arm`); ``controller.robot`` is a :class:`~sim.mujoco_robot.MujocoRobot` of it.
+    :func:`~sim.model.prepare_arm`); ``controller.robot`` is a :class:`~sim.mujoco_robot.MujocoRobot` of it.
 
     Each step is MuJoCo's first half-step (positions, velocities, sensors, collisions: the contacts counted), the
     controller, then the second half-step with the new servo references (``mj_step1``, ``mj_step2``), and

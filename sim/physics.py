@@ -12,9 +12,8 @@ from numba import njit
 from armsim.controller.errors import ArmSimError, InvalidParameterError
 from armsim.controller.params import Params
 from armsim.sim import mjc
-from armsim.sim.arm_model import joint_sensors, joint_servos
 from armsim.sim.mjc import FUNCTIONS, addresses
-from armsim.sim.model import DEFAULT_SCENE, Scene, load_scene
+from armsim.sim.model import DEFAULT_SCENE, Scene, joint_sensors, joint_servos, load_scene
 from armsim.sim.servo import REFERENCE_WINDOW, advance_reference, command_servos, integrate_reference
 
 #: What :func:`sense` has MuJoCo compute: the first half-step, the whole forward pass (RK4 cannot be split), or
@@ -38,14 +37,14 @@ def _one_each(model, joints, find, what: str) -> tuple[np.ndarray, np.ndarray]:
 
 class ServoPlant:
     """The simulated arm, for every arm: its joints ``joints`` (ids, base first) driven by one position and one
-    velocity servo each (:func:`~sim.arm_model.joint_servos`), the obstacle geoms ``obstacle_geoms`` on mocap
+    velocity servo each (:func:`~sim.model.joint_servos`), the obstacle geoms ``obstacle_geoms`` on mocap
     bodies, the link geoms ``link_geoms`` that meet them. Two modes on the same scene:
 
     - ``"physics"``: each control step the commanded ``ddq`` advances a joint reference ``(q_ref, dq_ref)``
       (:func:`~sim.servo.advance_reference`: its own integrator, never re-seeded from the measurement, kept within
       ``reference_window`` of the measurement (anti-windup), clipped to the joint limits ``lower, upper,
       velocity``, one command per physics sub-step); the measured ``q, dq`` come from the joint sensors
-      (:func:`~sim.arm_model.joint_sensors`). The step is MuJoCo's first half-step (:func:`sense`), the
+      (:func:`~sim.model.joint_sensors`). The step is MuJoCo's first half-step (:func:`sense`), the
       controller, then the second (``mj_step1``, ``mj_step2``), and ``mj_step`` for further sub-steps; with the
       RK4 integrator, which cannot be split, ``mj_forward`` then ``mj_step``.
     - ``"kinematic"``: the paper's ideal double integrator; MuJoCo only holds the state and measures geometry.

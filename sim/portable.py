@@ -23,9 +23,9 @@ from armsim.controller import make_solver
 from armsim.controller.errors import ArmSimError, InvalidParameterError
 from armsim.controller.params import CONTROLLERS, DEFAULT_ARM_CONTROLLER, generic_arm_params
 from armsim.sim import render  # its frame code loads on first use (render/__init__), when a video is written
-from armsim.sim.arm_model import prepare_arm
 from armsim.sim.figures import arm_run_figure
 from armsim.sim.generic_run import quaternion, run_physics
+from armsim.sim.model import prepare_arm
 from armsim.sim.mujoco_distance import MujocoGeomDistance
 from armsim.sim.mujoco_plan import arm_controller
 from armsim.sim.mujoco_robot import MujocoRobot
@@ -50,7 +50,7 @@ TILT = np.radians(30.0)
 CLEARANCE = 0.05
 #: How far inside ``d`` of the start pose a moving obstacle's path is placed [m].
 INTRUSION = 0.02
-#: Each scenario's obstacles as :func:`~sim.arm_model.prepare_arm` takes them (placed by :func:`lay_out`).
+#: Each scenario's obstacles as :func:`~sim.model.prepare_arm` takes them (placed by :func:`lay_out`).
 SHAPES = {
     "tip-circle-static": [("sphere", (SPHERE, 0.0, 0.0))],
     "tip-circle-dynamic": [("sphere", (SPHERE, 0.0, 0.0))],
@@ -74,7 +74,7 @@ def obstacle_specs(name: str) -> list:
 
 
 def file_obstacle_specs(content: dict) -> list:
-    """The obstacles of a scenario file's resolved ``content`` as :func:`~sim.arm_model.prepare_arm` takes them,
+    """The obstacles of a scenario file's resolved ``content`` as :func:`~sim.model.prepare_arm` takes them,
     out of the way until the run moves them."""
     return [(o["shape"], tuple(o["size"]) + (0.0,) * (3 - len(o["size"])), (0.0, 0.0, -10.0 - k),
              (1.0, 0.0, 0.0, 0.0), o["solid"]) for k, o in enumerate(content["obstacles"])]
@@ -306,7 +306,7 @@ def check_generic_controller(controller: str) -> None:
 
 def run_arm(arm, robot, scenario: Scenario, options, params, model_path, duration: float | None = None,
             solver_object=None, progress: bool = False) -> ArmRun:
-    """Run ``scenario`` (laid out on ``robot``, the arm of ``arm``, a :class:`~sim.arm_model.PreparedArm`) with the
+    """Run ``scenario`` (laid out on ``robot``, the arm of ``arm``, a :class:`~sim.model.PreparedArm`) with the
     run ``options`` (:class:`~sim.scenarios.RunOptions`) and controller ``params``; nothing is written.
     ``solver_object``: see :func:`simulate`."""
 

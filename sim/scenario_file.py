@@ -24,8 +24,7 @@ from armsim.controller.errors import ArmSimError
 from armsim.controller.geometry import nearest_points
 from armsim.controller.params import CONTROLLERS, DEFAULT_ARM_CONTROLLER, PAPER_LINK_LENGTHS, generic_arm_params
 from armsim.controller.solvers import TRACKING_ONLY_SOLVERS
-from armsim.sim.arm_model import prepare_arm
-from armsim.sim.model import DEFAULT_SCENE
+from armsim.sim.model import DEFAULT_SCENE, prepare_arm
 from armsim.sim.mujoco_robot import MujocoRobot
 from armsim.sim.portable import UNIT, _Layout, check_generic_controller, file_obstacle_specs, laid_obstacle, laid_out
 from armsim.sim.scenario_format import SIZE_COUNT, dump_toml, file_format
@@ -181,7 +180,7 @@ class ScenarioFile:
     # -------------------------------------------------------------------------------------- any MJCF arm
 
     def obstacle_specs(self) -> list:
-        """The obstacles as :func:`~sim.arm_model.prepare_arm` takes them, out of the way until the run moves them."""
+        """The obstacles as :func:`~sim.model.prepare_arm` takes them, out of the way until the run moves them."""
 
         return file_obstacle_specs(self.content)
 

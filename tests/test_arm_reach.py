@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from armsim.sim.arm_model import prepare_arm
+from armsim.sim.model import prepare_arm
 from armsim.sim.mujoco_robot import MujocoRobot
 from armsim.sim.portable import DEFAULT_ARM
 from armsim.sim.stress.arm_reach import _Checker, arm_reachability_proof, reachable_range

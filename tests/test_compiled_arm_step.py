@@ -11,8 +11,8 @@ from armsim.controller import Params, make_solver
 from armsim.controller.errors import InvalidParameterError
 from armsim.controller.generic import GenericController
 from armsim.controller.surface_kernel import symmetric_lstsq
-from armsim.sim.arm_model import prepare_arm
 from armsim.sim.generic_run import quaternion
+from armsim.sim.model import prepare_arm
 from armsim.sim.mujoco_distance import MujocoGeomDistance
 from armsim.sim.mujoco_robot import MujocoRobot
 from armsim.sim.mujoco_step import CompiledArmController

@@ -14,8 +14,8 @@ import pytest
 from armsim.controller import Params, make_solver
 from armsim.controller.errors import InvalidParameterError
 from armsim.controller.generic import GenericController
-from armsim.sim.arm_model import OBSTACLE_BIT, prepare_arm
 from armsim.sim.generic_run import run_physics
+from armsim.sim.model import OBSTACLE_BIT, prepare_arm
 from armsim.sim.mujoco_distance import MujocoGeomDistance
 from armsim.sim.mujoco_robot import MujocoRobot
 from armsim.sim.portable import facing_base, tip_circle

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from armsim.controller import Params
-from armsim.sim.arm_model import prepare_arm
+from armsim.sim.model import prepare_arm
 from armsim.sim.mujoco_distance import MujocoGeomDistance
 from armsim.sim.mujoco_plan import MujocoLinearizer
 from armsim.sim.mujoco_robot import MujocoRobot

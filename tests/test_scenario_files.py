@@ -92,7 +92,7 @@ def test_the_paper_files_are_the_paper_scenarios_and_run_the_same_log(tmp_path):
 def test_the_seven_joint_files_are_the_layout_and_run_the_same_log():
     """Each seven-joint file holds exactly what sim/portable.py lays out on the arm (path, obstacles, spins,
     duration); crossing-sphere run from its file (physics, 0.3 s) logs what the layout's run logs, bit for bit."""
-    from armsim.sim.arm_model import prepare_arm
+    from armsim.sim.model import prepare_arm
     from armsim.sim.mujoco_robot import MujocoRobot
     from armsim.sim.portable import DEFAULT_ARM, PORTABLE, lay_out, obstacle_specs, run_arm, simulate
 

@@ -116,7 +116,7 @@ def test_an_arm_is_prepared_once_per_run_and_once_per_sweep_worker(monkeypatch, 
     """A run from a scenario file prepared its arm twice (its check, then its run); a sweep prepared it twice per
     episode. Now the file's run prepares it once, and a sweep's worker once for all its episodes, which add their
     obstacles to a copy."""
-    import armsim.sim.arm_model as arm_model
+    import armsim.sim.model as arm_model
     from armsim.sim.cli import main
     from armsim.sim.stress import any_arm
 

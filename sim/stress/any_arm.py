@@ -31,8 +31,8 @@ from armsim.controller.kernel_cache import source_hash
 from armsim.controller.params import DEFAULT_ARM_CONTROLLER, generic_arm_params
 from armsim.controller.predictive import HorizonSettings, Predictor
 from armsim.sim import render  # its frame code loads on first use (render/__init__), when a video is written
-from armsim.sim.arm_model import prepare_arm, prepare_arm_spec, with_obstacles
 from armsim.sim.generic_run import quaternion, run_physics
+from armsim.sim.model import prepare_arm, prepare_arm_spec, with_obstacles
 from armsim.sim.mujoco_distance import MujocoGeomDistance
 from armsim.sim.mujoco_plan import MujocoLinearizer, arm_controller
 from armsim.sim.mujoco_robot import MujocoRobot
@@ -203,7 +203,7 @@ class _Prepared:
 
 @functools.lru_cache(maxsize=4)
 def _arm_once(model: str, ee: str):
-    """``(spec, arm, robot)``: the sweep's arm made ready once per worker process (:func:`~sim.arm_model.
+    """``(spec, arm, robot)``: the sweep's arm made ready once per worker process (:func:`~sim.model.
     prepare_arm_spec`), compiled without obstacles, and its robot; each episode adds its obstacles to a copy."""
 
     spec = prepare_arm_spec(model, ee)
