@@ -107,7 +107,6 @@ def arm_preparation_seconds(model=None, ee: str | None = None) -> float:
     timed after :func:`arm_factor` (its kernels loaded)."""
     import time
 
-
     model, ee = (DEFAULT_ARM[0], DEFAULT_ARM[1]) if model is None else (model, ee)
     start = time.perf_counter()
     arm = prepare_arm(model, ee, obstacle_specs("mixed-obstacles"))

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 from numba import njit
 
@@ -108,8 +109,6 @@ class PhysicsLog(GenericLog):
 
 def quaternion(axis_angle) -> np.ndarray:
     """The unit quaternion (w, x, y, z) of a rotation by ``|axis_angle|`` [rad] about its direction."""
-    import mujoco
-
     q = np.zeros(4)
     angle = float(np.linalg.norm(axis_angle))
     mujoco.mju_axisAngle2Quat(q, np.asarray(axis_angle) / angle if angle > 0 else np.array([1.0, 0.0, 0.0]), angle)
@@ -126,8 +125,6 @@ def obstacles_scene(path, obstacles):
     """The MJCF scene at ``path`` as it is, with one solid mocap body and geom ``obstacle<k>`` per ``(kind, size,
     position, quaternion)`` of ``obstacles`` (:func:`~sim.model.add_obstacles`), and a position and velocity
     sensor on every named joint that has none."""
-    import mujoco
-
 
     spec = mujoco.MjSpec.from_file(str(path))
     add_joint_sensors(spec, spec.compile(), [j.name for j in spec.joints if j.name])
@@ -177,8 +174,6 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
     controller's ``step_into`` (every controller has one: a numpy one's runs its ``step``).
     ``progress``: a progress bar on stderr with this label (none by default).
     """
-    import mujoco
-
     robot, dt = controller.robot, controller.params.dt
     obstacle_geoms = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"obstacle{k}") for k in range(model.nmocap)]
     limits = robot.limits

@@ -60,7 +60,7 @@ class ServoPlant:
         substeps = dt / model.opt.timestep
         if abs(substeps - round(substeps)) > 1e-9 or round(substeps) < 1:
             raise InvalidParameterError(f"control step {dt:g} s is not a whole number of model timesteps "
-                              f"({model.opt.timestep:g} s)")
+                                        f"({model.opt.timestep:g} s)")
         joints = np.asarray(joints, dtype=np.int64)
         self.model, self.data, self.mode, self.dt = model, mujoco.MjData(model), mode, dt
         self.substeps, self.reference_window = int(round(substeps)), tuple(reference_window)
@@ -184,17 +184,13 @@ class MujocoPlant(ServoPlant):
     def __init__(self, scenario, mode: str = "physics", dt: float = 1e-3, safety_distance: float = 0.1,
                  obstacle_kind: str | None = None, scene_path=DEFAULT_SCENE, reference_window=REFERENCE_WINDOW,
                  joint_limits=None):
-        if joint_limits is None:
-            joint_limits = (Params().q_limit, Params().dq_limit)
-        self.joint_limits = tuple(float(v) for v in joint_limits)  # (q_limit [rad], dq_limit [rad/s]) of the servos
+        q_limit, dq_limit = (Params().q_limit, Params().dq_limit) if joint_limits is None else joint_limits
         self.scene: Scene = load_scene(scenario.obstacles, scene_path, safety_distance, obstacle_kind)
-        q_limit, dq_limit = self.joint_limits
         n = self.scene.joints.size
         super().__init__(self.scene.model, self.scene.joints, self.scene.link_geoms, self.scene.obstacle_geoms,
                          (np.full(n, -q_limit), np.full(n, q_limit), np.full(n, dq_limit)), mode, dt,
                          reference_window)
         self._check_link_lengths(scenario.link_lengths)
-        self.n_obstacles = len(scenario.obstacles)
         self._stage = STEP_SPLIT if mode == "physics" else KINEMATIC
         self._no_quats = np.zeros((0, 4))  # the planar obstacles never turn
         self._address = addresses(self.model, self.data)

@@ -310,7 +310,6 @@ def run_arm(arm, robot, scenario: Scenario, options, params, model_path, duratio
     run ``options`` (:class:`~sim.scenarios.RunOptions`) and controller ``params``; nothing is written.
     ``solver_object``: see :func:`simulate`."""
 
-
     names = [f"obstacle{k}" for k in range(len(scenario.obstacles))]
     home = arm.home if scenario.q0 is None else np.asarray(scenario.q0, dtype=float)
     solver = make_solver(options.solver, params, options.qp_solver) if solver_object is None else solver_object

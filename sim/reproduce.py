@@ -122,7 +122,6 @@ def reproduce(out_dir, mode: str = "physics", workers: int = 2, videos: str = "a
     """Run every experiment into ``out_dir``; write ``report.md`` and ``report.html``. Returns the report data."""
     from tqdm import tqdm
 
-
     if videos not in VIDEO_CHOICES:
         raise ValueError(f"videos={videos!r}; allowed: {VIDEO_CHOICES}")
     out = Path(out_dir)

@@ -17,6 +17,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 from armsim.controller import Params, PlanarChain, make_solver
@@ -524,8 +525,6 @@ def _check_against_arm(scenario: ScenarioFile, problems: list[str]) -> None:
         convention = "surface to surface"
     camera = content["camera"].get("name")
     if camera:
-        import mujoco
-
 
         model = mujoco.MjModel.from_xml_path(str(DEFAULT_SCENE)) if scenario.paper else arm.model
         if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
@@ -555,8 +554,6 @@ def _path_period(table: dict) -> float | None:
 def _reach(model, robot, home) -> tuple[np.ndarray, float]:
     """The first joint's anchor and an upper bound of the tip's distance from it [m]: the lengths between
     successive joint anchors and to the tip at the start pose, and each slide joint's travel."""
-    import mujoco
-
     data = mujoco.MjData(model)
     data.qpos[robot.qpos] = home
     mujoco.mj_kinematics(model, data)

@@ -33,7 +33,6 @@ class FrameRenderer:
                  camera: str = "top"):
         import mujoco
 
-
         self.mujoco = mujoco
         self.scene = scene
         self.model = scene.model

@@ -292,7 +292,6 @@ def _episode(task: ArmEpisodeTask, planner: dict | None = None):
     :data:`~sim.stress.certify.PLANNER_CLEARANCE` (surface to surface: just clear of contact)."""
     import warnings
 
-
     prepared = _prepare(task)
     model, robot, home, episode, base_file = (prepared.model, prepared.robot, prepared.home, prepared.episode,
                                               prepared.base_file)
@@ -556,7 +555,6 @@ def certify_arm_episode(task: ArmEpisodeTask, folder: str) -> dict:
     planner is tried last."""
     import dataclasses
 
-
     prepared = _prepare(task)
     obstacle_geoms = [prepared.model.geom(f"obstacle{k}").id for k in range(len(prepared.episode["obstacles"]))]
     proof = arm_reachability_proof(prepared.model, prepared.robot, prepared.home, prepared.table, task.duration,
@@ -622,7 +620,6 @@ def certify_arm_rows(rows: list[dict], folder: Path, manifest: dict, workers: in
     """:func:`~sim.stress.certify.certify_sweep_rows` for an arm sweep (:func:`certify_arm_episode`), in place; the
     certificates are kept under a fingerprint of the code, the model and the sweep's options."""
     import hashlib
-
 
     digest = hashlib.sha256(source_hash().encode())
     digest.update(Path(manifest["model"]).read_bytes())

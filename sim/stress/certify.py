@@ -311,7 +311,6 @@ def certificate_fingerprint(seed: int, config: StressConfig) -> str:
     into a collision)."""
     import hashlib
 
-
     digest = hashlib.sha256(source_hash().encode())
     for path in sorted(DEFAULT_SCENE.parent.glob("*.xml")):
         digest.update(path.name.encode())
@@ -386,7 +385,6 @@ def certify_in_pool(function, jobs: list, store: Path, fingerprint: str, known: 
     process pool, with progress; each result goes into ``known`` and ``store`` (under ``fingerprint``) as it comes,
     so an interrupted certification keeps what it found. ``store`` is written even when there is nothing to run."""
     from tqdm import tqdm
-
 
     def save() -> None:
         text = json.dumps({"fingerprint": fingerprint, "certificates": known}, indent=1, sort_keys=True) + "\n"

@@ -115,7 +115,6 @@ class SweepOptions(Sweep):
         return [EpisodeTask(self.seed, i, self.config, self.solver, self.qp_solver, avoidance, self.mode,
                             self.controller) for i in range(self.episodes) for avoidance in arms]
 
-
     def certify_rows(self, rows, out, workers, progress):
 
         return certify_rows(rows, out, self.seed, self.config, workers, progress=progress)
