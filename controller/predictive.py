@@ -561,6 +561,19 @@ class Linearizer:
         linearizer has no kinematics of its own for it (the caller then asks its robot)."""
         return None
 
+    def follow_targets(self, plan: Plan, s: float, w: float, kp: float, kd: float, q, dq, target):
+        """The 1 kHz step's view of ``plan`` at ``s`` [s] after its start, from the measured ``(q, dq)``:
+        ``(tracking, pull)``, the tracking rows' ``r, dr, ddr`` (3, m) blended by ``w`` from the path's ``target``
+        towards the plan's tip (``target`` itself where ``w`` is 0), and the plan's acceleration plus the pull
+        ``kp (q_p - q) + kd (dq_p - dq)`` towards its trajectory (n,). Needs :meth:`tip_motion`."""
+        q_p, dq_p, a_p = _plan_state(plan.q, plan.dq, plan.acc, plan.tau, s)
+        if w > 0.0:
+            tip, jac, jdot_dq = self.tip_motion(q_p, dq_p)
+            target = np.array(((1 - w) * np.asarray(target[0], dtype=float) + w * tip,
+                               (1 - w) * np.asarray(target[1], dtype=float) + w * (jac @ dq_p),
+                               (1 - w) * np.asarray(target[2], dtype=float) + w * (jac @ a_p + jdot_dq)), dtype=float)
+        return target, a_p + kp * (q_p - q) + kd * (dq_p - dq)
+
     def least_distances(self, poses: np.ndarray, centres: np.ndarray, far: float = 1.0, floor: float = -np.inf,
                         rising: bool = False) -> np.ndarray:
         """(C,) each motion's least link distance [m] (at most ``far``) from the obstacles: ``poses`` (C, T, n) at
@@ -1133,11 +1146,11 @@ class FollowPlanTerm:
 class ArmFollower:
     """The 1 kHz step following a plan on any :class:`~controller.robot.Robot`: the one-step controller ``inner``
     (the generic QP with a :class:`FollowPlanTerm` ``follow`` in the bi-criteria term's place: numpy, or a MuJoCo
-    arm's compiled one) given the tracking rows blended towards the plan's tip, which ``tip_motion(q, dq) -> (tip,
-    jacobian, jdot_dq)`` along the tip axes gives."""
+    arm's compiled one) given the tracking rows blended towards the plan's tip and the term's target, which the
+    plan's ``kinematics`` (:meth:`Linearizer.follow_targets`) gives."""
 
-    def __init__(self, inner, follow: FollowPlanTerm, tip_motion):
-        self.inner, self.term, self._tip_motion = inner, follow, tip_motion
+    def __init__(self, inner, follow: FollowPlanTerm, kinematics: Linearizer):
+        self.inner, self.term, self._targets = inner, follow, kinematics.follow_targets
 
     robot = property(lambda self: self.inner.robot)
     query = property(lambda self: self.inner.query)
@@ -1157,14 +1170,7 @@ class ArmFollower:
         query.orientation, query.spin = orientation, motion[3]
 
     def follow(self, plan: Plan, s: float, w: float, gains, q, dq, target, motion, orientation) -> None:
-        q_p, dq_p, a_p = _plan_state(plan.q, plan.dq, plan.acc, plan.tau, s)
-        if w > 0.0:  # the tracking rows blended towards the plan's tip
-            tip, jac, jdot_dq = self._tip_motion(q_p, dq_p)
-            target = np.array(((1 - w) * np.asarray(target[0], dtype=float) + w * tip,
-                               (1 - w) * np.asarray(target[1], dtype=float) + w * (jac @ dq_p),
-                               (1 - w) * np.asarray(target[2], dtype=float) + w * (jac @ a_p + jdot_dq)), dtype=float)
-        kp, kd = gains
-        self.term.target = a_p + kp * (q_p - q) + kd * (dq_p - dq)
+        target, self.term.target = self._targets(plan, s, w, gains[0], gains[1], q, dq, target)
         self.inner.step_into(q, dq, target, motion, orientation)
 
 

@@ -15,7 +15,8 @@ from numba import njit
 
 from armsim.controller.arm import Arm, make_controller
 from armsim.controller.generic import DEFAULT_TERMS, BarrierTerm, GenericController, JointLimitTerm, TrackingTerm
-from armsim.controller.predictive import ArmFollower, FollowPlanTerm, Linearization, Linearizer, SampledPath
+from armsim.controller.predictive import (ArmFollower, FollowPlanTerm, Linearization, Linearizer, SampledPath,
+                                          _plan_state)
 from armsim.sim import mjc
 from armsim.sim.mujoco_distance import MujocoGeomDistance
 from armsim.sim.mujoco_step import CompiledArmController
@@ -44,6 +45,7 @@ class MujocoLinearizer(Linearizer):
         self._fixed = (*self._scene, *self._tip_frame, self._links, self._obstacles, jac, self._fromto)
         m = len(robot.tip_axes)
         self._tip_args = (*arm, *self._tip_frame, jac, np.empty(m), np.empty((m, robot.n)), np.empty(m))
+        self._follow_out = (np.empty((3, m)), np.empty(robot.n))
         self._capacity = 0
         self._L, self._K = L, K
         # A held pose's arm is placed once and only its obstacles move: exact where each obstacle geom sits at its
@@ -74,6 +76,17 @@ class MujocoLinearizer(Linearizer):
         are reused by the next call."""
         _tip_motion(np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(dq, dtype=float), *self._tip_args)
         return self._tip_args[-3:]
+
+    def follow_targets(self, plan, s, w, kp, kd, q, dq, target):
+        """As :meth:`~controller.predictive.Linearizer.follow_targets`, in one compiled call
+        (:func:`_follow_targets`); the same values to the bit. The arrays are reused by the next call."""
+        tracking, pull = self._follow_out
+        if w > 0.0:
+            _follow_targets(plan.q, plan.dq, plan.acc, plan.tau, s, w, kp, kd, q, dq, target, tracking, pull,
+                            *self._tip_args)
+            return tracking, pull
+        _plan_pull(plan.q, plan.dq, plan.acc, plan.tau, s, kp, kd, q, dq, pull)
+        return target, pull
 
     def least_distances_held(self, poses, centres, far=1.0):
         """As :meth:`~controller.predictive.Linearizer.least_distances_held`, in one compiled call that places
@@ -165,6 +178,38 @@ def _pose_and_obstacles(q, centres, orientation, qpos, qvel, qpos0, index, mocap
             mocap_pos[mocap[o], a] = centres[o, a]
         for a in range(4):
             mocap_quat[mocap[o], a] = orientation[o, a]
+
+
+@njit(cache=True)
+def _follow_targets(plan_q, plan_dq, plan_acc, tau, s, w, kp, kd, q, dq, target, tracking, pull, functions, model,
+                    data, qpos, qvel, qpos0, index, xpos, site_xpos, ee_site, ee_body, axes, jac, tip, tip_jac,
+                    tip_jdot_dq):  # pragma: no cover - compiled
+    """:meth:`MujocoLinearizer.follow_targets` with ``w`` > 0: the plan's state at ``s``, its tip motion
+    (:func:`_tip_motion`), the tracking rows blended towards it into ``tracking`` (3, m), and the pull into ``pull``
+    (n,), each operation as the numpy base class's (``np.dot`` for its matrix products)."""
+    q_p, dq_p, a_p = _plan_state(plan_q, plan_dq, plan_acc, tau, s)
+    _tip_motion(q_p, dq_p, functions, model, data, qpos, qvel, qpos0, index, xpos, site_xpos, ee_site, ee_body, axes,
+                jac, tip, tip_jac, tip_jdot_dq)
+    velocity, acceleration = np.dot(tip_jac, dq_p), np.dot(tip_jac, a_p)
+    keep = 1 - w
+    for a in range(tip.size):
+        tracking[0, a] = keep * target[0, a] + w * tip[a]
+        tracking[1, a] = keep * target[1, a] + w * velocity[a]
+        tracking[2, a] = keep * target[2, a] + w * (acceleration[a] + tip_jdot_dq[a])
+    _pull(q_p, dq_p, a_p, kp, kd, q, dq, pull)
+
+
+@njit(cache=True)
+def _plan_pull(plan_q, plan_dq, plan_acc, tau, s, kp, kd, q, dq, pull):  # pragma: no cover - compiled
+    q_p, dq_p, a_p = _plan_state(plan_q, plan_dq, plan_acc, tau, s)
+    _pull(q_p, dq_p, a_p, kp, kd, q, dq, pull)
+
+
+@njit(cache=True)
+def _pull(q_p, dq_p, a_p, kp, kd, q, dq, pull):  # pragma: no cover - compiled
+    """The plan's acceleration plus the pull towards its trajectory, into ``pull``."""
+    for i in range(q.size):
+        pull[i] = a_p[i] + kp * (q_p[i] - q[i]) + kd * (dq_p[i] - dq[i])
 
 
 @njit(cache=True)
@@ -298,7 +343,7 @@ class MujocoArm(Arm):
 
     def follower(self, params, solver, q_home) -> ArmFollower:
         follow = FollowPlanTerm()
-        return ArmFollower(self.one_step(params, solver, q_home, follow), follow, self._tip_motion)
+        return ArmFollower(self.one_step(params, solver, q_home, follow), follow, self.linearizer())
 
     def linearizer(self) -> MujocoLinearizer:
         """The plan's kinematics, made once: the follower's tip motion is the same object's."""
@@ -311,11 +356,10 @@ class MujocoArm(Arm):
         return limits.lower, limits.upper, limits.velocity, limits.acceleration
 
     def plan_path(self, path):
-        return SampledPath(path)
+        """``path`` itself where it has ``trajectory(times)`` (the same samples as its calls, at every knot in
+        one vectorised call), else a :class:`~controller.predictive.SampledPath` of its calls."""
+        return path if callable(getattr(path, "trajectory", None)) else SampledPath(path)
 
-    def _tip_motion(self, q, dq):
-        """The tip, its Jacobian and ``Jdot dq`` along the tip axes: the plan's kinematics' own (compiled)."""
-        return self.linearizer().tip_motion(q, dq)
 
 
 def arm_controller(name: str, robot, params, solver, q_home, query, path, predictor=None, settings=None,

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from armsim.controller import Params
+from armsim.controller.predictive import Linearizer, Plan
 from armsim.sim.model import prepare_arm
 from armsim.sim.mujoco_distance import MujocoGeomDistance
 from armsim.sim.mujoco_plan import MujocoLinearizer
@@ -114,6 +115,27 @@ def test_the_plan_s_tip_motion_is_mujoco_s_and_its_derivatives():
         ahead, behind = (linearizer.tip_motion(q + sign * h * dq, dq)[1] @ dq for sign in (1.0, -1.0))
         np.testing.assert_allclose(jdot_dq, (ahead - behind) / (2 * h), atol=1e-5)
         assert np.linalg.norm(jdot_dq) > 1e-3  # a motion whose Jacobian changes: the check means something
+
+
+def test_the_compiled_follow_targets_are_the_numpy_ones_to_the_bit():
+    """The 1 kHz follower's blended tracking rows and pull (one compiled call on a MuJoCo arm) are the base class's
+    numpy arithmetic to the bit, blended or not, inside the plan's horizon and past it."""
+    sphere = ("sphere", (0.05, 0.0, 0.0), (1.0, 1.0, 1.0), (1.0, 0.0, 0.0, 0.0))
+    arm = prepare_arm(DEFAULT_ARM[0], DEFAULT_ARM[1], [sphere])
+    robot = MujocoRobot(arm.model, DEFAULT_ARM[1])
+    linearizer = MujocoLinearizer(robot, MujocoGeomDistance(robot, ["obstacle0"]))
+    rng = np.random.default_rng(11)
+    tau, intervals = 0.05, 6
+    for s, w in ((0.0, 0.0), (0.012, 0.3), (0.17, 1.0), (0.4, 0.7), (0.2, 0.0)):
+        plan = Plan(0.0, arm.home + rng.normal(0.0, 0.3, robot.n), rng.normal(0.0, 0.5, robot.n),
+                    rng.normal(0.0, 2.0, (intervals, robot.n)), tau, np.zeros(intervals), 0.0, True)
+        q, dq = arm.home + rng.normal(0.0, 0.3, robot.n), rng.normal(0.0, 0.5, robot.n)
+        target = rng.normal(0.0, 0.3, (3, len(robot.tip_axes)))
+        fast = [a.copy() for a in linearizer.follow_targets(plan, s, w, 40.0, 12.0, q, dq, target)]
+        slow = Linearizer.follow_targets(linearizer, plan, s, w, 40.0, 12.0, q, dq, target)
+        for a, b in zip(fast, slow, strict=True):
+            assert np.array_equal(a, b), (s, w, np.abs(a - b).max())
+        assert w > 0.0 or np.array_equal(fast[0], target)
 
 
 @pytest.mark.slow
