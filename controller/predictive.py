@@ -556,6 +556,12 @@ class Linearizer:
         predicted at the knots; distance rows for the pairs closer than ``within`` [m]."""
         raise NotImplementedError
 
+    def pair_columns(self, n_obstacles: int) -> int:
+        """How many obstacle columns this arm's distance rows index (:attr:`Linearization.obstacle`): the
+        ``n_obstacles`` moving ones, then any the arm adds of its own (a MuJoCo arm's scene geoms and own links,
+        which the plan treats as static: no prediction margin, not moving)."""
+        return n_obstacles
+
     def tip_motion(self, q: np.ndarray, dq: np.ndarray):
         """``(tip (m,), J (m, n), Jdot dq (m,))`` of the arm at ``(q, dq)`` along its tip axes, or None where this
         linearizer has no kinematics of its own for it (the caller then asks its robot)."""
@@ -779,6 +785,9 @@ class HorizonPlanner:
         travel = np.zeros(centres.shape[:2]) if now is None else np.linalg.norm(centres - now[None], axis=-1)  # (N, K)
         spread = np.zeros_like(travel) if exact else self.settings.spread * travel
         moving = travel.max(axis=0) > 1e-3 if travel.size else np.zeros(centres.shape[1], dtype=bool)  # (K,)
+        extra = self.kinematics.pair_columns(centres.shape[1]) - centres.shape[1]
+        if extra:  # the arm's scene and own pairs: static, exact
+            spread, moving = np.pad(spread, ((0, 0), (0, extra))), np.concatenate([moving, np.zeros(extra, bool)])
         iterations = self.settings.first_iterations if self.previous is None else self.settings.iterations
         guess = self._guess(t)
         fixed = self._fixed(t, q, dq, centres, spread, moving)

@@ -15,8 +15,14 @@ from numba import njit
 
 from armsim.controller.arm import Arm, make_controller
 from armsim.controller.generic import DEFAULT_TERMS, BarrierTerm, GenericController, JointLimitTerm, TrackingTerm
-from armsim.controller.predictive import (ArmFollower, FollowPlanTerm, Linearization, Linearizer, SampledPath,
-                                          _plan_state)
+from armsim.controller.predictive import (
+    ArmFollower,
+    FollowPlanTerm,
+    Linearization,
+    Linearizer,
+    SampledPath,
+    _plan_state,
+)
 from armsim.sim import mjc
 from armsim.sim.mujoco_distance import MujocoGeomDistance
 from armsim.sim.mujoco_step import CompiledArmController
@@ -38,15 +44,29 @@ class MujocoLinearizer(Linearizer):
         self._links = np.stack([np.asarray(robot.link_geoms), np.asarray(robot.link_bodies)]).astype(np.int32)
         self._obstacles = np.array(query.geoms, dtype=np.int32)
         self._fromto = np.zeros(6)
+        # The scene's static geoms and the arm's own pairs, as the 1 kHz QP has them (the query's pairs after the
+        # moving obstacles'): per pair the link geom, the other geom, the link, its obstacle column (K + the scene
+        # geom, or first_self + the other link) and the other geom's body where it moves with the arm (else -1).
+        pairs = np.asarray(getattr(query, "_pairs", np.zeros((0, 4))), dtype=np.int64)[L * K:]
+        first_self = int(getattr(query, "first_self", K))
+        other = np.where(pairs[:, 3] >= first_self, np.asarray(robot.link_bodies, dtype=np.int64)[
+            np.clip(pairs[:, 3] - first_self, 0, L - 1)], -1) if pairs.size else np.zeros(0, dtype=np.int64)
+        self._extra = np.ascontiguousarray(np.column_stack([pairs, other]) if pairs.size else np.zeros((0, 5)),
+                                           dtype=np.int64)
+        #: the plan's obstacle columns: the K moving obstacles, then the scene's geoms and the arm's own links
+        self.columns = first_self + L if self._extra.shape[0] else K
         # The tip: where it is read, on which body, along which axes, and the Jacobians' buffer.
         self._tip_frame = (data.xpos, data.site_xpos, int(robot.ee_site), int(robot.ee_body),
                            np.array(robot.tip_axes, dtype=np.int64))
         jac = np.zeros((2, 3, model.nv))
-        self._fixed = (*self._scene, *self._tip_frame, self._links, self._obstacles, jac, self._fromto)
+        self._fixed = (*self._scene, *self._tip_frame, self._links, self._obstacles, self._extra, jac,
+                       np.zeros((2, 3, model.nv)), self._fromto)
         m = len(robot.tip_axes)
         self._tip_args = (*arm, *self._tip_frame, jac, np.empty(m), np.empty((m, robot.n)), np.empty(m))
         self._follow_out = (np.empty((3, m)), np.empty(robot.n))
-        self._capacity = 0
+        self._capacity = 0  # the rows' buffers (none yet)
+        self._index, self._distance = np.zeros((0, 3), dtype=np.int64), np.zeros(0)
+        self._gradient = np.zeros((0, robot.n))
         self._L, self._K = L, K
         # A held pose's arm is placed once and only its obstacles move: exact where each obstacle geom sits at its
         # mocap body's origin, unturned (its pose is then the body's, which the plan holds at its orientation now).
@@ -60,8 +80,8 @@ class MujocoLinearizer(Linearizer):
         m, L, K = len(robot.tip_axes), self._L, self._K
         centres = np.ascontiguousarray(centres, dtype=float).reshape(N, K, 3)
         tip, tip_jac = np.empty((N, m)), np.empty((N, m, n))
-        if self._capacity < N * L * K:  # the rows' buffers, reused from plan to plan
-            self._capacity = N * L * K
+        if self._capacity < N * (L * K + self._extra.shape[0]):  # the rows' buffers, reused from plan to plan
+            self._capacity = N * (L * K + self._extra.shape[0])
             self._index, self._distance = np.zeros((self._capacity, 3), dtype=np.int64), np.zeros(self._capacity)
             self._gradient = np.zeros((self._capacity, n))
         count = _linearize(qbar, centres, np.ascontiguousarray(query.orientation, dtype=float), float(within),
@@ -76,6 +96,9 @@ class MujocoLinearizer(Linearizer):
         are reused by the next call."""
         _tip_motion(np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(dq, dtype=float), *self._tip_args)
         return self._tip_args[-3:]
+
+    def pair_columns(self, n_obstacles: int) -> int:
+        return self.columns
 
     def follow_targets(self, plan, s, w, kp, kd, q, dq, target):
         """As :meth:`~controller.predictive.Linearizer.follow_targets`, in one compiled call
@@ -97,8 +120,8 @@ class MujocoLinearizer(Linearizer):
         out = np.empty(poses.shape[0])
         centres = np.ascontiguousarray(centres, dtype=float).reshape(-1, self._K, 3)
         _least_distances_held(poses, centres, np.ascontiguousarray(self.query.orientation, dtype=float), float(far),
-                              *self._scene, self._links, self._obstacles, self._fromto, self.robot.data.geom_xpos,
-                              self.robot.model.geom_rbound, out)
+                              *self._scene, self._links, self._obstacles, self._extra, self._fromto,
+                              self.robot.data.geom_xpos, self.robot.model.geom_rbound, out)
         return out
 
     def least_distances(self, poses, centres, far=1.0, floor=-np.inf, rising=False):
@@ -108,24 +131,26 @@ class MujocoLinearizer(Linearizer):
         out = np.empty(poses.shape[0])
         centres = np.ascontiguousarray(centres, dtype=float).reshape(poses.shape[1], self._K, 3)
         _least_distances(poses, centres, np.ascontiguousarray(self.query.orientation, dtype=float), float(far),
-                         float(floor), bool(rising), *self._scene, self._links, self._obstacles, self._fromto,
-                         self.robot.data.geom_xpos, self.robot.model.geom_rbound, out)
+                         float(floor), bool(rising), *self._scene, self._links, self._obstacles, self._extra,
+                         self._fromto, self.robot.data.geom_xpos, self.robot.model.geom_rbound, out)
         return out
 
 
 @njit(cache=True)
 def _least_distances_held(poses, centres, orientation, far, functions, model, data, qpos, qvel, qpos0, index,
-                          mocap_pos, mocap_quat, mocap, links, obstacles, fromto, geom_xpos, rbound,
+                          mocap_pos, mocap_quat, mocap, links, obstacles, extra, fromto, geom_xpos, rbound,
                           out):  # pragma: no cover - compiled
     """:func:`_least_distances` for poses (C, n) each held at every time of ``centres`` (T, K, 3): each pose's
-    kinematics once, then only the obstacle geoms' positions move (geoms at their mocap bodies' origins, whose
-    orientation the plan holds), so the same distances as placing the whole scene at every time."""
+    kinematics once, its scene and own pairs once, then only the obstacle geoms' positions move (geoms at their
+    mocap bodies' origins, whose orientation the plan holds), so the same distances as placing the whole scene at
+    every time."""
     T = centres.shape[0]
     for c in range(poses.shape[0]):
         best = far
         _pose_and_obstacles(poses[c], centres[0], orientation, qpos, qvel, qpos0, index, mocap_pos, mocap_quat,
                             mocap)
         mjc.call(functions[mjc.KINEMATICS], model, data)
+        best = _nearest_extra(functions, model, data, extra, fromto, geom_xpos, rbound, best)
         for t in range(T):
             for o in range(obstacles.size):
                 for a in range(3):
@@ -153,6 +178,25 @@ def _nearest_pair(functions, model, data, links, obstacles, fromto, geom_xpos, r
             distance = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, a, b, best, fromto.ctypes.data)
             if distance < best:
                 best = distance
+    return best
+
+
+@njit(cache=True)
+def _nearest_extra(functions, model, data, extra, fromto, geom_xpos, rbound, best):  # pragma: no cover - compiled
+    """As :func:`_nearest_pair` over the scene's and the arm's own pairs ``extra`` (E, 5): geoms ``extra[e, 0]``
+    and ``extra[e, 1]``."""
+    for e in range(extra.shape[0]):
+        a, b = extra[e, 0], extra[e, 1]
+        if rbound[a] > 0.0 and rbound[b] > 0.0:
+            g0 = geom_xpos[a, 0] - geom_xpos[b, 0]
+            g1 = geom_xpos[a, 1] - geom_xpos[b, 1]
+            g2 = geom_xpos[a, 2] - geom_xpos[b, 2]
+            if np.sqrt(g0 * g0 + g1 * g1 + g2 * g2) - rbound[a] - rbound[b] >= best:
+                continue
+        distance = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, np.int32(a), np.int32(b), best,
+                                     fromto.ctypes.data)
+        if distance < best:
+            best = distance
     return best
 
 
@@ -254,7 +298,7 @@ def _tip_and_jacobian(functions, model, data, xpos, site_xpos, ee_site, ee_body,
 
 @njit(cache=True)
 def _least_distances(poses, centres, orientation, far, floor, rising, functions, model, data, qpos, qvel, qpos0,
-                     index, mocap_pos, mocap_quat, mocap, links, obstacles, fromto, geom_xpos, rbound,
+                     index, mocap_pos, mocap_quat, mocap, links, obstacles, extra, fromto, geom_xpos, rbound,
                      out):  # pragma: no cover - compiled
     """``out[c]``: the least ``mj_geomDistance`` (at most ``far``) of every pair ``(links[0, l], obstacles[o])``
     over the arm at rest at ``poses[c, t]`` (C, T, n) with the obstacles at ``centres[t]`` (T, K, 3); a motion is
@@ -270,6 +314,7 @@ def _least_distances(poses, centres, orientation, far, floor, rising, functions,
                                 mocap_quat, mocap)
             mjc.call(functions[mjc.KINEMATICS], model, data)
             best = _nearest_pair(functions, model, data, links, obstacles, fromto, geom_xpos, rbound, best)
+            best = _nearest_extra(functions, model, data, extra, fromto, geom_xpos, rbound, best)
             if best < floor:
                 break
         out[c] = best
@@ -279,15 +324,13 @@ def _least_distances(poses, centres, orientation, far, floor, rising, functions,
 
 @njit(cache=True)
 def _linearize(qbar, centres, orientation, within, functions, model, data, qpos, qvel, qpos0, index, mocap_pos,
-               mocap_quat, mocap, xpos, site_xpos, ee_site, ee_body, axes, links, obstacles, jac, fromto, tip, tip_jac,
-               row_index, row_distance, row_gradient):  # pragma: no cover - compiled
+               mocap_quat, mocap, xpos, site_xpos, ee_site, ee_body, axes, links, obstacles, extra, jac, jac_other,
+               fromto, tip, tip_jac, row_index, row_distance, row_gradient):  # pragma: no cover - compiled
     """:meth:`MujocoLinearizer.linearize` at every knot: the arm at rest at ``qbar[k]`` and the obstacles at
     ``centres[k]`` in ``orientation``, then ``mj_kinematics``, ``mj_comPos``, the tip and its Jacobian along
-    ``axes``, and every pair ``(links[0, l], obstacles[o])`` nearer than ``within``: its ``mj_geomDistance`` and
-    gradient ``n^T J_p`` (``mj_jac`` at the link's nearest point on ``links[1, l]``), into the rows. Returns the
-    number of rows."""
-    N, n = qbar.shape
-    jacp, jacr = jac[0], jac[1]
+    ``axes``, and every pair ``(links[0, l], obstacles[o])``, then every scene and own pair of ``extra``, nearer
+    than ``within``: its row (:func:`_distance_row`). Returns the number of rows."""
+    N = qbar.shape[0]
     point = np.zeros(3)
     count = 0
     for k in range(N):
@@ -301,27 +344,53 @@ def _linearize(qbar, centres, orientation, within, functions, model, data, qpos,
             continue
         for link in range(links.shape[1]):
             for o in range(obstacles.size):
-                distance = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, links[0, link], obstacles[o],
-                                             within, fromto.ctypes.data)
-                if distance >= within:
-                    continue
-                g0, g1, g2 = fromto[0] - fromto[3], fromto[1] - fromto[4], fromto[2] - fromto[5]
-                norm = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
-                if norm < 1e-12:  # touching at one point: no direction to move away along
-                    continue
-                sign = -1.0 if distance < 0.0 else 1.0  # overlapping: MuJoCo's points cross over
-                n0, n1, n2 = sign * g0 / norm, sign * g1 / norm, sign * g2 / norm
-                for a in range(3):
-                    point[a] = fromto[a]
-                mjc.jacobian(functions[mjc.JAC], model, data, jacp.ctypes.data, jacr.ctypes.data, point.ctypes.data,
-                             links[1, link])
-                row_index[count, 0], row_index[count, 1], row_index[count, 2] = k, link, o
-                row_distance[count] = distance
-                for i in range(n):
-                    d = index[1, i]
-                    row_gradient[count, i] = n0 * jacp[0, d] + n1 * jacp[1, d] + n2 * jacp[2, d]
-                count += 1
+                count = _distance_row(functions, model, data, links[0, link], obstacles[o], links[1, link], -1,
+                                      within, fromto, jac, jac_other, point, index, k, link, o, row_index,
+                                      row_distance, row_gradient, count)
+        for e in range(extra.shape[0]):  # the scene's and the arm's own pairs
+            count = _distance_row(functions, model, data, extra[e, 0], extra[e, 1], links[1, extra[e, 2]],
+                                  extra[e, 4], within, fromto, jac, jac_other, point, index, k, extra[e, 2],
+                                  extra[e, 3], row_index, row_distance, row_gradient, count)
     return count
+
+
+@njit(cache=True)
+def _distance_row(functions, model, data, a, b, body_a, body_b, within, fromto, jac, jac_other, point, index, k,
+                  link, column, row_index, row_distance, row_gradient, count):  # pragma: no cover - compiled
+    """Row ``count`` for the pair of geoms ``a`` (a link's, on ``body_a``) and ``b`` if nearer than ``within``:
+    knot ``k``, ``link``, obstacle ``column``, its ``mj_geomDistance`` and gradient ``n^T (J_a - J_b)`` at the
+    nearest points, ``n`` from ``b``'s surface to ``a``'s (``J_b`` only where ``body_b`` >= 0: the arm's own geom).
+    Returns the rows' count after it."""
+    distance = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, np.int32(a), np.int32(b), within,
+                                 fromto.ctypes.data)
+    if distance >= within:
+        return count
+    g0, g1, g2 = fromto[0] - fromto[3], fromto[1] - fromto[4], fromto[2] - fromto[5]
+    norm = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+    if norm < 1e-12:  # touching at one point: no direction to move away along
+        return count
+    sign = -1.0 if distance < 0.0 else 1.0  # overlapping: MuJoCo's points cross over
+    n0, n1, n2 = sign * g0 / norm, sign * g1 / norm, sign * g2 / norm
+    jacp, jacr = jac[0], jac[1]
+    for i in range(3):
+        point[i] = fromto[i]
+    mjc.jacobian(functions[mjc.JAC], model, data, jacp.ctypes.data, jacr.ctypes.data, point.ctypes.data,
+                 np.int32(body_a))
+    row_index[count, 0], row_index[count, 1], row_index[count, 2] = k, link, column
+    row_distance[count] = distance
+    for i in range(index.shape[1]):
+        d = index[1, i]
+        row_gradient[count, i] = n0 * jacp[0, d] + n1 * jacp[1, d] + n2 * jacp[2, d]
+    if body_b >= 0:
+        op, orr = jac_other[0], jac_other[1]
+        for i in range(3):
+            point[i] = fromto[3 + i]
+        mjc.jacobian(functions[mjc.JAC], model, data, op.ctypes.data, orr.ctypes.data, point.ctypes.data,
+                     np.int32(body_b))
+        for i in range(index.shape[1]):
+            d = index[1, i]
+            row_gradient[count, i] -= n0 * op[0, d] + n1 * op[1, d] + n2 * op[2, d]
+    return count + 1
 
 
 class MujocoArm(Arm):

@@ -4,6 +4,9 @@ comes down on the hand of an arm over a table, kept from the arm without driving
 
 from __future__ import annotations
 
+import itertools
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
@@ -14,6 +17,7 @@ from armsim.controller.surface_kernel import PAIR_DISTANCE, PAIR_DRIFT, PAIR_RAT
 from armsim.sim import portable
 from armsim.sim.model import OBSTACLE_BIT, prepare_arm
 from armsim.sim.mujoco_distance import arm_query, scene_geoms, self_pairs
+from armsim.sim.mujoco_plan import MujocoLinearizer
 from armsim.sim.mujoco_robot import MujocoRobot
 from armsim.sim.mujoco_step import CompiledArmController
 from armsim.sim.scenario_file import load
@@ -113,9 +117,10 @@ def test_scene_pairs_rates_are_the_distances_own_and_both_steps_agree(tmp_path):
 @pytest.mark.slow
 def test_a_sphere_coming_down_on_the_hand_over_a_table_hits_neither(tmp_path):
     """The seven-joint arm over a table, its tip on a small circle, a sphere coming down on the hand at 0.1 m/s
-    (reactive controller, d = 5 cm, physics, both solvers). With the scene's geoms as barriers: no contact with the
-    sphere or the scene, and the links keep more than 3 cm from the table. Without them (the obstacles' rows
-    alone) the escape from the sphere takes a link into the table, or the sphere hits."""
+    (d = 5 cm, physics, both solvers). With the scene's geoms as barriers, for the reactive, predictive and refuge
+    controllers alike (the plans see the scene too): no contact with the sphere or the scene, and the links keep
+    more than 3 cm from the table. Without them (reactive, the obstacles' rows alone) the escape from the sphere
+    takes a link into the table, or the sphere hits."""
     scene = _scene_file(tmp_path)
     text = f"""description = "over a table"
 duration = 6.0
@@ -140,11 +145,11 @@ safety_distance = 0.05
 """
     (tmp_path / "table.toml").write_text(text)
 
-    def run(solver, scene_barriers):
+    def run(solver, scene_barriers, controller="reactive"):
         original = portable.arm_query
         portable.arm_query = lambda robot, k: original(robot, k, scene=scene_barriers)
         try:
-            f = load(str(tmp_path / "table.toml"), {"controller": {"solver": solver}})
+            f = load(str(tmp_path / "table.toml"), {"controller": {"solver": solver, "name": controller}})
             arm, robot, scenario, options, params = f.arm_run()
             result = portable.run_arm(arm, robot, scenario, options, params, scene)
         finally:
@@ -159,12 +164,13 @@ safety_distance = 0.05
                                    for g in robot.link_geoms))
         return result.summary, least
 
-    for solver in ("qp", "rnn"):
-        summary, table = run(solver, True)
+    for solver, controller in itertools.product(("qp", "rnn"), ("reactive", "predictive", "refuge")):
+        summary, table = run(solver, True, controller)
         assert summary["scene_geoms"] == ["floor", "table"]
         assert summary["contact_steps"] == 0 and summary["scene_contact_steps"] == 0, summary
         assert table > 0.03 and summary["min_scene_distance"] > 0.03, (table, summary["min_scene_distance"])
         assert summary["joint_limit_violations"] == 0
+    for solver in ("qp", "rnn"):
         blind, table = run(solver, False)
         assert blind["contact_steps"] > 0 or table < 0.0, (blind["contact_steps"], table)
 
@@ -239,9 +245,10 @@ def test_the_arms_own_pairs_rows_take_both_links_motion(tmp_path):
 
 @pytest.mark.slow
 def test_drawing_the_tip_in_towards_the_base_keeps_the_arm_off_itself(tmp_path):
-    """The tip drawn 0.22 m in towards the base and 0.32 m down over 3 s (reactive, d = 5 cm, physics, both
-    solvers): with the arm's own pairs as barriers, no link touches another and every pair keeps d - 2 mm; without
-    them the links come within 1 cm of each other or into each other."""
+    """The tip drawn 0.22 m in towards the base and 0.32 m down over 3 s (d = 5 cm, physics, both solvers): with
+    the arm's own pairs as barriers (reactive, predictive and refuge: the plans see them too), no link touches
+    another and every pair keeps d - 2 mm; without them (reactive) the links come within 1 cm of each other or
+    into each other."""
     scene = _self_colliding_arm(tmp_path)
     (tmp_path / "fold.toml").write_text(f"""description = "folding in"
 duration = 5.0
@@ -259,12 +266,12 @@ name = "reactive"
 safety_distance = 0.05
 """)
 
-    def run(solver, own):
+    def run(solver, own, controller="reactive"):
         original = portable.arm_query
         portable.arm_query = lambda robot, k: original(robot, k, self_collision=own)
         try:
-            arm, robot, scenario, options, params = load(str(tmp_path / "fold.toml"),
-                                                         {"controller": {"solver": solver}}).arm_run()
+            arm, robot, scenario, options, params = load(str(tmp_path / "fold.toml"), {"controller": {
+                "solver": solver, "name": controller}}).arm_run()
             result = portable.run_arm(arm, robot, scenario, options, params, scene)
         finally:
             portable.arm_query = original
@@ -277,10 +284,105 @@ safety_distance = 0.05
             least = min(least, min(mujoco.mj_geomDistance(model, data, a, b, 1.0, None) for a, b in pairs))
         return result.summary, least
 
-    for solver in ("qp", "rnn"):
-        summary, least = run(solver, True)
+    for solver, controller in itertools.product(("qp", "rnn"), ("reactive", "predictive", "refuge")):
+        summary, least = run(solver, True, controller)
         assert summary["self_pairs"] == 13 and summary["self_contact_steps"] == 0
         assert least >= 0.05 - 2e-3 and summary["min_self_distance"] >= 0.05 - 2e-3, (least, summary)
         assert summary["joint_limit_violations"] == 0
+    for solver in ("qp", "rnn"):
         _, blind = run(solver, False)
         assert blind < 0.01, blind
+
+
+def _blind(linearizer):
+    """``linearizer`` without the scene's and the arm's own pairs (as the plans were before they had them)."""
+    empty = np.zeros((0, 5), dtype=np.int64)
+    linearizer._fixed = tuple(empty if x is linearizer._extra else x for x in linearizer._fixed)
+    linearizer._extra, linearizer.columns = empty, linearizer._K
+    return linearizer
+
+
+def test_the_plans_see_the_scene_and_the_arm_itself(tmp_path):
+    """The plans' kinematics (MujocoLinearizer) over a table, with the arm's own pairs: each scene and own pair
+    nearer than asked is a row whose distance is mj_geomDistance's and whose gradient matches its central
+    differences (both links' motion for an own pair); the least distances of poses moving or held count every
+    pair, as MuJoCo measures them one by one."""
+    text = Path(_self_colliding_arm(tmp_path)).read_text()
+    (tmp_path / "both.xml").write_text(text.replace("<worldbody>", """<worldbody>
+    <geom name="table" type="box" size="0.25 0.4 0.02" pos="0.45 0 0.40" contype="32" conaffinity="0"/>""", 1))
+    arm = prepare_arm(str(tmp_path / "both.xml"), "ee", [("sphere", (0.05, 0.0, 0.0), (0.3, -0.4, 1.2), (1, 0, 0, 0))])
+    robot = MujocoRobot(arm.model, "ee")
+    query = arm_query(robot, 1)
+    assert query.scene_pairs == 7 and len(query.self_collision) == 13
+    lin = MujocoLinearizer(robot, query)
+    K, L = 1, robot.n_links
+    assert lin.pair_columns(K) == query.first_self + L
+    model, data = arm.model, mujoco.MjData(arm.model)
+    table = model.geom("table").id
+    rng = np.random.default_rng(4)
+    qbar = np.clip(arm.home + rng.normal(0.0, 0.5, (6, robot.n)), robot.limits.lower, robot.limits.upper)
+    centres = np.tile([[[0.3, -0.4, 1.2]]], (6, 1, 1))
+    rows = lin.linearize(qbar, centres, 0.35)
+
+    def distance(q, a, b):
+        data.qpos[:] = model.qpos0
+        data.qpos[robot.qpos] = q
+        mujoco.mj_kinematics(model, data)
+        return mujoco.mj_geomDistance(model, data, a, b, 1.0, None)
+
+    scene_rows = own_rows = 0
+    for r in np.nonzero(rows.obstacle >= K)[0]:
+        k, link, column = int(rows.knot[r]), int(rows.link[r]), int(rows.obstacle[r])
+        a = int(robot.link_geoms[link])
+        b = table if column < query.first_self else int(robot.link_geoms[column - query.first_self])
+        assert rows.distance[r] == pytest.approx(distance(qbar[k], a, b), abs=1e-12)
+        h, step = 1e-6, rng.normal(0.0, 1.0, robot.n)
+        slope = (distance(qbar[k] + h * step, a, b) - distance(qbar[k] - h * step, a, b)) / (2 * h)
+        assert rows.gradient[r] @ step == pytest.approx(slope, abs=1e-5)
+        scene_rows += column < query.first_self
+        own_rows += column >= query.first_self
+    assert scene_rows >= 6 and own_rows >= 20
+
+    pairs = ([(int(g), query.geoms[0]) for g in robot.link_geoms] + [(a, b) for a, b, *_ in query._pairs[L * K:]])
+    poses = np.clip(arm.home + rng.normal(0.0, 0.8, (5, 4, robot.n)), robot.limits.lower, robot.limits.upper)
+    course = np.tile([[[0.3, -0.4, 1.2]]], (4, 1, 1))
+    expected = [min(min(distance(q, int(a), int(b)) for a, b in pairs) for q in motion) for motion in poses]
+    np.testing.assert_allclose(lin.least_distances(poses, course), np.minimum(expected, 1.0), atol=1e-12)
+    held = [min(distance(q, int(a), int(b)) for a, b in pairs) for q in poses[:, 0]]
+    np.testing.assert_allclose(lin.least_distances_held(poses[:, 0], course), np.minimum(held, 1.0), atol=1e-12)
+    assert min(expected) < 0.0  # some of these poses go into the table or the arm itself: the check bites
+
+
+def test_the_refuge_search_keeps_off_the_table(tmp_path):
+    """The refuge search over an arm with a table under its hand and a sphere above: the route it finds keeps
+    its clearance from the table too (MuJoCo's distance along the route); the same search blind to the scene
+    finds its clearest route from the sphere through the table."""
+    from armsim.controller.routes import RouteSearch, route_poses, search_route
+
+    arm = prepare_arm(_scene_file(tmp_path), "ee", [("sphere", (0.05, 0.0, 0.0), (0.4, 0.0, 0.95), (1, 0, 0, 0))])
+    robot = MujocoRobot(arm.model, "ee")
+    model, data = arm.model, mujoco.MjData(arm.model)
+    table = model.geom("table").id
+    limits = robot.limits
+    times = np.arange(0.0, 1.5, 0.05)
+    course = np.array([[[0.4, 0.0, 0.95 - 0.1 * t]] for t in times])  # down on the hand
+
+    def route_through_table(linearizer):
+        points, durations, least = search_route(linearizer, limits.lower, limits.upper, limits.velocity,
+                                                limits.acceleration, arm.home, times, course, 0.5, 0.04,
+                                                np.random.default_rng(2), RouteSearch(ends=400, vias=64))
+        poses = route_poses(points[None], durations[None], times - times[0])[0]
+        deepest = np.inf
+        for q in poses:
+            data.qpos[:] = model.qpos0
+            data.qpos[robot.qpos] = q
+            mujoco.mj_kinematics(model, data)
+            deepest = min(deepest, min(mujoco.mj_geomDistance(model, data, int(g), table, 1.0, None)
+                                       for g in robot.link_geoms))
+        return least, deepest
+
+    least, table_distance = route_through_table(MujocoLinearizer(robot, arm_query(robot, 1)))
+    # (at most 0.05: link 1 turns 5 cm over the floor)
+    assert least >= 0.04 and table_distance >= least - 1e-9, (least, table_distance)
+    least, table_distance = route_through_table(_blind(MujocoLinearizer(robot, arm_query(robot, 1))))
+    assert table_distance < 0.0, (least, table_distance)
