@@ -201,6 +201,9 @@ def build_parser() -> argparse.ArgumentParser:
     stress.add_argument("--backend", default="local", help="local (process pool) or ray")
     stress.add_argument("--address", help="Ray cluster address HOST:PORT (default: start a local Ray)")
     stress.add_argument("--baseline", action="store_true", help="also run every episode without the obstacle rows")
+    stress.add_argument("--table", action="store_true",
+                        help="MJCF arms: a table top 0.22 m under the start tip, a scene geom every link keeps d from "
+                             "(the squeeze between moving obstacles and a static one)")
     stress.add_argument("--videos", type=_integer(0), default=3,
                         help="re-run the K lowest-clearance episodes with video")
     stress.add_argument("--resume", action="store_true", help="finish an interrupted sweep in --out")
@@ -611,7 +614,7 @@ def _arm_sweep(args, base: str):
                        videos=args.videos, backend=args.backend, address=args.address,
                        controller=args.controller or DEFAULT_ARM_CONTROLLER, certify=args.certify,
                        motions=tuple(args.motions or ARM_MOTIONS), obstacles=tuple(args.obstacles or ARM_OBSTACLES),
-                       speed=tuple(args.speed or ARM_SPEED), mode=args.mode)
+                       speed=tuple(args.speed or ARM_SPEED), mode=args.mode, table=args.table)
 
 
 def _paper_sweep(args, base: str):
@@ -623,6 +626,8 @@ def _paper_sweep(args, base: str):
 
     if args.baseline and args.solver in TRACKING_ONLY_SOLVERS:
         raise ArmSimError(f"--baseline with --solver {args.solver}: its runs have no obstacle rows already")
+    if args.table:
+        raise ArmSimError("--table is for MJCF arms (--model ARM.xml --ee NAME): the paper's planar arm has no scene")
     config = StressConfig(duration=args.duration, **({"obstacles": tuple(args.obstacles)} if args.obstacles else {}),
                           **({"speed": tuple(args.speed)} if args.speed else {}),
                           **({"motions": tuple(args.motions)} if args.motions else {}),

@@ -313,12 +313,13 @@ def test_the_plans_see_the_scene_and_the_arm_itself(tmp_path):
     arm = prepare_arm(str(tmp_path / "both.xml"), "ee", [("sphere", (0.05, 0.0, 0.0), (0.3, -0.4, 1.2), (1, 0, 0, 0))])
     robot = MujocoRobot(arm.model, "ee")
     query = arm_query(robot, 1)
-    assert query.scene_pairs == 7 and len(query.self_collision) == 13
+    # links 2 to 7 against the table and the floor (link 1, a capsule turning about its own axis, is excluded from
+    # the world in scene.xml: its distance to any static geom never changes)
+    assert query.scene_pairs == 6 + 6 and len(query.self_collision) == 13
     lin = MujocoLinearizer(robot, query)
     K, L = 1, robot.n_links
     assert lin.pair_columns(K) == query.first_self + L
     model, data = arm.model, mujoco.MjData(arm.model)
-    table = model.geom("table").id
     rng = np.random.default_rng(4)
     qbar = np.clip(arm.home + rng.normal(0.0, 0.5, (6, robot.n)), robot.limits.lower, robot.limits.upper)
     centres = np.tile([[[0.3, -0.4, 1.2]]], (6, 1, 1))
@@ -334,7 +335,8 @@ def test_the_plans_see_the_scene_and_the_arm_itself(tmp_path):
     for r in np.nonzero(rows.obstacle >= K)[0]:
         k, link, column = int(rows.knot[r]), int(rows.link[r]), int(rows.obstacle[r])
         a = int(robot.link_geoms[link])
-        b = table if column < query.first_self else int(robot.link_geoms[column - query.first_self])
+        b = (query.scene_geoms[column - K] if column < query.first_self
+             else int(robot.link_geoms[column - query.first_self]))
         assert rows.distance[r] == pytest.approx(distance(qbar[k], a, b), abs=1e-12)
         h, step = 1e-6, rng.normal(0.0, 1.0, robot.n)
         slope = (distance(qbar[k] + h * step, a, b) - distance(qbar[k] - h * step, a, b)) / (2 * h)
@@ -386,3 +388,43 @@ def test_the_refuge_search_keeps_off_the_table(tmp_path):
     assert least >= 0.04 and table_distance >= least - 1e-9, (least, table_distance)
     least, table_distance = route_through_table(_blind(MujocoLinearizer(robot, arm_query(robot, 1))))
     assert table_distance < 0.0, (least, table_distance)
+
+
+def test_a_stress_table_is_a_scene_geom_every_link_keeps_d_from(tmp_path, capsys):
+    """``armsim stress --model ... --table`` puts a table top under the workspace, 0.22 m under the start tip and
+    clear of the arm at its start pose, a scene geom of the episodes: the links come nearer it than the floor (the
+    squeeze) without a contact of any kind; stress.json records it, a resume without it is refused, and the
+    paper's arm refuses it in one line."""
+    import csv
+    import json
+
+    from armsim.sim.cli import main
+    from armsim.sim.stress.any_arm import TABLE_DROP, _arm_once
+
+    _, arm, robot = _arm_once(str(MODEL.resolve()), "ee", True)
+    model, data = arm.model, mujoco.MjData(arm.model)
+    data.qpos[robot.qpos] = arm.home
+    mujoco.mj_kinematics(model, data)
+    table = model.geom("table").id
+    top = data.geom_xpos[table][2] + model.geom_size[table][2]
+    tip = robot.state(arm.home, np.zeros(robot.n)).tip()
+    assert top == pytest.approx(tip[2] - TABLE_DROP, abs=1e-9)
+    assert min(mujoco.mj_geomDistance(model, data, int(g), table, 1.0, None) for g in robot.link_geoms) >= 0.07
+    assert {model.geom(g).name for g in arm_query(robot, 0).scene_geoms} == {"floor", "table"}
+
+    out = tmp_path / "sweep"
+    common = ["stress", "--model", str(MODEL), "--ee", "ee", "--episodes", "3", "--duration", "3", "--workers", "2",
+              "--out", str(out), "--videos", "0", "--quiet", "--obstacles", "2", "3", "--speed", "0.1", "0.2"]
+    assert main([*common, "--table"]) == 0
+    assert json.loads((out / "stress.json").read_text())["table"] is True
+    rows = list(csv.DictReader(open(out / "episodes.csv")))
+    assert len(rows) == 3
+    for row in rows:  # squeezed between an obstacle and the table, a link may come inside d, but touches neither
+        assert row["collision"] == "false" and int(row["scene_contact_steps"]) == 0, row
+        assert 0.0 < float(row["min_scene_clearance"]) < 0.273, row  # the table, nearer than the floor
+    assert main([*common, "--resume"]) == 2
+    assert "table" in capsys.readouterr().err
+    assert main(["stress", "--episodes", "1", "--out", str(tmp_path / "paper"), "--table", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "--table is for MJCF arms" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "paper").exists()

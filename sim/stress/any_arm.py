@@ -16,6 +16,7 @@ Each finished episode is appended to ``episodes.csv``; ``summary.json`` has the 
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import time
@@ -32,7 +33,7 @@ from armsim.controller.params import DEFAULT_ARM_CONTROLLER, generic_arm_params
 from armsim.controller.predictive import HorizonSettings, Predictor
 from armsim.sim import render  # its frame code loads on first use (render/__init__), when a video is written
 from armsim.sim.generic_run import quaternion, run_physics
-from armsim.sim.model import prepare_arm, prepare_arm_spec, with_obstacles
+from armsim.sim.model import OBSTACLE_BIT, ArmSpec, prepare_arm, prepare_arm_spec, with_obstacles
 from armsim.sim.mujoco_distance import MujocoGeomDistance, arm_query
 from armsim.sim.mujoco_plan import MujocoLinearizer, arm_controller
 from armsim.sim.mujoco_robot import MujocoRobot
@@ -98,6 +99,8 @@ class ArmEpisodeTask:
     speed: tuple[float, float] = ARM_SPEED
     #: ``--mode``: MuJoCo physics, or the ideal double integrator on the same scene (contacts still counted).
     mode: str = "physics"
+    #: ``--table``: a table top under the workspace (:func:`add_table`), a static geom of the scene.
+    table: bool = False
 
     @property
     def key(self) -> tuple[int, bool]:
@@ -202,12 +205,53 @@ class _Prepared:
     table: object
 
 
+#: ``--table``: the table top's half sizes [m] (along the base's direction to the tip, across it, thickness), and
+#: how far under the start tip its top is [m] (the drawn tip circles reach at most 0.12 m below the start tip).
+TABLE_SIZE, TABLE_DROP = (0.25, 0.35, 0.02), 0.22
+
+
+def add_table(arm: ArmSpec, ee: str) -> ArmSpec:
+    """``arm`` with a table top: a world box named ``table``, whose contype meets the links' (a scene geom every
+    link keeps ``d`` from), its top :data:`TABLE_DROP` under the start tip, centred under the tip and turned to face
+    the base. Where a link at the start pose is nearer it than ``d`` + 2 cm (as the obstacles start), it moves
+    out from the base in 1 cm steps (by at most half its length, so that it stays under the tip), then down."""
+    spec = arm.spec.copy()
+    probe = with_obstacles(arm)
+    robot = MujocoRobot(probe.model, ee)
+    tip = robot.state(probe.home, np.zeros(robot.n)).tip()
+    base = robot.data.xpos[int(probe.model.jnt_bodyid[robot.joints[0]])].copy()
+    out, _ = facing_base(tip, base)
+    turn = np.zeros(4)
+    mujoco.mju_axisAngle2Quat(turn, np.array([0.0, 0.0, 1.0]), float(np.arctan2(out[1], out[0])))
+    centre = np.array([tip[0], tip[1], tip[2] - TABLE_DROP - TABLE_SIZE[2]])
+    table = spec.worldbody.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(TABLE_SIZE),
+                                    pos=centre.tolist(), quat=turn.tolist(), contype=OBSTACLE_BIT, conaffinity=0,
+                                    rgba=[0.55, 0.42, 0.3, 1.0])
+    shifts = int(round(100 * TABLE_SIZE[0] / 2))
+    for step in range(200):
+        model = spec.compile()
+        data = mujoco.MjData(model)
+        data.qpos[robot.qpos] = probe.home
+        mujoco.mj_kinematics(model, data)
+        geom = model.geom("table").id
+        if min(mujoco.mj_geomDistance(model, data, int(g), geom, 1.0, None)
+               for g in robot.link_geoms) >= CLEARANCE + 0.02:
+            break
+        centre = centre + (0.01 * out if step < shifts else np.array([0.0, 0.0, -0.01]))
+        table.pos = centre.tolist()
+    return dataclasses.replace(arm, spec=spec, notes=[*arm.notes, f"a table top added, its top at z = "
+                                                      f"{centre[2] + TABLE_SIZE[2]:.3f} m (--table)"])
+
+
 @functools.lru_cache(maxsize=4)
-def _arm_once(model: str, ee: str):
+def _arm_once(model: str, ee: str, table: bool = False):
     """``(spec, arm, robot)``: the sweep's arm made ready once per worker process (:func:`~sim.model.
-    prepare_arm_spec`), compiled without obstacles, and its robot; each episode adds its obstacles to a copy."""
+    prepare_arm_spec`, with ``table`` :func:`add_table`), compiled without obstacles, and its robot; each episode
+    adds its obstacles to a copy."""
 
     spec = prepare_arm_spec(model, ee)
+    if table:
+        spec = add_table(spec, ee)
     arm = with_obstacles(spec)
     return spec, arm, MujocoRobot(arm.model, ee)
 
@@ -219,7 +263,7 @@ def _prepare(task: ArmEpisodeTask) -> _Prepared:
     if task.scenario:
 
         base_file = base_scenario(task.scenario)
-    spec, probe, robot0 = _arm_once(task.model, task.ee)
+    spec, probe, robot0 = _arm_once(task.model, task.ee, task.table)
     home = probe.home
     if base_file is not None and "q0" in base_file.content["arm"]:
         home = np.asarray(base_file.content["arm"]["q0"], dtype=float)
@@ -353,7 +397,7 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
               progress: bool = True, scenario: str = "", baseline: bool = False, videos: int = 0,
               resume: bool = False, backend: str = "local", address: str | None = None,
               controller: str = DEFAULT_ARM_CONTROLLER, certify: bool = False, motions=("line",),
-              obstacles=ARM_OBSTACLES, speed=ARM_SPEED, mode: str = "physics") -> dict:
+              obstacles=ARM_OBSTACLES, speed=ARM_SPEED, mode: str = "physics", table: bool = False) -> dict:
     """Run ``episodes`` random episodes on the arm of ``model`` ending at ``ee``, in parallel, into ``out``
     (:func:`~sim.stress.sweep.run_sweep`, as for the paper's arm); with ``baseline`` each also without the obstacle
     rows; then the ``videos`` lowest-clearance episodes with avoidance again, into ``videos/episode_<i>/video.mp4``.
@@ -364,13 +408,14 @@ def arm_sweep(out, model: str, ee: str, episodes: int, seed: int = 0, workers: i
     obstacles' motion kinds (:data:`ARM_MOTIONS`; the command line draws all three, and lines alone give the
     earlier versions' episodes). ``obstacles``, ``speed``: the (min, max) obstacle count and speed [m/s] episodes
     draw from. ``mode``: ``physics`` or ``kinematic`` (the ideal double integrator on the same scene; a
-    certificate's witness is replayed in physics all the same).
+    certificate's witness is replayed in physics all the same). ``table``: a table top under the workspace
+    (:func:`add_table`), which every link must keep ``d`` from too.
 
     Raises:
         StressInterruptedError: on Ctrl-C or SIGTERM, with the finished episodes kept.
     """
     sweep = ArmSweep.of(model, ee, episodes, seed, workers, solver, qp_solver, duration, scenario, baseline, videos,
-                        backend, address, controller, certify, motions, obstacles, speed, mode)
+                        backend, address, controller, certify, motions, obstacles, speed, mode, table)
     return run_sweep(out, sweep, resume=resume, force=force, progress=progress)
 
 
@@ -397,6 +442,7 @@ class ArmSweep(Sweep):
     count: tuple
     speed: tuple
     mode: str
+    table: bool = False
 
     label = "stress (any arm)"
     columns = COLUMNS
@@ -411,7 +457,7 @@ class ArmSweep(Sweep):
            qp_solver: str | None = None, duration: float = 8.0, scenario: str = "", baseline: bool = False,
            videos: int = 0, backend: str = "local", address: str | None = None,
            controller: str = DEFAULT_ARM_CONTROLLER, certify: bool = False, motions=("line",),
-           obstacles=ARM_OBSTACLES, speed=ARM_SPEED, mode: str = "physics") -> ArmSweep:
+           obstacles=ARM_OBSTACLES, speed=ARM_SPEED, mode: str = "physics", table: bool = False) -> ArmSweep:
         """The sweep of :func:`arm_sweep`'s options, checked: a bad option, model or end effector is refused in
         one line before anything is written."""
 
@@ -419,12 +465,12 @@ class ArmSweep(Sweep):
         prepare_arm(model, ee)
         return cls(model, ee, episodes, seed, workers, solver, qp_solver, float(duration), scenario, baseline,
                    videos, backend, address, controller, certify, tuple(motions), tuple(int(v) for v in obstacles),
-                   tuple(float(v) for v in speed), mode)
+                   tuple(float(v) for v in speed), mode, bool(table))
 
     def task(self, episode: int, avoidance: bool = True) -> ArmEpisodeTask:
         return ArmEpisodeTask(self.seed, episode, self.model, self.ee, self.solver, self.qp_solver, self.duration,
                               self.scenario, avoidance, self.controller, self.motions, self.count, self.speed,
-                              self.mode)
+                              self.mode, self.table)
 
     def tasks(self) -> list[ArmEpisodeTask]:
         return [self.task(i, avoidance) for i in range(self.episodes)
@@ -450,6 +496,8 @@ class ArmSweep(Sweep):
         manifest["obstacles"], manifest["speed"] = list(self.count), list(self.speed)
         if self.mode != "physics":
             manifest["mode"] = self.mode
+        if self.table:
+            manifest["table"] = True
         return manifest
 
     def recorded(self, manifest: dict) -> dict:
@@ -595,7 +643,7 @@ def certify_arm_episode(task: ArmEpisodeTask, folder: str) -> dict:
                 {"class": "avoidable", "detail": detail, "settings": changes, "episode": task.index,
                  "seed": task.seed, "model": task.model, "ee": task.ee, "duration": task.duration,
                  "scenario": task.scenario, "motions": list(task.motions), "obstacles": list(task.count),
-                 "speed": list(task.speed), "row": row}, indent=1,
+                 "speed": list(task.speed), "table": task.table, "row": row}, indent=1,
                 default=str) + "\n")
             return {"episode": task.index, "certificate": "avoidable", "certificate_detail": detail}
         if best is None or row["contact_steps"] < best[0]:
@@ -668,7 +716,8 @@ def render_certificate(folder, video, fps: float = 30.0, size: tuple[int, int] =
         raise ArmSimError(f"{str(folder)!r}: log.npz is missing or damaged ({type(exc).__name__})") from None
     task = ArmEpisodeTask(int(record["seed"]), int(record["episode"]), record["model"], record["ee"], "qp", None,
                           float(record.get("duration", t[-1])), record.get("scenario", ""),
-                          motions=tuple(record.get("motions", ("line",))), **_ranges(record))
+                          motions=tuple(record.get("motions", ("line",))), table=bool(record.get("table", False)),
+                          **_ranges(record))
     prepared = _prepare(task)
     if q.shape[1:] != (prepared.robot.n,):
         raise ArmSimError(f"{str(folder)!r}: the log has {q.shape[1]} joints, the model's arm {prepared.robot.n} "
