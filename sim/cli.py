@@ -427,6 +427,12 @@ class _ArmJob:
                          "surface)")
         if s["contact_steps"] is not None:
             parts.append(f"{s['contact_steps']} contact steps")
+        if "min_scene_distance" in s:  # the scene's geoms and the arm's own pairs, where they are barriers
+            parts.append(f"scene ({', '.join(s['scene_geoms'])}) {s['min_scene_distance']:.4f} m, "
+                         f"{s['scene_contact_steps']} contact steps")
+        if "min_self_distance" in s:
+            parts.append(f"own {s['self_pairs']} pairs {s['min_self_distance']:.4f} m, {s['self_contact_steps']} "
+                         "contact steps")
         if s["max_tracking_error_after_1s"] is not None:
             parts.append(f"tracking error after 1 s {1000 * s['max_tracking_error_after_1s']:.2f} mm")
         parts.append(f"{s['joint_limit_violations']} steps past a joint limit")

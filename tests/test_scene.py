@@ -428,3 +428,31 @@ def test_a_stress_table_is_a_scene_geom_every_link_keeps_d_from(tmp_path, capsys
     err = capsys.readouterr().err
     assert "--table is for MJCF arms" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "paper").exists()
+
+
+#: The built-in scenarios of the scene and the arm's own body, and the scene geoms (or own pairs) each must count.
+SCENE_BUILT_INS = {"table-press": {"floor", "table"}, "shelf-crossing": {"floor", "lower_shelf", "upper_shelf"},
+                   "fold-in": {"floor"}}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(SCENE_BUILT_INS))
+def test_the_scene_built_ins_keep_every_clearance_with_every_controller(name):
+    """Each built-in of the scene and the arm's own body, with reactive, predictive and refuge and both solvers, in
+    physics: no contact of any kind, every clearance (the obstacles, the scene, the arm itself) at least d - 2 mm,
+    no step past a joint limit; and reactive tracks its path within 5 mm after 1 s where nothing blocks it (the
+    table and the shelves; in fold-in the sphere behind the elbow and the arm's own body block it)."""
+    for controller, solver in itertools.product(("reactive", "predictive", "refuge"), ("qp", "rnn")):
+        f = load(name, {"controller": {"solver": solver, "name": controller}})
+        arm, robot, scenario, options, params = f.arm_run()
+        s = portable.run_arm(arm, robot, scenario, options, params, f.content["arm"]["model"]).summary
+        d, what = params.safety_distance, (name, controller, solver)
+        assert set(s["scene_geoms"]) == SCENE_BUILT_INS[name], what
+        assert s["contact_steps"] == 0 and s["scene_contact_steps"] == 0, (what, s)
+        assert s["min_distance"] >= d - 2e-3 and s["min_scene_distance"] >= d - 2e-3, (what, s)
+        if name == "fold-in":
+            assert s["self_pairs"] == 10 and s["self_contact_steps"] == 0, (what, s)
+            assert s["min_self_distance"] >= d - 2e-3, (what, s)
+        assert s["joint_limit_violations"] == 0, (what, s)
+        if controller == "reactive" and name != "fold-in":
+            assert s["max_tracking_error_after_1s"] <= 5e-3, (what, s["max_tracking_error_after_1s"])
