@@ -210,6 +210,8 @@ class PreparedArm:
     ee: str
     home: np.ndarray
     notes: list[str] = field(default_factory=list)
+    #: geom-name pairs that get no barrier row (:func:`with_pairs`; MuJoCo still collides them)
+    drop_pairs: tuple = ()
 
 
 def _compile(spec: mujoco.MjSpec, what: str) -> mujoco.MjModel:
@@ -286,6 +288,7 @@ class ArmSpec:
     ee: str
     key_poses: dict
     notes: list[str]
+    drop_pairs: tuple = ()
 
 
 def prepare_arm(path, ee: str, obstacles=(), hold_others: bool = True) -> PreparedArm:
@@ -293,6 +296,32 @@ def prepare_arm(path, ee: str, obstacles=(), hold_others: bool = True) -> Prepar
     description), with ``obstacles``: ``(kind, size, position, quaternion)`` each (and ``solid``, default True;
     a ghost registers no contacts), on mocap bodies named ``obstacle<k>`` (geoms of the same names)."""
     return with_obstacles(prepare_arm_spec(path, ee, hold_others), obstacles)
+
+
+def with_pairs(arm: ArmSpec, add=(), drop=()) -> ArmSpec:
+    """``arm`` with the geom pairs ``add`` (name pairs) added to its model as ``<pair>`` elements: MuJoCo collides
+    them, and so the barriers take them too (:func:`~sim.mujoco_distance.scene_geoms`,
+    :func:`~sim.mujoco_distance.self_pairs`), whatever the geoms' collision bits; and the pairs ``drop`` given no
+    barrier row (MuJoCo still collides them, and a contact still counts): a pair that cannot come near, whose row
+    would only cost time. A name that is not a geom of the model is refused."""
+    add, drop = [tuple(map(str, p)) for p in add], [tuple(map(str, p)) for p in drop]
+    if not add and not drop:
+        return arm
+    spec = arm.spec.copy()
+    known = {g.name for g in spec.geoms if g.name}
+    for what, pairs in (("add_pairs", add), ("drop_pairs", drop)):
+        for pair in pairs:
+            if len(pair) != 2 or pair[0] == pair[1]:
+                raise InvalidParameterError(f"{what}: {list(pair)} is not a pair of two geom names")
+            unknown = [name for name in pair if name not in known]
+            if unknown:
+                raise InvalidParameterError(f"{what}: no geom named {unknown[0]!r} in model {arm.path!r}")
+    for a, b in add:
+        spec.add_pair(geomname1=a, geomname2=b)
+    notes = [*arm.notes, *(f"pair {a} - {b} added (add_pairs): MuJoCo collides it, the barriers take it"
+                           for a, b in add),
+             *(f"pair {a} - {b} given no barrier row (drop_pairs)" for a, b in drop)]
+    return ArmSpec(spec, arm.path, arm.joints, arm.ee, arm.key_poses, notes, tuple(arm.drop_pairs) + tuple(drop))
 
 
 def prepare_arm_spec(path, ee: str, hold_others: bool = True) -> ArmSpec:
@@ -385,4 +414,5 @@ def with_obstacles(arm: ArmSpec, obstacles=()) -> PreparedArm:
     if outside:
         raise InvalidParameterError(f"model {str(path)!r}: the start pose is outside the range of joint(s) "
                                     f"{', '.join(outside)}")
-    return PreparedArm(model=model, joints=list(names), ee=arm.ee, home=home, notes=notes)
+    return PreparedArm(model=model, joints=list(names), ee=arm.ee, home=home, notes=notes,
+                       drop_pairs=tuple(arm.drop_pairs))

@@ -243,17 +243,30 @@ def self_pairs(robot: MujocoRobot) -> list[tuple[int, int]]:
     return pairs
 
 
-def arm_query(robot: MujocoRobot, n_obstacles: int, scene: bool = True,
-              self_collision: bool = True) -> MujocoGeomDistance:
+def arm_query(robot: MujocoRobot, n_obstacles: int, scene: bool = True, self_collision: bool = True,
+              drop=()) -> MujocoGeomDistance:
     """The distance query of a run of ``robot`` with obstacles ``obstacle0 ...``: every link geom against each
     obstacle geom; with ``scene``, against the scene's static geoms MuJoCo lets collide with it
     (:func:`scene_geoms`); with ``self_collision``, the arm's own geom pairs MuJoCo lets collide
-    (:func:`self_pairs`)."""
+    (:func:`self_pairs`); but the pairs of geom names ``drop`` (:func:`~sim.model.with_pairs`), each of which must
+    be one of those."""
     names = [f"obstacle{k}" for k in range(n_obstacles)]
     model = robot.model
     geoms = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name) for name in names]
     pairs, left_out = scene_geoms(robot, geoms) if scene else ([], [])
-    query = MujocoGeomDistance(robot, names, scene=pairs, self_collision=self_pairs(robot) if self_collision else ())
+    own = self_pairs(robot) if self_collision else []
+    if drop:
+        links = [int(g) for g in robot.link_geoms]
+        dropped = {frozenset(map(str, pair)) for pair in drop}
+        named = {frozenset((_name(model, links[link]), _name(model, g))): (link, g) for link, g in pairs}
+        named_own = {frozenset((_name(model, links[a]), _name(model, links[b]))): (a, b) for a, b in own}
+        missing = [sorted(pair) for pair in dropped if pair not in named and pair not in named_own]
+        if missing:
+            raise InvalidParameterError(f"drop_pairs: {missing[0]} is not a pair the barriers have (a link geom "
+                                        "and a static scene geom, or two of the arm's geoms, that MuJoCo collides)")
+        pairs = [p for key, p in named.items() if key not in dropped]
+        own = [p for key, p in named_own.items() if key not in dropped]
+    query = MujocoGeomDistance(robot, names, scene=pairs, self_collision=own)
     query.scene_left_out = left_out  # static geoms MuJoCo collides with that are no barrier (a run says so)
     return query
 

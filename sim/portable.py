@@ -304,7 +304,7 @@ def run_arm(arm, robot, scenario: Scenario, options, params, model_path, duratio
     names = [f"obstacle{k}" for k in range(len(scenario.obstacles))]
     home = arm.home if scenario.q0 is None else np.asarray(scenario.q0, dtype=float)
     solver = make_solver(options.solver, params, options.qp_solver) if solver_object is None else solver_object
-    query = arm_query(robot, len(names))
+    query = arm_query(robot, len(names), drop=arm.drop_pairs)
     generic = arm_controller(options.controller, robot, params, solver, home, query, scenario.path)
     length = scenario.duration if duration is None else float(duration)
     check_run_memory(length, params.dt, robot.n, len(robot.link_geoms), len(names))

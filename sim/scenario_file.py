@@ -25,7 +25,7 @@ from armsim.controller.errors import ArmSimError
 from armsim.controller.geometry import nearest_points
 from armsim.controller.params import CONTROLLERS, DEFAULT_ARM_CONTROLLER, PAPER_LINK_LENGTHS, generic_arm_params
 from armsim.controller.solvers import TRACKING_ONLY_SOLVERS
-from armsim.sim.model import DEFAULT_SCENE, prepare_arm
+from armsim.sim.model import DEFAULT_SCENE, prepare_arm_spec, with_obstacles, with_pairs
 from armsim.sim.mujoco_robot import MujocoRobot
 from armsim.sim.portable import UNIT, _Layout, check_generic_controller, file_obstacle_specs, laid_obstacle, laid_out
 from armsim.sim.scenario_format import SIZE_COUNT, dump_toml, file_format
@@ -192,6 +192,13 @@ class ScenarioFile:
         return {name: given[key] for name, key in (("velocity", "dq_limit"), ("acceleration", "ddq_limit"))
                 if key in given}
 
+    def arm_spec(self):
+        """The MJCF arm's :class:`~sim.model.ArmSpec` before its obstacles, with the file's ``add_pairs`` and
+        ``drop_pairs``."""
+        arm_table = self.content["arm"]
+        return with_pairs(prepare_arm_spec(arm_table["model"], arm_table["ee"]), arm_table.get("add_pairs", ()),
+                          arm_table.get("drop_pairs", ()))
+
     def arm_and_robot(self):
         """``(arm, robot)``: the MJCF arm prepared with the file's obstacles, and its robot with the file's limits
         (prepared on the first call, the same pair after it)."""
@@ -199,7 +206,7 @@ class ScenarioFile:
         made = self.__dict__.get("_arm_and_robot")  # prepared once: by the file's check, then used by its run
         if made is None:
             arm_table = self.content["arm"]
-            arm = prepare_arm(arm_table["model"], arm_table["ee"], self.obstacle_specs())
+            arm = with_obstacles(self.arm_spec(), self.obstacle_specs())
             made = self.__dict__["_arm_and_robot"] = (arm, MujocoRobot(arm.model, arm_table["ee"],
                                                                        **self.robot_limits()))
         return made
@@ -371,8 +378,9 @@ def _check_arm(content: dict, arm: dict, paper: bool, path: Path, problems: list
     if paper:
         if "q0" not in arm:
             problems.append("[arm]: missing key 'q0' (the paper's arm has no keyframe: give its start pose)")
-        if "ee" in arm:
-            problems.append("arm.ee: only for an MJCF arm (arm.model = 'paper' is the paper's arm)")
+        for key in ("ee", "add_pairs", "drop_pairs"):
+            if key in arm:
+                problems.append(f"arm.{key}: only for an MJCF arm (arm.model = 'paper' is the paper's arm)")
         n = len(arm.get("link_lengths", (0,) * 4))
         for key in ("q0", "dq0"):
             if key in arm and len(arm[key]) != n:

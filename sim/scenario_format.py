@@ -417,6 +417,11 @@ ARM = Table({
                   1), None),
     "link_lengths": (Array(Number(exclusive_minimum=0), "the paper's arm: link lengths [m] (default the paper's)",
                            2), None),
+    "add_pairs": (Array(Array(String(), "", 2, 2), "MJCF arms: pairs of geom names added to the model as <pair>: "
+                        "MuJoCo collides them and the barriers take them, whatever their collision bits", 1), None),
+    "drop_pairs": (Array(Array(String(), "", 2, 2), "MJCF arms: pairs of geom names (a link's and a static scene "
+                         "geom's, or two of the arm's) given no barrier row; MuJoCo still collides them, and a "
+                         "contact still counts", 1), None),
 })
 
 CAMERA = Table({

@@ -20,7 +20,7 @@ from armsim.sim.mujoco_distance import arm_query, scene_geoms, self_pairs
 from armsim.sim.mujoco_plan import MujocoLinearizer
 from armsim.sim.mujoco_robot import MujocoRobot
 from armsim.sim.mujoco_step import CompiledArmController
-from armsim.sim.scenario_file import load
+from armsim.sim.scenario_file import builtin_path, load
 from tests.test_seven_dof_arm import MODEL
 
 ARM_XML = MODEL.parent / "seven_dof_arm.xml"
@@ -147,7 +147,7 @@ safety_distance = 0.05
 
     def run(solver, scene_barriers, controller="reactive"):
         original = portable.arm_query
-        portable.arm_query = lambda robot, k: original(robot, k, scene=scene_barriers)
+        portable.arm_query = lambda robot, k, **kw: original(robot, k, scene=scene_barriers, **kw)
         try:
             f = load(str(tmp_path / "table.toml"), {"controller": {"solver": solver, "name": controller}})
             arm, robot, scenario, options, params = f.arm_run()
@@ -268,7 +268,7 @@ safety_distance = 0.05
 
     def run(solver, own, controller="reactive"):
         original = portable.arm_query
-        portable.arm_query = lambda robot, k: original(robot, k, self_collision=own)
+        portable.arm_query = lambda robot, k, **kw: original(robot, k, self_collision=own, **kw)
         try:
             arm, robot, scenario, options, params = load(str(tmp_path / "fold.toml"), {"controller": {
                 "solver": solver, "name": controller}}).arm_run()
@@ -456,3 +456,62 @@ def test_the_scene_built_ins_keep_every_clearance_with_every_controller(name):
         assert s["joint_limit_violations"] == 0, (what, s)
         if controller == "reactive" and name != "fold-in":
             assert s["max_tracking_error_after_1s"] <= 5e-3, (what, s["max_tracking_error_after_1s"])
+
+
+def test_pairs_are_added_and_dropped_by_name_in_a_scenario_file(tmp_path, capsys):
+    """``arm.add_pairs`` adds a <pair> to the model (the lamp, which has no collision bits, then counts for link 7,
+    and MuJoCo collides the two); ``arm.drop_pairs`` takes a pair out of the barriers (link 7 and the table) but
+    not out of MuJoCo's contacts; both are named in the run's model changes. A geom that does not exist, a drop
+    of a pair the barriers do not have, and either key on the paper's arm are refused in one line."""
+    from armsim.sim.cli import main
+
+    scene = _scene_file(tmp_path)
+    base = f"""description = "pairs by name"
+duration = 0.2
+[arm]
+model = "{scene}"
+ee = "ee"
+{{pairs}}
+[path]
+kind = "circle"
+frame = "start-tip"
+centre = [0.0, 0.0, 0.0]
+radius = 0.03
+angular_speed = 0.5
+[controller]
+name = "reactive"
+"""
+
+    def query_of(pairs: str):
+        (tmp_path / "pairs.toml").write_text(base.replace("{pairs}", pairs))
+        f = load(str(tmp_path / "pairs.toml"))
+        arm, robot, *_ = f.arm_run()
+        return arm, robot, arm_query(robot, 0, drop=arm.drop_pairs)
+
+    arm, robot, plain = query_of("")
+    model = arm.model
+    names = {(model.geom(int(robot.link_geoms[link])).name, model.geom(g).name) for link, g in plain.scene}
+    assert ("link7", "table") in names and not any(b == "lamp" for _, b in names)
+    arm, robot, changed = query_of('add_pairs = [["link7", "lamp"]]\ndrop_pairs = [["table", "link7"]]')
+    model = arm.model
+    names = {(model.geom(int(robot.link_geoms[link])).name, model.geom(g).name) for link, g in changed.scene}
+    assert ("link7", "lamp") in names and ("link7", "table") not in names
+    assert len(changed.scene) == len(plain.scene)  # one added, one dropped
+    assert any("lamp" in note and "added" in note for note in arm.notes)
+    assert any("table" in note and "no barrier row" in note for note in arm.notes)
+    lamp, link7 = model.geom("lamp").id, int(robot.link_geoms[-1])
+    assert frozenset((lamp, link7)) in {frozenset((int(a), int(b))) for a, b in zip(model.pair_geom1,
+                                                                                      model.pair_geom2, strict=True)}
+    for pairs, message in (('add_pairs = [["link7", "nothing"]]', "no geom named 'nothing'"),
+                           ('drop_pairs = [["link7", "lamp"]]', "is not a pair the barriers have")):
+        (tmp_path / "bad.toml").write_text(base.replace("{pairs}", pairs))
+        assert main(["run", str(tmp_path / "bad.toml"), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+        err = capsys.readouterr().err
+        assert message in err and len(err.strip().splitlines()) == 1, err
+        assert not (tmp_path / "out").exists()
+    paper = load("circle-static").content
+    (tmp_path / "paper.toml").write_text(builtin_path("circle-static").read_text().replace(
+        'model = "paper"', 'model = "paper"\nadd_pairs = [["a", "b"]]'))
+    assert main(["run", str(tmp_path / "paper.toml"), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    assert "arm.add_pairs: only for an MJCF arm" in capsys.readouterr().err
+    assert paper["arm"]["model"] == "paper"

@@ -33,7 +33,7 @@ from armsim.controller.params import DEFAULT_ARM_CONTROLLER, generic_arm_params
 from armsim.controller.predictive import HorizonSettings, Predictor
 from armsim.sim import render  # its frame code loads on first use (render/__init__), when a video is written
 from armsim.sim.generic_run import quaternion, run_physics
-from armsim.sim.model import OBSTACLE_BIT, ArmSpec, prepare_arm, prepare_arm_spec, with_obstacles
+from armsim.sim.model import OBSTACLE_BIT, ArmSpec, prepare_arm, prepare_arm_spec, with_obstacles, with_pairs
 from armsim.sim.mujoco_distance import MujocoGeomDistance, arm_query
 from armsim.sim.mujoco_plan import MujocoLinearizer, arm_controller
 from armsim.sim.mujoco_robot import MujocoRobot
@@ -203,6 +203,7 @@ class _Prepared:
     state: object
     moving: object
     table: object
+    drop_pairs: tuple = ()
 
 
 #: ``--table``: the table top's half sizes [m] (along the base's direction to the tip, across it, thickness), and
@@ -244,12 +245,12 @@ def add_table(arm: ArmSpec, ee: str) -> ArmSpec:
 
 
 @functools.lru_cache(maxsize=4)
-def _arm_once(model: str, ee: str, table: bool = False):
+def _arm_once(model: str, ee: str, table: bool = False, add_pairs=(), drop_pairs=()):
     """``(spec, arm, robot)``: the sweep's arm made ready once per worker process (:func:`~sim.model.
-    prepare_arm_spec`, with ``table`` :func:`add_table`), compiled without obstacles, and its robot; each episode
-    adds its obstacles to a copy."""
+    prepare_arm_spec`, with a base scenario file's pairs :func:`~sim.model.with_pairs` and with ``table``
+    :func:`add_table`), compiled without obstacles, and its robot; each episode adds its obstacles to a copy."""
 
-    spec = prepare_arm_spec(model, ee)
+    spec = with_pairs(prepare_arm_spec(model, ee), add_pairs, drop_pairs)
     if table:
         spec = add_table(spec, ee)
     arm = with_obstacles(spec)
@@ -263,7 +264,11 @@ def _prepare(task: ArmEpisodeTask) -> _Prepared:
     if task.scenario:
 
         base_file = base_scenario(task.scenario)
-    spec, probe, robot0 = _arm_once(task.model, task.ee, task.table)
+    pairs = ((), ())
+    if base_file is not None:
+        arm_table = base_file.content["arm"]
+        pairs = tuple(tuple(tuple(p) for p in arm_table.get(key, ())) for key in ("add_pairs", "drop_pairs"))
+    spec, probe, robot0 = _arm_once(task.model, task.ee, task.table, *pairs)
     home = probe.home
     if base_file is not None and "q0" in base_file.content["arm"]:
         home = np.asarray(base_file.content["arm"]["q0"], dtype=float)
@@ -327,7 +332,7 @@ def _prepare(task: ArmEpisodeTask) -> _Prepared:
 
     if base_file is not None:  # the file's arm limits (its path and parameters are the run's: _episode)
         robot = MujocoRobot(model, task.ee, **base_file.robot_limits())
-    return _Prepared(model, robot, home, episode, base_file, state, moving, table)
+    return _Prepared(model, robot, home, episode, base_file, state, moving, table, arm.drop_pairs)
 
 
 def _episode(task: ArmEpisodeTask, planner: dict | None = None):
@@ -348,7 +353,7 @@ def _episode(task: ArmEpisodeTask, planner: dict | None = None):
         params = base_file.params().replace(avoidance=task.avoidance)
         path = build_path(base_file.content["path"], state.tip())
     params = params.for_controller(task.controller)
-    query = arm_query(robot, len(obstacles))
+    query = arm_query(robot, len(obstacles), drop=prepared.drop_pairs)
     extra = {}
     if planner is not None:
 
