@@ -185,11 +185,17 @@ PAIR_LINK_GEOM, PAIR_OBSTACLE_GEOM, PAIR_LINK, PAIR_OBSTACLE = 0, 1, 2, 3
 
 @njit(cache=True)
 def pair_rates(kind_a, size_a, pos_a, rot_a, kind_b, size_b, pos_b, rot_b, surface_a, surface_b, motion_a,
-               motion_b, sliding, out, scratch, planes_a, planes_b):  # pragma: no cover - compiled
+               motion_b, sliding, out, scratch, planes_a, planes_b, overlap=False):  # pragma: no cover - compiled
     """One pair: writes ``out`` (14,) = ``distance, rate, drift, sliding correction, normal (3), core point of a
     (3), core point of b (3), status`` (status 0, or 1 where the surfaces touch: no rates). ``scratch``: from
     :func:`pair_scratch`, the sliding correction's working arrays (no allocation per pair). ``planes_a``,
-    ``planes_b``: a mesh's hull planes (:func:`~controller.hull.hull_planes`), :data:`NO_PLANES` for the others."""
+    ``planes_b``: a mesh's hull planes (:func:`~controller.hull.hull_planes`), :data:`NO_PLANES` for the others.
+
+    ``overlap``: the surfaces overlap (MuJoCo's distance is negative, and its nearest points have crossed over).
+    The normal then points against ``surface_a - surface_b`` (from b into a, the way a must move out), and the
+    distance is minus the depth. While the depth is less than the two core radii (spheres', capsules'), the core
+    points are still apart and every rate is as for separated surfaces; deeper (or for two shapes without a core)
+    the rate holds, and the drift is the material points' relative acceleration along the normal alone."""
     # Scalar arithmetic throughout the common part: the 1 ms loop calls this for every pair, and small arrays'
     # allocations cost more than the arithmetic.
     for i in range(PAIR_COLUMNS):
@@ -200,17 +206,24 @@ def pair_rates(kind_a, size_a, pos_a, rot_a, kind_b, size_b, pos_b, rot_b, surfa
         out[PAIR_TOUCHING] = 1.0
         return
     n0, n1, n2 = g0 / surface, g1 / surface, g2 / surface
+    if overlap:  # the points have crossed over: the normal out of the overlap is the other way
+        n0, n1, n2 = -n0, -n1, -n2
     rho_a = size_a[0] if kind_a == SPHERE or kind_a == CAPSULE else 0.0
     rho_b = size_b[0] if kind_b == SPHERE or kind_b == CAPSULE else 0.0
     a0, a1, a2 = surface_a[0] + rho_a * n0, surface_a[1] + rho_a * n1, surface_a[2] + rho_a * n2
     b0, b1, b2 = surface_b[0] - rho_b * n0, surface_b[1] - rho_b * n1, surface_b[2] - rho_b * n2
     f = np.sqrt((a0 - b0) ** 2 + (a1 - b1) ** 2 + (a2 - b2) ** 2)
+    crossed = overlap and rho_a + rho_b <= surface  # deeper than the core radii: the core points crossed over too
+    if crossed:
+        sliding = False
     va0, va1, va2, aa0, aa1, aa2 = _point_motion(motion_a, a0, a1, a2)
     vb0, vb1, vb2, ab0, ab1, ab2 = _point_motion(motion_b, b0, b1, b2)
     dv0, dv1, dv2 = va0 - vb0, va1 - vb1, va2 - vb2
     rate = n0 * dv0 + n1 * dv1 + n2 * dv2
     x0, x1, x2 = dv0 - rate * n0, dv1 - rate * n1, dv2 - rate * n2
-    f_tt = n0 * (aa0 - ab0) + n1 * (aa1 - ab1) + n2 * (aa2 - ab2) + (x0 * x0 + x1 * x1 + x2 * x2) / f
+    f_tt = n0 * (aa0 - ab0) + n1 * (aa1 - ab1) + n2 * (aa2 - ab2)
+    if not crossed:  # the curvature of the core points' separation (none to take where they have crossed over)
+        f_tt += (x0 * x0 + x1 * x1 + x2 * x2) / f
     out[PAIR_NORMAL], out[PAIR_NORMAL + 1], out[PAIR_NORMAL + 2] = n0, n1, n2
     out[PAIR_POINT_A], out[PAIR_POINT_A + 1], out[PAIR_POINT_A + 2] = a0, a1, a2
     out[PAIR_POINT_B], out[PAIR_POINT_B + 1], out[PAIR_POINT_B + 2] = b0, b1, b2
@@ -258,5 +271,5 @@ def pair_rates(kind_a, size_a, pos_a, rot_a, kind_b, size_b, pos_b, rot_b, surfa
                                  scratch[192:228].reshape(6, 6), x)
             for j in range(k):
                 correction += f_ts[j] * x[j]
-    out[PAIR_DISTANCE], out[PAIR_RATE] = surface, rate
+    out[PAIR_DISTANCE], out[PAIR_RATE] = -surface if overlap else surface, rate
     out[PAIR_DRIFT], out[PAIR_SLIDING] = f_tt - correction, correction

@@ -170,30 +170,35 @@ class DistanceRates:
 
 
 def distance_rates(a: Primitive, b: Primitive, surface_a, surface_b, motion_a: Motion, motion_b: Motion,
-                   sliding: bool = True) -> DistanceRates:
+                   sliding: bool = True, overlap: bool = False) -> DistanceRates:
     """Rates of the distance between ``a`` and ``b`` whose nearest surface points are ``surface_a``,
     ``surface_b`` (world, e.g. MuJoCo's ``mj_geomDistance`` ``fromto``), moving by ``motion_a``, ``motion_b``.
 
     ``motion_a.acceleration`` is the acceleration of A's material points without the part the caller adds; for
-    a rigid obstacle ``b`` it is the whole acceleration. Penetrating pairs (a negative distance) are refused.
-    With ``sliding`` False the drift is the material points' own (``f_tt``), which skips the features: for a
-    pair so far apart that its row cannot bind.
+    a rigid obstacle ``b`` it is the whole acceleration. With ``sliding`` False the drift is the material points'
+    own (``f_tt``), which skips the features: for a pair so far apart that its row cannot bind. ``overlap``: the
+    surfaces overlap (MuJoCo's distance is negative, its points crossed over), as
+    :func:`~controller.surface_kernel.pair_rates` takes it: the normal the other way, the distance minus the depth,
+    and beyond the core radii no curvature term nor sliding correction.
     """
     surface_a, surface_b = np.asarray(surface_a, dtype=float), np.asarray(surface_b, dtype=float)
     gap = surface_a - surface_b
     surface = float(np.sqrt(gap @ gap))
     if surface <= 0.0:
         raise InvalidParameterError("the primitives touch or overlap: no distance rates")
-    n = gap / surface
+    n = -gap / surface if overlap else gap / surface
     core_a, core_b = surface_a + a.rho * n, surface_b - b.rho * n
     between = core_a - core_b
     f = float(np.sqrt(between @ between))
+    crossed = overlap and a.rho + b.rho <= surface  # the core points have crossed over too
     dv = motion_a.velocity(core_a) - motion_b.velocity(core_b)
     rate = float(n @ dv)
     across = dv - rate * n  # P dv, P = I - n n^T
-    f_tt = float(n @ (motion_a.acceleration(core_a) - motion_b.acceleration(core_b))) + float(across @ across) / f
+    f_tt = float(n @ (motion_a.acceleration(core_a) - motion_b.acceleration(core_b)))
+    if not crossed:
+        f_tt += float(across @ across) / f
     correction = 0.0
-    if sliding:
+    if sliding and not crossed:
         da1, da2 = _feature(a, a.rotation.T @ (core_a - a.position))
         db1, db2 = _feature(b, b.rotation.T @ (core_b - b.position))
         ka, kb = da1.shape[1], db1.shape[1]
@@ -207,5 +212,5 @@ def distance_rates(a: Primitive, b: Primitive, surface_a, surface_b, motion_a: M
             f_ss[:ka, :ka] += np.einsum("i,ikl->kl", a.rotation.T @ n, da2)  # n . d2(Delta)/ds2, block by block
             f_ss[ka:, ka:] -= np.einsum("i,ikl->kl", b.rotation.T @ n, db2)
             correction = float(f_ts @ np.linalg.lstsq(f_ss, f_ts, rcond=1e-10)[0])
-    return DistanceRates(distance=surface, rate=rate, drift=f_tt - correction, normal=n, point_a=core_a,
+    return DistanceRates(distance=-surface if overlap else surface, rate=rate, drift=f_tt - correction, normal=n, point_a=core_a,
                          point_b=core_b, sliding=correction)

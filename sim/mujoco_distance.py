@@ -316,7 +316,7 @@ def _pair_rows(function, model, data, pairs, geom_type, geom_size, geom_xpos, ge
                    KIND_INDEX[geom_type[gb]], geom_size[gb], geom_xpos[gb], geom_xmat[gb].reshape(3, 3),
                    fromto[:3], fromto[3:], motions[link], motion_b, distance < detection,
                    out[p], scratch, planes[plane_range[ga, 0]:plane_range[ga, 0] + plane_range[ga, 1]],
-                   planes[plane_range[gb, 0]:plane_range[gb, 0] + plane_range[gb, 1]])
+                   planes[plane_range[gb, 0]:plane_range[gb, 0] + plane_range[gb, 1]], distance < 0.0)
         n0, n1, n2 = out[p, PAIR_NORMAL], out[p, PAIR_NORMAL + 1], out[p, PAIR_NORMAL + 2]
         # n^T (J_o - [r]x J_w) = n^T J_o + (r x n)^T J_w, r from the body's origin to the nearest point
         r0 = out[p, PAIR_POINT_A] - motions[link, 0, 0]

@@ -515,3 +515,46 @@ name = "reactive"
     assert main(["run", str(tmp_path / "paper.toml"), "--out", str(tmp_path / "out"), "--quiet"]) == 2
     assert "arm.add_pairs: only for an MJCF arm" in capsys.readouterr().err
     assert paper["arm"]["model"] == "paper"
+
+
+def test_a_pair_that_already_overlaps_has_its_signed_distance_and_rates():
+    """Obstacles that already overlap a link: a sphere 1 cm into link 4, a turned box 3.5 cm and 5.5 cm into link 6
+    (the second deeper than the link capsule's radius, its core crossed into the box). The 1 kHz kernel's distance
+    is MuJoCo's, negative (where it used to take the depth for a clearance, so that the barrier did not push the
+    link out), its rate is the central difference of mj_geomDistance along a motion at constant joint velocity, and
+    while the overlap is shallower than the radius so is its drift (the second difference)."""
+    rng = np.random.default_rng(8)
+    cases = [("sphere", (0.05, 0.0, 0.0), "link4", 0.095, (1.0, 0.0, 0.0, 0.0), -0.01, True),
+             ("box", (0.04, 0.05, 0.03), "link6", 0.07 + 0.01, (0.9, 0.2, 0.3, 0.25), -0.0353, True),
+             ("box", (0.04, 0.05, 0.03), "link6", 0.05 + 0.01, (0.9, 0.2, 0.3, 0.25), -0.0546, False)]
+    for kind, size, link_name, across, quat, depth, drift in cases:
+        probe = prepare_arm(str(MODEL), "ee")
+        data = mujoco.MjData(probe.model)
+        robot0 = MujocoRobot(probe.model, "ee")
+        data.qpos[robot0.qpos] = probe.home
+        mujoco.mj_kinematics(probe.model, data)
+        centre = data.geom_xpos[probe.model.geom(link_name).id] + np.array([0.0, across, 0.0])  # beside the link
+        arm = prepare_arm(str(MODEL), "ee", [(kind, size, tuple(centre), quat)])
+        robot, model = MujocoRobot(arm.model, "ee"), arm.model
+        query = arm_query(robot, 1)
+        params = Params(safety_distance=0.05)
+        fast = CompiledArmController(robot, params, make_solver("qp", params), arm.home, query)
+        dq, still = rng.normal(0.0, 0.3, robot.n), np.zeros((1, 3))
+        fast.step(arm.home, dq, np.zeros(3), np.zeros(3), np.zeros(3), centre[None], still, still)
+        geom = model.geom(link_name).id
+        p = list(map(int, robot.link_geoms)).index(geom)  # one obstacle: pair p is link p's
+        twin = mujoco.MjData(model)
+
+        def distance(t, g=geom, o=query.geoms[0], d=twin, r=robot, home=arm.home, m=model, v=dq):
+            d.qpos[:] = m.qpos0
+            d.qpos[r.qpos] = home + t * v
+            mujoco.mj_kinematics(m, d)
+            return mujoco.mj_geomDistance(m, d, g, o, 1.0, None)
+
+        h, now = 1e-5, distance(0.0)
+        out = fast.pair_out[p]
+        assert now == pytest.approx(depth, abs=1e-3) and out[PAIR_DISTANCE] == pytest.approx(now, abs=1e-12), kind
+        assert out[PAIR_RATE] == pytest.approx((distance(h) - distance(-h)) / (2 * h), abs=1e-6), (kind, depth)
+        if drift:
+            second = (distance(h) - 2 * now + distance(-h)) / h ** 2
+            assert out[PAIR_DRIFT] == pytest.approx(second, abs=1e-3 * max(1.0, abs(second))), (kind, depth)

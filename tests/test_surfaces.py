@@ -189,14 +189,14 @@ def test_mujocos_geom_pair_query_equals_the_python_rates_on_the_seven_joint_arm(
             link, k = int(pairs.link[row]), int(pairs.obstacle[row])
             ga, gb = int(robot.link_geoms[link]), query.geoms[k]
             fromto = np.zeros(6)
-            mujoco.mj_geomDistance(m, d, ga, gb, 10.0, fromto)
+            overlap = mujoco.mj_geomDistance(m, d, ga, gb, 10.0, fromto) < 0.0
             origin = d.xpos[robot.link_bodies[link]]
             jacobian = state.point_jacobian(link, origin)
             motion_a = rigid_motion(origin, jacobian @ state.dq, state.point_jdot_dq(link, origin),
                                     state.angular_velocity(link), _alpha(state, link))
             ref = distance_rates(_primitive(m, d, ga), _primitive(m, d, gb), fromto[:3], fromto[3:], motion_a,
                                  rigid_motion(centres[k], vel[k], acc[k], query.spin[k]),
-                                 sliding=pairs.distance[row] < query.detection)
+                                 sliding=pairs.distance[row] < query.detection, overlap=overlap)
             got = [pairs.distance[row], pairs.rate[row], pairs.drift[row], pairs.sliding[row]]
             np.testing.assert_allclose(got, [ref.distance, ref.rate, ref.drift, ref.sliding], rtol=1e-9, atol=1e-9)
             np.testing.assert_allclose(pairs.row[row], ref.normal @ state.point_jacobian(link, ref.point_a),
