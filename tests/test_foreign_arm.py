@@ -665,3 +665,50 @@ def test_an_arm_sweep_refuses_empty_ranges_in_one_line(model_file, tmp_path, cap
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and option[0].lstrip("-") in err[0], err
         assert not out.exists()
+
+
+def _foreign_scene(folder) -> str:
+    """The foreign arm (a gripper, its forearm a mesh) in a scene of its own: a table under the tool, a shelf over
+    the forearm and the ground, all world geoms whose contype meets the links'."""
+    corners = " ".join(f"{x} {y} {z}" for x in (-0.03, 0.03) for y in (-0.03, 0.03) for z in (0.0, 0.34))
+    text = FOREIGN.replace(_FOREARM_BOX, '<geom type="mesh" mesh="forearm" contype="0" conaffinity="0" mass="1.2"/>')
+    text = text.replace("<worldbody>", f"""<asset>
+    <mesh name="forearm" vertex="{corners}"/>
+  </asset>
+  <worldbody>
+    <geom name="table" type="box" size="0.2 0.25 0.02" pos="0.7 0.2 0.06" contype="{OBSTACLE_BIT}" conaffinity="0"/>
+    <geom name="shelf" type="box" size="0.2 0.3 0.01" pos="0.45 0.14 0.66" contype="{OBSTACLE_BIT}"
+          conaffinity="0"/>""", 1)
+    text = text.replace('<geom name="ground" type="plane" size="2 2 0.1" contype="0" conaffinity="0"/>',
+                        f'<geom name="ground" type="plane" size="2 2 0.1" contype="{OBSTACLE_BIT}" conaffinity="0"/>')
+    path = folder / "scene.xml"
+    path.write_text(text)
+    return str(path)
+
+
+@pytest.mark.slow
+def test_a_foreign_arm_in_its_own_scene_keeps_every_clearance(tmp_path):
+    """The foreign arm with mesh and gripper links, in a scene the test writes (a table, a shelf, the ground), on
+    the portable crossing-sphere (the sphere crossing under the shelf, over the forearm) and elbow-sphere, with
+    reactive, predictive and refuge on both solvers in physics: the table, shelf and ground are scene geoms; no
+    contact of any kind, every clearance at least d - 2 mm, no step past a joint limit; and on elbow-sphere, which
+    leaves the path free, the tip within 5 mm of it after 1 s."""
+    from armsim.sim.portable import CLEARANCE, simulate
+
+    scene = _foreign_scene(tmp_path)
+    model = mujoco.MjModel.from_xml_path(scene)
+    assert int(model.geom_type[model.geom("shelf").id]) == mujoco.mjtGeom.mjGEOM_BOX
+    assert any(int(t) == mujoco.mjtGeom.mjGEOM_MESH for t in model.geom_type)
+    for name in ("crossing-sphere", "elbow-sphere"):
+        for controller in ("reactive", "predictive", "refuge"):
+            for solver in ("qp", "rnn"):
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    s = simulate(name, scene, "tool_center", solver=solver, controller=controller).summary
+                what = (name, controller, solver)
+                assert set(s["scene_geoms"]) == {"table", "shelf", "ground"}, what
+                assert s["contact_steps"] == 0 and s["scene_contact_steps"] == 0, (what, s)
+                assert min(s["min_distance"], s["min_scene_distance"]) >= CLEARANCE - 2e-3, (what, s)
+                assert s["joint_limit_violations"] == 0, (what, s)
+                if name == "elbow-sphere":
+                    assert s["max_tracking_error_after_1s"] <= 5e-3, (what, s["max_tracking_error_after_1s"])
