@@ -212,5 +212,5 @@ def distance_rates(a: Primitive, b: Primitive, surface_a, surface_b, motion_a: M
             f_ss[:ka, :ka] += np.einsum("i,ikl->kl", a.rotation.T @ n, da2)  # n . d2(Delta)/ds2, block by block
             f_ss[ka:, ka:] -= np.einsum("i,ikl->kl", b.rotation.T @ n, db2)
             correction = float(f_ts @ np.linalg.lstsq(f_ss, f_ts, rcond=1e-10)[0])
-    return DistanceRates(distance=-surface if overlap else surface, rate=rate, drift=f_tt - correction, normal=n, point_a=core_a,
-                         point_b=core_b, sliding=correction)
+    return DistanceRates(distance=-surface if overlap else surface, rate=rate, drift=f_tt - correction, normal=n,
+                         point_a=core_a, point_b=core_b, sliding=correction)
