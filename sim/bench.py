@@ -91,13 +91,14 @@ def arm_factor(kind: str, backend: str, duration: float = 3.0, model=None, ee: s
                mode: str = "physics", controller: str = DEFAULT_ARM_CONTROLLER) -> float:
     """Real-time factor of an arm on the generic path (default the seven-joint arm of models/seven_dof_arm): the
     portable ``mixed-obstacles`` scenario (the tilted tip circle, a static sphere, a crossing box, a spinning
-    capsule; MuJoCo's Jacobians and geom-pair distances), timed over its first ``duration`` [s] after a short
-    warm-up run (the compiled kernels load)."""
+    capsule; MuJoCo's Jacobians and geom-pair distances), timed over its first ``duration`` [s] on a second run,
+    after one of the same length: every compiled kernel the run calls has loaded (or, in a fresh install, compiled)
+    by then, the plans' searches too, which a short warm-up does not reach."""
 
     model, ee = (DEFAULT_ARM[0], DEFAULT_ARM[1]) if model is None else (model, ee)
     options = {"solver": kind, "qp_solver": backend if kind == "qp" else None, "mode": mode,
                "controller": controller}
-    simulate("mixed-obstacles", model, ee, duration=0.05, **options)
+    simulate("mixed-obstacles", model, ee, duration=duration, **options)
     return simulate("mixed-obstacles", model, ee, duration=duration, **options).summary["real_time_factor"]
 
 
