@@ -166,33 +166,39 @@ def _nearest_pair(functions, model, data, links, obstacles, fromto, geom_xpos, r
     about ``geom_xpos``) are at least ``best`` apart cannot lower it and is skipped (a plane, ``rbound`` 0, is
     always queried)."""
     for link in range(links.shape[1]):
+        a = links[0, link]
         for o in range(obstacles.size):
-            best = _below(functions, model, data, links[0, link], obstacles[o], fromto, geom_xpos, rbound, best)
+            b = obstacles[o]
+            if rbound[a] > 0.0 and rbound[b] > 0.0:
+                g0 = geom_xpos[a, 0] - geom_xpos[b, 0]
+                g1 = geom_xpos[a, 1] - geom_xpos[b, 1]
+                g2 = geom_xpos[a, 2] - geom_xpos[b, 2]
+                if np.sqrt(g0 * g0 + g1 * g1 + g2 * g2) - rbound[a] - rbound[b] >= best:
+                    continue
+            distance = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, a, b, best, fromto.ctypes.data)
+            if distance < best:
+                best = distance
     return best
 
 
 @njit(cache=True)
 def _nearest_extra(functions, model, data, extra, fromto, geom_xpos, rbound, best):  # pragma: no cover - compiled
     """As :func:`_nearest_pair` over the scene's and the arm's own pairs ``extra`` (E, 5): geoms ``extra[e, 0]``
-    and ``extra[e, 1]``."""
+    and ``extra[e, 1]``. (The two loops' common test is not one compiled function: so written, measured, the refuge
+    search took five times as long.)"""
     for e in range(extra.shape[0]):
-        best = _below(functions, model, data, extra[e, 0], extra[e, 1], fromto, geom_xpos, rbound, best)
+        a, b = extra[e, 0], extra[e, 1]
+        if rbound[a] > 0.0 and rbound[b] > 0.0:
+            g0 = geom_xpos[a, 0] - geom_xpos[b, 0]
+            g1 = geom_xpos[a, 1] - geom_xpos[b, 1]
+            g2 = geom_xpos[a, 2] - geom_xpos[b, 2]
+            if np.sqrt(g0 * g0 + g1 * g1 + g2 * g2) - rbound[a] - rbound[b] >= best:
+                continue
+        distance = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, np.int32(a), np.int32(b), best,
+                                     fromto.ctypes.data)
+        if distance < best:
+            best = distance
     return best
-
-
-@njit(cache=True)
-def _below(functions, model, data, a, b, fromto, geom_xpos, rbound, best):  # pragma: no cover - compiled
-    """The least of ``best`` and geoms ``a`` and ``b``'s ``mj_geomDistance``, skipped where their bounding spheres
-    are at least ``best`` apart."""
-    if rbound[a] > 0.0 and rbound[b] > 0.0:
-        g0 = geom_xpos[a, 0] - geom_xpos[b, 0]
-        g1 = geom_xpos[a, 1] - geom_xpos[b, 1]
-        g2 = geom_xpos[a, 2] - geom_xpos[b, 2]
-        if np.sqrt(g0 * g0 + g1 * g1 + g2 * g2) - rbound[a] - rbound[b] >= best:
-            return best
-    distance = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, np.int32(a), np.int32(b), best,
-                                 fromto.ctypes.data)
-    return distance if distance < best else best
 
 
 @njit(cache=True)
