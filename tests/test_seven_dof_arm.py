@@ -117,13 +117,14 @@ def test_an_arm_is_prepared_once_per_run_and_once_per_sweep_worker(monkeypatch, 
     episode. Now the file's run prepares it once, and a sweep's worker once for all its episodes, which add their
     obstacles to a copy."""
     import armsim.sim.model as arm_model
+    from armsim.sim import scenario_file
     from armsim.sim.cli import main
     from armsim.sim.stress import any_arm
 
     calls = []
     original = arm_model.prepare_arm_spec
     counted = lambda *a, **k: calls.append(a) or original(*a, **k)  # noqa: E731
-    for module in (arm_model, any_arm):  # every module that calls it
+    for module in (arm_model, any_arm, scenario_file):  # every module that calls it
         monkeypatch.setattr(module, "prepare_arm_spec", counted)
     assert main(["run", "crossing-sphere", "--duration", "0.05", "--out", str(tmp_path / "run"), "--quiet"]) == 0
     assert len(calls) == 1
