@@ -425,7 +425,9 @@ def _render(run: ArmRun, video, fps: float, size, ghost: ArmRun | None = None, p
                                  [model.geom(n).id for n in run.names], run.summary["safety_distance"], video, fps,
                                  *size, camera=run.scenario.camera, obstacle_quat=run.arrays["obstacle_quat"],
                                  ghost_q=None if ghost is None else ghost.arrays["q"], arm_geoms=run.robot.link_geoms,
-                                 progress=progress, **video_traces(run.arrays))
+                                 progress=progress, scene_pairs=scene_pairs(run.robot, len(run.names),
+                                                                            run.arm.drop_pairs),
+                                 **video_traces(run.arrays))
 
 
 def video_traces(log) -> dict:
@@ -484,7 +486,14 @@ def render_portable(run_dir, video, fps: float = 30.0, size: tuple[int, int] = (
     geoms = [arm.model.geom(f"obstacle{k}").id for k in range(log["obstacle_pos"].shape[1])]
     return render.render_arm_run(arm.model, robot.qpos, log["t"], log["q"], log["obstacle_pos"], geoms,
                                  summary["safety_distance"], video, fps, *size, obstacle_quat=quat, camera=camera,
-                                 **video_traces(log))
+                                 scene_pairs=scene_pairs(robot, len(geoms)), **video_traces(log))
+
+
+def scene_pairs(robot, n_obstacles: int, drop=()) -> list[tuple[int, int]]:
+    """The (link geom, scene geom) ids of the barrier pairs with the scene of ``robot`` (:func:`~sim.
+    mujoco_distance.arm_query`'s), which a video draws the shells of."""
+    query = arm_query(robot, n_obstacles, self_collision=False, drop=drop)
+    return [(int(robot.link_geoms[link]), int(geom)) for link, geom in query.scene]
 
 
 def joint_drift(t: np.ndarray, q: np.ndarray, period: float) -> list[float]:

@@ -290,3 +290,33 @@ def test_the_3d_video_draws_the_paths_and_the_caption(tmp_path):
     box = last[4:20, 4:60]  # the caption's white box, dark glyphs on it
     assert (box.min(axis=-1) > 200).mean() > 0.5 and box.min() < 100
     assert not np.array_equal(frames[True][0], frames[True][-1])
+
+
+def test_the_3d_video_draws_a_scene_geoms_shell_while_a_link_is_near_it(tmp_path):
+    """Between two shelves (shelf-crossing), with the arm held at its start pose 7.5 cm over the lower shelf: a
+    shelf gets a translucent blue shell of d while a link is within 2 d of it; the same frames without the scene's
+    pairs have none."""
+    import imageio.v2 as imageio
+
+    from armsim.sim.portable import scene_pairs
+    from armsim.sim.render.arm_video import render_arm_run
+    from armsim.sim.scenario_file import load
+
+    arm, robot = load("shelf-crossing").arm_and_robot()
+    model = arm.model
+    pairs = scene_pairs(robot, 1)
+    named = {model.geom(g).name for _, g in pairs}
+    assert named == {"floor", "lower_shelf", "upper_shelf"}
+    t = np.arange(0.0, 0.4, 0.001)
+    q = np.tile(arm.home, (t.size, 1))
+    tip = robot.state(arm.home, np.zeros(robot.n)).tip()
+    far = np.tile(tip + np.array([0.0, 0.5, 0.1]), (t.size, 1, 1))  # the box beside the shelves, away from the arm
+    frames = {}
+    for drawn in (True, False):
+        video = tmp_path / f"{drawn}.mp4"
+        render_arm_run(model, robot.qpos, t, q, far, [model.geom("obstacle0").id], 0.05, video, 5.0, 320, 240,
+                       scene_pairs=pairs if drawn else ())
+        with imageio.get_reader(video) as reader:
+            frames[drawn] = np.asarray(next(iter(reader)), dtype=int)
+    blue = lambda f: (f[..., 2] - f[..., 0] > 25).sum()  # noqa: E731 - the shell tints what is behind it blue
+    assert blue(frames[True]) > 2000 and blue(frames[False]) < 50, (blue(frames[True]), blue(frames[False]))

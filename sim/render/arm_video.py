@@ -15,11 +15,15 @@ from armsim.sim.render.gl import make_renderer
 from armsim.sim.render.overlay import _Caption, _polyline
 
 SHELL_RGBA = np.array([1.0, 0.55, 0.1, 0.25], dtype=np.float32)
+#: A scene geom's shell (drawn while a link is within twice the safety distance of it).
+SCENE_SHELL_RGBA = np.array([0.2, 0.5, 1.0, 0.22], dtype=np.float32)
+#: Scene geoms without a shell: a plane (it has no size to grow) and a mesh.
+NO_SHELL = (int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_MESH))
 
 
-def _shell(scene, model, data, geom: int, clearance: float) -> None:
-    """A translucent copy of obstacle geom ``geom`` grown by ``clearance`` [m] on every side."""
-    if scene.ngeom >= scene.maxgeom:
+def _shell(scene, model, data, geom: int, clearance: float, rgba=SHELL_RGBA) -> None:
+    """A translucent copy of geom ``geom`` grown by ``clearance`` [m] on every side."""
+    if scene.ngeom >= scene.maxgeom or int(model.geom_type[geom]) in NO_SHELL:
         return
     size = model.geom_size[geom].copy()
     kind = int(model.geom_type[geom])
@@ -29,8 +33,7 @@ def _shell(scene, model, data, geom: int, clearance: float) -> None:
         size[:2] += clearance
     else:  # box, ellipsoid: each half size
         size[:3] += clearance
-    mujoco.mjv_initGeom(scene.geoms[scene.ngeom], kind, size, data.geom_xpos[geom], data.geom_xmat[geom],
-                        SHELL_RGBA)
+    mujoco.mjv_initGeom(scene.geoms[scene.ngeom], kind, size, data.geom_xpos[geom], data.geom_xmat[geom], rgba)
     scene.ngeom += 1
 
 
@@ -111,7 +114,7 @@ def render_arm_run(model, qpos: np.ndarray, log_t: np.ndarray, log_q: np.ndarray
                    height: int = 480, obstacle_quat: np.ndarray | None = None, ghost_q: np.ndarray | None = None,
                    arm_geoms=None, camera: dict | None = None, tip: np.ndarray | None = None,
                    tip_des: np.ndarray | None = None, clearance_log: np.ndarray | None = None,
-                   progress: bool = False) -> dict:
+                   progress: bool = False, scene_pairs=()) -> dict:
     """Render the run (``log_q`` (N, n) at the joints' ``qpos`` addresses, obstacle centres (N, K, 3) and
     orientations ``obstacle_quat`` (N, K, 4, default the model's) on their mocap bodies) to an MP4 at
     ``video_path``, written under a temporary name and renamed when complete. ``ghost_q`` (N, n), another run of
@@ -120,7 +123,9 @@ def render_arm_run(model, qpos: np.ndarray, log_t: np.ndarray, log_q: np.ndarray
     and ``lookat`` (3,) [m] (default: a three-quarter view framed on what the run sweeps: the bodies the arm's
     joints move, and the obstacles' paths). ``tip``, ``tip_des`` (N, 3): the traced and the desired tip path,
     drawn as lines (the traced one up to each frame's time); ``clearance_log`` (N,): the clearance [m] the caption
-    shows beside the time (``inf``: none, as without obstacle rows). Written by
+    shows beside the time (``inf``: none, as without obstacle rows). ``scene_pairs``: the (link geom, scene geom)
+    pairs that are barriers; a scene geom gets its shell of ``clearance`` while a link of its pairs is within twice
+    that of it (a plane or a mesh none). Written by
     :func:`~sim.render.encoding.write_video`, as the 2D view's videos (``progress``: its progress bar)."""
     video_path = check_video_request(video_path, fps, width, height, probe_gl=False, overwrite=True)
     data = mujoco.MjData(model)
@@ -155,6 +160,9 @@ def render_arm_run(model, qpos: np.ndarray, log_t: np.ndarray, log_q: np.ndarray
     arm = set(int(g) for g in (arm_geoms if arm_geoms is not None else []))
     option = mujoco.MjvOption()
     option.geomgroup[:] = 1
+    near_links: dict[int, list[int]] = {}  # scene geom -> the link geoms it is a barrier for
+    for link, geom in scene_pairs:
+        near_links.setdefault(int(geom), []).append(int(link))
     def frames():
         for row in rows:
             pose(row)
@@ -163,6 +171,10 @@ def render_arm_run(model, qpos: np.ndarray, log_t: np.ndarray, log_q: np.ndarray
                 _ghost(renderer.scene, model, ghost, ghost_q[min(row, ghost_q.shape[0] - 1)], qpos, option, arm)
             for geom in obstacle_geoms:
                 _shell(renderer.scene, model, data, int(geom), clearance)
+            for geom, links in near_links.items():
+                if any(mujoco.mj_geomDistance(model, data, link, geom, 2 * clearance, None) < 2 * clearance
+                       for link in links):
+                    _shell(renderer.scene, model, data, geom, clearance, SCENE_SHELL_RGBA)
             if paths:
                 _path(renderer.scene, desired, DESIRED_RGBA)
                 _path(renderer.scene, _polyline(tip[: row + 1: step], 300), TRACE_RGBA)

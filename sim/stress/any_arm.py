@@ -37,7 +37,13 @@ from armsim.sim.model import OBSTACLE_BIT, ArmSpec, prepare_arm, prepare_arm_spe
 from armsim.sim.mujoco_distance import MujocoGeomDistance, arm_query
 from armsim.sim.mujoco_plan import MujocoLinearizer, arm_controller
 from armsim.sim.mujoco_robot import MujocoRobot
-from armsim.sim.portable import CLEARANCE, facing_base, tip_circle, video_traces  # the sweep keeps the portable one
+from armsim.sim.portable import (  # the sweep keeps the portable one
+    CLEARANCE,
+    facing_base,
+    scene_pairs,
+    tip_circle,
+    video_traces,
+)
 from armsim.sim.scenario_file import build_path
 from armsim.sim.scenarios import CirclePath, spun, waypoints_at_speed
 from armsim.sim.stress.arm_reach import arm_reachability_proof
@@ -393,7 +399,8 @@ def _episode(task: ArmEpisodeTask, planner: dict | None = None):
         "min_self_clearance": float(np.min(log.self_distance)) if log.self_distance is not None else "",
     }
     run = {"model": model, "robot": robot, "log": log, "table": table, "geoms": [model.geom(f"obstacle{k}").id
-                                                                            for k in range(len(obstacles))]}
+                                                                            for k in range(len(obstacles))],
+           "drop_pairs": prepared.drop_pairs}
     return row, run
 
 
@@ -600,7 +607,8 @@ def _episode_video(task: ArmEpisodeTask, folder: Path, safety_distance: float) -
     poses = run["table"](log.t)
     path = folder / f"episode_{task.index:05d}" / "video.mp4"
     render.render_arm_run(run["model"], run["robot"].qpos, log.t, log.q, poses[0], run["geoms"], safety_distance, path,
-                          obstacle_quat=poses[3], tip=log.tip, tip_des=log.tip_des, clearance_log=log.min_distance)
+                          obstacle_quat=poses[3], tip=log.tip, tip_des=log.tip_des, clearance_log=log.min_distance,
+                          scene_pairs=scene_pairs(run["robot"], len(run["geoms"]), run["drop_pairs"]))
     return {"episode": task.index, "min_clearance": row["min_clearance"], "video": str(path.relative_to(folder.parent))}
 
 
@@ -730,4 +738,5 @@ def render_certificate(folder, video, fps: float = 30.0, size: tuple[int, int] =
     centres, _, _, quats, _ = prepared.table(t)
     geoms = [prepared.model.geom(f"obstacle{k}").id for k in range(centres.shape[1])]
     return render.render_arm_run(prepared.model, prepared.robot.qpos, t, q, centres, geoms, CLEARANCE, video, fps,
-                                 *size, obstacle_quat=quats, **traces)
+                                 *size, obstacle_quat=quats, scene_pairs=scene_pairs(prepared.robot, len(geoms),
+                                                                                     prepared.drop_pairs), **traces)
