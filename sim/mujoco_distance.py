@@ -106,8 +106,10 @@ class _ContactRules:
 
 def scene_geoms(robot: MujocoRobot, obstacle_geoms=()) -> tuple[list[tuple[int, int]], list[str]]:
     """The pairs ``(link, geom)`` of the arm's link geoms (by their index in ``robot.link_geoms``) and the scene's
-    static geoms that MuJoCo lets collide, by its own rules: a geom of the world body or of a body welded to it,
-    not one of ``obstacle_geoms`` nor of the bodies the arm hangs from (its mount: the arm's own body), whose
+    static geoms that MuJoCo lets collide, by its own rules: a geom of the world body or of a body welded to it
+    (a free body's joint is removed when the arm is prepared: it is held where the model puts it), or of a mocap
+    body the scenario does not move, not one of ``obstacle_geoms`` nor of the bodies the arm hangs from (its mount:
+    the arm's own body), whose
     contype and conaffinity meet the link geom's either way (or that a ``<pair>`` names with it), unless an
     ``<exclude>`` names their two bodies. Also the names of the static geoms left out for their type (a height
     field or an SDF has no distance rates here)."""
@@ -122,7 +124,9 @@ def scene_geoms(robot: MujocoRobot, obstacle_geoms=()) -> tuple[list[tuple[int, 
     pairs, skipped = [], []
     for g in range(model.ngeom):
         body = int(model.geom_bodyid[g])
-        if g in obstacles or body in mount or int(model.body_weldid[body]) != 0:
+        # static: welded to the world, or a mocap body that is not an obstacle's (nothing moves it in a run)
+        static = int(model.body_weldid[body]) == 0 or int(model.body_mocapid[body]) >= 0
+        if g in obstacles or body in mount or not static:
             continue
         for link, lg in enumerate(robot.link_geoms):
             if not rules.allow(int(lg), g):

@@ -75,6 +75,19 @@ def test_the_scene_geoms_that_count_follow_mujocos_contact_rules(tmp_path):
     robot = MujocoRobot(excluded, "ee")
     kept = scene_geoms(robot)[0]
     assert len(kept) == 2 * (robot.n_links - sum(excluded.body(b).name == "link7" for b in robot.link_bodies))
+    # a free body is held where the model puts it (its joint removed) and a mocap body the scenario does not move
+    # stays where it is: both static scene geoms; the scenario's own obstacles are not
+    path = _scene_file(tmp_path, table_bits=1, extra=f"""<worldbody>
+    <body name="cube" pos="0.5 0.3 0.5"><freejoint name="cube_free"/><geom name="cube" type="box"
+      size="0.03 0.03 0.03" contype="{OBSTACLE_BIT}" conaffinity="0"/></body>
+    <body name="hook" mocap="true" pos="0.3 -0.3 0.8"><geom name="hook" type="sphere" size="0.04"
+      contype="{OBSTACLE_BIT}" conaffinity="0"/></body>
+  </worldbody>""")
+    assert mujoco.MjModel.from_xml_path(path).nmocap == 1
+    arm = prepare_arm(path, "ee", [("sphere", (0.05, 0.0, 0.0), (1.0, 1.0, 1.0), (1, 0, 0, 0))])
+    robot = MujocoRobot(arm.model, "ee")
+    assert {arm.model.geom(g).name for g in arm_query(robot, 1).scene_geoms} == {"cube", "hook"}
+    assert any("cube_free" in note and "held" in note for note in arm.notes)
 
 
 def test_scene_pairs_rates_are_the_distances_own_and_both_steps_agree(tmp_path):
