@@ -16,7 +16,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 from llvmlite import ir
-from numba import types
+from numba import njit, types
 from numba.extending import intrinsic
 
 from armsim.controller.errors import ArmSimError
@@ -55,6 +55,22 @@ def addresses(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int]:
 
 #: In compiled code: ``call(FUNCTIONS[STEP1], model, data)`` and the like.
 call = call_void2
+
+
+#: A reported distance of exactly zero whose nearest points are farther apart than this [m] is a false zero.
+FALSE_ZERO_GAP = 1e-9
+
+
+@njit(cache=True, inline="always")
+def checked_distance(distance, fromto):  # pragma: no cover - compiled
+    """``mj_geomDistance``'s ``distance`` checked against its nearest points ``fromto`` (6,): a false zero (exactly
+    0.0 with the points apart, which MuJoCo has given for separated convex meshes: upstream issue 3383, fixed in
+    the versions this project tests) is replaced by the points' distance; any other value is returned as it is."""
+    if distance != 0.0:
+        return distance
+    g0, g1, g2 = fromto[0] - fromto[3], fromto[1] - fromto[4], fromto[2] - fromto[5]
+    gap = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+    return gap if gap > FALSE_ZERO_GAP else distance
 
 
 @intrinsic

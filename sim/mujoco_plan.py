@@ -362,8 +362,8 @@ def _distance_row(functions, model, data, a, b, body_a, body_b, within, fromto, 
     knot ``k``, ``link``, obstacle ``column``, its ``mj_geomDistance`` and gradient ``n^T (J_a - J_b)`` at the
     nearest points, ``n`` from ``b``'s surface to ``a``'s (``J_b`` only where ``body_b`` >= 0: the arm's own geom).
     Returns the rows' count after it."""
-    distance = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, np.int32(a), np.int32(b), within,
-                                 fromto.ctypes.data)
+    distance = mjc.checked_distance(mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, np.int32(a),
+                                                      np.int32(b), within, fromto.ctypes.data), fromto)
     if distance >= within:
         return count
     g0, g1, g2 = fromto[0] - fromto[3], fromto[1] - fromto[4], fromto[2] - fromto[5]

@@ -571,3 +571,41 @@ def test_a_pair_that_already_overlaps_has_its_signed_distance_and_rates():
         if drift:
             second = (distance(h) - 2 * now + distance(-h)) / h ** 2
             assert out[PAIR_DRIFT] == pytest.approx(second, abs=1e-3 * max(1.0, abs(second))), (kind, depth)
+
+
+def test_a_false_zero_distance_is_replaced_by_its_nearest_points_distance():
+    """MuJoCo has given exactly 0.0 for separated convex meshes (upstream issue 3383): the plans' rows and the
+    1 kHz rates take the distance of its nearest points then; a true contact (the points together), an overlap
+    and any other distance pass as they are. And this MuJoCo gives none: 600 random pairs of separated convex
+    meshes (a separating plane proves each gap) all have a positive distance."""
+    from armsim.sim.mjc import checked_distance
+
+    apart, together = np.array([0.0, 0.0, 0.0, 0.0, 0.03, 0.04]), np.array([0.1, 0.2, 0.3, 0.1, 0.2, 0.3])
+    assert checked_distance(0.0, apart) == pytest.approx(0.05)
+    assert checked_distance(0.0, together) == 0.0
+    assert checked_distance(-0.01, apart) == -0.01 and checked_distance(0.2, apart) == 0.2
+    rng = np.random.default_rng(7)
+    checked = 0
+    for _ in range(150):
+        shapes = [rng.normal(size=(12, 3)) * rng.uniform(0.03, 0.12, 3) for _ in range(2)]
+        text = " ".join(f'<mesh name="m{i}" vertex="{" ".join(f"{x:.5f}" for x in v.ravel())}"/>'
+                        for i, v in enumerate(shapes))
+        model = mujoco.MjModel.from_xml_string(f"""<mujoco><asset>{text}</asset><worldbody>
+          <geom name="a" type="mesh" mesh="m0"/><body mocap="true"><geom name="b" type="mesh" mesh="m1"/></body>
+          </worldbody></mujoco>""")
+        data = mujoco.MjData(model)
+        for _ in range(4):
+            data.mocap_pos[0] = rng.normal(size=3) * 0.3
+            turn = rng.normal(size=4)
+            data.mocap_quat[0] = turn / np.linalg.norm(turn)
+            mujoco.mj_kinematics(model, data)
+            ends = [model.mesh_vert[model.mesh_vertadr[i]:model.mesh_vertadr[i] + model.mesh_vertnum[i]]
+                    @ data.geom_xmat[i].reshape(3, 3).T + data.geom_xpos[i] for i in range(2)]
+            directions = rng.normal(size=(100, 3))
+            directions /= np.linalg.norm(directions, axis=1)[:, None]
+            gap = max(max((ends[0] @ u).min() - (ends[1] @ u).max(), (ends[1] @ u).min() - (ends[0] @ u).max())
+                      for u in directions)
+            if gap > 1e-3:  # proven apart by a separating plane
+                assert mujoco.mj_geomDistance(model, data, 0, 1, 2.0, None) >= gap - 1e-9
+                checked += 1
+    assert checked > 200
