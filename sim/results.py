@@ -120,7 +120,15 @@ def _bench(options: dict) -> list[dict]:
     for controller in (c for c in ("reactive", "predictive", "refuge") if c != DEFAULT_CONTROLLER):
         rows += [{"controller": controller, **row} for row in arm_bench(controller=controller)
                  if row["what"] != "arm_preparation_seconds"]
+    # what the arm's own pairs cost: the same arm and scenario with ten of its link pairs as barriers too
+    rows += [{"controller": "reactive", "scene": OWN_PAIRS_SCENE, **row}
+             for row in arm_bench(model=str(ROOT / OWN_PAIRS_SCENE), ee="ee", controller="reactive")
+             if row["what"] != "arm_preparation_seconds"]
     return rows
+
+
+#: The seven-joint arm's scene with its own link pairs as barriers (ten ``<pair>``), for the bench's cost of them.
+OWN_PAIRS_SCENE = "models/seven_dof_arm/self_collision.xml"
 
 
 def _bench_lines(rows: list[dict]) -> list[str]:
@@ -137,6 +145,9 @@ def _bench_lines(rows: list[dict]) -> list[str]:
         elif what == "seven_joint_real_time_factor":
             lines.append(f"| {r['mode']} mixed-obstacles, seven-joint arm | {r['controller']} | {r['solver']} | "
                          f"{r['factor']:.2f}x real time |")
+        elif what == "arm_real_time_factor":
+            lines.append(f"| {r['mode']} mixed-obstacles, seven-joint arm with 10 own pairs (`{r['scene']}`) | "
+                         f"{r['controller']} | {r['solver']} | {r['factor']:.2f}x real time |")
         elif what == "arm_preparation_seconds":
             lines.append(f"| seven-joint arm prepared (model, servos, layout, hulls) | | | {r['seconds']:.3f} s |")
         elif what == "video":
