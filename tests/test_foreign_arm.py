@@ -712,3 +712,46 @@ def test_a_foreign_arm_in_its_own_scene_keeps_every_clearance(tmp_path):
                 assert s["joint_limit_violations"] == 0, (what, s)
                 if name == "elbow-sphere":
                     assert s["max_tracking_error_after_1s"] <= 5e-3, (what, s["max_tracking_error_after_1s"])
+
+
+def test_a_mesh_links_scene_pairs_rates_are_the_distances_own(tmp_path):
+    """The foreign arm's mesh forearm (and its other links) against the table and shelf boxes of its own scene: at
+    random states, each scene pair within 0.25 m has D' and D'' (at zero acceleration) equal to central
+    differences of mj_geomDistance along a motion at constant joint velocity."""
+    from armsim.controller.surface_kernel import PAIR_DISTANCE, PAIR_DRIFT, PAIR_RATE
+    from armsim.sim.mujoco_distance import arm_query
+    from armsim.sim.mujoco_step import CompiledArmController
+
+    arm = prepare_arm(_foreign_scene(tmp_path), "tool_center",
+                      [("sphere", (0.03, 0.0, 0.0), (1.5, 1.5, 1.5), (1, 0, 0, 0))])
+    model, robot = arm.model, MujocoRobot(arm.model, "tool_center")
+    query = arm_query(robot, 1)
+    params = Params(safety_distance=0.05)
+    fast = CompiledArmController(robot, params, make_solver("qp", params), arm.home, query)
+    mesh = {int(g) for g in robot.link_geoms if int(model.geom_type[g]) == mujoco.mjtGeom.mjGEOM_MESH}
+    data, rng, h = mujoco.MjData(model), np.random.default_rng(3), 1e-5
+    checked = {"mesh": 0, "other": 0}
+    for _ in range(12):
+        q = np.clip(arm.home + rng.normal(0.0, 0.25, robot.n), robot.limits.lower + 0.05, robot.limits.upper - 0.05)
+        dq = rng.normal(0.0, 0.4, robot.n)
+        fast.step(q, dq, np.zeros(3), np.zeros(3), np.zeros(3), np.array([[1.5, 1.5, 1.5]]), np.zeros((1, 3)),
+                  np.zeros((1, 3)))
+        out = fast.pair_out
+        for p in range(query.obstacle_pairs, query.obstacle_pairs + query.scene_pairs):
+            ga, gb = int(query._pairs[p, 0]), int(query._pairs[p, 1])
+            if not 0.0 < out[p, PAIR_DISTANCE] < 0.25:
+                continue
+
+            def distance(t, a=ga, b=gb, q=q, dq=dq):
+                data.qpos[:] = model.qpos0
+                data.qpos[robot.qpos] = q + t * dq
+                mujoco.mj_kinematics(model, data)
+                return mujoco.mj_geomDistance(model, data, a, b, 1.0, None)
+
+            now = distance(0.0)
+            assert out[p, PAIR_DISTANCE] == pytest.approx(now, abs=1e-9)
+            assert out[p, PAIR_RATE] == pytest.approx((distance(h) - distance(-h)) / (2 * h), abs=1e-6)
+            second = (distance(h) - 2 * now + distance(-h)) / h ** 2
+            assert out[p, PAIR_DRIFT] == pytest.approx(second, abs=2e-3 * max(1.0, abs(second))), (p, second)
+            checked["mesh" if ga in mesh else "other"] += 1
+    assert checked["mesh"] >= 5 and checked["other"] >= 10, checked
