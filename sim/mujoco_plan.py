@@ -44,15 +44,15 @@ class MujocoLinearizer(Linearizer):
         self._links = np.stack([np.asarray(robot.link_geoms), np.asarray(robot.link_bodies)]).astype(np.int32)
         self._obstacles = np.array(query.geoms, dtype=np.int32)
         self._fromto = np.zeros(6)
-        # The scene's static geoms and the arm's own pairs, as the 1 kHz QP has them (the query's pairs after the
-        # moving obstacles'): per pair the link geom, the other geom, the link, its obstacle column (K + the scene
-        # geom, or first_self + the other link) and the other geom's body where it moves with the arm (else -1).
-        pairs = np.asarray(getattr(query, "_pairs", np.zeros((0, 4))), dtype=np.int64)[L * K:]
+        # The scene's static geoms and the arm's own pairs, in the 1 kHz QP's order: per pair the link geom, the
+        # other geom, the link, its obstacle column (K + the scene geom, or first_self + the other link) and the
+        # other geom's body where it moves with the arm (else -1).
+        links, bodies = [int(g) for g in robot.link_geoms], [int(b) for b in robot.link_bodies]
+        scene, own = getattr(query, "scene", ()), getattr(query, "self_collision", ())
         first_self = int(getattr(query, "first_self", K))
-        other = np.where(pairs[:, 3] >= first_self, np.asarray(robot.link_bodies, dtype=np.int64)[
-            np.clip(pairs[:, 3] - first_self, 0, L - 1)], -1) if pairs.size else np.zeros(0, dtype=np.int64)
-        self._extra = np.ascontiguousarray(np.column_stack([pairs, other]) if pairs.size else np.zeros((0, 5)),
-                                           dtype=np.int64)
+        self._extra = np.array([(links[link], g, link, K + query.scene_geoms.index(g), -1) for link, g in scene]
+                               + [(links[a], links[b], a, first_self + b, bodies[b]) for a, b in own],
+                               dtype=np.int64).reshape(-1, 5)
         #: the plan's obstacle columns: the K moving obstacles, then the scene's geoms and the arm's own links
         self.columns = first_self + L if self._extra.shape[0] else K
         # The tip: where it is read, on which body, along which axes, and the Jacobians' buffer.
