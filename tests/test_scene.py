@@ -42,6 +42,23 @@ def _scene_file(folder, table_bits=OBSTACLE_BIT, extra="") -> str:
     return str(path)
 
 
+def _circle_file(scene: str, description: str, duration: float, speed: float, arm: str = "") -> str:
+    """The head of a scenario file on the seven-joint arm of ``scene``: its ``arm`` table (``arm``: more keys of
+    it), and its tip on a 3 cm circle about the start tip at ``speed`` [rad/s]; the caller adds the rest."""
+    return f"""description = "{description}"
+duration = {duration}
+[arm]
+model = "{scene}"
+ee = "ee"
+{arm}
+[path]
+kind = "circle"
+frame = "start-tip"
+centre = [0.0, 0.0, 0.0]
+radius = 0.03
+angular_speed = {speed}"""
+
+
 def _differences(model, data, robot, q, dq, ga, gb, h=1e-4):
     """D' and D'' of ``mj_geomDistance`` of geoms ``ga``, ``gb`` along ``q + t dq``, by central differences."""
     def distance(t):
@@ -135,22 +152,12 @@ def test_a_sphere_coming_down_on_the_hand_over_a_table_hits_neither(tmp_path):
     more than 3 cm from the table. Without them (reactive, the obstacles' rows alone) the escape from the sphere
     takes a link into the table, or the sphere hits."""
     scene = _scene_file(tmp_path)
-    text = f"""description = "over a table"
-duration = 6.0
-[arm]
-model = "{scene}"
-ee = "ee"
-[path]
-kind = "circle"
-frame = "start-tip"
-centre = [0.0, 0.0, 0.0]
-radius = 0.03
-angular_speed = 0.7853981633974483
+    text = _circle_file(scene, "over a table", 6.0, 0.7853981633974483) + """
 axes = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]
 [[obstacles]]
 shape = "sphere"
 size = [0.05]
-motion = {{ kind = "line", start = [0.32, 0.02, 0.85], velocity = [0.0, 0.0, -0.1] }}
+motion = { kind = "line", start = [0.32, 0.02, 0.85], velocity = [0.0, 0.0, -0.1] }
 [controller]
 name = "reactive"
 [controller.params]
@@ -478,19 +485,7 @@ def test_pairs_are_added_and_dropped_by_name_in_a_scenario_file(tmp_path, capsys
     of a pair the barriers do not have, and either key on the paper's arm are refused in one line."""
     from armsim.sim.cli import main
 
-    scene = _scene_file(tmp_path)
-    base = f"""description = "pairs by name"
-duration = 0.2
-[arm]
-model = "{scene}"
-ee = "ee"
-{{pairs}}
-[path]
-kind = "circle"
-frame = "start-tip"
-centre = [0.0, 0.0, 0.0]
-radius = 0.03
-angular_speed = 0.5
+    base = _circle_file(_scene_file(tmp_path), "pairs by name", 0.2, 0.5, arm="{pairs}") + """
 [controller]
 name = "reactive"
 """
