@@ -8,12 +8,18 @@ then exits with 143 (128 + SIGTERM) instead of 130 (128 + SIGINT).
 
 from __future__ import annotations
 
+import _thread
 import signal
 import sys
+import threading
 
 #: Exit statuses of a command ended by a signal, the shell's convention (128 + signal number).
 EXIT_INTERRUPTED = 128 + signal.SIGINT
 EXIT_TERMINATED = 128 + signal.SIGTERM
+
+
+#: How long after a dropped :class:`Terminated` a pool worker raises the signal again [s].
+REDELIVER_SECONDS = 0.01
 
 
 class Terminated(KeyboardInterrupt):
@@ -30,23 +36,33 @@ def _raise_terminated(signum, frame) -> None:
 
 def _drop_terminated(unraisable) -> None:
     """``sys.unraisablehook``: a :class:`Terminated` that Python could not raise (it came inside a callback whose
-    exceptions Python drops, such as the import lock's) is not printed: the handler recorded it, and the command
-    still ends with 143 (:func:`was_terminated`), with its one line. Anything else goes to the hook before."""
+    exceptions Python drops, such as the import lock's or a weak reference's) is not printed: the handler recorded
+    it, and the command still ends with 143 (:func:`was_terminated`), with its one line. In a pool worker
+    (:func:`drop_terminated_tracebacks` with ``redeliver``) the signal is raised again, so that the task still stops
+    and cleans up at the next point where Python can raise. Anything else goes to the hook before."""
     if isinstance(unraisable.exc_value, Terminated):
+        if _previous_hook["redeliver"]:  # from a thread, after this hook has returned (raised here, it is dropped)
+            threading.Timer(REDELIVER_SECONDS, _thread.interrupt_main, (signal.SIGTERM,)).start()
         return
     _previous_hook["hook"](unraisable)
 
 
-_previous_hook = {"hook": sys.unraisablehook}
+_previous_hook = {"hook": sys.unraisablehook, "redeliver": False}
+
+
+def drop_terminated_tracebacks(redeliver: bool = False) -> None:
+    """Keep a :class:`Terminated` that Python dropped from printing a traceback (see :func:`_drop_terminated`)."""
+    _previous_hook["redeliver"] = bool(redeliver)
+    if sys.unraisablehook is not _drop_terminated:
+        _previous_hook["hook"] = sys.unraisablehook
+        sys.unraisablehook = _drop_terminated
 
 
 def terminate_like_interrupt() -> None:
     """Make SIGTERM raise :class:`Terminated` in the main thread (call from the main thread), and keep a dropped one
     from printing a traceback."""
     signal.signal(signal.SIGTERM, _raise_terminated)
-    if sys.unraisablehook is not _drop_terminated:
-        _previous_hook["hook"] = sys.unraisablehook
-        sys.unraisablehook = _drop_terminated
+    drop_terminated_tracebacks()
 
 
 def was_terminated() -> bool:

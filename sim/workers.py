@@ -16,7 +16,7 @@ import threading
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
-from armsim.sim.interrupts import Terminated
+from armsim.sim.interrupts import Terminated, drop_terminated_tracebacks
 
 #: How often a worker checks that its parent is still alive [s] (the fallback to the parent-death signal).
 PARENT_POLL_SECONDS = 0.5
@@ -53,7 +53,6 @@ _busy = {"task": False}
 def _on_sigterm(signum, frame) -> None:
     """In a worker: SIGTERM during a task raises (the task cleans up what it was writing); when idle, just exit."""
     if _busy["task"]:
-
         raise Terminated(f"terminated (signal {signum})")
     os._exit(128 + signum)
 
@@ -61,6 +60,7 @@ def _on_sigterm(signum, frame) -> None:
 def _init_worker(parent_pid: int) -> None:
     _die_with_parent(parent_pid)
     signal.signal(signal.SIGTERM, _on_sigterm)
+    drop_terminated_tracebacks(redeliver=True)  # one raised inside a weak reference's callback is raised again
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the parent, which stops the pool
 
 

@@ -382,6 +382,35 @@ def test_a_sigterm_whose_exception_python_dropped_still_ends_the_command(tmp_pat
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
+def test_a_pool_worker_raises_a_dropped_sigterm_again_and_prints_no_traceback(monkeypatch, capsys):
+    """In a pool worker, SIGTERM during a task can land inside a weak reference's callback (seen once in CI: the
+    worker printed "Exception ignored ... Traceback"). The worker prints nothing for it and raises the signal again,
+    so that the task still stops, with Terminated, at the next point where Python can raise."""
+    import signal
+
+    from armsim.sim import interrupts, workers
+    from armsim.sim.interrupts import Terminated
+
+    monkeypatch.setattr(sys, "unraisablehook", sys.__unraisablehook__)
+    monkeypatch.setitem(interrupts._previous_hook, "redeliver", False)
+    previous = signal.signal(signal.SIGTERM, workers._on_sigterm)
+    interrupts.drop_terminated_tracebacks(redeliver=True)
+    monkeypatch.setitem(workers._busy, "task", True)
+
+    class RaisesWhenCollected:
+        def __del__(self):
+            raise Terminated("terminated (signal 15)")
+
+    try:
+        with pytest.raises(Terminated):
+            RaisesWhenCollected()  # dropped by Python, then raised again by the hook's signal
+            for _ in range(1000):
+                time.sleep(0.001)
+        assert "Traceback" not in capsys.readouterr().err
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 # ----------------------------------------------------------------------------------- first run and defaults
 
 def test_the_first_steps_cost_is_kept_out_of_wall_time_and_real_time_factor():
