@@ -597,8 +597,11 @@ class Linearizer:
             np.minimum.at(out, first + lin.knot // T, lin.distance)
         return out
 
-    def least_distances_held(self, poses: np.ndarray, centres: np.ndarray, far: float = 1.0) -> np.ndarray:
-        """(C,) as :meth:`least_distances`, each of ``poses`` (C, n) held at every check time."""
+    def least_distances_held(self, poses: np.ndarray, centres: np.ndarray, far: float = 1.0,
+                             keep: int = 0) -> np.ndarray:
+        """(C,) as :meth:`least_distances`, each of ``poses`` (C, n) held at every check time. With ``keep`` > 0,
+        only the ``keep`` largest values need be exact (enough to rank the clearest): any other need only be below
+        the ``keep``-th largest. This one makes every value exact."""
         poses = np.asarray(poses, dtype=float)
         return self.least_distances(np.repeat(poses[:, None, :], centres.shape[0], axis=1), centres, far)
 
@@ -644,7 +647,7 @@ class PlanarLinearizer(Linearizer):
                          np.ascontiguousarray(centres, dtype=float), float(far), out)
         return out
 
-    def least_distances_held(self, poses, centres, far=1.0):
+    def least_distances_held(self, poses, centres, far=1.0, keep=0):  # every value exact
         out = np.empty(poses.shape[0])
         _least_distances_held(np.ascontiguousarray(poses, dtype=float), self.chain.link_lengths,
                               np.ascontiguousarray(centres, dtype=float), float(far), out)

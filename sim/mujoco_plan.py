@@ -111,16 +111,17 @@ class MujocoLinearizer(Linearizer):
         _plan_pull(plan.q, plan.dq, plan.acc, plan.tau, s, kp, kd, q, dq, pull)
         return target, pull
 
-    def least_distances_held(self, poses, centres, far=1.0):
+    def least_distances_held(self, poses, centres, far=1.0, keep=0):
         """As :meth:`~controller.predictive.Linearizer.least_distances_held`, in one compiled call that places
-        each held pose's arm once (:func:`_least_distances_held`); the same distances as the base class's."""
+        each held pose's arm once (:func:`_least_distances_held`); the same distances as the base class's, but
+        that with ``keep`` a pose is left at its first time nearer than the ``keep``-th clearest so far."""
         if not self._obstacles_at_origin:
-            return super().least_distances_held(poses, centres, far)
+            return super().least_distances_held(poses, centres, far, keep)
         poses = np.ascontiguousarray(poses, dtype=float)
         out = np.empty(poses.shape[0])
         centres = np.ascontiguousarray(centres, dtype=float).reshape(-1, self._K, 3)
         _least_distances_held(poses, centres, np.ascontiguousarray(self.query.orientation, dtype=float), float(far),
-                              *self._scene, self._links, self._obstacles, self._extra, self._fromto,
+                              int(keep), *self._scene, self._links, self._obstacles, self._extra, self._fromto,
                               self.robot.data.geom_xpos, self.robot.model.geom_rbound, out)
         return out
 
@@ -137,14 +138,17 @@ class MujocoLinearizer(Linearizer):
 
 
 @njit(cache=True)
-def _least_distances_held(poses, centres, orientation, far, functions, model, data, qpos, qvel, qpos0, index,
-                          mocap_pos, mocap_quat, mocap, links, obstacles, extra, fromto, geom_xpos, rbound,
+def _least_distances_held(poses, centres, orientation, far, keep, functions, model, data, qpos, qvel, qpos0,
+                          index, mocap_pos, mocap_quat, mocap, links, obstacles, extra, fromto, geom_xpos, rbound,
                           out):  # pragma: no cover - compiled
     """:func:`_least_distances` for poses (C, n) each held at every time of ``centres`` (T, K, 3): each pose's
     kinematics once, its scene and own pairs once, then only the obstacle geoms' positions move (geoms at their
     mocap bodies' origins, whose orientation the plan holds), so the same distances as placing the whole scene at
-    every time."""
+    every time. With ``keep`` > 0, a pose is left as soon as it is nearer than the ``keep``-th clearest pose so far
+    (its value then below it, as it would be at the end): the ``keep`` clearest are the same, with the same values."""
     T = centres.shape[0]
+    clearest = np.full(max(keep, 1), -np.inf)  # the keep clearest so far; the least of them is the cut
+    cut = -np.inf
     for c in range(poses.shape[0]):
         best = far
         _pose_and_obstacles(poses[c], centres[0], orientation, qpos, qvel, qpos0, index, mocap_pos, mocap_quat,
@@ -152,11 +156,18 @@ def _least_distances_held(poses, centres, orientation, far, functions, model, da
         mjc.call(functions[mjc.KINEMATICS], model, data)
         best = _nearest_extra(functions, model, data, extra, fromto, geom_xpos, rbound, best)
         for t in range(T):
+            if best < cut:
+                break
             for o in range(obstacles.size):
                 for a in range(3):
                     geom_xpos[obstacles[o], a] = centres[t, o, a]
             best = _nearest_pair(functions, model, data, links, obstacles, fromto, geom_xpos, rbound, best)
         out[c] = best
+        if keep > 0 and best >= cut:
+            least = int(np.argmin(clearest))
+            clearest[least] = best
+            if c + 1 >= keep:
+                cut = clearest.min()
 
 
 @njit(cache=True)

@@ -278,6 +278,16 @@ def test_the_plans_held_and_moving_least_distances_skip_nothing_that_counts():
     reference = Linearizer.least_distances_held(linearizer, poses, centres)  # the base class: every time placed
     assert np.array_equal(held, reference)
     assert held.min() < 0.1 < held.max() < 1.0  # near and far poses both came up
+    # Ranking only the clearest (the refuge search's): those (and any as clear) exact, every other below them.
+    pruned = 0
+    for keep in (1, 5, 39):
+        ranked = linearizer.least_distances_held(poses, centres, keep=keep)
+        pruned += int(np.sum(ranked > reference))  # left early: a value above the pose's least, below the cut
+        cut = np.sort(reference)[-keep]  # the keep-th clearest (a link turning about its own axis makes ties)
+        top = reference >= cut
+        assert np.array_equal(ranked[top], reference[top])
+        assert np.all(ranked[~top] < cut) and np.all(ranked[~top] >= reference[~top])
+    assert pruned > 0
     moving = rng.uniform(lower, upper, size=(12, 9, robot.n))
     every_pair = np.array([min(linearizer.linearize(moving[c], centres, 1.0).distance, default=1.0)
                            for c in range(12)])
