@@ -167,8 +167,32 @@ def _arm_step(q, dq, target, motion, orientation, functions, model, data, qpos, 
     Jacobian; ``limits`` (4, n): lower and upper angle, speed and acceleration limits; ``p``:
     :func:`~controller.workspace.parameter_vector`. Returns ``(crossed, touching)``: whether a joint's bounds crossed
     and were resolved, and the first pair whose geoms touch (-1: none)."""
+    _place(q, dq, motion, orientation, functions, model, data, qpos, qvel, qpos0, index, mocap_pos, mocap_quat,
+           mocap)
+    _body_frames(dq, functions, model, data, xpos, bodies, index, jac, frames, frame_jac)
+    _tracking_rows(dq, target, xpos, site_xpos, bodies, ee_site, tip_frame, frames, frame_jac, axes, p, A, b,
+                   tip_out)
+    # Joint limits as acceleration bounds, then the objective.
+    low, high, crossed = _joint_bounds(q, dq, limits[0], limits[1], limits[2], limits[3], p[KAPPA1], p[KAPPA2],
+                                       p[VARTHETA], p[ANGLE_DAMPING], p[VIABLE] > 0.5, p[DT])
+    lo[:] = low
+    hi[:] = high
+    _objective(q, q_home, p[W1], p[W2], p[D1], H, c)
+    touching = -1
+    if avoid:
+        touching = _barrier_rows(dq, motion, functions, model, data, link_frame, mocap, frames, frame_jac, p, pairs,
+                                 geom_type, geom_size, geom_xpos, geom_xmat, planes, plane_range, detection,
+                                 first_self, motions, link_jo, link_jw, out, pair_rows, rate, G, h, lo, hi)
+    stack_constraints(G, h, A, b, lo, hi, rows, upper, lower)
+    return crossed, touching
+
+
+@njit(cache=True, inline="always")
+def _place(q, dq, motion, orientation, functions, model, data, qpos, qvel, qpos0, index, mocap_pos, mocap_quat,
+           mocap):  # pragma: no cover - compiled
+    """:func:`_arm_step`'s state: the model's reference pose with the arm at ``(q, dq)`` and the obstacles where they
+    are now, then MuJoCo's kinematics, centres of mass and their velocities."""
     n = q.size
-    # The state: the model's reference pose with the arm at (q, dq) and the obstacles where they are now.
     for i in range(qpos.size):
         qpos[i] = qpos0[i]
     for i in range(qvel.size):
@@ -184,7 +208,12 @@ def _arm_step(q, dq, target, motion, orientation, functions, model, data, qpos, 
     mjc.call(functions[mjc.KINEMATICS], model, data)
     mjc.call(functions[mjc.COM_POS], model, data)
     mjc.call(functions[mjc.COM_VEL], model, data)
-    # Each body's motion: its origin, Jacobians, and accelerations at ddq = 0.
+
+
+@njit(cache=True, inline="always")
+def _body_frames(dq, functions, model, data, xpos, bodies, index, jac, frames, frame_jac):  # pragma: no cover
+    """:func:`_arm_step`'s body motions: each body's origin, its Jacobians and its accelerations at ``ddq = 0``."""
+    n = dq.size
     jacp, jacr = jac[0], jac[1]
     for f in range(bodies.size):
         body = bodies[f]
@@ -205,8 +234,15 @@ def _arm_step(q, dq, target, motion, orientation, functions, model, data, qpos, 
                 s_alpha += jacr[a, index[1, i]] * dq[i]
                 s_w += frame_jac[f, 1, a, i] * dq[i]
             frames[f, 1, a], frames[f, 2, a], frames[f, 3, a] = s_acc, s_alpha, s_w
-    # Tracking: J ddq = ddr - Jdot dq - beta (J dq - dr) - gamma (x - r) along the tip axes, with the tip's
-    # J = J_o - [arm]x J_w and Jdot dq = a_o + alpha x arm + w x (w x arm), arm from the body's origin to the tip.
+
+
+@njit(cache=True, inline="always")
+def _tracking_rows(dq, target, xpos, site_xpos, bodies, ee_site, tip_frame, frames, frame_jac, axes, p, A, b,
+                   tip_out):  # pragma: no cover - compiled
+    """:func:`_arm_step`'s tracking rows: ``J ddq = ddr - Jdot dq - beta (J dq - dr) - gamma (x - r)`` along the tip
+    axes, with the tip's ``J = J_o - [arm]x J_w`` and ``Jdot dq = a_o + alpha x arm + w x (w x arm)``, ``arm`` from
+    the body's origin to the tip."""
+    n = dq.size
     f = tip_frame
     t0, t1, t2 = ((site_xpos[ee_site, 0], site_xpos[ee_site, 1], site_xpos[ee_site, 2]) if ee_site >= 0 else
                   (xpos[bodies[f], 0], xpos[bodies[f], 1], xpos[bodies[f], 2]))
@@ -226,43 +262,44 @@ def _arm_step(q, dq, target, motion, orientation, functions, model, data, qpos, 
         tip_out[row] = tip[ax]
         b[row] = (target[2, row] - jdot_dq[ax] - p[BETA] * (speed - target[1, row])
                   - p[GAMMA] * (tip[ax] - target[0, row]))
-    # Joint limits as acceleration bounds, then the objective.
-    low, high, crossed = _joint_bounds(q, dq, limits[0], limits[1], limits[2], limits[3], p[KAPPA1], p[KAPPA2],
-                                       p[VARTHETA], p[ANGLE_DAMPING], p[VIABLE] > 0.5, p[DT])
-    lo[:] = low
-    hi[:] = high
-    _objective(q, q_home, p[W1], p[W2], p[D1], H, c)
-    touching = -1
-    if avoid:
-        L, K = link_frame.size, mocap.size
-        for link in range(L):
-            f = link_frame[link]
-            for a in range(3):
-                v = 0.0
-                for i in range(n):
-                    link_jo[link, a, i] = frame_jac[f, 0, a, i]
-                    link_jw[link, a, i] = frame_jac[f, 1, a, i]
-                    v += frame_jac[f, 0, a, i] * dq[i]
-                motions[link, 0, a], motions[link, 1, a], motions[link, 2, a] = frames[f, 0, a], v, frames[f, 1, a]
-                motions[link, 3, a], motions[link, 4, a] = frames[f, 3, a], frames[f, 2, a]
-        for k in range(K):
-            for a in range(3):
-                motions[L + k, 0, a], motions[L + k, 1, a] = motion[0, k, a], motion[1, k, a]
-                motions[L + k, 2, a], motions[L + k, 3, a], motions[L + k, 4, a] = motion[2, k, a], motion[3, k, a], 0.0
-        _pair_rows(functions[mjc.GEOM_DISTANCE], model, data, pairs, geom_type, geom_size, geom_xpos, geom_xmat,
-                   planes, plane_range, motions, link_jo, link_jw, detection, first_self, out, pair_rows)
-        k1, k2, safety = p[K1], p[K2], p[SAFETY_DISTANCE]
-        for row in range(out.shape[0]):
-            if out[row, PAIR_TOUCHING] != 0.0 and touching < 0:
-                touching = row
-            rate[row] = out[row, PAIR_RATE]
-            h[row] = ((k1 + k2) * out[row, PAIR_RATE] + k1 * k2 * (out[row, PAIR_DISTANCE] - safety)
-                      + out[row, PAIR_DRIFT])
-            if p[SLIDING] < 0.5:  # the paper's barrier: the material points' own second derivative, no sliding
-                h[row] += out[row, PAIR_SLIDING]
+
+
+@njit(cache=True, inline="always")
+def _barrier_rows(dq, motion, functions, model, data, link_frame, mocap, frames, frame_jac, p, pairs, geom_type,
+                  geom_size, geom_xpos, geom_xmat, planes, plane_range, detection, first_self, motions, link_jo,
+                  link_jw, out, pair_rows, rate, G, h, lo, hi):  # pragma: no cover - compiled
+    """:func:`_arm_step`'s barrier rows: every link's and obstacle's motion, every pair's distance and rates, the
+    second-order barrier (and the braking rows) into ``G, h``. Returns the first pair whose geoms touch (-1: none)."""
+    n = dq.size
+    L, K = link_frame.size, mocap.size
+    for link in range(L):
+        f = link_frame[link]
+        for a in range(3):
+            v = 0.0
             for i in range(n):
-                G[row, i] = -pair_rows[row, i]
-        if p[BRAKEABLE] > 0.5:
-            brake_early(G, h, rate, out[:, PAIR_DISTANCE] - safety, lo, hi, k1, k2, p[BRAKING_GAIN], p[BRAKING_BAND])
-    stack_constraints(G, h, A, b, lo, hi, rows, upper, lower)
-    return crossed, touching
+                link_jo[link, a, i] = frame_jac[f, 0, a, i]
+                link_jw[link, a, i] = frame_jac[f, 1, a, i]
+                v += frame_jac[f, 0, a, i] * dq[i]
+            motions[link, 0, a], motions[link, 1, a], motions[link, 2, a] = frames[f, 0, a], v, frames[f, 1, a]
+            motions[link, 3, a], motions[link, 4, a] = frames[f, 3, a], frames[f, 2, a]
+    for k in range(K):
+        for a in range(3):
+            motions[L + k, 0, a], motions[L + k, 1, a] = motion[0, k, a], motion[1, k, a]
+            motions[L + k, 2, a], motions[L + k, 3, a], motions[L + k, 4, a] = motion[2, k, a], motion[3, k, a], 0.0
+    _pair_rows(functions[mjc.GEOM_DISTANCE], model, data, pairs, geom_type, geom_size, geom_xpos, geom_xmat,
+               planes, plane_range, motions, link_jo, link_jw, detection, first_self, out, pair_rows)
+    k1, k2, safety = p[K1], p[K2], p[SAFETY_DISTANCE]
+    touching = -1
+    for row in range(out.shape[0]):
+        if out[row, PAIR_TOUCHING] != 0.0 and touching < 0:
+            touching = row
+        rate[row] = out[row, PAIR_RATE]
+        h[row] = ((k1 + k2) * out[row, PAIR_RATE] + k1 * k2 * (out[row, PAIR_DISTANCE] - safety)
+                  + out[row, PAIR_DRIFT])
+        if p[SLIDING] < 0.5:  # the paper's barrier: the material points' own second derivative, no sliding
+            h[row] += out[row, PAIR_SLIDING]
+        for i in range(n):
+            G[row, i] = -pair_rows[row, i]
+    if p[BRAKEABLE] > 0.5:
+        brake_early(G, h, rate, out[:, PAIR_DISTANCE] - safety, lo, hi, k1, k2, p[BRAKING_GAIN], p[BRAKING_BAND])
+    return touching
