@@ -370,7 +370,8 @@ def test_a_timed_route_with_waits_keeps_clear_where_no_single_route_does():
     keep = params.safety_distance + ROUTE_MARGIN
     assert find_route(scenario, params, keep)[0] is None
     route = timed_route(scenario, params, keep)
-    assert route is not None and route.start == 0.0 and route.end == pytest.approx(scenario.duration)
+    # it covers the episode (a last leg that reaches the end clear may finish after it)
+    assert route is not None and route.start == 0.0 and route.end >= scenario.duration - 1e-9
     np.testing.assert_array_equal(route.points[0], scenario.q0)
     grid = np.arange(0.0, scenario.duration + 1e-9, ROUTE_STEP)
     poses = route.poses(grid)

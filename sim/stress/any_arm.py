@@ -57,7 +57,7 @@ from armsim.sim.stress.certify import (
 from armsim.sim.stress.episodes import base_scenario, range_problems
 from armsim.sim.stress.errors import StressError
 from armsim.sim.stress.metrics import task_figures, task_summary
-from armsim.sim.stress.routes import ROUTE_MARGIN, ROUTE_STEP, TIMED_TRIES, find_timed_route
+from armsim.sim.stress.routes import ROUTE_MARGIN, ROUTE_STEP, TIMED_PACE, TIMED_TRIES, find_timed_route
 from armsim.sim.stress.store import csv_bool, read_rows
 from armsim.sim.stress.sweep import Sweep, run_sweep
 
@@ -679,7 +679,7 @@ def _timed_route(prepared: _Prepared, duration: float):
     lower, upper = np.maximum(limits.lower, -np.pi), np.minimum(limits.upper, np.pi)
     return find_timed_route(MujocoLinearizer(robot, query), lower, upper, limits.velocity, limits.acceleration,
                             prepared.home, grid, np.ascontiguousarray(centres), PLANNER_CLEARANCE + ROUTE_MARGIN,
-                            np.random.default_rng(0))
+                            np.random.default_rng(0), pace=TIMED_PACE)
 
 
 def _certify_job(job) -> dict:

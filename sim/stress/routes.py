@@ -50,6 +50,10 @@ ROUTE_STEP = 0.1
 ROUTE_SETTLE = 2.0
 #: Share of the joint speed and acceleration limits the legs are timed at (the plan follows with some lag).
 ROUTE_PACE = 0.8
+#: The same for the timed search's legs, which step aside and wait: at the full limits it found 2 more witnesses
+#: among the 22 undetermined collision episodes of seed 0's refuge sweep (network), each replayed in physics with
+#: no contact (docs/lab_notes/safety_log.md, The witness search).
+TIMED_PACE = 1.0
 #: Clearance the route keeps beyond the planner's safety distance [m].
 ROUTE_MARGIN = 0.01
 
@@ -97,7 +101,7 @@ def timed_route(scenario: Scenario, params: Params, clearance: float, seed: int 
     paths, keeping ``clearance`` [m] within the plan's limits."""
     kinematics, limits, grid, centres = _search_space(scenario, params)
     return find_timed_route(kinematics, limits.lower, limits.upper, limits.velocity, limits.acceleration,
-                            scenario.q0, grid, centres, clearance, np.random.default_rng(seed))
+                            scenario.q0, grid, centres, clearance, np.random.default_rng(seed), pace=TIMED_PACE)
 
 
 def _search_space(scenario: Scenario, params: Params):
