@@ -102,8 +102,7 @@ def search_route(kinematics, lower, upper, velocity, acceleration, q0, times, ce
     ends = rng.uniform(lower, upper, (search.ends, n))
     if extra_ends is not None:
         ends = np.concatenate([np.asarray(extra_ends, dtype=float).reshape(-1, n), ends])
-    ranked = max(search.keep, search.far)  # only these need exact clearances
-    held = kinematics.least_distances_held(ends, centres[settled], keep=ranked if ranked < ends.shape[0] else 0)
+    held = kinematics.least_distances_held(ends, centres[settled], keep=max(search.keep, search.far))  # ranked
     order = np.argsort(-held)
     keep, far = ends[order[:search.keep]], ends[order[:search.far]]
     speed, push = search.pace * np.asarray(velocity, dtype=float), search.pace * np.asarray(acceleration, dtype=float)

@@ -120,8 +120,9 @@ class MujocoLinearizer(Linearizer):
         poses = np.ascontiguousarray(poses, dtype=float)
         out = np.empty(poses.shape[0])
         centres = np.ascontiguousarray(centres, dtype=float).reshape(-1, self._K, 3)
+        keep = int(keep) if keep < poses.shape[0] else 0  # ranking all of them: nothing to leave early
         _least_distances_held(poses, centres, np.ascontiguousarray(self.query.orientation, dtype=float), float(far),
-                              int(keep), *self._scene, self._links, self._obstacles, self._extra, self._fromto,
+                              keep, *self._scene, self._links, self._obstacles, self._extra, self._fromto,
                               self.robot.data.geom_xpos, self.robot.model.geom_rbound, out)
         return out
 

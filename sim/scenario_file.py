@@ -192,12 +192,17 @@ class ScenarioFile:
         return {name: given[key] for name, key in (("velocity", "dq_limit"), ("acceleration", "ddq_limit"))
                 if key in given}
 
+    def arm_pairs(self) -> tuple[tuple, tuple]:
+        """``(add_pairs, drop_pairs)``: the file's geom-name pairs for its MJCF arm (:func:`~sim.model.with_pairs`),
+        as tuples (hashable: a sweep's workers cache the arm prepared with them)."""
+        arm_table = self.content["arm"]
+        return tuple(tuple(tuple(map(str, p)) for p in arm_table.get(key, ())) for key in ("add_pairs", "drop_pairs"))
+
     def arm_spec(self):
         """The MJCF arm's :class:`~sim.model.ArmSpec` before its obstacles, with the file's ``add_pairs`` and
         ``drop_pairs``."""
         arm_table = self.content["arm"]
-        return with_pairs(prepare_arm_spec(arm_table["model"], arm_table["ee"]), arm_table.get("add_pairs", ()),
-                          arm_table.get("drop_pairs", ()))
+        return with_pairs(prepare_arm_spec(arm_table["model"], arm_table["ee"]), *self.arm_pairs())
 
     def arm_and_robot(self):
         """``(arm, robot)``: the MJCF arm prepared with the file's obstacles, and its robot with the file's limits

@@ -270,10 +270,7 @@ def _prepare(task: ArmEpisodeTask) -> _Prepared:
     if task.scenario:
 
         base_file = base_scenario(task.scenario)
-    pairs = ((), ())
-    if base_file is not None:
-        arm_table = base_file.content["arm"]
-        pairs = tuple(tuple(tuple(p) for p in arm_table.get(key, ())) for key in ("add_pairs", "drop_pairs"))
+    pairs = base_file.arm_pairs() if base_file is not None else ((), ())
     spec, probe, robot0 = _arm_once(task.model, task.ee, task.table, *pairs)
     home = probe.home
     if base_file is not None and "q0" in base_file.content["arm"]:
