@@ -49,9 +49,12 @@ class DistanceQuery(ABC):
     """Computes the :class:`Pairs` of a robot state and the obstacles' centres."""
 
     @abstractmethod
-    def pairs(self, state: RobotState, centres: np.ndarray, vel: np.ndarray, acc: np.ndarray) -> Pairs:
+    def pairs(self, state: RobotState, centres: np.ndarray, vel: np.ndarray, acc: np.ndarray,
+              bounds=None) -> Pairs:
         """The pairs of ``state`` with obstacles centred at ``centres`` (K, 3) [m], moving at ``vel`` [m/s] with
-        ``acc`` [m/s^2] (K, 3)."""
+        ``acc`` [m/s^2] (K, 3). ``bounds``: ``(lo, hi, params)``, the step's acceleration bounds and the
+        controller's parameters, for a query with a broadphase (it may then leave out a pair whose rows are
+        redundant over the bounds); None: every pair."""
 
     def pair_count(self, robot, n_obstacles: int) -> int:
         """How many pairs :meth:`pairs` gives with ``n_obstacles`` obstacles: one per link per obstacle (a query
@@ -62,7 +65,7 @@ class DistanceQuery(ABC):
 class SegmentPointDistance(DistanceQuery):
     """Every link's segment against every obstacle's centre, pair ``l * K + k`` for link l and obstacle k."""
 
-    def pairs(self, state: RobotState, centres: np.ndarray, vel=None, acc=None) -> Pairs:
+    def pairs(self, state: RobotState, centres: np.ndarray, vel=None, acc=None, bounds=None) -> Pairs:
         seg = state.segments()  # (L, 2, 3)
         centres = np.asarray(centres, dtype=float).reshape(-1, 3)
         start, span = seg[:, 0], seg[:, 1] - seg[:, 0]  # (L, 3)

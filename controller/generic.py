@@ -182,7 +182,7 @@ class BarrierTerm:
             return
         vel = np.asarray(ctx.vel, dtype=float).reshape(-1, 3)
         acc = np.asarray(ctx.acc, dtype=float).reshape(-1, 3)
-        pairs = ctx.pairs = ctx.query.pairs(ctx.state, centres, vel, acc)
+        pairs = ctx.pairs = ctx.query.pairs(ctx.state, centres, vel, acc, bounds=(stack.lo, stack.hi, params))
         G, h, rate = barrier_rows(ctx.state, pairs, vel, acc, params)
         if params.obstacle_rows == "brakeable":
             brake_early(G, h, rate, pairs.distance - params.safety_distance, stack.lo, stack.hi, params.k1,

@@ -183,7 +183,7 @@ PAIR_COLUMNS = 14
 PAIR_LINK_GEOM, PAIR_OBSTACLE_GEOM, PAIR_LINK, PAIR_OBSTACLE = 0, 1, 2, 3
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pair_rates(kind_a, size_a, pos_a, rot_a, kind_b, size_b, pos_b, rot_b, surface_a, surface_b, motion_a,
                motion_b, sliding, out, scratch, planes_a, planes_b, overlap=False):  # pragma: no cover - compiled
     """One pair: writes ``out`` (14,) = ``distance, rate, drift, sliding correction, normal (3), core point of a

@@ -29,7 +29,8 @@ from armsim.sim.servo import integrate_reference
 @dataclass
 class GenericLog:
     """Per step (N,): t [s]; q, dq (N, n); tip, tip_des (N, m) along the tip axes [m]; min_distance (N,) [m] over
-    every pair (inf without obstacles); status (N,) the solver's status."""
+    every pair (inf without obstacles; at a step where every pair is beyond the query's ``detection``, a pair the
+    broadphase left out counts its bounding spheres' lower bound); status (N,) the solver's status."""
 
     t: np.ndarray
     q: np.ndarray

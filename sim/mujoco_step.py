@@ -35,7 +35,7 @@ from armsim.controller.surface_kernel import (
 )
 from armsim.controller.terms.bicriteria import _objective
 from armsim.controller.terms.joint_bounds import _joint_bounds
-from armsim.controller.terms.obstacle import brake_early
+from armsim.controller.terms.obstacle import brake_early, broadphase_reach
 from armsim.controller.workspace import (
     ANGLE_DAMPING,
     BETA,
@@ -74,8 +74,8 @@ ARM_STEP_FIELDS = (
     "functions", "model", "data", "qpos", "qvel", "qpos0", "index", "mocap_pos",
     "mocap_quat", "mocap", "xpos", "site_xpos", "bodies", "ee_site", "tip_frame", "link_frame",
     "jac", "frames", "frame_jac", "axes", "q_home", "limits", "p", "avoid",
-    "pairs", "geom_type", "geom_size", "geom_xpos", "geom_xmat", "planes", "plane_range", "detection",
-    "first_self", "motions", "link_jo", "link_jw", "out", "pair_rows", "rate", "H",
+    "pairs", "geom_type", "geom_size", "geom_xpos", "geom_xmat", "geom_reach", "planes", "plane_range",
+    "detection", "reach", "first_self", "motions", "link_jo", "link_jw", "out", "pair_rows", "rate", "H",
     "c", "A", "b", "G", "h", "lo", "hi", "rows",
     "upper", "lower", "tip_out",
 )
@@ -130,7 +130,8 @@ class CompiledArmController(GenericController):
             limits=np.ascontiguousarray(np.stack([limits.lower, limits.upper, limits.velocity, limits.acceleration]),
                                         dtype=float),
             p=parameter_vector(params), avoid=bool(ws.avoid), pairs=query._pairs, geom_type=m.geom_type,
-            geom_size=m.geom_size, geom_xpos=d.geom_xpos, geom_xmat=d.geom_xmat, planes=query._planes,
+            geom_size=m.geom_size, geom_xpos=d.geom_xpos, geom_xmat=d.geom_xmat, geom_reach=query._reach,
+            reach=broadphase_reach(params) if query.broadphase else np.zeros(0), planes=query._planes,
             plane_range=query._plane_range, detection=query.detection, first_self=int(query.first_self),
             motions=np.zeros((L + K + S, 5, 3)), link_jo=np.zeros((L, 3, n)), link_jw=np.zeros((L, 3, n)),
             out=self._out, pair_rows=self._rows, rate=np.zeros(P), H=ws.H, c=ws.c, A=ws.A, b=ws.b, G=ws.G, h=ws.h,
@@ -190,18 +191,18 @@ def _arm_step(q, dq, target, motion, orientation, f):  # pragma: no cover - comp
     return _arm_step_of(q, dq, target, motion, orientation, f.functions, f.model, f.data, f.qpos, f.qvel, f.qpos0,
                         f.index, f.mocap_pos, f.mocap_quat, f.mocap, f.xpos, f.site_xpos, f.bodies, f.ee_site,
                         f.tip_frame, f.link_frame, f.jac, f.frames, f.frame_jac, f.axes, f.q_home, f.limits, f.p,
-                        f.avoid, f.pairs, f.geom_type, f.geom_size, f.geom_xpos, f.geom_xmat, f.planes,
-                        f.plane_range, f.detection, f.first_self, f.motions, f.link_jo, f.link_jw, f.out,
-                        f.pair_rows, f.rate, f.H, f.c, f.A, f.b, f.G, f.h, f.lo, f.hi, f.rows, f.upper, f.lower,
+                        f.avoid, f.pairs, f.geom_type, f.geom_size, f.geom_xpos, f.geom_xmat, f.geom_reach,
+                        f.reach, f.planes, f.plane_range, f.detection, f.first_self, f.motions, f.link_jo,
+                        f.link_jw, f.out, f.pair_rows, f.rate, f.H, f.c, f.A, f.b, f.G, f.h, f.lo, f.hi, f.rows, f.upper, f.lower,
                         f.tip_out)
 
 
 @njit(cache=True)
 def _arm_step_of(q, dq, target, motion, orientation, functions, model, data, qpos, qvel, qpos0, index, mocap_pos,
               mocap_quat, mocap, xpos, site_xpos, bodies, ee_site, tip_frame, link_frame, jac, frames, frame_jac, axes,
-              q_home, limits, p, avoid, pairs, geom_type, geom_size, geom_xpos, geom_xmat, planes, plane_range,
-              detection, first_self, motions, link_jo, link_jw, out, pair_rows, rate, H, c, A, b, G, h, lo, hi, rows,
-              upper, lower, tip_out):  # pragma: no cover - compiled
+              q_home, limits, p, avoid, pairs, geom_type, geom_size, geom_xpos, geom_xmat, geom_reach, reach, planes,
+              plane_range, detection, first_self, motions, link_jo, link_jw, out, pair_rows, rate, H, c, A, b, G, h,
+              lo, hi, rows, upper, lower, tip_out):  # pragma: no cover - compiled
     """One step's QP in place (see the module's description).
 
     Inputs: ``q, dq`` (n,); ``target`` (3, m): ``r, dr, ddr`` along the tip axes; ``motion`` (4, K, 3): the obstacles'
@@ -225,8 +226,9 @@ def _arm_step_of(q, dq, target, motion, orientation, functions, model, data, qpo
     touching = -1
     if avoid:
         touching = _barrier_rows(dq, motion, functions, model, data, link_frame, mocap, frames, frame_jac, p, pairs,
-                                 geom_type, geom_size, geom_xpos, geom_xmat, planes, plane_range, detection,
-                                 first_self, motions, link_jo, link_jw, out, pair_rows, rate, G, h, lo, hi)
+                                 geom_type, geom_size, geom_xpos, geom_xmat, geom_reach, reach, planes,
+                                 plane_range, detection, first_self, motions, link_jo, link_jw, out, pair_rows, rate,
+                                 G, h, lo, hi)
     stack_constraints(G, h, A, b, lo, hi, rows, upper, lower)
     return crossed, touching
 
@@ -308,9 +310,10 @@ def _tracking_rows(dq, target, xpos, site_xpos, bodies, ee_site, tip_frame, fram
                   - p[GAMMA] * (tip[ax] - target[0, row]))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _barrier_rows(dq, motion, functions, model, data, link_frame, mocap, frames, frame_jac, p, pairs, geom_type,
-                  geom_size, geom_xpos, geom_xmat, planes, plane_range, detection, first_self, motions, link_jo,
+                  geom_size, geom_xpos, geom_xmat, geom_reach, reach, planes, plane_range, detection, first_self,
+                  motions, link_jo,
                   link_jw, out, pair_rows, rate, G, h, lo, hi):  # pragma: no cover - compiled
     """:func:`_arm_step`'s barrier rows: every link's and obstacle's motion, every pair's distance and rates, the
     second-order barrier (and the braking rows) into ``G, h``. Returns the first pair whose geoms touch (-1: none)."""
@@ -331,7 +334,8 @@ def _barrier_rows(dq, motion, functions, model, data, link_frame, mocap, frames,
             motions[L + k, 0, a], motions[L + k, 1, a] = motion[0, k, a], motion[1, k, a]
             motions[L + k, 2, a], motions[L + k, 3, a], motions[L + k, 4, a] = motion[2, k, a], motion[3, k, a], 0.0
     _pair_rows(functions[mjc.GEOM_DISTANCE], model, data, pairs, geom_type, geom_size, geom_xpos, geom_xmat,
-               planes, plane_range, motions, link_jo, link_jw, detection, first_self, out, pair_rows)
+               geom_reach, planes, plane_range, motions, link_jo, link_jw, detection, first_self, reach, lo, hi, out,
+               pair_rows)
     k1, k2, safety = p[K1], p[K2], p[SAFETY_DISTANCE]
     touching = -1
     for row in range(out.shape[0]):

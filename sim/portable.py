@@ -338,8 +338,10 @@ def run_arm(arm, robot, scenario: Scenario, options, params, model_path, duratio
         "joint_limit_violations": int(np.count_nonzero(outside.any(axis=1))),
         "max_servo_error": float(log.servo_error.max()) if mode == "physics" else None,
         "reference_clamp_steps": int(np.count_nonzero(log.reference_clamped)) if mode == "physics" else None,
+        # over the steps whose nearest pair is within the detection distance: beyond it the broadphase may leave the
+        # pairs out, their distance then a lower bound (MujocoGeomDistance)
         "max_distance_disagreement": (float(np.max(np.abs(log.mj_distance - log.min_distance)[
-            np.isfinite(log.min_distance)], initial=0.0)) if avoidance and names else None),
+            log.min_distance < query.detection], initial=0.0)) if avoidance and names else None),
         "solver_status": {s: log.status.count(s) for s in sorted(set(log.status))},
         **({"controller_diagnostics": generic.diagnostics()} if hasattr(generic, "diagnostics") else {}),
         "wall_time": wall, "real_time_factor": length / wall, "compile_time": compile_time,

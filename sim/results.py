@@ -121,14 +121,19 @@ def _bench(options: dict) -> list[dict]:
         rows += [{"controller": controller, **row} for row in arm_bench(controller=controller)
                  if row["what"] != "arm_preparation_seconds"]
     # what the arm's own pairs cost: the same arm and scenario with ten of its link pairs as barriers too
-    rows += [{"controller": "reactive", "scene": OWN_PAIRS_SCENE, **row}
-             for row in arm_bench(model=str(ROOT / OWN_PAIRS_SCENE), ee="ee", controller="reactive")
-             if row["what"] != "arm_preparation_seconds"]
+    # and what far scene geoms cost (the broadphase leaves most of their pairs out)
+    for scene in (OWN_PAIRS_SCENE, CLUTTER_SCENE):
+        rows += [{"controller": "reactive", "scene": scene, **row}
+                 for row in arm_bench(model=str(ROOT / scene), ee="ee", controller="reactive")
+                 if row["what"] != "arm_preparation_seconds"]
     return rows
 
 
 #: The seven-joint arm's scene with its own link pairs as barriers (ten ``<pair>``), for the bench's cost of them.
 OWN_PAIRS_SCENE = "models/seven_dof_arm/self_collision.xml"
+#: The seven-joint arm among 40 far static geoms (280 scene pairs that never come near it).
+CLUTTER_SCENE = "models/seven_dof_arm/clutter.xml"
+SCENE_ROWS = {OWN_PAIRS_SCENE: "with 10 own pairs", CLUTTER_SCENE: "among 40 far scene geoms"}
 
 
 def _bench_lines(rows: list[dict]) -> list[str]:
@@ -146,7 +151,8 @@ def _bench_lines(rows: list[dict]) -> list[str]:
             lines.append(f"| {r['mode']} mixed-obstacles, seven-joint arm | {r['controller']} | {r['solver']} | "
                          f"{r['factor']:.2f}x real time |")
         elif what == "arm_real_time_factor":
-            lines.append(f"| {r['mode']} mixed-obstacles, seven-joint arm with 10 own pairs (`{r['scene']}`) | "
+            what_scene = SCENE_ROWS.get(r.get("scene"), "in its own scene")
+            lines.append(f"| {r['mode']} mixed-obstacles, seven-joint arm {what_scene} (`{r.get('scene')}`) | "
                          f"{r['controller']} | {r['solver']} | {r['factor']:.2f}x real time |")
         elif what == "arm_preparation_seconds":
             lines.append(f"| seven-joint arm prepared (model, servos, layout, hulls) | | | {r['seconds']:.3f} s |")

@@ -117,3 +117,10 @@ def brake_early(G, h, rate, gap, lo, hi, k1, k2, braking_gain, braking_band):  #
         if stop > braking_band:
             braking = min(best * (1.0 + braking_gain * (gap[j] - stop) / rate[j]), best)
             h[j] = min(h[j], drift - braking)
+
+
+def broadphase_reach(params) -> np.ndarray:
+    """What the broadphase (``left_out`` in ``sim/mujoco_distance.py``) needs of the controller's parameters to
+    prove a far pair's rows redundant: ``k1, k2, d, braking_gain`` and whether the rows brake early (1.0 or 0.0)."""
+    return np.array([params.k1, params.k2, params.safety_distance, params.braking_gain,
+                     1.0 if params.obstacle_rows == "brakeable" else 0.0])
