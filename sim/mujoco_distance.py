@@ -28,6 +28,7 @@ from armsim.controller.surface_kernel import (
     PAIR_SLIDING,
     PAIR_TOUCHING,
     SCRATCH_SIZE,
+    _point_motion,
     pair_rates,
 )
 from armsim.controller.surfaces import KINDS, Primitive
@@ -224,7 +225,7 @@ class MujocoGeomDistance(DistanceQuery):
             reach, lo, hi = np.zeros(0), np.zeros(n), np.zeros(n)
         _pair_rows(mjc.FUNCTIONS[mjc.GEOM_DISTANCE], *mjc.addresses(m, d), self._pairs, m.geom_type, m.geom_size,
                    d.geom_xpos, d.geom_xmat, self._reach, self._planes, self._plane_range, motions, jo, jw,
-                   self.detection, self.first_self, reach, lo, hi, out, rows)
+                   self.detection, self.first_self, reach, np.asarray(state.dq, dtype=float), lo, hi, out, rows)
         if np.any(out[:, PAIR_TOUCHING]):
             bad = self._pairs[int(np.argmax(out[:, PAIR_TOUCHING]))]
             raise InvalidParameterError(f"link geom {_name(m, int(bad[0]))!r} touches obstacle geom "
@@ -331,60 +332,57 @@ def _point_bounds(motion, rho):  # pragma: no cover - compiled
     return speed, accel
 
 
-#: The entries of :func:`link_bounds`' row for a link geom: its reach from its body's origin, its points' speed and
-#: acceleration bounds, the most and the range the box moves a row of it; then per joint ``|J_g,i|``, ``c |Jw_i|``
-#: and ``J_g,i`` (3) (``BOUND_JOINTS`` on).
-BOUND_RHO, BOUND_SPEED, BOUND_ACCEL, BOUND_MOST, BOUND_WIDTH, BOUND_JOINTS = 0, 1, 2, 3, 4, 5
+#: The entries of :func:`link_bounds`' row for a link geom: its centre's acceleration at ``ddq = 0`` (3), how far
+#: its core points' acceleration may differ from it; then per joint ``|J_g,i|``, ``c |Jw_i|`` and ``J_g,i`` (3)
+#: (``BOUND_JOINTS`` on).
+BOUND_ACCEL, BOUND_ACCEL_SLACK, BOUND_JOINTS = 0, 3, 4
 BOUND_PER_JOINT = 5
 
 
 @njit(cache=True)
-def link_bounds(centre, reach_a, motion, jo, jw, lo, hi, out):  # pragma: no cover - compiled
+def link_bounds(centre, reach_a, motion, jo, jw, out):  # pragma: no cover - compiled
     """Into ``out`` (``BOUND_JOINTS + BOUND_PER_JOINT n``,): what :func:`left_out` needs of a link's geom (centre
     ``centre``, ``reach_a`` from :func:`geom_reach`) on the body moving by ``motion`` (origin, velocity,
-    acceleration at ``ddq = 0``, angular velocity and acceleration; origin Jacobians ``jo``, ``jw`` (3, n)), whatever
-    the pair, under the step's acceleration bounds ``lo, hi``."""
+    acceleration at ``ddq = 0``, angular velocity and acceleration) with origin Jacobians ``jo``, ``jw`` (3, n),
+    whatever the pair."""
     r0, r1, r2 = centre[0] - motion[0, 0], centre[1] - motion[0, 1], centre[2] - motion[0, 2]
-    rho = _norm3(r0, r1, r2) + reach_a[0]
-    out[BOUND_RHO] = rho
-    out[BOUND_SPEED], out[BOUND_ACCEL] = _point_bounds(motion, rho)
-    most, width = 0.0, 0.0
-    for i in range(lo.size):
-        jw_norm = _norm3(jw[0, i], jw[1, i], jw[2, i])
-        gamma_i = _norm3(jo[0, i], jo[1, i], jo[2, i]) + rho * jw_norm
-        most += gamma_i * max(abs(lo[i]), abs(hi[i]))
-        width += gamma_i * (hi[i] - lo[i])
+    _, _, _, out[BOUND_ACCEL], out[BOUND_ACCEL + 1], out[BOUND_ACCEL + 2] = _point_motion(motion, centre[0],
+                                                                                          centre[1], centre[2])
+    w = _norm3(motion[3, 0], motion[3, 1], motion[3, 2])
+    out[BOUND_ACCEL_SLACK] = (_norm3(motion[4, 0], motion[4, 1], motion[4, 2]) + w * w) * reach_a[1]
+    for i in range(jo.shape[1]):
         g0 = jo[0, i] + jw[1, i] * r2 - jw[2, i] * r1  # J_g,i = Jo_i + Jw_i x r: the centre's velocity per joint i
         g1 = jo[1, i] + jw[2, i] * r0 - jw[0, i] * r2
         g2 = jo[2, i] + jw[0, i] * r1 - jw[1, i] * r0
         at = BOUND_JOINTS + BOUND_PER_JOINT * i
-        out[at], out[at + 1] = _norm3(g0, g1, g2), reach_a[1] * jw_norm
+        out[at], out[at + 1] = _norm3(g0, g1, g2), reach_a[1] * _norm3(jw[0, i], jw[1, i], jw[2, i])
         out[at + 2], out[at + 3], out[at + 4] = g0, g1, g2
-    out[BOUND_MOST], out[BOUND_WIDTH] = most, width
 
 
 @njit(cache=True, inline="always")
-def left_out(centre_a, reach_a, bounds_a, centre_b, reach_b, motion_b, reach, lo, hi,
+def left_out(centre_a, reach_a, bounds_a, centre_b, reach_b, motion_b, dq, reach, lo, hi,
              detection):  # pragma: no cover - compiled
     """The broadphase's test for one pair of a link's geom a (``bounds_a`` from :func:`link_bounds`) and an
     obstacle's or the scene's geom b (not moved by the joints; ``motion_b`` its body's motion): ``centre_*`` the
     geoms' centres, ``reach_*`` (2,) their bounding sphere's radius and their core's reach from the centre
-    (:func:`geom_reach`). Returns the bounding spheres' lower bound on the distance [m] if the pair's rows are
-    redundant for every acceleration in ``lo <= ddq <= hi``, else 0 (not left out; a plane, radius 0, never is).
+    (:func:`geom_reach`); ``dq`` the joint rates. Returns the bounding spheres' lower bound on the distance [m] if
+    the pair's rows are redundant for every acceleration in ``lo <= ddq <= hi``, else 0 (not left out; a plane,
+    radius 0, never is).
 
     Where the spheres are ``L`` apart and ``D >= D_lb = L - r_a - r_b >= detection``, the pair's drift has no
-    sliding term, so with ``rho`` each geom's reach from its body's origin, every point's speed is at most ``V =
-    |v_o| + |w| rho`` and its acceleration at ``ddq = 0`` at most ``Acc = |a_o| + (|alpha| + |w|^2) rho`` (both sides
-    summed), ``|D'| <= V``, ``D''(0) >= -Acc``, and each joint's entry of the row ``n^T J`` is at most ``Gamma_i =
-    |Jo_i| + rho |Jw_i|``. The barrier's row ``-n^T J ddq <= (k1 + k2) D' + k1 k2 (D - d) + D''(0)`` then holds over
-    the box if ``k1 k2 (D_lb - d) >= (k1 + k2) V + Acc + M``, ``M = sum_i Gamma_i max(|lo_i|, |hi_i|)``. Where the
-    rows brake early (:func:`~controller.terms.obstacle.brake_early`), its braking row holds over the box too if
-    ``gamma A_lb (D_lb - d) >= V (W + gamma V / 2)``, ``W = sum_i Gamma_i (hi_i - lo_i)``, with ``A_lb > 0`` a lower
-    bound on the deceleration ``A`` the box allows along the pair's normal ``n``: the core points lie within ``c_a``,
-    ``c_b`` of the centres, so ``n`` is within ``2 sin(asin((c_a + c_b) / L) / 2)`` of the centres' direction
-    ``n0``, and ``A >= -Acc + sum_i min(-lo_i, hi_i) (|n0^T J_g,i| - tilt |J_g,i| - c_a |Jw_i|)`` (``J_g`` a's
-    centre's Jacobian; a joint whose box excludes 0 counts ``-(|J_g,i| + c_a |Jw_i|) min(|lo_i|, |hi_i|)``).
-    ``tests/test_broadphase.py`` checks both rows against the computed ones."""
+    sliding term. The pair's points are its geoms' core points, within ``c_a``, ``c_b`` of the centres, so its
+    normal ``n`` is within ``tilt = 2 sin(asin((c_a + c_b) / L) / 2)`` of the centres' direction ``n0``, and each
+    joint's entry ``u_i = n^T J_p,i`` of the row lies within ``|n0^T J_g,i| -+ (tilt |J_g,i| + c_a |Jw_i|)`` (``J_g``
+    a's centre's Jacobian): call the bounds ``lo_u_i <= |u_i| <= up_i``. Then ``|D'| <= V = sum_i up_i |dq_i| + V_b``
+    (``V_b`` b's points' speed bound), ``D''(0) >= n0^T a_g - tilt |a_g| - (|alpha| + |w|^2) c_a - Acc_b =: -Acc``
+    (``a_g`` a's centre's acceleration at ``ddq = 0``, ``Acc_b`` b's points' acceleration bound), the box
+    moves the row by at most ``M = sum_i up_i max(|lo_i|, |hi_i|)`` over a range of at most ``W = sum_i up_i (hi_i -
+    lo_i)``, and it allows a deceleration along ``n`` of at least ``A_lb = -Acc + sum_i lo_u_i min(-lo_i, hi_i)``
+    (a joint whose box excludes 0 counting ``-up_i min(|lo_i|, |hi_i|)``). The barrier's row ``-n^T J ddq <= (k1 +
+    k2) D' + k1 k2 (D - d) + D''(0)`` holds over the box if ``k1 k2 (D_lb - d) >= (k1 + k2) V + Acc + M``; where the
+    rows brake early (:func:`~controller.terms.obstacle.brake_early`), its braking row holds too if ``A_lb > 0`` and
+    ``gamma A_lb (D_lb - d) >= V (W + gamma V / 2)``. ``tests/test_broadphase.py`` checks both rows against the
+    computed ones."""
     radius_a, radius_b = reach_a[0], reach_b[0]
     if radius_a <= 0.0 or radius_b <= 0.0:
         return 0.0
@@ -397,27 +395,32 @@ def left_out(centre_a, reach_a, bounds_a, centre_b, reach_b, motion_b, reach, lo
     k1, k2, gain = reach[REACH_K1], reach[REACH_K2], reach[REACH_BRAKING_GAIN]
     gap = bound - safety
     rho_b = _norm3(centre_b[0] - motion_b[0, 0], centre_b[1] - motion_b[0, 1], centre_b[2] - motion_b[0, 2]) + radius_b
-    speed_b, accel_b = _point_bounds(motion_b, rho_b)
-    speed, accel = bounds_a[BOUND_SPEED] + speed_b, bounds_a[BOUND_ACCEL] + accel_b
-    if k1 * k2 * gap < (k1 + k2) * speed + accel + bounds_a[BOUND_MOST]:
-        return 0.0
-    if reach[REACH_BRAKEABLE] < 0.5 or speed <= 0.0:
-        return bound
+    speed, accel_b = _point_bounds(motion_b, rho_b)
     sine = min(1.0, (reach_a[1] + reach_b[1]) / apart)
     tilt = np.sqrt(max(0.0, 2.0 - 2.0 * np.sqrt(1.0 - sine * sine)))  # |n - n0|
     n0, n1, n2 = s0 / apart, s1 / apart, s2 / apart
-    decel = -accel  # A_lb
+    # D''(0) >= n^T a_a - |a_b| >= n0^T a_g - tilt |a_g| - slack - Acc_b (a_g: a's centre's acceleration)
+    a0, a1, a2 = bounds_a[BOUND_ACCEL], bounds_a[BOUND_ACCEL + 1], bounds_a[BOUND_ACCEL + 2]
+    drift = n0 * a0 + n1 * a1 + n2 * a2 - tilt * _norm3(a0, a1, a2) - bounds_a[BOUND_ACCEL_SLACK] - accel_b
+    most, width, decel = 0.0, 0.0, drift
     for i in range(lo.size):
         at = BOUND_JOINTS + BOUND_PER_JOINT * i
-        centre_gain, slack = bounds_a[at], bounds_a[at + 1]
+        along = abs(n0 * bounds_a[at + 2] + n1 * bounds_a[at + 3] + n2 * bounds_a[at + 4])
+        slack = tilt * bounds_a[at] + bounds_a[at + 1]
+        up = along + slack
+        speed += up * abs(dq[i])
+        most += up * max(abs(lo[i]), abs(hi[i]))
+        width += up * (hi[i] - lo[i])
         if lo[i] <= 0.0 <= hi[i]:
-            along = abs(n0 * bounds_a[at + 2] + n1 * bounds_a[at + 3] + n2 * bounds_a[at + 4]) - tilt * centre_gain - slack
-            if along > 0.0:
-                decel += along * min(-lo[i], hi[i])
+            if along > slack:
+                decel += (along - slack) * min(-lo[i], hi[i])
         else:
-            decel -= (centre_gain + slack) * min(abs(lo[i]), abs(hi[i]))
-    if decel <= 0.0 or gain * decel * gap < speed * (bounds_a[BOUND_WIDTH] + 0.5 * gain * speed):
+            decel -= up * min(abs(lo[i]), abs(hi[i]))
+    if k1 * k2 * gap + drift < (k1 + k2) * speed + most:
         return 0.0
+    if reach[REACH_BRAKEABLE] > 0.5 and speed > 0.0:
+        if decel <= 0.0 or gain * decel * gap < speed * (width + 0.5 * gain * speed):
+            return 0.0
     return bound
 
 
@@ -436,7 +439,7 @@ def geom_reach(model) -> np.ndarray:
 
 @njit(cache=True)
 def _pair_rows(function, model, data, pairs, geom_type, geom_size, geom_xpos, geom_xmat, geom_reach, planes,
-               plane_range, motions, jo, jw, detection, first_self, reach, lo, hi, out,
+               plane_range, motions, jo, jw, detection, first_self, reach, dq, lo, hi, out,
                rows):  # pragma: no cover - compiled
     """Every pair ``(link geom, obstacle geom, link, obstacle)`` of ``pairs``: ``mj_geomDistance``, then
     :func:`~controller.surface_kernel.pair_rates` into ``out`` (P, ``PAIR_COLUMNS``: its named columns), and
@@ -444,8 +447,8 @@ def _pair_rows(function, model, data, pairs, geom_type, geom_size, geom_xpos, ge
     planes (:func:`geom_planes`). A pair whose obstacle is ``first_self + b`` or more is the arm's own: link b is its
     other side, moving too, and its row is ``n^T (J_a - J_b)`` at the two nearest points.
 
-    The broadphase: with ``reach`` (:func:`~controller.terms.obstacle.broadphase_reach`; empty: none) and the
-    step's acceleration bounds ``lo, hi``, a pair whose rows :func:`left_out` proves redundant over the whole box
+    The broadphase: with ``reach`` (:func:`~controller.terms.obstacle.broadphase_reach`; empty: none), the joint
+    rates ``dq`` and the step's acceleration bounds ``lo, hi``, a pair whose rows :func:`left_out` proves redundant over the whole box
     is left out: no ``mj_geomDistance``, no rates; its row is zero, its distance the bounding spheres' lower bound,
     so that the barrier's right side is positive and nothing brakes."""
     fromto, scratch = np.zeros(6), np.zeros(SCRATCH_SIZE)
@@ -457,10 +460,10 @@ def _pair_rows(function, model, data, pairs, geom_type, geom_size, geom_xpos, ge
         motion_b = motions[other] if other >= 0 else motions[L + k]
         if reach.size and other < 0:
             if ga != bounds_of:  # the link geom's own bounds, once for all its pairs in a row
-                link_bounds(geom_xpos[ga], geom_reach[ga], motions[link], jo[link], jw[link], lo, hi, bounds)
+                link_bounds(geom_xpos[ga], geom_reach[ga], motions[link], jo[link], jw[link], bounds)
                 bounds_of = ga
-            bound = left_out(geom_xpos[ga], geom_reach[ga], bounds, geom_xpos[gb], geom_reach[gb], motion_b, reach,
-                             lo, hi, detection)
+            bound = left_out(geom_xpos[ga], geom_reach[ga], bounds, geom_xpos[gb], geom_reach[gb], motion_b, dq,
+                             reach, lo, hi, detection)
             if bound > 0.0:
                 for i in range(out.shape[1]):
                     out[p, i] = 0.0

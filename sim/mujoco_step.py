@@ -334,8 +334,8 @@ def _barrier_rows(dq, motion, functions, model, data, link_frame, mocap, frames,
             motions[L + k, 0, a], motions[L + k, 1, a] = motion[0, k, a], motion[1, k, a]
             motions[L + k, 2, a], motions[L + k, 3, a], motions[L + k, 4, a] = motion[2, k, a], motion[3, k, a], 0.0
     _pair_rows(functions[mjc.GEOM_DISTANCE], model, data, pairs, geom_type, geom_size, geom_xpos, geom_xmat,
-               geom_reach, planes, plane_range, motions, link_jo, link_jw, detection, first_self, reach, lo, hi, out,
-               pair_rows)
+               geom_reach, planes, plane_range, motions, link_jo, link_jw, detection, first_self, reach, dq, lo, hi,
+               out, pair_rows)
     k1, k2, safety = p[K1], p[K2], p[SAFETY_DISTANCE]
     touching = -1
     for row in range(out.shape[0]):

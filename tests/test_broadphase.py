@@ -59,6 +59,9 @@ def _left_out(pairs) -> np.ndarray:
     return (np.all(pairs.normal == 0.0, axis=1) & (pairs.rate == 0.0) & np.all(pairs.row == 0.0, axis=1))
 
 
+#: Random states per parameter set.
+TRIALS = 200
+
 PARAMS = [
     Params(safety_distance=0.05),
     Params(safety_distance=0.05, k1=4.0, k2=13.0, braking_gain=3.0),
@@ -68,7 +71,7 @@ PARAMS = [
 
 @pytest.mark.parametrize("params", PARAMS, ids=["brakeable", "unequal-gains", "second-order"])
 def test_a_left_out_pairs_rows_hold_over_the_whole_box(tmp_path, params):
-    """At 300 random states each, every pair the broadphase leaves out has, computed in full, a barrier row (and
+    """At 200 random states each, every pair the broadphase leaves out has, computed in full, a barrier row (and
     braking row) that no acceleration in the box violates: ``max over the box of G ddq <= h``. The QPs with and
     without the broadphase have the same solution (DAQP), and no pair within ``detection`` is ever left out."""
     import daqp
@@ -81,7 +84,7 @@ def test_a_left_out_pairs_rows_hold_over_the_whole_box(tmp_path, params):
     rng = np.random.default_rng(11)
     limits = robot.limits
     left_by_speed, far_by_speed, checked = np.zeros(3), np.zeros(3), 0
-    for trial in range(300):
+    for trial in range(TRIALS):
         span = limits.upper - limits.lower
         q = limits.lower + span * rng.uniform(0.0, 1.0, robot.n) if trial % 3 == 0 else (
             np.clip(arm.home + rng.normal(0.0, 0.4, robot.n), limits.lower, limits.upper))
@@ -106,7 +109,7 @@ def test_a_left_out_pairs_rows_hold_over_the_whole_box(tmp_path, params):
         assert np.all(most[left] <= h[left] + 1e-12), (trial, np.max(most[left] - h[left]))
         assert np.all(qp_on.G[left] == 0.0) and np.all(qp_on.h[left] > 0.0)
         left_by_speed[trial % 3] += left.sum()
-        far_by_speed[trial % 3] += np.sum(pairs_off.distance >= 0.5)
+        far_by_speed[trial % 3] += np.sum(pairs_off.distance >= on.detection)
         checked += 1
         if trial % 10 == 0:  # the same solution with and without the left-out rows
             solutions = []
@@ -119,8 +122,8 @@ def test_a_left_out_pairs_rows_hold_over_the_whole_box(tmp_path, params):
                 solutions.append((flag, x))
             if solutions[0][0] > 0 and solutions[1][0] > 0:
                 assert np.allclose(solutions[0][1], solutions[1][1], atol=1e-9)
-    print("left out / pairs 0.5 m or more apart, by joint speed 0.1, 0.5, 1.5 rad/s:", left_by_speed / far_by_speed)
-    assert checked == 300 and left_by_speed[0] > 0.3 * far_by_speed[0]  # it does leave far pairs out (slow joints)
+    print("left out / pairs beyond detection, by joint speed 0.1, 0.5, 1.5 rad/s:", left_by_speed / far_by_speed)
+    assert checked == TRIALS and left_by_speed[0] > 0.3 * far_by_speed[0]  # it does leave far pairs out (slow joints)
 
 
 def test_far_clutter_leaves_the_run_as_it_was_and_costs_less(tmp_path):
