@@ -253,6 +253,22 @@ def _arm_sweeps(options: dict) -> list[dict]:
     return _certified_sweeps(options, run)
 
 
+def _arm_table_sweeps(options: dict) -> list[dict]:
+    """Certified sweeps of the seven-joint arm over a table, as ``armsim stress --model models/seven_dof_arm/scene.xml
+    --ee ee --table --obstacles 3 5 --speed 0.1 0.3`` runs them (15 s episodes, every motion kind):
+    :func:`_certified_sweeps`."""
+    from armsim.sim.portable import DEFAULT_ARM  # here: writing the pages loads no MuJoCo
+    from armsim.sim.stress.any_arm import ARM_MOTIONS, arm_sweep
+
+    def run(out, seed, controller, solver, force):
+        return arm_sweep(out, str(DEFAULT_ARM[0]), DEFAULT_ARM[1], options["episodes"], seed, options["workers"],
+                         solver, "daqp" if solver == "qp" else None, duration=15.0, controller=controller,
+                         certify=True, force=force, progress=True, motions=ARM_MOTIONS, obstacles=(3, 5),
+                         speed=(0.1, 0.3), table=True)
+
+    return _certified_sweeps(options, run)
+
+
 def _sweep_lines(rows: list[dict]) -> list[str]:
     lines = ["| controller | solver | seeds | collisions | avoidable / undetermined / unavoidable | collision rate, "
              "lower to upper bound (worst seed's upper) | on path, median | RMS error, median |",
@@ -286,6 +302,10 @@ TABLES = {
                         "0.02 to 0.1 m/s, 8 s", "armsim stress --model models/seven_dof_arm/scene.xml --ee ee "
                         "--episodes N --seed S --certify --controller C [--solver qp] --out DIR",
                         _arm_sweeps, _sweep_lines),
+    "arm-table": Table("arm-table", "Certified sweeps of the seven-joint arm over a table: 3 to 5 obstacles of every "
+                       "shape, 0.1 to 0.3 m/s, 15 s", "armsim stress --model models/seven_dof_arm/scene.xml --ee ee "
+                       "--table --obstacles 3 5 --speed 0.1 0.3 --episodes 200 --seed S --certify --controller C "
+                       "[--solver qp] --out DIR", _arm_table_sweeps, _sweep_lines),
     "bench": Table("bench", "Speed (one core per run)",
                    "armsim bench --modes kinematic physics; armsim bench --controller C (seven-joint arm rows)",
                    _bench, _bench_lines),
@@ -293,7 +313,7 @@ TABLES = {
                        "armsim reproduce --out DIR --videos none", _reproduce, _reproduce_lines),
 }
 #: The tables README's results block shows (no timings: those stay on the results page).
-README_TABLES = ("sweeps", "slow", "arm-sweeps")
+README_TABLES = ("sweeps", "slow", "arm-sweeps", "arm-table")
 
 
 # ------------------------------------------------------------------------------------------ records and pages
