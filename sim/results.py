@@ -313,7 +313,7 @@ TABLES = {
                        "armsim reproduce --out DIR --videos none", _reproduce, _reproduce_lines),
 }
 #: The tables README's results block shows (no timings: those stay on the results page).
-README_TABLES = ("sweeps", "slow", "arm-sweeps", "arm-table")
+README_TABLES = ("sweeps", "slow", "arm-sweeps")
 
 
 # ------------------------------------------------------------------------------------------ records and pages
