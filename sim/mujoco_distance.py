@@ -312,6 +312,14 @@ def _name(model, geom: int) -> str:
     return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, geom) or f"#{geom}"
 
 
+#: A row whose range over the acceleration box is below this [m/s^2] cannot bind by more than it: the braking row of
+#: a geom that the joints barely move (a capsule on its joint's axis, where only rounding errors move it) is taken
+#: as redundant.
+BRAKING_NEGLIGIBLE = 1e-12
+
+#: MuJoCo's capsule geom type, for the compiled kernels.
+CAPSULE_TYPE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
+
 #: ``reach``'s entries (:func:`~controller.terms.obstacle.broadphase_reach`).
 REACH_K1, REACH_K2, REACH_SAFETY, REACH_BRAKING_GAIN, REACH_BRAKEABLE = 0, 1, 2, 3, 4
 
@@ -333,29 +341,45 @@ def _point_bounds(motion, rho):  # pragma: no cover - compiled
 
 
 #: The entries of :func:`link_bounds`' row for a link geom: its centre's acceleration at ``ddq = 0`` (3), how far
-#: its core points' acceleration may differ from it; then per joint ``|J_g,i|``, ``c |Jw_i|`` and ``J_g,i`` (3)
-#: (``BOUND_JOINTS`` on).
+#: its core points' acceleration may differ from it; then per joint ``|J_g,i|``, how far its core points' entry may
+#: differ from it, and ``J_g,i`` (3) (``BOUND_JOINTS`` on).
 BOUND_ACCEL, BOUND_ACCEL_SLACK, BOUND_JOINTS = 0, 3, 4
 BOUND_PER_JOINT = 5
 
 
+@njit(cache=True, inline="always")
+def _cross_norm(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
+    return _norm3(a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
+
+
 @njit(cache=True)
-def link_bounds(centre, reach_a, motion, jo, jw, out):  # pragma: no cover - compiled
+def link_bounds(centre, reach_a, axis, motion, jo, jw, out):  # pragma: no cover - compiled
     """Into ``out`` (``BOUND_JOINTS + BOUND_PER_JOINT n``,): what :func:`left_out` needs of a link's geom (centre
     ``centre``, ``reach_a`` from :func:`geom_reach`) on the body moving by ``motion`` (origin, velocity,
     acceleration at ``ddq = 0``, angular velocity and acceleration) with origin Jacobians ``jo``, ``jw`` (3, n),
-    whatever the pair."""
+    whatever the pair. ``axis``: a capsule's unit axis (its core points then lie on it, within the half-length of
+    the centre: ``|Jw_i x (p - c)| <= half |Jw_i x axis|``), or zeros (anywhere within the core's reach)."""
     r0, r1, r2 = centre[0] - motion[0, 0], centre[1] - motion[0, 1], centre[2] - motion[0, 2]
     _, _, _, out[BOUND_ACCEL], out[BOUND_ACCEL + 1], out[BOUND_ACCEL + 2] = _point_motion(motion, centre[0],
                                                                                           centre[1], centre[2])
-    w = _norm3(motion[3, 0], motion[3, 1], motion[3, 2])
-    out[BOUND_ACCEL_SLACK] = (_norm3(motion[4, 0], motion[4, 1], motion[4, 2]) + w * w) * reach_a[1]
+    w0, w1, w2 = motion[3, 0], motion[3, 1], motion[3, 2]
+    e0, e1, e2 = motion[4, 0], motion[4, 1], motion[4, 2]
+    x0, x1, x2 = axis[0], axis[1], axis[2]
+    along_axis = x0 != 0.0 or x1 != 0.0 or x2 != 0.0
+    core = reach_a[1]
+    if along_axis:  # a - c = s axis: alpha x (s axis) + w x (w x (s axis))
+        out[BOUND_ACCEL_SLACK] = core * (_cross_norm(e0, e1, e2, x0, x1, x2)
+                                         + _norm3(w0, w1, w2) * _cross_norm(w0, w1, w2, x0, x1, x2))
+    else:
+        out[BOUND_ACCEL_SLACK] = (_norm3(e0, e1, e2) + w0 * w0 + w1 * w1 + w2 * w2) * core
     for i in range(jo.shape[1]):
         g0 = jo[0, i] + jw[1, i] * r2 - jw[2, i] * r1  # J_g,i = Jo_i + Jw_i x r: the centre's velocity per joint i
         g1 = jo[1, i] + jw[2, i] * r0 - jw[0, i] * r2
         g2 = jo[2, i] + jw[0, i] * r1 - jw[1, i] * r0
         at = BOUND_JOINTS + BOUND_PER_JOINT * i
-        out[at], out[at + 1] = _norm3(g0, g1, g2), reach_a[1] * _norm3(jw[0, i], jw[1, i], jw[2, i])
+        out[at] = _norm3(g0, g1, g2)
+        out[at + 1] = core * (_cross_norm(jw[0, i], jw[1, i], jw[2, i], x0, x1, x2) if along_axis
+                              else _norm3(jw[0, i], jw[1, i], jw[2, i]))
         out[at + 2], out[at + 3], out[at + 4] = g0, g1, g2
 
 
@@ -373,7 +397,8 @@ def left_out(centre_a, reach_a, bounds_a, centre_b, reach_b, motion_b, dq, reach
     sliding term. The pair's points are its geoms' core points, within ``c_a``, ``c_b`` of the centres, so its
     normal ``n`` is within ``tilt = 2 sin(asin((c_a + c_b) / L) / 2)`` of the centres' direction ``n0``, and each
     joint's entry ``u_i = n^T J_p,i`` of the row lies within ``|n0^T J_g,i| -+ (tilt |J_g,i| + c_a |Jw_i|)`` (``J_g``
-    a's centre's Jacobian): call the bounds ``lo_u_i <= |u_i| <= up_i``. Then ``|D'| <= V = sum_i up_i |dq_i| + V_b``
+    a's centre's Jacobian; for a capsule, whose core is its axis, ``c_a |Jw_i x axis|``): call the bounds ``lo_u_i
+    <= |u_i| <= up_i``. Then ``|D'| <= V = sum_i up_i |dq_i| + V_b``
     (``V_b`` b's points' speed bound), ``D''(0) >= n0^T a_g - tilt |a_g| - (|alpha| + |w|^2) c_a - Acc_b =: -Acc``
     (``a_g`` a's centre's acceleration at ``ddq = 0``, ``Acc_b`` b's points' acceleration bound), the box
     moves the row by at most ``M = sum_i up_i max(|lo_i|, |hi_i|)`` over a range of at most ``W = sum_i up_i (hi_i -
@@ -381,7 +406,8 @@ def left_out(centre_a, reach_a, bounds_a, centre_b, reach_b, motion_b, dq, reach
     (a joint whose box excludes 0 counting ``-up_i min(|lo_i|, |hi_i|)``). The barrier's row ``-n^T J ddq <= (k1 +
     k2) D' + k1 k2 (D - d) + D''(0)`` holds over the box if ``k1 k2 (D_lb - d) >= (k1 + k2) V + Acc + M``; where the
     rows brake early (:func:`~controller.terms.obstacle.brake_early`), its braking row holds too if ``A_lb > 0`` and
-    ``gamma A_lb (D_lb - d) >= V (W + gamma V / 2)``. ``tests/test_broadphase.py`` checks both rows against the
+    ``gamma A_lb (D_lb - d) >= V (W + gamma V / 2)``, or if ``W`` is below :data:`BRAKING_NEGLIGIBLE` (the braking row
+    lies between the box's least and most of the row, so it can then bind by no more than that). ``tests/test_broadphase.py`` checks both rows against the
     computed ones."""
     radius_a, radius_b = reach_a[0], reach_b[0]
     if radius_a <= 0.0 or radius_b <= 0.0:
@@ -418,7 +444,7 @@ def left_out(centre_a, reach_a, bounds_a, centre_b, reach_b, motion_b, dq, reach
             decel -= up * min(abs(lo[i]), abs(hi[i]))
     if k1 * k2 * gap + drift < (k1 + k2) * speed + most:
         return 0.0
-    if reach[REACH_BRAKEABLE] > 0.5 and speed > 0.0:
+    if reach[REACH_BRAKEABLE] > 0.5 and speed > 0.0 and width > BRAKING_NEGLIGIBLE:
         if decel <= 0.0 or gain * decel * gap < speed * (width + 0.5 * gain * speed):
             return 0.0
     return bound
@@ -453,14 +479,19 @@ def _pair_rows(function, model, data, pairs, geom_type, geom_size, geom_xpos, ge
     so that the barrier's right side is positive and nothing brakes."""
     fromto, scratch = np.zeros(6), np.zeros(SCRATCH_SIZE)
     L = jo.shape[0]
-    bounds, bounds_of = np.zeros(BOUND_JOINTS + BOUND_PER_JOINT * rows.shape[1]), -1
+    bounds, bounds_of, axis = np.zeros(BOUND_JOINTS + BOUND_PER_JOINT * rows.shape[1]), -1, np.zeros(3)
     for p in range(pairs.shape[0]):
         ga, gb, link, k = pairs[p, 0], pairs[p, 1], pairs[p, 2], pairs[p, 3]
         other = k - first_self  # link b of the arm's own pair, else < 0
         motion_b = motions[other] if other >= 0 else motions[L + k]
         if reach.size and other < 0:
             if ga != bounds_of:  # the link geom's own bounds, once for all its pairs in a row
-                link_bounds(geom_xpos[ga], geom_reach[ga], motions[link], jo[link], jw[link], bounds)
+                if geom_type[ga] == CAPSULE_TYPE:
+                    for a in range(3):
+                        axis[a] = geom_xmat[ga, 3 * a + 2]  # the geom's z axis in the world
+                else:
+                    axis[:] = 0.0
+                link_bounds(geom_xpos[ga], geom_reach[ga], axis, motions[link], jo[link], jw[link], bounds)
                 bounds_of = ga
             bound = left_out(geom_xpos[ga], geom_reach[ga], bounds, geom_xpos[gb], geom_reach[gb], motion_b, dq,
                              reach, lo, hi, detection)
