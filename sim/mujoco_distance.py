@@ -398,17 +398,17 @@ def left_out(centre_a, reach_a, bounds_a, centre_b, reach_b, motion_b, dq, reach
     normal ``n`` is within ``tilt = 2 sin(asin((c_a + c_b) / L) / 2)`` of the centres' direction ``n0``, and each
     joint's entry ``u_i = n^T J_p,i`` of the row lies within ``|n0^T J_g,i| -+ (tilt |J_g,i| + c_a |Jw_i|)`` (``J_g``
     a's centre's Jacobian; for a capsule, whose core is its axis, ``c_a |Jw_i x axis|``): call the bounds ``lo_u_i
-    <= |u_i| <= up_i``. Then ``|D'| <= V = sum_i up_i |dq_i| + V_b``
-    (``V_b`` b's points' speed bound), ``D''(0) >= n0^T a_g - tilt |a_g| - (|alpha| + |w|^2) c_a - Acc_b =: -Acc``
-    (``a_g`` a's centre's acceleration at ``ddq = 0``, ``Acc_b`` b's points' acceleration bound), the box
-    moves the row by at most ``M = sum_i up_i max(|lo_i|, |hi_i|)`` over a range of at most ``W = sum_i up_i (hi_i -
-    lo_i)``, and it allows a deceleration along ``n`` of at least ``A_lb = -Acc + sum_i lo_u_i min(-lo_i, hi_i)``
-    (a joint whose box excludes 0 counting ``-up_i min(|lo_i|, |hi_i|)``). The barrier's row ``-n^T J ddq <= (k1 +
+    <= |u_i| <= up_i``. Then ``|D'| <= V = sum_i up_i |dq_i| + V_b`` (``V_b`` b's points' speed bound), ``D''(0) >=
+    n0^T a_g - tilt |a_g| - s_a - Acc_b =: -Acc`` (``a_g`` a's centre's acceleration at ``ddq = 0``, ``s_a`` how far
+    a core point's may differ from it, ``Acc_b`` b's points' acceleration bound), the box moves the row by at most
+    ``M = sum_i up_i max(|lo_i|, |hi_i|)`` over a range of at most ``W = sum_i up_i (hi_i - lo_i)``, and it allows
+    a deceleration along ``n`` of at least ``A_lb = -Acc + sum_i lo_u_i min(-lo_i, hi_i)`` (a joint whose box
+    excludes 0 counting ``-up_i min(|lo_i|, |hi_i|)``). The barrier's row ``-n^T J ddq <= (k1 +
     k2) D' + k1 k2 (D - d) + D''(0)`` holds over the box if ``k1 k2 (D_lb - d) >= (k1 + k2) V + Acc + M``; where the
     rows brake early (:func:`~controller.terms.obstacle.brake_early`), its braking row holds too if ``A_lb > 0`` and
-    ``gamma A_lb (D_lb - d) >= V (W + gamma V / 2)``, or if ``W`` is below :data:`BRAKING_NEGLIGIBLE` (the braking row
-    lies between the box's least and most of the row, so it can then bind by no more than that). ``tests/test_broadphase.py`` checks both rows against the
-    computed ones."""
+    ``gamma A_lb (D_lb - d) >= V (W + gamma V / 2)``, or if ``W`` is below :data:`BRAKING_NEGLIGIBLE` (the braking
+    row lies between the box's least and most of the row, so it can then bind by no more than that).
+    ``tests/test_broadphase.py`` checks both rows against the computed ones."""
     radius_a, radius_b = reach_a[0], reach_b[0]
     if radius_a <= 0.0 or radius_b <= 0.0:
         return 0.0
@@ -457,7 +457,7 @@ def geom_reach(model) -> np.ndarray:
     out = np.zeros((model.ngeom, 2))
     out[:, 0] = model.geom_rbound
     out[:, 1] = model.geom_rbound
-    sphere, capsule = model.geom_type == mujoco.mjtGeom.mjGEOM_SPHERE, model.geom_type == mujoco.mjtGeom.mjGEOM_CAPSULE
+    sphere, capsule = model.geom_type == mujoco.mjtGeom.mjGEOM_SPHERE, model.geom_type == CAPSULE_TYPE
     out[sphere, 1] = 0.0
     out[capsule, 1] = model.geom_size[capsule, 1]
     return out
@@ -474,9 +474,9 @@ def _pair_rows(function, model, data, pairs, geom_type, geom_size, geom_xpos, ge
     other side, moving too, and its row is ``n^T (J_a - J_b)`` at the two nearest points.
 
     The broadphase: with ``reach`` (:func:`~controller.terms.obstacle.broadphase_reach`; empty: none), the joint
-    rates ``dq`` and the step's acceleration bounds ``lo, hi``, a pair whose rows :func:`left_out` proves redundant over the whole box
-    is left out: no ``mj_geomDistance``, no rates; its row is zero, its distance the bounding spheres' lower bound,
-    so that the barrier's right side is positive and nothing brakes."""
+    rates ``dq`` and the step's acceleration bounds ``lo, hi``, a pair whose rows :func:`left_out` proves redundant
+    over the whole box is left out: no ``mj_geomDistance``, no rates; its row is zero, its distance the bounding
+    spheres' lower bound, so that the barrier's right side is positive and nothing brakes."""
     fromto, scratch = np.zeros(6), np.zeros(SCRATCH_SIZE)
     L = jo.shape[0]
     bounds, bounds_of, axis = np.zeros(BOUND_JOINTS + BOUND_PER_JOINT * rows.shape[1]), -1, np.zeros(3)

@@ -193,8 +193,8 @@ def _arm_step(q, dq, target, motion, orientation, f):  # pragma: no cover - comp
                         f.tip_frame, f.link_frame, f.jac, f.frames, f.frame_jac, f.axes, f.q_home, f.limits, f.p,
                         f.avoid, f.pairs, f.geom_type, f.geom_size, f.geom_xpos, f.geom_xmat, f.geom_reach,
                         f.reach, f.planes, f.plane_range, f.detection, f.first_self, f.motions, f.link_jo,
-                        f.link_jw, f.out, f.pair_rows, f.rate, f.H, f.c, f.A, f.b, f.G, f.h, f.lo, f.hi, f.rows, f.upper, f.lower,
-                        f.tip_out)
+                        f.link_jw, f.out, f.pair_rows, f.rate, f.H, f.c, f.A, f.b, f.G, f.h, f.lo, f.hi, f.rows,
+                        f.upper, f.lower, f.tip_out)
 
 
 @njit(cache=True)
@@ -313,8 +313,7 @@ def _tracking_rows(dq, target, xpos, site_xpos, bodies, ee_site, tip_frame, fram
 @njit(cache=True)
 def _barrier_rows(dq, motion, functions, model, data, link_frame, mocap, frames, frame_jac, p, pairs, geom_type,
                   geom_size, geom_xpos, geom_xmat, geom_reach, reach, planes, plane_range, detection, first_self,
-                  motions, link_jo,
-                  link_jw, out, pair_rows, rate, G, h, lo, hi):  # pragma: no cover - compiled
+                  motions, link_jo, link_jw, out, pair_rows, rate, G, h, lo, hi):  # pragma: no cover - compiled
     """:func:`_arm_step`'s barrier rows: every link's and obstacle's motion, every pair's distance and rates, the
     second-order barrier (and the braking rows) into ``G, h``. Returns the first pair whose geoms touch (-1: none)."""
     n = dq.size
