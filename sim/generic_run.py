@@ -1,5 +1,5 @@
 """A run of any MJCF arm (:class:`~sim.mujoco_robot.MujocoRobot`) under its controller, on the one plant
-(:class:`~sim.physics.ServoPlant`) and the one loop (:func:`~sim.loop.closed_loop`) the paper arm's runs take too:
+(:class:`~sim.physics.ServoPlant`) and the one loop (:func:`~sim.physics.plant_loop`) the paper arm's runs take too:
 the tip follows a path given as a function of time, the obstacles move by theirs (:func:`timeline` computes both
 for the whole run before it). :func:`run_physics` runs MuJoCo in the loop (physics or kinematic mode) and logs the
 arm's own columns (:class:`PhysicsLog`); :func:`run_kinematic` is its plant-free reference (a double integrator).
@@ -12,17 +12,13 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 from numba import njit
-from numba.core import types
-from numba.experimental import structref
 
 from armsim.controller.flags import STATUS, STATUS_CODES
 from armsim.controller.generic import GenericController
-from armsim.controller.records import build, record_class, record_type
-from armsim.controller.surface_kernel import PAIR_DISTANCE, PAIR_LINK, PAIR_LINK_GEOM, PAIR_OBSTACLE_GEOM
-from armsim.sim import mjc
+from armsim.controller.surface_kernel import PAIR_DISTANCE
 from armsim.sim.loop import closed_loop
 from armsim.sim.model import add_joint_sensors, add_obstacles
-from armsim.sim.physics import KINEMATIC, STEP_SPLIT, STEP_WHOLE, ServoPlant, actuate, sense
+from armsim.sim.physics import ServoPlant, plant_fields, plant_loop
 from armsim.sim.servo import integrate_reference
 
 
@@ -216,122 +212,40 @@ def run_physics(controller: GenericController, model, path, obstacles, duration:
 
 def _plant_loop(controller, plant: ServoPlant, log: PhysicsLog, path_rows, obstacle_rows,
                 progress: str | None = None) -> None:
-    """:func:`run_physics`'s loop (:func:`~sim.loop.closed_loop`), for every controller (its ``step_into``): each
-    step two compiled calls, each taking one record of the run's buffers (:class:`PlantStepFields`): the controller
-    (compiled but for its solve where it is :class:`~sim.mujoco_step.CompiledArmController`), then
-    :func:`_advance` (the log row, the servo references and the second half-step, or the exact integration in
-    kinematic mode; MuJoCo's first half-step of the next step, or its kinematics, and the measurement)."""
+    """:func:`run_physics`'s loop: :func:`~sim.physics.plant_loop` with the controller's ``step_into`` (compiled
+    but for its solve where it is :class:`~sim.mujoco_step.CompiledArmController`) and the arm's log columns."""
 
-    model, data = plant.model, plant.data
-    steps, n = log.t.size, controller.robot.n
+    steps = log.t.size
     target, motion, quats = _step_inputs(controller, path_rows, obstacle_rows, steps)
-    functions, (model_address, data_address) = mjc.FUNCTIONS, mjc.addresses(model, data)
-    q, dq = np.zeros(n), np.zeros(n)
     codes = np.zeros(steps, dtype=np.int64)
-    fromto = np.zeros(6)
     ws, out = controller.loop_buffers(len(plant.mocap))
-    pairs, result, ee = plant.pairs, ws.result, ws.ee
     # The moving obstacles' pairs come first in the controller's (link-major, as the plant's), then the scene's.
-    n_obstacle_pairs = pairs.shape[0]
+    n_obstacle_pairs = plant.pairs.shape[0]
     n_scene = getattr(controller.query, "scene_pairs", 0)
     obstacle_out = out[:n_obstacle_pairs]
     scene, own = out[n_obstacle_pairs:n_obstacle_pairs + n_scene], out[n_obstacle_pairs + n_scene:]
     scene_rows, own_rows = bool(ws.avoid) and scene.shape[0] > 0, bool(ws.avoid) and own.shape[0] > 0
-    avoid = bool(ws.avoid) and n_obstacle_pairs > 0
-    kinematic = plant.mode == "kinematic"
-    split, first = plant.split, 1 if plant.split else 0
-    stage = KINEMATIC if kinematic else (STEP_SPLIT if split else STEP_WHOLE)
-    more = not kinematic and plant.substeps > first  # physics sub-steps after the split one (or after none)
-    fields = build(
-        _plant_step_fields, PlantStepFields, functions=functions, model=model_address, data=data_address,
-        stage=stage, split=split, sense_next=not more, steps=steps, target=target, motion=motion, quats=quats, q=q,
-        dq=dq, ddq=ws.x, ee=ee, result=result, avoid=avoid, out=obstacle_out, pairs=pairs, fromto=fromto,
-        scene=scene if scene_rows else np.zeros((0, obstacle_out.shape[1])),
-        scene_distance=log.scene_distance if scene_rows else np.zeros(0),
-        own=own if own_rows else np.zeros((0, obstacle_out.shape[1])),
-        self_distance=log.self_distance if own_rows else np.zeros(0),
-        log_q=log.q, log_dq=log.dq, log_tip=log.tip, servo_error=log.servo_error, log_q_ref=log.q_ref, codes=codes,
-        min_distance=log.min_distance, nearest_link=log.nearest_link, mj_distance=log.mj_distance,
-        clamped=log.reference_clamped, **plant.servo_fields)
+    columns = dict(log_q=log.q, log_dq=log.dq, log_tip=log.tip, servo_error=log.servo_error, log_q_ref=log.q_ref,
+                   codes=codes, min_distance=log.min_distance, nearest_link=log.nearest_link,
+                   mj_distance=log.mj_distance, clamped=log.reference_clamped)
+    if scene_rows:
+        columns["scene_distance"] = log.scene_distance
+    if own_rows:
+        columns["self_distance"] = log.self_distance
+    fields, q, dq = plant_fields(plant, ws, motion, quats, columns, avoid=bool(ws.avoid) and n_obstacle_pairs > 0,
+                                 out=obstacle_out, scene=scene if scene_rows else None,
+                                 own=own if own_rows else None)
+    counts = [(log.contacts, plant.contacts)]
+    if log.scene_contacts is not None:
+        counts.append((log.scene_contacts, plant.scene_contacts))
+    if log.self_contacts is not None:
+        counts.append((log.self_contacts, plant.self_contacts))
 
     def step(k: int) -> None:
         controller.step_into(q, dq, target[k], motion[k], quats[k])
 
-    def advance(k: int) -> None:
-        if data.ncon:
-            log.contacts[k] = plant.contacts()
-            if log.scene_contacts is not None:
-                log.scene_contacts[k] = plant.scene_contacts()
-            if log.self_contacts is not None:
-                log.self_contacts[k] = plant.self_contacts()
-        _advance(k, fields)
-        if more:  # further physics sub-steps, then the next step's measurement
-            plant.finish_step(first)
-            if k + 1 < steps:
-                _sense(k + 1, fields)
-
-    log.wall_seconds, log.first_step_seconds = closed_loop(steps, lambda: _sense(0, fields), step, advance,
-                                                           progress)
+    log.wall_seconds, log.first_step_seconds = plant_loop(plant, fields, steps, step, counts, progress)
     log.status = [STATUS_CODES[int(c)] for c in codes]
-
-
-@record_type
-class PlantStepFieldsType(types.StructRef):
-    """The numba type of :class:`PlantStepFields`."""
-
-
-#: What :func:`_advance` and :func:`_sense` read and write: the plant's and the log's buffers, the run's inputs.
-PLANT_STEP_FIELDS = (
-    "functions", "model", "data", "stage", "split", "sense_next", "steps", "dt", "target", "motion", "quats",
-    "mocap_pos", "mocap_quat", "mocap", "angles", "rates", "index", "q", "dq", "ddq", "ee", "result", "avoid", "out",
-    "pairs", "fromto", "scene", "scene_distance", "own", "self_distance", "log_q", "log_dq", "log_tip",
-    "servo_error", "log_q_ref", "codes", "min_distance", "nearest_link", "mj_distance", "clamped", "q_ref",
-    "dq_ref", "window_q", "window_dq", "h", "plan", "lower", "upper", "velocity", "ctrl", "pos_actuator",
-    "vel_actuator",
-)
-
-
-@record_class(PlantStepFieldsType, PLANT_STEP_FIELDS)
-class PlantStepFields(structref.StructRefProxy):
-    """Everything :func:`_plant_loop`'s compiled calls read or write but the step's index, by name
-    (:mod:`controller.records`)."""
-
-
-@njit(cache=True)
-def _plant_step_fields(*fields):  # pragma: no cover - compiled
-    return PlantStepFields(*fields)
-
-
-@njit(cache=True)
-def _sense(k, f):  # pragma: no cover - compiled
-    """Step ``k``'s measurement (:func:`~sim.physics.sense`): the obstacles where they are, MuJoCo's first
-    half-step (or its kinematics), the arm's measured ``q, dq``."""
-    sense(f.functions, f.model, f.data, f.stage, f.mocap_pos, f.mocap_quat, f.mocap, f.motion[k, 0], f.quats[k],
-          f.angles, f.rates, f.index, f.q, f.dq)
-
-
-@njit(cache=True)
-def _advance(k, f):  # pragma: no cover - compiled
-    """After the controller's step ``k``: its log row (the nearest scene and own pairs' distances too), then the
-    servo references and MuJoCo's second half-step (physics) or the exact integration (kinematic mode); then,
-    unless further physics sub-steps come first (``sense_next`` false), the next step's measurement."""
-    if f.scene.shape[0]:
-        f.scene_distance[k] = f.scene[:, PAIR_DISTANCE].min()
-    if f.own.shape[0]:
-        f.self_distance[k] = f.own[:, PAIR_DISTANCE].min()
-    status = f.result[STATUS]
-    if f.stage == KINEMATIC:
-        _record_and_move(f.functions, f.model, f.data, k, f.q, f.dq, f.ddq, f.ee, status, f.avoid, f.out, f.pairs,
-                         f.fromto, f.log_q, f.log_dq, f.log_tip, f.servo_error, f.log_q_ref, f.codes, f.min_distance,
-                         f.nearest_link, f.mj_distance, f.dt, f.angles, f.rates, f.index)
-    else:
-        f.clamped[k] = _record_and_actuate(
-            f.functions, f.model, f.data, f.split, k, f.q, f.dq, f.ddq, f.ee, status, f.avoid, f.out, f.pairs,
-            f.fromto, f.log_q, f.log_dq, f.log_tip, f.servo_error, f.log_q_ref, f.codes, f.min_distance,
-            f.nearest_link, f.mj_distance, f.q_ref, f.dq_ref, f.window_q, f.window_dq, f.h, f.dt, f.plan, f.lower,
-            f.upper, f.velocity, f.ctrl, f.pos_actuator, f.vel_actuator)
-    if f.sense_next and k + 1 < f.steps:
-        _sense(k + 1, f)
 
 
 def _step_inputs(controller, path_rows, obstacle_rows, steps: int):
@@ -367,64 +281,3 @@ def _record_and_integrate(k, q, dq, ddq, dt, ee, status, avoid, out, log_q, log_
     q_next, dq_next = integrate_reference(q, dq, ddq, dt)
     q[:] = q_next
     dq[:] = dq_next
-
-
-@njit(cache=True)
-def _record_and_actuate(functions, model, data, split, k, q, dq, ddq, ee, status, avoid, out, pairs, fromto, log_q,
-                        log_dq, log_tip, servo_error, log_q_ref, codes, min_distance, nearest_link, mj_distance, q_ref,
-                        dq_ref, window_q, window_dq, h, dt, plan, lower, upper, velocity, ctrl, pos_actuator,
-                        vel_actuator):  # pragma: no cover - compiled
-    """Step ``k``'s log row (:func:`_record`); then the servo references advance
-    (:func:`~sim.servo.advance_reference`), the first sub-step's command goes into the servos, and MuJoCo takes its
-    second half-step where split. Returns 1 if the reference window acted."""
-    _record(functions, model, data, k, q, dq, q_ref, ee, status, avoid, out, pairs, fromto, log_q, log_dq, log_tip,
-            servo_error, log_q_ref, codes, min_distance, nearest_link, mj_distance)
-    return actuate(functions, model, data, split, q_ref, dq_ref, q, dq, ddq, window_q, window_dq, h, dt, plan, lower,
-                   upper, velocity, ctrl, pos_actuator, vel_actuator)
-
-
-@njit(cache=True)
-def _record_and_move(functions, model, data, k, q, dq, ddq, ee, status, avoid, out, pairs, fromto, log_q, log_dq,
-                     log_tip, servo_error, log_q_ref, codes, min_distance, nearest_link, mj_distance, dt, qpos, qvel,
-                     index):  # pragma: no cover - compiled
-    """Kinematic mode: step ``k``'s log row (:func:`_record`, the reference being the state), then the joints
-    integrate ``ddq`` exactly over ``dt`` in MuJoCo's state (``qpos[index[0]]``, ``qvel[index[1]]``)."""
-    _record(functions, model, data, k, q, dq, q, ee, status, avoid, out, pairs, fromto, log_q, log_dq, log_tip,
-            servo_error, log_q_ref, codes, min_distance, nearest_link, mj_distance)
-    q_next, dq_next = integrate_reference(q, dq, ddq, dt)
-    for i in range(q.size):
-        qpos[index[0, i]] = q_next[i]
-        qvel[index[1, i]] = dq_next[i]
-
-
-@njit(cache=True)
-def _record(functions, model, data, k, q, dq, q_ref, ee, status, avoid, out, pairs, fromto, log_q, log_dq, log_tip,
-            servo_error, log_q_ref, codes, min_distance, nearest_link, mj_distance):  # pragma: no cover - compiled
-    """Step ``k``'s log row: the measured state, the reference it tracks and the largest error, the tip, the
-    solver's status, and the nearest pair's distance with MuJoCo's ``mj_geomDistance`` of it."""
-    error = 0.0
-    for i in range(q.size):
-        log_q[k, i], log_dq[k, i] = q[i], dq[i]
-        log_q_ref[k, i] = q_ref[i]
-        error = max(error, abs(q[i] - q_ref[i]))
-    servo_error[k] = error
-    for a in range(ee.size):
-        log_tip[k, a] = ee[a]
-    codes[k] = int(status)
-    if avoid:
-        best = 0
-        for p in range(1, out.shape[0]):
-            if out[p, PAIR_DISTANCE] < out[best, PAIR_DISTANCE]:
-                best = p
-        min_distance[k] = out[best, PAIR_DISTANCE]
-        nearest_link[k] = pairs[best, PAIR_LINK]
-        mj_distance[k] = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data,
-                                           np.int32(pairs[best, PAIR_LINK_GEOM]),
-                                           np.int32(pairs[best, PAIR_OBSTACLE_GEOM]), 10.0, fromto.ctypes.data)
-    else:  # the controller measured nothing (no obstacle rows): MuJoCo's least distance over every pair, so that a
-        # run without avoidance has its clearance as one with it has
-        for p in range(pairs.shape[0]):
-            distance = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, np.int32(pairs[p, PAIR_LINK_GEOM]),
-                                         np.int32(pairs[p, PAIR_OBSTACLE_GEOM]), 10.0, fromto.ctypes.data)
-            if distance < mj_distance[k]:
-                mj_distance[k], nearest_link[k] = distance, pairs[p, PAIR_LINK]

@@ -1,7 +1,8 @@
 """The one closed loop every run takes, whatever its arm, plant and log: each control step the controller's step,
-then the plant's advance to the next step (the step's log row, the command applied, the next measurement). A run
-gives the two as calls that close over its controller, plant and log (:func:`~sim.run.run_scenario` for the
-paper's arm, :func:`~sim.generic_run.run_physics` for any MJCF arm)."""
+then the plant's advance to the next step (the step's log row, the command applied, the next measurement), timed
+apart from the first step's compile. :func:`~sim.physics.plant_loop` gives it the MuJoCo plant's advance, for the
+paper's arm (:func:`~sim.run.run_scenario`) and any MJCF arm (:func:`~sim.generic_run.run_physics`) alike;
+:func:`~sim.generic_run.run_kinematic`, the plant-free reference, a double integrator's."""
 
 from __future__ import annotations
 

@@ -1,7 +1,8 @@
 """MuJoCo in the loop: one plant for every arm (:class:`ServoPlant`: the arm driven through joint position/velocity
-servos, obstacles on mocap bodies, measured through its joint sensors), and the paper arm's plant on it
-(:class:`MujocoPlant`: its scene, and MuJoCo's distance queries cross-checking the controller's nearest-point
-geometry every step)."""
+servos, obstacles on mocap bodies, measured through its joint sensors), the one loop every run takes on it
+(:func:`plant_loop`: each step the controller, then one compiled call for the log row, the servos and the next
+measurement), and the paper arm's plant (:class:`MujocoPlant`: its scene, and MuJoCo's distance queries
+cross-checking the controller's nearest-point geometry every step)."""
 
 from __future__ import annotations
 
@@ -12,10 +13,18 @@ from numba.core import types
 from numba.experimental import structref
 
 from armsim.controller.errors import ArmSimError, InvalidParameterError
+from armsim.controller.flags import STATUS
 from armsim.controller.params import Params
 from armsim.controller.records import build, record_class, record_type
+from armsim.controller.surface_kernel import (
+    PAIR_COLUMNS,
+    PAIR_DISTANCE,
+    PAIR_LINK,
+    PAIR_LINK_GEOM,
+    PAIR_OBSTACLE_GEOM,
+)
 from armsim.sim import mjc
-from armsim.sim.mjc import FUNCTIONS, addresses
+from armsim.sim.loop import closed_loop
 from armsim.sim.model import DEFAULT_SCENE, Scene, joint_sensors, joint_servos, load_scene
 from armsim.sim.servo import REFERENCE_WINDOW, advance_reference, command_servos, integrate_reference
 
@@ -191,11 +200,187 @@ def actuate(functions, model, data, split, q_ref, dq_ref, q, dq, ddq, window_q, 
     return clamped
 
 
+# ------------------------------------------------------------------------------------------------ the loop
+
+
+@record_type
+class PlantStepFieldsType(types.StructRef):
+    """The numba type of :class:`PlantStepFields`."""
+
+
+#: What :func:`_advance` and :func:`_sense` read and write: the plant's and the log's buffers, the run's inputs.
+PLANT_STEP_FIELDS = (
+    "functions", "model", "data", "stage", "split", "sense_next", "steps", "dt", "motion", "quats", "mocap_pos",
+    "mocap_quat", "mocap", "angles", "rates", "index", "q", "dq", "ddq", "ee", "result", "avoid", "out", "pairs",
+    "fromto", "scene", "scene_distance", "own", "self_distance", "log_q", "log_dq", "log_tip", "servo_error",
+    "log_q_ref", "log_dq_ref", "codes", "min_distance", "nearest_link", "mj_distance", "all_surface", "all_fromto",
+    "clamped", "q_ref", "dq_ref", "window_q", "window_dq", "h", "plan", "lower", "upper", "velocity", "ctrl",
+    "pos_actuator", "vel_actuator",
+)
+
+
+@record_class(PlantStepFieldsType, PLANT_STEP_FIELDS)
+class PlantStepFields(structref.StructRefProxy):
+    """Everything :func:`plant_loop`'s compiled calls read or write but the step's index, by name
+    (:mod:`controller.records`)."""
+
+
+@njit(cache=True)
+def _plant_step_fields(*fields):  # pragma: no cover - compiled
+    return PlantStepFields(*fields)
+
+
+def _none(*shape, dtype=float) -> np.ndarray:
+    return np.zeros((0, *shape), dtype=dtype)
+
+
+def _more_substeps(plant: ServoPlant) -> bool:
+    """Whether a control step has physics sub-steps after the split one (or after none, unsplit)."""
+    return plant.mode != "kinematic" and plant.substeps > (1 if plant.split else 0)
+
+
+def plant_fields(plant: ServoPlant, ws, motion, quats, log: dict, avoid: bool = False, out=None, scene=None,
+                 own=None) -> tuple[PlantStepFields, np.ndarray, np.ndarray]:
+    """The record :func:`plant_loop` steps with: ``plant``'s buffers, the controller's workspace ``ws`` (its ``x``
+    the command, ``ee`` the tip, ``result`` the verdict), the run's obstacle ``motion`` (N, 3 or 4, K, dim) and
+    ``quats`` (N, K or 0, 4), and the log's columns ``log`` (N rows each), by the names of
+    :data:`PLANT_STEP_FIELDS`: ``log_q``, ``log_dq`` (N, n) the measured state, ``log_tip`` (N, m), ``servo_error``
+    (N,), ``log_q_ref`` (N, n), ``codes`` (N,) the solver's status, ``clamped`` (N,) whether the reference window
+    acted; where given, ``log_dq_ref`` (N, n); ``min_distance``, ``nearest_link``, ``mj_distance`` (N,): the
+    nearest of the controller's pairs ``out`` (P, PAIR_COLUMNS, ``avoid``: it measured them), with MuJoCo's
+    distance of it; ``all_surface`` (N, P) and ``all_fromto`` (N, P, 6): MuJoCo's distance of every (link,
+    obstacle) pair; ``scene_distance``, ``self_distance`` (N,): the least of the controller's ``scene`` and ``own``
+    pairs. Returns ``(fields, q, dq)``: the record and the buffers of each step's measured state."""
+    n, P = plant.q_ref.size, plant.pairs.shape[0]
+    stage = KINEMATIC if plant.mode == "kinematic" else (STEP_SPLIT if plant.split else STEP_WHOLE)
+    q, dq = np.zeros(n), np.zeros(n)
+    columns = {"log_dq_ref": _none(n), "min_distance": _none(), "nearest_link": _none(dtype=np.int64),
+               "mj_distance": _none(), "all_surface": _none(P), "all_fromto": _none(P, 6),
+               "scene_distance": _none(), "self_distance": _none(), **log}
+    functions, (model, data) = mjc.FUNCTIONS, mjc.addresses(plant.model, plant.data)
+    fields = build(_plant_step_fields, PlantStepFields, functions=functions, model=model, data=data, stage=stage,
+                   split=plant.split, sense_next=not _more_substeps(plant), steps=int(motion.shape[0]), motion=motion,
+                   quats=quats, q=q, dq=dq, ddq=ws.x, ee=ws.ee, result=ws.result, avoid=avoid,
+                   out=_none(PAIR_COLUMNS) if out is None else out, pairs=plant.pairs, fromto=np.zeros(6),
+                   scene=_none(PAIR_COLUMNS) if scene is None else scene,
+                   own=_none(PAIR_COLUMNS) if own is None else own, **columns, **plant.servo_fields)
+    return fields, q, dq
+
+
+def plant_loop(plant: ServoPlant, fields: PlantStepFields, steps: int, step, counts=(), progress: str | None = None):
+    """The closed loop (:func:`~sim.loop.closed_loop`) of ``steps`` control steps on ``plant``, every arm's: each
+    control step ``step(k)`` (the controller, which reads the measured ``q, dq`` that :func:`plant_fields` returned
+    and leaves its command in the workspace's ``x``),
+    then the contacts counted (``(column, count)`` of ``counts``: ``column[k] = count()`` where MuJoCo has any) and
+    one compiled call, :func:`_advance`: the log row, the servo references and the second half-step, or the exact
+    integration in kinematic mode; then MuJoCo's first half-step of the next step and its measurement
+    (:func:`_sense`), after any further physics sub-steps. Returns ``(wall_time, compile_time)`` [s]."""
+    data, first, more = plant.data, 1 if plant.split else 0, _more_substeps(plant)
+
+    def advance(k: int) -> None:
+        if data.ncon:
+            for column, count in counts:
+                column[k] = count()
+        _advance(k, fields)
+        if more:  # further physics sub-steps, then the next step's measurement
+            plant.finish_step(first)
+            if k + 1 < steps:
+                _sense(k + 1, fields)
+
+    return closed_loop(steps, lambda: _sense(0, fields), step, advance, progress)
+
+
+@njit(cache=True)
+def _sense(k, f):  # pragma: no cover - compiled
+    """Step ``k``'s measurement (:func:`sense`): the obstacles where they are, MuJoCo's first half-step (or its
+    kinematics), the arm's measured ``q, dq``."""
+    sense(f.functions, f.model, f.data, f.stage, f.mocap_pos, f.mocap_quat, f.mocap, f.motion[k, 0], f.quats[k],
+          f.angles, f.rates, f.index, f.q, f.dq)
+
+
+@njit(cache=True)
+def _advance(k, f):  # pragma: no cover - compiled
+    """After the controller's step ``k``: its log row (:func:`_record`), then the servo references and MuJoCo's
+    second half-step (physics) or the exact integration in MuJoCo's state (kinematic mode: ``qpos[index[0]]``,
+    ``qvel[index[1]]``); then, unless further physics sub-steps come first (``sense_next`` false), the next step's
+    measurement."""
+    if f.scene.shape[0]:
+        f.scene_distance[k] = f.scene[:, PAIR_DISTANCE].min()
+    if f.own.shape[0]:
+        f.self_distance[k] = f.own[:, PAIR_DISTANCE].min()
+    if f.stage == KINEMATIC:  # the reference is the state
+        _record(k, f, f.q, f.dq)
+        q_next, dq_next = integrate_reference(f.q, f.dq, f.ddq, f.dt)
+        for i in range(f.q.size):
+            f.angles[f.index[0, i]] = q_next[i]
+            f.rates[f.index[1, i]] = dq_next[i]
+    else:
+        _record(k, f, f.q_ref, f.dq_ref)
+        f.clamped[k] = actuate(f.functions, f.model, f.data, f.split, f.q_ref, f.dq_ref, f.q, f.dq, f.ddq, f.window_q,
+                               f.window_dq, f.h, f.dt, f.plan, f.lower, f.upper, f.velocity, f.ctrl, f.pos_actuator,
+                               f.vel_actuator)
+    if f.sense_next and k + 1 < f.steps:
+        _sense(k + 1, f)
+
+
+@njit(cache=True)
+def _record(k, f, q_ref, dq_ref):  # pragma: no cover - compiled
+    """Step ``k``'s log row: the measured state, the reference it tracks and the largest error, the tip, the
+    solver's status; where the log has them, the nearest pair's distance with MuJoCo's ``mj_geomDistance`` of it,
+    and MuJoCo's distance of every pair (see :func:`plant_fields`)."""
+    error = 0.0
+    for i in range(f.q.size):
+        f.log_q[k, i], f.log_dq[k, i] = f.q[i], f.dq[i]
+        f.log_q_ref[k, i] = q_ref[i]
+        error = max(error, abs(f.q[i] - q_ref[i]))
+    if f.log_dq_ref.shape[0]:
+        for i in range(f.q.size):
+            f.log_dq_ref[k, i] = dq_ref[i]
+    f.servo_error[k] = error
+    for a in range(f.ee.size):
+        f.log_tip[k, a] = f.ee[a]
+    f.codes[k] = int(f.result[STATUS])
+    if f.nearest_link.shape[0]:
+        _record_nearest(k, f)
+    for p in range(f.all_surface.shape[1] if f.all_surface.shape[0] else 0):
+        f.all_surface[k, p] = mjc.geom_distance(f.functions[mjc.GEOM_DISTANCE], f.model, f.data,
+                                                np.int32(f.pairs[p, PAIR_LINK_GEOM]),
+                                                np.int32(f.pairs[p, PAIR_OBSTACLE_GEOM]), 10.0,
+                                                f.all_fromto[k, p].ctypes.data)
+
+
+@njit(cache=True)
+def _record_nearest(k, f):  # pragma: no cover - compiled
+    """The nearest of the controller's pairs and MuJoCo's distance of it; where the controller measured none (no
+    obstacle rows), MuJoCo's least distance over every pair, so that a run without avoidance has its clearance as
+    one with it has."""
+    out, pairs = f.out, f.pairs
+    if f.avoid:
+        best = 0
+        for p in range(1, out.shape[0]):
+            if out[p, PAIR_DISTANCE] < out[best, PAIR_DISTANCE]:
+                best = p
+        f.min_distance[k] = out[best, PAIR_DISTANCE]
+        f.nearest_link[k] = pairs[best, PAIR_LINK]
+        f.mj_distance[k] = mjc.geom_distance(f.functions[mjc.GEOM_DISTANCE], f.model, f.data,
+                                             np.int32(pairs[best, PAIR_LINK_GEOM]),
+                                             np.int32(pairs[best, PAIR_OBSTACLE_GEOM]), 10.0, f.fromto.ctypes.data)
+    else:
+        for p in range(pairs.shape[0]):
+            distance = mjc.geom_distance(f.functions[mjc.GEOM_DISTANCE], f.model, f.data,
+                                         np.int32(pairs[p, PAIR_LINK_GEOM]), np.int32(pairs[p, PAIR_OBSTACLE_GEOM]),
+                                         10.0, f.fromto.ctypes.data)
+            if distance < f.mj_distance[k]:
+                f.mj_distance[k], f.nearest_link[k] = distance, pairs[p, PAIR_LINK]
+
+
+# ---------------------------------------------------------------------------------------- the paper's arm
+
+
 class MujocoPlant(ServoPlant):
     """The paper arm's plant: :class:`ServoPlant` on its scene (:func:`~sim.model.load_scene`, the scenario's
-    obstacles on the arm's plane), with the interface :func:`~sim.run.run_scenario`'s loop takes (``reset``,
-    ``sense``, ``apply``, ``advance``, ``record``, ``finish``), and MuJoCo's distance of every (link, obstacle)
-    pair logged each step.
+    obstacles on the arm's plane), MuJoCo's distance of every (link, obstacle) pair logged each step in the
+    paper's centre-line convention.
 
     Args:
         scenario: supplies the obstacles and link lengths (checked against the model).
@@ -219,10 +404,6 @@ class MujocoPlant(ServoPlant):
                          (np.full(n, -q_limit), np.full(n, q_limit), np.full(n, dq_limit)), mode, dt,
                          reference_window)
         self._check_link_lengths(scenario.link_lengths)
-        self._stage = STEP_SPLIT if mode == "physics" else KINEMATIC
-        self._no_quats = np.zeros((0, 4))  # the planar obstacles never turn
-        self._address = addresses(self.model, self.data)
-        self._advance_args = None  # set by extra_columns, with the log's buffers
 
     def _check_link_lengths(self, link_lengths) -> None:
         mujoco.mj_kinematics(self.model, self.data)
@@ -232,53 +413,11 @@ class MujocoPlant(ServoPlant):
             raise ArmSimError(f"model link lengths {np.round(lengths, 6).tolist()} m differ from the scenario's "
                               f"{list(link_lengths)} m")
 
-    # --------------------------------------------------------------------------------------- the loop's calls
-
     def reset(self, q0, dq0, obstacles=None) -> None:
-        """Start at ``q0`` [rad], ``dq0`` [rad/s]; the reference starts there too."""
+        """Start at ``q0`` [rad], ``dq0`` [rad/s]; the reference starts there too; the obstacles on the arm's
+        plane."""
         super().reset(q0, dq0)
         self.data.mocap_pos[:, 2] = self.scene.plane_z
-
-    def sense(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Place every obstacle centre (K, 2) [m] for this step, bring MuJoCo's geometry, contacts and sensors up
-        to date, and return the measured joint angles [rad] and velocities [rad/s] (the sensors in physics mode)."""
-        model, data = self._address
-        q, dq = np.empty(self.q_ref.size), np.empty(self.q_ref.size)
-        sense(FUNCTIONS, model, data, self._stage, self.data.mocap_pos, self.data.mocap_quat, self.mocap, positions,
-              self._no_quats, *self.measured, q, dq)
-        return q, dq
-
-    def apply(self, ddq: np.ndarray, q: np.ndarray, dq: np.ndarray) -> None:
-        """Advance one control step under the commanded ``ddq`` [rad/s^2], from this step's measured ``q, dq``."""
-        if self.mode == "kinematic":
-            _advance_joints(self.data.qpos, self.data.qvel, self.qpos, self.dofs, ddq, self.dt, self.q_ref,
-                            self.dq_ref)
-            self.data.time += self.dt
-            return
-        model, data = self._address
-        self.reference_clamp_steps += actuate(FUNCTIONS, model, data, self.split, self.q_ref, self.dq_ref, q, dq,
-                                              ddq, *self.reference_args)
-        first = 1 if self.split else 0
-        if self.substeps > first:
-            self.finish_step(first)
-
-    def advance(self, log: dict, k: int, ddq: np.ndarray, q: np.ndarray, dq: np.ndarray,
-                positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`record` step ``k``, :meth:`apply` ``ddq`` and :meth:`sense` the next step's obstacle centres
-        ``positions``; returns the next measured ``q, dq``. In physics with one split sub-step per control step,
-        one compiled call does the same operations on MuJoCo's data in the same order (a test checks that the run
-        is the same to the bit), without the overhead of three calls from Python."""
-        if self._advance_args is None:
-            self.record(log, k)
-            self.apply(ddq, q, dq)
-            return self.sense(positions)
-        if self.data.ncon:
-            self._col_contacts[k] = self.contacts()
-        clamped, q_next, dq_next = _physics_advance_of(self._advance_args, k, q, dq, ddq, positions)
-        self.reference_clamp_steps += clamped
-        return q_next, dq_next
-
-    # ---------------------------------------------------------------------------------------------- logging
 
     @staticmethod
     def column_bytes_per_step(n: int, n_links: int, n_obst: int) -> int:
@@ -287,66 +426,24 @@ class MujocoPlant(ServoPlant):
         return 8 * (pairs * (1 + 6 + 1 + 2) + 1 + 2 * n) + 2
 
     def extra_columns(self, n_steps: int, n_links: int, n_obst: int) -> dict[str, np.ndarray]:
-        self._raw_surface = np.zeros((n_steps, n_links, n_obst))  # mj_geomDistance, surface to surface [m]
-        self._raw_fromto = np.zeros((n_steps, n_links, n_obst, 6))  # its nearest surface points
-        columns = {
-            "mj_distance": np.zeros((n_steps, n_links, n_obst)),
-            "mj_nearest_point": np.zeros((n_steps, n_links, n_obst, 2)),
-            "contacts": np.zeros(n_steps, dtype=np.int16),
-            "joint_tracking_error": np.zeros(n_steps),
-            "q_ref": np.zeros((n_steps, self.q_ref.size)),
-            "dq_ref": np.zeros((n_steps, self.q_ref.size)),
-        }
-        self._col_q_ref, self._col_dq_ref = columns["q_ref"], columns["dq_ref"]
-        self._col_contacts = columns["contacts"]
-        model, data = self._address
-        # :meth:`advance`'s kernel's record of what stays the same every step (MuJoCo's buffers never move); none:
-        # it calls the three steps one by one.
-        self._advance_args = None
-        if self.mode == "physics" and self.substeps == 1 and self.split:
-            self._advance_args = build(
-                _paper_step_fields, PaperStepFields, functions=FUNCTIONS, model=model, data=data, pairs=self.pairs,
-                surface=self._raw_surface, fromto=self._raw_fromto, q_ref_log=self._col_q_ref,
-                dq_ref_log=self._col_dq_ref, quats=self._no_quats, **self.servo_fields)
-        return columns
-
-    def record(self, log: dict, k: int) -> None:
-        """Step ``k``: MuJoCo's distance queries, arm-obstacle contacts, the reference and the servo error."""
-        self._col_q_ref[k] = self.q_ref
-        self._col_dq_ref[k] = self.dq_ref
-        if self.data.ncon:
-            self._col_contacts[k] = self.contacts()
-        model, data = self._address
-        _distances(FUNCTIONS, model, data, self.pairs, self._raw_surface[k].reshape(-1),
-                   self._raw_fromto[k].reshape(-1, 6))
+        """The plant's log columns: MuJoCo's distance of every pair and its nearest point on the link (filled by
+        :meth:`finish` from the raw ``mj_geomDistance`` results, surface to surface, and their ``fromto``), the
+        contacts, the servo reference and its largest error."""
+        self.raw_surface = np.zeros((n_steps, n_links * n_obst))
+        self.raw_fromto = np.zeros((n_steps, n_links * n_obst, 6))
+        return {"mj_distance": np.zeros((n_steps, n_links, n_obst)),
+                "mj_nearest_point": np.zeros((n_steps, n_links, n_obst, 2)),
+                "contacts": np.zeros(n_steps, dtype=np.int16), "joint_tracking_error": np.zeros(n_steps),
+                "q_ref": np.zeros((n_steps, self.q_ref.size)), "dq_ref": np.zeros((n_steps, self.q_ref.size))}
 
     def finish(self, log: dict) -> None:
-        """Turn the recorded distance queries into the centre-line convention, and the servo error."""
-        log["joint_tracking_error"][:] = np.abs(log["q"] - log["q_ref"]).max(axis=1)
-        distance, nearest = centre_line_from_surface(self._raw_surface, self._raw_fromto, self.scene.link_radius,
+        """Turn the recorded distance queries into the centre-line convention."""
+        shape = log["mj_distance"].shape
+        distance, nearest = centre_line_from_surface(self.raw_surface.reshape(shape),
+                                                     self.raw_fromto.reshape(*shape, 6), self.scene.link_radius,
                                                      self.scene.obstacle_radius)
         log["mj_distance"][:] = distance
         log["mj_nearest_point"][:] = nearest
-
-
-@njit(cache=True)
-def _distances(functions, model, data, pairs, surface, fromto):  # pragma: no cover - compiled
-    """``mj_geomDistance`` of every (link geom, obstacle geom, ...) pair: surface to surface [m] and its
-    ``fromto``."""
-    for p in range(pairs.shape[0]):
-        surface[p] = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, np.int32(pairs[p, 0]),
-                                       np.int32(pairs[p, 1]), 10.0, fromto[p].ctypes.data)
-
-
-@njit(cache=True)
-def _advance_joints(qpos, qvel, qpos_index, dof_index, ddq, dt, q_out, dq_out):  # pragma: no cover - compiled
-    """Kinematic mode: the joints double-integrate ``ddq`` over ``dt`` in place; the new state into the outs."""
-    q, dq = integrate_reference(qpos[qpos_index], qvel[dof_index], ddq, dt)
-    for i in range(q.size):
-        qpos[qpos_index[i]] = q[i]
-        qvel[dof_index[i]] = dq[i]
-        q_out[i] = q[i]
-        dq_out[i] = dq[i]
 
 
 def centre_line_from_surface(surface: np.ndarray, fromto: np.ndarray, link_radius: np.ndarray,
@@ -370,49 +467,3 @@ def centre_line_from_surface(surface: np.ndarray, fromto: np.ndarray, link_radiu
     # MuJoCo's points cross over and the sign flips.
     back = (np.sign(surface) * link_radius[:, None])[..., None]
     return distance, fromto[..., 0:2] - back * toward
-
-
-@record_type
-class PaperStepFieldsType(types.StructRef):
-    """The numba type of :class:`PaperStepFields`."""
-
-
-@record_class(PaperStepFieldsType, (
-    "functions", "model", "data", "pairs", "surface", "fromto", "q_ref_log", "dq_ref_log", "q_ref", "dq_ref",
-    "window_q", "window_dq", "h", "dt", "plan", "lower", "upper", "velocity", "ctrl", "pos_actuator", "vel_actuator",
-    "mocap_pos", "mocap_quat", "mocap", "quats", "angles", "rates", "index"))
-class PaperStepFields(structref.StructRefProxy):
-    """:func:`_physics_advance`'s arguments but the step's, by name (:mod:`controller.records`)."""
-
-
-@njit(cache=True)
-def _paper_step_fields(*fields):  # pragma: no cover - compiled
-    return PaperStepFields(*fields)
-
-
-@njit(cache=True)
-def _physics_advance_of(f, k, q, dq, ddq, positions):  # pragma: no cover - compiled
-    """:func:`_physics_advance` with what stays the same every step in the record ``f`` (:class:`PaperStepFields`)."""
-    return _physics_advance(f.functions, f.model, f.data, f.pairs, f.surface, f.fromto, f.q_ref_log, f.dq_ref_log,
-                            f.q_ref, f.dq_ref, f.window_q, f.window_dq, f.h, f.dt, f.plan, f.lower, f.upper,
-                            f.velocity, f.ctrl, f.pos_actuator, f.vel_actuator, f.mocap_pos, f.mocap_quat, f.mocap,
-                            f.quats, f.angles, f.rates, f.index, k, q, dq, ddq, positions)
-
-
-@njit(cache=True)
-def _physics_advance(functions, model, data, pairs, surface, fromto, q_ref_log, dq_ref_log, q_ref, dq_ref, window_q,
-                     window_dq, h, dt, plan, lower, upper, velocity, ctrl, pos_actuator, vel_actuator, mocap_pos,
-                     mocap_quat, mocap, quats, angles, rates, index, k, q, dq, ddq,
-                     positions):  # pragma: no cover - compiled
-    """:meth:`MujocoPlant.advance` with one split physics sub-step: the reference and distances of step ``k`` into
-    the log's rows, :func:`actuate`, then :func:`sense` of the next step; returns ``(clamped, q, dq)``: whether
-    the reference window acted, and the next step's measured angles and velocities."""
-    q_ref_log[k] = q_ref
-    dq_ref_log[k] = dq_ref
-    _distances(functions, model, data, pairs, surface[k].reshape(-1), fromto[k].reshape(-1, 6))
-    clamped = actuate(functions, model, data, True, q_ref, dq_ref, q, dq, ddq, window_q, window_dq, h, dt, plan, lower,
-                      upper, velocity, ctrl, pos_actuator, vel_actuator)
-    q_next, dq_next = np.empty(q.size), np.empty(q.size)
-    sense(functions, model, data, STEP_SPLIT, mocap_pos, mocap_quat, mocap, positions, quats, angles, rates, index,
-          q_next, dq_next)
-    return clamped, q_next, dq_next

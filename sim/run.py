@@ -16,61 +16,11 @@ from armsim.controller.errors import ArmSimError
 from armsim.controller.flags import IS_INFEASIBLE, IS_RELAXED, OBSTACLE_VIOLATION, STATUS, TRACKING_RESIDUAL
 from armsim.controller.geometry import nearest_points
 from armsim.controller.workspace import ACTIVE_TOLERANCE
-from armsim.sim.loop import closed_loop
 from armsim.sim.model import DEFAULT_SCENE
-from armsim.sim.physics import MujocoPlant
+from armsim.sim.physics import MujocoPlant, plant_fields, plant_loop
 from armsim.sim.scenarios import RunOptions, Scenario, controller_params, obstacle_states, obstacle_trajectories
 from armsim.sim.servo import integrate_reference  # noqa: F401 - the loop's integrator, also imported from here
 from armsim.sim.summary import summarize
-
-
-class KinematicPlant:
-    """The ideal double integrator the paper simulates, without MuJoCo: the smallest plant ``run_scenario`` takes
-    (``plant=``), and the interface every plant implements.
-
-    ``--mode kinematic`` runs the same integrator inside :class:`~sim.physics.MujocoPlant`, so that MuJoCo holds
-    the state and checks the geometry (a test checks that both give the same run).
-    """
-
-    def __init__(self, dt: float):
-        self.dt = dt
-
-    def reset(self, q0, dq0, obstacles) -> None:
-        self.q = np.array(q0, dtype=float)
-        self.dq = np.array(dq0, dtype=float)
-
-    def sense(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Obstacle centres (K, 2) [m] of this step in; the measured joint angles and velocities out."""
-        return self.q.copy(), self.dq.copy()
-
-    def apply(self, ddq: np.ndarray, q: np.ndarray, dq: np.ndarray) -> None:
-        """Advance one control step under ``ddq`` [rad/s^2], from this step's measured ``q, dq``."""
-        self.q, self.dq = integrate_reference(self.q, self.dq, ddq, self.dt)
-
-    def extra_columns(self, n_steps: int, n_links: int, n_obst: int) -> dict[str, np.ndarray]:
-        return {}
-
-    @staticmethod
-    def column_bytes_per_step(n: int, n_links: int, n_obst: int) -> int:
-        return 0
-
-    def record(self, log: dict, k: int) -> None:
-        pass
-
-    def advance(self, log: dict, k: int, ddq: np.ndarray, q: np.ndarray, dq: np.ndarray,
-                positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The loop's step between two control steps: :meth:`record` step ``k``, :meth:`apply` ``ddq``, and
-        :meth:`sense` the next step's obstacle centres ``positions``; returns the next measured ``q, dq``. A plant
-        may do the three at once (:meth:`sim.physics.MujocoPlant.advance`)."""
-        self.record(log, k)
-        self.apply(ddq, q, dq)
-        return self.sense(positions)
-
-    def finish(self, log: dict) -> None:
-        pass
-
-    def close_summary(self) -> dict:
-        return {}
 
 
 def _log_columns(n_steps: int, n: int, n_links: int, n_obst: int) -> dict[str, np.ndarray]:
@@ -219,34 +169,31 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
     return RunResult(log=log, summary=summary)
 
 
-def _loop(controller, plant, log: dict, trace: np.ndarray, target, moving, progress: str | None):
-    """The closed loop of :func:`run_scenario` (:func:`~sim.loop.closed_loop`): each control step the
-    controller's compiled step into its workspace and the step's trace row, then the plant's advance to the next
-    step. Returns ``(wall_time, compile_time)`` [s]."""
+def _loop(controller, plant: MujocoPlant, log: dict, trace: np.ndarray, target, moving, progress: str | None):
+    """The closed loop of :func:`run_scenario` (:func:`~sim.physics.plant_loop`, every arm's): each control step
+    the controller's compiled step into its workspace and the step's trace row (:func:`_record_step`), then the
+    plant's compiled advance (the state, the reference, MuJoCo's distance of every pair into the log's rows; the
+    servos and MuJoCo's step; the next step's measurement). Returns ``(wall_time, compile_time)`` [s]."""
     n_steps = trace.shape[0]
     ws, _ = controller.loop_buffers(moving.shape[2])
-    recorded = (ws.x, ws.ee, ws.result, ws.G, ws.h, ws.point, ws.distance, ACTIVE_TOLERANCE)  # what each step records
-    state = [None, None]  # this step's measured q, dq
-
-    def begin() -> None:
-        state[:] = plant.sense(moving[0, 0])
+    clamped = np.zeros(n_steps, dtype=bool)
+    columns = dict(log_q=log["q"], log_dq=log["dq"], log_tip=log["ee"], servo_error=log["joint_tracking_error"],
+                   log_q_ref=log["q_ref"], log_dq_ref=log["dq_ref"], codes=np.zeros(n_steps, dtype=np.int64),
+                   clamped=clamped, all_surface=plant.raw_surface, all_fromto=plant.raw_fromto)
+    fields, q, dq = plant_fields(plant, ws, moving, np.zeros((n_steps, 0, 4)), columns)
+    recorded = (ws.x, ws.result, ws.G, ws.h, ws.point, ws.distance, ACTIVE_TOLERANCE)  # what each step records
 
     def step(k: int) -> None:
-        q, dq = state
         controller.step_into(q, dq, target[k], moving[k], None)
-        _record_step(trace, k, q, dq, controller.bounds_crossed, *recorded)
+        _record_step(trace, k, controller.bounds_crossed, *recorded)
 
-    def advance(k: int) -> None:
-        if k + 1 < n_steps:
-            state[:] = plant.advance(log, k, ws.x, state[0], state[1], moving[k + 1, 0])
-        else:
-            plant.record(log, k)
-
-    return closed_loop(n_steps, begin, step, advance, progress)
+    times = plant_loop(plant, fields, n_steps, step, [(log["contacts"], plant.contacts)], progress)
+    plant.reference_clamp_steps = int(np.count_nonzero(clamped))
+    return times
 
 
 #: The log columns each control step writes, in the order of its trace row (see :func:`_record_step`).
-TRACE_COLUMNS = ("q", "dq", "ddq", "ee", "solver_status", "tracking_relaxed", "infeasible", "tracking_residual",
+TRACE_COLUMNS = ("ddq", "solver_status", "tracking_relaxed", "infeasible", "tracking_residual",
                  "obstacle_violation", "bounds_crossed", "active_rows", "link_nearest_point", "link_distance")
 
 
@@ -255,16 +202,13 @@ def _row_size(column: np.ndarray) -> int:
 
 
 @njit(cache=True)
-def _record_step(trace, k, q, dq, crossed, ddq, ee, result, G, h, point, distance,
-                 active_tolerance):  # pragma: no cover - compiled
-    """Write control step ``k`` into its trace row ``trace[k]``, in the order of :data:`TRACE_COLUMNS`."""
+def _record_step(trace, k, crossed, ddq, result, G, h, point, distance, active_tolerance):  # pragma: no cover
+    """Write control step ``k``'s controller side into its trace row ``trace[k]``, in the order of
+    :data:`TRACE_COLUMNS` (the plant's kernel records the state and the tip)."""
     row = trace[k]
-    n = q.size
-    row[0:n] = q
-    row[n:2 * n] = dq
-    row[2 * n:3 * n] = ddq
-    row[3 * n:3 * n + 2] = ee
-    at = 3 * n + 2
+    n = ddq.size
+    row[0:n] = ddq
+    at = n
     row[at] = result[STATUS]
     row[at + 1] = result[IS_RELAXED]
     row[at + 2] = result[IS_INFEASIBLE]

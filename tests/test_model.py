@@ -2,16 +2,19 @@
 
 import glob
 from pathlib import Path
+from types import SimpleNamespace
 
 import mujoco
 import numpy as np
 import pytest
 
 from armsim.controller import InvalidParameterError, nearest_points
+from armsim.controller.flags import RESULT_FIELDS
 from armsim.sim.builtin import get_scenario
 from armsim.sim.model import DEFAULT_SCENE, REQUIRED, ModelError, load_scene
-from armsim.sim.physics import MujocoPlant, centre_line_from_surface
+from armsim.sim.physics import MujocoPlant, _advance, _sense, centre_line_from_surface, plant_fields
 from armsim.sim.scenarios import LinearMotion, Obstacle
+from armsim.sim.servo import advance_reference, command_servos, integrate_reference
 
 ROOT = Path(__file__).resolve().parent.parent
 # The planar loop's scenes (the seven-joint arm has its own tests: tests/test_seven_dof_arm.py).
@@ -150,87 +153,82 @@ def test_solid_and_ghost_obstacles(rng):
     assert solid(load_scene([Obstacle(LinearMotion((0.3, 0.3)))], obstacle_kind="ghost")) == [False]
 
 
-def test_compiled_mujoco_calls_match_the_bindings(rng):
-    """The loop calls MuJoCo's C functions from compiled kernels (sim.mjc): same results as the Python bindings."""
-    obstacles = [Obstacle(LinearMotion(tuple(rng.uniform(-0.8, 0.8, 2)))) for _ in range(2)]
-    scenario = get_scenario("circle-static").with_changes(obstacles=tuple(obstacles))
-    for mode in ("kinematic", "physics"):
-        plant, twin = MujocoPlant(scenario, mode=mode), MujocoPlant(scenario, mode=mode)
-        plant.reset(scenario.q0, scenario.dq0, scenario.obstacles)
-        twin.reset(scenario.q0, scenario.dq0, scenario.obstacles)
-        log = plant.extra_columns(30, 4, 2)
-        for k in range(30):
-            centres = rng.uniform(-0.8, 0.8, (2, 2))
-            q, dq = plant.sense(centres)
-            twin.data.mocap_pos[twin.scene.obstacle_mocap, :2] = centres
-            if mode == "physics":
-                mujoco.mj_step1(twin.model, twin.data)
-                address = twin.model.sensor_adr[[mujoco.mj_name2id(twin.model, mujoco.mjtObj.mjOBJ_SENSOR, name) for
-                                                 name in REQUIRED["sensor"]]]
-                expected = (twin.data.sensordata[address[:4]], twin.data.sensordata[address[4:]])
-            else:
-                mujoco.mj_kinematics(twin.model, twin.data)
-                mujoco.mj_collision(twin.model, twin.data)
-                expected = (twin.data.qpos[twin.qpos], twin.data.qvel[twin.dofs])
-            np.testing.assert_array_equal(q, expected[0])
-            np.testing.assert_array_equal(dq, expected[1])
-            np.testing.assert_array_equal(plant.data.geom_xpos, twin.data.geom_xpos)
-            plant.record(log, k)
-            fromto = np.zeros(6)
-            for i, g in enumerate(twin.scene.link_geoms):
-                for j, o in enumerate(twin.scene.obstacle_geoms):
-                    surface = mujoco.mj_geomDistance(twin.model, twin.data, int(g), int(o), 10.0, fromto)
-                    assert plant._raw_surface[k, i, j] == surface
-                    np.testing.assert_array_equal(plant._raw_fromto[k, i, j], fromto)
-            ddq = rng.uniform(-2, 2, 4)
-            plant.apply(ddq, q, dq)
-            if mode == "physics":  # the twin through the bindings: same servo command, then the second half-step
-                servos = np.concatenate(plant.servos)  # the actuators found by their kind and joint
-                assert sorted(servos.tolist()) == sorted(mujoco.mj_name2id(twin.model, mujoco.mjtObj.mjOBJ_ACTUATOR,
-                                                                           name) for name in REQUIRED["actuator"])
-                twin.data.ctrl[servos] = plant.data.ctrl[servos]
-                mujoco.mj_step2(twin.model, twin.data)
-            else:
-                twin.data.qpos[:] = plant.data.qpos
-                twin.data.qvel[:] = plant.data.qvel
-            np.testing.assert_array_equal(plant.data.qpos, twin.data.qpos)
-            np.testing.assert_array_equal(plant.data.qvel, twin.data.qvel)
+def _plant_stepper(plant, steps: int, centres: np.ndarray):
+    """The plant loop's compiled calls on ``plant``, with a stand-in workspace whose command a test sets: the
+    record (:func:`~sim.physics.plant_fields`), its measured ``q, dq``, the workspace and the log's columns."""
+    n = plant.q_ref.size
+    ws = SimpleNamespace(x=np.zeros(n), ee=np.zeros(2), result=np.zeros(len(RESULT_FIELDS)))
+    motion = np.zeros((steps, 3, *centres.shape[1:]))
+    motion[:, 0] = centres
+    log = plant.extra_columns(steps, n, centres.shape[1])
+    columns = dict(log_q=np.zeros((steps, n)), log_dq=np.zeros((steps, n)), log_tip=np.zeros((steps, 2)),
+                   servo_error=np.zeros(steps), log_q_ref=log["q_ref"], log_dq_ref=log["dq_ref"],
+                   codes=np.zeros(steps, dtype=np.int64), clamped=np.zeros(steps, dtype=bool),
+                   all_surface=plant.raw_surface, all_fromto=plant.raw_fromto)
+    fields, q, dq = plant_fields(plant, ws, motion, np.zeros((steps, 0, 4)), columns)
+    return fields, q, dq, ws, columns
 
 
 @pytest.mark.parametrize("mode", ["physics", "kinematic"])
-def test_the_loops_fused_advance_is_record_apply_and_sense_to_the_bit(rng, mode):
-    """``MujocoPlant.advance`` (one compiled call in physics) does what ``record``, ``apply`` and ``sense`` do one by
-    one: the same measurements, log rows, reference and reference-window count, with obstacles driven into the arm
+def test_the_plant_loops_compiled_calls_match_the_bindings(rng, mode):
+    """The loop calls MuJoCo's C functions from compiled kernels (sim.mjc, sim.physics): each step's measurement,
+    MuJoCo's distance of every pair, the servo reference (its window and clipping) and command, and the step itself
+    are those of a twin driven through the Python bindings, to the bit; with obstacles driven into the arm
     (contacts) and accelerations that saturate the servos' limits and trip the window."""
     obstacles = [Obstacle(LinearMotion((0.5, 0.2))), Obstacle(LinearMotion((0.2, 0.6)))]
     scenario = get_scenario("circle-static").with_changes(obstacles=tuple(obstacles))
-    fused, twin = MujocoPlant(scenario, mode=mode), MujocoPlant(scenario, mode=mode)
-    steps = 400
-    logs = []
-    for plant in (fused, twin):
-        plant.reset(scenario.q0, scenario.dq0, scenario.obstacles)
-        logs.append(plant.extra_columns(steps, 4, 2))
-    assert (fused._advance_args is not None) == (mode == "physics")
+    plant, twin = MujocoPlant(scenario, mode=mode), MujocoPlant(scenario, mode=mode)
+    for p in (plant, twin):
+        p.reset(scenario.q0, scenario.dq0, scenario.obstacles)
+    steps = 300
     start = np.array([[0.5, 0.2], [0.2, 0.6]])
-    q, dq = fused.sense(start)
-    q_twin, dq_twin = twin.sense(start)
-    contacts = 0
-    for k in range(steps - 1):
-        centres = start + rng.normal(0.0, 0.05, (2, 2)) + (k / steps) * np.array([[-0.3, 0.1], [0.1, -0.4]])
-        ddq = rng.uniform(-40.0, 40.0, 4)
-        q, dq = fused.advance(logs[0], k, ddq, q, dq, centres)
-        twin.record(logs[1], k)
-        twin.apply(ddq, q_twin, dq_twin)
-        q_twin, dq_twin = twin.sense(centres)
-        np.testing.assert_array_equal(q, q_twin)
-        np.testing.assert_array_equal(dq, dq_twin)
-        np.testing.assert_array_equal(fused.q_ref, twin.q_ref)
-        np.testing.assert_array_equal(fused.dq_ref, twin.dq_ref)
-        contacts += fused.contacts()
-    for name in logs[0]:
-        np.testing.assert_array_equal(logs[0][name], logs[1][name], err_msg=name)
-    np.testing.assert_array_equal(fused._raw_surface, twin._raw_surface)
-    np.testing.assert_array_equal(fused._raw_fromto, twin._raw_fromto)
-    assert fused.reference_clamp_steps == twin.reference_clamp_steps
+    centres = np.array([start + rng.normal(0.0, 0.05, (2, 2)) + (k / steps) * np.array([[-0.3, 0.1], [0.1, -0.4]])
+                        for k in range(steps)])
+    fields, q, dq, ws, columns = _plant_stepper(plant, steps, centres)
+    sensors = twin.model.sensor_adr[[mujoco.mj_name2id(twin.model, mujoco.mjtObj.mjOBJ_SENSOR, name)
+                                     for name in REQUIRED["sensor"]]]
+    servos = np.concatenate(plant.servos)  # the actuators found by their kind and joint
+    assert sorted(servos.tolist()) == sorted(mujoco.mj_name2id(twin.model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
+                                             for name in REQUIRED["actuator"])
+    q_ref, dq_ref, plan = twin.q_ref.copy(), twin.dq_ref.copy(), np.zeros((1, 2, 4))
+    window, limits = twin.reference_window, twin.limits
+    fromto, contacts, clamps = np.zeros(6), 0, 0
+    _sense(0, fields)
+    for k in range(steps):
+        twin.data.mocap_pos[twin.scene.obstacle_mocap, :2] = centres[k]
+        if mode == "physics":
+            mujoco.mj_step1(twin.model, twin.data)
+            expected = (twin.data.sensordata[sensors[:4]], twin.data.sensordata[sensors[4:]])
+        else:
+            mujoco.mj_kinematics(twin.model, twin.data)
+            mujoco.mj_collision(twin.model, twin.data)
+            expected = (twin.data.qpos[twin.qpos], twin.data.qvel[twin.dofs])
+        np.testing.assert_array_equal(q, expected[0])
+        np.testing.assert_array_equal(dq, expected[1])
+        np.testing.assert_array_equal(plant.data.geom_xpos, twin.data.geom_xpos)
+        contacts += plant.contacts()
+        ws.x[:] = rng.uniform(-40.0, 40.0, 4)
+        surfaces = [mujoco.mj_geomDistance(twin.model, twin.data, int(g), int(o), 10.0, fromto) for g in
+                    twin.scene.link_geoms for o in twin.scene.obstacle_geoms]
+        _advance(k, fields)
+        assert plant.raw_surface[k].tolist() == surfaces
+        np.testing.assert_array_equal(plant.raw_fromto[k, -1], fromto)
+        if mode == "physics":  # the twin's reference by the Python call, its command, then the second half-step
+            np.testing.assert_array_equal(columns["log_q_ref"][k], q_ref)
+            np.testing.assert_array_equal(columns["log_dq_ref"][k], dq_ref)
+            clamped = advance_reference(q_ref, dq_ref, expected[0], expected[1], ws.x, *window, twin.model.opt.timestep,
+                                        twin.dt, plan, *limits)
+            assert columns["clamped"][k] == bool(clamped)
+            clamps += clamped
+            command_servos(plan, 0, twin.data.ctrl, *twin.servos)
+            np.testing.assert_array_equal(plant.data.ctrl[servos], twin.data.ctrl[servos])
+            mujoco.mj_step2(twin.model, twin.data)
+        else:  # the state integrates ddq exactly
+            np.testing.assert_array_equal(columns["log_q_ref"][k], expected[0])
+            q_next, dq_next = integrate_reference(expected[0], expected[1], ws.x, twin.dt)
+            twin.data.qpos[twin.qpos], twin.data.qvel[twin.dofs] = q_next, dq_next
+        np.testing.assert_array_equal(plant.data.qpos, twin.data.qpos)
+        np.testing.assert_array_equal(plant.data.qvel, twin.data.qvel)
+        np.testing.assert_array_equal(columns["servo_error"][k], np.abs(expected[0] - columns["log_q_ref"][k]).max())
     if mode == "physics":
-        assert contacts > 0 and fused.reference_clamp_steps > 0  # the test reached contacts and the window
+        assert contacts > 0 and clamps > 0  # the test reached contacts and the window

@@ -413,26 +413,32 @@ def test_a_pool_worker_raises_a_dropped_sigterm_again_and_prints_no_traceback(mo
 
 # ----------------------------------------------------------------------------------- first run and defaults
 
-def test_the_first_steps_cost_is_kept_out_of_wall_time_and_real_time_factor():
-    """A plant whose first step takes 0.4 s (as the kernels' compile does on a fresh install): compile_time holds
-    it, wall_time and the real-time factor do not."""
+def test_the_first_steps_cost_is_kept_out_of_wall_time_and_real_time_factor(monkeypatch):
+    """A controller whose first step takes 0.4 s (as the kernels' compile does on a fresh install): compile_time
+    holds it, wall_time and the real-time factor do not."""
+    import armsim.sim.run as run
     from armsim.sim.builtin import get_scenario
-    from armsim.sim.run import KinematicPlant, run_scenario
     from armsim.sim.scenarios import RunOptions
 
-    class SlowStart(KinematicPlant):
-        first = True
+    make = run.make_controller
 
-        def sense(self, positions):
-            if self.first:
+    def slow_start(*args, **kwargs):
+        controller = make(*args, **kwargs)
+        step_into, first = controller.step_into, [True]
+
+        def step(*step_args):
+            if first[0]:
                 time.sleep(0.4)
-                self.first = False
-            return super().sense(positions)
+                first[0] = False
+            step_into(*step_args)
 
+        controller.step_into = step
+        return controller
+
+    monkeypatch.setattr(run, "make_controller", slow_start)
     # The one-step controller: its 0.5 s run takes milliseconds, so a loaded machine still leaves the 0.4 s apart.
-    summary = run_scenario(get_scenario("circle-dynamic"), RunOptions(mode="kinematic", duration=0.5,
-                                                                      controller="reactive"),
-                           plant=SlowStart(1e-3)).summary
+    summary = run.run_scenario(get_scenario("circle-dynamic"), RunOptions(mode="kinematic", duration=0.5,
+                                                                          controller="reactive")).summary
     assert summary["compile_time"] >= 0.4
     assert summary["wall_time"] < 0.2
     assert summary["real_time_factor"] == pytest.approx(summary["duration"] / summary["wall_time"])

@@ -1,4 +1,4 @@
-"""The MJCF plant's control step over several physics sub-steps: the fused step (generic_run._advance) leaves the
+"""The MJCF plant's control step over several physics sub-steps: the fused step (physics._advance) leaves the
 sub-steps after the split one to the plant and measures only after them; kinematic mode steps no physics. (An
 arm's RK4 integrator never reaches the plant: prepare_arm sets implicitfast for the velocity servos.)"""
 

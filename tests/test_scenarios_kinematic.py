@@ -160,15 +160,18 @@ def test_obstacle_inside_the_safety_distance_at_start_warns_and_is_pushed_out():
 
 
 @pytest.mark.parametrize("solver", ["rnn", "qp"])
-def test_numpy_plant_and_mujoco_kinematic_mode_give_the_same_run(solver):
-    """MuJoCo holding the state (``--mode kinematic``) changes nothing: the numpy double integrator gives the same
-    log, bit for bit."""
-    from armsim.sim.run import KinematicPlant, run_scenario
+def test_mujoco_holding_the_state_in_kinematic_mode_is_the_exact_double_integrator(solver):
+    """MuJoCo holding the state (``--mode kinematic``) changes nothing: every step's state is the numpy double
+    integrator's of the step before and its command, bit for bit."""
+    from armsim.sim.run import run_scenario
+    from armsim.sim.servo import integrate_reference
 
     scenario = get_scenario("circle-dynamic")
     options = RunOptions(mode="kinematic", solver=solver, qp_solver="daqp", duration=1.0)
-    alone = run_scenario(scenario, options, plant=KinematicPlant(1e-3)).log
-    held = run_scenario(scenario, options).log
-    for name in ("q", "dq", "ddq", "link_distance", "solver_status", "active_rows"):
-        np.testing.assert_array_equal(alone[name], held[name], err_msg=name)
-    assert held["active_rows"].max() >= 1 and held["tracking_relaxed"].any()  # the columns carry real content
+    log = run_scenario(scenario, options).log
+    for k in range(log["q"].shape[0] - 1):
+        q, dq = integrate_reference(log["q"][k], log["dq"][k], log["ddq"][k], 1e-3)
+        np.testing.assert_array_equal(log["q"][k + 1], q, err_msg=f"step {k}")
+        np.testing.assert_array_equal(log["dq"][k + 1], dq, err_msg=f"step {k}")
+    np.testing.assert_array_equal(log["q_ref"], log["q"])  # the reference is the state
+    assert log["active_rows"].max() >= 1 and log["tracking_relaxed"].any()  # the columns carry real content
