@@ -34,6 +34,7 @@ from armsim.sim.output import new_out_dir, save_run
 from armsim.sim.run import check_run_memory
 from armsim.sim.scenario_format import PORTABLE  # noqa: F401 - the portable scenarios' names, defined there
 from armsim.sim.scenarios import CirclePath, LinearMotion, Obstacle, RunOptions, Scenario, controller_params
+from armsim.sim.summary import drift_at_periods
 
 RADIUS, PERIOD, SPHERE, SPEED, REACH = 0.1, 8.0, 0.05, 0.05, 0.4
 TILT = np.radians(30.0)
@@ -320,6 +321,7 @@ def run_arm(arm, robot, scenario: Scenario, options, params, model_path, duratio
     poses = scenario.timeline(log.t)
     arrays["obstacle_pos"] = poses[0].reshape(log.t.size, -1, 3)  # (N, K, 3)
     arrays["obstacle_quat"] = poses[3].reshape(log.t.size, -1, 4)  # (N, K, 4)
+    drift = drift_at_periods(log.t, log.q, scenario.period)
     summary = {
         "scenario": scenario.name, "description": scenario.description or PORTABLE.get(scenario.name, ""),
         "model": str(Path(model_path).resolve()), "ee": arm.ee,
@@ -352,7 +354,9 @@ def run_arm(arm, robot, scenario: Scenario, options, params, model_path, duratio
                        "orientation": np.asarray(p.orientation).tolist(), "solid": p.solid, "name": p.name}
                       for p in scenario.obstacles],
         "period": scenario.period,
-        "joint_drift": joint_drift(log.t, log.q, scenario.period) if scenario.period else [],
+        # the paper arm's drift figures (sim.summary), and their largest joints alone as before
+        "drift_at_periods": drift,
+        "joint_drift": [p["drift"] for p in drift],
         "joint_lower": [float(x) if np.isfinite(x) else None for x in robot.limits.lower],
         "joint_upper": [float(x) if np.isfinite(x) else None for x in robot.limits.upper],
     }
@@ -496,11 +500,3 @@ def scene_pairs(robot, n_obstacles: int, drop=()) -> list[tuple[int, int]]:
     mujoco_distance.arm_query`'s), which a video draws the shells of."""
     query = arm_query(robot, n_obstacles, self_collision=False, drop=drop)
     return [(int(robot.link_geoms[link]), int(geom)) for link, geom in query.scene]
-
-
-def joint_drift(t: np.ndarray, q: np.ndarray, period: float) -> list[float]:
-    """The largest ``|q(k T) - q(0)|`` over the joints [rad] at each whole period ``T`` the run covers (empty
-    for a run shorter than one period): how far repetitive motion lets the joints drift, turn by turn."""
-    dt = float(t[1] - t[0]) if t.size > 1 else 1.0
-    turns = int(np.floor((t[-1] - t[0]) / period + 1e-9))
-    return [float(np.abs(q[int(round(k * period / dt))] - q[0]).max()) for k in range(1, turns + 1)]
