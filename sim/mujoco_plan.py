@@ -24,6 +24,7 @@ from armsim.controller.predictive import (
     Linearizer,
     SampledPath,
     _plan_state,
+    _tracking_step,
 )
 from armsim.controller.records import build, record_class, record_type
 from armsim.sim import mjc
@@ -94,18 +95,38 @@ class MujocoLinearizer(Linearizer):
         robot, query = self.robot, self.query
         qbar = np.ascontiguousarray(qbar, dtype=float)
         N, n = qbar.shape
-        m, L, K = len(robot.tip_axes), self._L, self._K
+        m, K = len(robot.tip_axes), self._K
         centres = np.ascontiguousarray(centres, dtype=float).reshape(N, K, 3)
         tip, tip_jac = np.empty((N, m)), np.empty((N, m, n))
-        if self._capacity < N * (L * K + self._extra.shape[0]):  # the rows' buffers, reused from plan to plan
-            self._capacity = N * (L * K + self._extra.shape[0])
-            self._index, self._distance = np.zeros((self._capacity, 3), dtype=np.int64), np.zeros(self._capacity)
-            self._gradient = np.zeros((self._capacity, n))
+        self._rows(N)
         count = _linearize_of(qbar, centres, np.ascontiguousarray(query.orientation, dtype=float), float(within),
                               self._fields, tip, tip_jac, self._index, self._distance, self._gradient)
         index = self._index[:count]
         return Linearization(tip, tip_jac, index[:, 0].copy(), index[:, 1].copy(), index[:, 2].copy(),
                              self._distance[:count].copy(), self._gradient[:count].copy())
+
+    def _rows(self, knots: int) -> None:
+        """The rows' buffers for ``knots`` poses, reused from plan to plan."""
+        need = knots * (self._L * self._K + self._extra.shape[0])
+        if self._capacity < need:
+            self._capacity = need
+            self._index, self._distance = np.zeros((need, 3), dtype=np.int64), np.zeros(need)
+            self._gradient = np.zeros((need, self.robot.n))
+
+    def track(self, q, targets, centres, want, lower, upper, most):
+        """As :meth:`~controller.predictive.Linearizer.track`, in one compiled call (:func:`_track`): each step's
+        linearisation and tracking step as the base class's, the same poses to the bit."""
+        n, m = self.robot.n, len(self.robot.tip_axes)
+        targets = np.ascontiguousarray(targets, dtype=float)
+        centres = np.ascontiguousarray(centres, dtype=float).reshape(targets.shape[0], self._K, 3)
+        self._rows(1)
+        out = np.empty((targets.shape[0], n))
+        _track(np.ascontiguousarray(q, dtype=float), targets, centres,
+               np.ascontiguousarray(self.query.orientation, dtype=float), float(want),
+               np.ascontiguousarray(lower, dtype=float), np.ascontiguousarray(upper, dtype=float),
+               np.ascontiguousarray(most, dtype=float), self._fields, np.empty((1, m)), np.empty((1, m, n)),
+               self._index, self._distance, self._gradient, out)
+        return out
 
     def tip_motion(self, q, dq):
         """As :meth:`~controller.predictive.Linearizer.tip_motion`, in one compiled call (:func:`_tip_motion`):
@@ -179,6 +200,20 @@ def _linearize_of(qbar, centres, orientation, within, f, tip, tip_jac, row_index
                       f.index, f.mocap_pos, f.mocap_quat, f.mocap, f.xpos, f.site_xpos, f.ee_site, f.ee_body, f.axes,
                       f.links, f.obstacles, f.extra, f.jac, f.jac_other, f.fromto, tip, tip_jac, row_index,
                       row_distance, row_gradient)
+
+
+@njit(cache=True)
+def _track(q, targets, centres, orientation, want, lower, upper, most, f, tip, tip_jac, row_index, row_distance,
+           row_gradient, out):  # pragma: no cover - compiled
+    """:meth:`MujocoLinearizer.track`: from ``q``, for each of ``targets`` (T, m), the pose linearised with the
+    obstacles at ``centres[k]`` (:func:`_linearize`, rows nearer than ``want``), then its tracking step
+    (:func:`~controller.predictive._tracking_step`), into ``out[k]``."""
+    for k in range(targets.shape[0]):
+        count = _linearize_of(q.reshape((1, q.size)), centres[k:k + 1], orientation, want, f, tip, tip_jac,
+                              row_index, row_distance, row_gradient)
+        q = _tracking_step(q, targets[k] - tip[0], tip_jac[0], row_distance[:count], row_gradient[:count], want,
+                           lower, upper, most)
+        out[k] = q
 
 
 @njit(cache=True)

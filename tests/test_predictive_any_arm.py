@@ -96,6 +96,31 @@ def test_the_plan_s_distances_and_gradients_are_mujoco_s():
 
 
 
+def test_the_compiled_track_is_the_base_class_s_to_the_bit():
+    """The refuge check's continuation on an MJCF arm (one compiled call, ``MujocoLinearizer.track``) moves
+    through the same poses as the base class's Python loop of ``linearize`` and ``_tracking_step``, with
+    obstacles near enough that the null-space push acts and steps that the joint speed caps."""
+    arm = prepare_arm(DEFAULT_ARM[0], DEFAULT_ARM[1], [(kind, size, (1.0, 1.0, 1.0), (0.9, 0.1, 0.3, 0.2))
+                                                        for kind, size in SHAPES])
+    robot = MujocoRobot(arm.model, DEFAULT_ARM[1])
+    linearizer = MujocoLinearizer(robot, MujocoGeomDistance(robot, [f"obstacle{k}" for k in range(len(SHAPES))]))
+    tip = robot.state(arm.home, np.zeros(robot.n)).tip()
+    rng = np.random.default_rng(5)
+    T = 40
+    targets = tip[None] + np.cumsum(rng.normal(0.0, 0.01, (T, 3)), axis=0)
+    centres = tip[None, None] + rng.uniform(-0.15, 0.15, (1, len(SHAPES), 3)) + np.linspace(0.0, 0.1, T)[:, None,
+                                                                                                          None]
+    limits = robot.limits
+    most = np.full(robot.n, 0.02)
+    want = 0.15
+    compiled = linearizer.track(arm.home, targets, centres, want, limits.lower, limits.upper, most)
+    python = Linearizer.track(linearizer, arm.home, targets, centres, want, limits.lower, limits.upper, most)
+    np.testing.assert_array_equal(compiled, python)
+    pushed = [linearizer.linearize(compiled[k][None], centres[k:k + 1], want).distance.size for k in range(T)]
+    assert max(pushed) > 0  # rows within want: the push was in play
+    assert np.any(np.isclose(np.abs(np.diff(compiled, axis=0)).max(axis=1), 0.02))  # and the cap
+
+
 def test_the_plan_s_tip_motion_is_mujoco_s_and_its_derivatives():
     """The blend's tip, Jacobian and ``Jdot dq`` from one compiled call: the robot's own (mj_jac and mj_jacDot
     through Python), and ``Jdot dq`` the rate of ``J dq`` along the motion (central differences)."""
