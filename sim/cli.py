@@ -1,8 +1,9 @@
 """The ``armsim`` command line.
 
 Each command's handler imports the modules it runs when it runs, not at the top of this module: that keeps
-``armsim --help``, ``armsim list`` and a mistyped option free of MuJoCo, the renderer and the sweeps (the only
-imports inside functions in the project, but for the optional ``ray`` backend).
+``armsim --help``, ``armsim list`` and a mistyped option free of MuJoCo, the renderer and the sweeps. (Elsewhere
+only ``sim/results.py`` imports inside functions, for the same reason and saying so at each, and the optional
+``ray`` backend where it is asked for.)
 """
 
 from __future__ import annotations
