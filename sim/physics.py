@@ -108,11 +108,6 @@ class ServoPlant:
             pos_actuator=self.servos[0], vel_actuator=self.servos[1], mocap_pos=data.mocap_pos,
             mocap_quat=data.mocap_quat, mocap=self.mocap, angles=self.measured[0], rates=self.measured[1],
             index=self.measured[2])
-        # advance_reference's and the servos' arguments after the state and ddq
-        self.reference_args = tuple(self.servo_fields[name] for name in (
-            "window_q", "window_dq", "h", "dt", "plan", "lower", "upper", "velocity", "ctrl", "pos_actuator",
-            "vel_actuator"))
-        self.reference_clamp_steps = 0
 
     def reset(self, q0, dq0) -> None:
         """Start at ``q0`` [rad], ``dq0`` [rad/s], the rest of the model at its reference pose; the reference
@@ -123,7 +118,6 @@ class ServoPlant:
         self.q_ref[:], self.dq_ref[:] = q0, dq0
         self.plan[0] = self.q_ref, self.dq_ref
         command_servos(self.plan, 0, self.data.ctrl, *self.servos)
-        self.reference_clamp_steps = 0
 
     def contacts(self) -> int:
         """How many of MuJoCo's contacts now are between a link geom and an obstacle geom (a ghost has none)."""
@@ -159,9 +153,10 @@ class ServoPlant:
             else:
                 mujoco.mj_step(model, data)
 
-    def close_summary(self) -> dict:
+    def close_summary(self, clamped: np.ndarray) -> dict:
+        """The run's plant figures; ``clamped`` (N,): the steps where the reference window acted."""
         return {"mujoco_warnings": int(sum(w.number for w in self.data.warning)),
-                "reference_clamp_steps": self.reference_clamp_steps,
+                "reference_clamp_steps": int(np.count_nonzero(clamped)),
                 "physics_timestep": self.model.opt.timestep, "physics_substeps": self.substeps}
 
 

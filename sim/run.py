@@ -13,7 +13,7 @@ from numba import njit
 from armsim.controller import Params, PlanarChain, make_solver
 from armsim.controller.arm import make_controller
 from armsim.controller.errors import ArmSimError
-from armsim.controller.flags import IS_INFEASIBLE, IS_RELAXED, OBSTACLE_VIOLATION, STATUS, TRACKING_RESIDUAL
+from armsim.controller.flags import IS_INFEASIBLE, IS_RELAXED, OBSTACLE_VIOLATION, TRACKING_RESIDUAL
 from armsim.controller.geometry import nearest_points
 from armsim.controller.workspace import ACTIVE_TOLERANCE
 from armsim.sim.model import DEFAULT_SCENE
@@ -150,7 +150,7 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
     log["obstacle_pos"][:] = moving[:, 0]
     # Each step writes one row of a float trace (the hot path); the trace becomes the log's columns after it.
     trace = np.zeros((n_steps, sum(_row_size(log[name]) for name in TRACE_COLUMNS)))
-    wall_time, compile_time = _loop(controller, plant, log, trace, target, moving,
+    wall_time, compile_time, clamped = _loop(controller, plant, log, trace, target, moving,
                                      scenario.name if progress else None)
     _unpack_trace(trace, log)
     plant.finish(log)
@@ -165,7 +165,7 @@ def run_scenario(scenario: Scenario, options: RunOptions, params: Params | None 
     diagnostics = controller.diagnostics()
     if diagnostics:
         summary["controller_diagnostics"] = diagnostics
-    summary.update(plant.close_summary())
+    summary.update(plant.close_summary(clamped))
     return RunResult(log=log, summary=summary)
 
 
@@ -173,13 +173,14 @@ def _loop(controller, plant: MujocoPlant, log: dict, trace: np.ndarray, target, 
     """The closed loop of :func:`run_scenario` (:func:`~sim.physics.plant_loop`, every arm's): each control step
     the controller's compiled step into its workspace and the step's trace row (:func:`_record_step`), then the
     plant's compiled advance (the state, the reference, MuJoCo's distance of every pair into the log's rows; the
-    servos and MuJoCo's step; the next step's measurement). Returns ``(wall_time, compile_time)`` [s]."""
+    servos and MuJoCo's step; the next step's measurement). Returns ``(wall_time, compile_time)`` [s] and the
+    steps where the reference window acted."""
     n_steps = trace.shape[0]
     ws, _ = controller.loop_buffers(moving.shape[2])
-    clamped = np.zeros(n_steps, dtype=bool)
+    clamped, codes = np.zeros(n_steps, dtype=bool), np.zeros(n_steps, dtype=np.int64)
     columns = dict(log_q=log["q"], log_dq=log["dq"], log_tip=log["ee"], servo_error=log["joint_tracking_error"],
-                   log_q_ref=log["q_ref"], log_dq_ref=log["dq_ref"], codes=np.zeros(n_steps, dtype=np.int64),
-                   clamped=clamped, all_surface=plant.raw_surface, all_fromto=plant.raw_fromto)
+                   log_q_ref=log["q_ref"], log_dq_ref=log["dq_ref"], codes=codes, clamped=clamped,
+                   all_surface=plant.raw_surface, all_fromto=plant.raw_fromto)
     fields, q, dq = plant_fields(plant, ws, moving, np.zeros((n_steps, 0, 4)), columns)
     recorded = (ws.x, ws.result, ws.G, ws.h, ws.point, ws.distance, ACTIVE_TOLERANCE)  # what each step records
 
@@ -188,12 +189,12 @@ def _loop(controller, plant: MujocoPlant, log: dict, trace: np.ndarray, target, 
         _record_step(trace, k, controller.bounds_crossed, *recorded)
 
     times = plant_loop(plant, fields, n_steps, step, [(log["contacts"], plant.contacts)], progress)
-    plant.reference_clamp_steps = int(np.count_nonzero(clamped))
-    return times
+    log["solver_status"][:] = codes
+    return (*times, clamped)
 
 
 #: The log columns each control step writes, in the order of its trace row (see :func:`_record_step`).
-TRACE_COLUMNS = ("ddq", "solver_status", "tracking_relaxed", "infeasible", "tracking_residual",
+TRACE_COLUMNS = ("ddq", "tracking_relaxed", "infeasible", "tracking_residual",
                  "obstacle_violation", "bounds_crossed", "active_rows", "link_nearest_point", "link_distance")
 
 
@@ -204,17 +205,16 @@ def _row_size(column: np.ndarray) -> int:
 @njit(cache=True)
 def _record_step(trace, k, crossed, ddq, result, G, h, point, distance, active_tolerance):  # pragma: no cover
     """Write control step ``k``'s controller side into its trace row ``trace[k]``, in the order of
-    :data:`TRACE_COLUMNS` (the plant's kernel records the state and the tip)."""
+    :data:`TRACE_COLUMNS` (the plant's kernel records the state, the tip and the solver's status)."""
     row = trace[k]
     n = ddq.size
     row[0:n] = ddq
     at = n
-    row[at] = result[STATUS]
-    row[at + 1] = result[IS_RELAXED]
-    row[at + 2] = result[IS_INFEASIBLE]
-    row[at + 3] = result[TRACKING_RESIDUAL]
-    row[at + 4] = result[OBSTACLE_VIOLATION]
-    row[at + 5] = crossed
+    row[at] = result[IS_RELAXED]
+    row[at + 1] = result[IS_INFEASIBLE]
+    row[at + 2] = result[TRACKING_RESIDUAL]
+    row[at + 3] = result[OBSTACLE_VIOLATION]
+    row[at + 4] = crossed
     active = 0
     for j in range(h.size):
         value = 0.0
@@ -222,8 +222,8 @@ def _record_step(trace, k, crossed, ddq, result, G, h, point, distance, active_t
             value += G[j, i] * ddq[i]
         if value >= h[j] - active_tolerance:
             active += 1
-    row[at + 6] = active
-    at += 7
+    row[at + 5] = active
+    at += 6
     row[at:at + point.size] = point.ravel()
     row[at + point.size:at + point.size + distance.size] = distance.ravel()
 
