@@ -16,7 +16,7 @@ from armsim.controller import Params
 from armsim.sim.builtin import get_scenario
 from armsim.sim.output import load_log, load_summary
 from armsim.sim.run import run_scenario
-from armsim.sim.scenarios import LinearMotion, Obstacle, RunOptions
+from armsim.sim.scenarios import CircularMotion, LinearMotion, Obstacle, RunOptions
 from armsim.sim.stress import StressConfig, SweepOptions, stress
 from armsim.sim.stress.certify import (
     CLASSES,
@@ -26,6 +26,7 @@ from armsim.sim.stress.certify import (
     load_certificates,
     reachability_proof,
     reachable_interval,
+    swept_reachability_proof,
 )
 from armsim.sim.stress.episodes import make_episode
 from armsim.sim.stress.store import read_rows
@@ -163,6 +164,99 @@ def test_the_reachable_box_holds_every_motion_within_the_limits():
                 lo, hi = reachable_interval(q0[j], 0.0, k * dt, params.q_limit, params.dq_limit, params.ddq_limit)
                 inside = (q[:, j] >= lo - 1e-9) & (q[:, j] <= hi + 1e-9)
                 assert inside[np.abs(q[:, j]) <= params.q_limit].all()
+
+
+def _closing_on_link_1(duration: float, alpha0: float = 0.9, rate: float = 0.1):
+    """Two spheres on a circle of 0.2 m about the base, ``alpha0`` [rad] either side of link 1 of the circle start,
+    closing in on it at ``rate`` [rad/s] each: link 1 (the circle start's, straight up) touches one where its
+    angle is within asin(0.085 / 0.2) = 0.439 rad of a sphere's, so from 4.61 s no angle between them is clear,
+    and the link cannot pass a sphere to the clear angles beyond."""
+    base = get_scenario("circle-static")
+    up = base.q0[0]
+    spheres = (Obstacle(CircularMotion((0.0, 0.0), 0.2, -rate, up + alpha0)),
+               Obstacle(CircularMotion((0.0, 0.0), 0.2, rate, up - alpha0)))
+    return base.with_changes(obstacles=spheres, duration=duration)
+
+
+def _random_motions(scenario, params, count: int, until: float, seed: int, dt: float = 2e-3):
+    """(count, T, n) angles of random motions from the scenario's start within the limits (piecewise constant
+    accelerations, full or random, switched at random; speeds clipped; a joint at its angle limit stops)."""
+    rng = np.random.default_rng(seed)
+    q = np.repeat(np.asarray(scenario.q0, dtype=float)[None], count, axis=0)
+    dq = np.repeat(np.asarray(scenario.dq0, dtype=float)[None], count, axis=0)
+    a = rng.uniform(-1, 1, q.shape) * params.ddq_limit
+    out = []
+    for _ in range(int(round(until / dt)) + 1):
+        out.append(q.copy())
+        switch = rng.random(q.shape) < dt / rng.uniform(0.05, 0.5, q.shape)
+        a = np.where(switch, rng.choice([-1.0, 1.0, 0.5, -0.5, 0.0], q.shape) * params.ddq_limit, a)
+        faster = np.clip(dq + a * dt, -params.dq_limit, params.dq_limit)
+        q, dq = q + 0.5 * (dq + faster) * dt, faster
+        beyond = np.abs(q) > params.q_limit
+        q, dq = np.clip(q, -params.q_limit, params.q_limit), np.where(beyond, 0.0, dq)
+    return np.stack(out, axis=1), np.arange(len(out)) * dt
+
+
+def test_the_swept_bound_proves_a_link_trapped_between_spheres_that_close_in_and_no_motion_escapes():
+    """Two spheres closing in on link 1 from either side: the instant bound cannot prove it (poses beyond the
+    spheres are in reach), the bound through time does, no sooner than the spheres close (4.61 s) and within 0.2 s
+    of it; 3,000 random motions within the limits, and the arm held still, each touch with link 1 or 2 by the
+    proof's time (a plain numpy distance over the first two links, not the proof's). The same spheres with the
+    episode ending at 4.3 s (the arm held still clears them by 6 mm to the end) are not proven."""
+    params = Params()
+    trapped = _closing_on_link_1(6.0)
+    assert reachability_proof(trapped, params) is None
+    proof = swept_reachability_proof(trapped, params)
+    assert proof is not None and proof.links == 2 and 4.61 <= proof.time <= 4.81, proof
+    assert "through time" in proof.text() and "links 1 to 2" in proof.text()
+    two = trapped.with_changes(link_lengths=trapped.link_lengths[:2], q0=trapped.q0[:2], dq0=trapped.dq0[:2])
+    motions, times = _random_motions(two, params, 3000, proof.time, seed=5)
+    motions = np.concatenate([motions, np.repeat(np.asarray(two.q0)[None, None], len(times), axis=1)])
+    touched = np.zeros(motions.shape[0], dtype=bool)
+    for k in range(0, len(times), 5):
+        touched |= _least_surface_distance(two, motions[:, k], times[k]) < 0.0
+    touched |= _least_surface_distance(two, motions[:, -1], times[-1]) < 0.0
+    assert touched.all(), int((~touched).sum())
+
+    escapable = _closing_on_link_1(4.3)
+    still = min(_least_surface_distance(escapable, np.asarray(escapable.q0)[None], t)[0]
+                for t in np.arange(0.0, 4.3 + 1e-9, 0.01))
+    assert still > 0.005
+    assert swept_reachability_proof(escapable, params) is None
+
+
+def test_a_sweep_episode_only_the_swept_bound_proves_is_unavoidable_and_no_random_motion_escapes(monkeypatch,
+                                                                                                  tmp_path):
+    """Episode 127 of seed 0 (every controller collides; no witness is found): the instant bound proves nothing,
+    the bound through time proves links 1 and 2 touch by about 2.9 s, and 3,000 random motions within the limits
+    touch by then. The certifier calls it unavoidable with that proof where no witness is found (the witness
+    searches stubbed here: they take half a minute on this episode and find none)."""
+    import armsim.sim.stress.certify as certify
+
+    config = StressConfig()
+    params, scenario = config.controller_params(), make_episode(0, 127, config).scenario
+    assert reachability_proof(scenario, params) is None
+    proof = swept_reachability_proof(scenario, params)
+    assert proof is not None and 2.5 < proof.time < 3.5, proof
+    two = scenario.with_changes(link_lengths=scenario.link_lengths[:2], q0=scenario.q0[:2], dq0=scenario.dq0[:2])
+    motions, times = _random_motions(two, params, 3000, proof.time, seed=6)
+    touched = np.zeros(motions.shape[0], dtype=bool)
+    for k in range(0, len(times), 5):
+        touched |= _least_surface_distance(two, motions[:, k], times[k]) < 0.0
+    assert touched.all(), int((~touched).sum())
+    monkeypatch.setattr(certify, "planner_witness", lambda *a, **k: (False, "planner: none"))
+    monkeypatch.setattr(certify, "route_witness", lambda *a, **k: (False, "route: none"))
+    row = certify_episode(CertifyTask(0, 127, config, str(tmp_path)))
+    assert row["certificate"] == "unavoidable" and row["certificate_detail"] == proof.text()
+
+
+@pytest.mark.parametrize("index", [97, 188])
+def test_the_swept_bound_proves_no_episode_that_has_a_witness(index):
+    """Episodes 97 and 188 of seed 0 collide with the controllers, and their only witnesses are timed routes
+    (legs and waits in joint space) that the certifier replays in physics with zero contacts: the bound through
+    time must not prove them."""
+    config = StressConfig()
+    assert swept_reachability_proof(make_episode(0, index, config).scenario, config.controller_params()) is None
 
 
 @pytest.mark.slow

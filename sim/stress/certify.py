@@ -9,6 +9,12 @@
   centre some link's surface distance to an obstacle is below minus the Lipschitz margin of the part (a point of
   link i moves at most ``sum over j <= i of (the chain's length from joint j to link i's end) x half-width j``),
   so the proof holds for every pose of the part, not its centre alone. One pose found clear ends the instant.
+  Where no witness is found either, a second proof follows the set through time
+  (:func:`swept_reachability_proof`): the poses of the first two links that the arm can be in without having
+  touched, on a grid of joint cells that grows by one cell per time a joint at its speed limit takes to cross
+  one, each cell dropped once the same split proves every pose of it in contact; when none is left, every motion
+  has touched. It proves an arm trapped between obstacles that close in, though poses beyond them are in reach
+  at every instant.
 - *avoidable*: an offline planner that knows the obstacles' true future (the predictive controller with an exact
   predictor and a safety distance just above contact, tried with a few settings) found a motion within the
   limits, and its run in MuJoCo physics had zero contacts and no joint past its limit by more than the servo
@@ -25,6 +31,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -165,7 +172,30 @@ def _box_in_contact(lo, hi, lengths, radii, centres, obstacle_radii, probes, bud
                     links):  # pragma: no cover - compiled
     """Whether every pose in the box ``[lo, hi]`` of joint angles has a link in contact (surface distance < 0)
     with a sphere: the number of parts it was split into to show it (``links[i]`` set for each link a part was
-    proven on), or 0 if a pose of the box is clear, or the box needs more than ``budget`` parts.
+    proven on), or 0 if a pose of the box is clear (one of the ``probes``, tried first, or a part's centre), or
+    the box needs more than ``budget`` parts (:func:`_split_in_contact`)."""
+    n = lo.size
+    distance, q = np.empty(n), np.empty(n)
+    for p in range(probes.shape[0]):  # one clear pose ends it at once
+        for j in range(n):
+            q[j] = lo[j] + probes[p, j] * (hi[j] - lo[j])
+        _link_distances(q, lengths, radii, centres, obstacle_radii, distance)
+        if distance.min() >= 0.0:
+            return 0
+    stack_lo, stack_hi = np.empty((budget + 1, n)), np.empty((budget + 1, n))
+    return _split_in_contact(lo, hi, lengths, radii, centres, obstacle_radii, budget, links, stack_lo, stack_hi)[0]
+
+
+@njit(cache=True)
+def _split_in_contact(lo, hi, lengths, radii, centres, obstacle_radii, budget, links, stack_lo,
+                      stack_hi):  # pragma: no cover - compiled
+    """Branch and bound: whether every pose in the box ``[lo, hi]`` has a link in contact with a sphere.
+
+    Returns ``(parts, value)``: ``parts`` > 0 when proven (``links[i]`` set for each link a part was proven on),
+    and ``value`` the least depth [m] by which a part was proven (each pose of the box stays in contact while no
+    obstacle moves that far); ``parts`` = 0 when a part's centre is clear, ``value`` its clearance [m] (>= 0), or
+    when more than ``budget`` parts would be needed, ``value`` -1. ``stack_lo``, ``stack_hi``: (budget + 1, n)
+    scratch.
 
     A part is proven when at its centre ``c`` some link i has ``distance_i(c) + M_i < 0``, ``M_i = sum over j <= i
     of (lengths[j] + ... + lengths[i]) x half-width_j``: every point of link i is within ``M_i`` of where it is at
@@ -179,26 +209,19 @@ def _box_in_contact(lo, hi, lengths, radii, centres, obstacle_radii, probes, bud
     for j in range(n - 1, -1, -1):
         total += lengths[j]
         reach[j] = total
-    for p in range(probes.shape[0]):  # one clear pose ends it at once
-        for j in range(n):
-            q[j] = lo[j] + probes[p, j] * (hi[j] - lo[j])
-        _link_distances(q, lengths, radii, centres, obstacle_radii, distance)
-        if distance.min() >= 0.0:
-            return 0
-    stack_lo, stack_hi = np.empty((budget + 1, n)), np.empty((budget + 1, n))
     stack_lo[0], stack_hi[0] = lo, hi
-    top, parts = 1, 0
+    top, parts, depth = 1, 0, np.inf
     while top > 0:
         top -= 1
         parts += 1
         if parts > budget:
-            return 0
+            return 0, -1.0
         part_lo, part_hi = stack_lo[top].copy(), stack_hi[top].copy()
         for j in range(n):
             q[j] = 0.5 * (part_lo[j] + part_hi[j])
         _link_distances(q, lengths, radii, centres, obstacle_radii, distance)
         if distance.min() >= 0.0:
-            return 0  # its centre is a clear pose
+            return 0, distance.min()  # its centre is a clear pose
         proven = False
         for i in range(n):
             margin = 0.0
@@ -206,6 +229,7 @@ def _box_in_contact(lo, hi, lengths, radii, centres, obstacle_radii, probes, bud
                 margin += (reach[j] - reach[i] + lengths[i]) * 0.5 * (part_hi[j] - part_lo[j])
             if distance[i] + margin < 0.0:
                 links[i] = 1
+                depth = min(depth, -(distance[i] + margin))
                 proven = True
                 break
         if proven:
@@ -217,13 +241,145 @@ def _box_in_contact(lo, hi, lengths, radii, centres, obstacle_radii, probes, bud
                 split, widest = j, weight
         middle = 0.5 * (part_lo[split] + part_hi[split])
         if top + 2 > budget:
-            return 0
+            return 0, -1.0
         stack_lo[top], stack_hi[top] = part_lo, part_hi
         stack_hi[top, split] = middle
         stack_lo[top + 1], stack_hi[top + 1] = part_lo, part_hi
         stack_lo[top + 1, split] = middle
         top += 2
-    return parts
+    return parts, depth
+
+
+# ------------------------------------------------------------------------- reachability through time
+
+#: The swept proof's chain: its first this many links and joints (the 2D grid of joints 1 and 2).
+SWEPT_LINKS = 2
+#: Width of the swept proof's grid cells [rad]; its time step is the time a joint at its speed limit takes to
+#: cross one.
+SWEPT_CELL = 0.02
+#: Parts one cell may be split into at one step before it counts as clear.
+SWEPT_BUDGET = 8
+#: A cell that could be neither proven in contact nor shown clear counts as clear until the obstacles have moved
+#: this far [m] (counting a cell clear only makes the set larger: the proof stays sound, only weaker).
+SWEPT_HOLD = 0.002
+
+
+@dataclass(frozen=True)
+class SweptProof:
+    """A proof of unavoidability through time: from the start, the poses the first ``links`` links can be in
+    without a contact, followed on a grid of ``cell`` [rad] cells, run out at ``time`` [s]."""
+
+    time: float
+    links: int
+    cell: float
+
+    def text(self) -> str:
+        return (f"reachability through time: every motion of links 1 to {self.links} within the limits touches "
+                f"an obstacle by t = {self.time:.2f} s (the poses they can reach without a contact, followed from "
+                f"the start on a grid of {self.cell:g} rad cells, run out)")
+
+
+def swept_reachability_proof(scenario: Scenario, params: Params, links: int = SWEPT_LINKS,
+                             cell: float = SWEPT_CELL, link_radius=None) -> SweptProof | None:
+    """A proof that every motion within the limits collides, which may come after the instant the obstacles close
+    in on the arm's first ``links`` links, or None (see :func:`_sweep_cells`). Where :func:`reachability_proof`
+    asks whether, at one instant, every pose the limits reach touches, this follows the set of poses the arm can
+    be in without having touched: a pose trapped between two obstacles that close in is proven though poses beyond
+    them are in reach at every instant.
+
+    Args:
+        links: the chain's first links (and joints) the proof follows; what the later ones do cannot save them.
+        cell: the grid's cell width [rad].
+        link_radius: (n,) the links' capsule radii [m] (default: the paper arm's model).
+    """
+    n = min(int(links), len(scenario.link_lengths))
+    q0, dq0 = np.asarray(scenario.q0, dtype=float)[:n], np.asarray(scenario.dq0, dtype=float)[:n]
+    lengths = np.asarray(scenario.link_lengths, dtype=float)[:n]
+    radii = np.asarray(paper_link_radius() if link_radius is None else link_radius, dtype=float)[:n]
+    obstacle_radii = np.array([o.radius for o in scenario.obstacles], dtype=float)
+    q_max, dq_max, ddq_max = params.q_limit, params.dq_limit, params.ddq_limit
+    times = np.arange(0.0, scenario.duration + 1e-9, cell / dq_max)  # a step moves a joint one cell at most
+    centres = np.ascontiguousarray(obstacle_trajectories(scenario.obstacles, times)[0])  # (T, K, 2)
+    moved = np.zeros(times.size)  # how far the obstacles can have moved by each step, summed over steps [m]
+    moved[1:] = np.cumsum(np.linalg.norm(np.diff(centres, axis=0), axis=-1).max(axis=-1))
+    box = np.array([[reachable_range(q0[j], dq0[j], t, -q_max, q_max, dq_max, ddq_max) for j in range(n)]
+                    for t in times])  # (T, n, 2): the outer box of each instant
+    shape = np.full(n, int(math.ceil(2.0 * q_max / cell - 1e-9)), dtype=np.int64)
+    start = np.minimum(np.floor((q0 + q_max) / cell).astype(np.int64), shape - 1)
+    k = _sweep_cells(start, shape, -q_max, cell, np.ascontiguousarray(box[:, :, 0]),
+                     np.ascontiguousarray(box[:, :, 1]), lengths, radii, centres, obstacle_radii, moved,
+                     SWEPT_BUDGET, SWEPT_HOLD)
+    return None if k < 0 else SweptProof(float(times[k]), n, float(cell))
+
+
+@njit(cache=True)
+def _sweep_cells(start, shape, lower, cell, box_lo, box_hi, lengths, radii, centres, obstacle_radii, moved,
+                 budget, hold):  # pragma: no cover - compiled
+    """The first step at which no cell of the grid is left, or -1.
+
+    The grid: cells of width ``cell`` from ``lower`` [rad] along each of the chain's joints, ``shape`` of them.
+    At step 0 the start's cell is alive. Each step takes the time a joint at its speed limit crosses one cell, so
+    from an alive cell the arm can reach only it and its neighbours (one cell either way along every joint): the
+    alive cells grow by one, are cut to the box ``box_lo[k], box_hi[k]`` that the acceleration limits reach
+    (:func:`reachable_range`), and every cell whose every pose is in contact at step k (:func:`_split_in_contact`,
+    obstacles at ``centres[k]``) dies. Every motion within the limits that has not touched is in an alive cell at
+    every step; when none is left, every motion has touched. A cell counts as alive wherever it is not proven dead,
+    so the alive cells only ever over-cover. Reuse over steps: a cell shown clear with clearance c stays alive
+    until the obstacles have moved c (``moved``, summed per step), one that could not be decided stays alive for
+    ``hold`` [m], and a whole cell (one the box does not cut) proven dead by a depth p stays dead until they have
+    moved p."""
+    d = shape.size
+    strides = np.empty(d, dtype=np.int64)
+    size = 1
+    for a in range(d - 1, -1, -1):
+        strides[a] = size
+        size *= shape[a]
+    alive, grown = np.zeros(size, dtype=np.uint8), np.zeros(size, dtype=np.uint8)
+    alive_until, dead_until = np.full(size, -1.0), np.full(size, -1.0)
+    first = 0
+    for a in range(d):
+        first += start[a] * strides[a]
+    alive[first] = 1
+    stack_lo, stack_hi = np.empty((budget + 1, d)), np.empty((budget + 1, d))
+    lo, hi, links = np.empty(d), np.empty(d), np.zeros(d, dtype=np.int64)
+    for k in range(1, centres.shape[0]):
+        grown[:] = alive
+        for a in range(d):  # one cell either way along each joint in turn: every neighbour, diagonals too
+            stride, before = strides[a], grown.copy()
+            for i in range(size):
+                if before[i]:
+                    c = (i // stride) % shape[a]
+                    if c > 0:
+                        grown[i - stride] = 1
+                    if c < shape[a] - 1:
+                        grown[i + stride] = 1
+        left = 0
+        for i in range(size):
+            alive[i] = 0
+            if not grown[i]:
+                continue
+            inside, whole = True, True
+            for a in range(d):
+                c = (i // strides[a]) % shape[a]
+                lo[a] = max(lower + c * cell, box_lo[k, a])
+                hi[a] = min(lower + (c + 1) * cell, box_hi[k, a])
+                inside = inside and lo[a] <= hi[a]
+                whole = whole and lo[a] == lower + c * cell and hi[a] == lower + (c + 1) * cell
+            if not inside or dead_until[i] > moved[k]:
+                continue
+            if alive_until[i] <= moved[k]:
+                parts, value = _split_in_contact(lo, hi, lengths, radii, centres[k], obstacle_radii, budget,
+                                                 links, stack_lo, stack_hi)
+                if parts > 0:
+                    if whole:  # a cell the box cuts grows with it: its proof holds only for the part it had
+                        dead_until[i] = moved[k] + value
+                    continue
+                alive_until[i] = moved[k] + (value if value > 0.0 else hold)
+            alive[i] = 1
+            left += 1
+        if left == 0:
+            return k
+    return -1
 
 
 # ------------------------------------------------------------------------------------------------ planner
@@ -295,6 +451,10 @@ def certify_episode(task: CertifyTask) -> dict:
         found, route_detail = route_witness(episode.scenario, contact, options, Path(task.folder),
                                             clearance=PLANNER_CLEARANCE)
         detail = route_detail if found else f"{detail}; {route_detail}"
+    if not found:  # the costlier proof, for the episodes no witness was found for
+        swept = swept_reachability_proof(episode.scenario, params)
+        if swept is not None:
+            return {"episode": task.index, "certificate": "unavoidable", "certificate_detail": swept.text()}
     return {"episode": task.index, "certificate": "avoidable" if found else "undetermined",
             "certificate_detail": detail}
 
