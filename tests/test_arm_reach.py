@@ -1,6 +1,6 @@
 """The reachability bound of an MJCF arm (sim/stress/arm_reach.py): a constructed unavoidable episode is proven
 unavoidable, avoidable ones are not, and the Lipschitz levers the proof rests on bound how fast MuJoCo's distances
-change with the first joints."""
+change with the joints (the first one, the first two, the whole chain)."""
 
 from __future__ import annotations
 
@@ -45,29 +45,55 @@ def test_a_sphere_driven_into_the_shoulder_pillar_is_unavoidable():
 
 
 def test_avoidable_encounters_are_not_proven():
-    """The same sphere passing 0.5 m beside the pillar, or over the shoulder: 27 mm above the first link's top (z
-    = 0.393 m) it meets only the second link, which joint 2 can turn away, or higher still: no proof. (At a centre
-    height of 0.45 m it would hit the first link's top, which no joint moves out of the way: that one is proven.)"""
+    """The same sphere passing 0.5 m beside the pillar, or over the shoulder 27 mm above the first link's top (z
+    = 0.393 m), where it meets only the second link, which joint 2 can turn away: no proof. (At a centre height of
+    0.45 m it would hit the first link's top, which no joint moves out of the way: that one is proven.)"""
     arm, robot, geom = _arm()
     proof = arm_reachability_proof(arm.model, robot, arm.home, _line([(0.6, 0.0, 0.45)], [(-1.0, 0.0, 0.0)]), 1.5,
                                    [geom])
     assert proof is not None and proof.geoms == ("link1",)
-    for start in ((0.6, 0.5, 0.25), (0.6, 0.0, 0.52), (0.6, 0.0, 0.6)):
+    for start in ((0.6, 0.5, 0.25), (0.6, 0.0, 0.52)):
         assert arm_reachability_proof(arm.model, robot, arm.home, _line([start], [(-1.0, 0.0, 0.0)]), 1.5,
                                       [geom]) is None
 
 
+def test_the_whole_chain_bound_proves_a_sphere_thrown_at_the_hand_and_every_reachable_pose_touches():
+    """A 0.1 m sphere at 1 m/s into the hand (centre height 0.6 m), which only the last joints move: the first
+    joints' bound cannot see it, the whole chain's does (link 6 or 7, all seven joints, by 0.2 s, when each joint
+    can have turned 0.04 rad at most). The proof is tried hard: 5,000 random poses of the box of reachable angles at
+    its instant, and its corners, each put a geom inside the sphere (MuJoCo's distance through the bindings, not
+    the proof's kernel). The same sphere at 0.2 m/s from farther away, which the arm has 2 s to dodge, is not
+    proven."""
+    arm, robot, geom = _arm()
+    table = _line([(0.6, 0.0, 0.6)], [(-1.0, 0.0, 0.0)])
+    proof = arm_reachability_proof(arm.model, robot, arm.home, table, 1.5, [geom])
+    assert proof is not None and proof.joints == robot.n and set(proof.geoms) <= {"link5", "link6", "link7"}, proof
+    assert proof.time <= 0.25 and "joints 1-7" in proof.text()
+    limits = robot.limits
+    box = np.array([reachable_range(arm.home[j], 0.0, proof.time, limits.lower[j], limits.upper[j],
+                                    limits.velocity[j], limits.acceleration[j]) for j in range(robot.n)])
+    checker = _Checker(arm.model, robot, arm.home, robot.n, [geom])
+    centres, _, _, quats, _ = table(np.array([proof.time]))
+    checker.place(centres[0], quats[0])
+    rng = np.random.default_rng(8)
+    corners = np.array(np.meshgrid(*box, indexing="ij")).reshape(robot.n, -1).T
+    for q in np.vstack([rng.uniform(box[:, 0], box[:, 1], (5000, robot.n)), corners]):
+        assert checker.distances(q).min() < 0.0, q
+    late = _line([(1.0, 0.0, 0.6)], [(-0.2, 0.0, 0.0)])
+    assert arm_reachability_proof(arm.model, robot, arm.home, late, 4.0, [geom]) is None
+
+
 def test_levers_bound_the_distance_change():
-    """For both sets (joint 1's geoms; joints 1-2's), over random pairs of angles within the joints' ranges and a
-    sphere placed at random near the shoulder, each geom's distance changes by at most sum_j lever_j |dq_j|: the
-    Lipschitz bound the grid's margin uses."""
+    """For each set (joint 1's geoms; joints 1-2's; the whole chain's), over random pairs of angles within the
+    joints' ranges and a sphere placed at random near the shoulder, each geom's distance changes by at most sum_j
+    lever_j |dq_j|: the Lipschitz bound the grid's margin and the chain's split use."""
     arm, robot, geom = _arm(radius=0.08)
     rng = np.random.default_rng(2)
-    lo, hi = robot.limits.lower[:2], robot.limits.upper[:2]
+    lo, hi = robot.limits.lower, robot.limits.upper
     worst = 0.0
-    for joints in (1, 2):
+    for joints in (1, 2, robot.n):
         checker = _Checker(arm.model, robot, arm.home, joints, [geom])
-        assert checker.geoms.size == joints  # link1; link1 and link2
+        assert checker.geoms.size == joints  # link1; link1 and link2; every link
         for _ in range(150):
             centre = np.array([0.0, 0.0, 0.35]) + rng.uniform(-0.35, 0.35, 3)
             checker.place([centre], [(1.0, 0.0, 0.0, 0.0)])

@@ -8,6 +8,10 @@ time t its angle lies in :func:`~sim.stress.certify.reachable_range` (full accel
 coasting, clipped to the range). If at some instant every pose in the box of those ranges has one of those geoms
 inside an obstacle (``mj_geomDistance < 0``: MuJoCo's contact), no motion within the limits escapes.
 
+Where those sets prove nothing at an instant, the whole chain is tried: every link geom, the box of every joint's
+reachable range, split by branch and bound (:func:`_chain_in_contact`, compiled: MuJoCo's own kinematics and
+distances) until every part has a geom inside an obstacle, with the same Lipschitz margin per part.
+
 The box is checked on a grid, each grid point with the margin of a Lipschitz bound, so the proof holds for the
 whole box, not only its grid points: a point of a geom moves at most ``r_j`` per radian of joint j, with ``r_j``
 its distance from joint j's axis, which is at most the distance from the joint's anchor to the geom's centre plus
@@ -23,7 +27,9 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from numba import njit
 
+from armsim.sim import mjc
 from armsim.sim.mujoco_robot import hangs_from
 from armsim.sim.stress.certify import reachable_range
 
@@ -34,6 +40,10 @@ GRID_1 = 0.002
 GRID_2 = 0.01
 MAX_POINTS = 20_000
 PROBES = 32
+#: Parts the whole chain's box may be split into at one instant before the instant is given up, and over all the
+#: instants of one proof before the whole chain is given up (a few seconds).
+CHAIN_BUDGET = 4000
+CHAIN_TOTAL = 200_000
 
 
 @dataclass(frozen=True)
@@ -47,8 +57,9 @@ class ArmReachProof:
 
     def text(self) -> str:
         which = "joint 1" if self.joints == 1 else f"joints 1-{self.joints}"
-        return (f"reachability: at t = {self.time:.2f} s every pose of {which} within the limits puts "
-                f"{', '.join(self.geoms)} inside an obstacle")
+        what = self.geoms[0] if len(self.geoms) == 1 else f"one of {', '.join(self.geoms)}"
+        return (f"reachability: at t = {self.time:.2f} s every pose of {which} within the limits puts {what} inside "
+                "an obstacle")
 
 
 class _Checker:
@@ -69,7 +80,7 @@ class _Checker:
         self.geoms = np.array([g for g, moved in zip(robot.link_geoms, moved_by, strict=True)
                                if moved[0] and not any(moved[joints:])], dtype=int)
         hinge = [model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE for j in robot.joints[:joints]]
-        if joints == 2 and not hinge[1]:
+        if joints >= 2 and not all(hinge[1:]):
             self.geoms = np.zeros(0, dtype=int)  # a slide after the first joint: the levers below do not hold
         self.names = tuple(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g)) or f"#{g}" for g in self.geoms)
         self.lever = self._levers(moved_by, hinge)
@@ -102,6 +113,20 @@ class _Checker:
             self.data.mocap_pos[body] = centres[k]
             self.data.mocap_quat[body] = quats[k]
 
+    def covers(self, low, high, probes) -> tuple[bool, tuple[str, ...], int]:
+        """Whether every pose of the box ``[low, high]`` of the checker's joints puts one of its geoms inside an
+        obstacle, by :func:`_chain_in_contact`; the geoms the parts were proven on; the parts it split."""
+        m, d = self.model, self.data
+        model, data = mjc.addresses(m, d)
+        proven = np.zeros(self.geoms.size, dtype=np.int64)
+        stack = np.empty((2, CHAIN_BUDGET + 1, self.joints))
+        parts = _chain_in_contact(np.asarray(low, dtype=float), np.asarray(high, dtype=float), mjc.FUNCTIONS, model,
+                                  data, d.qpos, np.asarray(self.robot.qpos[:self.joints], dtype=np.int64),
+                                  self.geoms.astype(np.int32), np.array(self.obstacles, dtype=np.int32), self.lever,
+                                  self._fromto, np.ascontiguousarray(probes[:, :self.joints]), CHAIN_BUDGET, proven,
+                                  stack[0], stack[1])
+        return parts > 0, tuple(name for name, hit in zip(self.names, proven, strict=True) if hit), abs(parts)
+
     def distances(self, angles) -> np.ndarray:
         """(G,): each geom's smallest surface distance to the obstacles with the first joints at ``angles``."""
         m, d = self.model, self.data
@@ -123,30 +148,120 @@ def arm_reachability_proof(model, robot, home, table, duration: float, obstacle_
     limits, home = robot.limits, np.asarray(home, dtype=float)
     checkers = [_Checker(model, robot, home, joints, obstacle_geoms) for joints in (1, 2) if joints <= robot.n]
     checkers = [c for c in checkers if c.geoms.size]
-    if not checkers:
+    chain = _Checker(model, robot, home, robot.n, obstacle_geoms) if robot.n > 2 else None
+    chain = chain if chain is not None and chain.geoms.size else None
+    if not checkers and chain is None:
         return None
     rng = np.random.default_rng(0)
     probe = rng.uniform(size=(PROBES, 2))
+    chain_probe = rng.uniform(size=(PROBES, robot.n))
+    spent = 0  # the whole chain's parts so far
     for k, t in enumerate(times):
-        box = [reachable_range(home[j], 0.0, float(t), limits.lower[j], limits.upper[j], limits.velocity[j],
-                               limits.acceleration[j]) for j in range(min(2, robot.n))]
-        for checker in checkers:
-            checker.place(centres[k], quats[k])
-        # A quick refutation first: one reachable pose clear of every obstacle, for every set, ends this instant.
-        low, high = np.array([b[0] for b in box]), np.array([b[1] for b in box])
-        clear = False
-        for u in probe[:, :len(box)]:
-            angles = low + u * (high - low)
-            if all(np.all(c.distances(angles[:c.joints]) >= 0.0) for c in checkers):
-                clear = True
-                break
-        if clear:
-            continue
-        for checker in checkers:
-            proof = _covers(checker, box[:checker.joints])
-            if proof:
-                return ArmReachProof(float(t), checker.joints, checker.names)
+        proof = _first_joints_proof(checkers, home, limits, robot.n, float(t), centres[k], quats[k], probe)
+        if proof is None and chain is not None and spent < CHAIN_TOTAL:  # its own probes refute an instant first
+            chain.place(centres[k], quats[k])
+            whole = np.array([reachable_range(home[j], 0.0, float(t), limits.lower[j], limits.upper[j],
+                                              limits.velocity[j], limits.acceleration[j]) for j in range(robot.n)])
+            proven, geoms, parts = chain.covers(whole[:, 0], whole[:, 1], chain_probe)
+            spent += parts
+            proof = ArmReachProof(float(t), robot.n, geoms) if proven else None
+        if proof is not None:
+            return proof
     return None
+
+
+def _first_joints_proof(checkers, home, limits, n: int, t: float, centres, quats, probe) -> ArmReachProof | None:
+    """The proof of the first one or two joints' geoms at ``t`` [s] (obstacles at ``centres``, ``quats``), if
+    every pose of their box puts one inside an obstacle (:func:`_covers`), else None."""
+    if not checkers:
+        return None
+    box = [reachable_range(home[j], 0.0, t, limits.lower[j], limits.upper[j], limits.velocity[j],
+                           limits.acceleration[j]) for j in range(min(2, n))]
+    for checker in checkers:
+        checker.place(centres, quats)
+    # A quick refutation first: one reachable pose clear of every obstacle, for every set, ends this instant.
+    low, high = np.array([b[0] for b in box]), np.array([b[1] for b in box])
+    for u in probe[:, :len(box)]:
+        angles = low + u * (high - low)
+        if all(np.all(c.distances(angles[:c.joints]) >= 0.0) for c in checkers):
+            return None
+    for checker in checkers:
+        if _covers(checker, box[:checker.joints]):
+            return ArmReachProof(t, checker.joints, checker.names)
+    return None
+
+@njit(cache=True)
+def _chain_distances(q, functions, model, data, qpos, index, geoms, obstacles, fromto, out):  # pragma: no cover
+    """``out[g]``: geom ``geoms[g]``'s least surface distance to the ``obstacles`` with the checker's joints at
+    ``q`` (MuJoCo's kinematics, then ``mj_geomDistance``, a false zero checked)."""
+    for j in range(q.size):
+        qpos[index[j]] = q[j]
+    mjc.call(functions[mjc.KINEMATICS], model, data)
+    for g in range(geoms.size):
+        least = np.inf
+        for o in range(obstacles.size):
+            distance = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, geoms[g], obstacles[o], 10.0,
+                                         fromto.ctypes.data)
+            least = min(least, mjc.checked_distance(distance, fromto))
+        out[g] = least
+
+
+@njit(cache=True)
+def _chain_in_contact(lo, hi, functions, model, data, qpos, index, geoms, obstacles, lever, fromto, probes, budget,
+                      proven, stack_lo, stack_hi):  # pragma: no cover - compiled
+    """Whether every pose in the box ``[lo, hi]`` of the joints puts a geom inside an obstacle: the parts it took
+    (``proven[g]`` set for each geom a part was proven on), or minus the parts it split if a pose is clear (one of
+    the ``probes``, tried first: 0, or a part's centre) or more than ``budget`` parts would be needed. A part is
+    proven when at its centre some geom g has ``distance_g + sum_j lever[g, j] x half-width_j < 0`` (no point of
+    it moves farther within the part); parts are split across the joint whose width moves the geoms most."""
+    n, G = lo.size, geoms.size
+    q, distance = np.empty(n), np.empty(G)
+    for p in range(probes.shape[0]):
+        for j in range(n):
+            q[j] = lo[j] + probes[p, j] * (hi[j] - lo[j])
+        _chain_distances(q, functions, model, data, qpos, index, geoms, obstacles, fromto, distance)
+        if distance.min() >= 0.0:
+            return 0
+    stack_lo[0], stack_hi[0] = lo, hi
+    top, parts = 1, 0
+    while top > 0:
+        top -= 1
+        parts += 1
+        if parts > budget:
+            return -parts
+        part_lo, part_hi = stack_lo[top].copy(), stack_hi[top].copy()
+        for j in range(n):
+            q[j] = 0.5 * (part_lo[j] + part_hi[j])
+        _chain_distances(q, functions, model, data, qpos, index, geoms, obstacles, fromto, distance)
+        if distance.min() >= 0.0:
+            return -parts
+        done = False
+        for g in range(G):
+            margin = 0.0
+            for j in range(n):
+                margin += lever[g, j] * 0.5 * (part_hi[j] - part_lo[j])
+            if distance[g] + margin < 0.0:
+                proven[g] = 1
+                done = True
+                break
+        if done:
+            continue
+        split, widest = 0, -1.0
+        for j in range(n):
+            weight = 0.0
+            for g in range(G):
+                weight = max(weight, lever[g, j] * (part_hi[j] - part_lo[j]))
+            if weight > widest:
+                split, widest = j, weight
+        if top + 2 > budget:
+            return -parts
+        middle = 0.5 * (part_lo[split] + part_hi[split])
+        stack_lo[top], stack_hi[top] = part_lo, part_hi
+        stack_hi[top, split] = middle
+        stack_lo[top + 1], stack_hi[top + 1] = part_lo, part_hi
+        stack_lo[top + 1, split] = middle
+        top += 2
+    return parts
 
 
 def _covers(checker: _Checker, box) -> bool:
