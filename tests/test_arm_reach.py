@@ -106,6 +106,55 @@ def test_levers_bound_the_distance_change():
     assert worst > 0.2  # the bound is not vacuous: some changes come close to it
 
 
+def test_the_whole_chain_counts_the_scene_and_the_arm_itself_and_their_levers_bound_the_distance_change():
+    """Over a table (``--table``), the whole chain's pairs are each link with the obstacle, the link-scene pairs
+    the runs count (the table and the floor), and pairs of the arm's own geoms; a pair of these already in contact
+    at the start pose is left out. For random pairs of poses, each pair's distance (MuJoCo's, through the bindings)
+    changes by at most its lever times the joints' change: a link-scene pair's lever is its link's, an own pair's
+    the sum of both links' (both move)."""
+    from armsim.sim.model import prepare_arm_spec, with_obstacles
+    from armsim.sim.mujoco_distance import arm_query
+    from armsim.sim.stress.any_arm import add_table
+
+    arm = with_obstacles(add_table(prepare_arm_spec(*DEFAULT_ARM), DEFAULT_ARM[1]),
+                         [("sphere", (0.08, 0.0, 0.0), (0.6, 0.0, 0.25), (1.0, 0.0, 0.0, 0.0))])
+    model, robot = arm.model, MujocoRobot(arm.model, DEFAULT_ARM[1])
+    links = [int(g) for g in robot.link_geoms]
+    query = arm_query(robot, 1)
+    scene = [(links[link], g) for link, g in query.scene]
+    own = [(links[a], links[b]) for a in range(len(links)) for b in range(a + 2, len(links))]
+    checker = _Checker(model, robot, arm.home, robot.n, [model.geom("obstacle0").id])
+    checker.chain_pairs(scene, own)
+    names = set(checker.pair_names)
+    assert {"link7 and table", "link7 and floor", "link1 and link7"} <= names and "link7" in names
+    data = mujoco.MjData(model)
+    data.qpos[:] = model.qpos0
+    fromto = np.zeros(6)
+
+    def distances(q):
+        data.qpos[robot.qpos] = q
+        mujoco.mj_kinematics(model, data)
+        return np.array([mujoco.mj_geomDistance(model, data, int(a), int(b), 10.0, fromto) for a, b in checker.pairs])
+
+    start = distances(arm.home)
+    obstacle_pairs = len(links)
+    assert np.all(start[obstacle_pairs:] >= 0.0)
+    kept = {(int(a), int(b)) for a, b in checker.pairs}
+    dropped = [p for p in scene + own if p not in kept]
+    data.qpos[robot.qpos] = arm.home
+    mujoco.mj_kinematics(model, data)
+    assert all(mujoco.mj_geomDistance(model, data, a, b, 10.0, fromto) < 0.0 for a, b in dropped)
+    rng, worst = np.random.default_rng(9), 0.0
+    lo, hi = robot.limits.lower, robot.limits.upper
+    for _ in range(150):
+        a = rng.uniform(lo, hi)
+        b = np.clip(a + rng.normal(0.0, 0.2, robot.n), lo, hi)
+        change, bound = np.abs(distances(a) - distances(b)), checker.pair_lever @ np.abs(a - b)
+        assert np.all(change[obstacle_pairs:] <= bound[obstacle_pairs:] + 1e-9)
+        worst = max(worst, float(np.max(change[obstacle_pairs:] / np.maximum(bound[obstacle_pairs:], 1e-12))))
+    assert worst > 0.2
+
+
 def test_reachable_range_is_an_outer_bound():
     """Bang-bang motions within the limits (random switch times) never leave the range the proof uses."""
     rng = np.random.default_rng(4)

@@ -624,8 +624,11 @@ def certify_arm_episode(task: ArmEpisodeTask, folder: str) -> dict:
 
     prepared = _prepare(task)
     obstacle_geoms = [prepared.model.geom(f"obstacle{k}").id for k in range(len(prepared.episode["obstacles"]))]
+    query = arm_query(prepared.robot, len(obstacle_geoms), drop=prepared.drop_pairs)  # the pairs a run counts
+    links = [int(g) for g in prepared.robot.link_geoms]
     proof = arm_reachability_proof(prepared.model, prepared.robot, prepared.home, prepared.table, task.duration,
-                                   obstacle_geoms)
+                                   obstacle_geoms, scene=[(links[link], g) for link, g in query.scene],
+                                   own=[(links[a], links[b]) for a, b in query.self_collision])
     if proof is not None:
         return {"episode": task.index, "certificate": "unavoidable", "certificate_detail": proof.text()}
 

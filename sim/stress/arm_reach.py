@@ -22,6 +22,7 @@ grid point where ``distance + sum_j r_j h_j / 2 < 0`` (``h_j`` the grid step) pr
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -49,7 +50,8 @@ CHAIN_TOTAL = 200_000
 @dataclass(frozen=True)
 class ArmReachProof:
     """At ``time`` [s], every pose of the first ``joints`` joints within the limits puts a geom of the bodies they
-    alone move inside an obstacle."""
+    alone move inside an obstacle (``geoms`` their names), or for the whole chain one of its pairs in contact (a link
+    geom's name for its pairs with the obstacles, "A and B" for a pair of the scene or the arm's own)."""
 
     time: float
     joints: int
@@ -58,8 +60,9 @@ class ArmReachProof:
     def text(self) -> str:
         which = "joint 1" if self.joints == 1 else f"joints 1-{self.joints}"
         what = self.geoms[0] if len(self.geoms) == 1 else f"one of {', '.join(self.geoms)}"
-        return (f"reachability: at t = {self.time:.2f} s every pose of {which} within the limits puts {what} inside "
-                "an obstacle")
+        where = ("inside an obstacle" if not any(" and " in g for g in self.geoms)
+                 else "in contact (with an obstacle, or the two named together)")
+        return f"reachability: at t = {self.time:.2f} s every pose of {which} within the limits puts {what} {where}"
 
 
 class _Checker:
@@ -113,19 +116,45 @@ class _Checker:
             self.data.mocap_pos[body] = centres[k]
             self.data.mocap_quat[body] = quats[k]
 
+    def chain_pairs(self, scene=(), own=()) -> None:
+        """The pairs :meth:`covers` checks: each of the checker's geoms with each obstacle, with the static scene
+        geoms of ``scene`` ((link geom, scene geom) ids) and with the arm's own geoms of ``own`` ((geom, geom)
+        ids); a pair of the scene or the arm's own already in contact at the start pose is left out (it would prove
+        nothing about the episode). A pair's lever is its link geom's, or for two of the arm's geoms the sum of
+        both (both move)."""
+        index = {int(g): i for i, g in enumerate(self.geoms)}
+        pairs = [(int(g), o, i, -1) for i, g in enumerate(self.geoms) for o in self.obstacles]
+        pairs += [(int(a), int(b), index[int(a)], -1) for a, b in scene if int(a) in index]
+        pairs += [(int(a), int(b), index[int(a)], index[int(b)]) for a, b in own
+                  if int(a) in index and int(b) in index]
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)  # the start pose
+        kept = [p for p in pairs[len(self.geoms) * len(self.obstacles):]
+                if mujoco.mj_geomDistance(m, d, p[0], p[1], 10.0, self._fromto) >= 0.0]
+        pairs = pairs[:len(self.geoms) * len(self.obstacles)] + kept
+        self.pairs = np.array([p[:2] for p in pairs], dtype=np.int32).reshape(-1, 2)
+        self.pair_lever = np.array([self.lever[i] + (self.lever[j] if j >= 0 else 0.0) for _, _, i, j in pairs])
+        self.pair_lever = self.pair_lever.reshape(len(pairs), self.joints)
+        name = functools.partial(mujoco.mj_id2name, m, mujoco.mjtObj.mjOBJ_GEOM)
+        self.pair_names = tuple(name(int(a)) if b in self.obstacles else f"{name(int(a))} and {name(int(b))}"
+                                for a, b in self.pairs)
+
     def covers(self, low, high, probes) -> tuple[bool, tuple[str, ...], int]:
-        """Whether every pose of the box ``[low, high]`` of the checker's joints puts one of its geoms inside an
-        obstacle, by :func:`_chain_in_contact`; the geoms the parts were proven on; the parts it split."""
+        """Whether every pose of the box ``[low, high]`` of the checker's joints puts one of its pairs
+        (:meth:`chain_pairs`) in contact, by :func:`_chain_in_contact`; the pairs the parts were proven on (a link
+        geom's name for its pairs with the obstacles, both names for a pair of the scene or the arm's own); the
+        parts it split."""
         m, d = self.model, self.data
         model, data = mjc.addresses(m, d)
-        proven = np.zeros(self.geoms.size, dtype=np.int64)
+        proven = np.zeros(self.pairs.shape[0], dtype=np.int64)
         stack = np.empty((2, CHAIN_BUDGET + 1, self.joints))
+        index = np.asarray(self.robot.qpos[:self.joints], dtype=np.int64)
         parts = _chain_in_contact(np.asarray(low, dtype=float), np.asarray(high, dtype=float), mjc.FUNCTIONS, model,
-                                  data, d.qpos, np.asarray(self.robot.qpos[:self.joints], dtype=np.int64),
-                                  self.geoms.astype(np.int32), np.array(self.obstacles, dtype=np.int32), self.lever,
-                                  self._fromto, np.ascontiguousarray(probes[:, :self.joints]), CHAIN_BUDGET, proven,
-                                  stack[0], stack[1])
-        return parts > 0, tuple(name for name, hit in zip(self.names, proven, strict=True) if hit), abs(parts)
+                                  data, d.qpos, index, self.pairs, self.pair_lever, self._fromto,
+                                  np.ascontiguousarray(probes[:, :self.joints]), CHAIN_BUDGET, proven, stack[0],
+                                  stack[1])
+        hit = dict.fromkeys(name for name, on in zip(self.pair_names, proven, strict=True) if on)
+        return parts > 0, tuple(hit), abs(parts)
 
     def distances(self, angles) -> np.ndarray:
         """(G,): each geom's smallest surface distance to the obstacles with the first joints at ``angles``."""
@@ -137,11 +166,12 @@ class _Checker:
 
 
 def arm_reachability_proof(model, robot, home, table, duration: float, obstacle_geoms,
-                           until: float | None = None) -> ArmReachProof | None:
+                           until: float | None = None, scene=(), own=()) -> ArmReachProof | None:
     """A proof that every motion of ``robot`` (a :class:`~sim.mujoco_robot.MujocoRobot` of ``model``) from rest at
     ``home`` within its limits collides with the obstacles whose geoms are ``obstacle_geoms``, moving by
     ``table(times) -> (centres (N, K, 3), vel, acc, quats (N, K, 4), spins)``, before ``until`` (default
-    ``duration``) [s]; or None (see the module)."""
+    ``duration``) [s]; or None (see the module). The whole chain's bound also counts a contact of the pairs
+    ``scene`` (link geom, static scene geom) and ``own`` (two of the arm's geoms), by geom id, as a collision."""
     end = duration if until is None else min(until, duration)
     times = np.arange(0.0, end + 1e-9, REACH_DT)
     centres, _, _, quats, _ = table(times)
@@ -150,6 +180,8 @@ def arm_reachability_proof(model, robot, home, table, duration: float, obstacle_
     checkers = [c for c in checkers if c.geoms.size]
     chain = _Checker(model, robot, home, robot.n, obstacle_geoms) if robot.n > 2 else None
     chain = chain if chain is not None and chain.geoms.size else None
+    if chain is not None:
+        chain.chain_pairs(scene, own)
     if not checkers and chain is None:
         return None
     rng = np.random.default_rng(0)
@@ -191,35 +223,33 @@ def _first_joints_proof(checkers, home, limits, n: int, t: float, centres, quats
     return None
 
 @njit(cache=True)
-def _chain_distances(q, functions, model, data, qpos, index, geoms, obstacles, fromto, out):  # pragma: no cover
-    """``out[g]``: geom ``geoms[g]``'s least surface distance to the ``obstacles`` with the checker's joints at
-    ``q`` (MuJoCo's kinematics, then ``mj_geomDistance``, a false zero checked)."""
+def _chain_distances(q, functions, model, data, qpos, index, pairs, fromto, out):  # pragma: no cover - compiled
+    """``out[p]``: the surface distance of the geoms ``pairs[p]`` with the checker's joints at ``q`` (MuJoCo's
+    kinematics, then ``mj_geomDistance``, a false zero checked)."""
     for j in range(q.size):
         qpos[index[j]] = q[j]
     mjc.call(functions[mjc.KINEMATICS], model, data)
-    for g in range(geoms.size):
-        least = np.inf
-        for o in range(obstacles.size):
-            distance = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, geoms[g], obstacles[o], 10.0,
-                                         fromto.ctypes.data)
-            least = min(least, mjc.checked_distance(distance, fromto))
-        out[g] = least
+    for p in range(pairs.shape[0]):
+        distance = mjc.geom_distance(functions[mjc.GEOM_DISTANCE], model, data, pairs[p, 0], pairs[p, 1], 10.0,
+                                     fromto.ctypes.data)
+        out[p] = mjc.checked_distance(distance, fromto)
 
 
 @njit(cache=True)
-def _chain_in_contact(lo, hi, functions, model, data, qpos, index, geoms, obstacles, lever, fromto, probes, budget,
-                      proven, stack_lo, stack_hi):  # pragma: no cover - compiled
-    """Whether every pose in the box ``[lo, hi]`` of the joints puts a geom inside an obstacle: the parts it took
-    (``proven[g]`` set for each geom a part was proven on), or minus the parts it split if a pose is clear (one of
-    the ``probes``, tried first: 0, or a part's centre) or more than ``budget`` parts would be needed. A part is
-    proven when at its centre some geom g has ``distance_g + sum_j lever[g, j] x half-width_j < 0`` (no point of
-    it moves farther within the part); parts are split across the joint whose width moves the geoms most."""
-    n, G = lo.size, geoms.size
+def _chain_in_contact(lo, hi, functions, model, data, qpos, index, pairs, lever, fromto, probes, budget, proven,
+                      stack_lo, stack_hi):  # pragma: no cover - compiled
+    """Whether every pose in the box ``[lo, hi]`` of the joints puts one of the geom ``pairs`` (P, 2) in contact:
+    the parts it took (``proven[p]`` set for each pair a part was proven on), or minus the parts it split if a pose
+    is clear (one of the ``probes``, tried first: 0, or a part's centre) or more than ``budget`` parts would be
+    needed. A part is proven when at its centre some pair p has ``distance_p + sum_j lever[p, j] x half-width_j <
+    0`` (no point of its geoms moves farther apart or closer within the part); parts are split across the joint
+    whose width moves the pairs most."""
+    n, G = lo.size, pairs.shape[0]
     q, distance = np.empty(n), np.empty(G)
     for p in range(probes.shape[0]):
         for j in range(n):
             q[j] = lo[j] + probes[p, j] * (hi[j] - lo[j])
-        _chain_distances(q, functions, model, data, qpos, index, geoms, obstacles, fromto, distance)
+        _chain_distances(q, functions, model, data, qpos, index, pairs, fromto, distance)
         if distance.min() >= 0.0:
             return 0
     stack_lo[0], stack_hi[0] = lo, hi
@@ -232,7 +262,7 @@ def _chain_in_contact(lo, hi, functions, model, data, qpos, index, geoms, obstac
         part_lo, part_hi = stack_lo[top].copy(), stack_hi[top].copy()
         for j in range(n):
             q[j] = 0.5 * (part_lo[j] + part_hi[j])
-        _chain_distances(q, functions, model, data, qpos, index, geoms, obstacles, fromto, distance)
+        _chain_distances(q, functions, model, data, qpos, index, pairs, fromto, distance)
         if distance.min() >= 0.0:
             return -parts
         done = False
