@@ -212,3 +212,41 @@ def test_an_arm_episode_s_timed_route_keeps_clear_and_its_physics_replay_has_no_
         row, run = _episode(dataclasses.replace(task, controller="predictive"), planner=changes)
     assert row["contact_steps"] == 0 and row["joint_limit_violations"] == 0
     assert np.abs(run["log"].q[-1] - route.points[-1]).max() < 0.01
+
+
+def test_an_arm_episode_s_route_witness_is_tried_before_the_timed_one_and_kept_with_its_replay(monkeypatch, tmp_path):
+    """The any-arm certifier tries the paper arm's route witness too: with the planner's settings taken away, an
+    episode over a table (episode 143 of seed 0, 3 to 5 obstacles at 0.1 to 0.3 m/s) is certified by a route to a
+    pose held to the end, whose physics replay has 0 contacts of any kind (the table counts) and keeps every joint
+    in its range; the route keeps the planner's clearance and the route's margin from the obstacles' true paths at
+    every checked time; the run folder is kept."""
+    import armsim.sim.stress.any_arm as any_arm
+    from armsim.sim.stress.certify import PLANNER_CLEARANCE
+    from armsim.sim.stress.routes import ROUTE_MARGIN, ROUTE_STEP
+
+    manifest = {"model": str(DEFAULT_ARM[0]), "ee": DEFAULT_ARM[1], "seed": 0, "duration": 15.0, "scenario": "",
+                "motions": ["line", "circle", "waypoints"], "obstacles": [3, 5], "speed": [0.1, 0.3], "table": True}
+    task = any_arm.certify_task(manifest, 143)
+    prepared = any_arm._prepare(task)
+    route, least = any_arm._route(prepared, task.duration)
+    assert route is not None and least >= PLANNER_CLEARANCE + ROUTE_MARGIN
+    np.testing.assert_array_equal(route.points[0], prepared.home)
+    grid = np.arange(0.0, task.duration + 1e-9, ROUTE_STEP)
+    centres, _, _, quats, _ = prepared.table(grid)
+    model, robot = prepared.model, prepared.robot
+    data = mujoco.MjData(model)
+    geoms = [model.geom(f"obstacle{k}").id for k in range(centres.shape[1])]
+    mocap = [int(model.body_mocapid[model.geom_bodyid[g]]) for g in geoms]
+    for k, pose in enumerate(route.poses(grid)):
+        data.qpos[:] = model.qpos0
+        data.qpos[robot.qpos] = pose
+        data.mocap_pos[mocap], data.mocap_quat[mocap] = centres[k], quats[0]
+        mujoco.mj_kinematics(model, data)
+        gap = min(mujoco.mj_geomDistance(model, data, int(a), b, 10.0, None) for a in robot.link_geoms for b in geoms)
+        assert gap >= PLANNER_CLEARANCE + ROUTE_MARGIN - 1e-9, (k, gap)
+    monkeypatch.setattr(any_arm, "PLANNER_SETTINGS", ())
+    row = any_arm.certify_arm_episode(task, str(tmp_path / "witness"))
+    assert row["certificate"] == "avoidable", row
+    assert row["certificate_detail"].startswith("route witness (through") and " 0 contact steps" in row[
+        "certificate_detail"]
+    assert (tmp_path / "witness" / "log.npz").is_file() and (tmp_path / "witness" / "certificate.json").is_file()

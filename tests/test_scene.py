@@ -412,8 +412,8 @@ def test_the_refuge_search_keeps_off_the_table(tmp_path):
 def test_a_stress_table_is_a_scene_geom_every_link_keeps_d_from(tmp_path, capsys):
     """``armsim stress --model ... --table`` puts a table top under the workspace, 0.22 m under the start tip and
     clear of the arm at its start pose, a scene geom of the episodes: the links come nearer it than the floor (the
-    squeeze) without a contact of any kind; stress.json records it, a resume without it is refused, and the
-    paper's arm refuses it in one line."""
+    squeeze) without a contact of any kind; stress.json records it, the certifier's episodes have it, a resume
+    without it is refused, and the paper's arm refuses it in one line."""
     import csv
     import json
 
@@ -435,7 +435,14 @@ def test_a_stress_table_is_a_scene_geom_every_link_keeps_d_from(tmp_path, capsys
     common = ["stress", "--model", str(MODEL), "--ee", "ee", "--episodes", "3", "--duration", "3", "--workers", "2",
               "--out", str(out), "--videos", "0", "--quiet", "--obstacles", "2", "3", "--speed", "0.1", "0.2"]
     assert main([*common, "--table"]) == 0
-    assert json.loads((out / "stress.json").read_text())["table"] is True
+    manifest = json.loads((out / "stress.json").read_text())
+    assert manifest["table"] is True
+    # The certifier classes each episode in the sweep's own scene: its witnesses and proofs meet the table too.
+    from armsim.sim.stress.any_arm import _prepare, certify_task
+
+    task = certify_task(manifest, 1)
+    assert task.table and {"table", "floor"} <= {_prepare(task).model.geom(g).name
+                                                  for g in range(_prepare(task).model.ngeom)}
     rows = list(csv.DictReader(open(out / "episodes.csv")))
     assert len(rows) == 3
     for row in rows:  # squeezed between an obstacle and the table, a link may come inside d, but touches neither

@@ -31,6 +31,7 @@ from armsim.controller.errors import ArmSimError
 from armsim.controller.kernel_cache import source_hash
 from armsim.controller.params import DEFAULT_ARM_CONTROLLER, generic_arm_params
 from armsim.controller.predictive import HorizonSettings, Predictor
+from armsim.controller.routes import Route, RouteSearch, search_route
 from armsim.sim import render  # its frame code loads on first use (render/__init__), when a video is written
 from armsim.sim.generic_run import quaternion, run_physics
 from armsim.sim.model import OBSTACLE_BIT, ArmSpec, prepare_arm, prepare_arm_spec, with_obstacles, with_pairs
@@ -57,7 +58,19 @@ from armsim.sim.stress.certify import (
 from armsim.sim.stress.episodes import base_scenario, range_problems
 from armsim.sim.stress.errors import StressError
 from armsim.sim.stress.metrics import task_figures, task_summary
-from armsim.sim.stress.routes import ROUTE_MARGIN, ROUTE_STEP, TIMED_PACE, TIMED_TRIES, find_timed_route
+from armsim.sim.stress.routes import (
+    ROUTE_ENDS,
+    ROUTE_FAR,
+    ROUTE_KEEP,
+    ROUTE_MARGIN,
+    ROUTE_PACE,
+    ROUTE_SETTLE,
+    ROUTE_STEP,
+    ROUTE_VIAS,
+    TIMED_PACE,
+    TIMED_TRIES,
+    find_timed_route,
+)
 from armsim.sim.stress.store import csv_bool, read_rows
 from armsim.sim.stress.sweep import Sweep, run_sweep
 
@@ -634,16 +647,24 @@ def certify_arm_episode(task: ArmEpisodeTask, folder: str) -> dict:
 
     planner_task = dataclasses.replace(task, solver="qp", qp_solver=None, controller="predictive", avoidance=True)
     best = None
-    for number, changes in enumerate((*PLANNER_SETTINGS, None), 1):
+    for number, changes in enumerate((*PLANNER_SETTINGS, "route", "timed"), 1):
         what = f"planner try {number} ({json.dumps(changes, sort_keys=True)})"
-        if changes is None:  # every setting lost: legs and waits searched in time, the plan drawn to them
-            route = _timed_route(prepared, task.duration)
-            if route is None:
-                best = (best[0], f"{best[1]}; no timed route keeps clear in {TIMED_TRIES} legs")
-                break
+        if changes in ("route", "timed"):  # every setting lost: a route, then legs and waits in time, followed
+            if changes == "route":
+                route, least = _route(prepared, task.duration)
+                if route is None:
+                    best = _noted(best, f"no route keeps {PLANNER_CLEARANCE + ROUTE_MARGIN:.3f} m (best "
+                                        f"{least:.4f} m)")
+                    continue
+            else:
+                route = _timed_route(prepared, task.duration)
+                if route is None:
+                    best = _noted(best, f"no timed route keeps clear in {TIMED_TRIES} legs")
+                    break
+            what = (f"{'timed ' if changes == 'timed' else ''}route witness (through {len(route.points) - 1} legs, "
+                    f"{route.end:.2f} s)")
             changes = {"route": tuple(map(tuple, route.points.tolist())),
                        "route_durations": tuple(route.durations.tolist()), "band_weight": 0.0}
-            what = f"timed route witness (through {len(route.points) - 1} legs, {route.end:.2f} s)"
         row, run = _episode(planner_task, planner=changes)
         detail = (f"{what}: {row['contact_steps']} contact steps, min clearance {row['min_clearance']:.4f} m, "
                   f"{row['joint_limit_violations']} steps past a joint limit")
@@ -664,12 +685,15 @@ def certify_arm_episode(task: ArmEpisodeTask, folder: str) -> dict:
     return {"episode": task.index, "certificate": "undetermined", "certificate_detail": best[1]}
 
 
-def _timed_route(prepared: _Prepared, duration: float):
-    """:func:`~sim.stress.routes.find_timed_route` on a laid-out arm episode: from its start pose at rest, against
-    the obstacles' true paths (each held at its orientation at the start: the physics replay checks the rest),
-    keeping the planner's clearance and the route's margin (surface to surface), within the arm's limits (a joint
-    without a range turns within +-pi)."""
+def _noted(best: tuple | None, note: str) -> tuple:
+    """The best try so far ``(contact steps, detail)`` with ``note`` added to its detail (or ``note`` alone)."""
+    return (best[0], f"{best[1]}; {note}") if best is not None else (float("inf"), note)
 
+
+def _search_space(prepared: _Prepared, duration: float):
+    """What the route searches on a laid-out arm episode search in: the plan's kinematics of the arm (MuJoCo's),
+    its limits (a joint without a range turns within +-pi), the check times and the obstacles' true centres then
+    (each held at its orientation at the start: the physics replay checks the rest)."""
     robot = prepared.robot
     query = MujocoGeomDistance(robot, [f"obstacle{k}" for k in range(len(prepared.episode["obstacles"]))])
     grid = np.arange(0.0, duration + 1e-9, ROUTE_STEP)
@@ -677,9 +701,37 @@ def _timed_route(prepared: _Prepared, duration: float):
     query.orientation = np.ascontiguousarray(quats[0])
     limits = robot.limits
     lower, upper = np.maximum(limits.lower, -np.pi), np.minimum(limits.upper, np.pi)
-    return find_timed_route(MujocoLinearizer(robot, query), lower, upper, limits.velocity, limits.acceleration,
-                            prepared.home, grid, np.ascontiguousarray(centres), PLANNER_CLEARANCE + ROUTE_MARGIN,
-                            np.random.default_rng(0), pace=TIMED_PACE)
+    return MujocoLinearizer(robot, query), lower, upper, limits, grid, np.ascontiguousarray(centres)
+
+
+def _route(prepared: _Prepared, duration: float):
+    """:func:`~controller.routes.search_route` on a laid-out arm episode, as the paper arm's route witness
+    (:func:`~sim.stress.routes.find_route`): the clearest route from its start pose to a pose held to the end that
+    keeps the planner's clearance and the route's margin (surface to surface) from the obstacles' true paths; None
+    if none keeps it, with the best least distance found [m]."""
+    kinematics, lower, upper, limits, grid, centres = _search_space(prepared, duration)
+    keep = PLANNER_CLEARANCE + ROUTE_MARGIN
+    points, durations, least = search_route(
+        kinematics, lower, upper, limits.velocity, limits.acceleration, prepared.home, grid, centres, ROUTE_SETTLE,
+        keep, np.random.default_rng(0), RouteSearch(ROUTE_ENDS, ROUTE_KEEP, ROUTE_FAR, ROUTE_VIAS, ROUTE_PACE))
+    return (Route(0.0, points, durations) if least >= keep else None), least
+
+
+def _timed_route(prepared: _Prepared, duration: float):
+    """:func:`~sim.stress.routes.find_timed_route` on a laid-out arm episode: from its start pose at rest, against
+    the obstacles' true paths (:func:`_search_space`), keeping the planner's clearance and the route's margin
+    (surface to surface), within the arm's limits."""
+    kinematics, lower, upper, limits, grid, centres = _search_space(prepared, duration)
+    return find_timed_route(kinematics, lower, upper, limits.velocity, limits.acceleration, prepared.home, grid,
+                            centres, PLANNER_CLEARANCE + ROUTE_MARGIN, np.random.default_rng(0), pace=TIMED_PACE)
+
+
+def certify_task(manifest: dict, episode: int) -> ArmEpisodeTask:
+    """The certifier's task for ``episode`` of the arm sweep of ``manifest`` (its ``stress.json``): the episode as
+    the sweep drew it, in the sweep's scene (its table too), for the exact QP."""
+    return ArmEpisodeTask(manifest["seed"], episode, manifest["model"], manifest["ee"], "qp", None,
+                          manifest["duration"], manifest["scenario"], motions=tuple(manifest.get("motions", ("line",))),
+                          table=bool(manifest.get("table", False)), **_ranges(manifest))
 
 
 def _certify_job(job) -> dict:
@@ -696,9 +748,7 @@ def certify_arm_rows(rows: list[dict], folder: Path, manifest: dict, workers: in
     digest.update(json.dumps(manifest, sort_keys=True).encode())
 
     def job(episode: int, out: str):
-        return (ArmEpisodeTask(manifest["seed"], episode, manifest["model"], manifest["ee"], "qp", None,
-                               manifest["duration"], manifest["scenario"],
-                               motions=tuple(manifest.get("motions", ("line",))), **_ranges(manifest)), out)
+        return (certify_task(manifest, episode), out)
 
     certify_sweep_rows(rows, folder, digest.hexdigest()[:16], _certify_job, job, workers, "certify (any arm)",
                        progress)
