@@ -183,28 +183,13 @@ def test_an_arm_episode_s_timed_route_keeps_clear_and_its_physics_replay_has_no_
     import warnings
 
     from armsim.sim.stress.any_arm import ArmEpisodeTask, _episode, _prepare, _timed_route
-    from armsim.sim.stress.certify import PLANNER_CLEARANCE
-    from armsim.sim.stress.routes import ROUTE_MARGIN, ROUTE_STEP
 
     task = ArmEpisodeTask(0, 3, str(DEFAULT_ARM[0]), DEFAULT_ARM[1], "qp", None, 4.0, count=(3, 3),
                           speed=(0.2, 0.3), motions=("line", "circle", "waypoints"))
     prepared = _prepare(task)
     route = _timed_route(prepared, task.duration)
     assert route is not None and route.end == pytest.approx(task.duration)
-    np.testing.assert_array_equal(route.points[0], prepared.home)
-    grid = np.arange(0.0, task.duration + 1e-9, ROUTE_STEP)
-    centres, _, _, quats, _ = prepared.table(grid)
-    model, robot = prepared.model, prepared.robot
-    data = mujoco.MjData(model)
-    geoms = [model.geom(f"obstacle{k}").id for k in range(centres.shape[1])]
-    mocap = [int(model.body_mocapid[model.geom_bodyid[g]]) for g in geoms]
-    for k, pose in enumerate(route.poses(grid)):
-        data.qpos[:] = model.qpos0
-        data.qpos[robot.qpos] = pose
-        data.mocap_pos[mocap], data.mocap_quat[mocap] = centres[k], quats[0]
-        mujoco.mj_kinematics(model, data)
-        least = min(mujoco.mj_geomDistance(model, data, int(a), b, 10.0, None) for a in robot.link_geoms for b in geoms)
-        assert least >= PLANNER_CLEARANCE + ROUTE_MARGIN - 1e-9, (k, least)
+    _assert_keeps_clear(prepared, route, task.duration)
     changes = {"route": tuple(map(tuple, route.points.tolist())), "route_durations": tuple(route.durations.tolist()),
                "band_weight": 0.0}
     with warnings.catch_warnings():
@@ -222,7 +207,7 @@ def test_an_arm_episode_s_route_witness_is_tried_before_the_timed_one_and_kept_w
     every checked time; the run folder is kept."""
     import armsim.sim.stress.any_arm as any_arm
     from armsim.sim.stress.certify import PLANNER_CLEARANCE
-    from armsim.sim.stress.routes import ROUTE_MARGIN, ROUTE_STEP
+    from armsim.sim.stress.routes import ROUTE_MARGIN
 
     manifest = {"model": str(DEFAULT_ARM[0]), "ee": DEFAULT_ARM[1], "seed": 0, "duration": 15.0, "scenario": "",
                 "motions": ["line", "circle", "waypoints"], "obstacles": [3, 5], "speed": [0.1, 0.3], "table": True}
@@ -230,8 +215,23 @@ def test_an_arm_episode_s_route_witness_is_tried_before_the_timed_one_and_kept_w
     prepared = any_arm._prepare(task)
     route, least = any_arm._route(prepared, task.duration)
     assert route is not None and least >= PLANNER_CLEARANCE + ROUTE_MARGIN
+    _assert_keeps_clear(prepared, route, task.duration)
+    monkeypatch.setattr(any_arm, "PLANNER_SETTINGS", ())
+    row = any_arm.certify_arm_episode(task, str(tmp_path / "witness"))
+    assert row["certificate"] == "avoidable", row
+    assert row["certificate_detail"].startswith("route witness (through") and " 0 contact steps" in row[
+        "certificate_detail"]
+    assert (tmp_path / "witness" / "log.npz").is_file() and (tmp_path / "witness" / "certificate.json").is_file()
+
+
+def _assert_keeps_clear(prepared, route, duration: float) -> None:
+    """``route`` starts at the episode's start pose and keeps the planner's clearance plus the route's margin from
+    every obstacle at every checked time, by MuJoCo's own distance computed here again."""
+    from armsim.sim.stress.certify import PLANNER_CLEARANCE
+    from armsim.sim.stress.routes import ROUTE_MARGIN, ROUTE_STEP
+
     np.testing.assert_array_equal(route.points[0], prepared.home)
-    grid = np.arange(0.0, task.duration + 1e-9, ROUTE_STEP)
+    grid = np.arange(0.0, duration + 1e-9, ROUTE_STEP)
     centres, _, _, quats, _ = prepared.table(grid)
     model, robot = prepared.model, prepared.robot
     data = mujoco.MjData(model)
@@ -242,11 +242,5 @@ def test_an_arm_episode_s_route_witness_is_tried_before_the_timed_one_and_kept_w
         data.qpos[robot.qpos] = pose
         data.mocap_pos[mocap], data.mocap_quat[mocap] = centres[k], quats[0]
         mujoco.mj_kinematics(model, data)
-        gap = min(mujoco.mj_geomDistance(model, data, int(a), b, 10.0, None) for a in robot.link_geoms for b in geoms)
-        assert gap >= PLANNER_CLEARANCE + ROUTE_MARGIN - 1e-9, (k, gap)
-    monkeypatch.setattr(any_arm, "PLANNER_SETTINGS", ())
-    row = any_arm.certify_arm_episode(task, str(tmp_path / "witness"))
-    assert row["certificate"] == "avoidable", row
-    assert row["certificate_detail"].startswith("route witness (through") and " 0 contact steps" in row[
-        "certificate_detail"]
-    assert (tmp_path / "witness" / "log.npz").is_file() and (tmp_path / "witness" / "certificate.json").is_file()
+        least = min(mujoco.mj_geomDistance(model, data, int(a), b, 10.0, None) for a in robot.link_geoms for b in geoms)
+        assert least >= PLANNER_CLEARANCE + ROUTE_MARGIN - 1e-9, (k, least)
