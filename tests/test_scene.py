@@ -441,8 +441,8 @@ def test_a_stress_table_is_a_scene_geom_every_link_keeps_d_from(tmp_path, capsys
     from armsim.sim.stress.any_arm import _prepare, certify_task
 
     task = certify_task(manifest, 1)
-    assert task.table and {"table", "floor"} <= {_prepare(task).model.geom(g).name
-                                                  for g in range(_prepare(task).model.ngeom)}
+    model = _prepare(task).model
+    assert task.table and {"table", "floor"} <= {model.geom(g).name for g in range(model.ngeom)}
     rows = list(csv.DictReader(open(out / "episodes.csv")))
     assert len(rows) == 3
     for row in rows:  # squeezed between an obstacle and the table, a link may come inside d, but touches neither

@@ -31,7 +31,6 @@ from armsim.controller.errors import ArmSimError
 from armsim.controller.kernel_cache import source_hash
 from armsim.controller.params import DEFAULT_ARM_CONTROLLER, generic_arm_params
 from armsim.controller.predictive import HorizonSettings, Predictor
-from armsim.controller.routes import Route, RouteSearch, search_route
 from armsim.sim import render  # its frame code loads on first use (render/__init__), when a video is written
 from armsim.sim.generic_run import quaternion, run_physics
 from armsim.sim.model import OBSTACLE_BIT, ArmSpec, prepare_arm, prepare_arm_spec, with_obstacles, with_pairs
@@ -59,17 +58,12 @@ from armsim.sim.stress.episodes import base_scenario, range_problems
 from armsim.sim.stress.errors import StressError
 from armsim.sim.stress.metrics import task_figures, task_summary
 from armsim.sim.stress.routes import (
-    ROUTE_ENDS,
-    ROUTE_FAR,
-    ROUTE_KEEP,
     ROUTE_MARGIN,
-    ROUTE_PACE,
-    ROUTE_SETTLE,
     ROUTE_STEP,
-    ROUTE_VIAS,
     TIMED_PACE,
     TIMED_TRIES,
     find_timed_route,
+    held_route,
 )
 from armsim.sim.stress.store import csv_bool, read_rows
 from armsim.sim.stress.sweep import Sweep, run_sweep
@@ -705,16 +699,13 @@ def _search_space(prepared: _Prepared, duration: float):
 
 
 def _route(prepared: _Prepared, duration: float):
-    """:func:`~controller.routes.search_route` on a laid-out arm episode, as the paper arm's route witness
+    """:func:`~sim.stress.routes.held_route` on a laid-out arm episode, as the paper arm's route witness
     (:func:`~sim.stress.routes.find_route`): the clearest route from its start pose to a pose held to the end that
     keeps the planner's clearance and the route's margin (surface to surface) from the obstacles' true paths; None
     if none keeps it, with the best least distance found [m]."""
     kinematics, lower, upper, limits, grid, centres = _search_space(prepared, duration)
-    keep = PLANNER_CLEARANCE + ROUTE_MARGIN
-    points, durations, least = search_route(
-        kinematics, lower, upper, limits.velocity, limits.acceleration, prepared.home, grid, centres, ROUTE_SETTLE,
-        keep, np.random.default_rng(0), RouteSearch(ROUTE_ENDS, ROUTE_KEEP, ROUTE_FAR, ROUTE_VIAS, ROUTE_PACE))
-    return (Route(0.0, points, durations) if least >= keep else None), least
+    return held_route(kinematics, lower, upper, limits.velocity, limits.acceleration, prepared.home, grid, centres,
+                      PLANNER_CLEARANCE + ROUTE_MARGIN)
 
 
 def _timed_route(prepared: _Prepared, duration: float):

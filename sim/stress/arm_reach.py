@@ -135,6 +135,7 @@ class _Checker:
         self.pairs = np.array([p[:2] for p in pairs], dtype=np.int32).reshape(-1, 2)
         self.pair_lever = np.array([self.lever[i] + (self.lever[j] if j >= 0 else 0.0) for _, _, i, j in pairs])
         self.pair_lever = self.pair_lever.reshape(len(pairs), self.joints)
+        self._stack = np.empty((2, CHAIN_BUDGET + 1, self.joints))  # the split's scratch, reused every instant
         name = functools.partial(mujoco.mj_id2name, m, mujoco.mjtObj.mjOBJ_GEOM)
         self.pair_names = tuple(name(int(a)) if b in self.obstacles else f"{name(int(a))} and {name(int(b))}"
                                 for a, b in self.pairs)
@@ -147,7 +148,7 @@ class _Checker:
         m, d = self.model, self.data
         model, data = mjc.addresses(m, d)
         proven = np.zeros(self.pairs.shape[0], dtype=np.int64)
-        stack = np.empty((2, CHAIN_BUDGET + 1, self.joints))
+        stack = self._stack
         index = np.asarray(self.robot.qpos[:self.joints], dtype=np.int64)
         parts = _chain_in_contact(np.asarray(low, dtype=float), np.asarray(high, dtype=float), mjc.FUNCTIONS, model,
                                   data, d.qpos, index, self.pairs, self.pair_lever, self._fromto,

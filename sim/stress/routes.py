@@ -87,10 +87,19 @@ def find_route(scenario: Scenario, params: Params, clearance: float, seed: int =
     path for the whole episode (see the module's description), and its least distance [m]; None if none keeps
     it (the distance is then the best found)."""
     kinematics, limits, grid, centres = _search_space(scenario, params)
+    return held_route(kinematics, limits.lower, limits.upper, limits.velocity, limits.acceleration, scenario.q0,
+                      grid, centres, clearance, seed)
+
+
+def held_route(kinematics, lower, upper, velocity, acceleration, q0, grid, centres, clearance: float,
+               seed: int = 0) -> tuple[Route | None, float]:
+    """The route witness's search on any arm's ``kinematics`` (:func:`~controller.routes.search_route` with the
+    witness's tries): the clearest route from ``q0`` (at rest at ``grid[0]``) to a pose held to the end that keeps
+    ``clearance`` [m] from the obstacles' course ``centres`` (T, K, dim) at every time of ``grid``, and its least
+    distance [m]; None if none keeps it (the distance is then the best found)."""
     points, durations, least = search_route(
-        kinematics, limits.lower, limits.upper, limits.velocity, limits.acceleration, scenario.q0, grid,
-        centres, ROUTE_SETTLE, clearance, np.random.default_rng(seed),
-        RouteSearch(ROUTE_ENDS, ROUTE_KEEP, ROUTE_FAR, ROUTE_VIAS, ROUTE_PACE))
+        kinematics, lower, upper, velocity, acceleration, q0, grid, centres, ROUTE_SETTLE, clearance,
+        np.random.default_rng(seed), RouteSearch(ROUTE_ENDS, ROUTE_KEEP, ROUTE_FAR, ROUTE_VIAS, ROUTE_PACE))
     if least < clearance:
         return None, least
     return Route(0.0, points, durations), least
